@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import copy
+import importlib.util
 import json
 import math
 import os
 import warnings
+from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
+import pymap3d  # noqa: E402
 import pytest  # noqa: E402
 from pymavlink import mavutil, mavwp  # noqa: E402
 
@@ -347,3 +350,47 @@ def test_unknown_extension_and_zero_home_in_wpl_are_refused(tmp_path):
         write_plan(tmp_path / "x.kml", PLAN)
     with pytest.raises(PlanFileError, match="reads back as 'no home'"):
         write_wpl(tmp_path / "x.waypoints", Plan((), (0.0, 0.0, 10.0)))
+
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _make_examples():
+    spec = importlib.util.spec_from_file_location("make_examples", EXAMPLES / "make_examples.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _neu_m(item: PlanItem, home) -> tuple[float, float, float]:
+    north, east, down = pymap3d.geodetic2ned(item.x, item.y, home[2] + item.z, *home)
+    return north, east, -down
+
+
+@pytest.mark.parametrize("name", ["paper_waypoints", "figure_eight"])
+def test_committed_examples_are_what_make_examples_writes_in_both_formats(tmp_path, name):
+    plan = getattr(_make_examples(), name)()
+    assert read_plan(EXAMPLES / f"{name}.plan") == plan
+    assert read_plan(EXAMPLES / f"{name}.waypoints") == plan
+    write_plan(tmp_path / f"{name}.plan", plan)
+    assert (tmp_path / f"{name}.plan").read_text() == (EXAMPLES / f"{name}.plan").read_text()
+
+
+def test_paper_waypoints_example_is_the_papers_points_from_px4_default_home():
+    plan = read_plan(EXAMPLES / "paper_waypoints.plan")
+    assert plan.home == (47.397742, 8.545594, 488.0)
+    assert {(item.command, item.frame, item.params[:3]) for item in plan.items} == {(16, 3, (0.0, 0.3, 0.0))}
+    assert all(math.isnan(item.params[3]) for item in plan.items)
+    for item, expected in zip(plan.items, [(1, 1, 1), (1, 2, 2), (2, 2, 1), (2, 3, 2)], strict=True):
+        assert _neu_m(item, plan.home) == pytest.approx(expected, abs=0.02)  # 1e-7 deg is about 1 cm
+
+
+def test_figure_eight_example_is_one_closed_lap_of_the_lissajous_after_a_speed_change():
+    plan = read_plan(EXAMPLES / "figure_eight.plan")
+    assert plan.items[0] == PlanItem(178, 2, (1.0, 0.5, -1.0, 0.0), 0.0, 0.0, 0.0)  # ground speed 0.5 m/s
+    lap = plan.items[1:]
+    assert len(lap) == 25 and lap[0] == lap[-1]
+    for k, item in enumerate(lap):
+        phase = 2 * math.pi * k / 24
+        assert (item.command, item.frame, item.params[:3]) == (16, 3, (0.0, 0.15, 0.0))
+        assert _neu_m(item, plan.home) == pytest.approx((math.sin(phase), 0.5 * math.sin(2 * phase), 1.0), abs=0.02)
