@@ -9,7 +9,9 @@ Endpoints:
 
 A peer that has only ever sent MAVLink 1 is answered in MAVLink 1. Peers silent for
 `PEER_TIMEOUT_US` are forgotten. Everything is non-blocking: `poll` drains what has arrived and
-`send` never waits, so the link can run inside the scheduler's tasks.
+`send` never waits, so the link can run inside the scheduler's tasks. `Link.recorder`, if set,
+gets every packet received and, once per message whatever the number of peers, every packet sent
+(the MAVLink 2 packing when a peer got one): the telemetry log.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import errno
 import select
 import socket
 from dataclasses import dataclass, field
+from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -127,13 +130,16 @@ class UdpEndpoint:
             if now_us - peer.last_heard_us > PEER_TIMEOUT_US:
                 del self.peers[address]
 
-    def send(self, message, peer: Peer | None = None) -> None:
-        """To one peer, or (None) to every peer heard from, or to the remote while there is none."""
+    def send(self, message, peer: Peer | None = None) -> bytes | None:
+        """To one peer, or (None) to every peer heard from, or to the remote while there is none.
+        Returns the packet that went out (MAVLink 2 if any peer got that), None if none did."""
         targets = [peer] if peer is not None else list(self.peers.values())
         if not targets:
-            if self.remote is not None:
-                self._sendto(self._encoder.pack(message, False), self.remote)
-            return
+            if self.remote is None:
+                return None
+            packet = self._encoder.pack(message, False)
+            self._sendto(packet, self.remote)
+            return packet
         packed: dict[bool, bytes] = {}
         for target in targets:
             v1 = target.mavlink1_only
@@ -142,6 +148,7 @@ class UdpEndpoint:
             if v1 not in packed:
                 packed[v1] = self._encoder.pack(message, v1)
             self._sendto(packed[v1], target.address)
+        return packed.get(False, packed.get(True))
 
     def _sendto(self, data: bytes, address) -> None:
         try:
@@ -205,18 +212,23 @@ class TcpServerEndpoint:
                 received.extend(_decode(peer, data, now_us))
         return received
 
-    def send(self, message, peer: Peer | None = None) -> None:
+    def send(self, message, peer: Peer | None = None) -> bytes | None:
+        """Returns a packet that went out (MAVLink 2 if any peer got that), None if none did."""
         targets = [peer] if peer is not None else list(self.peers.values())
+        sent = None
         for target in targets:
             if target.mavlink1_only and message.id > MAVLINK1_MAX_ID:
                 continue
             data = self._encoder.pack(message, target.mavlink1_only)
+            if sent is None or not target.mavlink1_only:
+                sent = data
             try:
                 target.connection.sendall(data)
             except BlockingIOError:
                 pass  # a slow reader loses telemetry rather than stalling the control loop
             except OSError:
                 self._drop(target.address)
+        return sent
 
     def _drop(self, address) -> None:
         peer = self.peers.pop(address, None)
@@ -234,11 +246,15 @@ class Link:
     """Every endpoint of the vehicle; `send(message, target=None)` is what the services call."""
 
     endpoints: list = field(default_factory=list)
+    recorder: Callable[[bytes], None] | None = None  # gets every packet in and out (see the module notes)
 
     def poll(self, now_us: int) -> list[tuple[object, Peer]]:
         received = []
         for endpoint in self.endpoints:
             received.extend(endpoint.poll(now_us))
+        if self.recorder is not None:
+            for msg, _ in received:
+                self.recorder(msg.get_msgbuf())
         return received
 
     def wait_readable(self, timeout_s: float) -> bool:
@@ -253,10 +269,20 @@ class Link:
 
     def send(self, message, target: Peer | None = None) -> None:
         if target is not None:
-            target.endpoint.send(message, target)
+            self._record(target.endpoint.send(message, target))
             return
+        sent = None
         for endpoint in self.endpoints:
-            endpoint.send(message)
+            sent = endpoint.send(message) or sent
+        self._record(sent)
+
+    def send_on(self, endpoint, message) -> None:
+        """On one endpoint only: what its own stream table says is due."""
+        self._record(endpoint.send(message))
+
+    def _record(self, packet: bytes | None) -> None:
+        if packet is not None and self.recorder is not None:
+            self.recorder(packet)
 
     def describe(self) -> list[str]:
         return [e.describe() for e in self.endpoints]

@@ -123,7 +123,7 @@ class MavlinkVehicle:
             for msg_id in streams.due(now_us):
                 message = self.telemetry.build(msg_id, now_us)
                 for m in message if isinstance(message, list) else ([message] if message is not None else []):
-                    endpoint.send(m)
+                    self.link.send_on(endpoint, m)
 
     def _forward_event(self, event: tuple, now_us: int) -> None:
         kind = event[0]

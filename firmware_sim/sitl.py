@@ -3,6 +3,9 @@
     with Sitl(SitlConfig(lockstep=True, seed=1)) as sitl:
         sitl.firmware.arm(sitl.now_us())
         sitl.run_for(10.0)
+
+With `log_dir` set, every run writes its flight logs to a fresh subdirectory of it (see
+docs/flight_logs.md): the MAVLink telemetry log `flight.tlog` and the truth log `truth.csv`.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
 from firmware_sim.firmware import BASE_RATE_HZ, Firmware
@@ -21,6 +25,8 @@ from firmware_sim.plant import Plant, PlantConfig
 from firmware_sim.plant_thread import Hal, PlantThread
 from firmware_sim.scheduler import Scheduler, Task
 from firmware_sim.state_file import VehicleStateFile
+from firmware_sim.tlog import TlogWriter
+from firmware_sim.truth_log import DEFAULT_RATE_HZ, TASK_BUDGET_US, TASK_PRIORITY, TruthLog, check_rate
 from slidequad_fc.airframe import Airframe
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.mission_items import MissionStore
@@ -30,6 +36,8 @@ DEFAULT_HOME = GeodeticPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default h
 # PX4 SITL's UDP layout for instance i: GCS link 18570+i -> 14550, API link 14580+i -> 14540+i
 GCS_LOCAL_PORT, GCS_REMOTE_PORT = 18570, 14550
 API_LOCAL_PORT, API_REMOTE_PORT = 14580, 14540
+TLOG_NAME, TRUTH_LOG_NAME = "flight.tlog", "truth.csv"
+MAX_RUNS_PER_SECOND = 1000  # run directories one log dir may get within one second (suffixes _2, _3, ...)
 
 
 @dataclass(frozen=True)
@@ -58,6 +66,23 @@ class SitlConfig:
     link: LinkConfig | None = None        # None: no MAVLink (paper studies, tests of the flight core)
     state_dir: Path | None = None         # where parameters and missions persist; None: nowhere
     wipe: bool = False                    # forget what state_dir holds
+    log_dir: Path | None = None           # flight logs go to a new subdirectory per run; None: no logs
+    log_rate_hz: int = DEFAULT_RATE_HZ    # rows per second of truth.csv
+
+
+def new_log_run_dir(log_dir: Path, now: datetime | None = None) -> Path:
+    """A fresh `log_dir/YYYY-MM-DD_HH-MM-SS` (local time), suffixed _2, _3, ... if taken; atomic,
+    so vehicles sharing a log dir cannot get the same one."""
+    stamp = (now or datetime.now()).strftime("%Y-%m-%d_%H-%M-%S")
+    log_dir.mkdir(parents=True, exist_ok=True)
+    for n in range(1, MAX_RUNS_PER_SECOND + 1):
+        path = log_dir / (stamp if n == 1 else f"{stamp}_{n}")
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        return path
+    raise FileExistsError(f"{log_dir}: {MAX_RUNS_PER_SECOND} run directories for {stamp} exist already")
 
 
 def build_link(config: LinkConfig) -> tuple[Link, dict]:
@@ -92,6 +117,8 @@ class Sitl:
 
     def __init__(self, config: SitlConfig):
         self.config = config
+        if config.log_dir is not None:
+            check_rate(config.log_rate_hz)
         self.store = default_store()
         missions = MissionStore()
         self.state_file = VehicleStateFile(config.state_dir) if config.state_dir is not None else None
@@ -109,6 +136,7 @@ class Sitl:
         self.plant = Plant(PlantConfig.from_params(values, airframe=airframe))
         self.hal = Hal(self.plant)
         self.plant_thread = PlantThread(self.hal, config.lockstep, config.speedup)
+        self.boot_unix_us = time.time_ns() // 1000  # simulated time 0, for the tlog's timestamps
         self.firmware = Firmware(self.store, self.hal, config.home, config.seed, airframe, missions,
                                  first_item_seq=1 if profile.item0_is_home else 0)
         self._tasks: list[Task] = list(self.firmware.tasks())
@@ -118,10 +146,31 @@ class Sitl:
             self.mavlink = MavlinkVehicle(self.firmware, link, kinds, profile, config.link.system_id,
                                           on_params_changed=self._save_params, on_mission_changed=self._save_mission)
             self._tasks.extend(self.mavlink.tasks())
+        self.log_run_dir: Path | None = None
+        self._logs: list[TlogWriter | TruthLog] = []
+        if config.log_dir is not None:
+            try:
+                self._open_logs(config.log_dir)
+            except OSError:  # the plant thread has not started: only files and sockets to close
+                for log in self._logs:
+                    log.close()
+                if self.mavlink is not None:
+                    self.mavlink.close()
+                raise
         self.scheduler: Scheduler | None = None
         self._wall_start_ns = self._wall_end_ns = 0
         self._sim_start_us = self._sim_end_us = 0
         self.firmware.load_source = self._load_permille
+
+    def _open_logs(self, log_dir: Path) -> None:
+        self.log_run_dir = new_log_run_dir(log_dir)
+        truth_log = TruthLog(self.log_run_dir / TRUTH_LOG_NAME, self.firmware, self.hal)
+        self._logs.append(truth_log)
+        self._tasks.append(Task("truth_log", truth_log, self.config.log_rate_hz, TASK_BUDGET_US, TASK_PRIORITY))
+        if self.mavlink is not None:
+            tlog = TlogWriter(self.log_run_dir / TLOG_NAME, self.plant_thread.clock.now_us, self.boot_unix_us)
+            self._logs.append(tlog)
+            self.mavlink.link.recorder = tlog.record
 
     def _save_params(self, *_changed) -> None:
         if self.state_file is not None:
@@ -183,9 +232,12 @@ class Sitl:
 
     def close(self) -> None:
         self.stop()
-        self.plant_thread.stop()
+        if self.scheduler is not None:  # started (a Ctrl-C during boot closes an unstarted vehicle)
+            self.plant_thread.stop()
         if self.mavlink is not None:
             self.mavlink.close()
+        for log in self._logs:
+            log.close()
 
     def __enter__(self) -> "Sitl":
         return self
@@ -199,4 +251,5 @@ class Sitl:
         sim_s = (self._sim_end_us - self._sim_start_us) * 1e-6
         return {"sim_time_s": round(sim_s, 3), "wall_time_s": round(wall_s, 3),
                 "real_time_factor": round(sim_s / wall_s, 2) if wall_s > 0 else None,
+                "log_dir": str(self.log_run_dir) if self.log_run_dir else None,
                 "tasks": self.scheduler.summaries() if self.scheduler else []}

@@ -4,6 +4,9 @@
     slidequad-sitl --speedup 5           # paced at 5x the wall clock
     slidequad-sitl --gcs 192.168.1.20:14550 --tcp 5760 --profile ardupilot
     slidequad-sitl --lockstep --duration 60 --seed 3 --param SQ_CTRL_MODE=1
+    slidequad-sitl --count 3 --gcs 127.0.0.1:14550   # three vehicles, system ids 1-3, 3 m apart
+
+Every run writes flight.tlog and truth.csv to a new directory under --log-dir (docs/flight_logs.md).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from firmware_sim.cli_args import param_assignment
 from firmware_sim.mavlink_profiles import PROFILES
 from firmware_sim.scheduler import Task
 from firmware_sim.sitl import DEFAULT_HOME, LinkConfig, Sitl, SitlConfig
+from firmware_sim.truth_log import DEFAULT_RATE_HZ, check_rate
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.params import ParamError
 
@@ -64,6 +68,17 @@ def _positive(text: str) -> float:
     return value
 
 
+def _log_rate(text: str) -> int:
+    try:
+        rate_hz = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of Hz") from None
+    try:
+        return check_rate(rate_hz)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="slidequad-sitl", description=__doc__.split("\n\n")[0])
     pacing = parser.add_mutually_exclusive_group()
@@ -91,6 +106,12 @@ def build_parser() -> argparse.ArgumentParser:
     state.add_argument("--state-dir", type=Path, metavar="DIR",
                        help="where to keep them (default $XDG_STATE_HOME/slidequad/instance-I)")
     state.add_argument("--wipe", action="store_true", help="start from defaults, forgetting saved state")
+    logs = parser.add_argument_group("flight logs (flight.tlog, truth.csv) in a new DIR/YYYY-MM-DD_HH-MM-SS per run")
+    where = logs.add_mutually_exclusive_group()
+    where.add_argument("--log-dir", type=Path, metavar="DIR", help="where (default: the state dir's logs/)")
+    where.add_argument("--no-log", action="store_true", help="write no logs")
+    logs.add_argument("--log-rate", type=_log_rate, default=DEFAULT_RATE_HZ, metavar="HZ",
+                      help=f"rows per second of truth.csv (default {DEFAULT_RATE_HZ}; must divide 1000)")
     parser.add_argument("--status-interval", type=float, default=1.0, metavar="S",
                         help="wall seconds between status lines (0: none)")
     parser.add_argument("--json-summary", action="store_true", help="print the exit summary as JSON")
@@ -135,8 +156,9 @@ def _print_summary(summary: dict, as_json: bool) -> None:
 
 def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
     pacing = "lockstep" if args.lockstep else f"{args.speedup:g}x real time"
+    logs = f"; logs in {sitl.log_run_dir}" if sitl.log_run_dir is not None else ""
     print(f"slidequad-sitl: vehicle on the ground, disarmed, at {config.home.lat_deg:.7f} "
-          f"{config.home.lon_deg:.7f} {config.home.alt_m:.1f} m; {pacing}, seed {args.seed}", flush=True)
+          f"{config.home.lon_deg:.7f} {config.home.alt_m:.1f} m; {pacing}, seed {args.seed}{logs}", flush=True)
     if config.link is not None:
         print(f"slidequad-sitl: MAVLink system {config.link.system_id}, profile {config.link.profile}; "
               f"state in {config.state_dir}", flush=True)
@@ -151,9 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     link = None if args.no_mavlink else LinkConfig(args.instance, args.profile, not args.no_default_links,
                                                    tuple(args.gcs), tuple(args.listen), tuple(args.tcp))
+    state_dir = args.state_dir or default_state_dir(args.instance)
     config = SitlConfig(lockstep=args.lockstep, speedup=args.speedup, seed=args.seed, home=args.home,
-                        params=dict(args.param), link=link,
-                        state_dir=args.state_dir or default_state_dir(args.instance), wipe=args.wipe)
+                        params=dict(args.param), link=link, state_dir=state_dir, wipe=args.wipe,
+                        log_dir=None if args.no_log else args.log_dir or state_dir / "logs",
+                        log_rate_hz=args.log_rate)
     try:
         sitl = Sitl(config)
     except (ParamError, OSError) as exc:
