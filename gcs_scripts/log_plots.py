@@ -1,0 +1,440 @@
+"""Figures of one flight log: the backend of `slidequad-gcs plot LOG`.
+
+LOG is either a vehicle `truth.csv` (truth and estimate side by side, one row per sample) or a
+MAVLink telemetry log `.tlog` (what a ground station recorded: only what the vehicle reports, so
+there is no truth, only the "vehicle estimate"). Everything comes from the file: nothing here
+imports the emulator. The figures need the `plot` extra (matplotlib), imported only when drawing.
+
+`load_log` returns a flat dict of 1-D numpy arrays in SI units (metres, radians, rad/s, seconds).
+Each group of signals has its own time base, because a tlog's messages arrive at their own rates:
+
+    position_time_s   est_north_m est_east_m est_down_m est_vn_mps est_ve_mps est_vd_mps
+    attitude_time_s   est_roll_rad est_pitch_rad est_yaw_rad
+    actuator_time_s   rotor1_radps .. rotor4_radps arm_x_m arm_y_m
+    heartbeat_time_s  armed (0/1)
+    setpoint_time_s   sp_north_m sp_east_m sp_down_m (NaN where the vehicle has no setpoint)
+
+A truth.csv also has every one of its columns under its own name (true_*, arm_*_cmd_m, ...) and
+`time_s` (= time_us / 1e6, the vehicle's time since boot); all the group time keys are that same
+array. For a tlog the times are seconds since the log's first packet (of any system), taken from
+the logger's per-packet timestamps, and every key is present even when its message never came
+(empty arrays).
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import math
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+PLOT_EXTRA_HINT = "install the plot extra: pip install 'slidequad[plot]'"
+
+TRUTH_COLUMNS = (
+    "time_us", "armed", "on_ground", "ctrl_mode",
+    "true_north_m", "true_east_m", "true_down_m", "est_north_m", "est_east_m", "est_down_m",
+    "true_vn_mps", "true_ve_mps", "true_vd_mps", "est_vn_mps", "est_ve_mps", "est_vd_mps",
+    "true_roll_rad", "true_pitch_rad", "true_yaw_rad", "est_roll_rad", "est_pitch_rad", "est_yaw_rad",
+    "sp_north_m", "sp_east_m", "sp_down_m",
+    "rotor1_radps", "rotor2_radps", "rotor3_radps", "rotor4_radps",
+    "arm_x_m", "arm_y_m", "arm_x_cmd_m", "arm_y_cmd_m",
+)
+
+TIME_KEYS = ("position_time_s", "attitude_time_s", "actuator_time_s", "heartbeat_time_s", "setpoint_time_s")
+POSITION_KEYS = ("est_north_m", "est_east_m", "est_down_m", "est_vn_mps", "est_ve_mps", "est_vd_mps")
+ATTITUDE_KEYS = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad")
+ACTUATOR_KEYS = ("rotor1_radps", "rotor2_radps", "rotor3_radps", "rotor4_radps", "arm_x_m", "arm_y_m")
+SETPOINT_KEYS = ("sp_north_m", "sp_east_m", "sp_down_m")
+
+# MAVLink constants used here (common.xml), so this module needs no dialect at import time
+_MAV_MODE_FLAG_SAFETY_ARMED = 128
+_MAV_AUTOPILOT_INVALID = 8
+_NOT_AUTOPILOT_TYPES = {6, 18, 26, 27, 30, 31}  # GCS, onboard controller, gimbal, ADSB, camera, charging station
+_MAV_FRAME_LOCAL_NED = 1
+_POSITION_IGNORE_BITS = 0b111  # POSITION_TARGET_TYPEMASK_X/Y/Z_IGNORE
+
+
+# ---------------------------------------------------------------------------------------------- loading
+def load_log(path, sysid: int | None = None) -> dict[str, np.ndarray]:
+    """The log's signals as arrays (see the module docstring for the keys).
+
+    `sysid` picks the vehicle in a tlog that holds several (default: the first autopilot seen);
+    it is ignored for a truth.csv. Raises ValueError for an empty, unreadable or incomplete log.
+    """
+    return _load(Path(path), sysid)[0]
+
+
+def _load(path: Path, sysid: int | None) -> tuple[dict[str, np.ndarray], str]:
+    """(arrays, a description of the source for figure titles)."""
+    kind = _log_kind(path)
+    if kind == "csv":
+        return _load_truth_csv(path), f"{path.name} (truth vs estimate)"
+    data, chosen, seen = _load_tlog(path, sysid)
+    others = f" of {len(seen)} vehicles" if len(seen) > 1 else ""
+    return data, f"{path.name} (vehicle sysid {chosen}{others})"
+
+
+def _log_kind(path: Path) -> str:
+    if not path.is_file():
+        raise FileNotFoundError(f"no such log file: {path}")
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path}: the log file is empty")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return "csv"
+    if suffix in (".tlog", ".mavlink", ".raw"):
+        return "tlog"
+    with path.open("rb") as f:
+        head = f.read(64)
+    if len(head) > 8 and head[8] in (0xFD, 0xFE):  # 8-byte timestamp, then a MAVLink 2 / 1 magic byte
+        return "tlog"
+    if head.lstrip().startswith(b"time_us"):
+        return "csv"
+    raise ValueError(f"{path}: neither a truth.csv (header starting 'time_us,') nor a MAVLink .tlog")
+
+
+def _check_header(path: Path, header_line: str) -> list[str]:
+    names = [name.strip().strip('"') for name in header_line.strip().split(",")]
+    missing = [name for name in TRUTH_COLUMNS if name not in names]
+    if missing:
+        raise ValueError(f"{path}: not a truth.csv, missing columns: {', '.join(missing)}")
+    duplicated = sorted({name for name in names if names.count(name) > 1})
+    if duplicated:
+        raise ValueError(f"{path}: duplicated columns: {', '.join(duplicated)}")
+    return names
+
+
+def _load_truth_csv(path: Path) -> dict[str, np.ndarray]:
+    with path.open("r", newline="", errors="replace") as f:
+        header = f.readline()
+    names = _check_header(path, header)
+    try:  # fast path: all numeric, every row complete
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data" is reported below
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
+        columns = {name: table[:, i] for i, name in enumerate(names)} if table.size else None
+        if table.shape[0] and table.shape[1] != len(names):
+            raise ValueError("column count")
+    except ValueError:
+        columns = _load_csv_slowly(path, names)
+    if columns is None or len(columns["time_us"]) == 0:
+        raise ValueError(f"{path}: the truth.csv has a header but no data rows")
+    data = {name: np.ascontiguousarray(values) for name, values in columns.items()}
+    time_s = data["time_us"] * 1e-6
+    data["time_s"] = time_s
+    for key in TIME_KEYS:
+        data[key] = time_s
+    return data
+
+
+def _load_csv_slowly(path: Path, names: list[str]) -> dict[str, np.ndarray] | None:
+    """Row by row: copes with empty cells (NaN), text columns, and a last row still being written."""
+    with path.open("r", newline="", errors="replace") as f:
+        text = f.read()
+    rows = list(csv.reader(text.splitlines()[1:]))
+    rows = [row for row in rows if row]
+    if rows and (not text.endswith(("\n", "\r")) or len(rows[-1]) != len(names)):
+        rows.pop()  # the writer is mid-line
+    if not rows:
+        return None
+    for number, row in enumerate(rows, start=2):
+        if len(row) != len(names):
+            raise ValueError(f"{path}: line {number} has {len(row)} fields, the header has {len(names)}")
+    columns: dict[str, np.ndarray] = {}
+    for i, name in enumerate(names):
+        cells = [row[i].strip() for row in rows]
+        try:
+            columns[name] = np.array([float(c) if c else math.nan for c in cells])
+        except ValueError:
+            if name in TRUTH_COLUMNS and name != "ctrl_mode":
+                bad = next(c for c in cells if c and not _is_float(c))
+                raise ValueError(f"{path}: column {name} is not numeric (e.g. {bad!r})") from None
+            columns[name] = np.array(cells)
+    return columns
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _mavutil():
+    os.environ.setdefault("MAVLINK20", "1")  # as gcs_scripts.mission_client: MAVLink 2 unless told otherwise
+    from pymavlink import mavutil
+    return mavutil
+
+
+def _open_tlog(path: Path):
+    """pymavlink's tlog reader. Not `mavlink_connection(path)`: that picks a reader from the path
+    string (".bin" is a DataFlash log, a ':' a UDP address, a "/bin/" directory runs the file)."""
+    mavutil = _mavutil()
+    conn = mavutil.mavlogfile(str(path), robust_parsing=True)
+    if conn.WIRE_PROTOCOL_VERSION != "2.0":
+        # mavutil was imported for MAVLink 1 elsewhere in this process; a v2 parser reads both
+        dialect = importlib.import_module(f"pymavlink.dialects.v20.{mavutil.current_dialect}")
+        conn.mav = dialect.MAVLink(conn, srcSystem=conn.source_system, srcComponent=conn.source_component)
+        conn.mav.robust_parsing = True
+        conn.WIRE_PROTOCOL_VERSION = "2.0"
+        conn.first_byte = False
+    return conn
+
+
+def _is_autopilot_heartbeat(msg) -> bool:
+    return msg.autopilot != _MAV_AUTOPILOT_INVALID and msg.type not in _NOT_AUTOPILOT_TYPES
+
+
+def _load_tlog(path: Path, sysid: int | None) -> tuple[dict[str, np.ndarray], int, list[int]]:
+    """(arrays for one vehicle, its sysid, every autopilot sysid in the log in order of appearance)."""
+    wanted = {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "ACTUATOR_OUTPUT_STATUS", "POSITION_TARGET_LOCAL_NED"}
+    rows: dict[tuple[int, int], dict[str, list]] = {}  # (sysid, compid) -> type -> [(time_us, values)]
+    autopilots: dict[int, int] = {}  # sysid -> compid of its autopilot (the first one to send a heartbeat)
+    first_us = None
+    good = 0
+    conn = _open_tlog(path)
+    try:
+        while True:
+            msg = conn.recv_match(blocking=False)
+            if msg is None:
+                break
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                continue
+            good += 1
+            t_us = int(round(msg._timestamp * 1e6))
+            if first_us is None:
+                first_us = t_us
+            if kind not in wanted:
+                continue
+            source = (msg.get_srcSystem(), msg.get_srcComponent())
+            if kind == "HEARTBEAT":
+                if not _is_autopilot_heartbeat(msg):
+                    continue
+                autopilots.setdefault(source[0], source[1])
+                values = (1.0 if msg.base_mode & _MAV_MODE_FLAG_SAFETY_ARMED else 0.0,)
+            elif kind == "LOCAL_POSITION_NED":
+                values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            elif kind == "ATTITUDE":
+                values = (msg.roll, msg.pitch, msg.yaw)
+            elif kind == "ACTUATOR_OUTPUT_STATUS":
+                values = tuple(v if _output_active(msg.active, i) else math.nan
+                               for i, v in enumerate(msg.actuator[:6]))
+            else:  # POSITION_TARGET_LOCAL_NED
+                usable = msg.coordinate_frame == _MAV_FRAME_LOCAL_NED and not msg.type_mask & _POSITION_IGNORE_BITS
+                values = (msg.x, msg.y, msg.z) if usable else (math.nan,) * 3
+            rows.setdefault(source, {}).setdefault(kind, []).append((t_us, values))
+    finally:
+        conn.close()
+    if good == 0:
+        raise ValueError(f"{path}: no MAVLink messages in this file (not a .tlog?)")
+    if not autopilots:
+        raise ValueError(f"{path}: no autopilot heartbeat in this tlog ({good} messages from other components)")
+    seen = list(autopilots)
+    chosen = seen[0] if sysid is None else sysid
+    if chosen not in autopilots:
+        raise ValueError(f"{path}: no vehicle with sysid {chosen}; vehicles in this log: {seen}")
+    source = rows.get((chosen, autopilots[chosen]), {})
+
+    def group(kind: str, time_key: str, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+        samples = source.get(kind, [])
+        times = np.array([t for t, _ in samples], dtype=np.int64).reshape(-1)
+        values = np.array([v for _, v in samples], dtype=float).reshape(-1, len(keys))
+        out = {time_key: (times - first_us) * 1e-6}
+        out.update({key: values[:, i].copy() for i, key in enumerate(keys)})
+        return out
+
+    data: dict[str, np.ndarray] = {}
+    data.update(group("LOCAL_POSITION_NED", "position_time_s", POSITION_KEYS))
+    data.update(group("ATTITUDE", "attitude_time_s", ATTITUDE_KEYS))
+    data.update(group("ACTUATOR_OUTPUT_STATUS", "actuator_time_s", ACTUATOR_KEYS))
+    data.update(group("HEARTBEAT", "heartbeat_time_s", ("armed",)))
+    data.update(group("POSITION_TARGET_LOCAL_NED", "setpoint_time_s", SETPOINT_KEYS))
+    return data, chosen, seen
+
+
+def _output_active(active: int, index: int) -> bool:
+    """ACTUATOR_OUTPUT_STATUS.active is a count of outputs (PX4); some senders put a bitmask there
+    (this emulator sends 0b111111). Up to 32 it is read as a count, above as a bitmask."""
+    return index < active if active <= 32 else bool(active >> index & 1)
+
+
+# ---------------------------------------------------------------------------------------------- figures
+def _figure(**kwargs):
+    """A matplotlib Figure drawn by the Agg backend (no screen, no pyplot state)."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise ImportError(PLOT_EXTRA_HINT) from None
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _legend(ax, samples: int, **kwargs) -> None:
+    """loc="best" costs time proportional to the points drawn: fixed corner for long logs."""
+    ax.legend(loc="best" if samples <= 20_000 else "upper right", fontsize="small", **kwargs)
+
+
+def _has(data: dict, *keys: str) -> bool:
+    return all(k in data and data[k].size and np.isfinite(data[k].astype(float)).any() for k in keys)
+
+
+def _shade_armed(ax, data: dict) -> None:
+    """Light grey behind the armed intervals (from the heartbeat or the armed column)."""
+    if not _has(data, "armed"):
+        return
+    t, armed = data["heartbeat_time_s"], data["armed"] > 0.5
+    if not armed.any() or armed.all():
+        return
+    edges = np.flatnonzero(np.diff(armed.astype(int))) + 1
+    starts = np.concatenate(([0], edges))
+    ends = np.concatenate((edges, [len(t)]))
+    labelled = False
+    for s, e in zip(starts, ends):
+        if armed[s]:
+            ax.axvspan(t[s], t[min(e, len(t) - 1)], color="0.85", alpha=0.5, lw=0,
+                       label=None if labelled else "armed")
+            labelled = True
+
+
+def _series(data: dict, truth_csv: bool) -> list[tuple[str, str, str]]:
+    """(key prefix, label, line style): truth solid, estimate dashed (setpoints are dotted)."""
+    if not truth_csv:  # a tlog has only what the vehicle reports: nothing to tell it from
+        return [("est_", "vehicle estimate", "-")]
+    return [("true_", "truth", "-"), ("est_", "estimate", "--")]
+
+
+def _plot_position(data: dict, truth_csv: bool, title: str, path: Path) -> Path | None:
+    if not _has(data, "est_north_m"):
+        return None
+    fig = _figure(figsize=(12, 7.5))
+    grid = fig.add_gridspec(3, 2, width_ratios=(1.6, 1.0))
+    axes = [fig.add_subplot(grid[0, 0])]
+    axes += [fig.add_subplot(grid[i, 0], sharex=axes[0]) for i in (1, 2)]
+    plan = fig.add_subplot(grid[:, 1])
+    t = data["position_time_s"]
+    with_setpoint = _has(data, "sp_north_m")
+    components = (("north_m", "north [m]", 1.0), ("east_m", "east [m]", 1.0), ("down_m", "altitude (up) [m]", -1.0))
+    for ax, (suffix, ylabel, sign) in zip(axes, components):
+        for prefix, label, style in _series(data, truth_csv):
+            ax.plot(t, sign * data[prefix + suffix], style, lw=1, label=label)
+        if with_setpoint:
+            ax.plot(data["setpoint_time_s"], sign * data["sp_" + suffix], ":", color="k", lw=1.2, label="setpoint")
+        _shade_armed(ax, data)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(f"{title}: position")
+    _legend(axes[0], len(t))
+    axes[-1].set_xlabel("time [s]")
+    for prefix, label, style in _series(data, truth_csv):
+        plan.plot(data[prefix + "east_m"], data[prefix + "north_m"], style, lw=1, label=label)
+    if with_setpoint:
+        plan.plot(data["sp_east_m"], data["sp_north_m"], ":", color="k", lw=1.2, label="setpoint")
+    first = "true_" if truth_csv else "est_"
+    north, east = data[first + "north_m"], data[first + "east_m"]
+    plan.plot(east[:1], north[:1], "o", color="g", ms=5, label="start")
+    plan.plot(east[-1:], north[-1:], "s", color="r", ms=5, label="end")
+    plan.set_xlabel("y (east) [m]")
+    plan.set_ylabel("x (north) [m]")
+    plan.set_aspect("equal", adjustable="datalim")
+    plan.grid(True, alpha=0.3)
+    plan.set_title("plan view (N-E)")
+    _legend(plan, len(t))
+    return _save(fig, path)
+
+
+def _break_wraps(t: np.ndarray, values_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, angle) with a NaN wherever the angle jumps by over 180 degrees: no line across the wrap."""
+    jumps = np.flatnonzero(np.abs(np.diff(values_deg)) > 180.0) + 1
+    return np.insert(t.astype(float), jumps, np.nan), np.insert(values_deg.astype(float), jumps, np.nan)
+
+
+def _plot_attitude(data: dict, truth_csv: bool, title: str, path: Path) -> Path | None:
+    if not _has(data, "est_roll_rad"):
+        return None
+    fig = _figure(figsize=(8, 6.6))
+    axes = fig.subplots(3, 1, sharex=True)
+    t = data["attitude_time_s"]
+    for ax, angle in zip(axes, ("roll", "pitch", "yaw")):
+        for prefix, label, style in _series(data, truth_csv):
+            deg = np.degrees(data[f"{prefix}{angle}_rad"])
+            ax.plot(*(_break_wraps(t, deg) if angle == "yaw" else (t, deg)), style, lw=1, label=label)
+        ax.set_ylabel(f"{angle} [deg]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(f"{title}: attitude")
+    _legend(axes[0], len(t))
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def _plot_rotors(data: dict, truth_csv: bool, title: str, path: Path) -> Path | None:
+    keys = [f"rotor{i}_radps" for i in range(1, 5)]
+    if not any(_has(data, k) for k in keys):
+        return None
+    fig = _figure(figsize=(8, 3.8))
+    ax = fig.subplots()
+    t = data["actuator_time_s"]
+    for i, key in enumerate(keys, start=1):
+        ax.plot(t, data[key], lw=1, label=f"rotor {i}")
+    _shade_armed(ax, data)
+    ax.set_ylabel("rotor speed [rad/s]")
+    ax.set_xlabel("time [s]")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{title}: rotor speeds" + ("" if truth_csv else " (vehicle report)"))
+    _legend(ax, len(t), ncol=5)
+    return _save(fig, path)
+
+
+def _plot_arms(data: dict, truth_csv: bool, title: str, path: Path) -> Path | None:
+    if not (_has(data, "arm_x_m") or _has(data, "arm_y_m")):
+        return None
+    fig = _figure(figsize=(8, 4.8))
+    axes = fig.subplots(2, 1, sharex=True)
+    t = data["actuator_time_s"]
+    for ax, axis in zip(axes, ("x", "y")):
+        ax.plot(t, 1000.0 * data[f"arm_{axis}_m"], "-", lw=1, label="measured")
+        if _has(data, f"arm_{axis}_cmd_m"):
+            ax.plot(t, 1000.0 * data[f"arm_{axis}_cmd_m"], "--", lw=1, label="commanded")
+        ax.set_ylabel(f"d{axis.upper()} [mm]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(f"{title}: arm displacements")
+    _legend(axes[0], len(t))
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+def plot_log(path, out_dir, sysid: int | None = None) -> list[Path]:
+    """Write position.png, attitude.png, rotors.png and arms.png for LOG into out_dir.
+
+    A figure whose signals the log lacks (e.g. a tlog without ACTUATOR_OUTPUT_STATUS) is not
+    written; the paths of the files written are returned. Raises ImportError without matplotlib.
+    """
+    _figure()  # fail on a missing matplotlib before reading a long log
+    path = Path(path)
+    data, title = _load(path, sysid)
+    truth_csv = "true_north_m" in data
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [
+        _plot_position(data, truth_csv, title, out / "position.png"),
+        _plot_attitude(data, truth_csv, title, out / "attitude.png"),
+        _plot_rotors(data, truth_csv, title, out / "rotors.png"),
+        _plot_arms(data, truth_csv, title, out / "arms.png"),
+    ]
+    paths = [p for p in written if p is not None]
+    if not paths:
+        raise ValueError(f"{path}: nothing to plot (no position, attitude, rotor or arm data)")
+    return paths
