@@ -55,7 +55,11 @@ def _float(value) -> float:
 
 @dataclass(frozen=True)
 class PlanItem:
-    """One mission item as a GCS plans it."""
+    """One mission item as a GCS plans it.
+
+    A DO_JUMP's param1 counts mission items from 1 (home is 0), as both file formats and QGC
+    number them; an uploader to a vehicle whose first mission item is seq 0 (PX4) subtracts 1.
+    """
 
     command: int                                  # MAV_CMD
     frame: int                                    # MAV_FRAME
