@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from firmware_sim import swarm
 from firmware_sim.cli_args import param_assignment
 from firmware_sim.mavlink_profiles import PROFILES
 from firmware_sim.scheduler import Task
@@ -112,6 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--no-log", action="store_true", help="write no logs")
     logs.add_argument("--log-rate", type=_log_rate, default=DEFAULT_RATE_HZ, metavar="HZ",
                       help=f"rows per second of truth.csv (default {DEFAULT_RATE_HZ}; must divide 1000)")
+    several = parser.add_argument_group("several vehicles (one process each, PX4 multi-vehicle style)")
+    several.add_argument("--count", type=int, default=1, metavar="N",
+                         help="run N vehicles: instances I..I+N-1, system ids I+1..I+N; --listen/--tcp ports, "
+                         "--seed, home, --state-dir and --log-dir shifted per vehicle, --gcs shared")
+    several.add_argument("--spacing", type=float, default=3.0, metavar="M",
+                         help="with --count: vehicle k starts k x M metres east of --home (default 3)")
     parser.add_argument("--status-interval", type=float, default=1.0, metavar="S",
                         help="wall seconds between status lines (0: none)")
     parser.add_argument("--json-summary", action="store_true", help="print the exit summary as JSON")
@@ -171,6 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.instance < 0 or args.instance > 254:
         print("slidequad-sitl: --instance must be 0..254", file=sys.stderr)
         return 2
+    if args.count < 1:
+        print("slidequad-sitl: --count must be 1 or more", file=sys.stderr)
+        return 2
+    if args.count > 1:
+        return swarm.run(args)
     link = None if args.no_mavlink else LinkConfig(args.instance, args.profile, not args.no_default_links,
                                                    tuple(args.gcs), tuple(args.listen), tuple(args.tcp))
     state_dir = args.state_dir or default_state_dir(args.instance)
