@@ -1,0 +1,72 @@
+"""gcs_scripts.param_client against `slidequad-sitl` in its own process, over UDP."""
+
+from __future__ import annotations
+
+import struct
+import time
+
+import pytest
+from conftest import E2E_SPEEDUP, free_port
+
+from firmware_sim.param_table import default_store
+from gcs_scripts import mission_client as mc
+from gcs_scripts import param_client
+from gcs_scripts.param_client import ParamRefused
+from gcs_scripts.params_file import read_params, write_params
+
+
+def float32(value: float) -> bytes:
+    return struct.pack("<f", value)
+
+
+@pytest.fixture
+def vehicle(sitl_process):
+    """A pymavlink connection to a freshly started vehicle with its default parameters."""
+    port = free_port()
+    sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}"])
+    master = mc.connect(f"udpout:127.0.0.1:{port}")
+    yield master
+    master.close()
+
+
+def test_fetch_all_gets_the_whole_table_which_a_params_file_keeps_exactly(vehicle, tmp_path):
+    # WHEN the GCS fetches every parameter
+    started = time.monotonic()
+    fetched = param_client.fetch_all(vehicle, timeout_s=15)
+    assert time.monotonic() - started < 10
+    # THEN it has the vehicle's whole table, in index order 0..count-1, with the default values
+    store = default_store()
+    assert len(fetched) == len(store) > 100
+    assert [p.index for p in fetched.values()] == list(range(len(store)))
+    assert list(fetched) == [definition.name for definition in store]
+    assert all(float32(p.value) == float32(store.get(name)) for name, p in fetched.items())
+    # AND a parameter file of them (both formats) reads back float32 for float32
+    values = {name: p.value for name, p in fetched.items()}
+    types = {name: p.type for name, p in fetched.items()}
+    for path in (tmp_path / "vehicle.params", tmp_path / "vehicle.parm"):
+        write_params(path, values, types=types)
+        read_back = read_params(path)
+        assert list(read_back) == sorted(values)
+        assert all(float32(read_back[name]) == float32(value) for name, value in values.items())
+
+
+def test_get_set_and_refusal_of_an_out_of_range_value(vehicle):
+    # GIVEN the horizontal position gain at its default (2.0, range 0-20)
+    before = param_client.get(vehicle, "MPC_XY_P")
+    assert (before.name, before.value, before.type) == ("MPC_XY_P", 2.0, 9)
+    # WHEN it is set to a valid value THEN the vehicle holds it, and a read says so
+    assert param_client.set(vehicle, "MPC_XY_P", 2.5) == 2.5
+    assert param_client.get(vehicle, "MPC_XY_P").value == 2.5
+    # WHEN it is set out of range THEN the set is refused and the value is unchanged
+    with pytest.raises(ParamRefused) as refused:
+        param_client.set(vehicle, "MPC_XY_P", 25.0)
+    assert refused.value.held == 2.5
+    assert param_client.get(vehicle, "MPC_XY_P").value == 2.5
+    # AND a name the vehicle does not have is an error for reads and writes, not a hang or a refusal
+    started = time.monotonic()
+    with pytest.raises(mc.GcsError, match="NO_SUCH_PARAM") as unknown_read:
+        param_client.get(vehicle, "NO_SUCH_PARAM", timeout_s=3)
+    with pytest.raises(mc.GcsError, match="NO_SUCH_PARAM") as unknown_write:
+        param_client.set(vehicle, "NO_SUCH_PARAM", 1.0, timeout_s=3)
+    assert time.monotonic() - started < 7
+    assert not isinstance(unknown_read.value, ParamRefused) and not isinstance(unknown_write.value, ParamRefused)
