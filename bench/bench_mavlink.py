@@ -21,6 +21,7 @@ import tempfile
 import time
 
 from gcs_scripts import mission_client as mc
+from gcs_scripts.plan_files import PlanItem
 
 mavlink = mc.mavlink
 REQUESTED_HZ = {"ATTITUDE": 50.0, "GLOBAL_POSITION_INT": 20.0, "LOCAL_POSITION_NED": 30.0, "VFR_HUD": 10.0,
@@ -33,7 +34,7 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
-def _mission(size: int) -> list[mc.Waypoint]:
+def _mission(size: int) -> list[PlanItem]:
     points = [(10.0 * (k % 20), 10.0 * (k // 20 % 20), 5.0 + k % 7) for k in range(size)]
     return mc.relative_waypoints(47.397742, 8.545594, points)
 

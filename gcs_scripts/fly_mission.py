@@ -4,7 +4,8 @@
     python -m gcs_scripts.fly_mission --connect udpout:127.0.0.1:14560 --json
 
 Exit status 0 only if every item was reached, the download matched and the vehicle landed and
-disarmed. The waypoints are (north, east, up) metres from home, in GLOBAL_RELATIVE_ALT_INT.
+disarmed. The waypoints are (north, east, up) metres from home, in GLOBAL_RELATIVE_ALT_INT;
+times in the report are the vehicle's, counted from the mission start.
 """
 
 from __future__ import annotations
@@ -15,17 +16,20 @@ import math
 import sys
 
 from gcs_scripts import mission_client as mc
+from gcs_scripts import mission_flight
+from gcs_scripts.mission_flight import MissionTracker
+from gcs_scripts.plan_files import PlanItem
 
 PAPER_WAYPOINTS_NEU_M = ((1.0, 1.0, 1.0), (1.0, 2.0, 2.0), (2.0, 2.0, 1.0), (2.0, 3.0, 2.0))
 
 
-def same_items(planned: list[mc.Waypoint], downloaded: list, master) -> list[str]:
+def same_items(planned: list[PlanItem], downloaded: list, master) -> list[str]:
     """Differences between what we sent and what came back (empty when identical on the wire)."""
     problems = []
     if len(planned) != len(downloaded):
         return [f"{len(downloaded)} items came back, {len(planned)} were sent"]
-    for seq, (wp, got) in enumerate(zip(planned, downloaded)):
-        sent = mc._item_message(master, seq, wp)
+    for seq, (item, got) in enumerate(zip(planned, downloaded)):
+        sent = mc.item_message(master, seq, item)
         for field in ("frame", "command", "x", "y", "autocontinue"):
             if getattr(sent, field) != getattr(got, field):
                 problems.append(f"item {seq}: {field} {getattr(got, field)} != {getattr(sent, field)}")
@@ -40,20 +44,24 @@ def fly(url: str, points_neu_m=PAPER_WAYPOINTS_NEU_M, acceptance_m: float = 0.3,
     master = mc.connect(url)
     try:
         mc.wait_armable(master, timeout_s=60.0)
-        origin = mc.recv(master, "GPS_GLOBAL_ORIGIN", 10.0)
-        lat0, lon0, alt0 = origin.latitude / 1e7, origin.longitude / 1e7, origin.altitude / 1000.0
-        waypoints = mc.relative_waypoints(lat0, lon0, points_neu_m, acceptance_m)
-        mc.upload_mission(master, waypoints)
-        mismatches = same_items(waypoints, mc.download_mission(master), master)
+        origin = mc.local_origin(master)
+        home = mc.home_position(master)
+        items = mc.relative_waypoints(home[0], home[1], points_neu_m, acceptance_m)
+        mc.upload_mission(master, items)
+        mismatches = same_items(items, mc.download_mission(master), master)
+        mc.set_message_rates(master, mission_flight.TRACK_RATES_HZ)
         mc.arm(master)
         mc.start_mission(master)
-        report = mc.follow_mission(master, waypoints, lat0, lon0, alt0, timeout_s=timeout_s)
+        tracker = MissionTracker(master, master.target_system, items, origin, home[2])
+        mission_flight.fly(master, [tracker], timeout_s, progress=False)
     finally:
         master.close()
+    report = tracker.report()
     return {"download_matches": not mismatches, "mismatches": mismatches,
-            "reached_s": {str(k): round(v, 2) for k, v in sorted(report.reached.items())},
-            "closest_approach_m": {str(k): round(v, 3) for k, v in report.closest_approach_m.items()},
-            "duration_s": round(report.duration_s, 2), "landed": report.landed, "disarmed": report.disarmed}
+            "reached_s": {str(i["seq"]): i["reached_s"] for i in report["items"] if i["reached_s"] is not None},
+            "closest_approach_m": {str(i["seq"]): i["closest_approach_m"] for i in report["items"]},
+            "max_cross_track_m": report["max_cross_track_m"], "mission_time_s": report["mission_time_s"],
+            "duration_s": report["wall_time_s"], "landed": report["landed"], "disarmed": report["disarmed"]}
 
 
 def main(argv: list[str] | None = None) -> int:

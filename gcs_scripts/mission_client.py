@@ -1,9 +1,12 @@
 """Ground-station side of the MAVLink microservices, over a pymavlink connection, with bounded waits.
 
 Only MAVLink crosses this boundary: nothing here imports the emulator. MAVLink 2 is used (set
-before pymavlink is imported). Every wait has a timeout
-measured on this machine's clock (the vehicle may run faster than real time) and raises
-`GcsError` with what was expected, never hangs.
+before pymavlink is imported). Every wait has a timeout measured on this machine's clock (the
+vehicle may run faster than real time) and raises `GcsError` with what was expected, never hangs.
+
+One connection may carry several vehicles (a udpin port that every vehicle sends to): the
+functions talk to `master.target_system` and only accept answers from it; `targeting` switches
+the vehicle for a block.
 """
 
 from __future__ import annotations
@@ -11,91 +14,142 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass
+from contextlib import contextmanager
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 1 unless told otherwise
 
 from pymavlink import mavextra, mavutil  # noqa: E402  (after choosing the protocol version)
 
+from gcs_scripts.plan_files import Plan, PlanItem  # noqa: E402
+
 mavlink = mavutil.mavlink
 
 PX4_MAIN_AUTO, PX4_SUB_MISSION, PX4_SUB_LOITER = 4, 4, 3
 ARDUCOPTER_AUTO = 3
+AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
+
+# MISSION_ITEM_INT x/y: degrees * 1e7 in global frames, metres * 1e4 in local ones, as-is otherwise
+_GLOBAL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                            mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                            mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+_LOCAL_FRAMES = frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_ENU,
+                           mavlink.MAV_FRAME_LOCAL_OFFSET_NED})
 
 
 class GcsError(RuntimeError):
     """A request the vehicle did not answer as the protocol says it must."""
 
 
-@dataclass(frozen=True)
-class Waypoint:
-    """A mission item as a GCS plans it: command, frame, params 1-4 and x/y/z (degrees or metres)."""
-
-    command: int
-    frame: int
-    x: float
-    y: float
-    z: float
-    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, math.nan)
-
-
-def connect(url: str, timeout_s: float = 15.0, source_system: int = 255, source_component: int = 190):
-    """Open `url` (any pymavlink connection string) and wait for the vehicle's heartbeat."""
+def connect(url: str, timeout_s: float = 15.0, sysid: int | None = None, source_system: int = 255,
+            source_component: int = 190):
+    """Open `url` (any pymavlink connection string) and wait for an autopilot's heartbeat
+    (from `sysid` if given); the connection then targets that vehicle."""
     master = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         master.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         msg = master.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
-        if msg is not None and msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1:
+        if msg is not None and msg.get_srcComponent() == AUTOPILOT_COMPONENT \
+                and sysid in (None, msg.get_srcSystem()):
             master.target_system, master.target_component = msg.get_srcSystem(), msg.get_srcComponent()
             return master
     master.close()
-    raise GcsError(f"no vehicle heartbeat on {url} within {timeout_s:g} s")
+    which = f"vehicle {sysid}" if sysid is not None else "vehicle"
+    raise GcsError(f"no {which} heartbeat on {url} within {timeout_s:g} s")
+
+
+def wait_vehicles(master, count: int, timeout_s: float = 15.0) -> list[int]:
+    """The system ids of the first `count` autopilots heard on this connection, sorted."""
+    heard: set[int] = {master.target_system} if master.target_system else set()
+    deadline = time.monotonic() + timeout_s
+    while len(heard) < count:
+        if time.monotonic() > deadline:
+            raise GcsError(f"heard {len(heard)} vehicles ({sorted(heard)}), expected {count}, in {timeout_s:g} s")
+        master.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        msg = master.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        if msg is not None and msg.get_srcComponent() == AUTOPILOT_COMPONENT:
+            heard.add(msg.get_srcSystem())
+    return sorted(heard)
+
+
+@contextmanager
+def targeting(master, sysid: int):
+    """Talk to vehicle `sysid` inside the block (several vehicles on one connection)."""
+    previous = master.target_system, master.target_component
+    master.target_system, master.target_component = sysid, AUTOPILOT_COMPONENT
+    try:
+        yield master
+    finally:
+        master.target_system, master.target_component = previous
+
+
+def from_target(master, msg) -> bool:
+    """True for a message from the vehicle this connection targets (any, if none yet)."""
+    return not master.target_system or msg.get_srcSystem() == master.target_system
 
 
 def recv(master, types, timeout_s: float, condition=None):
-    """The next message of `types` (matching `condition`) within `timeout_s`, else GcsError."""
+    """The next message of `types` from the targeted vehicle (matching `condition`) within
+    `timeout_s`, else GcsError."""
     deadline = time.monotonic() + timeout_s
     while True:
         remaining = deadline - time.monotonic()
         if remaining <= 0:
             raise GcsError(f"no {types} within {timeout_s:g} s")
         msg = master.recv_match(type=types, blocking=True, timeout=min(remaining, 0.5))
-        if msg is not None and (condition is None or condition(msg)):
+        if msg is not None and from_target(master, msg) and (condition is None or condition(msg)):
             return msg
 
 
 def relative_waypoints(home_lat: float, home_lon: float, points_neu_m, acceptance_m: float = 0.5,
-                       hold_s: float = 0.0) -> list[Waypoint]:
+                       hold_s: float = 0.0) -> list[PlanItem]:
     """NAV_WAYPOINTs at (north, east, up) metres from home, in GLOBAL_RELATIVE_ALT_INT."""
     items = []
     for north, east, up in points_neu_m:
         lat, lon = mavextra.gps_offset(home_lat, home_lon, east, north)
-        items.append(Waypoint(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, lat, lon, up,
-                              (hold_s, acceptance_m, 0.0, math.nan)))
+        items.append(PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                              (hold_s, acceptance_m, 0.0, math.nan), lat, lon, up))
     return items
 
 
-def _item_message(master, seq: int, wp: Waypoint):
-    scale = 1e7 if wp.frame in (mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) else 1e4
+def _coordinate_scale(frame: int) -> float:
+    if frame in _GLOBAL_FRAMES:
+        return 1e7
+    if frame in _LOCAL_FRAMES:
+        return 1e4
+    return 1.0
+
+
+def item_message(master, seq: int, item: PlanItem):
+    """The MISSION_ITEM_INT that carries `item` as entry `seq` to the targeted vehicle."""
+    scale = _coordinate_scale(item.frame)
     return mavlink.MAVLink_mission_item_int_message(
-        master.target_system, master.target_component, seq, wp.frame, wp.command, 0, 1, *wp.params,
-        int(round(wp.x * scale)), int(round(wp.y * scale)), wp.z, mavlink.MAV_MISSION_TYPE_MISSION)
+        master.target_system, master.target_component, seq, item.frame, item.command, 0, int(item.autocontinue),
+        *item.params, int(round(item.x * scale)), int(round(item.y * scale)), item.z, mavlink.MAV_MISSION_TYPE_MISSION)
 
 
-def upload_mission(master, waypoints: list[Waypoint], timeout_s: float = 10.0) -> None:
+def item_from_message(msg) -> PlanItem:
+    """A downloaded MISSION_ITEM_INT as a plan item (coordinates back in degrees or metres)."""
+    scale = _coordinate_scale(msg.frame)
+    return PlanItem(msg.command, msg.frame, (msg.param1, msg.param2, msg.param3, msg.param4),
+                    msg.x / scale, msg.y / scale, float(msg.z), bool(msg.autocontinue))
+
+
+def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> None:
     """MISSION_COUNT, answer each request, until MISSION_ACK; raises on a NACK or silence."""
-    master.mav.mission_count_send(master.target_system, master.target_component, len(waypoints),
+    master.mav.mission_count_send(master.target_system, master.target_component, len(items),
                                   mavlink.MAV_MISSION_TYPE_MISSION)
     deadline = time.monotonic() + timeout_s
     while True:
         msg = recv(master, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], deadline - time.monotonic())
+        if msg.target_system not in (0, master.source_system):
+            continue  # another GCS's transfer
         if msg.get_type() == "MISSION_ACK":
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
                 raise GcsError(f"mission upload refused: {mavlink.enums['MAV_MISSION_RESULT'][msg.type].name}")
             return
-        if 0 <= msg.seq < len(waypoints):
-            master.mav.send(_item_message(master, msg.seq, waypoints[msg.seq]))
+        if 0 <= msg.seq < len(items):
+            master.mav.send(item_message(master, msg.seq, items[msg.seq]))
 
 
 def download_mission(master, timeout_s: float = 10.0) -> list:
@@ -119,6 +173,72 @@ def download_mission(master, timeout_s: float = 10.0) -> list:
     return items
 
 
+def clear_mission(master, timeout_s: float = 5.0) -> None:
+    """MISSION_CLEAR_ALL until MISSION_ACK ACCEPTED (retried: the request or the ACK may be lost)."""
+    for _ in range(3):
+        master.mav.mission_clear_all_send(master.target_system, master.target_component,
+                                          mavlink.MAV_MISSION_TYPE_MISSION)
+        try:
+            ack = recv(master, "MISSION_ACK", timeout_s / 3)
+        except GcsError:
+            continue
+        if ack.type != mavlink.MAV_MISSION_ACCEPTED:
+            raise GcsError(f"mission clear refused: {mavlink.enums['MAV_MISSION_RESULT'][ack.type].name}")
+        return
+    raise GcsError("no MISSION_ACK for MISSION_CLEAR_ALL")
+
+
+def autopilot_type(master, timeout_s: float = 5.0) -> int:
+    """MAV_AUTOPILOT of the targeted vehicle, from its heartbeat."""
+    return recv(master, "HEARTBEAT", timeout_s, lambda m: m.get_srcComponent() == AUTOPILOT_COMPONENT).autopilot
+
+
+def item_zero_is_home(master) -> bool:
+    """ArduPilot keeps the home position as mission item 0; PX4 does not (devguide, Mission Protocol)."""
+    return autopilot_type(master) == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+
+def home_position(master, timeout_s: float = 5.0) -> tuple[float, float, float]:
+    """The vehicle's home (lat_deg, lon_deg, alt_m AMSL), asked for with REQUEST_MESSAGE."""
+    return _requested(master, mavlink.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION", timeout_s)
+
+
+def local_origin(master, timeout_s: float = 5.0) -> tuple[float, float, float]:
+    """Where LOCAL_POSITION_NED is zero (lat_deg, lon_deg, alt_m AMSL): GPS_GLOBAL_ORIGIN."""
+    return _requested(master, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN", timeout_s)
+
+
+def _requested(master, msg_id: int, name: str, timeout_s: float) -> tuple[float, float, float]:
+    for _ in range(3):
+        master.mav.command_long_send(master.target_system, master.target_component,
+                                     mavlink.MAV_CMD_REQUEST_MESSAGE, 0, msg_id, 0, 0, 0, 0, 0, 0)
+        try:
+            msg = recv(master, name, timeout_s / 3)
+        except GcsError:
+            continue
+        return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+    raise GcsError(f"no {name} within {timeout_s:g} s")
+
+
+def upload_plan(master, plan: Plan, timeout_s: float = 10.0) -> None:
+    """Upload `plan`'s items; to a vehicle that keeps home as item 0, with the home item first."""
+    items = list(plan.items)
+    if item_zero_is_home(master):
+        lat, lon, alt = plan.home if plan.home is not None else home_position(master)
+        items.insert(0, PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0),
+                                 lat, lon, alt))
+    upload_mission(master, items, timeout_s)
+
+
+def download_plan(master, timeout_s: float = 10.0) -> Plan:
+    """The vehicle's mission with its home position (ArduPilot's item 0 becomes the home)."""
+    items = [item_from_message(msg) for msg in download_mission(master, timeout_s)]
+    if item_zero_is_home(master) and items:
+        home_item = items.pop(0)
+        return Plan(tuple(items), (home_item.x, home_item.y, home_item.z))
+    return Plan(tuple(items), home_position(master))
+
+
 def command(master, command_id: int, *params: float, timeout_s: float = 3.0) -> int:
     """COMMAND_LONG with up to 7 params; returns the MAV_RESULT of its COMMAND_ACK."""
     p = list(params) + [0.0] * (7 - len(params))
@@ -131,6 +251,21 @@ def command(master, command_id: int, *params: float, timeout_s: float = 3.0) -> 
     raise GcsError(f"no COMMAND_ACK for command {command_id}")
 
 
+def set_message_rates(master, rates_hz: dict[str, float]) -> None:
+    """SET_MESSAGE_INTERVAL for each named message, as a GCS asks for what its views need;
+    raises if the vehicle refuses one."""
+    for name, hz in rates_hz.items():
+        msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+        result = command(master, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise GcsError(f"{name} at {hz:g} Hz refused: {result_name(result)}")
+
+
+def result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else str(result)
+
+
 def wait_armable(master, timeout_s: float = 30.0) -> None:
     """Until SYS_STATUS reports the pre-arm check healthy (the estimate has converged)."""
     recv(master, "SYS_STATUS", timeout_s,
@@ -140,63 +275,25 @@ def wait_armable(master, timeout_s: float = 30.0) -> None:
 def arm(master, timeout_s: float = 5.0) -> None:
     result = command(master, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     if result != mavlink.MAV_RESULT_ACCEPTED:
-        raise GcsError(f"arming refused: {mavlink.enums['MAV_RESULT'][result].name}")
+        raise GcsError(f"arming refused: {result_name(result)}")
     recv(master, "HEARTBEAT", timeout_s, lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
 def start_mission(master) -> None:
     """Switch to the mission mode the vehicle's autopilot type understands (DO_SET_MODE)."""
-    heartbeat = recv(master, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1)
+    autopilot = autopilot_type(master)
     flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    if heartbeat.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+    if autopilot == mavlink.MAV_AUTOPILOT_PX4:
         result = command(master, mavlink.MAV_CMD_DO_SET_MODE, flags, PX4_MAIN_AUTO, PX4_SUB_MISSION)
-    elif heartbeat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+    elif autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
         result = command(master, mavlink.MAV_CMD_DO_SET_MODE, flags, ARDUCOPTER_AUTO)
     else:
         result = command(master, mavlink.MAV_CMD_MISSION_START, 0, 0)
     if result != mavlink.MAV_RESULT_ACCEPTED:
-        raise GcsError(f"mission start refused: {mavlink.enums['MAV_RESULT'][result].name}")
+        raise GcsError(f"mission start refused: {result_name(result)}")
 
 
-@dataclass
-class FlightReport:
-    reached: dict[int, float]             # seq -> seconds after the start when reached
-    closest_approach_m: dict[int, float]  # seq -> closest horizontal+vertical distance seen
-    duration_s: float
-    landed: bool
-    disarmed: bool
-
-
-def follow_mission(master, waypoints: list[Waypoint], home_lat: float, home_lon: float, home_alt_m: float,
-                   timeout_s: float = 120.0, land_at_end: bool = True) -> FlightReport:
-    """Watch MISSION_ITEM_REACHED and positions until the last item, then land and wait for disarm."""
-    start = time.monotonic()
-    reached: dict[int, float] = {}
-    closest = {seq: math.inf for seq in range(len(waypoints))}
-    last = len(waypoints) - 1
-    deadline = start + timeout_s
-    while last not in reached:
-        if time.monotonic() > deadline:
-            raise GcsError(f"mission not finished in {timeout_s:g} s; reached {sorted(reached)}")
-        msg = master.recv_match(type=["MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.5)
-        if msg is None:
-            continue
-        if msg.get_type() == "MISSION_ITEM_REACHED":
-            reached.setdefault(msg.seq, time.monotonic() - start)
-        else:
-            lat, lon, up = msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
-            for seq, wp in enumerate(waypoints):
-                horizontal = mavextra.distance_lat_lon(lat, lon, wp.x, wp.y)
-                closest[seq] = min(closest[seq], math.hypot(horizontal, up - wp.z))
-    landed = disarmed = False
-    if land_at_end:
-        if command(master, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) != \
-                mavlink.MAV_RESULT_ACCEPTED:
-            raise GcsError("land refused")
-        recv(master, "EXTENDED_SYS_STATE", max(1.0, deadline - time.monotonic()),
-             lambda m: m.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
-        landed = True
-        recv(master, "HEARTBEAT", max(1.0, deadline - time.monotonic()),
-             lambda m: m.get_srcComponent() == 1 and not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        disarmed = True
-    return FlightReport(reached, closest, time.monotonic() - start, landed, disarmed)
+def land(master) -> None:
+    result = command(master, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    if result != mavlink.MAV_RESULT_ACCEPTED:
+        raise GcsError(f"land refused: {result_name(result)}")

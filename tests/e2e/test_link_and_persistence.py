@@ -9,6 +9,7 @@ import pytest
 from conftest import E2E_SPEEDUP, free_port
 
 from gcs_scripts import mission_client as mc
+from gcs_scripts.plan_files import PlanItem
 
 mavlink = mc.mavlink
 
@@ -48,8 +49,8 @@ def test_ardupilot_profile_shows_arducopter_modes_and_keeps_item_zero_as_home(si
     try:
         beat = mc.recv(master, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == 1)
         assert beat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA and beat.custom_mode == 4  # GUIDED (hold)
-        home = mc.Waypoint(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL, 47.397742, 8.545594, 488.0,
-                           (0.0, 0.0, 0.0, 0.0))
+        home = PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0),
+                        47.397742, 8.545594, 488.0)
         items = [home] + mc.relative_waypoints(47.397742, 8.545594, [(1.0, 1.0, 1.0)])
         mc.upload_mission(master, items)
         assert [m.seq for m in mc.download_mission(master)] == [0, 1]

@@ -1,0 +1,97 @@
+"""`slidequad-gcs` commands against one `slidequad-sitl` process: files both ways, bad input, params, monitor."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from gcs_cli import EXAMPLES, gcs, start_vehicles
+
+from gcs_scripts.params_file import read_params
+from gcs_scripts.plan_files import read_plan
+
+
+@pytest.fixture
+def vehicle(sitl_process):
+    return start_vehicles(sitl_process, 1)[0]
+
+
+def _same_plan_items(a, b) -> bool:
+    if len(a.items) != len(b.items):
+        return False
+    for x, y in zip(a.items, b.items):
+        if (x.command, x.frame, x.autocontinue) != (y.command, y.frame, y.autocontinue):
+            return False
+        numbers = list(zip((*x.params, x.x, x.y, x.z), (*y.params, y.x, y.y, y.z)))
+        if not all((math.isnan(p) and math.isnan(q)) or math.isclose(p, q, rel_tol=0, abs_tol=1e-6)
+                   for p, q in numbers):
+            return False
+    return True
+
+
+def test_plan_to_vehicle_to_waypoints_and_back_preserves_every_item(vehicle, tmp_path):
+    for example in ("paper_waypoints.plan", "figure_eight.plan"):
+        planned = read_plan(EXAMPLES / example)
+        # WHEN a .plan is uploaded and the mission downloaded as .waypoints
+        assert gcs("--connect", vehicle.url, "upload", str(EXAMPLES / example)).returncode == 0
+        as_wpl = tmp_path / f"{example}.waypoints"
+        result = gcs("--connect", vehicle.url, "download", str(as_wpl))
+        assert result.returncode == 0, result.stderr
+        assert as_wpl.read_text().startswith("QGC WPL 110")
+        # AND that file goes up again and comes back as a .plan
+        assert gcs("--connect", vehicle.url, "clear").returncode == 0
+        assert gcs("--connect", vehicle.url, "upload", str(as_wpl)).returncode == 0
+        as_plan = tmp_path / f"{example}.again.plan"
+        assert gcs("--connect", vehicle.url, "download", str(as_plan)).returncode == 0
+        # THEN every item survived both trips, and the home came along
+        for path in (as_wpl, as_plan):
+            got = read_plan(path)
+            assert _same_plan_items(planned, got), (example, path)
+            assert got.home is not None and math.isclose(got.home[0], planned.home[0], abs_tol=1e-6)
+
+
+def test_a_malformed_file_is_named_and_nothing_is_sent(vehicle, tmp_path):
+    assert gcs("--connect", vehicle.url, "upload", str(EXAMPLES / "paper_waypoints.plan")).returncode == 0
+    broken = tmp_path / "broken.waypoints"
+    lines = (EXAMPLES / "paper_waypoints.waypoints").read_text().splitlines()
+    fields = lines[2].split("\t")
+    fields[3] = "sixteen"  # the command field of the line of item 1
+    lines[2] = "\t".join(fields)
+    broken.write_text("\n".join(lines) + "\n")
+    # WHEN the broken file is uploaded
+    result = gcs("--connect", vehicle.url, "upload", str(broken))
+    # THEN the error names the file, the line and the field, and the exit status says "bad input"
+    assert result.returncode == 2
+    assert "broken.waypoints" in result.stderr and "line 3" in result.stderr and "command" in result.stderr
+    # AND the vehicle still has the mission it had
+    listing = gcs("--connect", vehicle.url, "download")
+    assert listing.returncode == 0 and len(listing.stdout.strip().splitlines()) == 4
+
+
+def test_params_get_set_save_and_load(vehicle, tmp_path):
+    url = vehicle.url
+    saved = tmp_path / "vehicle.params"
+    assert gcs("--connect", url, "params", "save", str(saved)).returncode == 0
+    before = read_params(saved)
+    assert len(before) > 100 and "SQ_CTRL_MODE" in before
+    # a set is echoed with the value the vehicle now holds; an out-of-range one is refused
+    result = gcs("--connect", url, "params", "set", "SQ_CTRL_MODE", "1")
+    assert result.returncode == 0 and result.stdout.split() == ["SQ_CTRL_MODE", "1"]
+    refused = gcs("--connect", url, "params", "set", "SQ_CTRL_MODE", "7")
+    assert refused.returncode == 1 and "SQ_CTRL_MODE" in refused.stderr
+    assert gcs("--connect", url, "params", "get", "SQ_CTRL_MODE").stdout.split() == ["SQ_CTRL_MODE", "1"]
+    # loading the saved file puts every value back
+    loaded = gcs("--connect", url, "params", "load", str(saved))
+    assert loaded.returncode == 0, loaded.stderr
+    assert gcs("--connect", url, "params", "get", "SQ_CTRL_MODE").stdout.split() == \
+        ["SQ_CTRL_MODE", f"{before['SQ_CTRL_MODE']:.9g}"]
+    listing = gcs("--connect", url, "params", "list", "SQ_*")
+    assert listing.returncode == 0 and all(line.startswith("SQ_") for line in listing.stdout.splitlines())
+
+
+def test_monitor_shows_mode_position_attitude_arms_battery_and_link(vehicle):
+    result = gcs("--connect", vehicle.url, "monitor", "--duration", "3", "--interval", "1", "--no-redraw")
+    assert result.returncode == 0, result.stderr
+    last_frame = result.stdout.strip().split("slidequad-gcs monitor")[-1]
+    for label in ("mode", "disarmed", "position", "local NED", "attitude", "arms", "battery", "link"):
+        assert label in last_frame, last_frame
