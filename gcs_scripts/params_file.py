@@ -23,10 +23,12 @@ QGC, MAVPROXY = "qgc", "mavproxy"
 MAVPROXY_SUFFIXES = (".parm", ".param")
 NAME_MAX_CHARS = 16  # PARAM_VALUE param_id is char[16]
 REAL32, REAL64 = mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_REAL64
-_INTEGER_RANGES = {mavlink.MAV_PARAM_TYPE_UINT8: (0, 2 ** 8 - 1), mavlink.MAV_PARAM_TYPE_INT8: (-2 ** 7, 2 ** 7 - 1),
-                   mavlink.MAV_PARAM_TYPE_UINT16: (0, 2 ** 16 - 1), mavlink.MAV_PARAM_TYPE_INT16: (-2 ** 15, 2 ** 15 - 1),
-                   mavlink.MAV_PARAM_TYPE_UINT32: (0, 2 ** 32 - 1), mavlink.MAV_PARAM_TYPE_INT32: (-2 ** 31, 2 ** 31 - 1),
-                   mavlink.MAV_PARAM_TYPE_UINT64: (0, 2 ** 64 - 1), mavlink.MAV_PARAM_TYPE_INT64: (-2 ** 63, 2 ** 63 - 1)}
+_INTEGER_BITS = {mavlink.MAV_PARAM_TYPE_UINT8: (8, False), mavlink.MAV_PARAM_TYPE_INT8: (8, True),
+                 mavlink.MAV_PARAM_TYPE_UINT16: (16, False), mavlink.MAV_PARAM_TYPE_INT16: (16, True),
+                 mavlink.MAV_PARAM_TYPE_UINT32: (32, False), mavlink.MAV_PARAM_TYPE_INT32: (32, True),
+                 mavlink.MAV_PARAM_TYPE_UINT64: (64, False), mavlink.MAV_PARAM_TYPE_INT64: (64, True)}
+_INTEGER_RANGES = {kind: ((-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if signed else (0, (1 << bits) - 1))
+                   for kind, (bits, signed) in _INTEGER_BITS.items()}
 _TYPES = frozenset(_INTEGER_RANGES) | {REAL32, REAL64}
 _FIELD_COUNTS = {5: QGC, 2: MAVPROXY}
 _QGC_HEADER = ("# Onboard parameters for Vehicle {sysid}", "#", "# Vehicle-Id Component-Id Name Value Type")

@@ -123,8 +123,8 @@ def _check_item(item: PlanItem, item_count: int) -> None:
         raise _Bad("command", f"{item.command!r} is not a MAV_CMD (an integer 0-{_MAX_COMMAND})")
     if not (_is_int(item.frame) and item.frame in _FRAMES):
         raise _Bad("frame", f"{item.frame!r} is not a MAV_FRAME")
-    for field, value in zip(("param1", "param2", "param3", "param4", "x", "y", "z"), (*item.params, item.x, item.y,
-                                                                                     item.z)):
+    numbers = dict(zip(("param1", "param2", "param3", "param4"), item.params)) | {"x": item.x, "y": item.y, "z": item.z}
+    for field, value in numbers.items():
         if math.isinf(value):
             raise _Bad(field, f"{value} is not a number (NaN is allowed, infinity is not)")
     if item.frame in GLOBAL_FRAMES:
@@ -196,10 +196,12 @@ def _read_text(path) -> str:
 # --- QGroundControl .plan ---------------------------------------------------------------------
 
 def read_qgc_plan(path) -> Plan:
+    """A plan from a QGC `.plan`; only simple items, no geofence or rally points (the vehicle has neither)."""
     return _parse_qgc_plan(_read_text(path), path)
 
 
 def write_qgc_plan(path, plan: Plan) -> None:
+    """`plan` as QGC saves one (keys sorted, 4-space indent), so QGC opens it and diffs stay small."""
     _check_plan_for_writing(path, plan)
     mission = {"version": QGC_MISSION_VERSION, "firmwareType": mavlink.MAV_AUTOPILOT_PX4,
                "vehicleType": mavlink.MAV_TYPE_QUADROTOR,
@@ -403,10 +405,12 @@ def _json_kind(value) -> str:
 # --- QGC WPL 110 --------------------------------------------------------------------------------
 
 def read_wpl(path) -> Plan:
+    """A plan from a `QGC WPL 110` file; line seq 0 is the home."""
     return _parse_wpl(_read_text(path), path)
 
 
 def write_wpl(path, plan: Plan) -> None:
+    """`plan` as `QGC WPL 110`, tab separated, home as line 0; planning speeds do not fit (warning)."""
     _check_plan_for_writing(path, plan)
     if plan.home is not None and plan.home[0] == 0 and plan.home[1] == 0:
         raise PlanFileError(f"{path}: home: a home at 0 deg, 0 deg reads back as 'no home' in {WPL_HEADER}")
