@@ -11,6 +11,7 @@ the vehicle for a block.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -27,6 +28,7 @@ mavlink = mavutil.mavlink
 PX4_MAIN_AUTO, PX4_SUB_MISSION, PX4_SUB_LOITER = 4, 4, 3
 ARDUCOPTER_AUTO = 3
 AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
+INT32_MAX = 2**31 - 1
 
 # MISSION_ITEM_INT x/y: degrees * 1e7 in global frames, metres * 1e4 in local ones, as-is otherwise
 _GLOBAL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -120,19 +122,35 @@ def _coordinate_scale(frame: int) -> float:
     return 1.0
 
 
+def _scaled(value: float, scale: float) -> int:
+    """A coordinate as MISSION_ITEM_INT carries it; NaN ("not set", e.g. land where you are) is INT32_MAX."""
+    return INT32_MAX if value != value else int(round(value * scale))
+
+
+def _unscaled(value: int, scale: float) -> float:
+    return math.nan if value == INT32_MAX else value / scale
+
+
 def item_message(master, seq: int, item: PlanItem):
     """The MISSION_ITEM_INT that carries `item` as entry `seq` to the targeted vehicle."""
     scale = _coordinate_scale(item.frame)
     return mavlink.MAVLink_mission_item_int_message(
         master.target_system, master.target_component, seq, item.frame, item.command, 0, int(item.autocontinue),
-        *item.params, int(round(item.x * scale)), int(round(item.y * scale)), item.z, mavlink.MAV_MISSION_TYPE_MISSION)
+        *item.params, _scaled(item.x, scale), _scaled(item.y, scale), item.z, mavlink.MAV_MISSION_TYPE_MISSION)
 
 
 def item_from_message(msg) -> PlanItem:
     """A downloaded MISSION_ITEM_INT as a plan item (coordinates back in degrees or metres)."""
     scale = _coordinate_scale(msg.frame)
     return PlanItem(msg.command, msg.frame, (msg.param1, msg.param2, msg.param3, msg.param4),
-                    msg.x / scale, msg.y / scale, float(msg.z), bool(msg.autocontinue))
+                    _unscaled(msg.x, scale), _unscaled(msg.y, scale), float(msg.z), bool(msg.autocontinue))
+
+
+def _renumber_jumps(items: list[PlanItem], offset: int) -> list[PlanItem]:
+    """DO_JUMP targets moved by `offset`: files number items from 1 (0 is home), a vehicle without
+    a home item from 0 (QGC renumbers the same way when it uploads to PX4)."""
+    return [dataclasses.replace(item, params=(item.params[0] + offset, *item.params[1:]))
+            if item.command == mavlink.MAV_CMD_DO_JUMP else item for item in items]
 
 
 def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> None:
@@ -222,11 +240,12 @@ def _requested(master, msg_id: int, name: str, timeout_s: float) -> tuple[float,
 
 def upload_plan(master, plan: Plan, timeout_s: float = 10.0) -> None:
     """Upload `plan`'s items; to a vehicle that keeps home as item 0, with the home item first."""
-    items = list(plan.items)
     if item_zero_is_home(master):
         lat, lon, alt = plan.home if plan.home is not None else home_position(master)
-        items.insert(0, PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0),
-                                 lat, lon, alt))
+        items = [PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0), lat, lon, alt),
+                 *plan.items]
+    else:
+        items = _renumber_jumps(list(plan.items), -1)
     upload_mission(master, items, timeout_s)
 
 
@@ -236,7 +255,7 @@ def download_plan(master, timeout_s: float = 10.0) -> Plan:
     if item_zero_is_home(master) and items:
         home_item = items.pop(0)
         return Plan(tuple(items), (home_item.x, home_item.y, home_item.z))
-    return Plan(tuple(items), home_position(master))
+    return Plan(tuple(_renumber_jumps(items, +1)), home_position(master))
 
 
 def command(master, command_id: int, *params: float, timeout_s: float = 3.0) -> int:

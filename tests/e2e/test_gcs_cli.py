@@ -43,11 +43,12 @@ def test_plan_to_vehicle_to_waypoints_and_back_preserves_every_item(vehicle, tmp
         assert gcs("--connect", vehicle.url, "upload", str(as_wpl)).returncode == 0
         as_plan = tmp_path / f"{example}.again.plan"
         assert gcs("--connect", vehicle.url, "download", str(as_plan)).returncode == 0
-        # THEN every item survived both trips, and the home came along
+        # THEN every item survived both trips, and the files carry the vehicle's home (set where it
+        # booted, within GPS noise of the planned home), as QGC writes it
         for path in (as_wpl, as_plan):
             got = read_plan(path)
             assert _same_plan_items(planned, got), (example, path)
-            assert got.home is not None and math.isclose(got.home[0], planned.home[0], abs_tol=1e-6)
+            assert all(math.isclose(a, b, abs_tol=1e-5) for a, b in zip(got.home[:2], planned.home[:2])), got.home
 
 
 def test_a_malformed_file_is_named_and_nothing_is_sent(vehicle, tmp_path):
