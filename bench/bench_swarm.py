@@ -1,16 +1,17 @@
 """How many vehicles this machine runs in real time: `slidequad-sitl --count N` at 1x, N = 1, 2, 3, ...
 
-    python bench/bench_swarm.py [--counts 1,2,3,4,6,8,10] [--duration-s 20]
+    python bench/bench_swarm.py [--counts 1,2,3,4,6,8,10] [--duration-s 20] [--keep-going]
 
-For each N (stopping after the first N at which some vehicle falls behind): one supervisor with N
-vehicle processes for `--duration-s` simulated seconds, disarmed on the ground, telemetry on (a
+For each N (stopping after the first N at which some vehicle falls behind, unless --keep-going):
+one supervisor with N vehicle processes for `--duration-s` simulated seconds, disarmed on the ground, telemetry on (a
 send-first GCS link to one local UDP sink that reads and drops everything, so every stream is
 built, packed and sent; flight logs on, as in any CLI run). A vehicle is on schedule when every
 task's lateness p99 is at most one base tick (1000 us) and no release was skipped. Prints per N:
 the worst lateness p99 of any task of any vehicle, skipped releases, CPU (all vehicle processes,
 as a share of one core over the whole run, start-up included, from getrusage of the reaped
-children), the real-time factor of the slowest vehicle; then the largest N with every vehicle on
-schedule. /proc/loadavg before and after.
+children), the real-time factor of the slowest vehicle, and the tasks that missed (vehicle:task
+p99/skipped); then the largest N up to which every vehicle was on schedule. /proc/loadavg before
+and after.
 """
 
 from __future__ import annotations
@@ -75,39 +76,46 @@ def run_swarm(count: int, duration_s: float, port: int) -> tuple[list[dict], flo
     if done.returncode != 0:
         raise RuntimeError(f"--count {count} exited with {done.returncode}:\n{done.stderr}")
     summary = json.loads(done.stdout.strip().splitlines()[-1])
-    summaries = summary if isinstance(summary, list) else [summary]  # --count 1 is a plain run
+    summaries = summary if isinstance(summary, list) else [dict(summary, system_id=1)]  # --count 1: a plain run
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return summaries, cpu, wall
 
 
-def on_schedule(summary: dict) -> bool:
-    return all(t["lateness_p99_us"] <= BASE_TICK_US and t["skipped"] == 0 for t in summary["tasks"])
+def misses(summary: dict) -> list[str]:
+    """The tasks of one vehicle that were not on schedule."""
+    return [f"{summary['system_id']}:{t['task']} {t['lateness_p99_us']}us/{t['skipped']}" for t in summary["tasks"]
+            if t["lateness_p99_us"] > BASE_TICK_US or t["skipped"] > 0]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--counts", default="1,2,3,4,6,8,10", help="comma-separated vehicle counts, ascending")
     parser.add_argument("--duration-s", type=float, default=20.0)
+    parser.add_argument("--keep-going", action="store_true", help="run every count, even after one falls behind")
     args = parser.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
     print(f"{os.cpu_count()} CPUs; load average before: {loadavg()}")
     print(f"{'N':>3s} {'on schedule':>11s} {'worst p99 us':>12s} {'(task)':18s} {'skipped':>7s} "
           f"{'CPU % core':>10s} {'per vehicle':>11s} {'RTF min':>7s} {'wall s':>6s}")
-    largest = 0
+    largest, all_good = 0, True
     with telemetry_sink() as port:
         for count in counts:
             summaries, cpu_s, wall_s = run_swarm(count, args.duration_s, port)
             tasks = [(t["lateness_p99_us"], t["task"]) for s in summaries for t in s["tasks"]]
             worst_p99, worst_task = max(tasks)
             skipped = sum(t["skipped"] for s in summaries for t in s["tasks"])
-            good = sum(on_schedule(s) for s in summaries)
+            missed = [task for s in summaries for task in misses(s)]
+            good = sum(not misses(s) for s in summaries)
             rtf = min(s["real_time_factor"] for s in summaries)
             print(f"{count:3d} {f'{good}/{count}':>11s} {worst_p99:12d} {worst_task:18s} {skipped:7d} "
-                  f"{100 * cpu_s / wall_s:10.1f} {100 * cpu_s / wall_s / count:11.1f} {rtf:7.3f} {wall_s:6.1f}",
+                  f"{100 * cpu_s / wall_s:10.1f} {100 * cpu_s / wall_s / count:11.1f} {rtf:7.3f} {wall_s:6.1f}"
+                  + (f"  missed: {', '.join(missed[:4])}{' ...' if len(missed) > 4 else ''}" if missed else ""),
                   flush=True)
-            if good < count:
+            all_good = all_good and good == count
+            if all_good:
+                largest = count
+            elif not args.keep_going:
                 break
-            largest = count
     print(f"largest N with every vehicle on schedule: {largest}")
     print(f"load average after: {loadavg()}")
 

@@ -124,8 +124,11 @@ class _Vehicle:
                 except ValueError:
                     pass  # not the summary: shown like any other line
             with self._lock:
-                sink.write(prefix + line if line.endswith("\n") else prefix + line + "\n")
-                sink.flush()
+                try:
+                    sink.write(prefix + line if line.endswith("\n") else prefix + line + "\n")
+                    sink.flush()
+                except OSError:
+                    pass  # our output is gone (a closed pipe): keep draining, or the vehicle blocks on print
 
     @property
     def exit_status(self) -> int | None:

@@ -29,7 +29,9 @@ _NAN3 = (math.nan,) * 3
 BUFFER_BYTES = 1 << 16
 DEFAULT_RATE_HZ = 50
 TASK_BUDGET_US = 100
-TASK_PRIORITY = 30  # after the control tasks of the tick, so the row holds this tick's estimate and command
+# after the control tasks (0-11), so a row holds its tick's estimate and command; before the MAVLink
+# tasks (20, 21), whose bursts of telemetry would otherwise make the row late
+TASK_PRIORITY = 12
 
 
 def check_rate(rate_hz: int) -> int:
