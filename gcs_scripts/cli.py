@@ -23,7 +23,7 @@ from pathlib import Path
 
 from gcs_scripts import mission_client as mc
 from gcs_scripts import monitor, param_client, scenario
-from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, fly
+from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, arm_and_start, fly, tracking
 from gcs_scripts.params_file import ParamsFileError, read_params, write_params
 from gcs_scripts.plan_files import Plan, PlanFileError, read_plan, write_plan
 from gcs_scripts.plan_geometry import relocated
@@ -117,15 +117,13 @@ def cmd_fly(args) -> int:
         for sysid in sysids:
             with mc.targeting(master, sysid):
                 trackers.append(_prepare(master, sysid, plans.get(sysid, plans.get(None)), args))
-        for tracker in trackers:
-            with mc.targeting(master, tracker.sysid):
-                mc.arm(master)
-                mc.start_mission(master)
         error = None
-        try:
-            fly(master, trackers, args.timeout, progress=not args.no_progress)
-        except mc.GcsError as exc:
-            error = str(exc)
+        with tracking(master, trackers):
+            arm_and_start(master, trackers)
+            try:
+                fly(master, trackers, args.timeout, progress=not args.no_progress)
+            except mc.GcsError as exc:
+                error = str(exc)
     finally:
         master.close()
     reports = [t.report() for t in trackers]

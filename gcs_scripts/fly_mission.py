@@ -50,10 +50,10 @@ def fly(url: str, points_neu_m=PAPER_WAYPOINTS_NEU_M, acceptance_m: float = 0.3,
         mc.upload_mission(master, items)
         mismatches = same_items(items, mc.download_mission(master), master)
         mc.set_message_rates(master, mission_flight.TRACK_RATES_HZ)
-        mc.arm(master)
-        mc.start_mission(master)
         tracker = MissionTracker(master, master.target_system, items, origin, home[2])
-        mission_flight.fly(master, [tracker], timeout_s, progress=False)
+        with mission_flight.tracking(master, [tracker]):
+            mission_flight.arm_and_start(master, [tracker])
+            mission_flight.fly(master, [tracker], timeout_s, progress=False)
     finally:
         master.close()
     report = tracker.report()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,6 +73,7 @@ class MissionTracker:
         self.arm_m = (math.nan, math.nan)
         self.boot_s: float | None = None
         self.start_boot_s: float | None = None
+        self.started = False
         self.armed = True
         self.landed = False
         self.disarmed = False
@@ -101,14 +103,22 @@ class MissionTracker:
             return self.disarmed
         return self.finished
 
+    def mark_started(self) -> None:
+        """The mission has just been started: times count from here, progress is watched from now."""
+        self.start_boot_s = self.boot_s
+        self.start_wall = time.monotonic()
+        self.started = True
+
     # ---- input ----------------------------------------------------------------------------------
     def handle(self, msg) -> None:
         kind = msg.get_type()
         boot_ms = getattr(msg, "time_boot_ms", None)
         if boot_ms is not None:
             self.boot_s = boot_ms / 1000.0
-            if self.start_boot_s is None:
+            if self.start_boot_s is None and self.started:
                 self.start_boot_s = self.boot_s
+        if not self.started:
+            return
         if kind == "LOCAL_POSITION_NED":
             self._position(np.array([msg.x, msg.y, msg.z]))
         elif kind == "MISSION_ITEM_REACHED":
@@ -247,10 +257,37 @@ def _max_abs(*columns: np.ndarray) -> float | None:
     return _rounded(float(values.max()), 4) if values.size else None
 
 
-def fly(master, trackers: list[MissionTracker], timeout_s: float, progress: bool = True) -> None:
-    """Read the connection until every tracker is done, or raise GcsError after `timeout_s` wall seconds."""
+@contextmanager
+def tracking(master, trackers: list[MissionTracker]):
+    """Inside the block every message the connection receives reaches its vehicle's tracker, whoever
+    reads it (arming one vehicle must not hide another's MISSION_ITEM_REACHED)."""
     by_sysid = {t.sysid: t for t in trackers}
+
+    def hook(_master, msg) -> None:
+        tracker = by_sysid.get(msg.get_srcSystem())
+        if tracker is not None and msg.get_type() != "BAD_DATA":
+            tracker.handle(msg)
+    master.message_hooks.append(hook)
+    try:
+        yield
+    finally:
+        master.message_hooks.remove(hook)
+
+
+def arm_and_start(master, trackers: list[MissionTracker]) -> None:
+    """Arm each vehicle and start its mission, one after another (inside `tracking`)."""
+    for tracker in trackers:
+        with mc.targeting(master, tracker.sysid):
+            mc.arm(master)
+            mc.start_mission(master)
+        tracker.mark_started()
+
+
+def fly(master, trackers: list[MissionTracker], timeout_s: float, progress: bool = True) -> None:
+    """Read the connection (inside `tracking`) until every tracker is done, or raise GcsError after
+    `timeout_s` wall seconds."""
     bar = _progress_bar(trackers, progress)
+    shown = 0
     deadline = time.monotonic() + timeout_s
     try:
         while not all(t.done for t in trackers):
@@ -259,17 +296,14 @@ def fly(master, trackers: list[MissionTracker], timeout_s: float, progress: bool
                 raise mc.GcsError("mission not finished in {:g} s: {}".format(timeout_s, "; ".join(
                     f"vehicle {t.sysid} reached {sorted(t.reached_s)} of {len(t.items)}"
                     f"{', landed' if t.landed else ''}" for t in trackers)))
-            msg = master.recv_match(blocking=True, timeout=0.1)
-            if msg is not None and msg.get_type() != "BAD_DATA":
-                tracker = by_sysid.get(msg.get_srcSystem())
-                if tracker is not None:
-                    before = len(tracker.reached_s)
-                    tracker.handle(msg)
-                    if bar is not None and len(tracker.reached_s) != before:
-                        bar.update(len(tracker.reached_s) - before)
-                        bar.set_postfix_str(" ".join(f"v{t.sysid}:{t.current}" for t in trackers))
+            master.recv_match(blocking=True, timeout=0.1)
             for tracker in trackers:
                 tracker.service(now)
+            reached = sum(len(t.reached_s) for t in trackers)
+            if bar is not None and reached != shown:
+                bar.update(reached - shown)
+                bar.set_postfix_str(" ".join(f"v{t.sysid}:{t.current}" for t in trackers))
+                shown = reached
     finally:
         if bar is not None:
             bar.close()

@@ -37,7 +37,7 @@ from pathlib import Path
 
 from gcs_scripts import mission_client as mc
 from gcs_scripts import param_client
-from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, ParamChange, fly
+from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, ParamChange, arm_and_start, fly, tracking
 from gcs_scripts.plan_files import Plan, read_plan
 from gcs_scripts.plan_geometry import POSITIONAL_COMMANDS, relocated
 
@@ -215,14 +215,14 @@ def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots:
         mc.upload_plan(master, plan)
         first_seq = 1 if mc.item_zero_is_home(master) else 0
         mc.set_message_rates(master, TRACK_RATES_HZ)
-        mc.arm(master)
-        mc.start_mission(master)
         tracker = MissionTracker(master, master.target_system, list(plan.items), origin, home[2], first_seq,
                                  scenario.land, scenario.changes)
-        try:
-            fly(master, [tracker], scenario.timeout_s, progress)
-        except mc.GcsError as exc:
-            report["error"] = str(exc)
+        with tracking(master, [tracker]):
+            arm_and_start(master, [tracker])
+            try:
+                fly(master, [tracker], scenario.timeout_s, progress)
+            except mc.GcsError as exc:
+                report["error"] = str(exc)
         flight = tracker.report()
         report["flight"] = flight
         report["checks"] = evaluate(scenario.expect, flight, tracker)

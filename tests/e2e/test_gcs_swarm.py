@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 
 from conftest import E2E_SPEEDUP, SitlProcess, free_port
 from gcs_cli import EXAMPLES
@@ -27,13 +28,21 @@ def _square(home: tuple[float, float, float], side_m: float) -> Plan:
     return Plan(items, home)
 
 
+def _wait_for_endpoints(swarm: SitlProcess, count: int, timeout_s: float = 30.0) -> None:
+    """Until every vehicle's banner has listed its endpoint (bound by then)."""
+    deadline = time.monotonic() + timeout_s
+    while swarm.output.count("(sends first)") < count:
+        assert swarm.proc.poll() is None and time.monotonic() < deadline, swarm.output
+        time.sleep(0.05)
+
+
 def test_three_vehicles_fly_different_missions_at_once_from_one_connection(tmp_path):
     # GIVEN three vehicles started by one command, all sending to one GCS port
     gcs_port = free_port()
     swarm = SitlProcess(["--count", "3", "--speedup", E2E_SPEEDUP, "--no-default-links",
                          "--gcs", f"127.0.0.1:{gcs_port}"], tmp_path / "state")
     try:
-        swarm.wait_until_serving()
+        _wait_for_endpoints(swarm, 3)
         paper = read_plan(EXAMPLES / "paper_waypoints.plan")
         plans = {1: EXAMPLES / "paper_waypoints.plan", 2: EXAMPLES / "figure_eight.plan",
                  3: tmp_path / "square.plan"}
