@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 from gcs_cli import EXAMPLES, gcs, start_vehicles
 
 from gcs_scripts.params_file import read_params
-from gcs_scripts.plan_files import read_plan
+from gcs_scripts.plan_files import PlanItem, read_plan, write_plan
 
 
 @pytest.fixture
@@ -29,11 +31,21 @@ def _same_plan_items(a, b) -> bool:
     return True
 
 
+def _plan_with_a_jump(tmp_path) -> Path:
+    """The paper's waypoints, then a DO_JUMP back to file item 2 (files number items from 1)."""
+    paper = read_plan(EXAMPLES / "paper_waypoints.plan")
+    jump = PlanItem(177, 2, (2.0, 1.0, 0.0, 0.0), 0.0, 0.0, 0.0)
+    path = tmp_path / "jump.plan"
+    write_plan(path, dataclasses.replace(paper, items=(*paper.items, jump)))
+    return path
+
+
 def test_plan_to_vehicle_to_waypoints_and_back_preserves_every_item(vehicle, tmp_path):
-    for example in ("paper_waypoints.plan", "figure_eight.plan"):
-        planned = read_plan(EXAMPLES / example)
+    for source in (EXAMPLES / "paper_waypoints.plan", EXAMPLES / "figure_eight.plan", _plan_with_a_jump(tmp_path)):
+        example = source.name
+        planned = read_plan(source)
         # WHEN a .plan is uploaded and the mission downloaded as .waypoints
-        assert gcs("--connect", vehicle.url, "upload", str(EXAMPLES / example)).returncode == 0
+        assert gcs("--connect", vehicle.url, "upload", str(source)).returncode == 0
         as_wpl = tmp_path / f"{example}.waypoints"
         result = gcs("--connect", vehicle.url, "download", str(as_wpl))
         assert result.returncode == 0, result.stderr
@@ -96,3 +108,26 @@ def test_monitor_shows_mode_position_attitude_arms_battery_and_link(vehicle):
     last_frame = result.stdout.strip().split("slidequad-gcs monitor")[-1]
     for label in ("mode", "disarmed", "position", "local NED", "attitude", "arms", "battery", "link"):
         assert label in last_frame, last_frame
+
+
+def test_plot_draws_the_vehicles_own_logs(sitl_process, tmp_path):
+    # GIVEN a vehicle that ran for a while, then stopped (its logs are complete)
+    vehicle = start_vehicles(sitl_process, 1)[0]
+    assert gcs("--connect", vehicle.url, "params", "get", "SQ_CTRL_MODE").returncode == 0
+    output = vehicle.process.stop()
+    run_dirs = sorted((tmp_path / "state0" / "logs").iterdir())
+    assert len(run_dirs) == 1, output
+    # WHEN both of its logs are plotted
+    for log in ("truth.csv", "flight.tlog"):
+        out = tmp_path / f"plots-{log}"
+        result = gcs("plot", str(run_dirs[0] / log), "--out", str(out))
+        # THEN position, attitude, rotor and arm figures are written and named on stdout
+        assert result.returncode == 0, result.stderr
+        names = sorted(Path(line).name for line in result.stdout.split())
+        assert names == ["arms.png", "attitude.png", "position.png", "rotors.png"], (log, names)
+        assert all((out / name).stat().st_size > 10_000 for name in names)
+    # AND a file that is neither log is refused with a clear message
+    bogus = tmp_path / "bogus.csv"
+    bogus.write_text("a,b\n1,2\n")
+    refused = gcs("plot", str(bogus))
+    assert refused.returncode == 2 and "bogus.csv" in refused.stderr
