@@ -181,7 +181,7 @@ def download_mission(master, timeout_s: float = 10.0) -> list:
             master.mav.mission_request_int_send(master.target_system, master.target_component, seq,
                                                 mavlink.MAV_MISSION_TYPE_MISSION)
             try:
-                items.append(recv(master, "MISSION_ITEM_INT", 1.0, lambda m: m.seq == seq))
+                items.append(recv(master, "MISSION_ITEM_INT", 1.0, lambda m, seq=seq: m.seq == seq))
                 break
             except GcsError:
                 if attempt == 4:

@@ -20,7 +20,7 @@ import numpy as np
 
 from gcs_scripts import mission_client as mc
 from gcs_scripts.plan_files import PlanItem
-from gcs_scripts.plan_geometry import POSITIONAL_COMMANDS, item_ned_m
+from gcs_scripts.plan_geometry import item_ned_m
 from gcs_scripts.track_plots import cross_track_m
 
 mavlink = mc.mavlink
@@ -47,6 +47,8 @@ class _Request:
 
     message: object
     answered: object  # msg -> bool
+    change: ParamChange | None = None  # the in-flight change a PARAM_SET belongs to
+    name: str = ""
     sent_at: float = -math.inf
     attempts: int = 0
     answer: object = None
@@ -153,10 +155,8 @@ class MissionTracker:
 
     # ---- requests -------------------------------------------------------------------------------
     def _land(self) -> None:
-        with mc.targeting(self.master, self.sysid):
-            message = self.master.mav.command_long_encode(
-                self.sysid, mc.AUTOPILOT_COMPONENT, mavlink.MAV_CMD_NAV_LAND, 0,
-                0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        message = self.master.mav.command_long_encode(self.sysid, mc.AUTOPILOT_COMPONENT, mavlink.MAV_CMD_NAV_LAND,
+                                                      0, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
         self._requests.append(_Request(message, lambda m: m.get_type() == "COMMAND_ACK"
                                        and m.command == mavlink.MAV_CMD_NAV_LAND))
 
@@ -165,9 +165,8 @@ class MissionTracker:
         for name, value in change.params.items():
             message = self.master.mav.param_set_encode(self.sysid, mc.AUTOPILOT_COMPONENT, name.encode(),
                                                        float(value), mavlink.MAV_PARAM_TYPE_REAL32)
-            request = _Request(message, lambda m, name=name: m.get_type() == "PARAM_VALUE" and m.param_id == name)
-            request.change, request.name = change, name
-            self._requests.append(request)
+            self._requests.append(_Request(message, lambda m, name=name: m.get_type() == "PARAM_VALUE"
+                                           and m.param_id == name, change, name))
 
     def service(self, now_wall: float) -> None:
         """Trigger due parameter changes; (re)send unanswered requests; note the answers."""

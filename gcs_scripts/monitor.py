@@ -76,7 +76,8 @@ class TelemetryView:
             return out + ["  waiting for a heartbeat ..."]
         armed = "ARMED" if beat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED else "disarmed"
         landed = m.get("EXTENDED_SYS_STATE")
-        out.append(f"  mode {mc.mavutil.mode_string_v10(beat):10s} {armed:9s} state {_enum_name('MAV_STATE', beat.system_status)}"
+        state = _enum_name("MAV_STATE", beat.system_status)
+        out.append(f"  mode {mc.mavutil.mode_string_v10(beat):10s} {armed:9s} state {state}"
                    + (f"  {_enum_name('MAV_LANDED_STATE', landed.landed_state)}" if landed else ""))
         if (pos := m.get("GLOBAL_POSITION_INT")) is not None:
             out.append(f"  position  lat {pos.lat / 1e7:.7f}  lon {pos.lon / 1e7:.7f}  alt {pos.alt / 1000:.2f} m AMSL"
@@ -118,8 +119,8 @@ class TelemetryView:
         battery = self.latest.get("BATTERY_STATUS")
         if sys_status is not None:
             remaining = battery.battery_remaining if battery is not None else sys_status.battery_remaining
-            out.append(f"  battery   {sys_status.voltage_battery / 1000:.2f} V  {sys_status.current_battery / 100:.1f} A"
-                       f"  {remaining} %")
+            out.append(f"  battery   {sys_status.voltage_battery / 1000:.2f} V  "
+                       f"{sys_status.current_battery / 100:.1f} A  {remaining} %")
         if (current := self.latest.get("MISSION_CURRENT")) is not None:
             out.append(f"  mission   item {current.seq} of {current.total}")
         return out
