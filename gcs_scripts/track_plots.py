@@ -98,7 +98,8 @@ def _plot_track(tr, planned, labels, seqs, reached_s, title, path: Path) -> Path
         by_altitude.setdefault(round(-float(d), 3), []).append(label)
     for i, (up_m, names) in enumerate(sorted(by_altitude.items())):
         alt.axhline(up_m, color="k", ls=":", lw=0.8, label=None if i else "planned altitudes")
-        alt.annotate(",".join(names), (1.0, up_m), xycoords=("axes fraction", "data"), xytext=(3, 0),
+        text = ",".join(names) if len(names) <= 4 else f"{names[0]}-{names[-1]}"  # a long list would overflow
+        alt.annotate(text, (1.0, up_m), xycoords=("axes fraction", "data"), xytext=(3, 0),
                      textcoords="offset points", va="center", fontsize="small")
     if seqs is not None:  # each row's seq is known: the waypoint at the time it was reached
         hits = [(reached_s[seq], -d) for seq, (_, _, d) in zip(seqs, planned) if seq in reached_s]
@@ -114,10 +115,14 @@ def _plot_track(tr, planned, labels, seqs, reached_s, title, path: Path) -> Path
     return _save(fig, path)
 
 
+MAX_REACHED_LABELS = 12  # more would overlap: then every k-th is labelled
+
+
 def _mark_reached(ax, reached_s: dict, label_them: bool) -> None:
-    for seq, t in sorted(reached_s.items()):
+    every = max(1, -(-len(reached_s) // MAX_REACHED_LABELS))
+    for k, (seq, t) in enumerate(sorted(reached_s.items())):
         ax.axvline(t, color="0.4", ls="--", lw=0.8)
-        if label_them:  # above the axes, clear of the curves and the legend
+        if label_them and k % every == 0:  # above the axes, clear of the curves and the legend
             ax.annotate(f"{seq}", (t, 1.0), xycoords=("data", "axes fraction"), xytext=(0, 2),
                         textcoords="offset points", ha="center", va="bottom", fontsize="small", color="0.3")
 
