@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -131,3 +132,21 @@ def test_plot_draws_the_vehicles_own_logs(sitl_process, tmp_path):
     bogus.write_text("a,b\n1,2\n")
     refused = gcs("plot", str(bogus))
     assert refused.returncode == 2 and "bogus.csv" in refused.stderr
+
+
+def test_an_ardupilot_style_vehicle_keeps_home_as_item_zero_and_flies_the_same_plan(sitl_process, tmp_path):
+    vehicle = start_vehicles(sitl_process, 1, ("--profile", "ardupilot"))[0]
+    plan_file = EXAMPLES / "paper_waypoints.plan"
+    # WHEN the plan goes up (home prepended as item 0) and comes back as .waypoints
+    assert gcs("--connect", vehicle.url, "upload", str(plan_file)).returncode == 0
+    back = tmp_path / "back.waypoints"
+    assert gcs("--connect", vehicle.url, "download", str(back)).returncode == 0
+    # THEN the items are the plan's and the home is the one uploaded as item 0
+    planned, got = read_plan(plan_file), read_plan(back)
+    assert _same_plan_items(planned, got) and got.home == pytest.approx(planned.home, abs=1e-6)
+    # AND fly reports the items by the plan's numbering (seq 1 on the vehicle is item 0 here)
+    report_file = tmp_path / "flight.json"
+    result = gcs("--connect", vehicle.url, "fly", "--report", str(report_file), "--no-progress", timeout_s=180)
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = json.loads(report_file.read_text())
+    assert report["reached"] == [0, 1, 2, 3] and report["landed"] and report["disarmed"]
