@@ -160,6 +160,7 @@ class Sitl:
         self.scheduler: Scheduler | None = None
         self._wall_start_ns = self._wall_end_ns = 0
         self._sim_start_us = self._sim_end_us = 0
+        self._cpu_start_ns = self._cpu_end_ns = 0
         self.firmware.load_source = self._load_permille
 
     def _open_logs(self, log_dir: Path) -> None:
@@ -206,8 +207,15 @@ class Sitl:
         if self.scheduler is None:
             self.scheduler = Scheduler(tuple(self._tasks), BASE_RATE_HZ, self.plant_thread.clock)
             self.plant_thread.start()
-            self._wall_start_ns = time.perf_counter_ns()
+            self._wall_start_ns, self._cpu_start_ns = time.perf_counter_ns(), time.process_time_ns()
             self._sim_start_us = self.scheduler.start_us
+
+    def reset_stats(self) -> None:
+        """Start the summary's window afresh, so that a warm-up (boot, first calls) is left out."""
+        self.start()
+        self.scheduler.reset_stats()
+        self._wall_start_ns, self._cpu_start_ns = time.perf_counter_ns(), time.process_time_ns()
+        self._sim_start_us = self.now_us()
 
     def now_us(self) -> int:
         return self.plant_thread.clock.now_us()
@@ -219,7 +227,7 @@ class Sitl:
             self.scheduler.run(until_us)
         finally:
             self._sim_end_us = self.now_us()
-            self._wall_end_ns = time.perf_counter_ns()
+            self._wall_end_ns, self._cpu_end_ns = time.perf_counter_ns(), time.process_time_ns()
 
     def run_for(self, duration_s: float) -> None:
         self.start()
@@ -246,10 +254,14 @@ class Sitl:
         self.close()
 
     def summary(self) -> dict:
-        """Achieved real-time factor and per-task statistics from `start` to the end of the last run."""
+        """Achieved real-time factor, CPU use and per-task statistics from `start` (or the last
+        `reset_stats`) to the end of the last run. The CPU is the whole process's (every thread): the
+        vehicle's own when it has its process to itself, as under slidequad-sitl."""
         wall_s = (self._wall_end_ns - self._wall_start_ns) * 1e-9
         sim_s = (self._sim_end_us - self._sim_start_us) * 1e-6
+        cpu_s = (self._cpu_end_ns - self._cpu_start_ns) * 1e-9
         return {"sim_time_s": round(sim_s, 3), "wall_time_s": round(wall_s, 3),
                 "real_time_factor": round(sim_s / wall_s, 2) if wall_s > 0 else None,
+                "cpu_percent": round(100 * cpu_s / wall_s, 1) if wall_s > 0 else None,
                 "log_dir": str(self.log_run_dir) if self.log_run_dir else None,
                 "tasks": self.scheduler.summaries() if self.scheduler else []}

@@ -69,6 +69,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not value >= 0 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} must be 0 or a positive number")
+    return value
+
+
 def _log_rate(text: str) -> int:
     try:
         rate_hz = int(text)
@@ -86,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     pacing.add_argument("--lockstep", action="store_true", help="firmware and plant alternate, flat out")
     pacing.add_argument("--speedup", type=_positive, default=1.0, help="pace at N x real time")
     parser.add_argument("--duration", type=_positive, metavar="S", help="simulated seconds, then exit with a summary")
+    parser.add_argument("--stats-after", type=_non_negative, default=0.0, metavar="S",
+                        help="leave the first S simulated seconds (boot and first calls; with --count, the other "
+                        "vehicles still starting) out of the summary's loop statistics and CPU (default 0)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every simulated noise source")
     parser.add_argument("--param", metavar="NAME=VALUE", type=param_assignment, action="append", default=[],
                         help="set a parameter at boot (repeatable)")
@@ -173,6 +183,16 @@ def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
             print(f"  {line}", flush=True)
 
 
+def _run(sitl: Sitl, duration_s: float | None, stats_after_s: float) -> None:
+    """Run for `duration_s` (None: until stopped), the statistics starting afresh after `stats_after_s`."""
+    sitl.start()
+    end_us = None if duration_s is None else sitl.now_us() + int(round(duration_s * 1e6))
+    if stats_after_s > 0:
+        sitl.run_until(sitl.now_us() + int(round(stats_after_s * 1e6)))
+        sitl.reset_stats()
+    sitl.run_until(end_us)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.instance < 0 or args.instance > 254:
@@ -180,6 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.count < 1:
         print("slidequad-sitl: --count must be 1 or more", file=sys.stderr)
+        return 2
+    if args.duration and args.stats_after >= args.duration:
+        print("slidequad-sitl: --stats-after must be shorter than --duration", file=sys.stderr)
         return 2
     if args.count > 1:
         return swarm.run(args)
@@ -201,10 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda signum, frame: sitl.stop())
     try:
         _print_banner(sitl, config, args)
-        if args.duration:
-            sitl.run_for(args.duration)
-        else:
-            sitl.run_until(None)
+        _run(sitl, args.duration, args.stats_after)
     except KeyboardInterrupt:
         print("slidequad-sitl: stopping", file=sys.stderr)
     finally:

@@ -39,8 +39,8 @@ FORWARDED = {signal.SIGINT: signal.SIGINT, signal.SIGTERM: signal.SIGTERM, signa
 
 # every option of sitl_cli's parser, by dest: how child_argv passes it on (a new option must be added here)
 PER_VEHICLE = {"instance", "seed", "home", "listen", "tcp", "state_dir", "log_dir"}
-PASSED_THROUGH = {"lockstep", "speedup", "duration", "param", "profile", "gcs", "no_default_links", "no_mavlink",
-                  "wipe", "no_log", "log_rate", "status_interval", "json_summary"}
+PASSED_THROUGH = {"lockstep", "speedup", "duration", "stats_after", "param", "profile", "gcs", "no_default_links",
+                  "no_mavlink", "wipe", "no_log", "log_rate", "status_interval", "json_summary"}
 SUPERVISOR_ONLY = {"count", "spacing"}
 
 
@@ -73,7 +73,8 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
     home = LocalProjection(args.home).to_geodetic(0.0, k * args.spacing, 0.0)
     argv = ["--instance", str(instance), "--seed", str(args.seed + k),
             f"--home={home.lat_deg!r},{home.lon_deg!r},{home.alt_m!r}", "--profile", args.profile,
-            "--log-rate", str(args.log_rate), "--status-interval", repr(args.status_interval)]
+            "--log-rate", str(args.log_rate), "--status-interval", repr(args.status_interval),
+            "--stats-after", repr(args.stats_after)]
     argv += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
     if args.duration:
         argv += ["--duration", repr(args.duration)]

@@ -177,12 +177,13 @@ def parse(*argv: str):
 
 def test_each_vehicle_gets_its_own_instance_ports_seed_home_and_directories():
     args = parse("--count", "3", "--instance", "2", "--seed", "7", "--listen", "127.0.0.1:15000", "--tcp", "5760",
-                 "--gcs", "10.0.0.5:14550", "--speedup", "2", "--duration", "9", "--param", "SQ_CTRL_MODE=1",
+                 "--gcs", "10.0.0.5:14550", "--speedup", "2", "--duration", "9", "--stats-after", "3", "--param", "SQ_CTRL_MODE=1",
                  "--state-dir", "/s", "--log-dir", "/l", "--wipe", "--spacing", "5")
     child = sitl_cli.build_parser().parse_args(swarm.child_argv(args, 2))
     assert (child.instance, child.seed, child.count) == (4, 9, 1)
     assert (child.listen, child.tcp, child.gcs) == ([("127.0.0.1", 15002)], [5762], [("10.0.0.5", 14550)])
     assert (child.speedup, child.lockstep, child.duration, child.param) == (2.0, False, 9.0, [("SQ_CTRL_MODE", 1.0)])
+    assert child.stats_after == 3.0
     assert (str(child.state_dir), str(child.log_dir), child.wipe) == ("/s/instance-4", "/l/instance-4", True)
     assert LocalProjection(args.home).to_ned(child.home.lat_deg, child.home.lon_deg, child.home.alt_m) == \
         pytest.approx((0.0, 10.0, 0.0), abs=1e-6)

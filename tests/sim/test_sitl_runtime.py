@@ -76,7 +76,20 @@ def test_cli_runs_a_lockstep_duration_and_prints_a_summary(capsys, tmp_path):
     assert runs["sensors_imu"] == 500 and runs["position_control"] == 250 and runs["sensors_gps"] == 20
 
 
+def test_cli_stats_after_leaves_the_warm_up_out_of_the_summary(capsys, tmp_path):
+    # GIVEN a 2 s lockstep run whose first 0.5 s are a warm-up
+    assert sitl_cli.main(["--lockstep", "--duration", "2", "--stats-after", "0.5", "--status-interval", "0",
+                          "--json-summary", "--no-mavlink", "--no-log", "--state-dir", str(tmp_path)]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    # THEN the summary covers the last 1.5 s only, and the run still lasted 2 s in all
+    assert summary["sim_time_s"] == pytest.approx(1.5, abs=0.002)
+    runs = {t["task"]: t["runs"] for t in summary["tasks"]}
+    assert runs["sensors_imu"] == 375 and runs["sensors_gps"] == 15
+    assert summary["cpu_percent"] > 0
+
+
 @pytest.mark.parametrize("argv, message", [
+    (["--duration", "2", "--stats-after", "2"], "--stats-after must be shorter than --duration"),
     (["--param", "MPC_XY_P=-3"], "MPC_XY_P"),
     (["--param", "NO_SUCH_PARAM=1"], "unknown parameter"),
 ])
