@@ -12,6 +12,7 @@ Every run writes flight.tlog and truth.csv to a new directory under --log-dir (d
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -224,10 +225,14 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda signum, frame: sitl.stop())
     try:
         _print_banner(sitl, config, args)
+        # the ~130k objects of the boot (modules, numba, pymavlink) live as long as the process: a full
+        # collection rescans them all, 38 ms (nine 250 Hz releases skipped) every two minutes or so
+        gc.freeze()  # (undone at the end, for a caller that runs main() in its own process)
         _run(sitl, args.duration, args.stats_after)
     except KeyboardInterrupt:
         print("slidequad-sitl: stopping", file=sys.stderr)
     finally:
+        gc.unfreeze()
         sitl.close()
     _print_summary(sitl.summary(), args.json_summary)
     return 0
