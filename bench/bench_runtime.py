@@ -1,10 +1,10 @@
-"""The whole stack (scheduler, sensors, EKF, cascade, mixer, plant) in real time and lockstep.
+"""The whole stack (scheduler, sensors, EKF, cascade, mixer, plant thread) in real time and lockstep.
 
     python bench/bench_runtime.py [--realtime-s 30] [--lockstep-s 60] [--repeats 3]
 
 1. Real time (1x) for `--realtime-s`: the vehicle armed and hovering at 1 m on the EKF; prints
    per-task lateness p50/p99/max against the release time, overruns of each task's budget, and the
-   process's CPU use as a share of one core (CPU time / wall time).
+   process's CPU use as a share of one core (both threads; CPU time / wall time).
 2. Lockstep flat out for `--lockstep-s` simulated seconds, `--repeats` times: the vehicle flying the
    figure-eight on the EKF; prints the real-time factor (median, min, max).
 Each runs twice: without MAVLink, and with telemetry on (a send-first GCS link to a local UDP

@@ -1,8 +1,7 @@
 """Clocks: integer microseconds since boot, injected into everything that needs time.
 
 - `MonotonicClock`: the wall clock (time.monotonic_ns), optionally run N times faster.
-- `PacedClock`: the wall clock, and whoever sleeps on it steps the plant up to the wake time.
-- `LockstepClock`: time is the plant's; sleeping runs the plant until then.
+- `LockstepClock`: time is the plant's; sleeping hands control to the plant thread until then.
 - `FakeClock`: set and advanced by tests.
 """
 
@@ -10,8 +9,6 @@ from __future__ import annotations
 
 import time
 from typing import Protocol
-
-WAKE_LEAD_NS = 400_000  # a sleep of more than this wakes once this much early (see MonotonicClock)
 
 
 class Clock(Protocol):
@@ -53,41 +50,18 @@ class MonotonicClock:
         return self._start_ns + int(sim_us * 1000 / self.speedup)
 
     def sleep_until_us(self, wake_us: int) -> None:
-        # Two sleeps: the first ends WAKE_LEAD_NS early, the second on time. Waking an idle CPU is
-        # what is slow (on the 2-core build VM one sleep overshoots 96 us median, 296 us p99);
-        # woken moments before, the second overshoots 61 us median, 93 us p99, for 0.3 % of a core.
-        # Spinning instead would cost more CPU than the whole flight stack.
-        wake_ns = self.wall_ns_at(wake_us)
-        remaining_ns = wake_ns - time.monotonic_ns()
-        if remaining_ns > WAKE_LEAD_NS:
-            time.sleep((remaining_ns - WAKE_LEAD_NS) * 1e-9)
-            remaining_ns = wake_ns - time.monotonic_ns()
+        # plain sleep: it overshoots by ~0.1 ms on Linux, well inside a 1 ms tick, and spinning
+        # the rest would cost more CPU than the whole flight stack
+        remaining_ns = self.wall_ns_at(wake_us) - time.monotonic_ns()
         if remaining_ns > 0:
             time.sleep(remaining_ns * 1e-9)
-
-
-class PacedClock(MonotonicClock):
-    """Wall time, with the plant stepped in the sleeper's own thread: `sleep_until_us(t)` first
-    runs `advance(t)`, the plant up to t (ahead of the wall clock: the tick at t finds its truth
-    ready instead of computing it inside its own lateness, and no thread hand-off or GIL contention
-    delays the wake-up), then sleeps until t, then `advance(now)` catches up if woken late.
-    `advance(t)` steps while a whole step fits before t, so the plant never passes a wake time."""
-
-    def __init__(self, advance_fn, speedup: float = 1.0):
-        super().__init__(speedup)
-        self._advance_fn = advance_fn
-
-    def sleep_until_us(self, wake_us: int) -> None:
-        self._advance_fn(wake_us)
-        super().sleep_until_us(wake_us)
-        self._advance_fn(self.now_us())
 
 
 class LockstepClock:
     """Simulated time owned by the plant: `sleep_until_us` runs the plant up to that time.
 
-    `advance` is the plant runner's step-to function; the firmware and the plant thus strictly
-    alternate, and a run is deterministic whatever the machine's load.
+    `advance` is the plant runner's blocking step-to function; the firmware and the plant thus
+    strictly alternate, and a run is deterministic whatever the machine's load.
     """
 
     def __init__(self, now_fn, advance_fn):

@@ -1,4 +1,4 @@
-"""One emulated vehicle: plant runner, HAL, firmware task table and scheduler, wired together.
+"""One emulated vehicle: plant thread, HAL, firmware task table and scheduler, wired together.
 
     with Sitl(SitlConfig(lockstep=True, seed=1)) as sitl:
         sitl.firmware.arm(sitl.now_us())
@@ -22,7 +22,7 @@ from firmware_sim.mavlink_profiles import PROFILES
 from firmware_sim.mavlink_vehicle import MavlinkVehicle
 from firmware_sim.param_table import default_store
 from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.plant_thread import Hal, PlantRunner
+from firmware_sim.plant_thread import Hal, PlantThread
 from firmware_sim.scheduler import Scheduler, Task
 from firmware_sim.state_file import VehicleStateFile
 from firmware_sim.tlog import TlogWriter
@@ -113,7 +113,7 @@ def build_link(config: LinkConfig) -> tuple[Link, dict]:
 
 
 class Sitl:
-    """Build with a config, optionally `add_task`, then `run_for`/`run_until`; `close` shuts its links and logs."""
+    """Build with a config, optionally `add_task`, then `run_for`/`run_until`; `close` joins the thread."""
 
     def __init__(self, config: SitlConfig):
         self.config = config
@@ -135,7 +135,7 @@ class Sitl:
         profile = PROFILES[config.link.profile] if config.link else PROFILES["px4"]
         self.plant = Plant(PlantConfig.from_params(values, airframe=airframe))
         self.hal = Hal(self.plant)
-        self.plant_runner = PlantRunner(self.hal, config.lockstep, config.speedup)
+        self.plant_thread = PlantThread(self.hal, config.lockstep, config.speedup)
         self.boot_unix_us = time.time_ns() // 1000  # simulated time 0, for the tlog's timestamps
         self.firmware = Firmware(self.store, self.hal, config.home, config.seed, airframe, missions,
                                  first_item_seq=1 if profile.item0_is_home else 0)
@@ -151,7 +151,7 @@ class Sitl:
         if config.log_dir is not None:
             try:
                 self._open_logs(config.log_dir)
-            except OSError:  # nothing runs yet: only files and sockets to close
+            except OSError:  # the plant thread has not started: only files and sockets to close
                 for log in self._logs:
                     log.close()
                 if self.mavlink is not None:
@@ -169,7 +169,7 @@ class Sitl:
         self._logs.append(truth_log)
         self._tasks.append(Task("truth_log", truth_log, self.config.log_rate_hz, TASK_BUDGET_US, TASK_PRIORITY))
         if self.mavlink is not None:
-            tlog = TlogWriter(self.log_run_dir / TLOG_NAME, self.plant_runner.clock.now_us, self.boot_unix_us)
+            tlog = TlogWriter(self.log_run_dir / TLOG_NAME, self.plant_thread.clock.now_us, self.boot_unix_us)
             self._logs.append(tlog)
             self.mavlink.link.recorder = tlog.record
 
@@ -205,7 +205,8 @@ class Sitl:
 
     def start(self) -> None:
         if self.scheduler is None:
-            self.scheduler = Scheduler(tuple(self._tasks), BASE_RATE_HZ, self.plant_runner.clock)
+            self.scheduler = Scheduler(tuple(self._tasks), BASE_RATE_HZ, self.plant_thread.clock)
+            self.plant_thread.start()
             self._wall_start_ns, self._cpu_start_ns = time.perf_counter_ns(), time.process_time_ns()
             self._sim_start_us = self.scheduler.start_us
 
@@ -217,7 +218,7 @@ class Sitl:
         self._sim_start_us = self.now_us()
 
     def now_us(self) -> int:
-        return self.plant_runner.clock.now_us()
+        return self.plant_thread.clock.now_us()
 
     def run_until(self, until_us: int | None) -> None:
         """Run the firmware until simulated time `until_us` (None: until `stop()` is called)."""
@@ -239,6 +240,8 @@ class Sitl:
 
     def close(self) -> None:
         self.stop()
+        if self.scheduler is not None:  # started (a Ctrl-C during boot closes an unstarted vehicle)
+            self.plant_thread.stop()
         if self.mavlink is not None:
             self.mavlink.close()
         for log in self._logs:
@@ -252,8 +255,8 @@ class Sitl:
 
     def summary(self) -> dict:
         """Achieved real-time factor, CPU use and per-task statistics from `start` (or the last
-        `reset_stats`) to the end of the last run. The CPU is the whole process's: the vehicle's own
-        when it has its process to itself, as under slidequad-sitl."""
+        `reset_stats`) to the end of the last run. The CPU is the whole process's (every thread): the
+        vehicle's own when it has its process to itself, as under slidequad-sitl."""
         wall_s = (self._wall_end_ns - self._wall_start_ns) * 1e-9
         sim_s = (self._sim_end_us - self._sim_start_us) * 1e-6
         cpu_s = (self._cpu_end_ns - self._cpu_start_ns) * 1e-9

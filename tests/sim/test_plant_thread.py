@@ -1,4 +1,4 @@
-"""The plant runner and the HAL: lockstep stepping, actuator latching, pacing in the sleeper's thread, errors."""
+"""The plant thread and the HAL: lockstep hand-off, actuator latching, pacing, errors, clean stop."""
 
 from __future__ import annotations
 
@@ -6,9 +6,8 @@ import time
 
 import pytest
 
-from firmware_sim.clock import PacedClock
 from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.plant_thread import Hal, PlantRunner
+from firmware_sim.plant_thread import Hal, PlantThread
 from slidequad_fc.messages import ActuatorCommand
 
 
@@ -19,7 +18,10 @@ def command(rotors, arms=(0.0, 0.0)):
 @pytest.fixture
 def lockstep():
     hal = Hal(Plant(PlantConfig(backend="python")))
-    return hal, PlantRunner(hal, lockstep=True)
+    runner = PlantThread(hal, lockstep=True)
+    runner.start()
+    yield hal, runner
+    runner.stop()
 
 
 def test_lockstep_sleep_runs_the_plant_exactly_to_the_wake_time(lockstep):
@@ -45,35 +47,32 @@ def test_an_actuator_command_takes_effect_on_the_next_plant_step(lockstep):
     assert truth.timestamp_us == 1000 and truth.rotor_speed_radps == hal.plant.rotor_speeds()
 
 
-def test_a_failure_in_the_plant_reaches_the_firmware_as_it_is(lockstep):
-    hal, runner = lockstep
+def test_a_failure_in_the_plant_thread_reaches_the_firmware():
+    hal = Hal(Plant(PlantConfig(backend="python")))
+    runner = PlantThread(hal, lockstep=True)
 
     def broken_step():
         raise ZeroDivisionError("boom")
     hal.plant.step = broken_step
-    with pytest.raises(ZeroDivisionError, match="boom"):
+    runner.start()
+    with pytest.raises(RuntimeError, match="plant thread failed") as info:
         runner.clock.sleep_until_us(1000)
-
-
-def test_the_paced_clock_advances_to_the_wake_time_before_sleeping_and_to_the_clock_after():
-    calls = []
-    clock = PacedClock(calls.append, speedup=20.0)
-    clock.sleep_until_us(3000)
-    # first the plant up to the wake time (ahead of the wall clock), then a catch-up to when it woke
-    assert calls[0] == 3000 and calls[1] >= 3000 and clock.now_us() >= calls[1]
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+    runner.stop()
 
 
 @pytest.mark.parametrize("speedup", [1.0, 20.0])
-def test_paced_plant_follows_the_clock_in_whole_steps_and_a_late_sleeper_catches_up(speedup):
+def test_paced_plant_advances_on_its_own_and_stops_cleanly(speedup):
     hal = Hal(Plant(PlantConfig(backend="python")))
-    runner = PlantRunner(hal, lockstep=False, speedup=speedup)
-    step_us = hal.plant.config.step_us
-    # WHEN the firmware sleeps until 5 ms: the plant has reached it (or the clock, if it woke late)
-    runner.clock.sleep_until_us(5000)
-    assert 5000 <= hal.plant.time_us <= runner.clock.now_us()
-    # WHEN it wakes for a time long past (it was busy): the plant catches up to the clock
+    runner = PlantThread(hal, lockstep=False, speedup=speedup)
+    runner.start()
+    deadline = time.monotonic() + 5.0
+    while hal.plant.time_us < 20_000 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    runner.stop()
+    stopped_at = hal.plant.time_us
+    assert stopped_at >= 20_000
+    # the plant never runs ahead of its clock by more than one step
+    assert stopped_at <= runner.clock.now_us() + hal.plant.config.step_us
     time.sleep(0.02)
-    before = runner.clock.now_us()
-    runner.clock.sleep_until_us(6000)
-    assert before - step_us < hal.plant.time_us <= runner.clock.now_us()
-    assert hal.plant.time_us % step_us == 0
+    assert hal.plant.time_us == stopped_at and not runner._thread.is_alive()
