@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 from gcs_cli import EXAMPLES, gcs, start_vehicles
 
+from gcs_scripts import mission_client as mc
 from gcs_scripts.params_file import read_params
 from gcs_scripts.plan_files import PlanItem, read_plan, write_plan
 
@@ -30,6 +31,14 @@ def _same_plan_items(a, b) -> bool:
                    for p, q in numbers):
             return False
     return True
+
+
+def _vehicle_home(vehicle) -> tuple[float, float, float]:
+    master = mc.connect(vehicle.url)
+    try:
+        return mc.home_position(master)
+    finally:
+        master.close()
 
 
 def _plan_with_a_jump(tmp_path) -> Path:
@@ -56,12 +65,13 @@ def test_plan_to_vehicle_to_waypoints_and_back_preserves_every_item(vehicle, tmp
         assert gcs("--connect", vehicle.url, "upload", str(as_wpl)).returncode == 0
         as_plan = tmp_path / f"{example}.again.plan"
         assert gcs("--connect", vehicle.url, "download", str(as_plan)).returncode == 0
-        # THEN every item survived both trips, and the files carry the vehicle's home (set where it
-        # booted, within GPS noise of the planned home), as QGC writes it
+        # THEN every item survived both trips, and the files carry the vehicle's home (where its
+        # estimate put it at boot, not the planned one), as QGC writes it
+        home = _vehicle_home(vehicle)
         for path in (as_wpl, as_plan):
             got = read_plan(path)
             assert _same_plan_items(planned, got), (example, path)
-            assert all(math.isclose(a, b, abs_tol=1e-5) for a, b in zip(got.home[:2], planned.home[:2])), got.home
+            assert got.home == pytest.approx(home, abs=1e-6), (got.home, home)
 
 
 def test_a_malformed_file_is_named_and_nothing_is_sent(vehicle, tmp_path):
