@@ -55,12 +55,13 @@ def test_paced_run_releases_every_task_on_schedule():
     with Sitl(SitlConfig(lockstep=False, speedup=10.0, seed=2)) as sitl:
         sitl.run_for(1.0)
         summary = sitl.summary()
-    # THEN every release of every task since the scheduler started was either run or counted as
-    #      skipped (none lost, none doubled), whatever the machine's load; the run's end is read
-    #      from the clock after the last tick, so up to two releases either way are in flight
+    # THEN every release of every task in the second asked for was either run or counted as
+    #      skipped (none lost, none doubled), whatever the machine's load. A late tick near the end
+    #      may also account for releases past the second, up to the run's end, which is read from
+    #      the clock after the final sleep (a loaded machine may oversleep it by milliseconds).
     for task in summary["tasks"]:
-        releases = summary["sim_time_s"] * task["rate_hz"]
-        assert releases - 2 <= task["runs"] + task["skipped"] <= releases + 2, task
+        accounted = task["runs"] + task["skipped"]
+        assert 1.0 * task["rate_hz"] - 1 <= accounted <= summary["sim_time_s"] * task["rate_hz"] + 1, task
     assert summary["sim_time_s"] >= 1.0
 
 
