@@ -157,7 +157,8 @@ def _prepare(master, sysid: int, plan: Plan | None, args) -> MissionTracker:
 
 def _flight_lines(report: dict) -> list[str]:
     lines = [f"vehicle {report['sysid']}: reached {len(report['reached'])} items"
-             f"{'' if report['all_reached'] else ' (NOT all)'}, mission time {report['mission_time_s']} s, "
+             f"{'' if report['all_reached'] else ' (NOT all)'}, mission time {report['mission_time_s']} s "
+             f"(to the last item; {report['wall_time_s']} s on this clock to the disarm), "
              f"max cross-track {report['max_cross_track_m']} m, landed {report['landed']}, "
              f"disarmed {report['disarmed']}"]
     for item in report["items"]:
