@@ -15,40 +15,16 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import socket
 import statistics
-import threading
 import time
+
+from udp_sink import telemetry_sink
 
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.messages import TrajectorySetpoint
 from slidequad_fc.trajectories import FigureEight
 
 GROUND_S = 3.0
-
-
-@contextlib.contextmanager
-def telemetry_sink():
-    """A UDP socket on loopback that swallows what the vehicle sends; yields the LinkConfig."""
-    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sink.bind(("127.0.0.1", 0))
-    sink.settimeout(0.2)
-    stop = threading.Event()
-
-    def drain():
-        while not stop.is_set():
-            try:
-                sink.recv(65535)
-            except socket.timeout:
-                pass
-    reader = threading.Thread(target=drain, daemon=True)
-    reader.start()
-    try:
-        yield LinkConfig(default_links=False, gcs=(sink.getsockname(),))
-    finally:
-        stop.set()
-        reader.join(timeout=2.0)
-        sink.close()
 
 
 def _fly(sitl: Sitl, figure_eight: bool) -> None:
@@ -102,7 +78,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     for telemetry in (False, True):
-        with telemetry_sink() if telemetry else contextlib.nullcontext() as link:
+        with telemetry_sink() if telemetry else contextlib.nullcontext() as sink:
+            link = LinkConfig(default_links=False, gcs=(sink,)) if telemetry else None
             if args.realtime_s > 0:
                 realtime(args.realtime_s, link)
             if args.lockstep_s > 0:

@@ -25,11 +25,9 @@ and after.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import resource
-import socket
 import statistics
 import subprocess
 import sys
@@ -37,33 +35,11 @@ import tempfile
 import threading
 import time
 
+from udp_sink import telemetry_sink
+
 BASE_TICK_US = 1000
 TIMEOUT_MARGIN_S = 60.0  # startup and shutdown on top of the simulated duration
 BANNER = "slidequad-sitl: vehicle on the ground"  # a vehicle prints it just before its scheduler starts
-
-
-@contextlib.contextmanager
-def telemetry_sink():
-    """A UDP socket on loopback that swallows what the vehicles send; yields its port."""
-    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sink.bind(("127.0.0.1", 0))
-    sink.settimeout(0.2)
-    stop = threading.Event()
-
-    def drain():
-        while not stop.is_set():
-            try:
-                sink.recv(65535)
-            except socket.timeout:
-                pass
-    reader = threading.Thread(target=drain, daemon=True)
-    reader.start()
-    try:
-        yield sink.getsockname()[1]
-    finally:
-        stop.set()
-        reader.join(timeout=2.0)
-        sink.close()
 
 
 def loadavg() -> str:
@@ -125,7 +101,7 @@ def main() -> None:
     print(f"{'N':>3s} {'on schedule':>11s} {'worst p99 us':>12s} {'(task)':18s} {'skipped':>7s} "
           f"{'CPU %/vehicle':>13s} {'(max)':>5s} {'whole run':>9s} {'boot spread s':>13s} {'RTF min':>7s}")
     largest, all_good = 0, True
-    with telemetry_sink() as port:
+    with telemetry_sink() as (_, port):
         for count in counts:
             summaries, cpu_s, wall_s, spread_s = run_swarm(count, args.warmup_s, args.duration_s, port)
             tasks = [(t["lateness_p99_us"], t["task"]) for s in summaries for t in s["tasks"]]

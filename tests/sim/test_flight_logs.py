@@ -266,3 +266,9 @@ def test_the_library_refuses_a_bad_log_rate_before_writing_anything(tmp_path):
     with pytest.raises(ValueError, match="must divide the firmware's 1000 Hz"):
         Sitl(SitlConfig(lockstep=True, log_dir=tmp_path / "logs", log_rate_hz=300))
     assert not (tmp_path / "logs").exists()
+
+
+def test_the_ground_station_reads_exactly_the_columns_the_vehicle_writes():
+    # gcs_scripts may not import the emulator, so it keeps its own copy of the header
+    from gcs_scripts.log_plots import TRUTH_COLUMNS
+    assert tuple(TRUTH_COLUMNS) == COLUMNS
