@@ -10,7 +10,7 @@ from typing import Callable
 
 from firmware_sim.battery import BatteryModel
 from firmware_sim.bus import Bus
-from firmware_sim.plant_thread import Hal
+from firmware_sim.hal import Hal
 from firmware_sim.scheduler import Task
 from firmware_sim.sensors import SensorSuite
 from firmware_sim.truth_feed import TruthFeed

@@ -22,7 +22,8 @@ from firmware_sim.mavlink_profiles import PROFILES
 from firmware_sim.mavlink_vehicle import MavlinkVehicle
 from firmware_sim.param_table import default_store
 from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.plant_thread import Hal, PlantThread
+from firmware_sim.hal import Hal
+from firmware_sim.plant_thread import PlantThread
 from firmware_sim.scheduler import Scheduler, Task
 from firmware_sim.state_file import VehicleStateFile
 from firmware_sim.tlog import TlogWriter

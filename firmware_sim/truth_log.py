@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 
 from firmware_sim.firmware import BASE_RATE_HZ, Firmware
-from firmware_sim.plant_thread import Hal
+from firmware_sim.hal import Hal
 
 COLUMNS = (
     "time_us", "armed", "on_ground", "ctrl_mode",

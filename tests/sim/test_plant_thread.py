@@ -7,7 +7,8 @@ import time
 import pytest
 
 from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.plant_thread import Hal, PlantThread
+from firmware_sim.hal import Hal
+from firmware_sim.plant_thread import PlantThread
 from slidequad_fc.messages import ActuatorCommand
 
 
