@@ -40,7 +40,7 @@ def _fly(sitl: Sitl, figure_eight: bool) -> None:
 
 
 def realtime(seconds: float, link: LinkConfig | None) -> None:
-    with Sitl(SitlConfig(lockstep=False, seed=1, link=link)) as sitl:
+    with Sitl(SitlConfig(seed=1, link=link)) as sitl:
         _fly(sitl, figure_eight=False)
         sitl.scheduler.reset_stats()  # measure the flight only, not the ground wait
         cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -59,7 +59,7 @@ def realtime(seconds: float, link: LinkConfig | None) -> None:
 def lockstep(seconds: float, repeats: int, link: LinkConfig | None) -> None:
     factors = []
     for _ in range(repeats):
-        with Sitl(SitlConfig(lockstep=True, seed=1, link=link)) as sitl:
+        with Sitl(SitlConfig(timing="lockstep", seed=1, link=link)) as sitl:
             _fly(sitl, figure_eight=True)
             wall0 = time.perf_counter()
             sitl.run_for(seconds)

@@ -1,8 +1,11 @@
 """Clocks: integer microseconds since boot, injected into everything that needs time.
 
 - `MonotonicClock`: the wall clock (time.monotonic_ns), optionally run N times faster.
-- `LockstepClock`: time is the plant's; sleeping hands control to the plant thread until then.
+- `LockstepClock`: time is the plant's; sleeping steps the plant (or hands it the step) until then.
 - `FakeClock`: set and advanced by tests.
+
+`releases_on_time` tells the scheduler whether waking up late is possible at all: on a lockstep
+clock every release runs at exactly its time, so there is no lateness to measure.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ class Clock(Protocol):
 class FakeClock:
     """A clock that only moves when told to (or when someone sleeps on it)."""
 
+    releases_on_time = False
+
     def __init__(self, start_us: int = 0):
         self._now_us = start_us
 
@@ -38,10 +43,16 @@ class FakeClock:
 class MonotonicClock:
     """Wall time since construction, scaled by `speedup` (1 = real time)."""
 
+    releases_on_time = False
+
     def __init__(self, speedup: float = 1.0):
         if speedup <= 0:
             raise ValueError("speedup must be positive")
         self.speedup = speedup
+        self._start_ns = time.monotonic_ns()
+
+    def restart(self) -> None:
+        """Time 0 is now."""
         self._start_ns = time.monotonic_ns()
 
     def now_us(self) -> int:
@@ -71,6 +82,8 @@ class LockstepClock:
     `advance` is the plant runner's blocking step-to function; the firmware and the plant thus
     strictly alternate, and a run is deterministic whatever the machine's load.
     """
+
+    releases_on_time = True
 
     def __init__(self, now_fn, advance_fn):
         self._now_fn = now_fn

@@ -57,6 +57,16 @@ class Hal:
                 self._command = None
             self.plant.step()
 
+    def advance_plant(self, steps: int) -> None:
+        """`steps` plant steps with the latest actuator command, under one lock acquisition."""
+        with self.lock:
+            command = self._command
+            if command is not None:
+                self.plant.set_actuators(command.rotor_speed_radps, command.arm_displacement_m)
+                self._command = None
+            for _ in range(steps):
+                self.plant.step()
+
 
 class ImuReader:
     """An accelerometer's view of the truth: the specific force averaged over the interval since

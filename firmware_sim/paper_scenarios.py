@@ -32,7 +32,7 @@ def _sitl(mode: ControlMode, feed: str, noise_deg: float, seed: int,
     params = dict(overrides or {})
     params.update({"SQ_CTRL_MODE": float(mode), "SIM_TRUTH_EST": float(feed == "truth"),
                    "SIM_TRUTH_NOISE": noise_deg if feed == "truth" else 0.0})
-    return Sitl(SitlConfig(lockstep=True, seed=seed, params=params))
+    return Sitl(SitlConfig(timing="lockstep", seed=seed, params=params))
 
 
 @dataclass

@@ -1,22 +1,32 @@
-"""A fixed-rate task table on an integer-microsecond clock (AP_Scheduler / Crazyflie style).
+"""A fixed-rate task table on an integer-microsecond clock: a cyclic executive (AP_Scheduler /
+Crazyflie style).
 
 Every task has a rate that divides the base tick and 1 000 000 us exactly, so its releases fall on
-the microsecond: task k runs at n * period_us. The scheduler sleeps on its clock until the next
-release of any task, then runs every task that is due, in priority order (lower first), and keeps
-per-task statistics: runs, budget overruns (execution time, on the CPU clock, above budget_us),
-releases skipped because the previous run was too late, and lateness against the release time.
+the microsecond: task k runs at n * period_us. The releases of the whole table repeat every
+hyperperiod (the least common multiple of the periods), so the scheduler works out once, for
+every release time inside it, which tasks are due there, in priority order (lower first): a frame.
+It then sleeps on its clock until the next frame and runs it. Per task it keeps runs, budget
+overruns (execution time, on the CPU clock, above budget_us), releases skipped, and lateness
+against the release time.
+
+On a lockstep clock (`clock.releases_on_time`) every frame runs at exactly its time: nothing is
+late, nothing is skipped, and the clock is not even read between tasks. On a wall clock a frame
+may start late: each task's lateness is measured, and when the following frames are due as well,
+every task runs once, for its latest release, and its earlier ones are counted as skipped (a late
+loop skips rather than bursts, as on a board whose loop overruns).
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
-from array import array
 from dataclasses import dataclass, field
 from typing import Callable
 
 US_PER_S = 1_000_000
-LATENESS_WINDOW = 1 << 16  # samples kept per task for the percentiles (a ring)
+EXACT_LATENESS_US = 32  # lateness below this is counted exactly; above, in buckets of 1/16 octave
+_SUB_BUCKETS = 16
 
 
 class TaskTableError(ValueError):
@@ -34,6 +44,49 @@ class Task:
     priority: int
 
 
+def _bucket(lateness_us: int) -> int:
+    if lateness_us < EXACT_LATENESS_US:
+        return lateness_us if lateness_us > 0 else 0
+    octave = lateness_us.bit_length() - 5  # >= 1: the top five bits pick the bucket
+    return EXACT_LATENESS_US + (octave - 1) * _SUB_BUCKETS + ((lateness_us >> octave) & (_SUB_BUCKETS - 1))
+
+
+def _bucket_upper_us(bucket: int) -> int:
+    if bucket < EXACT_LATENESS_US:
+        return bucket
+    octave, sub = divmod(bucket - EXACT_LATENESS_US, _SUB_BUCKETS)
+    octave += 1
+    return ((_SUB_BUCKETS + sub + 1) << octave) - 1
+
+
+@dataclass
+class LatenessHistogram:
+    """Lateness counts in buckets about 6 % wide: percentiles at a fixed cost however long the run."""
+
+    counts: dict[int, int] = field(default_factory=dict)
+    total: int = 0
+    max_us: int = 0
+
+    def add(self, lateness_us: int) -> None:
+        bucket = _bucket(lateness_us)
+        self.counts[bucket] = self.counts.get(bucket, 0) + 1
+        self.total += 1
+        if lateness_us > self.max_us:
+            self.max_us = lateness_us
+
+    def percentile_us(self, fraction: float) -> int:
+        """An upper bound of the `fraction` quantile (exact when it is below 32 us or the maximum)."""
+        if not self.total:
+            return 0
+        rank = min(self.total - 1, int(fraction * self.total))
+        seen = 0
+        for bucket in sorted(self.counts):
+            seen += self.counts[bucket]
+            if seen > rank:
+                return min(_bucket_upper_us(bucket), self.max_us)
+        return self.max_us
+
+
 @dataclass
 class TaskStats:
     name: str
@@ -44,29 +97,27 @@ class TaskStats:
     skipped: int = 0
     max_exec_us: int = 0
     total_exec_ns: int = 0
-    max_lateness_us: int = 0
-    lateness_us: array = field(default_factory=lambda: array("q"))
+    lateness: LatenessHistogram = field(default_factory=LatenessHistogram)
 
-    def record(self, lateness_us: int, exec_ns: int) -> None:
+    def reset(self) -> None:
+        self.runs = self.overruns = self.skipped = self.max_exec_us = self.total_exec_ns = 0
+        self.lateness = LatenessHistogram()
+
+    def record(self, exec_ns: int) -> None:
         self.runs += 1
-        exec_us = exec_ns // 1000
         self.total_exec_ns += exec_ns
+        exec_us = exec_ns // 1000
         if exec_us > self.budget_us:
             self.overruns += 1
         if exec_us > self.max_exec_us:
             self.max_exec_us = exec_us
-        if lateness_us > self.max_lateness_us:
-            self.max_lateness_us = lateness_us
-        if len(self.lateness_us) < LATENESS_WINDOW:
-            self.lateness_us.append(lateness_us)
-        else:
-            self.lateness_us[self.runs % LATENESS_WINDOW] = lateness_us
+
+    @property
+    def max_lateness_us(self) -> int:
+        return self.lateness.max_us
 
     def lateness_percentile_us(self, fraction: float) -> int:
-        if not self.lateness_us:
-            return 0
-        ordered = sorted(self.lateness_us)
-        return ordered[min(len(ordered) - 1, int(fraction * len(ordered)))]
+        return self.lateness.percentile_us(fraction)
 
     def summary(self) -> dict:
         return {"task": self.name, "rate_hz": US_PER_S // self.period_us, "runs": self.runs,
@@ -81,6 +132,8 @@ class TaskStats:
 def validate_task_table(tasks: tuple[Task, ...], base_rate_hz: int) -> None:
     if base_rate_hz <= 0 or US_PER_S % base_rate_hz:
         raise TaskTableError(f"base tick {base_rate_hz} Hz does not divide 1 000 000 us")
+    if not tasks:
+        raise TaskTableError("the task table is empty")
     names = set()
     for task in tasks:
         if task.name in names:
@@ -99,54 +152,92 @@ class Scheduler:
     def __init__(self, tasks: tuple[Task, ...], base_rate_hz: int, clock,
                  cpu_ns: Callable[[], int] = time.perf_counter_ns):
         validate_task_table(tasks, base_rate_hz)
-        self.base_period_us = US_PER_S // base_rate_hz
         self.clock = clock
         self._cpu_ns = cpu_ns
-        self._tasks = sorted(tasks, key=lambda t: t.priority)
+        self._on_time = getattr(clock, "releases_on_time", False)
+        ordered = sorted(tasks, key=lambda t: t.priority)
         self.stats = {t.name: TaskStats(t.name, US_PER_S // t.rate_hz, t.budget_us) for t in tasks}
+        periods = [US_PER_S // t.rate_hz for t in ordered]
+        self.hyperperiod_us = math.lcm(*periods)
+        self.frame_step_us = math.gcd(*periods)
+        # (offset in the hyperperiod, (task, its stats) due there in priority order), where any are due
+        self._frames: list[tuple[int, tuple[tuple[Task, TaskStats], ...]]] = []
+        for offset in range(0, self.hyperperiod_us, self.frame_step_us):
+            due = tuple((t, self.stats[t.name]) for t, period in zip(ordered, periods) if offset % period == 0)
+            if due:
+                self._frames.append((offset, due))
+        self._task_order = {t.name: k for k, t in enumerate(ordered)}
         self.start_us = start = clock.now_us()
-        # [task, stats, next release]: the first release is the first multiple of the period from now
-        self._entries = [[t, self.stats[t.name], -(-start // (US_PER_S // t.rate_hz)) * (US_PER_S // t.rate_hz)]
-                         for t in self._tasks]
+        # the first frame at or after boot
+        self._cycle_us = start - start % self.hyperperiod_us
+        self._frame = 0
+        while self._release_us() < start:
+            self._next_frame()
         self.stop_event = threading.Event()
 
-    def next_release_us(self) -> int:
-        return min(entry[2] for entry in self._entries)
+    def _release_us(self) -> int:
+        return self._cycle_us + self._frames[self._frame][0]
 
-    def run_due(self) -> None:
-        """Run every task whose release time has come, highest priority first."""
-        clock, cpu_ns = self.clock, self._cpu_ns
-        now = clock.now_us()
-        for entry in self._entries:
-            task, stats, release = entry
-            if release > now:
-                continue
-            period = stats.period_us
-            if now - release >= period:  # a whole period behind: run the latest release, skip the rest
-                missed = (now - release) // period
-                stats.skipped += missed
-                release += missed * period
-            started = cpu_ns()
-            task.run(release)
-            stats.record(now - release, cpu_ns() - started)
-            entry[2] = release + period
-            now = clock.now_us()
+    def _next_frame(self) -> None:
+        self._frame += 1
+        if self._frame == len(self._frames):
+            self._frame = 0
+            self._cycle_us += self.hyperperiod_us
+
+    def next_release_us(self) -> int:
+        return self._release_us()
 
     def run(self, until_us: int | None = None) -> None:
-        """Sleep until each release and run what is due, until `until_us` or `stop_event`."""
-        while not self.stop_event.is_set():
-            wake = self.next_release_us()
-            if until_us is not None and wake >= until_us:
-                self.clock.sleep_until_us(until_us)
+        """Sleep until each frame and run it, until `until_us` or `stop_event`."""
+        clock, stop = self.clock, self.stop_event
+        while not stop.is_set():
+            release = self._release_us()
+            if until_us is not None and release >= until_us:
+                clock.sleep_until_us(until_us)
                 return
-            self.clock.sleep_until_us(wake)
-            self.run_due()
+            clock.sleep_until_us(release)
+            if self._on_time:
+                self._run_on_time(self._frames[self._frame][1], release)
+                self._next_frame()
+            else:
+                self._run_late_or_not(release)
+
+    def _run_on_time(self, frame, release_us: int) -> None:
+        cpu_ns = self._cpu_ns
+        started = cpu_ns()
+        for task, stats in frame:
+            task.run(release_us)
+            ended = cpu_ns()
+            stats.record(ended - started)
+            started = ended
+
+    def _run_late_or_not(self, release_us: int) -> None:
+        """On a wall clock: run the frame, or, when later frames are due too, every task of all of
+        them once, for its latest release, counting the earlier releases as skipped."""
+        clock = self.clock
+        now = clock.now_us()
+        due: dict[str, tuple[Task, TaskStats, int]] = {}
+        while True:
+            for task, stats in self._frames[self._frame][1]:
+                if task.name in due:
+                    stats.skipped += 1
+                due[task.name] = (task, stats, release_us)
+            self._next_frame()
+            release_us = self._release_us()
+            if release_us > now:
+                break
+        cpu_ns = self._cpu_ns
+        for task, stats, release in sorted(due.values(), key=lambda entry: self._task_order[entry[0].name]):
+            stats.lateness.add(now - release)
+            started = cpu_ns()
+            task.run(release)
+            stats.record(cpu_ns() - started)
+            now = clock.now_us()
 
     def reset_stats(self) -> None:
         """Start the statistics afresh (e.g. after a warm-up)."""
-        for entry in self._entries:
-            old = entry[1]
-            entry[1] = self.stats[old.name] = TaskStats(old.name, old.period_us, old.budget_us)
+        for stats in self.stats.values():
+            stats.reset()
 
     def summaries(self) -> list[dict]:
-        return [self.stats[t.name].summary() for t in self._tasks]
+        return [self.stats[name].summary() for name in sorted(self.stats, key=self._task_order.get)]

@@ -1,6 +1,6 @@
-"""One emulated vehicle: plant thread, HAL, firmware task table and scheduler, wired together.
+"""One emulated vehicle: plant runner, HAL, firmware task table and scheduler, wired together.
 
-    with Sitl(SitlConfig(lockstep=True, seed=1)) as sitl:
+    with Sitl(SitlConfig(timing="lockstep", seed=1)) as sitl:
         sitl.firmware.arm(sitl.now_us())
         sitl.run_for(10.0)
 
@@ -16,14 +16,17 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from firmware_sim.firmware import BASE_RATE_HZ, Firmware
+from firmware_sim.hal import Hal
 from firmware_sim.mavlink_link import Link, TcpServerEndpoint, UdpEndpoint
 from firmware_sim.mavlink_profiles import PROFILES
 from firmware_sim.mavlink_vehicle import MavlinkVehicle
 from firmware_sim.param_table import default_store
+from firmware_sim.pacing import LOCKSTEP, PACED, TIMINGS, SlowPaceWarning
 from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.hal import Hal
-from firmware_sim.plant_thread import PlantThread
+from firmware_sim.plant_runner import make_plant_runner
 from firmware_sim.scheduler import Scheduler, Task
 from firmware_sim.state_file import VehicleStateFile
 from firmware_sim.tlog import TlogWriter
@@ -39,6 +42,7 @@ GCS_LOCAL_PORT, GCS_REMOTE_PORT = 18570, 14550
 API_LOCAL_PORT, API_REMOTE_PORT = 14580, 14540
 TLOG_NAME, TRUTH_LOG_NAME = "flight.tlog", "truth.csv"
 MAX_RUNS_PER_SECOND = 1000  # run directories one log dir may get within one second (suffixes _2, _3, ...)
+PACE_CHECK_RATE_HZ = 10
 
 
 @dataclass(frozen=True)
@@ -59,8 +63,8 @@ class LinkConfig:
 
 @dataclass(frozen=True)
 class SitlConfig:
-    lockstep: bool = False
-    speedup: float = 1.0
+    timing: str = PACED                   # see firmware_sim.pacing: "paced", "lockstep" or "free-running"
+    speedup: float = 1.0                  # simulated seconds per wall second asked for (not in lockstep)
     seed: int = 0
     home: GeodeticPoint = DEFAULT_HOME
     params: dict[str, float] = field(default_factory=dict)  # NAME -> value overrides, validated
@@ -69,6 +73,10 @@ class SitlConfig:
     wipe: bool = False                    # forget what state_dir holds
     log_dir: Path | None = None           # flight logs go to a new subdirectory per run; None: no logs
     log_rate_hz: int = DEFAULT_RATE_HZ    # rows per second of truth.csv
+
+    def __post_init__(self):
+        if self.timing not in TIMINGS:
+            raise ValueError(f"timing must be one of {', '.join(TIMINGS)}, not {self.timing!r}")
 
 
 def new_log_run_dir(log_dir: Path, now: datetime | None = None) -> Path:
@@ -136,7 +144,7 @@ class Sitl:
         profile = PROFILES[config.link.profile] if config.link else PROFILES["px4"]
         self.plant = Plant(PlantConfig.from_params(values, airframe=airframe))
         self.hal = Hal(self.plant)
-        self.plant_thread = PlantThread(self.hal, config.lockstep, config.speedup)
+        self.runner = make_plant_runner(self.hal, config.timing, config.speedup)
         self.boot_unix_us = time.time_ns() // 1000  # simulated time 0, for the tlog's timestamps
         self.firmware = Firmware(self.store, self.hal, config.home, config.seed, airframe, missions,
                                  first_item_seq=1 if profile.item0_is_home else 0)
@@ -158,6 +166,8 @@ class Sitl:
                 if self.mavlink is not None:
                     self.mavlink.close()
                 raise
+        self._pace_warning = SlowPaceWarning(self.runner.meter)
+        self._tasks.append(Task("pace_monitor", self._check_pace, PACE_CHECK_RATE_HZ, 100, 40))
         self.scheduler: Scheduler | None = None
         self._wall_start_ns = self._wall_end_ns = 0
         self._sim_start_us = self._sim_end_us = 0
@@ -170,7 +180,7 @@ class Sitl:
         self._logs.append(truth_log)
         self._tasks.append(Task("truth_log", truth_log, self.config.log_rate_hz, TASK_BUDGET_US, TASK_PRIORITY))
         if self.mavlink is not None:
-            tlog = TlogWriter(self.log_run_dir / TLOG_NAME, self.plant_thread.clock.now_us, self.boot_unix_us)
+            tlog = TlogWriter(self.log_run_dir / TLOG_NAME, self.runner.clock.now_us, self.boot_unix_us)
             self._logs.append(tlog)
             self.mavlink.link.recorder = tlog.record
 
@@ -189,12 +199,23 @@ class Sitl:
         except OSError as exc:  # a full disk must not take the vehicle down
             print(f"slidequad: could not save state: {exc}", file=sys.stderr)
 
+    def _check_pace(self, now_us: int) -> None:
+        """Warn the console and the ground station when the machine cannot keep the pace asked."""
+        text = self._pace_warning.check()
+        if text is None:
+            return
+        print(f"slidequad: {text}", file=sys.stderr, flush=True)
+        if self.mavlink is not None:
+            severity = mavlink.MAV_SEVERITY_WARNING if self._pace_warning.warned else mavlink.MAV_SEVERITY_INFO
+            self.mavlink.status_text(severity, text)
+
     def _load_permille(self) -> int:
         """The share of time the firmware's tasks take, from their mean execution times."""
         if self.scheduler is None:
             return 0
         busy = sum(s.total_exec_ns / s.runs * (1e6 / s.period_us) for s in self.scheduler.stats.values() if s.runs)
-        return min(1000, int(busy / 1e9 * 1000 * (self.config.speedup if not self.config.lockstep else 1.0)))
+        factor = self.runner.meter.factor or 1.0
+        return min(1000, int(busy / 1e9 * 1000 * factor))
 
     def endpoints(self) -> list[str]:
         return self.mavlink.link.describe() if self.mavlink else []
@@ -206,8 +227,8 @@ class Sitl:
 
     def start(self) -> None:
         if self.scheduler is None:
-            self.scheduler = Scheduler(tuple(self._tasks), BASE_RATE_HZ, self.plant_thread.clock)
-            self.plant_thread.start()
+            self.runner.start()
+            self.scheduler = Scheduler(tuple(self._tasks), BASE_RATE_HZ, self.runner.clock)
             self._wall_start_ns, self._cpu_start_ns = time.perf_counter_ns(), time.process_time_ns()
             self._sim_start_us = self.scheduler.start_us
 
@@ -219,7 +240,7 @@ class Sitl:
         self._sim_start_us = self.now_us()
 
     def now_us(self) -> int:
-        return self.plant_thread.clock.now_us()
+        return self.runner.clock.now_us()
 
     def run_until(self, until_us: int | None) -> None:
         """Run the firmware until simulated time `until_us` (None: until `stop()` is called)."""
@@ -242,7 +263,7 @@ class Sitl:
     def close(self) -> None:
         self.stop()
         if self.scheduler is not None:  # started (a Ctrl-C during boot closes an unstarted vehicle)
-            self.plant_thread.stop()
+            self.runner.stop()
         if self.mavlink is not None:
             self.mavlink.close()
         for log in self._logs:
@@ -261,8 +282,14 @@ class Sitl:
         wall_s = (self._wall_end_ns - self._wall_start_ns) * 1e-9
         sim_s = (self._sim_end_us - self._sim_start_us) * 1e-6
         cpu_s = (self._cpu_end_ns - self._cpu_start_ns) * 1e-9
-        return {"sim_time_s": round(sim_s, 3), "wall_time_s": round(wall_s, 3),
-                "real_time_factor": round(sim_s / wall_s, 2) if wall_s > 0 else None,
+        tasks = self.scheduler.summaries() if self.scheduler else []
+        return {"timing": self.config.timing,
+                "speedup_requested": None if self.config.timing == LOCKSTEP else self.config.speedup,
+                "sim_time_s": round(sim_s, 3), "wall_time_s": round(wall_s, 3),
+                "real_time_factor": round(sim_s / wall_s, 3) if wall_s > 0 else None,
                 "cpu_percent": round(100 * cpu_s / wall_s, 1) if wall_s > 0 else None,
+                "cpu_ms_per_sim_s": round(1000 * cpu_s / sim_s, 2) if sim_s > 0 else None,
+                "skipped_releases": sum(t["skipped"] for t in tasks),
+                "pace_dilations": getattr(self.runner, "dilations", 0),
                 "log_dir": str(self.log_run_dir) if self.log_run_dir else None,
-                "tasks": self.scheduler.summaries() if self.scheduler else []}
+                "tasks": tasks}

@@ -1,7 +1,8 @@
 """`slidequad-sitl`: boot the emulated vehicle (on the ground, disarmed) and run it until stopped.
 
     slidequad-sitl                       # real time, MAVLink to 127.0.0.1:14550 (GCS) and :14540 (API)
-    slidequad-sitl --speedup 5           # paced at 5x the wall clock
+    slidequad-sitl --speedup 5           # paced at 5x the wall clock (slower if the machine cannot keep up)
+    slidequad-sitl --free-running        # the plant on the wall clock; late releases skipped (timing studies)
     slidequad-sitl --gcs 192.168.1.20:14550 --tcp 5760 --profile ardupilot
     slidequad-sitl --lockstep --duration 60 --seed 3 --param SQ_CTRL_MODE=1
     slidequad-sitl --count 3 --gcs 127.0.0.1:14550   # three vehicles, system ids 1-3, 3 m apart
@@ -24,6 +25,7 @@ from pathlib import Path
 from firmware_sim import swarm
 from firmware_sim.cli_args import param_assignment
 from firmware_sim.mavlink_profiles import PROFILES
+from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED
 from firmware_sim.scheduler import Task
 from firmware_sim.sitl import DEFAULT_HOME, LinkConfig, Sitl, SitlConfig
 from firmware_sim.truth_log import DEFAULT_RATE_HZ, check_rate
@@ -90,9 +92,16 @@ def _log_rate(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="slidequad-sitl", description=__doc__.split("\n\n")[0])
-    pacing = parser.add_mutually_exclusive_group()
-    pacing.add_argument("--lockstep", action="store_true", help="firmware and plant alternate, flat out")
-    pacing.add_argument("--speedup", type=_positive, default=1.0, help="pace at N x real time")
+    timing = parser.add_argument_group("timing (default: paced lockstep at 1x; see docs/timing.md)")
+    flat_or_free = timing.add_mutually_exclusive_group()
+    flat_or_free.add_argument("--lockstep", action="store_true",
+                              help="flat out: firmware and plant alternate with no waiting (deterministic)")
+    flat_or_free.add_argument("--free-running", action="store_true",
+                              help="the plant keeps wall-clock time and late releases are skipped, as on an "
+                              "overloaded board (timing studies: on a loaded machine the flight changes)")
+    timing.add_argument("--speedup", type=_positive, metavar="N",
+                        help="simulated seconds per wall second (default 1); paced, a machine too slow for it "
+                        "runs slower instead, and says so")
     parser.add_argument("--duration", type=_positive, metavar="S", help="simulated seconds, then exit with a summary")
     parser.add_argument("--stats-after", type=_non_negative, default=0.0, metavar="S",
                         help="leave the first S simulated seconds (boot and first calls; with --count, the other "
@@ -136,6 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def timing_of(args) -> str:
+    return LOCKSTEP if args.lockstep else FREE_RUNNING if args.free_running else PACED
+
+
 class StatusLine:
     """A task that prints one line of vehicle and loop health every `interval_s` wall seconds."""
 
@@ -152,19 +165,27 @@ class StatusLine:
         status, state = bus.latest("vehicle_status"), bus.latest("vehicle_state")
         n, e, d = state.position_ned_m if state else (math.nan,) * 3
         stats = self.sitl.scheduler.stats.values()
-        worst = max(s.lateness_percentile_us(0.99) for s in stats)
         overruns = sum(s.overruns for s in stats)
+        meter = self.sitl.runner.meter
+        pace = f"x{meter.factor:.2f}" if meter.factor is not None else "x-"
+        if meter.requested is not None:
+            pace += f" of {meter.requested:g}"
+        if self.sitl.config.timing == FREE_RUNNING:
+            worst = max(s.lateness_percentile_us(0.99) for s in stats)
+            pace += f", late p99 {worst} us, skipped {sum(s.skipped for s in stats)}"
         print(f"t={now_us / 1e6:9.2f}s mode={status.control_mode.name.lower():12s} "
               f"{'ARMED   ' if status.armed else 'DISARMED'} pos N/E/D={n:7.2f} {e:7.2f} {d:7.2f} m "
-              f"loop p99 late {worst} us overruns {overruns}", file=self.out, flush=True)
+              f"{pace}, overruns {overruns}", file=self.out, flush=True)
 
 
 def _print_summary(summary: dict, as_json: bool) -> None:
     if as_json:
         print(json.dumps(summary))
         return
+    asked = summary["speedup_requested"]
     print(f"simulated {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall: "
-          f"real-time factor {summary['real_time_factor']}x")
+          f"real-time factor {summary['real_time_factor']}x" + (f" ({asked:g}x asked)" if asked else "")
+          + f", {summary['skipped_releases']} releases skipped, CPU {summary['cpu_percent']} % of a core")
     print(f"{'task':18s} {'Hz':>5s} {'runs':>8s} {'overruns':>8s} {'skipped':>7s} {'mean us':>8s} "
           f"{'late p50':>8s} {'p99':>6s} {'max':>7s}")
     for t in summary["tasks"]:
@@ -173,7 +194,8 @@ def _print_summary(summary: dict, as_json: bool) -> None:
 
 
 def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
-    pacing = "lockstep" if args.lockstep else f"{args.speedup:g}x real time"
+    pacing = {LOCKSTEP: "lockstep (flat out)", PACED: f"paced lockstep at {config.speedup:g}x",
+              FREE_RUNNING: f"free-running at {config.speedup:g}x (late releases skipped)"}[config.timing]
     logs = f"; logs in {sitl.log_run_dir}" if sitl.log_run_dir is not None else ""
     print(f"slidequad-sitl: vehicle on the ground, disarmed, at {config.home.lat_deg:.7f} "
           f"{config.home.lon_deg:.7f} {config.home.alt_m:.1f} m; {pacing}, seed {args.seed}{logs}", flush=True)
@@ -195,7 +217,10 @@ def _run(sitl: Sitl, duration_s: float | None, stats_after_s: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.lockstep and args.speedup is not None:
+        parser.error("--lockstep runs flat out; it takes no --speedup")
     if args.instance < 0 or args.instance > 254:
         print("slidequad-sitl: --instance must be 0..254", file=sys.stderr)
         return 2
@@ -210,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     link = None if args.no_mavlink else LinkConfig(args.instance, args.profile, not args.no_default_links,
                                                    tuple(args.gcs), tuple(args.listen), tuple(args.tcp))
     state_dir = args.state_dir or default_state_dir(args.instance)
-    config = SitlConfig(lockstep=args.lockstep, speedup=args.speedup, seed=args.seed, home=args.home,
+    config = SitlConfig(timing=timing_of(args), speedup=args.speedup or 1.0, seed=args.seed, home=args.home,
                         params=dict(args.param), link=link, state_dir=state_dir, wipe=args.wipe,
                         log_dir=None if args.no_log else args.log_dir or state_dir / "logs",
                         log_rate_hz=args.log_rate)

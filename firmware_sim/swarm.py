@@ -39,7 +39,7 @@ FORWARDED = {signal.SIGINT: signal.SIGINT, signal.SIGTERM: signal.SIGTERM, signa
 
 # every option of sitl_cli's parser, by dest: how child_argv passes it on (a new option must be added here)
 PER_VEHICLE = {"instance", "seed", "home", "listen", "tcp", "state_dir", "log_dir"}
-PASSED_THROUGH = {"lockstep", "speedup", "duration", "stats_after", "param", "profile", "gcs", "no_default_links",
+PASSED_THROUGH = {"lockstep", "free_running", "speedup", "duration", "stats_after", "param", "profile", "gcs", "no_default_links",
                   "no_mavlink", "wipe", "no_log", "log_rate", "status_interval", "json_summary"}
 SUPERVISOR_ONLY = {"count", "spacing"}
 
@@ -75,7 +75,8 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
             f"--home={home.lat_deg!r},{home.lon_deg!r},{home.alt_m!r}", "--profile", args.profile,
             "--log-rate", str(args.log_rate), "--status-interval", repr(args.status_interval),
             "--stats-after", repr(args.stats_after)]
-    argv += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
+    if args.speedup is not None:
+        argv += ["--speedup", repr(args.speedup)]
     if args.duration:
         argv += ["--duration", repr(args.duration)]
     for name, value in args.param:
@@ -90,7 +91,7 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
         argv += ["--state-dir", str(Path(args.state_dir) / f"instance-{instance}")]
     if args.log_dir is not None:
         argv += ["--log-dir", str(Path(args.log_dir) / f"instance-{instance}")]
-    for flag in ("no_default_links", "no_mavlink", "wipe", "no_log", "json_summary"):
+    for flag in ("lockstep", "free_running", "no_default_links", "no_mavlink", "wipe", "no_log", "json_summary"):
         if getattr(args, flag):
             argv.append("--" + flag.replace("_", "-"))
     return argv

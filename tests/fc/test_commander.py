@@ -332,7 +332,7 @@ def test_closed_loop_the_papers_mission_with_a_landing_on_the_full_sitl_runtime(
 
     items = [waypoint(seq, north, east, up) for seq, (north, east, up) in enumerate(PAPER_WAYPOINTS_M)]
     items.append(global_item(4, mavlink.MAV_CMD_NAV_LAND, 2.0, 3.0, 0.0))
-    with Sitl(SitlConfig(lockstep=True, params={"SIM_TRUTH_EST": 1.0})) as sitl:
+    with Sitl(SitlConfig(timing="lockstep", params={"SIM_TRUTH_EST": 1.0})) as sitl:
         firmware = sitl.firmware
         events, errors = [], []
 

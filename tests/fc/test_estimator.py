@@ -68,7 +68,7 @@ def _fly(hover_s: float, laps: int = 0, seed: int = 1, variants=None) -> dict[st
     take_off_us = round(GROUND_S * 1e6)
     tracking_us = take_off_us + round(hover_s * 1e6)
     end_us = tracking_us + round(laps * trajectory.period_s * 1e6)
-    with Sitl(SitlConfig(lockstep=True, seed=seed, params={"SIM_TRUTH_EST": 1.0, "SIM_TRUTH_NOISE": 2.0})) as sitl:
+    with Sitl(SitlConfig(timing="lockstep", seed=seed, params={"SIM_TRUTH_EST": 1.0, "SIM_TRUTH_NOISE": 2.0})) as sitl:
         imu = sitl.hal.imu_reader()  # our own accelerometer view, ground impulses included
 
         def probe(t):

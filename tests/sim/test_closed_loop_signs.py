@@ -22,7 +22,7 @@ class Flight:
     """An armed vehicle in hover, steered to `target`; `time_us` counts from arming."""
 
     def __init__(self, mode, **overrides):
-        self.sitl = Sitl(SitlConfig(lockstep=True, params={"SQ_CTRL_MODE": mode, "SIM_TRUTH_EST": 1.0,
+        self.sitl = Sitl(SitlConfig(timing="lockstep", params={"SQ_CTRL_MODE": mode, "SIM_TRUTH_EST": 1.0,
                                                            **overrides}))
         self.plant, self.store = self.sitl.plant, self.sitl.store
         self.cascade = self.sitl.firmware.cascade

@@ -66,7 +66,7 @@ def flight(tmp_path_factory):
     """One logged flight; yields what the test side saw, for comparison with the logs."""
     log_dir = tmp_path_factory.mktemp("logs")
     port = free_udp_port()
-    config = SitlConfig(lockstep=True, seed=1, log_dir=log_dir, log_rate_hz=LOG_RATE_HZ,
+    config = SitlConfig(timing="lockstep", seed=1, log_dir=log_dir, log_rate_hz=LOG_RATE_HZ,
                         link=LinkConfig(default_links=False, listen=(("127.0.0.1", port),)))
     plant_rows = []
     clients = [mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=s, source_component=c)
@@ -214,7 +214,7 @@ def test_run_directories_are_named_by_time_and_never_reused(tmp_path):
 
 def test_without_a_log_dir_nothing_is_written(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    with Sitl(SitlConfig(lockstep=True, state_dir=tmp_path / "state")) as sitl:
+    with Sitl(SitlConfig(timing="lockstep", state_dir=tmp_path / "state")) as sitl:
         sitl.run_for(0.5)
         assert sitl.log_run_dir is None and sitl.summary()["log_dir"] is None
     assert not [p for p in tmp_path.rglob("*") if p.is_file() and p.suffix in (".csv", ".tlog")]
@@ -264,7 +264,7 @@ def test_a_log_rate_the_scheduler_cannot_run_is_refused_clearly(rate, capsys):
 
 def test_the_library_refuses_a_bad_log_rate_before_writing_anything(tmp_path):
     with pytest.raises(ValueError, match="must divide the firmware's 1000 Hz"):
-        Sitl(SitlConfig(lockstep=True, log_dir=tmp_path / "logs", log_rate_hz=300))
+        Sitl(SitlConfig(timing="lockstep", log_dir=tmp_path / "logs", log_rate_hz=300))
     assert not (tmp_path / "logs").exists()
 
 

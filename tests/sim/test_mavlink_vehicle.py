@@ -60,7 +60,7 @@ class Gcs:
 @pytest.fixture
 def gcs():
     port = free_udp_port()
-    sitl = Sitl(SitlConfig(lockstep=True, seed=1, link=LinkConfig(default_links=False, listen=(("127.0.0.1", port),))))
+    sitl = Sitl(SitlConfig(timing="lockstep", seed=1, link=LinkConfig(default_links=False, listen=(("127.0.0.1", port),))))
     client = Gcs(sitl, port)
     client.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     client.run(0.1)

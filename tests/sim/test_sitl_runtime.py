@@ -2,30 +2,57 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 import signal
 import subprocess
 import sys
+import threading
 
 import pytest
 
 from firmware_sim import sitl_cli
+from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED
 from firmware_sim.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc.messages import TrajectorySetpoint
 
 
-def fly_and_trace(seed: int, seconds: float = 4.0) -> list[tuple]:
+def fly_and_trace(seed: int, seconds: float = 4.0, timing: str = LOCKSTEP, speedup: float = 1.0,
+                  during=contextlib.nullcontext) -> list[tuple]:
     """Arm on the estimator after 3 s on the ground, climb to 1 m, trace truth at 100 Hz."""
     trace = []
-    with Sitl(SitlConfig(lockstep=True, seed=seed)) as sitl:
+    with Sitl(SitlConfig(timing=timing, speedup=speedup, seed=seed)) as sitl:
         sitl.add_task(Task("trace", lambda now: trace.append(tuple(sitl.plant.state)), 100, 500, 90))
-        sitl.run_for(3.0)
-        sitl.firmware.setpoint_source = lambda now_us, state: TrajectorySetpoint(now_us, (0.3, 0.0, -1.0))
-        sitl.firmware.arm(sitl.now_us())
-        sitl.run_for(seconds)
+        with during():
+            sitl.run_for(3.0)
+            sitl.firmware.setpoint_source = lambda now_us, state: TrajectorySetpoint(now_us, (0.3, 0.0, -1.0))
+            sitl.firmware.arm(sitl.now_us())
+            sitl.run_for(seconds)
+        summary = sitl.summary()
+    assert summary["skipped_releases"] == 0
+    assert {t["task"]: t["runs"] for t in summary["tasks"]}["sensors_imu"] == 250 * (3 + seconds)
     return trace
+
+
+@contextlib.contextmanager
+def cpu_hog_thread():
+    """A thread that wants the CPU (and the GIL) all the time, as a busy neighbour would."""
+    stop = threading.Event()
+
+    def spin():
+        n = 0
+        while not stop.is_set():
+            n += 1
+    hog = threading.Thread(target=spin, daemon=True)
+    hog.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        hog.join(timeout=5.0)
 
 
 def test_lockstep_runs_are_bit_for_bit_repeatable_and_the_seed_matters():
@@ -37,8 +64,23 @@ def test_lockstep_runs_are_bit_for_bit_repeatable_and_the_seed_matters():
     assert first[-1][2] < -0.8
 
 
+def test_the_plant_stepped_inline_in_a_thread_or_paced_at_1x_flies_the_same_flight_bit_for_bit():
+    inline = fly_and_trace(5, seconds=2.0)
+    # the plant in its own thread, flat out, and paced to the wall clock at 1x: same alternation, same flight
+    assert fly_and_trace(5, seconds=2.0, timing=PACED, speedup=math.inf) == inline
+    assert fly_and_trace(5, seconds=2.0, timing=PACED, speedup=1.0) == inline
+
+
+def test_a_paced_vehicle_beside_a_cpu_hog_slows_down_but_skips_no_release_and_flies_the_same_flight():
+    # GIVEN the flight flown flat out
+    reference = fly_and_trace(3, seconds=1.5)
+    # WHEN it is flown paced at 1x while another thread of the process spins for the CPU and the GIL
+    # THEN no release of any task is skipped (fly_and_trace counts them) and the flight is the same, bit for bit
+    assert fly_and_trace(3, seconds=1.5, timing=PACED, during=cpu_hog_thread) == reference
+
+
 def test_the_vehicle_boots_disarmed_at_rest_on_the_ground_and_the_estimator_aligns():
-    with Sitl(SitlConfig(lockstep=True, seed=1)) as sitl:
+    with Sitl(SitlConfig(timing="lockstep", seed=1)) as sitl:
         sitl.run_for(5.0)
         bus = sitl.firmware.bus
         assert not bus.latest("vehicle_status").armed
@@ -50,19 +92,20 @@ def test_the_vehicle_boots_disarmed_at_rest_on_the_ground_and_the_estimator_alig
         assert max(abs(a - b) for a, b in zip(estimate.position_ned_m, truth.position_ned_m)) < 1.0
 
 
-def test_paced_run_releases_every_task_on_schedule():
-    # GIVEN the stack paced at 10x real time for one simulated second
-    with Sitl(SitlConfig(lockstep=False, speedup=10.0, seed=2)) as sitl:
+def test_a_free_running_run_accounts_for_every_release_run_or_skipped():
+    # GIVEN the stack free-running on the wall clock at 10x for one simulated second
+    with Sitl(SitlConfig(timing=FREE_RUNNING, speedup=10.0, seed=2)) as sitl:
         sitl.run_for(1.0)
         summary = sitl.summary()
     # THEN every release of every task in the second asked for was either run or counted as
-    #      skipped (none lost, none doubled), whatever the machine's load. A late tick near the end
-    #      may also account for releases past the second, up to the run's end, which is read from
-    #      the clock after the final sleep (a loaded machine may oversleep it by milliseconds).
+    #      skipped (none lost, none doubled), whatever the machine's load, and every task ran. A late tick
+    #      near the end may also account for releases past the second, up to the run's end, which is read
+    #      from the clock after the final sleep (a loaded machine may oversleep it by milliseconds).
     for task in summary["tasks"]:
         accounted = task["runs"] + task["skipped"]
         assert 1.0 * task["rate_hz"] - 1 <= accounted <= summary["sim_time_s"] * task["rate_hz"] + 1, task
-    assert summary["sim_time_s"] >= 1.0
+        assert task["runs"] > 0, task
+    assert summary["sim_time_s"] >= 1.0 and summary["timing"] == FREE_RUNNING
 
 
 def test_cli_runs_a_lockstep_duration_and_prints_a_summary(capsys, tmp_path):
@@ -70,7 +113,7 @@ def test_cli_runs_a_lockstep_duration_and_prints_a_summary(capsys, tmp_path):
                           "--no-mavlink", "--state-dir", str(tmp_path),
                           "--seed", "4", "--param", "SQ_CTRL_MODE=1", "--home=-35.36,149.16,584"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
-    assert "on the ground, disarmed, at -35.3600000 149.1600000 584.0 m; lockstep, seed 4" in out[0]
+    assert "on the ground, disarmed, at -35.3600000 149.1600000 584.0 m; lockstep (flat out), seed 4" in out[0]
     summary = json.loads(out[-1])
     assert summary["sim_time_s"] == pytest.approx(2.0, abs=0.002)
     runs = {t["task"]: t["runs"] for t in summary["tasks"]}

@@ -1,0 +1,75 @@
+"""The three ways simulated time can relate to the wall clock, and the meter of how fast it went.
+
+- `PACED` (the default): paced lockstep. The plant owns simulated time: the firmware and the plant
+  strictly alternate, and after each hand-off the plant waits until the wall clock has caught up
+  with simulated time / speed-up. No release is ever late or skipped; a process that cannot keep
+  up makes simulated time run slower than asked, and the flight stays the same flight.
+- `LOCKSTEP`: the same alternation, flat out (no waiting): tests, benchmarks, studies.
+- `FREE_RUNNING`: the plant keeps wall-clock time on its own and the firmware is released by the
+  wall clock; a late release is skipped and counted, as on a board whose loop overruns. For timing
+  studies only: on a loaded machine the flight changes.
+
+`PaceMeter` measures the achieved factor (simulated seconds per wall second) over one-second wall
+windows, so a GCS user can be told when the machine is too slow for the speed asked.
+"""
+
+from __future__ import annotations
+
+import time
+
+PACED, LOCKSTEP, FREE_RUNNING = "paced", "lockstep", "free-running"
+TIMINGS = (PACED, LOCKSTEP, FREE_RUNNING)
+
+WINDOW_NS = 1_000_000_000  # the achieved factor is measured over windows of this much wall time
+SLOW_FRACTION = 0.9        # below this share of the requested factor, a window counts as slow
+
+
+class PaceMeter:
+    """Achieved factor of simulated time over the wall clock, per one-second wall window.
+
+    `note(sim_us)` is called once per hand-off by whoever advances simulated time; it is two
+    comparisons unless a window has closed. `requested` is the speed-up asked for (None: flat out).
+    """
+
+    def __init__(self, requested: float | None, sim_us: int = 0, wall_ns=time.monotonic_ns):
+        self.requested = requested
+        self._wall_ns = wall_ns
+        self._window_sim_us = sim_us
+        self._window_start_ns = wall_ns()
+        self._window_end_ns = self._window_start_ns + WINDOW_NS
+        self.factor: float | None = None  # of the last closed window
+        self.slow_windows = 0             # consecutive closed windows below SLOW_FRACTION of requested
+
+    def note(self, sim_us: int) -> None:
+        now_ns = self._wall_ns()
+        if now_ns < self._window_end_ns:
+            return
+        self.factor = (sim_us - self._window_sim_us) * 1000 / (now_ns - self._window_start_ns)
+        slow = self.requested is not None and self.factor < SLOW_FRACTION * self.requested
+        self.slow_windows = self.slow_windows + 1 if slow else 0
+        self._window_sim_us, self._window_start_ns = sim_us, now_ns
+        self._window_end_ns = now_ns + WINDOW_NS
+
+
+SLOW_WARNING_WINDOWS = 5  # consecutive slow windows (wall seconds) before the user is told
+
+
+class SlowPaceWarning:
+    """Tells the user, once, when simulated time has stayed below 90 % of the speed asked for 5 s,
+    and once when it is back: `check()` returns the text to show, or None."""
+
+    def __init__(self, meter: PaceMeter):
+        self.meter = meter
+        self.warned = False
+
+    def check(self) -> str | None:
+        meter = self.meter
+        if meter.requested is None or meter.factor is None:
+            return None
+        if not self.warned and meter.slow_windows >= SLOW_WARNING_WINDOWS:
+            self.warned = True
+            return f"Sim slow: {meter.factor:.2f}x of {meter.requested:g}x (CPU busy)"
+        if self.warned and meter.slow_windows == 0:
+            self.warned = False
+            return f"Sim pace back: {meter.factor:.2f}x of {meter.requested:g}x"
+        return None

@@ -1,0 +1,146 @@
+"""The plant runners: lockstep hand-off inline and in a thread, pacing to a (fake) wall clock, time
+dilation when the process falls behind, free-running on the wall clock, errors, clean stops."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from firmware_sim.hal import Hal
+from firmware_sim.plant import Plant, PlantConfig
+from firmware_sim.plant_runner import FreeRunningPlantThread, InlinePlant, PacedPlantThread
+from slidequad_fc.messages import ActuatorCommand
+
+
+def command(rotors, arms=(0.0, 0.0)):
+    return ActuatorCommand(0, tuple(rotors), tuple(arms), (0.0, 0.0, 0.0))
+
+
+def new_hal() -> Hal:
+    return Hal(Plant(PlantConfig(backend="python")))
+
+
+class FakeWall:
+    """A wall clock and a sleep that advances it, so pacing is checked without waiting."""
+
+    def __init__(self):
+        self.ns = 10_000_000_000
+        self.slept_ns: list[int] = []
+
+    def now_ns(self) -> int:
+        return self.ns
+
+    def sleep(self, seconds: float) -> None:
+        self.slept_ns.append(round(seconds * 1e9))
+        self.ns += round(seconds * 1e9)
+
+
+@pytest.fixture(params=["inline", "thread"])
+def lockstep(request):
+    hal = new_hal()
+    runner = InlinePlant(hal) if request.param == "inline" else PacedPlantThread(hal, speedup=float("inf"))
+    runner.start()
+    yield hal, runner
+    runner.stop()
+
+
+def test_a_lockstep_sleep_runs_the_plant_exactly_to_the_wake_time(lockstep):
+    hal, runner = lockstep
+    # WHEN the firmware sleeps until 5 ms, then 12 ms
+    runner.clock.sleep_until_us(5000)
+    assert hal.plant.time_us == 5000 and runner.clock.now_us() == 5000
+    runner.clock.sleep_until_us(12_000)
+    # THEN the plant has taken exactly 12 steps of 1 ms, and sleeping into the past does nothing
+    assert hal.plant.time_us == 12_000
+    runner.clock.sleep_until_us(3000)
+    assert hal.plant.time_us == 12_000
+
+
+def test_an_actuator_command_takes_effect_on_the_next_plant_step(lockstep):
+    hal, runner = lockstep
+    w_h = hal.plant.hover_speed_radps()
+    hal.write_actuators(command((2 * w_h,) * 4))
+    assert hal.plant.rotor_speeds() == (0.0, 0.0, 0.0, 0.0)
+    runner.clock.sleep_until_us(1000)
+    assert all(w > 0.0 for w in hal.plant.rotor_speeds())
+    truth = hal.sample_truth()
+    assert truth.timestamp_us == 1000 and truth.rotor_speed_radps == hal.plant.rotor_speeds()
+
+
+def test_a_failure_in_the_plant_thread_reaches_the_firmware():
+    hal = new_hal()
+    runner = PacedPlantThread(hal)
+
+    def broken_advance(steps):
+        raise ZeroDivisionError("boom")
+    hal.advance_plant = broken_advance
+    runner.start()
+    with pytest.raises(RuntimeError, match="plant thread failed") as info:
+        runner.clock.sleep_until_us(1000)
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+    runner.stop()
+    assert not runner._thread.is_alive()
+
+
+def test_paced_hand_backs_are_held_to_the_wall_clock_at_the_requested_speed():
+    # GIVEN a paced runner at 2x on a fake wall clock
+    wall = FakeWall()
+    hal = new_hal()
+    runner = PacedPlantThread(hal, speedup=2.0, wall_ns=wall.now_ns, sleep=wall.sleep)
+    runner.start()
+    try:
+        start_ns = wall.ns
+        runner.clock.sleep_until_us(4000)  # the first hand-off starts the pace
+        # WHEN the firmware asks for ten more 4 ms cycles, each taking no time
+        for k in range(2, 12):
+            runner.clock.sleep_until_us(4000 * k)
+        # THEN each hand-back waited until its simulated time / 2 on the wall clock: 2 ms per cycle
+        assert wall.slept_ns == [2_000_000] * 10
+        assert wall.ns - start_ns == 20_000_000 and hal.plant.time_us == 44_000
+        assert runner.dilations == 0
+    finally:
+        runner.stop()
+
+
+def test_a_stalled_process_catches_up_a_short_debt_and_dilates_time_after_a_long_one():
+    wall = FakeWall()
+    hal = new_hal()
+    runner = PacedPlantThread(hal, speedup=1.0, wall_ns=wall.now_ns, sleep=wall.sleep)
+    runner.start()
+    try:
+        runner.clock.sleep_until_us(4000)
+        # WHEN the process loses 50 ms of wall time (less than the debt it may repay)
+        wall.ns += 50_000_000
+        for k in range(2, 20):
+            runner.clock.sleep_until_us(4000 * k)
+        # THEN it runs flat out until it is back on its pace, then waits 4 ms a cycle again
+        assert wall.slept_ns[:1] == [2_000_000] and wall.slept_ns[1:] == [4_000_000] * (len(wall.slept_ns) - 1)
+        assert runner.dilations == 0
+        # WHEN it then loses a whole second
+        wall.slept_ns.clear()
+        wall.ns += 1_000_000_000
+        for k in range(20, 30):
+            runner.clock.sleep_until_us(4000 * k)
+        # THEN simulated time has run slower for good (no burst to repay it) and the pace goes on from there
+        assert runner.dilations == 1
+        assert wall.slept_ns == [4_000_000] * 9
+    finally:
+        runner.stop()
+
+
+@pytest.mark.parametrize("speedup", [1.0, 20.0])
+def test_a_free_running_plant_advances_on_its_own_and_stops_cleanly(speedup):
+    hal = new_hal()
+    runner = FreeRunningPlantThread(hal, speedup=speedup)
+    runner.start()
+    deadline = time.monotonic() + 5.0
+    while hal.plant.time_us < 20_000 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    runner.stop()
+    stopped_at = hal.plant.time_us
+    assert stopped_at >= 20_000
+    # the plant never runs ahead of its clock by more than one step
+    assert stopped_at <= runner.clock.now_us() + hal.plant.config.step_us
+    time.sleep(0.02)
+    assert hal.plant.time_us == stopped_at and not runner._thread.is_alive()
