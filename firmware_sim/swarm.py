@@ -1,7 +1,10 @@
 """`slidequad-sitl --count N`: N vehicles, each its own `slidequad-sitl` process, under one supervisor.
 
-A process per vehicle, as PX4's multi-vehicle SITL runs one px4 per instance: each gets its own
-interpreter (its own GIL, so N vehicles use N cores) and fails alone. Vehicle k (0-based) is
+A process per vehicle, as PX4's multi-vehicle SITL runs one px4 per instance: each has its own
+interpreter (its own GIL, so N vehicles use N cores) and fails alone. The supervisor imports the
+flight stack and loads its compiled kernels once, then forks the vehicles from itself
+(`firmware_sim.forked_process`): they start at once and share the interpreter's and libraries'
+memory pages instead of each loading its own. Vehicle k (0-based) is
 instance base+k (base = --instance), system id base+k+1, and with PX4's port layout sends from
 18570+i to 14550, so one GCS on udpin:0.0.0.0:14550 sees them all. Per vehicle the supervisor
 also shifts: --listen/--tcp ports (+k), --seed (+k), home (k x --spacing metres east, so they do
@@ -18,17 +21,18 @@ vehicle's summary (plus its instance, system_id and exit_status).
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
-import os
 import signal
-import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 from typing import TextIO
 
+from firmware_sim.forked_process import ForkedProcess
+from firmware_sim.pacing import LOCKSTEP
 from slidequad_fc.geodesy import LocalProjection
 
 MAX_INSTANCE = 254  # system id = instance + 1 <= 255
@@ -97,22 +101,32 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
     return argv
 
 
+def warm_up() -> None:
+    """Import the flight stack and load (or compile) its kernels here, once, before forking."""
+    from firmware_sim.sitl import Sitl, SitlConfig
+    Sitl(SitlConfig(timing=LOCKSTEP)).close()
+    gc.collect()
+    gc.freeze()  # the children's collections then leave the shared objects (and their pages) alone
+
+
 class _Vehicle:
-    """One child process and the threads copying its output, line by line, prefixed."""
+    """One forked child process and the threads copying its output, line by line, prefixed."""
 
     def __init__(self, args: argparse.Namespace, k: int, lock: threading.Lock):
+        from firmware_sim import sitl_cli
         self.instance = args.instance + k
         self.system_id = self.instance + 1
         self.summary: dict | None = None
         self.reported = False
         self._json = args.json_summary
         self._lock = lock
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.proc = subprocess.Popen([sys.executable, "-m", "firmware_sim.sitl_cli", *child_argv(args, k)],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                                     start_new_session=True)
+        argv = child_argv(args, k)
+        self.proc = ForkedProcess(lambda: sitl_cli.main(argv), reset_signals=tuple(FORWARDED))
         self._readers = [threading.Thread(target=self._copy, args=(self.proc.stdout, sys.stdout, True), daemon=True),
                          threading.Thread(target=self._copy, args=(self.proc.stderr, sys.stderr, False), daemon=True)]
+
+    def start_copying(self) -> None:
+        """After every fork (see `firmware_sim.forked_process`)."""
         for reader in self._readers:
             reader.start()
 
@@ -145,7 +159,8 @@ class _Vehicle:
     def close(self) -> None:
         """After the process has exited: the rest of its output, then its pipes."""
         for reader in self._readers:
-            reader.join(timeout=READER_JOIN_S)
+            if reader.ident is not None:  # started
+                reader.join(timeout=READER_JOIN_S)
         self.proc.stdout.close()
         self.proc.stderr.close()
 
@@ -178,6 +193,7 @@ class Swarm:
         try:
             self._say(f"{args.count} vehicles, system ids {args.instance + 1}..{args.instance + args.count}, "
                       f"{args.spacing:g} m apart eastwards")
+            warm_up()
             for k in range(args.count):
                 if self._stop_requested_at is not None:
                     break
@@ -190,6 +206,8 @@ class Swarm:
                     break
                 self.vehicles.append(vehicle)
                 self._say(f"vehicle sysid {vehicle.system_id}: pid {vehicle.proc.pid}")
+            for vehicle in self.vehicles:
+                vehicle.start_copying()
             self._wait()
         finally:
             for vehicle in self.vehicles:  # only after an error of our own: no vehicle outlives us
