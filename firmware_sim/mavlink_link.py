@@ -7,27 +7,35 @@ Endpoints:
 - `UdpEndpoint` without a remote ("listen", udpin style): waits for peers.
 - `TcpServerEndpoint`: accepts connections (ArduPilot's TCP 5760 style), one peer per connection.
 
-A peer that has only ever sent MAVLink 1 is answered in MAVLink 1. Peers silent for
-`PEER_TIMEOUT_US` are forgotten. Everything is non-blocking: `poll` drains what has arrived and
-`send` never waits, so the link can run inside the scheduler's tasks. `Link.recorder`, if set,
-gets every packet received and, once per message whatever the number of peers, every packet sent
-(the MAVLink 2 packing when a peer got one): the telemetry log.
+A peer that has only ever sent MAVLink 1 is answered in MAVLink 1. Everything is non-blocking and
+costs next to nothing when idle: one selector watches every socket, so `poll` is one zero-timeout
+select while nothing has arrived. The link's time is the wall clock (`poll(wall_us)`): peers silent
+for PEER_TIMEOUT_US of it are forgotten, looked for once per EXPIRY_INTERVAL_US. `send` sends one
+message at once (replies); `send_batch` sends a tick's telemetry as one datagram per peer (one
+wake-up of the receiver instead of one per message; QGC, MAVSDK and pymavlink parse every packet
+of a datagram). `Link.recorder`, if set, gets every packet received and, once per message whatever
+the number of peers, every packet sent (the MAVLink 2 packing when a peer got one): the telemetry log.
 """
 
 from __future__ import annotations
 
 import errno
-import select
+import selectors
 import socket
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
 PEER_TIMEOUT_US = 30_000_000
+EXPIRY_INTERVAL_US = 1_000_000
 MAX_DATAGRAMS_PER_POLL = 500
+MAX_DATAGRAM_BYTES = 1472  # a batch is split so no datagram is fragmented on a 1500-byte Ethernet MTU
 _MAGIC_V1 = 0xFE
 MAVLINK1_MAX_ID = 255
+_NOTHING: tuple = ()
+
+Received = list  # of (message, Peer), in arrival order
 
 
 class _Sink:
@@ -44,7 +52,7 @@ class Peer:
     endpoint: "UdpEndpoint | TcpServerEndpoint"
     address: object
     parser: mavlink.MAVLink
-    last_heard_us: int = 0
+    last_heard_us: int = 0  # wall clock
     mavlink1_only: bool = True
     connection: socket.socket | None = None
 
@@ -58,16 +66,28 @@ def _parser() -> mavlink.MAVLink:
     return parser
 
 
-def _decode(peer: Peer, data: bytes, now_us: int) -> list[tuple[object, Peer]]:
-    out = []
-    for msg in peer.parser.parse_buffer(data) or ():
+def _decode(peer: Peer, data: bytes, wall_us: int, received: Received) -> None:
+    for msg in peer.parser.parse_buffer(data) or _NOTHING:
         if msg.get_type() == "BAD_DATA":
             continue
-        peer.last_heard_us = now_us
+        peer.last_heard_us = wall_us
         if msg.get_msgbuf()[0] != _MAGIC_V1:
             peer.mavlink1_only = False
-        out.append((msg, peer))
-    return out
+        received.append((msg, peer))
+
+
+def _datagrams(packets: list[bytes]) -> list[bytes]:
+    """`packets` joined into as few datagrams of at most MAX_DATAGRAM_BYTES as keep them whole."""
+    datagrams, current, size = [], [], 0
+    for packet in packets:
+        if current and size + len(packet) > MAX_DATAGRAM_BYTES:
+            datagrams.append(b"".join(current))
+            current, size = [], 0
+        current.append(packet)
+        size += len(packet)
+    if current:
+        datagrams.append(b"".join(current))
+    return datagrams
 
 
 class _Encoder:
@@ -82,12 +102,30 @@ class _Encoder:
         return buf
 
 
-class UdpEndpoint:
+class _Endpoint:
+    """What both kinds share: a name, peers, an encoder, and a hook telling the link peers changed."""
+
+    def __init__(self, name: str, system_id: int, component_id: int):
+        self.name = name
+        self.peers: dict[object, Peer] = {}
+        self._encoder = _Encoder(system_id, component_id)
+        self.on_peers_changed: Callable[[], None] = lambda: None
+
+    @property
+    def has_targets(self) -> bool:
+        """Whether a broadcast from this endpoint reaches anyone (telemetry is built only then)."""
+        return bool(self.peers)
+
+    def forget_silent(self, wall_us: int) -> None:
+        """Drop peers not heard from for PEER_TIMEOUT_US (UDP: nothing else says they have gone)."""
+
+
+class UdpEndpoint(_Endpoint):
     """A bound UDP socket; `remote` makes it send first to that address."""
 
     def __init__(self, name: str, bind: tuple[str, int], system_id: int, component_id: int,
                  remote: tuple[str, int] | None = None):
-        self.name = name
+        super().__init__(name, system_id, component_id)
         self.remote = remote
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
@@ -97,11 +135,9 @@ class UdpEndpoint:
             self.sock.close()
             raise OSError(exc.errno, f"{name}: cannot bind UDP {bind[0]}:{bind[1]}: {exc.strerror}") from None
         self.local_address = self.sock.getsockname()
-        self.peers: dict[object, Peer] = {}
-        self._encoder = _Encoder(system_id, component_id)
 
-    def sockets(self) -> list[socket.socket]:
-        return [self.sock]
+    def attach(self, selector: selectors.BaseSelector) -> None:
+        selector.register(self.sock, selectors.EVENT_READ, self._read)
 
     def describe(self) -> str:
         host, port = self.local_address
@@ -109,65 +145,81 @@ class UdpEndpoint:
             return f"{self.name}: udp {host}:{port} -> {self.remote[0]}:{self.remote[1]} (sends first)"
         return f"{self.name}: udp listening on {host}:{port}"
 
-    def poll(self, now_us: int) -> list[tuple[object, Peer]]:
-        received = []
+    @property
+    def has_targets(self) -> bool:
+        return bool(self.peers) or self.remote is not None
+
+    def _read(self, wall_us: int, received: Received) -> None:
+        """What has arrived (the selector said something has: the loop ends on the empty queue)."""
         for _ in range(MAX_DATAGRAMS_PER_POLL):
             try:
                 data, address = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
-                break
+                return
             except ConnectionRefusedError:
                 continue  # ICMP from a remote nobody listens on yet
             peer = self.peers.get(address)
             if peer is None:
-                peer = self.peers[address] = Peer(self, address, _parser())
-            received.extend(_decode(peer, data, now_us))
-        self._forget_silent(now_us)
-        return received
+                peer = self.peers[address] = Peer(self, address, _parser(), wall_us)
+                self.on_peers_changed()
+            _decode(peer, data, wall_us, received)
 
-    def _forget_silent(self, now_us: int) -> None:
-        for address, peer in list(self.peers.items()):
-            if now_us - peer.last_heard_us > PEER_TIMEOUT_US:
-                del self.peers[address]
+    def forget_silent(self, wall_us: int) -> None:
+        silent = [address for address, peer in self.peers.items() if wall_us - peer.last_heard_us > PEER_TIMEOUT_US]
+        for address in silent:
+            del self.peers[address]
+        if silent:
+            self.on_peers_changed()
 
     def send(self, message, peer: Peer | None = None) -> bytes | None:
         """To one peer, or (None) to every peer heard from, or to the remote while there is none.
         Returns the packet that went out (MAVLink 2 if any peer got that), None if none did."""
-        targets = [peer] if peer is not None else list(self.peers.values())
-        if not targets:
-            if self.remote is None:
-                return None
-            packet = self._encoder.pack(message, False)
-            self._sendto(packet, self.remote)
-            return packet
-        packed: dict[bool, bytes] = {}
+        sent = self._send_packed([message], [peer] if peer is not None else None)
+        return sent[0] if sent else None
+
+    def send_batch(self, messages: list) -> list[bytes]:
+        """Every message to every target, in as few datagrams as fit; the packets that went out."""
+        return self._send_packed(messages, None)
+
+    def _send_packed(self, messages: list, targets: list[Peer] | None) -> list[bytes]:
+        if targets is None:
+            targets = list(self.peers.values())
+            if not targets:
+                if self.remote is None:
+                    return []
+                packets = [self._encoder.pack(message, False) for message in messages]
+                self._send_datagrams(packets, self.remote)
+                return packets
+        by_version: dict[bool, list[bytes | None]] = {}
         for target in targets:
             v1 = target.mavlink1_only
-            if v1 and message.id > MAVLINK1_MAX_ID:
-                continue  # MAVLink 1 cannot carry it
-            if v1 not in packed:
-                packed[v1] = self._encoder.pack(message, v1)
-            self._sendto(packed[v1], target.address)
-        return packed.get(False, packed.get(True))
+            if v1 not in by_version:  # MAVLink 1 cannot carry ids above 255
+                by_version[v1] = [self._encoder.pack(m, v1) if not v1 or m.id <= MAVLINK1_MAX_ID else None
+                                  for m in messages]
+            self._send_datagrams([p for p in by_version[v1] if p is not None], target.address)
+        if False in by_version:  # MAVLink 2 carries every message: that is the record
+            return by_version[False]
+        return [p for p in by_version.get(True, ()) if p is not None]
 
-    def _sendto(self, data: bytes, address) -> None:
-        try:
-            self.sock.sendto(data, address)
-        except (BlockingIOError, ConnectionRefusedError, InterruptedError):
-            pass  # a full buffer or nobody listening: UDP telemetry is best effort
-        except OSError as exc:
-            if exc.errno not in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM):
-                raise
+    def _send_datagrams(self, packets: list[bytes], address) -> None:
+        for datagram in (packets if len(packets) == 1 else _datagrams(packets)):
+            try:
+                self.sock.sendto(datagram, address)
+            except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+                pass  # a full buffer or nobody listening: UDP telemetry is best effort
+            except OSError as exc:
+                if exc.errno not in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM):
+                    raise
 
     def close(self) -> None:
         self.sock.close()
 
 
-class TcpServerEndpoint:
+class TcpServerEndpoint(_Endpoint):
     """A listening TCP socket; every accepted connection is a peer with its own stream parser."""
 
     def __init__(self, name: str, bind: tuple[str, int], system_id: int, component_id: int):
-        self.name = name
+        super().__init__(name, system_id, component_id)
         self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -178,62 +230,69 @@ class TcpServerEndpoint:
         self.server.listen(8)
         self.server.setblocking(False)
         self.local_address = self.server.getsockname()
-        self.peers: dict[object, Peer] = {}
-        self._encoder = _Encoder(system_id, component_id)
+        self._selector: selectors.BaseSelector | None = None
 
-    def sockets(self) -> list[socket.socket]:
-        return [self.server] + [peer.connection for peer in self.peers.values()]
+    def attach(self, selector: selectors.BaseSelector) -> None:
+        self._selector = selector
+        selector.register(self.server, selectors.EVENT_READ, self._accept)
 
     def describe(self) -> str:
         host, port = self.local_address
         return f"{self.name}: tcp server on {host}:{port}"
 
-    def poll(self, now_us: int) -> list[tuple[object, Peer]]:
-        while True:
-            try:
-                connection, address = self.server.accept()
-            except (BlockingIOError, InterruptedError):
-                break
-            connection.setblocking(False)
-            connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self.peers[address] = Peer(self, address, _parser(), now_us, connection=connection)
-        received = []
-        for address, peer in list(self.peers.items()):
-            while True:
-                try:
-                    data = peer.connection.recv(65536)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:
-                    data = b""
-                if not data:
-                    self._drop(address)
-                    break
-                received.extend(_decode(peer, data, now_us))
-        return received
+    def _accept(self, wall_us: int, received: Received) -> None:
+        try:
+            connection, address = self.server.accept()
+        except (BlockingIOError, InterruptedError, ConnectionAbortedError):
+            return
+        connection.setblocking(False)
+        connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        peer = self.peers[address] = Peer(self, address, _parser(), wall_us, connection=connection)
+        self._selector.register(connection, selectors.EVENT_READ, lambda now, out: self._read(peer, now, out))
+        self.on_peers_changed()
+
+    def _read(self, peer: Peer, wall_us: int, received: Received) -> None:
+        try:
+            data = peer.connection.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if data:
+            _decode(peer, data, wall_us, received)
+        else:
+            self._drop(peer.address)
 
     def send(self, message, peer: Peer | None = None) -> bytes | None:
         """Returns a packet that went out (MAVLink 2 if any peer got that), None if none did."""
-        targets = [peer] if peer is not None else list(self.peers.values())
-        sent = None
+        sent = self._send_packed([message], [peer] if peer is not None else list(self.peers.values()))
+        return sent[0] if sent else None
+
+    def send_batch(self, messages: list) -> list[bytes]:
+        return self._send_packed(messages, list(self.peers.values()))
+
+    def _send_packed(self, messages: list, targets: list[Peer]) -> list[bytes]:
+        sent: list[bytes | None] = [None] * len(messages)
         for target in targets:
-            if target.mavlink1_only and message.id > MAVLINK1_MAX_ID:
-                continue
-            data = self._encoder.pack(message, target.mavlink1_only)
-            if sent is None or not target.mavlink1_only:
-                sent = data
+            v1 = target.mavlink1_only
+            packets = [self._encoder.pack(m, v1) if not v1 or m.id <= MAVLINK1_MAX_ID else None for m in messages]
+            for index, packet in enumerate(packets):
+                if packet is not None and (sent[index] is None or not v1):
+                    sent[index] = packet
             try:
-                target.connection.sendall(data)
+                target.connection.sendall(b"".join(p for p in packets if p is not None))
             except BlockingIOError:
                 pass  # a slow reader loses telemetry rather than stalling the control loop
             except OSError:
                 self._drop(target.address)
-        return sent
+        return [p for p in sent if p is not None]
 
     def _drop(self, address) -> None:
         peer = self.peers.pop(address, None)
         if peer is not None:
+            self._selector.unregister(peer.connection)
             peer.connection.close()
+            self.on_peers_changed()
 
     def close(self) -> None:
         for address in list(self.peers):
@@ -241,17 +300,38 @@ class TcpServerEndpoint:
         self.server.close()
 
 
-@dataclass
 class Link:
-    """Every endpoint of the vehicle; `send(message, target=None)` is what the services call."""
+    """Every endpoint of the vehicle; `send(message, target=None)` is what the services call.
 
-    endpoints: list = field(default_factory=list)
-    recorder: Callable[[bytes], None] | None = None  # gets every packet in and out (see the module notes)
+    `peers_version` counts changes to any endpoint's peers, so the transmit task can tell when an
+    endpoint has gained or lost its audience without looking at every endpoint every tick.
+    """
 
-    def poll(self, now_us: int) -> list[tuple[object, Peer]]:
-        received = []
+    def __init__(self, endpoints=(), recorder: Callable[[bytes], None] | None = None):
+        self.endpoints = list(endpoints)
+        self.recorder = recorder  # gets every packet in and out (see the module notes)
+        self.peers_version = 0
+        self._selector = selectors.DefaultSelector()
+        self._next_expiry_us = 0
         for endpoint in self.endpoints:
-            received.extend(endpoint.poll(now_us))
+            endpoint.attach(self._selector)
+            endpoint.on_peers_changed = self._peers_changed
+
+    def _peers_changed(self) -> None:
+        self.peers_version += 1
+
+    def poll(self, wall_us: int) -> Received | tuple:
+        """Everything that has arrived, as (message, peer); `wall_us` is the wall clock."""
+        if wall_us >= self._next_expiry_us:
+            self._next_expiry_us = wall_us + EXPIRY_INTERVAL_US
+            for endpoint in self.endpoints:
+                endpoint.forget_silent(wall_us)
+        ready = self._selector.select(0)
+        if not ready:
+            return _NOTHING
+        received: Received = []
+        for key, _ in ready:
+            key.data(wall_us, received)
         if self.recorder is not None:
             for msg, _ in received:
                 self.recorder(msg.get_msgbuf())
@@ -259,13 +339,7 @@ class Link:
 
     def wait_readable(self, timeout_s: float) -> bool:
         """Block up to `timeout_s` until some endpoint has data (True) or not (False)."""
-        sockets = []
-        for endpoint in self.endpoints:
-            sockets.extend(endpoint.sockets())
-        if not sockets:
-            return False
-        readable, _, _ = select.select(sockets, [], [], max(0.0, timeout_s))
-        return bool(readable)
+        return bool(self._selector.select(max(0.0, timeout_s)))
 
     def send(self, message, target: Peer | None = None) -> None:
         if target is not None:
@@ -276,9 +350,12 @@ class Link:
             sent = endpoint.send(message) or sent
         self._record(sent)
 
-    def send_on(self, endpoint, message) -> None:
-        """On one endpoint only: what its own stream table says is due."""
-        self._record(endpoint.send(message))
+    def send_batch(self, endpoint, messages: list) -> None:
+        """On one endpoint only, together: what its own stream table says is due this tick."""
+        packets = endpoint.send_batch(messages)
+        if self.recorder is not None:
+            for packet in packets:
+                self.recorder(packet)
 
     def _record(self, packet: bytes | None) -> None:
         if packet is not None and self.recorder is not None:
@@ -290,3 +367,4 @@ class Link:
     def close(self) -> None:
         for endpoint in self.endpoints:
             endpoint.close()
+        self._selector.close()

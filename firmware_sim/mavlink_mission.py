@@ -1,8 +1,11 @@
 """The vehicle side of the MAVLink mission microservice: upload, download, clear, set current.
 
 A state machine without sockets or clocks of its own: the link hands it each decoded message
-with the peer it came from (`handle`), calls `update` at its own rate (100-200 Hz) for the
-timers, and gives it a `send(message, target)` to answer with. `target` is whatever hashable
+with the peer it came from (`handle`), calls `update` at its own rate (100-250 Hz) for the
+timers while `transfer_in_progress` (there are none otherwise), and gives it a `send(message,
+target)` to answer with. The `now_us` of both is the clock the timers run on: the vehicle passes
+its wall clock, because a GCS retries and gives up on its own wall clock whatever the speed of
+simulated time. `target` is whatever hashable
 the link uses to name a peer (e.g. ("udp", addr)); BROADCAST (None) means every peer. The
 sender's MAVLink ids are read from the message header (`get_srcSystem` / `get_srcComponent`),
 which pymavlink's decoder fills from the wire, so the ids we answer cannot disagree with the

@@ -2,8 +2,9 @@
 
 Same shape as the mission server (firmware_sim.mavlink_mission): no sockets or clocks of its own;
 the link hands it each decoded message with the peer it came from (`handle`), calls `update` at
-its own rate for the paced list stream, and gives it a `send(message, target)`; BROADCAST (None)
-means every peer. The requester's ids are read from the message header. Spec: mavlink-devguide
+its own rate for the paced list stream while `listing`, and gives it a `send(message, target)`;
+BROADCAST (None) means every peer. Its `now_us` is the vehicle's wall clock: the pacing protects
+the GCS's link, which runs on wall time. The requester's ids are read from the message header. Spec: mavlink-devguide
 services/parameter.md; /work/shared/reference/mavlink-conformance.md section 5.
 
 Encoding. Every parameter is sent as MAV_PARAM_TYPE_REAL32, the one type that reads the same under
@@ -88,6 +89,11 @@ class ParamServer(ProtocolServer):
         self._streams: dict[Partner, _ListStream] = {}
 
     # --- entry points --------------------------------------------------------------------------
+
+    @property
+    def listing(self) -> bool:
+        """A list stream is under way (`update` has nothing to do otherwise)."""
+        return bool(self._streams)
 
     def update(self, now_us: int) -> None:
         """Send the list entries that are due, at most `burst` per stream per call."""

@@ -3,14 +3,25 @@
 Defaults follow PX4 SITL: the GCS link in its NORMAL mode and the API link in its ONBOARD mode
 (src/modules/mavlink/mavlink_main.cpp, configure_streams_to_default), plus this airframe's own
 messages. SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
+
+Intervals run on simulated time (a stream at 10 Hz is 10 per simulated second, like the data it
+carries), except that HEARTBEAT's also holds on the wall clock, capped at HEARTBEAT_WALL_MAX_US:
+ground stations declare a link lost after about 3 s of their own time without one, so a vehicle
+whose simulated time runs slow must still beat at least once a wall second.
 """
 
 from __future__ import annotations
+
+import heapq
 
 from pymavlink.dialects.v20 import common as mavlink
 
 US_PER_S = 1_000_000
 MAX_RATE_HZ = 200  # the transmit task's rate: nothing can go out faster
+HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+HEARTBEAT_WALL_MAX_US = 1_000_000  # the longest wall-clock gap between heartbeats
+NEVER_US = 1 << 62  # a due time no clock reaches
+_AT_ONCE_US = -1  # the due time of a stream just (re)started: the next `due` sends it and sets its phase
 
 # ACTUATOR_OUTPUT_STATUS carries rotor speeds [rad/s] and arm displacements [m]; NAMED_VALUE_FLOAT
 # carries the arm displacements and the mass properties under the names in firmware_sim.mavlink_vehicle.
@@ -75,12 +86,18 @@ DATA_STREAM_GROUPS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
 
 
 class StreamTable:
-    """Intervals [us] of the messages one endpoint streams, and when each is next due."""
+    """Intervals [us] of the messages one endpoint streams, and when each is next due.
+
+    A heap of (due time, message id), so `due` costs nothing when nothing is due; `next_due_us`
+    (simulated) and `next_wall_due_us` (the heartbeat's wall-clock deadline) say when it next will.
+    """
 
     def __init__(self, defaults_hz: dict[int, float]):
         self._defaults_us = {msg_id: round(US_PER_S / hz) for msg_id, hz in defaults_hz.items()}
         self._interval_us = dict(self._defaults_us)
-        self._next_us: dict[int, int] = {}
+        self._heap = [(_AT_ONCE_US, msg_id) for msg_id in sorted(self._interval_us)]
+        self._heartbeat_wall_due_us = _AT_ONCE_US
+        self._update_next()
 
     def supports(self, msg_id: int) -> bool:
         return msg_id in self._defaults_us
@@ -93,27 +110,52 @@ class StreamTable:
         """SET_MESSAGE_INTERVAL semantics: 0 restores the default, -1 stops it; False if unknown."""
         if not self.supports(msg_id):
             return False
-        if interval_us == 0:
-            self._interval_us[msg_id] = self._defaults_us[msg_id]
-        elif interval_us < 0:
+        if interval_us < 0:
             self._interval_us.pop(msg_id, None)
-            self._next_us.pop(msg_id, None)
-            return True
+            self._reschedule(msg_id, None)
         else:
-            self._interval_us[msg_id] = max(int(interval_us), US_PER_S // MAX_RATE_HZ)
-        self._next_us.pop(msg_id, None)  # due at once at the new rate
+            self._interval_us[msg_id] = self._defaults_us[msg_id] if interval_us == 0 \
+                else max(int(interval_us), US_PER_S // MAX_RATE_HZ)
+            self._reschedule(msg_id, _AT_ONCE_US)  # due at once at the new rate
+            if msg_id == HEARTBEAT_ID:
+                self._heartbeat_wall_due_us = _AT_ONCE_US
+        self._update_next()
         return True
 
     def set_rate_hz(self, msg_id: int, rate_hz: float) -> bool:
         return self.set_interval(msg_id, -1 if rate_hz <= 0 else US_PER_S / rate_hz)
 
-    def due(self, now_us: int) -> list[int]:
-        """The messages to send now; each is then scheduled one interval on (no catch-up bursts)."""
+    def due(self, now_us: int, wall_us: int) -> list[int]:
+        """The messages to send now; each is then scheduled one interval on (no catch-up bursts).
+
+        `now_us` is simulated time, `wall_us` the wall clock (for the heartbeat's deadline only).
+        """
         ready = []
-        for msg_id, interval in self._interval_us.items():
-            next_us = self._next_us.get(msg_id, now_us)
-            if next_us <= now_us:
-                ready.append(msg_id)
-                # keep the phase when on time, restart it after a stall
-                self._next_us[msg_id] = next_us + interval if now_us - next_us < interval else now_us + interval
+        heap, intervals = self._heap, self._interval_us
+        while heap and heap[0][0] <= now_us:
+            due_us, msg_id = heap[0]
+            interval = intervals[msg_id]
+            if due_us == _AT_ONCE_US or now_us - due_us >= interval:
+                due_us = now_us  # a new stream, or after a stall: restart the phase
+            heapq.heapreplace(heap, (due_us + interval, msg_id))
+            ready.append(msg_id)
+        heartbeat_us = intervals.get(HEARTBEAT_ID)
+        if heartbeat_us is not None and (HEARTBEAT_ID in ready or wall_us >= self._heartbeat_wall_due_us):
+            if HEARTBEAT_ID not in ready:  # simulated time runs slow: beat now, and count on from here
+                ready.append(HEARTBEAT_ID)
+                self._reschedule(HEARTBEAT_ID, now_us + heartbeat_us)
+            self._heartbeat_wall_due_us = wall_us + min(heartbeat_us, HEARTBEAT_WALL_MAX_US)
+        self._update_next()
         return ready
+
+    def _reschedule(self, msg_id: int, due_us: int | None) -> None:
+        """Give `msg_id` a new due time (None: none, it is off)."""
+        heap = [entry for entry in self._heap if entry[1] != msg_id]
+        if due_us is not None:
+            heap.append((due_us, msg_id))
+        heapq.heapify(heap)
+        self._heap = heap
+
+    def _update_next(self) -> None:
+        self.next_due_us = self._heap[0][0] if self._heap else NEVER_US
+        self.next_wall_due_us = self._heartbeat_wall_due_us if HEARTBEAT_ID in self._interval_us else NEVER_US

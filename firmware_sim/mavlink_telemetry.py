@@ -27,6 +27,8 @@ PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 # NAMED_VALUE_FLOAT names (<= 10 chars): this airframe's shape, for any GCS that plots named values
 NAMED_VALUES = ("ARM_DX", "ARM_DY", "COG_X", "COG_Y", "COG_Z", "J_XX", "J_YY", "J_ZZ", "J_XY")
+_NAMED_VALUE_IDS = tuple(name.encode() for name in NAMED_VALUES)
+ACTUATOR_SLOTS = 32  # ACTUATOR_OUTPUT_STATUS.actuator
 
 
 def time_boot_ms(now_us: int) -> int:
@@ -189,9 +191,9 @@ class TelemetryBuilder:
             return None
         vn, ve, vd = s.velocity_ned_mps
         speed = math.hypot(vn, ve)
-        point = self.projection.to_geodetic(*s.position_ned_m)
+        alt_m = self.projection.origin.alt_m - s.position_ned_m[2]  # AMSL, as in GLOBAL_POSITION_INT
         return mavlink.MAVLink_vfr_hud_message(speed, speed, int(round(math.degrees(s.yaw_rad))) % 360,
-                                               self.firmware.throttle_percent(), point.alt_m, -vd)
+                                               self.firmware.throttle_percent(), alt_m, -vd)
 
     def battery_status(self, now_us: int):
         battery = self.firmware.bus.latest("battery")
@@ -230,8 +232,10 @@ class TelemetryBuilder:
         truth = self.firmware.latest_truth
         if truth is None:
             return None
-        values = list(truth.rotor_speed_radps) + list(truth.arm.displacement_m)
-        return mavlink.MAVLink_actuator_output_status_message(now_us, 0b111111, values + [0.0] * (32 - len(values)))
+        values = [*truth.rotor_speed_radps, *truth.arm.displacement_m]
+        active = (1 << len(values)) - 1
+        values += [0.0] * (ACTUATOR_SLOTS - len(values))
+        return mavlink.MAVLink_actuator_output_status_message(now_us, active, values)
 
     def named_value(self, now_us: int):
         """All of NAMED_VALUES at once: the arm encoders and the live mass properties."""
@@ -241,5 +245,5 @@ class TelemetryBuilder:
             return None
         values = (*arm.displacement_m, *mass.cog_m, *mass.inertia_kg_m2[:4])
         boot_ms = time_boot_ms(now_us)
-        return [mavlink.MAVLink_named_value_float_message(boot_ms, name.encode(), value)
-                for name, value in zip(NAMED_VALUES, values)]
+        message = mavlink.MAVLink_named_value_float_message
+        return [message(boot_ms, name, value) for name, value in zip(_NAMED_VALUE_IDS, values)]

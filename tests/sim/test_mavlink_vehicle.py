@@ -1,11 +1,13 @@
 """The vehicle's MAVLink side over real UDP loopback, with the emulator stepped in lockstep in-process.
 
 A pymavlink client (MAVLink 2) talks to a `listen` endpoint on a free port; the test advances
-simulated time between its requests, so every exchange is deterministic in simulated time.
+simulated time between its requests, and the vehicle's housekeeping (wall) clock is a fake that
+advances with it, so every exchange is deterministic.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import socket
@@ -15,7 +17,10 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from firmware_sim import sitl as sitl_module  # noqa: E402
+from firmware_sim.clock import FakeClock  # noqa: E402
 from firmware_sim.mavlink_commands import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME  # noqa: E402
+from firmware_sim.mavlink_vehicle import MavlinkVehicle  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
 
 mavlink = mavutil.mavlink
@@ -29,10 +34,11 @@ def free_udp_port() -> int:
 
 
 class Gcs:
-    """A pymavlink client driving a lockstep `Sitl`: `exchange` sends, runs sim time, collects replies."""
+    """A pymavlink client driving a lockstep `Sitl`: `exchange` sends, runs sim time, collects replies.
+    `wall` is the vehicle's housekeeping clock, moved on as much as simulated time."""
 
-    def __init__(self, sitl: Sitl, port: int):
-        self.sitl, self.port = sitl, port
+    def __init__(self, sitl: Sitl, port: int, wall: FakeClock):
+        self.sitl, self.port, self.wall = sitl, port, wall
         self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=QGC_SYSID,
                                                source_component=QGC_COMPID)
         self.conn.target_system, self.conn.target_component = 1, 1
@@ -43,6 +49,7 @@ class Gcs:
         steps = max(1, int(round(seconds / 0.02)))
         for _ in range(steps):
             self.sitl.run_for(0.02)
+            self.wall.advance_us(20_000)
             while (msg := self.conn.recv_match(blocking=False)) is not None:
                 if msg.get_type() != "BAD_DATA":
                     received.append(msg)
@@ -58,10 +65,13 @@ class Gcs:
 
 
 @pytest.fixture
-def gcs():
+def gcs(monkeypatch):
     port = free_udp_port()
+    wall = FakeClock()
+    monkeypatch.setattr(sitl_module, "MavlinkVehicle",
+                        functools.partial(MavlinkVehicle, housekeeping_clock_us=wall.now_us))
     sitl = Sitl(SitlConfig(timing="lockstep", seed=1, link=LinkConfig(default_links=False, listen=(("127.0.0.1", port),))))
-    client = Gcs(sitl, port)
+    client = Gcs(sitl, port, wall)
     client.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     client.run(0.1)
     yield client
