@@ -55,6 +55,7 @@ class LinkConfig:
     gcs: tuple[tuple[str, int], ...] = ()     # extra send-first UDP remotes (a GCS on another machine)
     listen: tuple[tuple[str, int], ...] = ()  # udpin endpoints: wait for the GCS to talk first
     tcp: tuple[int, ...] = ()                  # TCP server ports (ArduPilot style)
+    api: tuple[tuple[str, int], ...] = ()     # extra send-first UDP remotes at the API link's (onboard) rates
 
     @property
     def system_id(self) -> int:
@@ -110,6 +111,8 @@ def build_link(config: LinkConfig) -> tuple[Link, dict]:
                             remote=("127.0.0.1", API_REMOTE_PORT + i)), "api")
         for n, remote in enumerate(config.gcs):
             add(UdpEndpoint(f"gcs{n + 1}", ("0.0.0.0", 0), sysid, compid, remote=remote), "gcs")
+        for n, remote in enumerate(config.api):
+            add(UdpEndpoint(f"api{n + 1}", ("0.0.0.0", 0), sysid, compid, remote=remote), "api")
         for n, bind in enumerate(config.listen):
             add(UdpEndpoint(f"listen{n + 1}", bind, sysid, compid), "gcs")
         for n, port in enumerate(config.tcp):

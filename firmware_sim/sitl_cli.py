@@ -117,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     link.add_argument("--profile", choices=sorted(PROFILES), default="px4", help="identity shown to the GCS")
     link.add_argument("--gcs", type=_host_port, action="append", default=[], metavar="HOST:PORT",
                       help="also send to a GCS there, e.g. on another machine (repeatable)")
+    link.add_argument("--api", type=_host_port, action="append", default=[], metavar="HOST:PORT",
+                      help="also send there at the API link's (onboard) rates, e.g. to a MAVSDK app on another "
+                      "machine (repeatable)")
     link.add_argument("--listen", type=lambda s: _host_port(s, "0.0.0.0"), action="append", default=[],
                       metavar="[HOST:]PORT", help="wait for GCSs on this UDP port (udpin; repeatable)")
     link.add_argument("--tcp", type=_port, action="append", default=[], metavar="PORT",
@@ -233,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.count > 1:
         return swarm.run(args)
     link = None if args.no_mavlink else LinkConfig(args.instance, args.profile, not args.no_default_links,
-                                                   tuple(args.gcs), tuple(args.listen), tuple(args.tcp))
+                                                   tuple(args.gcs), tuple(args.listen), tuple(args.tcp), tuple(args.api))
     state_dir = args.state_dir or default_state_dir(args.instance)
     config = SitlConfig(timing=timing_of(args), speedup=args.speedup or 1.0, seed=args.seed, home=args.home,
                         params=dict(args.param), link=link, state_dir=state_dir, wipe=args.wipe,

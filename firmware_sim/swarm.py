@@ -8,7 +8,7 @@ memory pages instead of each loading its own. Vehicle k (0-based) is
 instance base+k (base = --instance), system id base+k+1, and with PX4's port layout sends from
 18570+i to 14550, so one GCS on udpin:0.0.0.0:14550 sees them all. Per vehicle the supervisor
 also shifts: --listen/--tcp ports (+k), --seed (+k), home (k x --spacing metres east, so they do
-not start in one spot), --state-dir and --log-dir (an instance-<i> subdirectory each). --gcs stays:
+not start in one spot), --state-dir and --log-dir (an instance-<i> subdirectory each). --gcs and --api stay:
 one GCS hears every vehicle on one port. Everything else is passed through unchanged.
 
 Children's output lines are prefixed `[sysid N] `. SIGINT, SIGTERM (and SIGHUP, as SIGTERM) are
@@ -43,8 +43,8 @@ FORWARDED = {signal.SIGINT: signal.SIGINT, signal.SIGTERM: signal.SIGTERM, signa
 
 # every option of sitl_cli's parser, by dest: how child_argv passes it on (a new option must be added here)
 PER_VEHICLE = {"instance", "seed", "home", "listen", "tcp", "state_dir", "log_dir"}
-PASSED_THROUGH = {"lockstep", "free_running", "speedup", "duration", "stats_after", "param", "profile", "gcs", "no_default_links",
-                  "no_mavlink", "wipe", "no_log", "log_rate", "status_interval", "json_summary"}
+PASSED_THROUGH = {"lockstep", "free_running", "speedup", "duration", "stats_after", "param", "profile", "gcs", "api",
+                  "no_default_links", "no_mavlink", "wipe", "no_log", "log_rate", "status_interval", "json_summary"}
 SUPERVISOR_ONLY = {"count", "spacing"}
 
 
@@ -87,6 +87,8 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
         argv += ["--param", f"{name}={value!r}"]
     for host, port in args.gcs:
         argv += ["--gcs", f"{host}:{port}"]
+    for host, port in args.api:
+        argv += ["--api", f"{host}:{port}"]
     for host, port in args.listen:
         argv += ["--listen", f"{host}:{port + k}"]
     for port in args.tcp:
