@@ -1,25 +1,22 @@
-"""How many vehicles this machine runs in real time: `slidequad-sitl --count N` at 1x, N = 1, 2, 3, ...
+"""How many vehicles this machine runs at 1x: `slidequad-sitl --count N` (paced lockstep), N = 1, 5, 10, ...
 
-    python bench/bench_swarm.py [--counts 1,2,3,4,6,8,10] [--warmup-s 10] [--duration-s 20] [--keep-going]
+    python bench/bench_swarm.py [--counts 1,5,10,20,30,40] [--warmup-s 10] [--duration-s 60] [--no-log]
+                                [--keep-going]
 
 For each N (stopping after the first N at which some vehicle falls behind, unless --keep-going):
-one supervisor with N vehicle processes, disarmed on the ground, telemetry on (a send-first GCS
-link to one local UDP sink that reads and drops everything, so every stream is built, packed and
-sent; flight logs on, as in any CLI run). Each vehicle runs `--warmup-s` + `--duration-s`
-simulated seconds and, with `--stats-after`, measures only the last `--duration-s`: steady state.
-The warm-up leaves out each vehicle's own start (imports, numba's cache load, first calls) and the
-other vehicles' starts, which take a core each for about a second and a half and starve the ones
-already flying; the bench checks that every vehicle was up (its banner printed) before any
-vehicle's measurement began, and marks the row otherwise. A vehicle is on schedule when every
-task's lateness p99 is at most one base tick (1000 us) and no release was skipped.
+one supervisor forking N vehicles, disarmed on the ground, telemetry on (a send-first GCS link to
+one local UDP sink that reads and drops everything, so every stream is built, packed and sent),
+flight logs on unless --no-log. Each vehicle runs `--warmup-s` + `--duration-s` simulated
+seconds and, with `--stats-after`, measures only the last `--duration-s`: steady state. A vehicle
+keeps up when it skipped no release (paced lockstep never does) and its achieved real-time factor
+over the measured window is at least 0.97.
 
-Prints per N: the worst lateness p99 of any task of any vehicle, skipped releases, CPU per vehicle
-in steady state (each vehicle process's CPU over its measured window, as a share of one core:
-median and max of the vehicles), for comparison the CPU per vehicle over the whole run start-up
-included (getrusage of the reaped children / wall time of the run), the spread of the vehicles'
-boots, the real-time factor of the slowest vehicle, and the tasks that missed (vehicle:task
-p99/skipped); then the largest N up to which every vehicle was on schedule. /proc/loadavg before
-and after.
+Prints per N: how many vehicles kept up, the slowest vehicle's achieved factor, skipped releases,
+CPU per vehicle in steady state (each vehicle's process CPU over its window, as a share of one core:
+median and max), memory per vehicle sampled in the middle of the window from /proc/PID/smaps_rollup
+(RSS, PSS: its fair share of pages shared with its siblings and the supervisor, and USS: its own
+pages; medians), and the supervisor's RSS; then the largest N at which every vehicle kept up.
+/proc/loadavg before and after.
 """
 
 from __future__ import annotations
@@ -27,7 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
+import re
 import statistics
 import subprocess
 import sys
@@ -37,9 +34,10 @@ import time
 
 from udp_sink import telemetry_sink
 
-BASE_TICK_US = 1000
-TIMEOUT_MARGIN_S = 60.0  # startup and shutdown on top of the simulated duration
-BANNER = "slidequad-sitl: vehicle on the ground"  # a vehicle prints it just before its scheduler starts
+KEEP_UP_FACTOR = 0.97
+TIMEOUT_MARGIN_S = 120.0  # start-up and shutdown on top of the simulated duration
+PID_LINE = re.compile(r"^slidequad-sitl: vehicle sysid \d+: pid (\d+)$")
+SMAPS_FIELD = re.compile(r"^(\w+):\s+(\d+) kB$")
 
 
 def loadavg() -> str:
@@ -47,83 +45,94 @@ def loadavg() -> str:
         return " ".join(f.read().split()[:3])
 
 
-def run_swarm(count: int, warmup_s: float, duration_s: float, port: int) -> tuple[list[dict], float, float, float]:
-    """The vehicles' summaries (steady state), their CPU seconds over the whole run, its wall
-    seconds, and the wall seconds between the first vehicle's boot and the last one's."""
+def memory_kb(pid: int) -> dict[str, int]:
+    """Rss, Pss and Uss (private clean + dirty) of a process [kB]; empty if it is gone."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            kb = {m.group(1): int(m.group(2)) for m in map(SMAPS_FIELD.match, f) if m}
+    except OSError:
+        return {}
+    return {"rss": kb["Rss"], "pss": kb["Pss"], "uss": kb["Private_Clean"] + kb["Private_Dirty"]}
+
+
+def run_swarm(count: int, args, port: int) -> tuple[list[dict], list[dict], dict]:
+    """The vehicles' summaries (steady state), their memory, and the supervisor's."""
     with tempfile.TemporaryDirectory() as state_dir:
         argv = [sys.executable, "-m", "firmware_sim.sitl_cli", "--count", str(count),
-                "--duration", str(warmup_s + duration_s), "--stats-after", str(warmup_s),
+                "--duration", str(args.warmup_s + args.duration_s), "--stats-after", str(args.warmup_s),
                 "--json-summary", "--no-default-links", "--gcs", f"127.0.0.1:{port}", "--state-dir", state_dir,
-                "--wipe", "--status-interval", "0"]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        wall0 = time.perf_counter()
+                "--wipe", "--status-interval", "0"] + (["--no-log"] if args.no_log else [])
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=dict(os.environ, PYTHONUNBUFFERED="1"))
-        timer = threading.Timer(warmup_s + duration_s + TIMEOUT_MARGIN_S, proc.kill)
+        timer = threading.Timer(args.warmup_s + args.duration_s + TIMEOUT_MARGIN_S, proc.kill)
         timer.start()
-        errors = []
+        errors, lines, pids = [], [], []
         err_reader = threading.Thread(target=lambda: errors.extend(proc.stderr), daemon=True)
         err_reader.start()
-        boots, lines = [], []
+        sampled: list[dict] = []
+        sample_at = time.monotonic() + args.warmup_s + args.duration_s / 2  # mid-window at 1x
+
+        def sample():
+            while time.monotonic() < sample_at and proc.poll() is None:
+                time.sleep(0.2)
+            sampled.extend(m for m in (memory_kb(pid) for pid in pids) if m)
+            sampled.append(dict(memory_kb(proc.pid), supervisor=True))
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
         for line in proc.stdout:
-            if BANNER in line:
-                boots.append(time.perf_counter())
+            if match := PID_LINE.match(line.strip()):
+                pids.append(int(match.group(1)))
             lines.append(line)
         proc.wait()
-        wall = time.perf_counter() - wall0
         timer.cancel()
         err_reader.join(timeout=5.0)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        sampler.join(timeout=5.0)
     if proc.returncode != 0:
         raise RuntimeError(f"--count {count} exited with {proc.returncode}:\n{''.join(errors)}")
     summary = json.loads(lines[-1])
     summaries = summary if isinstance(summary, list) else [dict(summary, system_id=1)]  # --count 1: a plain run
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return summaries, cpu, wall, max(boots) - min(boots) if len(boots) == count else float("inf")
+    supervisor = next((m for m in sampled if m.get("supervisor")), {})
+    return summaries, [m for m in sampled if not m.get("supervisor")], supervisor
 
 
-def misses(summary: dict) -> list[str]:
-    """The tasks of one vehicle that were not on schedule."""
-    return [f"{summary['system_id']}:{t['task']} {t['lateness_p99_us']}us/{t['skipped']}" for t in summary["tasks"]
-            if t["lateness_p99_us"] > BASE_TICK_US or t["skipped"] > 0]
+def keeps_up(summary: dict) -> bool:
+    return summary["skipped_releases"] == 0 and summary["real_time_factor"] >= KEEP_UP_FACTOR
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--counts", default="1,2,3,4,6,8,10", help="comma-separated vehicle counts, ascending")
+    parser.add_argument("--counts", default="1,5,10,20,30,40", help="comma-separated vehicle counts, ascending")
     parser.add_argument("--warmup-s", type=float, default=10.0, help="simulated seconds left out of the figures")
-    parser.add_argument("--duration-s", type=float, default=20.0, help="simulated seconds measured")
+    parser.add_argument("--duration-s", type=float, default=60.0, help="simulated seconds measured")
+    parser.add_argument("--no-log", action="store_true", help="vehicles write no flight logs")
     parser.add_argument("--keep-going", action="store_true", help="run every count, even after one falls behind")
     args = parser.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
     print(f"{os.cpu_count()} CPUs; load average before: {loadavg()}")
-    print(f"steady state: {args.duration_s:g} s measured after a {args.warmup_s:g} s warm-up (start-up excluded)")
-    print(f"{'N':>3s} {'on schedule':>11s} {'worst p99 us':>12s} {'(task)':18s} {'skipped':>7s} "
-          f"{'CPU %/vehicle':>13s} {'(max)':>5s} {'whole run':>9s} {'boot spread s':>13s} {'RTF min':>7s}")
+    print(f"steady state: {args.duration_s:g} s measured after a {args.warmup_s:g} s warm-up; "
+          f"logs {'off' if args.no_log else 'on'}, telemetry on to one GCS port")
+    print(f"{'N':>3s} {'kept up':>8s} {'slowest x':>9s} {'skipped':>7s} {'CPU %/vehicle':>13s} {'(max)':>6s} "
+          f"{'RSS MB':>7s} {'PSS MB':>7s} {'USS MB':>7s} {'supervisor RSS MB':>17s}")
     largest, all_good = 0, True
     with telemetry_sink() as (_, port):
         for count in counts:
-            summaries, cpu_s, wall_s, spread_s = run_swarm(count, args.warmup_s, args.duration_s, port)
-            tasks = [(t["lateness_p99_us"], t["task"]) for s in summaries for t in s["tasks"]]
-            worst_p99, worst_task = max(tasks)
-            skipped = sum(t["skipped"] for s in summaries for t in s["tasks"])
-            missed = [task for s in summaries for task in misses(s)]
-            good = sum(not misses(s) for s in summaries)
-            rtf = min(s["real_time_factor"] for s in summaries)
+            summaries, memory, supervisor = run_swarm(count, args, port)
+            good = sum(keeps_up(s) for s in summaries)
+            slowest = min(s["real_time_factor"] for s in summaries)
+            skipped = sum(s["skipped_releases"] for s in summaries)
             cpus = [s["cpu_percent"] for s in summaries]
-            overlapped = spread_s >= args.warmup_s  # some vehicle measured while another was still booting
-            print(f"{count:3d} {f'{good}/{count}':>11s} {worst_p99:12d} {worst_task:18s} {skipped:7d} "
-                  f"{statistics.median(cpus):13.1f} {max(cpus):5.1f} {100 * cpu_s / wall_s / count:9.1f} "
-                  f"{spread_s:13.1f} {rtf:7.3f}"
-                  + ("  WARM-UP TOO SHORT: a vehicle booted inside another's window" if overlapped else "")
-                  + (f"  missed: {', '.join(missed[:4])}{' ...' if len(missed) > 4 else ''}" if missed else ""),
-                  flush=True)
-            all_good = all_good and good == count and not overlapped
+
+            def median_mb(key):
+                return statistics.median(m[key] for m in memory) / 1024 if memory else float("nan")
+            print(f"{count:3d} {f'{good}/{count}':>8s} {slowest:9.3f} {skipped:7d} {statistics.median(cpus):13.1f} "
+                  f"{max(cpus):6.1f} {median_mb('rss'):7.1f} {median_mb('pss'):7.1f} {median_mb('uss'):7.1f} "
+                  f"{supervisor.get('rss', 0) / 1024:17.1f}", flush=True)
+            all_good = all_good and good == count
             if all_good:
                 largest = count
             elif not args.keep_going:
                 break
-    print(f"largest N with every vehicle on schedule: {largest}")
+    print(f"largest N with every vehicle keeping up at 1x: {largest}")
     print(f"load average after: {loadavg()}")
 
 
