@@ -221,16 +221,16 @@ class QuadraticMassModel:
         self.rotor_points_m = airframe.rotor_points_m
         self.rotor_carriers = airframe.rotor_carriers
         # each rotor's thrust point and whether it slides with arm X (else with arm Y)
-        self._rotors = tuple((*p, c is Carrier.ARM_X) for p, c in zip(self.rotor_points_m, self.rotor_carriers))
+        self.rotors = tuple((*p, c is Carrier.ARM_X) for p, c in zip(self.rotor_points_m, self.rotor_carriers))
 
     def mass_properties(self, dx_m: float, dy_m: float, timestamp_us: int = 0) -> MassProperties:
         """The same result as `Airframe.mass_properties`, from the polynomials (the controller
         calls it at 125 Hz, hence straight-line float code: about 6x faster than the reference)."""
-        cx, cy, cz, jxx, jyy, jzz, jxy, jxz, jyz = self.evaluate(dx_m, dy_m)
-        arms = tuple((px + dx_m - cx, py - cy, pz - cz) if on_arm_x else (px - cx, py + dy_m - cy, pz - cz)
-                     for px, py, pz, on_arm_x in self._rotors)
-        return MassProperties(timestamp_us, self.mass_kg, (cx, cy, cz), (jxx, jyy, jzz, jxy, jxz, jyz), arms,
-                              self.arm_mass_fraction)
+        values = self.evaluate(dx_m, dy_m)
+        cx, cy, cz = cog = values[:3]
+        arms = tuple([(px + dx_m - cx, py - cy, pz - cz) if on_arm_x else (px - cx, py + dy_m - cy, pz - cz)
+                      for px, py, pz, on_arm_x in self.rotors])
+        return MassProperties(timestamp_us, self.mass_kg, cog, values[3:], arms, self.arm_mass_fraction)
 
     def evaluate(self, dx_m: float, dy_m: float) -> tuple[float, ...]:
         """(cog_x, cog_y, cog_z, j_xx, j_yy, j_zz, j_xy, j_xz, j_yz) at (dX, dY)."""

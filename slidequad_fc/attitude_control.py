@@ -84,7 +84,8 @@ class AttitudeControl:
         self._yaw = _pid(g.yaw, g.integral_max_radps2, g.acc_max_radps2)
         self._arm_roll = _pid(g.arm_y, g.arm_integral_max_radps2, g.acc_max_radps2)
         self._arm_pitch = _pid(g.arm_x, g.arm_integral_max_radps2, g.acc_max_radps2)
-        self.mode = mode
+        self.pids = (self._roll, self._pitch, self._yaw, self._arm_roll, self._arm_pitch)
+        self._set_mode(mode)
 
     def set_gains(self, gains: AttitudeGains) -> None:
         self.gains = g = gains
@@ -100,19 +101,17 @@ class AttitudeControl:
         if mode != self.mode:
             for pid in (self._roll, self._pitch, self._arm_roll, self._arm_pitch):
                 pid.reset()
-            self.mode = mode
+            self._set_mode(mode)
+
+    def _set_mode(self, mode: ControlMode) -> None:
+        self.mode = mode
+        # which channels steer roll and pitch, as plain bools: read on every 250 Hz cycle
+        self.rotors_steer_roll_pitch = mode != ControlMode.ARM_ONLY
+        self.arms_steer = mode != ControlMode.CONVENTIONAL
 
     def reset(self) -> None:
-        for pid in (self._roll, self._pitch, self._yaw, self._arm_roll, self._arm_pitch):
+        for pid in self.pids:
             pid.reset()
-
-    @property
-    def rotors_steer_roll_pitch(self) -> bool:
-        return self.mode != ControlMode.ARM_ONLY
-
-    @property
-    def arms_steer(self) -> bool:
-        return self.mode != ControlMode.CONVENTIONAL
 
     def update_rotor(self, setpoint: AttitudeSetpoint, roll_rad: float, pitch_rad: float, yaw_rad: float,
                      rate_frd_radps, dt_s: float) -> tuple[float, float, float]:

@@ -22,64 +22,154 @@ PARAMS = (
     ParamDef("CA_ARM_STROKE", 0.06, 0.0, 0.2, "m", "Arm travel the allocation may use"),
 )
 
+BACKENDS = ("auto", "python", "numba")
+
+
+def _load_kernel(backend: str):
+    """The cascade_kernel module for `backend`, or None for the reference objects."""
+    if backend not in BACKENDS:
+        raise ValueError(f"Cascade backend must be one of {BACKENDS}, not {backend!r}")
+    if backend == "python":
+        return None
+    from slidequad_fc import cascade_kernel  # imports numba: only done when it may be used
+    if cascade_kernel.NUMBA_AVAILABLE:
+        cascade_kernel.warm_up()  # compile or load the cached kernels now, not in the first cycle
+        return cascade_kernel
+    if backend == "numba":
+        raise RuntimeError("Cascade(backend='numba') needs numba, which is not installed: "
+                           "pip install 'numba>=0.59' (the project's 'fast' extra), or use backend='python'")
+    return None
+
 
 class Cascade:
-    """Position -> attitude -> mixer and arm allocation, driven by the live mass properties."""
+    """Position -> attitude -> mixer and arm allocation, driven by the live mass properties.
 
-    def __init__(self, params: dict[str, float], airframe: Airframe):
+    `backend`: "python" runs the loop objects (`position`, `attitude`, `mixer`, the mass model),
+    the reference; "numba" runs the same arithmetic compiled (`slidequad_fc.cascade_kernel`, the
+    same results to the last bit, several times cheaper; an error if numba is missing); "auto" is
+    numba when installed. With numba the loop objects still hold the gains, limits and the mode
+    (`attitude.mode`), but the integrators run in the kernel's buffer.
+    `attitude_setpoint`, `command` and `mass` are the latest outputs (read-only).
+    """
+
+    def __init__(self, params: dict[str, float], airframe: Airframe, backend: str = "auto"):
         self.airframe = airframe
-        self._mass_model = QuadraticMassModel(airframe)  # exact, and fast enough for 100 Hz
+        self._mass_model = QuadraticMassModel(airframe)  # exact, and fast enough for 125 Hz
+        self._mass_kg = self._mass_model.mass_kg
+        self._arm_mass_fraction = self._mass_model.arm_mass_fraction
         self.position = PositionControl(PositionGains.from_params(params), params["CA_KF"])
         self.attitude = AttitudeControl(AttitudeGains.from_params(params),
                                         ControlMode(int(params["SQ_CTRL_MODE"])))
         self.mixer = _mixer(params, airframe)
-        self.mass = airframe.mass_properties(0.0, 0.0)
-        self.attitude_setpoint = AttitudeSetpoint(0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self.command = ActuatorCommand(0, (0.0,) * 4, (0.0, 0.0), (0.0, 0.0, 0.0))
+        self._mass = airframe.mass_properties(0.0, 0.0)
+        self._attitude_setpoint = AttitudeSetpoint(0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._command = ActuatorCommand(0, (0.0,) * 4, (0.0, 0.0), (0.0, 0.0, 0.0))
+        self._kernel = kernel = _load_kernel(backend)
+        self._buf = None
+        if kernel is not None:
+            self._buf = kernel.new_buffer()
+            self._buf[kernel.INERTIA:kernel.INERTIA + 6] = self._mass.inertia_kg_m2
+            self._load_buffer()
+            self._k_mass, self._k_position = kernel.mass_properties, kernel.position
+            self._k_attitude, self._k_arms = kernel.attitude, kernel.arms
+
+    @property
+    def backend(self) -> str:
+        """The arithmetic actually in use: "python" or "numba"."""
+        return "python" if self._buf is None else "numba"
+
+    @property
+    def attitude_setpoint(self) -> AttitudeSetpoint:
+        return self._attitude_setpoint
+
+    @property
+    def command(self) -> ActuatorCommand:
+        return self._command
+
+    @property
+    def mass(self) -> MassProperties:
+        return self._mass
 
     def set_params(self, params: dict[str, float]) -> None:
         """Re-read gains, allocation constants and limits, and the control mode (in flight)."""
+        mode_before = self.attitude.mode
         self.position.kf = params["CA_KF"]
         self.mixer = _mixer(params, self.airframe)
         self.position.set_gains(PositionGains.from_params(params))
         self.attitude.set_gains(AttitudeGains.from_params(params))
         self.attitude.set_mode(ControlMode(int(params["SQ_CTRL_MODE"])))
+        if self._buf is not None:
+            self._load_buffer()
+            if self.attitude.mode != mode_before:  # as AttitudeControl.set_mode does to its PIDs
+                k = self._kernel
+                k.reset_integrals(self._buf, (k.ROLL, k.PITCH, k.ARM_ROLL, k.ARM_PITCH))
 
     def reset(self) -> None:
         """Empty every integrator (on arming, or while resting on the ground)."""
         self.position.reset()
         self.attitude.reset()
+        if self._buf is not None:
+            self._kernel.reset_integrals(self._buf)
+
+    def _load_buffer(self) -> None:
+        self._kernel.load(self._buf, self.position, self.attitude, self.mixer, self._mass_model)
 
     def update_mass_properties(self, arm: ArmState) -> MassProperties:
         """The paper's parameter-estimation module: CoG and J from the measured arm positions."""
         dx, dy = arm.displacement_m
-        self.mass = self._mass_model.mass_properties(dx, dy, arm.timestamp_us)
-        return self.mass
+        if self._buf is None:
+            self._mass = self._mass_model.mass_properties(dx, dy, arm.timestamp_us)
+        else:
+            cog, inertia, lever_arms = self._k_mass(self._buf, dx, dy)
+            self._mass = MassProperties(arm.timestamp_us, self._mass_kg, cog, inertia, lever_arms,
+                                        self._arm_mass_fraction)
+        return self._mass
 
     def update_position(self, setpoint: TrajectorySetpoint, state: VehicleState, dt_s: float) -> AttitudeSetpoint:
-        self.attitude_setpoint = self.position.update(setpoint, state, self.mass.mass_kg, dt_s)
-        return self.attitude_setpoint
+        if self._buf is None:
+            self._attitude_setpoint = self.position.update(setpoint, state, self._mass.mass_kg, dt_s)
+        else:
+            sp_n, sp_e, sp_d = setpoint.position_ned_m
+            p_n, p_e, p_d = state.position_ned_m
+            vsp_n, vsp_e, vsp_d = setpoint.velocity_ned_mps
+            v_n, v_e, v_d = state.velocity_ned_mps
+            ff_n, ff_e, ff_d = setpoint.acceleration_ned_mps2
+            yaw = setpoint.yaw_rad
+            roll, pitch, thrust, hover_speed = self._k_position(
+                self._buf, sp_n - p_n, sp_e - p_e, sp_d - p_d, vsp_n - v_n, vsp_e - v_e, vsp_d - v_d,
+                ff_n, ff_e, ff_d, yaw, self._mass.mass_kg, dt_s)
+            self._attitude_setpoint = AttitudeSetpoint(state.timestamp_us, roll, pitch, yaw, thrust, hover_speed)
+        return self._attitude_setpoint
 
     def update_attitude(self, state: VehicleState, dt_s: float) -> ActuatorCommand:
         """Rotor loop and mixer; the arm command is the latest from `update_arms`."""
-        sp = self.attitude_setpoint
-        alpha = self.attitude.update_rotor(sp, state.roll_rad, state.pitch_rad, state.yaw_rad,
-                                           state.rate_frd_radps, dt_s)
-        speeds, deltas = self.mixer.rotor_speeds(sp.hover_speed_radps, alpha, self.mass,
-                                                 self.attitude.rotors_steer_roll_pitch)
-        self.command = ActuatorCommand(state.timestamp_us, speeds, self.command.arm_displacement_m, deltas)
-        return self.command
+        if self._buf is None:
+            sp, attitude = self._attitude_setpoint, self.attitude
+            alpha = attitude.update_rotor(sp, state.roll_rad, state.pitch_rad, state.yaw_rad,
+                                          state.rate_frd_radps, dt_s)
+            speeds, deltas = self.mixer.rotor_speeds(sp.hover_speed_radps, alpha, self._mass,
+                                                     attitude.rotors_steer_roll_pitch)
+        else:
+            p, q, r = state.rate_frd_radps
+            speeds, deltas = self._k_attitude(self._buf, state.roll_rad, state.pitch_rad, state.yaw_rad, p, q, r,
+                                              dt_s)
+        self._command = ActuatorCommand(state.timestamp_us, speeds, self._command.arm_displacement_m, deltas)
+        return self._command
 
     def update_arms(self, state: VehicleState, dt_s: float) -> ActuatorCommand:
         """Arm loop: roll/pitch error -> arm displacement commands through the arm authority."""
-        speeds = self.command.rotor_speed_radps
-        limits = self.mixer.arm_acc_limits(self.mass, speeds)
-        alpha_roll, alpha_pitch = self.attitude.update_arm(self.attitude_setpoint, state.roll_rad, state.pitch_rad,
-                                                           state.rate_frd_radps, limits, dt_s)
-        arms = self.mixer.arm_displacements(alpha_roll, alpha_pitch, self.mass, speeds)
-        c = self.command
-        self.command = ActuatorCommand(c.timestamp_us, c.rotor_speed_radps, arms, c.rotor_delta_radps)
-        return self.command
+        c = self._command
+        if self._buf is None:
+            mixer, mass, speeds = self.mixer, self._mass, c.rotor_speed_radps
+            alpha_roll, alpha_pitch = self.attitude.update_arm(self._attitude_setpoint, state.roll_rad, state.pitch_rad,
+                                                               state.rate_frd_radps,
+                                                               mixer.arm_acc_limits(mass, speeds), dt_s)
+            arms = mixer.arm_displacements(alpha_roll, alpha_pitch, mass, speeds)
+        else:
+            p, q, _ = state.rate_frd_radps
+            arms = self._k_arms(self._buf, state.roll_rad, state.pitch_rad, p, q, dt_s)
+        self._command = ActuatorCommand(c.timestamp_us, c.rotor_speed_radps, arms, c.rotor_delta_radps)
+        return self._command
 
 
 def _mixer(params: dict[str, float], airframe: Airframe) -> Mixer:

@@ -60,26 +60,33 @@ class PositionControl:
 
     def __init__(self, gains: PositionGains, kf: float):
         self.kf = kf
-        self._pids = (Pid(0, 0, 0, 0, 0), Pid(0, 0, 0, 0, 0), Pid(0, 0, 0, 0, 0))
+        self.pids = (Pid(0, 0, 0, 0, 0), Pid(0, 0, 0, 0, 0), Pid(0, 0, 0, 0, 0))  # north, east, down
         self.set_gains(gains)
 
     def set_gains(self, gains: PositionGains) -> None:
         self.gains = g = gains
         self._tan_tilt_max = math.tan(g.tilt_max_rad)
+        self._acc_z_max = g.acc_z_max_mps2
         acc_xy_max = GRAVITY_MPS2 * self._tan_tilt_max
-        for pid in self._pids[:2]:
+        for pid in self.pids[:2]:
             pid.set_gains(g.xy_p, g.xy_i, g.xy_d, g.xy_i_max_mps2, acc_xy_max, g.integration_zone_m)
-        self._pids[2].set_gains(g.z_p, g.z_i, g.z_d, g.z_i_max_mps2, g.acc_z_max_mps2, g.integration_zone_m)
+        self.pids[2].set_gains(g.z_p, g.z_i, g.z_d, g.z_i_max_mps2, g.acc_z_max_mps2, g.integration_zone_m)
 
     def reset(self) -> None:
-        for pid in self._pids:
+        for pid in self.pids:
             pid.reset()
 
     def update(self, setpoint: TrajectorySetpoint, state: VehicleState, mass_kg: float,
                dt_s: float) -> AttitudeSetpoint:
-        acc = [pid.update(p_sp - p, v_sp - v, dt_s) + a_ff for pid, p_sp, p, v_sp, v, a_ff in zip(
-            self._pids, setpoint.position_ned_m, state.position_ned_m, setpoint.velocity_ned_mps,
-            state.velocity_ned_mps, setpoint.acceleration_ned_mps2)]
+        sp_n, sp_e, sp_d = setpoint.position_ned_m
+        p_n, p_e, p_d = state.position_ned_m
+        vsp_n, vsp_e, vsp_d = setpoint.velocity_ned_mps
+        v_n, v_e, v_d = state.velocity_ned_mps
+        ff_n, ff_e, ff_d = setpoint.acceleration_ned_mps2
+        pid_n, pid_e, pid_d = self.pids
+        acc = (pid_n.update(sp_n - p_n, vsp_n - v_n, dt_s) + ff_n,
+               pid_e.update(sp_e - p_e, vsp_e - v_e, dt_s) + ff_e,
+               pid_d.update(sp_d - p_d, vsp_d - v_d, dt_s) + ff_d)
         return self.attitude_from_acceleration(acc, setpoint.yaw_rad, mass_kg, state.timestamp_us)
 
     def attitude_from_acceleration(self, acc_ned_mps2, yaw_rad: float, mass_kg: float,
@@ -87,7 +94,7 @@ class PositionControl:
         """Exact inversion of the thrust vector m (a - g) for roll and pitch about the given yaw."""
         a_n, a_e, a_d = acc_ned_mps2
         # clamps as conditional expressions: min/max calls cost more (same results, NaN included)
-        a_z_max = self.gains.acc_z_max_mps2
+        a_z_max = self._acc_z_max
         a_d = a_d if a_d < a_z_max else a_z_max
         a_d = a_d if a_d > -a_z_max else -a_z_max
         # tilt = atan(|a_xy| / (g - a_d)): limit the horizontal demand as a vector, keeping its direction

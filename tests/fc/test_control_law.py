@@ -14,6 +14,7 @@ import pytest
 from firmware_sim.param_table import default_store
 from slidequad_fc.airframe import Airframe, AirframeGeometry
 from slidequad_fc.attitude_control import AttitudeControl, AttitudeGains
+from slidequad_fc import cascade_kernel
 from slidequad_fc.cascade import Cascade
 from slidequad_fc.messages import (ArmState, AttitudeSetpoint, ControlMode, TrajectorySetpoint,
                                    VehicleState)
@@ -555,3 +556,111 @@ def test_cascade_arm_only_rotor_roll_pitch_deltas_exactly_zero_under_noise():
             arms_moved = max(arms_moved, abs(command.arm_displacement_m[0]), abs(command.arm_displacement_m[1]))
     # AND the arms, not the rotors, did the roll/pitch work
     assert arms_moved > 0.01
+
+
+# ============================================================ compiled backend
+
+
+def _flat(message) -> str:
+    """Every value of a message, exactly (repr keeps -0.0, NaN and the type of each number)."""
+    return repr(tuple(getattr(message, name) for name in message.__slots__))
+
+
+def _twin_flight(seconds: float = 20.0, seed: int = 7):
+    """The plant flown by the reference cascade at the firmware's rates, on noisy truth, while a
+    compiled twin gets the same inputs; yields (call name, reference output, twin output, mode).
+
+    The script: a hold, a 6.4 m step with a yaw step (tilt limit, PID and rotor saturation), a
+    step back across yaw +-pi, a figure-eight with feed-forward on a lowered rotor ceiling, a short
+    arm stroke (arm end stops), an integrator reset, and mode switches 2 -> 1 -> 0 -> 2 -> 1."""
+    from firmware_sim.plant import Plant, PlantConfig
+    values = params()
+    plant = Plant(PlantConfig.from_params(values, airframe=AIRFRAME))
+    plant.reset((0.0, 0.0, -1.0), rotor_speed_radps=(plant.hover_speed_radps(),) * 4)
+    ref, fast = Cascade(values, AIRFRAME, backend="python"), Cascade(values, AIRFRAME, backend="numba")
+    assert (ref.backend, fast.backend) == ("python", "numba")
+    rng = random.Random(seed)
+    changes = {3_000_000: {}, 6_000_000: {"SQ_CTRL_MODE": 1}, 10_000_000: {"SQ_CTRL_MODE": 0},
+               12_000_000: {"CA_W_MAX": 225.0}, 14_000_000: {"SQ_CTRL_MODE": 2, "CA_ARM_STROKE": 0.015},
+               17_000_000: {"SQ_CTRL_MODE": 1}}
+    setpoint = TrajectorySetpoint(0, (0.0, 0.0, -1.0))
+    while plant.time_us < seconds * 1e6:
+        t_us = plant.time_us
+        if t_us in changes:
+            values.update(changes[t_us])
+            ref.set_params(values)
+            fast.set_params(values)
+        if t_us == 16_000_000:
+            ref.reset()
+            fast.reset()
+        if t_us % 4000 == 0:
+            truth = plant.vehicle_state()
+            p, q, r = truth.rate_frd_radps
+            st = VehicleState(t_us, truth.position_ned_m, truth.velocity_ned_mps, truth.q,
+                              (p + rng.gauss(0, 0.05), q + rng.gauss(0, 0.05), r + rng.gauss(0, 0.02)),
+                              truth.roll_rad + rng.gauss(0, 0.01), truth.pitch_rad + rng.gauss(0, 0.01),
+                              truth.yaw_rad + rng.gauss(0, 0.01))
+            if t_us % 8000 == 0:
+                (dx, dy), v_arm = plant.arm_state().displacement_m, plant.arm_state().velocity_mps
+                arm = ArmState(t_us, (dx + rng.gauss(0, 2e-4), dy + rng.gauss(0, 2e-4)), v_arm)
+                yield "mass", ref.update_mass_properties(arm), fast.update_mass_properties(arm), ref.attitude.mode
+                t = t_us * 1e-6
+                if t < 3.0:
+                    setpoint = TrajectorySetpoint(t_us, (0.0, 0.0, -1.0))
+                elif t < 8.0:
+                    setpoint = TrajectorySetpoint(t_us, (5.0, -4.0, -3.0), yaw_rad=3.0)
+                elif t < 12.0:
+                    setpoint = TrajectorySetpoint(t_us, (0.0, 0.0, -1.5), yaw_rad=-3.0)
+                else:
+                    w = 2.0 * math.pi / 6.0
+                    s, c = math.sin(w * t), math.cos(w * t)
+                    setpoint = TrajectorySetpoint(t_us, (2.0 * s, 1.5 * s * c, -2.0), (2.0 * w * c, 1.5 * w * (c * c - s * s), 0.0),
+                                                  (-2.0 * w * w * s, -6.0 * w * w * s * c, 0.0), 0.5 * s)
+                yield ("position", ref.update_position(setpoint, st, 0.008), fast.update_position(setpoint, st, 0.008),
+                       ref.attitude.mode)
+            yield "attitude", ref.update_attitude(st, 0.004), fast.update_attitude(st, 0.004), ref.attitude.mode
+            command = ref.update_arms(st, 0.004)
+            yield "arms", command, fast.update_arms(st, 0.004), ref.attitude.mode
+            plant.set_actuators(command.rotor_speed_radps, command.arm_displacement_m)
+        plant.step()
+
+
+@pytest.mark.skipif(not cascade_kernel.NUMBA_AVAILABLE, reason="numba is not installed: no compiled backend "
+                    "(pip install 'numba>=0.59', the 'fast' extra)")
+def test_compiled_cascade_gives_the_reference_bits_over_a_flight_in_every_mode():
+    # GIVEN a noisy closed-loop flight with saturation, resets and mode switches (see _twin_flight)
+    calls, modes, rotor_limited, arm_limited, tilt_limited = 0, set(), 0, 0, 0
+    for name, ref, fast, mode in _twin_flight():
+        # THEN the compiled cascade's every output equals the reference's, to the last bit
+        assert _flat(fast) == _flat(ref), (name, ref, fast)
+        calls += 1
+        modes.add(mode)
+        if name == "attitude":
+            w_max = 225.0 if ref.timestamp_us >= 12_000_000 else 264.0
+            rotor_limited += max(ref.rotor_speed_radps) == w_max or min(ref.rotor_speed_radps) == 20.0
+            if mode == ControlMode.ARM_ONLY:  # AND in arm_only the rotors never steer roll or pitch
+                assert fast.rotor_delta_radps[:2] == (0.0, 0.0)
+        if name == "arms":
+            stroke = 0.015 if ref.timestamp_us >= 14_000_000 else 0.06
+            arm_limited += max(abs(d) for d in ref.arm_displacement_m) == stroke
+        if name == "position":
+            tilt_limited += math.hypot(ref.roll_rad, ref.pitch_rad) > math.radians(25.0)
+    # AND the flight did go through every mode and every limit
+    assert calls == 20 * (125 * 2 + 250 * 2)
+    assert modes == set(ControlMode)
+    assert rotor_limited > 10 and arm_limited > 10 and tilt_limited > 10, (rotor_limited, arm_limited, tilt_limited)
+
+
+def test_compiled_hypot_is_pythons_to_the_last_bit():
+    rng = random.Random(3)
+    for _ in range(20000):
+        x, y = (rng.gauss(0.0, 1.0) * 10.0 ** rng.uniform(-8, 4) for _ in range(2))
+        assert cascade_kernel._hypot(x, y) == math.hypot(x, y), (x, y)
+    for x, y in ((0.0, -0.0), (3.0, 4.0), (math.inf, math.nan), (math.nan, 1.0), (-math.inf, 2.0), (1e308, 1e308)):
+        assert repr(cascade_kernel._hypot(x, y)) == repr(math.hypot(x, y)), (x, y)
+
+
+def test_unknown_backend_is_refused_and_python_runs_the_reference_objects():
+    with pytest.raises(ValueError, match="backend"):
+        Cascade(params(), AIRFRAME, backend="fortran")
+    assert Cascade(params(), AIRFRAME, backend="python").backend == "python"
