@@ -1,4 +1,4 @@
-"""Microseconds per 1 kHz plant + controller step, and the real-time factor of one step loop.
+"""Microseconds per 1 kHz plant + controller step, and per 4 ms firmware cycle of the simulated world.
 
     python bench/bench_step.py [--steps N] [--repeats R] [--backend {both,python,numba}]
 
@@ -6,6 +6,9 @@ Prints the median over R repeats (and the spread) for: the plant alone (the orig
 ends up in ground contact, and one that stays in free flight), and the plant with the cascade at
 its loop rates in hover and along the figure-eight, for the pure-Python plant and
 the numba kernel (firmware_sim.plant_kernel), with the speed-up of the plant backend.
+Then, per firmware cycle (250 Hz, N / 4 cycles), what the world costs the firmware's IMU task:
+the plant advanced 4 steps through the HAL, the accelerometer reader's truth sample, and the IMU
+model, in hover and resting on the ground.
 """
 
 from __future__ import annotations
@@ -14,15 +17,19 @@ import argparse
 import statistics
 import time
 
+from firmware_sim.hal import Hal
 from firmware_sim.param_table import default_store
 from firmware_sim.plant import Plant, PlantConfig
+from firmware_sim.sensors import SensorSuite
 from slidequad_fc.airframe import Airframe
 from slidequad_fc.cascade import Cascade
-from slidequad_fc.messages import TrajectorySetpoint
+from slidequad_fc.geodesy import GeodeticPoint
+from slidequad_fc.messages import ActuatorCommand, TrajectorySetpoint
 from slidequad_fc.trajectories import FigureEight
 
 # the firmware's loop periods (firmware_sim/firmware.py)
 ATTITUDE_PERIOD_US, ARM_PERIOD_US, POSITION_PERIOD_US = 2000, 4000, 10_000
+CYCLE_STEPS = 4  # plant steps per firmware cycle (the IMU task's 4 ms)
 
 
 def _time_plant(steps: int, backend: str, ground: bool = True) -> float:
@@ -63,6 +70,38 @@ def _time_flight(steps: int, figure_eight: bool, backend: str) -> float:
             plant.set_actuators(command.rotor_speed_radps, command.arm_displacement_m)
         plant.step()
     return (time.perf_counter() - start) / steps * 1e6
+
+
+def _time_cycle(cycles: int, backend: str, in_flight: bool) -> tuple[float, float, float]:
+    """Microseconds per firmware cycle for (`Hal.advance_plant(4)`, `ImuReader.sample()`,
+    `ImuModel.sample(...)`), a fresh actuator command latched each cycle as the firmware writes one."""
+    values = default_store().values()
+    plant = Plant(PlantConfig.from_params(values, backend=backend))
+    w_h = plant.hover_speed_radps()
+    if in_flight:
+        plant.reset((0.0, 0.0, -5.0), rotor_speed_radps=(w_h,) * 4)
+        rotors = (w_h * 1.001, w_h, w_h * 0.999, w_h)
+    else:
+        rotors = (0.5 * w_h,) * 4  # idling on the ground: the contact acts at every step
+    commands = [ActuatorCommand(0, rotors, (0.01 * (k % 2), 0.0), (0.0, 0.0, 0.0)) for k in range(2)]
+    hal = Hal(plant)
+    reader = hal.imu_reader()
+    imu = SensorSuite(values, GeodeticPoint(47.397742, 8.545594, 488.0), 1).imu
+    clock = time.perf_counter
+    advance_s = read_s = imu_s = 0.0
+    for k in range(cycles):
+        hal.write_actuators(commands[k % 2])
+        t0 = clock()
+        hal.advance_plant(CYCLE_STEPS)
+        t1 = clock()
+        truth = reader.sample()
+        t2 = clock()
+        imu.sample(truth.state, truth.specific_force_frd_mps2, truth.timestamp_us)
+        t3 = clock()
+        advance_s += t1 - t0
+        read_s += t2 - t1
+        imu_s += t3 - t2
+    return advance_s / cycles * 1e6, read_s / cycles * 1e6, imu_s / cycles * 1e6
 
 
 def _kernel_load_s() -> float | None:
@@ -108,6 +147,28 @@ def main() -> None:
         if len(backends) == 2:
             print(f"{'':32s} {'ratio':>7s} {medians[name, 'python'] / medians[name, 'numba']:14.1f}x faster with numba")
     print(f"({args.repeats} repeats of {args.steps} steps; real-time factor = 1000 us / median step time)")
+    print()
+    cycles = max(1, n // CYCLE_STEPS)
+    print(f"{'per 4 ms firmware cycle [us]':32s} {'backend':>7s} {'advance(4)':>11s} {'ImuReader':>10s} "
+          f"{'ImuModel':>9s} {'total':>8s}")
+    for name, in_flight in (("hover", True), ("resting on the ground", False)):
+        samples = {b: [] for b in backends}
+        for _ in range(args.repeats):
+            for b in backends:
+                samples[b].append(_time_cycle(cycles, b, in_flight))
+        for b in backends:
+            parts = [statistics.median(column) for column in zip(*samples[b])]
+            total = statistics.median(sum(s) for s in samples[b])
+            print(f"{name:32s} {b:>7s} {parts[0]:11.2f} {parts[1]:10.2f} {parts[2]:9.2f} {total:8.2f}")
+    print(f"({args.repeats} repeats of {cycles} cycles, medians; load average {_load_average()})")
+
+
+def _load_average() -> str:
+    try:
+        with open("/proc/loadavg") as f:
+            return " ".join(f.read().split()[:3])
+    except OSError:
+        return "unknown"
 
 
 if __name__ == "__main__":

@@ -38,9 +38,8 @@ class Hal:
     def sample_truth(self) -> TruthSample:
         """A consistent snapshot; its specific force is the rotors' alone (see `ImuReader`)."""
         with self.lock:
-            p = self.plant
-            return TruthSample(p.time_us, p.vehicle_state(), p.specific_force_frd(), p.arm_state(),
-                               p.rotor_speeds(), p.on_ground)
+            now_us, state, force, arm, rotors, on_ground, _ = self.plant.truth()
+        return TruthSample(now_us, state, force, arm, rotors, on_ground)
 
     def imu_reader(self) -> "ImuReader":
         return ImuReader(self)
@@ -48,24 +47,19 @@ class Hal:
     def write_actuators(self, command: ActuatorCommand) -> None:
         self._command = command  # a reference swap is atomic; the plant latches it before its next step
 
-    def step_plant(self) -> None:
-        """One plant step with the latest actuator command (called by the plant thread)."""
-        with self.lock:
-            command = self._command
-            if command is not None:
-                self.plant.set_actuators(command.rotor_speed_radps, command.arm_displacement_m)
-                self._command = None
-            self.plant.step()
-
     def advance_plant(self, steps: int) -> None:
-        """`steps` plant steps with the latest actuator command, under one lock acquisition."""
+        """`steps` plant steps under one lock acquisition, with the latest actuator command latched
+        before the first: a command written meanwhile by another thread waits for the next call."""
         with self.lock:
             command = self._command
             if command is not None:
                 self.plant.set_actuators(command.rotor_speed_radps, command.arm_displacement_m)
                 self._command = None
-            for _ in range(steps):
-                self.plant.step()
+            self.plant.advance(steps)
+
+    def step_plant(self) -> None:
+        """One plant step with the latest actuator command."""
+        self.advance_plant(1)
 
 
 class ImuReader:
@@ -74,9 +68,8 @@ class ImuReader:
 
     def __init__(self, hal: Hal):
         self._hal = hal
-        self._last_us = hal.plant.time_us
-        self._last_dv = tuple(hal.plant.contact_dv_total_ned)
-        self._last_force = hal.plant.specific_force_frd()
+        with hal.lock:
+            self._last_us, _, self._last_force, _, _, _, self._last_dv = hal.plant.truth()
 
     def sample(self) -> TruthSample:
         """The sample is stamped with the plant's time: in real time the reader's clock and the
@@ -84,17 +77,14 @@ class ImuReader:
         reading (there is nothing new to average) instead of reading the rotors' force alone."""
         hal = self._hal
         with hal.lock:
-            p = hal.plant
-            dv_total = tuple(p.contact_dv_total_ned)
-            interval_s = (p.time_us - self._last_us) * 1e-6
-            if interval_s <= 0.0:
-                force = self._last_force
-            else:
-                force = p.specific_force_frd()
-                if dv_total != self._last_dv:
-                    qw, qx, qy, qz = p.state[6:10]
-                    mean = [(now - before) / interval_s for now, before in zip(dv_total, self._last_dv)]
-                    kick = rotate_ned_to_body(qw, qx, qy, qz, *mean)
-                    force = (force[0] + kick[0], force[1] + kick[1], force[2] + kick[2])
-            self._last_us, self._last_dv, self._last_force = p.time_us, dv_total, force
-            return TruthSample(p.time_us, p.vehicle_state(), force, p.arm_state(), p.rotor_speeds(), p.on_ground)
+            now_us, state, force, arm, rotors, on_ground, dv_total = hal.plant.truth()
+        interval_s = (now_us - self._last_us) * 1e-6
+        if interval_s <= 0.0:
+            force = self._last_force
+        elif dv_total != self._last_dv:
+            before = self._last_dv
+            kick = rotate_ned_to_body(*state.q, (dv_total[0] - before[0]) / interval_s,
+                                      (dv_total[1] - before[1]) / interval_s, (dv_total[2] - before[2]) / interval_s)
+            force = (force[0] + kick[0], force[1] + kick[1], force[2] + kick[2])
+        self._last_us, self._last_dv, self._last_force = now_us, dv_total, force
+        return TruthSample(now_us, state, force, arm, rotors, on_ground)

@@ -21,8 +21,10 @@ weight the vehicle rests level (no sinking, no bouncing).
 Integration is fixed-step RK4 on 21 scalar states, written as plain float code: this runs at
 1 kHz and small numpy arrays cost ten times more here (see reference/physics-anchors.md section 4).
 That code is the reference. `PlantConfig.backend` may instead select `firmware_sim.plant_kernel`,
-the same step (less the ground) compiled with numba, about ten times faster; "auto", the default,
-uses it whenever numba is installed.
+the same steps, ground and outputs compiled with numba, many times faster; "auto", the default,
+uses it whenever numba is installed. With the kernel the state lives in its buffer: `advance(n)`
+is one call whatever n, and `state`, `rotors` and `contact_dv_total_ned` become Python lists only
+when read (see `Plant.state`).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass, field
+from functools import partial
 
 from slidequad_fc.airframe import Airframe, Carrier, QuadraticMassModel
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_body_to_ned
@@ -66,6 +69,12 @@ def _load_kernel(backend: str):
     return None
 
 
+def _packer(buf, index: int, count: int):
+    """f(*values) writing `count` floats into buf[index:index + count]: a struct pack, several times
+    cheaper than assigning a list to a numpy slice."""
+    return partial(struct.Struct(f"{count}d").pack_into, buf, 8 * index)
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Physical constants of the truth model (the SIM_ parameters plus the airframe)."""
@@ -84,8 +93,8 @@ class PlantConfig:
     ground_enabled: bool = True
     gravity_mps2: float = GRAVITY_MPS2
     step_us: int = 1000
-    # integrator of `Plant.step`: "python" (the reference code below), "numba" (the compiled copy in
-    # firmware_sim.plant_kernel; an error if numba is missing) or "auto" (numba when installed)
+    # integrator of `Plant.advance`: "python" (the reference code below), "numba" (the compiled copy
+    # in firmware_sim.plant_kernel; an error if numba is missing) or "auto" (numba when installed)
     backend: str = "auto"
 
     def __post_init__(self):
@@ -102,7 +111,8 @@ class PlantConfig:
 
 
 class Plant:
-    """Integrates the vehicle with fixed-step RK4; `step()` advances `config.step_us`.
+    """Integrates the vehicle with fixed-step RK4; `step()` advances `config.step_us`, `advance(n)`
+    n of them.
 
     State layout (floats): p_ned(3) v_ned(3) of the CoG, q(4) body->NED, w_frd(3), arm X displacement
     and rate, arm Y displacement and rate. Rotor speeds are kept apart in `rotors`: their first-order
@@ -126,29 +136,35 @@ class Plant:
                              math.exp(-self._step_s / config.motor_tau_s))
         self._arm_cmd_cell = [0.0, 0.0]  # read by the derivative closure
         self._derivative = self._make_derivative()
-        self._kernel = _load_kernel(config.backend)
-        if self._kernel is not None:
-            self._k_buf = self._kernel.make_buffer(
-                config.kf, config.km, config.gravity_mps2, self._inv_mass, config.servo_wn_radps,
+        self._kernel = kernel = _load_kernel(config.backend)
+        if kernel is not None:
+            self._k_buf = kernel.make_buffer(
+                config.kf, config.km, config.gravity_mps2, self._mass, self._inv_mass, config.servo_wn_radps,
                 config.servo_zeta, config.arm_rate_max_mps, config.arm_stroke_m, self._step_s,
                 self._motor_decay, config.moving_mass_terms, self._arm_mass, self._group_mean,
-                self._rotor_points, self._cog, self._j)
-            # views of the buffer: the per-step inputs, and the two outputs read back as lists
-            self._k_io = self._k_buf[:self._kernel.IO_SIZE]
-            self._k_state = self._k_buf[:STATE_SIZE]
-            self._k_rotors = self._k_buf[STATE_SIZE:STATE_SIZE + 4]
-            self._k_pack = struct.Struct(f"{self._kernel.IO_SIZE}d").pack_into  # lists -> buffer, fast
-            self._k_step = self._kernel.step
-            self._kernel.warm_up()  # compile or load the cached kernel now, not inside the first step
+                self._rotor_points, self._cog, self._j, config.ground_enabled)
+            # views of the buffer read back as lists, and packers writing lists into it (fast)
+            self._k_state = self._k_buf[kernel.IO_STATE:kernel.IO_STATE + STATE_SIZE]
+            self._k_rotors = self._k_buf[kernel.IO_ROTORS:kernel.IO_ROTORS + 4]
+            self._k_contact_dv = self._k_buf[kernel.IO_CONTACT_DV:kernel.IO_CONTACT_DV + 3]
+            self._k_pack_state = _packer(self._k_buf, kernel.IO_STATE, STATE_SIZE)
+            self._k_pack_rotors = _packer(self._k_buf, kernel.IO_ROTORS, 4)
+            self._k_pack_command = _packer(self._k_buf, kernel.IO_ROTOR_CMD, 6)  # the rotors', then the arms'
+            self._k_pack_contact_dv = _packer(self._k_buf, kernel.IO_CONTACT_DV, 3)
+            self._k_advance = kernel.advance
+            self._k_outputs = kernel.outputs
+            kernel.warm_up()  # compile or load the cached kernel now, not inside the first step
         self.time_us = 0
-        self.state = [0.0] * STATE_SIZE
-        self.state[6] = 1.0
-        self.rotors = [0.0, 0.0, 0.0, 0.0]
-        self._rotor_cmd = (0.0, 0.0, 0.0, 0.0)
+        # the Python lists behind `state`, `rotors`, `contact_dv_total_ned`; with the kernel, None
+        # while its buffer holds the newest values (see `state`)
+        self._state = [0.0] * STATE_SIZE
+        self._state[6] = 1.0
+        self._rotors = [0.0, 0.0, 0.0, 0.0]
         # every velocity change the ground has imposed, summed since boot [m/s, NED]: contact is an
         # instantaneous inelastic stop that no single instant shows, but an accelerometer integrating
         # over its sample interval does see it (Hal.ImuReader turns it into specific force)
-        self.contact_dv_total_ned = [0.0, 0.0, 0.0]
+        self._contact_dv = [0.0, 0.0, 0.0]
+        self._rotor_cmd = (0.0, 0.0, 0.0, 0.0)
         self.on_ground = config.ground_enabled
         self._settle_on_ground()
 
@@ -159,12 +175,63 @@ class Plant:
         return tuple(sum(c.mass_kg * c.position_m[k] for c in parts) / mass for k in range(3))
 
     # ------------------------------------------------------------------ inputs and state
+    @property
+    def state(self) -> list[float]:
+        """The 17 states as a list, which may be edited in place or replaced between steps.
+
+        With the kernel the buffer holds the state after a step, and this list is made on the first
+        read; once read (or assigned) it is the newest copy, written back before the kernel next
+        runs. The same goes for `rotors` and `contact_dv_total_ned`."""
+        if self._state is None:
+            self._state = self._k_state.tolist()
+        return self._state
+
+    @state.setter
+    def state(self, value) -> None:
+        self._state = value
+
+    @property
+    def rotors(self) -> list[float]:
+        """The four rotor speeds [rad/s] (see `state`)."""
+        if self._rotors is None:
+            self._rotors = self._k_rotors.tolist()
+        return self._rotors
+
+    @rotors.setter
+    def rotors(self, value) -> None:
+        self._rotors = value
+
+    @property
+    def contact_dv_total_ned(self) -> list[float]:
+        """Every velocity change the ground has imposed, summed since boot [m/s, NED] (see `state`)."""
+        if self._contact_dv is None:
+            self._contact_dv = self._k_contact_dv.tolist()
+        return self._contact_dv
+
+    def _sync_kernel(self) -> None:
+        """Write the lists Python holds into the kernel's buffer (they stay the newest copy)."""
+        if self._state is not None:
+            self._k_pack_state(*self._state)
+        if self._rotors is not None:
+            self._k_pack_rotors(*self._rotors)
+        if self._contact_dv is not None:
+            self._k_pack_contact_dv(*self._contact_dv)
+
     def set_actuators(self, rotor_speed_radps, arm_displacement_m) -> None:
         """Latch the commands applied over the following steps (clamped to what the hardware does)."""
         lo, hi = self.config.rotor_speed_min_radps, self.config.rotor_speed_max_radps
-        self._rotor_cmd = tuple(lo if w < lo else hi if w > hi else w for w in rotor_speed_radps)
+        w1, w2, w3, w4 = rotor_speed_radps
+        self._rotor_cmd = rotor_cmd = (lo if w1 < lo else hi if w1 > hi else w1,
+                                       lo if w2 < lo else hi if w2 > hi else w2,
+                                       lo if w3 < lo else hi if w3 > hi else w3,
+                                       lo if w4 < lo else hi if w4 > hi else w4)
         stroke = self.config.arm_stroke_m
-        self._arm_cmd_cell[:] = [-stroke if d < -stroke else stroke if d > stroke else d for d in arm_displacement_m]
+        dx, dy = arm_displacement_m
+        arm_cmd = self._arm_cmd_cell
+        arm_cmd[0] = -stroke if dx < -stroke else stroke if dx > stroke else dx
+        arm_cmd[1] = -stroke if dy < -stroke else stroke if dy > stroke else dy
+        if self._kernel is not None:
+            self._k_pack_command(*rotor_cmd, *arm_cmd)
 
     def reset(self, position_ned_m=(0.0, 0.0, 0.0), roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0,
               velocity_ned_mps=(0.0, 0.0, 0.0), rate_frd_radps=(0.0, 0.0, 0.0), rotor_speed_radps=None,
@@ -302,9 +369,29 @@ class Plant:
 
     def step(self) -> None:
         """Advance one fixed step: exact motor lag, RK4 for the rest, then limits and the ground."""
-        if self._kernel is not None:
-            self._step_kernel()
+        self.advance(1)
+
+    def advance(self, steps: int) -> None:
+        """Take `steps` fixed steps with the latched command, exactly as that many `step()` calls;
+        with the kernel, in one call, and nothing converted between Python and the buffer unless
+        Python holds a copy of the state."""
+        if steps < 1:
             return
+        if self._kernel is None:
+            for _ in range(steps):
+                self._step_reference()
+            return
+        if self._state is not None or self._rotors is not None or self._contact_dv is not None:
+            self._sync_kernel()
+        on_ground = self._k_advance(self._k_buf, steps)
+        # dropped after the call (which holds the GIL), so a copy read meanwhile cannot outlive it
+        self._state = self._rotors = self._contact_dv = None
+        self.time_us += steps * self.config.step_us
+        if self.config.ground_enabled:
+            self.on_ground = on_ground
+
+    def _step_reference(self) -> None:
+        """One step in plain Python: the reference the kernel repeats."""
         h = self._step_s
         h2 = 0.5 * h
         s = self.state
@@ -328,17 +415,6 @@ class Plant:
         self._apply_arm_limits(s)
         self.state = s
         self.rotors = end
-        self.time_us += self.config.step_us
-        if self.config.ground_enabled:
-            self._ground_contact()
-
-    def _step_kernel(self) -> None:
-        """`step()` through the compiled kernel: the same equations and operation order; the state
-        goes in and out as Python lists so every other method works on it unchanged."""
-        self._k_pack(self._k_io, 0, *self.state, *self.rotors, *self._rotor_cmd, *self._arm_cmd_cell)
-        self._k_step(self._k_buf)
-        self.state = self._k_state.tolist()
-        self.rotors = self._k_rotors.tolist()
         self.time_us += self.config.step_us
         if self.config.ground_enabled:
             self._ground_contact()
@@ -377,9 +453,9 @@ class Plant:
         before = s[3:6]
         if s[5] > 0.0:
             s[5] = 0.0
-        qw, qx, qy, qz = s[6:10]
-        kf = self.config.kf
-        thrust_up = kf * sum(w * w for w in self.rotors) * (1.0 - 2.0 * (qx * qx + qy * qy))
+        qx, qy = s[7], s[8]
+        r1, r2, r3, r4 = self.rotors
+        thrust_up = self.config.kf * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * (1.0 - 2.0 * (qx * qx + qy * qy))
         if thrust_up < self._mass * self.config.gravity_mps2:
             self._settle_on_ground()
         else:
@@ -420,11 +496,21 @@ class Plant:
         hz += -mxa * (gx[1] - cy) * avx + mya * (gy[0] - cx) * avy
         return rotate_body_to_ned(*s[6:10], hx, hy, hz)
 
-    def vehicle_state(self) -> VehicleState:
-        """Ground truth at the body reference point O.
+    def _outputs(self) -> tuple[float, ...]:
+        """What every truth reader is built from, in one read (the layout of `_outputs_reference`)."""
+        if self._kernel is None:
+            return self._outputs_reference()
+        if self._state is not None or self._rotors is not None or self._contact_dv is not None:
+            self._sync_kernel()
+        return self._k_outputs(self._k_buf)
 
-        Straight-line float code (the IMU driver reads it through the HAL at 250 Hz);
-        the CoG c is affine in the arm displacements, so c' = c_dx dX' + c_dy dY'."""
+    def _outputs_reference(self) -> tuple[float, ...]:
+        """O's position and velocity (NED), q, the body rates, roll, pitch, yaw, the rotors' specific
+        force along z (FRD), arm X displacement and rate, arm Y displacement and rate, the rotor
+        speeds and `contact_dv_total_ned`: 28 floats.
+
+        Straight-line float code; the CoG c is affine in the arm displacements, so
+        c' = c_dx dX' + c_dy dY', and O moves with the CoG minus d/dt (R c) = R (w x c + c')."""
         pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, ax, avx, ay, avy = self.state
         (cx0, cxx, cxy), (cy0, cyx, cyy), (cz0, czx, czy) = self._cog_affine
         cx, cy, cz = cx0 + cxx * ax + cxy * ay, cy0 + cyx * ax + cyy * ay, cz0 + czx * ax + czy * ay
@@ -435,19 +521,38 @@ class Plant:
                                         wz * cx - wx * cz + (cyx * avx + cyy * avy),
                                         wx * cy - wy * cx + (czx * avx + czy * avy))
         roll, pitch, yaw = euler_from_quat(qw, qx, qy, qz)
-        return VehicleState(self.time_us, (pn - on, pe - oe, pd - od), (vn - rn, ve - re, vd - rd),
-                            (qw, qx, qy, qz), (wx, wy, wz), roll, pitch, yaw)
+        r1, r2, r3, r4 = self.rotors
+        # thrust / m (no drag in this model); the ground's part comes as impulses, see `truth`
+        specific_force_z = -self.config.kf * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * self._inv_mass
+        dvn, dve, dvd = self.contact_dv_total_ned
+        return (pn - on, pe - oe, pd - od, vn - rn, ve - re, vd - rd, qw, qx, qy, qz, wx, wy, wz,
+                roll, pitch, yaw, specific_force_z, ax, avx, ay, avy, r1, r2, r3, r4, dvn, dve, dvd)
+
+    def truth(self) -> tuple:
+        """Everything a truth sample holds, from one read of the state: (time_us, `vehicle_state()`,
+        `specific_force_frd()`, `arm_state()`, `rotor_speeds()`, on_ground, `contact_dv_total_ned`
+        as a tuple). The HAL's readers call this at every IMU sample."""
+        (pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, roll, pitch, yaw, fz,
+         ax, avx, ay, avy, r1, r2, r3, r4, dvn, dve, dvd) = self._outputs()
+        t = self.time_us
+        return (t, VehicleState(t, (pn, pe, pd), (vn, ve, vd), (qw, qx, qy, qz), (wx, wy, wz), roll, pitch, yaw),
+                (0.0, 0.0, fz), ArmState(t, (ax, ay), (avx, avy)), (r1, r2, r3, r4), self.on_ground,
+                (dvn, dve, dvd))
+
+    def vehicle_state(self) -> VehicleState:
+        """Ground truth at the body reference point O."""
+        o = self._outputs()
+        return VehicleState(self.time_us, o[0:3], o[3:6], o[6:10], o[10:13], o[13], o[14], o[15])
 
     def specific_force_frd(self) -> tuple[float, float, float]:
         """The rotors' part of what an accelerometer at the CoG reads [m/s^2], FRD: thrust / m (no drag
         in this model). The ground's part comes as impulses (`contact_dv_total_ned`): resting, they
         average to -g up, and a touchdown shows as the deceleration it is."""
-        r1, r2, r3, r4 = self.rotors
-        return 0.0, 0.0, -self.config.kf * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * self._inv_mass
+        return 0.0, 0.0, self._outputs()[16]
 
     def arm_state(self) -> ArmState:
-        s = self.state
-        return ArmState(self.time_us, (s[13], s[15]), (s[14], s[16]))
+        o = self._outputs()
+        return ArmState(self.time_us, (o[17], o[19]), (o[18], o[20]))
 
     def rotor_speeds(self) -> tuple[float, float, float, float]:
-        return tuple(self.rotors)
+        return self._outputs()[21:25]

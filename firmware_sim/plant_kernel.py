@@ -1,22 +1,24 @@
-"""Optional numba-compiled step of the truth model (`firmware_sim.plant`).
+"""Optional numba-compiled copy of the truth model (`firmware_sim.plant`): steps, ground and outputs.
 
-The pure-Python closure in `Plant._make_derivative` and the RK4 in `Plant.step` are the reference;
-this module repeats the same equations, in the same floating-point operation order, as functions of
-float64 numpy arrays and scalars so numba can compile them (`@njit(cache=True)`, no fastmath: the
-results match the reference to the last bit or nearly so, see tests/sim/test_plant_backends.py).
-Ground contact is not here: it stays in Python (`Plant._ground_contact`).
+The pure-Python code of `Plant` (the closure of `_make_derivative`, `_step_reference`,
+`_ground_contact`, `_settle_on_ground`, `_outputs_reference`) is the reference; this module repeats
+the same equations, in the same floating-point operation order, as functions of float64 numpy
+arrays and scalars so numba can compile them (`@njit(cache=True)`, no fastmath: the results match
+the reference to the last bit, see tests/sim/test_plant_backends.py).
 
 numba is optional. Without it this module still imports, `NUMBA_AVAILABLE` is False, and the
 functions below are the plain-Python versions (correct, but slower than the reference closure).
 
 Everything crosses the call in one flat float64 array `buf` (each argument costs the numba
-dispatcher time, ~0.1-0.2 us, against ~0.3 us for the whole RK4 step), built once per Plant by
-`make_buffer`:
-    buf[0:17]     state (the layout of `Plant.state`)       in, and out after `step`
-    buf[17:21]    rotor speeds                              in, and out after `step`
-    buf[21:25]    rotor speed command (already clamped)     in
-    buf[25:27]    arm displacement command (clamped)        in
-    buf[P_*]      the plant's constants (indices below), including the moving-mass flag
+dispatcher time, ~0.1-0.2 us, against ~0.3 us for a whole RK4 step), built once per Plant by
+`make_buffer`. Between calls it holds the plant's state: `advance` runs any number of steps with
+the ground inside, and `outputs` reads everything a truth sample needs in one call.
+    buf[0:17]     state (the layout of `Plant.state`)
+    buf[17:21]    rotor speeds
+    buf[21:25]    rotor speed command (already clamped)
+    buf[25:27]    arm displacement command (clamped)
+    buf[27:30]    velocity change imposed by the ground, summed since boot (NED)
+    buf[P_*]      the plant's constants (indices below), including the moving-mass and ground flags
     buf[P_WORK:]  scratch: k1..k4 and the stage state
 Mass-model coefficients: buf[P_COG + 3 i + j] for cog_x, cog_y, cog_z (i) and (c_1, c_dx, c_dy) (j);
 buf[P_J + 6 i + j] for j_xx, j_yy, j_zz, j_xy, j_xz, j_yz (i) and (c_1, c_dx, c_dy, c_dx2, c_dy2,
@@ -39,20 +41,23 @@ NUMBA_AVAILABLE = _numba is not None
 STATE_SIZE = 17
 
 # buf[] layout
-IO_STATE, IO_ROTORS, IO_ROTOR_CMD, IO_ARM_CMD = 0, 17, 21, 25
-IO_SIZE = 27  # buf[:IO_SIZE] is what goes in and out at each step
-P_KF, P_KM, P_G, P_INV_MASS = 27, 28, 29, 30
-P_WN2, P_TWO_ZETA_WN, P_VMAX, P_STROKE = 31, 32, 33, 34
-P_STEP_S, P_DECAY_HALF, P_DECAY_FULL = 35, 36, 37
-P_MOVING_MASS = 38  # 1.0: the -J'w and sliding-mass momentum terms are on
-P_MXA, P_MYA = 39, 40  # mass carried by arm X, arm Y
-P_GX = 41     # 3 values: mean position of the arm X group (arms centred)
-P_GY = 44     # 3 values: same for arm Y
-P_ROTOR = 47  # 8 values: p1x p1y p2x p2y p3x p3y p4x p4y
-P_COG = 55    # 9 values
-P_J = 64      # 36 values
-P_WORK = 100  # 5 x 17 values: k1, k2, k3, k4, the stage state
+IO_STATE, IO_ROTORS, IO_ROTOR_CMD, IO_ARM_CMD, IO_CONTACT_DV = 0, 17, 21, 25, 27
+P_KF, P_KM, P_G, P_INV_MASS = 30, 31, 32, 33
+P_WN2, P_TWO_ZETA_WN, P_VMAX, P_STROKE = 34, 35, 36, 37
+P_STEP_S, P_DECAY_HALF, P_DECAY_FULL = 38, 39, 40
+P_MOVING_MASS = 41  # 1.0: the -J'w and sliding-mass momentum terms are on
+P_MXA, P_MYA = 42, 43  # mass carried by arm X, arm Y
+P_GX = 44     # 3 values: mean position of the arm X group (arms centred)
+P_GY = 47     # 3 values: same for arm Y
+P_ROTOR = 50  # 8 values: p1x p1y p2x p2y p3x p3y p4x p4y
+P_COG = 58    # 9 values
+P_J = 67      # 36 values
+P_MASS = 103
+P_GROUND = 104  # 1.0: the ground plane is on
+P_WORK = 105  # 5 x 17 values: k1, k2, k3, k4, the stage state
 BUF_SIZE = P_WORK + 5 * STATE_SIZE
+# `outputs` returns this many floats (the layout of `Plant._outputs_reference`)
+OUTPUT_SIZE = 28
 
 
 def _jit(fn):
@@ -229,8 +234,9 @@ def apply_arm_limits(s, stroke, vmax):
 
 @_jit
 def step(buf):
-    """One `Plant.step` without the ground: exact motor lag at the RK4 stage times, RK4 over the 17
-    states, quaternion renormalisation and the arm stroke/rate limits. Updates buf[0:21] in place."""
+    """One `Plant._step_reference` without the ground: exact motor lag at the RK4 stage times, RK4
+    over the 17 states, quaternion renormalisation and the arm stroke/rate limits. Updates buf[0:21]
+    in place."""
     h = buf[P_STEP_S]
     h2 = 0.5 * h
     dh = buf[P_DECAY_HALF]
@@ -287,15 +293,169 @@ def step(buf):
     buf[IO_ROTORS + 3] = e4
 
 
-def make_buffer(kf, km, gravity, inv_mass, servo_wn, servo_zeta, arm_rate_max, arm_stroke, step_s,
+@_jit
+def _rotate_body_to_ned(qw, qx, qy, qz, vx, vy, vz):
+    """`slidequad_fc.frames.rotate_body_to_ned`."""
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    return (vx + qw * tx + (qy * tz - qz * ty),
+            vy + qw * ty + (qz * tx - qx * tz),
+            vz + qw * tz + (qx * ty - qy * tx))
+
+
+@_jit
+def _euler_from_quat(qw, qx, qy, qz):
+    """`slidequad_fc.frames.euler_from_quat`."""
+    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    sin_pitch = 2.0 * (qw * qy - qz * qx)
+    pitch = math.asin(1.0 if sin_pitch > 1.0 else -1.0 if sin_pitch < -1.0 else sin_pitch)
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
+
+
+@_jit
+def _quat_from_euler(roll, pitch, yaw):
+    """`slidequad_fc.frames.quat_from_euler`."""
+    cr = math.cos(0.5 * roll)
+    sr = math.sin(0.5 * roll)
+    cp = math.cos(0.5 * pitch)
+    sp = math.sin(0.5 * pitch)
+    cy = math.cos(0.5 * yaw)
+    sy = math.sin(0.5 * yaw)
+    return (cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
+
+
+@_jit
+def _cog_offset_ned(buf):
+    """`Plant._cog_offset_ned` of the state in buf: the CoG relative to O, in NED."""
+    ax = buf[13]
+    ay = buf[15]
+    return _rotate_body_to_ned(buf[6], buf[7], buf[8], buf[9], _affine(buf, P_COG, ax, ay),
+                               _affine(buf, P_COG + 3, ax, ay), _affine(buf, P_COG + 6, ax, ay))
+
+
+@_jit
+def settle_on_ground(buf):
+    """`Plant._settle_on_ground` on buf: at rest and level on the ground, heading kept."""
+    yaw = _euler_from_quat(buf[6], buf[7], buf[8], buf[9])[2]
+    q = _quat_from_euler(0.0, 0.0, yaw)
+    buf[6] = q[0]
+    buf[7] = q[1]
+    buf[8] = q[2]
+    buf[9] = q[3]
+    buf[3] = 0.0
+    buf[4] = 0.0
+    buf[5] = 0.0
+    buf[10] = 0.0
+    buf[11] = 0.0
+    buf[12] = 0.0
+    buf[2] = _cog_offset_ned(buf)[2]
+
+
+@_jit
+def ground_contact(buf):
+    """`Plant._ground_contact` on buf; returns whether the vehicle is on the ground."""
+    if buf[2] < -1.0:  # CoG more than a metre up: O cannot touch the ground
+        return False
+    depth = buf[2] - _cog_offset_ned(buf)[2]  # NED down of O; the ground is at 0
+    if depth < 0.0:
+        return False
+    buf[2] -= depth
+    before_n = buf[3]
+    before_e = buf[4]
+    before_d = buf[5]
+    if buf[5] > 0.0:
+        buf[5] = 0.0
+    qx = buf[7]
+    qy = buf[8]
+    r1 = buf[IO_ROTORS]
+    r2 = buf[IO_ROTORS + 1]
+    r3 = buf[IO_ROTORS + 2]
+    r4 = buf[IO_ROTORS + 3]
+    thrust_up = buf[P_KF] * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * (1.0 - 2.0 * (qx * qx + qy * qy))
+    if thrust_up < buf[P_MASS] * buf[P_G]:
+        settle_on_ground(buf)
+        on_ground = True
+    else:
+        on_ground = False
+    buf[IO_CONTACT_DV] += buf[3] - before_n
+    buf[IO_CONTACT_DV + 1] += buf[4] - before_e
+    buf[IO_CONTACT_DV + 2] += buf[5] - before_d
+    return on_ground
+
+
+@_jit
+def advance(buf, steps):
+    """`steps` of `Plant.advance` (each `step`, then the ground when it is on) in one call; returns
+    whether the vehicle is on the ground after the last (False when the ground is off)."""
+    ground = buf[P_GROUND] != 0.0
+    on_ground = False
+    for _ in range(steps):
+        step(buf)
+        if ground:
+            on_ground = ground_contact(buf)
+    return on_ground
+
+
+@_jit
+def outputs(buf):
+    """`Plant._outputs_reference` of the state in buf, as one tuple of OUTPUT_SIZE floats."""
+    pn = buf[0]
+    pe = buf[1]
+    pd = buf[2]
+    vn = buf[3]
+    ve = buf[4]
+    vd = buf[5]
+    qw = buf[6]
+    qx = buf[7]
+    qy = buf[8]
+    qz = buf[9]
+    wx = buf[10]
+    wy = buf[11]
+    wz = buf[12]
+    ax = buf[13]
+    avx = buf[14]
+    ay = buf[15]
+    avy = buf[16]
+    cxx = buf[P_COG + 1]
+    cxy = buf[P_COG + 2]
+    cyx = buf[P_COG + 4]
+    cyy = buf[P_COG + 5]
+    czx = buf[P_COG + 7]
+    czy = buf[P_COG + 8]
+    cx = _affine(buf, P_COG, ax, ay)
+    cy = _affine(buf, P_COG + 3, ax, ay)
+    cz = _affine(buf, P_COG + 6, ax, ay)
+    on, oe, od = _rotate_body_to_ned(qw, qx, qy, qz, cx, cy, cz)
+    rn, re, rd = _rotate_body_to_ned(qw, qx, qy, qz,
+                                     wy * cz - wz * cy + (cxx * avx + cxy * avy),
+                                     wz * cx - wx * cz + (cyx * avx + cyy * avy),
+                                     wx * cy - wy * cx + (czx * avx + czy * avy))
+    roll, pitch, yaw = _euler_from_quat(qw, qx, qy, qz)
+    r1 = buf[IO_ROTORS]
+    r2 = buf[IO_ROTORS + 1]
+    r3 = buf[IO_ROTORS + 2]
+    r4 = buf[IO_ROTORS + 3]
+    specific_force_z = -buf[P_KF] * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * buf[P_INV_MASS]
+    return (pn - on, pe - oe, pd - od, vn - rn, ve - re, vd - rd, qw, qx, qy, qz, wx, wy, wz,
+            roll, pitch, yaw, specific_force_z, ax, avx, ay, avy, r1, r2, r3, r4,
+            buf[IO_CONTACT_DV], buf[IO_CONTACT_DV + 1], buf[IO_CONTACT_DV + 2])
+
+
+def make_buffer(kf, km, gravity, mass, inv_mass, servo_wn, servo_zeta, arm_rate_max, arm_stroke, step_s,
                 motor_decay, moving_mass, arm_mass, group_mean, rotor_points, cog_coefficients,
-                j_coefficients):
-    """The `buf` array of one plant (inputs zero), its constants derived exactly as the reference
-    closure derives them (wn^2 and 2 zeta wn in the same order)."""
+                j_coefficients, ground_enabled):
+    """The `buf` array of one plant (state and inputs zero), its constants derived exactly as the
+    reference derives them (wn^2 and 2 zeta wn in the same order)."""
     buf = np.zeros(BUF_SIZE)
     buf[P_KF] = kf
     buf[P_KM] = km
     buf[P_G] = gravity
+    buf[P_MASS] = mass
     buf[P_INV_MASS] = inv_mass
     buf[P_WN2] = servo_wn ** 2
     buf[P_TWO_ZETA_WN] = 2.0 * servo_zeta * servo_wn
@@ -304,6 +464,7 @@ def make_buffer(kf, km, gravity, inv_mass, servo_wn, servo_zeta, arm_rate_max, a
     buf[P_STEP_S] = step_s
     buf[P_DECAY_HALF], buf[P_DECAY_FULL] = motor_decay
     buf[P_MOVING_MASS] = 1.0 if moving_mass else 0.0
+    buf[P_GROUND] = 1.0 if ground_enabled else 0.0
     buf[P_MXA], buf[P_MYA] = arm_mass
     buf[P_GX:P_GX + 3] = group_mean[0]
     buf[P_GY:P_GY + 3] = group_mean[1]
@@ -321,8 +482,8 @@ _warm = False
 
 
 def warm_up() -> float:
-    """Compile (or load from numba's cache) the kernel once per process; return the seconds it took
-    (0.0 when already done or without numba)."""
+    """Compile (or load from numba's cache) the two entry points a plant calls, `advance` and
+    `outputs`, once per process; return the seconds it took (0.0 when already done or without numba)."""
     global _warm
     if _warm or not NUMBA_AVAILABLE:
         return 0.0
@@ -331,8 +492,9 @@ def warm_up() -> float:
     buf = np.zeros(BUF_SIZE)
     buf[IO_STATE + 6] = 1.0
     buf[P_INV_MASS] = 1.0
+    buf[P_GROUND] = 1.0
     buf[P_J] = buf[P_J + 6] = buf[P_J + 12] = 1.0  # a unit tensor keeps the dummy step finite
-    step(buf)
-    derivative(buf[:STATE_SIZE].copy(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, buf, True, np.zeros(STATE_SIZE))
+    advance(buf, 1)
+    outputs(buf)
     _warm = True
     return time.perf_counter() - start

@@ -57,16 +57,14 @@ class NormalStream:
     def __init__(self, seed: int, sensor_index: int, width: int):
         self._rng = np.random.default_rng([seed, sensor_index])
         self._width = width
-        self._rows: list[list[float]] = []
-        self._next = 0
+        self._rows = iter(())  # the current block's rows not yet handed out
 
     def row(self) -> list[float]:
-        if self._next == len(self._rows):
-            self._rows = self._rng.standard_normal((_BLOCK_ROWS, self._width)).tolist()
-            self._next = 0
-        row = self._rows[self._next]
-        self._next += 1
-        return row
+        try:
+            return next(self._rows)  # an iterator: the cheapest hand-out, the IMU takes one per sample
+        except StopIteration:
+            self._rows = iter(self._rng.standard_normal((_BLOCK_ROWS, self._width)).tolist())
+            return next(self._rows)
 
 
 class ImuModel:
@@ -90,7 +88,9 @@ class ImuModel:
         self._gyro_step = self._acc_step = 0.0
 
     def sample(self, truth: VehicleState, specific_force_frd_mps2, timestamp_us: int) -> SensorImu:
-        n = self._noise.row()
+        """One reading at `timestamp_us` (250 Hz in the firmware: the row is unpacked into locals, as
+        indexing it twelve times costs more than the arithmetic)."""
+        n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11 = self._noise.row()
         bg, ba = self.gyro_bias_radps, self.accel_bias_mps2
         if self._last_us is not None:
             dt_us = timestamp_us - self._last_us
@@ -99,19 +99,19 @@ class ImuModel:
                 root_dt = math.sqrt(max(dt_us, 0) * 1e-6)
                 self._gyro_step, self._acc_step = self._gyro_rw * root_dt, self._acc_rw * root_dt
             gs, as_ = self._gyro_step, self._acc_step
-            bg[0] += gs * n[6]
-            bg[1] += gs * n[7]
-            bg[2] += gs * n[8]
-            ba[0] += as_ * n[9]
-            ba[1] += as_ * n[10]
-            ba[2] += as_ * n[11]
+            bg[0] += gs * n6
+            bg[1] += gs * n7
+            bg[2] += gs * n8
+            ba[0] += as_ * n9
+            ba[1] += as_ * n10
+            ba[2] += as_ * n11
         self._last_us = timestamp_us
         wx, wy, wz = truth.rate_frd_radps
         fx, fy, fz = specific_force_frd_mps2
         sg, sa = self._gyro_sd, self._acc_sd
         return SensorImu(timestamp_us,
-                         (wx + bg[0] + sg * n[0], wy + bg[1] + sg * n[1], wz + bg[2] + sg * n[2]),
-                         (fx + ba[0] + sa * n[3], fy + ba[1] + sa * n[4], fz + ba[2] + sa * n[5]))
+                         (wx + bg[0] + sg * n0, wy + bg[1] + sg * n1, wz + bg[2] + sg * n2),
+                         (fx + ba[0] + sa * n3, fy + ba[1] + sa * n4, fz + ba[2] + sa * n5))
 
 
 class GpsModel:

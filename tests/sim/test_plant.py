@@ -585,3 +585,46 @@ def test_tilt_direction_follows_yaw():
     _, vdot, _ = one_step_accel(free_plant(), (W_H,) * 4, roll_rad=phi, yaw_rad=math.pi / 2)
     # THEN the body-right direction is south: the CoG accelerates toward -north
     np.testing.assert_allclose(vdot, [-G * math.sin(phi), 0.0, G * (1 - math.cos(phi))], rtol=1e-6, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- 9. multi-step advances
+def _numba_installed() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+BACKENDS = ["python", pytest.param("numba", marks=pytest.mark.skipif(not _numba_installed(),
+                                                                      reason="numba is not installed"))]
+
+
+def _snapshot(plant):
+    return (list(plant.state), list(plant.rotors), plant.on_ground, plant.time_us,
+            list(plant.contact_dv_total_ned), plant.truth())
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_advance_is_exactly_that_many_steps(backend):
+    # GIVEN two identical plants at rest on the ground, one to be stepped and one advanced
+    stepped, advanced = Plant(PlantConfig(backend=backend)), Plant(PlantConfig(backend=backend))
+    schedule = [((1.1 * W_H,) * 4, (0.01, 0.0), 700),             # take off and climb
+                ((0.6 * W_H, 0.62 * W_H, 0.6 * W_H, 0.58 * W_H), (0.0, -0.02), 600),  # fall, land tilted
+                ((0.0,) * 4, (0.0, 0.0), 300),                     # rest
+                ((1.2 * W_H,) * 4, (0.0, 0.0), 0)]                 # a command with no step: nothing moves
+    seen_ground = []
+    for rotors, arms, steps in schedule:
+        # WHEN one takes the steps one by one and the other in 4-step advances (and the remainder)
+        for p in (stepped, advanced):
+            p.set_actuators(rotors, arms)
+        for _ in range(steps):
+            stepped.step()
+        for _ in range(steps // 4):
+            advanced.advance(4)
+        advanced.advance(steps % 4)
+        # THEN they are identical to the last bit, the truth read from them included
+        assert _snapshot(advanced) == _snapshot(stepped)
+        seen_ground.append(advanced.on_ground)
+    assert seen_ground == [False, True, True, True]
+    assert advanced.time_us == 1_600_000

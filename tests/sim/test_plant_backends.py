@@ -274,3 +274,153 @@ def test_kernel_module_imports_without_numba():
     # THEN nothing breaks: auto runs the Python step, and asking for numba says what is missing
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("ok") and "pip install" in result.stdout
+
+
+# ----------------------------------------------------------------------------- multi-step advances
+def _compare_all(ref: Plant, fast: Plant, worst: list[float]) -> None:
+    """`_compare`, plus the ground's summed impulses and every truth output."""
+    _compare(ref, fast, worst)
+    np.testing.assert_allclose(fast.contact_dv_total_ned, ref.contact_dv_total_ned, rtol=RTOL, atol=ATOL)
+    a, b = ref.truth(), fast.truth()
+    assert (a[0], a[5]) == (b[0], b[5])
+    for x, y in zip((a[1], a[3]), (b[1], b[3])):
+        _assert_close_fields(y, x)
+    np.testing.assert_allclose(b[2] + b[4] + b[6], a[2] + a[4] + a[6], rtol=RTOL, atol=ATOL)
+
+
+def _flight_command(k: int):
+    """Take off (uneven rotors, arms offset), climb, cut to a descent and land tilted, rest,
+    then lift off again: the ground's every branch."""
+    if k < 1000:
+        return (1.1 * W_H + 1.0, 1.1 * W_H, 1.1 * W_H - 1.0, 1.1 * W_H), (0.01, -0.02)
+    if k < 1300:
+        return (0.7 * W_H, 0.72 * W_H, 0.7 * W_H, 0.68 * W_H), (0.02, -0.02)
+    if k < 2600:
+        return (0.3 * W_H,) * 4, (0.0, 0.0)
+    return (1.05 * W_H, W_H, 1.05 * W_H, W_H), (-0.01, 0.03)
+
+
+@pytest.mark.parametrize("moving_mass_terms", [False, True])
+def test_multi_step_advances_agree_through_takeoff_flight_touchdown_and_rest(moving_mass_terms):
+    # GIVEN both backends at rest on the ground, heading 30 deg
+    ref, fast = _pair(PlantConfig(moving_mass_terms=moving_mass_terms))
+    for p in (ref, fast):
+        p.reset((0.0, 0.0, 0.0), yaw_rad=math.radians(30.0))
+    worst = [0.0, 0.0]
+    rng = np.random.default_rng(3)
+    grounded, k = [], 0
+    # WHEN both advance in chunks of 1 to 9 steps (the kernel: one call each), a new command
+    # latched before each chunk, through take-off, flight, touchdown, rest and a second take-off
+    while k < 3200:
+        steps = int(rng.integers(1, 10))
+        rotors, arms = _flight_command(k)
+        for p in (ref, fast):
+            p.set_actuators(rotors, arms)
+            p.advance(steps)
+        k += steps
+        # THEN they agree after every advance, the ground's impulses and truth outputs included
+        _compare_all(ref, fast, worst)
+        grounded.append(fast.on_ground)
+    # and every phase really happened: off the ground, back on it, resting, off again
+    first_air = grounded.index(False)
+    landed = grounded.index(True, first_air)
+    assert grounded[landed:landed + 50] == [True] * 50
+    assert not grounded[-1]
+    assert fast.contact_dv_total_ned[2] < -1.0  # touchdown and resting: many impulses up
+    print(f"\nadvances, moving_mass_terms={moving_mass_terms}: max |python - numba| = {worst[0]:.3g}")
+
+
+def test_ground_contact_kernel_matches_reference():
+    # GIVEN random states near the ground (some above 1 m, some above the plane, some in it, with
+    # thrust below and above the weight) in both backends
+    ref, fast = _pair(PlantConfig())
+    rng = np.random.default_rng(11)
+    branches = {"high": 0, "clear": 0, "lifting": 0, "settled": 0}
+    for trial in range(400):
+        s = rng.normal(size=17) * 0.3
+        s[2] = rng.uniform(-1.3, -1.0) if trial % 5 == 0 else rng.uniform(-0.2, 0.2)
+        s[6:10] = [1.0, *rng.normal(size=3) * 0.15]
+        s[6:10] /= np.linalg.norm(s[6:10])
+        s[13] *= 0.1
+        s[15] *= 0.1
+        rotors = rng.uniform(0.6 * W_H, 1.3 * W_H, size=4).tolist()
+        dv = rng.normal(size=3).tolist()
+        for p in (ref, fast):
+            p.state, p.rotors = s.tolist(), list(rotors)
+            p.contact_dv_total_ned[:] = dv
+            p.on_ground = None
+        # WHEN the ground acts once
+        ref._ground_contact()
+        fast._sync_kernel()
+        on_ground = plant_kernel.ground_contact(fast._k_buf)
+        # THEN the kernel's state, impulses and flag are the reference's
+        np.testing.assert_allclose(fast._k_state, ref.state, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(fast._k_contact_dv, ref.contact_dv_total_ned, rtol=RTOL, atol=ATOL)
+        assert on_ground is (ref.on_ground is True)
+        if s[2] < -1.0:
+            branches["high"] += 1
+        elif ref.contact_dv_total_ned == dv and ref.state == s.tolist():
+            branches["clear"] += 1
+        else:
+            branches["settled" if on_ground else "lifting"] += 1
+    assert min(branches.values()) > 20, branches
+
+
+def test_outputs_kernel_matches_reference():
+    # GIVEN random states, rotor speeds and ground impulses (arms off-centre and moving)
+    ref, fast = _pair(PlantConfig(ground_enabled=False))
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        s = rng.normal(size=17)
+        s[6:10] /= np.linalg.norm(s[6:10])
+        s[13] *= 0.05
+        s[15] *= 0.05
+        rotors = rng.uniform(0.0, 264.0, size=4).tolist()
+        dv = rng.normal(size=3).tolist()
+        for p in (ref, fast):
+            p.state, p.rotors = s.tolist(), list(rotors)
+            p.contact_dv_total_ned[:] = dv
+        # WHEN both read the truth
+        expected, got = ref._outputs_reference(), fast._outputs()
+        # THEN the compiled read is the reference's
+        assert len(got) == plant_kernel.OUTPUT_SIZE and all(type(v) is float for v in got)
+        np.testing.assert_allclose(got, expected, rtol=RTOL, atol=ATOL)
+
+
+def test_python_copies_of_the_state_are_written_back_before_the_kernel_runs():
+    # GIVEN both backends in flight, advanced in chunks
+    ref, fast = _pair(PlantConfig(ground_enabled=False))
+    worst = [0.0, 0.0]
+    for p in (ref, fast):
+        p.reset((0.0, 0.0, -20.0), rotor_speed_radps=(W_H,) * 4)
+        p.set_actuators((W_H + 3.0, W_H, W_H, W_H), (0.02, 0.0))
+    for k in range(200):
+        for p in (ref, fast):
+            # WHEN the state is read, then the truth (which writes the copy to the buffer), and only
+            # then the copy is edited in place; or the rotors replaced; or the state replaced
+            s = p.state
+            p.truth()
+            if k == 50:
+                s[11] += 0.5
+            elif k == 100:
+                p.rotors = [W_H + 20.0, W_H, W_H, W_H]
+            elif k == 150:
+                p.state = tuple(s[:12]) + (0.3,) + tuple(s[13:])
+            p.advance(3)
+        # THEN the kernel starts from the edited values just as the reference does
+        _compare_all(ref, fast, worst)
+    assert fast.state[12] != 0.0
+
+
+def test_advance_runs_no_compilation():
+    # GIVEN a numba plant (its construction warmed the kernel up)
+    plant = Plant(PlantConfig(backend="numba"))
+    compiled = (plant_kernel.advance.signatures, plant_kernel.outputs.signatures)
+    assert all(len(sigs) >= 1 for sigs in compiled)
+    # WHEN it advances by various step counts and is read
+    for steps in (1, 4, 50):
+        plant.set_actuators((W_H,) * 4, (0.01, 0.0))
+        plant.advance(steps)
+        plant.truth()
+    # THEN nothing new was compiled
+    assert (plant_kernel.advance.signatures, plant_kernel.outputs.signatures) == compiled
