@@ -1,17 +1,28 @@
-"""Mission transfer times and telemetry rates over UDP loopback, against `slidequad-sitl` at 1x.
+"""What the vehicle's MAVLink side costs per tick, and mission transfer times and telemetry rates
+over UDP loopback against `slidequad-sitl` at 1x.
 
-    python bench/bench_mavlink.py [--sizes 4 500 5000] [--repeats 3] [--rate-window-s 5]
+    python bench/bench_mavlink.py [--tick-s 4] [--tick-repeats 3] [--sizes 4 500 5000] [--repeats 3]
+                                  [--rate-window-s 5]
 
-For each mission size: the median (and spread) of upload and download wall times with pymavlink
-(the vehicle running in real time, as a user's would). Then requested versus achieved rates of a
-few streams after SET_MESSAGE_INTERVAL, and the control loop's lateness over the whole run (from
-the emulator's exit summary), to show the transfers did not starve it.
+1. The cost of the two MAVLink tasks (`mavlink_rx` + `mavlink_tx`, mean execution time per 250 Hz
+   tick, from the scheduler's own statistics) in a vehicle paced at 1x on the ground, for
+   `--tick-s` simulated seconds after a warm-up, `--tick-repeats` times (median, min, max): idle
+   (both PX4 link kinds listening, no peer) and with PX4's default telemetry on both (a GCS link
+   at NORMAL rates and an API link at ONBOARD rates, sending first to a UDP sink in another
+   process, so every stream is built, packed and sent and the receiver is woken as a GCS would be).
+2. For each mission size: the median (and spread) of upload and download wall times with pymavlink
+   (the vehicle running in real time, as a user's would). Then requested versus achieved rates of a
+   few streams after SET_MESSAGE_INTERVAL, and the control loop's lateness over the whole run (from
+   the emulator's exit summary), to show the transfers did not starve it.
+Prints /proc/loadavg before and after.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import multiprocessing
 import os
 import socket
 import statistics
@@ -19,11 +30,20 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Callable
 
+from udp_sink import telemetry_sink
+
+from firmware_sim.mavlink_link import Link, UdpEndpoint
+from firmware_sim.mavlink_profiles import PROFILES
+from firmware_sim.mavlink_vehicle import MavlinkVehicle
+from firmware_sim.pacing import LOCKSTEP, PACED
+from firmware_sim.sitl import Sitl, SitlConfig
 from gcs_scripts import mission_client as mc
 from gcs_scripts.plan_files import PlanItem
 
 mavlink = mc.mavlink
+TICK_WARM_UP_S = 2.0  # the estimator aligns and every builder has run once before the measured window
 REQUESTED_HZ = {"ATTITUDE": 50.0, "GLOBAL_POSITION_INT": 20.0, "LOCAL_POSITION_NED": 30.0, "VFR_HUD": 10.0,
                 "SYS_STATUS": 2.0}
 
@@ -37,6 +57,53 @@ def _free_port() -> int:
 def _mission(size: int) -> list[PlanItem]:
     points = [(10.0 * (k % 20), 10.0 * (k // 20 % 20), 5.0 + k % 7) for k in range(size)]
     return mc.relative_waypoints(47.397742, 8.545594, points)
+
+
+def _serve_sink(connection) -> None:
+    with telemetry_sink() as address:
+        connection.send(address)
+        connection.recv()  # until told to stop
+
+
+@contextlib.contextmanager
+def sink_process():
+    """A UDP telemetry sink in a process of its own (one in this one would contend for its GIL)."""
+    ours, theirs = multiprocessing.Pipe()
+    process = multiprocessing.Process(target=_serve_sink, args=(theirs,), daemon=True)
+    process.start()
+    try:
+        yield ours.recv()
+    finally:
+        ours.send(None)
+        process.join(timeout=5.0)
+
+
+def default_links(firmware, sink: tuple[str, int] | None) -> MavlinkVehicle:
+    """PX4's two link kinds, sending first to `sink`, or (None) listening with no peer."""
+    link = Link([UdpEndpoint(kind, ("127.0.0.1", 0), 1, 1, remote=sink) for kind in ("gcs", "api")])
+    return MavlinkVehicle(firmware, link, {e: e.name for e in link.endpoints}, PROFILES["px4"], 1)
+
+
+def tick_cost_us(sink: tuple[str, int] | None, seconds: float, timing: str = PACED,
+                 make_vehicle: Callable = default_links) -> float:
+    """Mean rx + tx execution time per tick [us] of `make_vehicle(firmware, sink)`'s tasks."""
+    with Sitl(SitlConfig(timing=timing, seed=1)) as sitl:
+        vehicle = make_vehicle(sitl.firmware, sink)
+        try:
+            for task in vehicle.tasks():
+                sitl.add_task(task)
+            sitl.run_for(TICK_WARM_UP_S)
+            sitl.reset_stats()
+            sitl.run_for(seconds)
+            tasks = {t["task"]: t for t in sitl.summary()["tasks"]}
+        finally:
+            vehicle.close()
+    return tasks["mavlink_rx"]["mean_exec_us"] + tasks["mavlink_tx"]["mean_exec_us"]
+
+
+def _loadavg() -> str:
+    with open("/proc/loadavg") as f:
+        return " ".join(f.read().split()[:3])
 
 
 def _transfer_times(master, size: int, repeats: int) -> tuple[list[float], list[float]]:
@@ -71,7 +138,18 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[4, 500, 5000])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--rate-window-s", type=float, default=5.0)
+    parser.add_argument("--tick-s", type=float, default=4.0, help="simulated seconds per tick-cost sample (0: skip)")
+    parser.add_argument("--tick-repeats", type=int, default=3)
     args = parser.parse_args()
+    print(f"load average {_loadavg()}")
+    if args.tick_s > 0:
+        print(f"\nMAVLink rx + tx per 250 Hz tick, paced at 1x on the ground, {args.tick_repeats} x {args.tick_s:g} s:")
+        with sink_process() as sink:
+            for name, target in (("idle (listening, no peer)", None), ("default telemetry, GCS + API links", sink)):
+                costs = [tick_cost_us(target, args.tick_s) for _ in range(args.tick_repeats)]
+                print(f"  {name:36s} median {statistics.median(costs):6.1f} us "
+                      f"(min {min(costs):.1f}, max {max(costs):.1f})")
+        print()
     port = _free_port()
     with tempfile.TemporaryDirectory() as state:
         vehicle = subprocess.Popen([sys.executable, "-m", "firmware_sim.sitl_cli", "--no-default-links", "--listen",
@@ -100,6 +178,7 @@ def main() -> None:
         if task["task"] in ("attitude_control", "position_control", "mavlink_rx", "mavlink_tx"):
             print(f"  {task['task']:18s} lateness p50 {task['lateness_p50_us']} us, p99 {task['lateness_p99_us']} us, "
                   f"max {task['lateness_max_us']} us; overruns {task['overruns']}, skipped {task['skipped']}")
+    print(f"load average {_loadavg()}")
 
 
 if __name__ == "__main__":

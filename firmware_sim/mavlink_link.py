@@ -116,9 +116,6 @@ class _Endpoint:
         """Whether a broadcast from this endpoint reaches anyone (telemetry is built only then)."""
         return bool(self.peers)
 
-    def forget_silent(self, wall_us: int) -> None:
-        """Drop peers not heard from for PEER_TIMEOUT_US (UDP: nothing else says they have gone)."""
-
 
 class UdpEndpoint(_Endpoint):
     """A bound UDP socket; `remote` makes it send first to that address."""
@@ -165,6 +162,7 @@ class UdpEndpoint(_Endpoint):
             _decode(peer, data, wall_us, received)
 
     def forget_silent(self, wall_us: int) -> None:
+        """Drop peers not heard from for PEER_TIMEOUT_US (over UDP nothing else says they have gone)."""
         silent = [address for address, peer in self.peers.items() if wall_us - peer.last_heard_us > PEER_TIMEOUT_US]
         for address in silent:
             del self.peers[address]
@@ -262,6 +260,9 @@ class TcpServerEndpoint(_Endpoint):
             _decode(peer, data, wall_us, received)
         else:
             self._drop(peer.address)
+
+    def forget_silent(self, wall_us: int) -> None:
+        """A TCP peer leaves when its connection closes: nothing to expire."""
 
     def send(self, message, peer: Peer | None = None) -> bytes | None:
         """Returns a packet that went out (MAVLink 2 if any peer got that), None if none did."""
