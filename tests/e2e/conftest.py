@@ -12,16 +12,9 @@ from pathlib import Path
 
 import pytest
 
-# The vehicle runs paced to the wall clock here; 2x leaves room for the client and for the other
-# test worker on a 2-core machine (a starved real-time vehicle skips control ticks, as a real one would).
-E2E_SPEEDUP = "2"
-
-
-def pytest_collection_modifyitems(items):
-    """All end-to-end tests run in one xdist worker, one at a time (with --dist loadgroup)."""
-    for item in items:
-        if "e2e" in item.path.parts:
-            item.add_marker(pytest.mark.xdist_group("e2e"))
+# The vehicles run paced lockstep at this speed-up: faster than real time where the machine can, and
+# slower, flying the same flights, where it cannot (a loaded CI runner, the other test worker).
+E2E_SPEEDUP = "4"
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:

@@ -15,10 +15,9 @@ import sys
 import netns
 import pytest
 
-# with the real-time end-to-end tests: one xdist worker, one at a time (--dist loadgroup)
-pytestmark = [pytest.mark.xdist_group("e2e"), pytest.mark.timeout(300)]
+pytestmark = pytest.mark.timeout(300)
 
-SPEEDUP = "2"  # as tests/e2e: leaves room for the GCS and another worker on a 2-core machine
+SPEEDUP = "4"  # as tests/e2e: paced lockstep, slower (not different) where the machine cannot keep up
 WAYPOINTS = 4
 
 
