@@ -147,8 +147,8 @@ class TelemetryBuilder:
         if s is None:
             return None
         point = self.projection.to_geodetic(*s.position_ned_m)
-        home = self.firmware.commander.home_geodetic
-        relative_m = point.alt_m - (home.alt_m if home else self.projection.origin.alt_m)
+        home = self.firmware.commander.home
+        relative_m = point.alt_m - (home.alt_amsl_m if home else self.projection.origin.alt_m)
         vn, ve, vd = s.velocity_ned_mps
         return mavlink.MAVLink_global_position_int_message(
             time_boot_ms(now_us), deg_e7(point.lat_deg), deg_e7(point.lon_deg), int(round(point.alt_m * 1000)),
