@@ -180,7 +180,7 @@ class Plant:
         """The 17 states as a list, which may be edited in place or replaced between steps.
 
         With the kernel the buffer holds the state after a step, and this list is made on the first
-        read; once read (or assigned) it is the newest copy, written back before the kernel next
+        read; once read (or assigned) it is the newest copy, written back when the kernel next
         runs. The same goes for `rotors` and `contact_dv_total_ned`."""
         if self._state is None:
             self._state = self._k_state.tolist()
@@ -209,7 +209,7 @@ class Plant:
         return self._contact_dv
 
     def _sync_kernel(self) -> None:
-        """Write the lists Python holds into the kernel's buffer (they stay the newest copy)."""
+        """Write the lists Python holds, the newest copy, into the kernel's buffer."""
         if self._state is not None:
             self._k_pack_state(*self._state)
         if self._rotors is not None:
@@ -497,11 +497,13 @@ class Plant:
         return rotate_body_to_ned(*s[6:10], hx, hy, hz)
 
     def _outputs(self) -> tuple[float, ...]:
-        """What every truth reader is built from, in one read (the layout of `_outputs_reference`)."""
-        if self._kernel is None:
+        """What every truth reader is built from, in one read (the layout of `_outputs_reference`).
+
+        While Python holds a copy of the state it is newer than the buffer and is read by the
+        reference code (the same bits): readers never write the buffer, only `advance` does."""
+        if self._kernel is None or self._state is not None or self._rotors is not None \
+                or self._contact_dv is not None:
             return self._outputs_reference()
-        if self._state is not None or self._rotors is not None or self._contact_dv is not None:
-            self._sync_kernel()
         return self._k_outputs(self._k_buf)
 
     def _outputs_reference(self) -> tuple[float, ...]:

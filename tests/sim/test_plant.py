@@ -601,7 +601,8 @@ BACKENDS = ["python", pytest.param("numba", marks=pytest.mark.skipif(not _numba_
 
 
 def _snapshot(plant):
-    return (list(plant.state), list(plant.rotors), plant.on_ground, plant.time_us,
+    truth = plant.truth()  # first: with the kernel, from its buffer (reading `state` copies it out)
+    return (truth, list(plant.state), list(plant.rotors), plant.on_ground, plant.time_us,
             list(plant.contact_dv_total_ned), plant.truth())
 
 

@@ -278,10 +278,11 @@ def test_kernel_module_imports_without_numba():
 
 # ----------------------------------------------------------------------------- multi-step advances
 def _compare_all(ref: Plant, fast: Plant, worst: list[float]) -> None:
-    """`_compare`, plus the ground's summed impulses and every truth output."""
+    """Every truth output (read by the kernel first: reading `state` makes a Python copy, which
+    the reference code reads), then `_compare` and the ground's summed impulses."""
+    b, a = fast.truth(), ref.truth()
     _compare(ref, fast, worst)
     np.testing.assert_allclose(fast.contact_dv_total_ned, ref.contact_dv_total_ned, rtol=RTOL, atol=ATOL)
-    a, b = ref.truth(), fast.truth()
     assert (a[0], a[5]) == (b[0], b[5])
     for x, y in zip((a[1], a[3]), (b[1], b[3])):
         _assert_close_fields(y, x)
@@ -380,8 +381,9 @@ def test_outputs_kernel_matches_reference():
         for p in (ref, fast):
             p.state, p.rotors = s.tolist(), list(rotors)
             p.contact_dv_total_ned[:] = dv
-        # WHEN both read the truth
-        expected, got = ref._outputs_reference(), fast._outputs()
+        # WHEN both read the truth (the kernel from its buffer)
+        fast._sync_kernel()
+        expected, got = ref._outputs_reference(), plant_kernel.outputs(fast._k_buf)
         # THEN the compiled read is the reference's
         assert len(got) == plant_kernel.OUTPUT_SIZE and all(type(v) is float for v in got)
         np.testing.assert_allclose(got, expected, rtol=RTOL, atol=ATOL)
@@ -396,8 +398,9 @@ def test_python_copies_of_the_state_are_written_back_before_the_kernel_runs():
         p.set_actuators((W_H + 3.0, W_H, W_H, W_H), (0.02, 0.0))
     for k in range(200):
         for p in (ref, fast):
-            # WHEN the state is read, then the truth (which writes the copy to the buffer), and only
-            # then the copy is edited in place; or the rotors replaced; or the state replaced
+            # WHEN the truth is read, then the state, then the truth again (now from the Python copy),
+            # and only then the copy is edited in place; or the rotors replaced; or the state replaced
+            p.truth()
             s = p.state
             p.truth()
             if k == 50:
