@@ -17,8 +17,7 @@ That is what PX4 EKF2 and ArduPilot EKF do, and this filter follows them:
   ArduPilot EKF2: without yaw manoeuvres the horizontal biases are indistinguishable from tilt
   (a bias b reads like a tilt of b / g), so their states would be unobservable and the covariance
   badly conditioned; their effect remains as a tilt error of about b / g;
-- covariance prediction at 100 Hz over the accumulated IMU interval (13 x 13: numpy, or the
-  compiled kernels of `slidequad_fc.estimator_kernel` when numba is installed; see `Estimator`);
+- covariance prediction at 100 Hz over the accumulated IMU interval (13 x 13);
 - fusions as Kalman updates with innovation gates: GPS position and velocity, baro height, and
   the magnetometer as a heading: the declination of the body field rotated into NED by the
   estimate. Its model includes how a tilt error moves that heading (tan(inclination) times the
@@ -39,6 +38,10 @@ to the measurement (position, velocity, height, or yaw), as PX4 does after a GPS
 
 Alignment: from the mean accelerometer reading (gravity: on the ground, or in steady hover) and
 the first magnetometer sample, or from an attitude given to the constructor.
+
+This module is the reference implementation (backend "python": plain floats, a deque, numpy);
+`slidequad_fc.estimator_kernel` runs the same filter compiled when numba is installed (see
+`Estimator`).
 """
 
 from __future__ import annotations
@@ -82,7 +85,6 @@ PARAMS = (
 ATT, VEL, POS, GYRO_BIAS, ACCEL_BIAS_Z = 0, 3, 6, 9, 12
 N_STATES = 13
 HEADING_STATES = [ATT + 2, GYRO_BIAS + 2]  # all the magnetometer may correct
-_HEADING_INDEX = np.array(HEADING_STATES)
 # (row, column) of F's non-identity entries, in the order `_predict_covariance` writes them
 _F_ROWS, _F_COLS = np.array((
     *((ATT + i, GYRO_BIAS + j) for i in range(3) for j in range(3)),
@@ -138,14 +140,13 @@ class EstimatorParams:
 
 
 def _load_kernel(backend: str):
-    """The estimator_kernel module for `backend`, or None for the numpy reference."""
+    """The estimator_kernel module for `backend`, or None for the reference."""
     if backend not in BACKENDS:
         raise ValueError(f"Estimator backend must be one of {BACKENDS}, not {backend!r}")
     if backend == "python":
         return None
     from slidequad_fc import estimator_kernel  # imports numba: only done when it may be used
     if estimator_kernel.NUMBA_AVAILABLE:
-        estimator_kernel.warm_up()  # compile or load the cached kernels now, not in the first prediction
         return estimator_kernel
     if backend == "numba":
         raise RuntimeError("Estimator(backend='numba') needs numba, which is not installed: "
@@ -168,15 +169,24 @@ class Estimator:
     from that attitude with 1-sigma `initial_attitude_sd_rad` (default EKF_ATT_INIT): an attitude
     from elsewhere, or a deliberately wrong one to test convergence.
 
-    `backend` chooses the covariance arithmetic: "python" (the numpy code below, the reference),
-    "numba" (the compiled kernels of `slidequad_fc.estimator_kernel`, ~20x faster, equal to the
-    reference to ~1e-13; an error if numba is missing) or "auto" (numba when installed).
+    `backend`: "python" runs the code below, the reference; "numba" builds its compiled twin
+    (`slidequad_fc.estimator_kernel.CompiledEstimator`: arrays and one compiled call per message,
+    several times cheaper, equal to the reference to rounding; an error if numba is missing);
+    "auto" is numba when installed.
     """
+
+    def __new__(cls, params=None, origin=None, initial_attitude=None, initial_attitude_sd_rad=None,
+                backend: str = "auto"):
+        """`Estimator(...)` is the compiled subclass when `backend` selects numba."""
+        if cls is Estimator and params is not None:  # (not when copy or pickle recreate an instance)
+            kernel = _load_kernel(backend)
+            if kernel is not None:
+                cls = kernel.CompiledEstimator
+        return super().__new__(cls)
 
     def __init__(self, params: EstimatorParams | dict[str, float], origin: GeodeticPoint,
                  initial_attitude: tuple[float, float, float, float] | None = None,
                  initial_attitude_sd_rad: float | None = None, backend: str = "auto"):
-        self._kernel = _load_kernel(backend)
         self.params = p = params if isinstance(params, EstimatorParams) else EstimatorParams.from_values(params)
         self.origin = origin
         self._projection = LocalProjection(origin)
@@ -200,9 +210,6 @@ class Estimator:
         self._corr = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._P = np.zeros((N_STATES, N_STATES))
         self._F = np.eye(N_STATES)
-        self._work = np.empty((N_STATES, N_STATES))  # the kernels' scratch and output arrays
-        self._ph = np.empty(N_STATES)
-        self._dx = np.empty(N_STATES)
         self._q_key = (0.0, 0.0)
         self._q_diag = np.zeros(N_STATES)
         self._q_per_dt2 = np.zeros(N_STATES)
@@ -220,7 +227,8 @@ class Estimator:
 
     # ------------------------------------------------------------------ IMU: strapdown (hot path)
     def update_imu(self, imu: SensorImu) -> None:
-        """Integrate one IMU sample over the interval since the previous one (500 Hz: scalar code)."""
+        """Integrate one IMU sample over the interval since the previous one (scalar code: it runs
+        at the IMU rate)."""
         t = imu.timestamp_us
         gx, gy, gz = imu.gyro_frd_radps
         ax, ay, az = imu.accel_frd_mps2
@@ -290,15 +298,14 @@ class Estimator:
 
     @property
     def backend(self) -> str:
-        """The covariance arithmetic actually in use: "python" (numpy) or "numba"."""
-        return "python" if self._kernel is None else "numba"
+        """The implementation actually in use: "python" (this reference) or "numba"."""
+        return "python"
 
     def _predict_covariance(self) -> None:
         """P <- F P F' + Q over the IMU interval accumulated since the last prediction.
 
         F = I except the 30 entries of `_F_INDEX`, written in one assignment (numpy calls on
-        13 x 13 matrices cost microseconds each, whatever they compute); the kernel backend
-        skips its identity part."""
+        13 x 13 matrices cost microseconds each, whatever they compute)."""
         dt, dt2, dvn, dve, dvd = self._pending
         self._pending = [0.0, 0.0, 0.0, 0.0, 0.0]
         self._last_predict_us = self._t_us
@@ -319,9 +326,6 @@ class Estimator:
         if (dt, dt2) != self._q_key:
             self._q_key = (dt, dt2)
             self._q_diag = self._q_per_dt2 * dt2 + self._q_per_dt * dt
-        if self._kernel is not None:
-            self._kernel.predict_covariance(self._P, F, _F_ROWS, _F_COLS, self._q_diag, self._work)
-            return
         P = F @ self._P @ F.T
         P.flat[::N_STATES + 1] += self._q_diag
         P += P.T
@@ -407,13 +411,8 @@ class Estimator:
         h[ATT:ATT + 3] = (-tan_incl * math.cos(p.mag_declination_rad),
                           -tan_incl * math.sin(p.mag_declination_rad), 1.0)
         P = self._P
-        kernel = self._kernel
-        if kernel is not None:
-            ph = self._ph
-            s = kernel.project(P, h, ph) + var
-        else:
-            ph = P @ h
-            s = float(h @ ph) + var
+        ph = P @ h
+        s = float(h @ ph) + var
         t = mag.timestamp_us
         if innovation * innovation > p.mag_gate ** 2 * s:
             if self._rejected_too_long("mag", t):
@@ -421,10 +420,6 @@ class Estimator:
                 self._accepted_us["mag"] = t
             return
         self._accepted_us["mag"] = t
-        if kernel is not None:
-            kernel.update_restricted(P, ph, s, _HEADING_INDEX, innovation, self._dx)
-            self._inject(self._dx)
-            return
         # Joseph form for a gain restricted to the heading states: P - K u' - u K' + s K K', u = P h
         gain = np.zeros(N_STATES)
         gain[HEADING_STATES] = ph[HEADING_STATES] / s
@@ -454,11 +449,6 @@ class Estimator:
 
     def _update(self, indices, innovations, variances) -> None:
         """Kalman update for direct measurements of the error states `indices` (one batch)."""
-        if self._kernel is not None:
-            self._kernel.update_direct(self._P, np.array(indices), np.array(innovations), np.array(variances),
-                                       self._dx)
-            self._inject(self._dx)
-            return
         P = self._P
         if len(indices) == 1:
             i = indices[0]
@@ -552,16 +542,18 @@ class Estimator:
 
     def status(self, timestamp_us: int) -> EstimatorStatus:
         def recent(name: str) -> bool:
-            last = self._accepted_us[name]
+            last = accepted_us[name]
             return last is not None and timestamp_us - last <= FUSION_TIMEOUT_US
 
+        accepted_us, aligned = self._accepted_us, self._aligned
         P, limit = self._P, ATTITUDE_VALID_SD_RAD ** 2
-        attitude_valid = self._aligned and all(P[i, i] < limit for i in range(ATT, ATT + 3))
+        attitude_valid = aligned and bool(P[ATT, ATT] < limit and P[ATT + 1, ATT + 1] < limit
+                                          and P[ATT + 2, ATT + 2] < limit)
         return EstimatorStatus(timestamp_us, attitude_valid,
                                attitude_valid and recent("gps_velocity"),
                                attitude_valid and recent("gps_horizontal"),
                                recent("gps_horizontal") or recent("gps_vertical") or recent("gps_velocity"),
-                               self._aligned and recent("baro"), self._aligned and recent("mag"))
+                               aligned and recent("baro"), aligned and recent("mag"))
 
     def attitude_sd_rad(self) -> tuple[float, float, float]:
         """1-sigma of the attitude error about north, east and down (tilt, tilt, heading)."""

@@ -1,19 +1,27 @@
-"""Optional numba-compiled covariance arithmetic of the EKF (`slidequad_fc.estimator`).
+"""Optional numba backend of the EKF (`slidequad_fc.estimator`): `CompiledEstimator` and its kernels.
 
-Why: the filter's covariance work is 13 x 13 matrix arithmetic, and a numpy call costs about a
-microsecond whatever it computes, so the numpy prediction (F P F' + Q, symmetrised) took ~35 us and
-each fusion 20-60 us of numpy calls. The same arithmetic as compiled loops takes 1-5 us per call.
+Why: at the firmware's rates (IMU and state 250 Hz, baro and mag 50 Hz, GPS 10 Hz) the filter is
+many small steps, and in Python each costs microseconds of interpreter and numpy-call overhead
+whatever it computes: the strapdown's tuple juggling, the history deque, numpy calls on 13 x 13
+matrices, the messages' arithmetic. `CompiledEstimator` keeps the nominal state, the history of
+past states and the covariance in preallocated arrays, and handles each message with one compiled
+call: `integrate` (strapdown, history, covariance prediction when due), `fuse_gps`, `fuse_baro`,
+`fuse_heading` (past-state lookup, gates, resets, Kalman update, injection) and `output` (the
+published state). What stays in Python is the message unpacking, the geodesy and atmosphere
+conversions, the alignment (once) and the reset-timeout bookkeeping.
 
-The numpy code in `Estimator` is the reference. These kernels compute the same formulas but not in
-the same floating-point order (BLAS sums in its own order), so the backends agree to rounding, not
-to the last bit (states ~1e-13, covariance ~1e-12 of sd_i sd_j at worst):
-tests/fc/test_estimator_backends.py replays recorded flights through both.
-Only the matrix arithmetic is here (the one unavoidable duplicate of the reference: loops instead
-of numpy expressions); F's entries, Q, the gates, the resets and the state injection are shared
-Python in `Estimator`. Each kernel works in place on the covariance `P` (float64, C order).
+The reference is `Estimator` itself (backend "python"): each kernel follows its formulas in the
+same order, except the matrix arithmetic (loops here, BLAS there: the sums run in another order),
+so the backends agree to rounding, not to the last bit; tests/fc/test_estimator_backends.py replays
+recorded flights through both.
+
+The layouts below (the error state, F's sparsity) repeat `slidequad_fc.estimator`'s (a test pins
+them equal): numba freezes globals into the compiled code and its cache only notices changes to
+this file. Constants that are the reference's to change (gravity, the prediction period, the
+history length, the process noise) come in the `config` array instead.
 
 numba is optional (extra "fast"): without it this module still imports, `NUMBA_AVAILABLE` is
-False, and `Estimator` uses the numpy reference.
+False, and `Estimator` runs the reference.
 """
 
 from __future__ import annotations
@@ -21,6 +29,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from slidequad_fc.atmosphere import altitude_from_pressure_m
+from slidequad_fc.estimator import HISTORY_US, PREDICT_PERIOD_US, Estimator, EstimatorParams
+from slidequad_fc.frames import GRAVITY_MPS2
+from slidequad_fc.geodesy import GeodeticPoint
+from slidequad_fc.messages import SensorBaro, SensorGps, SensorImu, SensorMag, VehicleState
 
 try:  # numba is an optional dependency (extras "fast" and "test")
     import numba as _numba
@@ -36,24 +50,67 @@ def _jit(fn):
     return fn
 
 
+# error-state layout and F's non-identity entries: as in slidequad_fc.estimator
+ATT, VEL, POS, GYRO_BIAS, ACCEL_BIAS_Z = 0, 3, 6, 9, 12
+N_STATES = 13
+HEADING_STATES = np.array((ATT + 2, GYRO_BIAS + 2))
+F_ROWS, F_COLS = np.array((
+    *((ATT + i, GYRO_BIAS + j) for i in range(3) for j in range(3)),
+    (VEL, ATT + 1), (VEL, ATT + 2), (VEL + 1, ATT), (VEL + 1, ATT + 2), (VEL + 2, ATT), (VEL + 2, ATT + 1),
+    (VEL, ACCEL_BIAS_Z), (VEL + 1, ACCEL_BIAS_Z), (VEL + 2, ACCEL_BIAS_Z),
+    (POS, VEL), (POS + 1, VEL + 1), (POS + 2, VEL + 2),
+    (POS, ATT + 1), (POS, ATT + 2), (POS + 1, ATT), (POS + 1, ATT + 2), (POS + 2, ATT), (POS + 2, ATT + 1),
+    (POS, ACCEL_BIAS_Z), (POS + 1, ACCEL_BIAS_Z), (POS + 2, ACCEL_BIAS_Z))).T.copy()
+
+# the nominal state `x` (float64): attitude q (body FRD -> NED), velocity and position NED, gyro bias,
+# accelerometer z bias, the last bias-corrected rate, the last NED acceleration, what the next
+# covariance prediction integrates (dt, sum dt^2, specific-force delta-v NED), the running sum of
+# the position and velocity corrections, and the previous IMU sample (gyro, accelerometer)
+X_Q, X_VEL, X_POS, X_GYRO_BIAS, X_ACCEL_BIAS_Z = 0, 4, 7, 10, 13
+X_RATE, X_ACCEL_NED, X_PENDING, X_CORR, X_PREV_GYRO, X_PREV_ACCEL = 14, 17, 20, 25, 31, 34
+N_X = 37
+# the clock `c` (int64): time of the nominal state, of the last prediction and of the previous IMU
+# sample [us], the valid rows [start, end) of the history, and whether the filter is aligned
+C_T_US, C_LAST_PREDICT_US, C_PREV_IMU_US, C_HISTORY_START, C_HISTORY_END, C_ALIGNED = range(6)
+N_C = 6
+# one history row per IMU sample: time [us], position and velocity NED, the correction sum then
+H_T, H_POS, H_VEL, H_CORR = 0, 1, 4, 7
+N_H = 13
+HISTORY_ROWS = 1024  # initial capacity: 0.5 s up to 2 kHz IMU; grown if a faster IMU needs more
+# `config` (float64): constants and process noise the reference owns
+K_GRAVITY, K_PREDICT_PERIOD_US, K_HISTORY_US, K_Q_PER_DT2, K_Q_PER_DT = 0, 1, 2, 3, 3 + N_STATES
+N_K = 3 + 2 * N_STATES
+# `output`: the published state
+N_OUT = 16
+
+# `integrate` results
+SAMPLE_IGNORED, SAMPLE_INTEGRATED, HISTORY_FULL = 0, 1, 2
+# what a measurement group may do when its gate rejects it
+GATE_ONLY, RESET_IF_REJECTED, RESET = 0, 1, 2
+# `fuse_heading` results (`fuse_gps` and `fuse_baro` return a bit mask of the groups taken)
+NO_PAST_STATE = -1
+HEADING_NO_FIELD, HEADING_REJECTED, HEADING_FUSED, HEADING_RESET = -1, 0, 1, 2
+
+
+# ----------------------------------------------------------------------------- matrix arithmetic
 @_jit
-def predict_covariance(P, F, rows, cols, q_diag, work):
+def predict_covariance(P, rows, cols, f, q_diag, work):
     """P <- F P F' + diag(q_diag), then (P + P') / 2, in place (`work`: an n x n scratch array).
 
-    F is the identity except at the off-diagonal positions (rows[k], cols[k]), so F P is P with
-    F[r, c] times row c added to row r for each of them, and (F P) F' the same on columns: about
+    F is the identity except F[rows[k], cols[k]] = f[k] (off the diagonal), so F P is P with f[k]
+    times row cols[k] added to row rows[k] for each k, and (F P) F' the same on columns: about
     800 multiply-adds instead of two dense 13 x 13 products."""
     n = P.shape[0]
     work[:, :] = P
     for k in range(rows.size):
         r, c = rows[k], cols[k]
-        v = F[r, c]
+        v = f[k]
         for j in range(n):
             work[r, j] += v * P[c, j]
     P[:, :] = work
     for k in range(rows.size):
         r, c = rows[k], cols[k]
-        v = F[r, c]
+        v = f[k]
         for i in range(n):
             P[i, r] += v * work[i, c]
     for i in range(n):
@@ -70,9 +127,20 @@ def update_direct(P, indices, innovations, variances, dx):
     state indices[k] plus noise of variance variances[k]); writes the correction K innovations
     into `dx`.
 
-    With U = P H' (the measured columns of P), S = H P H' + R is symmetric positive definite, so
-    the gain K = U S^-1 comes from its Cholesky factor; then P <- P - K U'."""
+    One measurement: the reference's scalar formula, K = P[:, i] / (P[i, i] + r). Several: with
+    U = P H' (the measured columns of P), S = H P H' + R is symmetric positive definite, so the
+    gain K = U S^-1 comes from its Cholesky factor; then P <- P - K U'."""
     n, m = P.shape[0], indices.size
+    if m == 1:
+        i = indices[0]
+        column = P[:, i].copy()
+        denominator = column[i] + variances[0]
+        for a in range(n):
+            gain = column[a] / denominator
+            for b in range(n):
+                P[a, b] -= gain * column[b]
+            dx[a] = gain * innovations[0]
+        return
     u = np.empty((n, m))
     for a in range(n):
         for k in range(m):
@@ -139,24 +207,440 @@ def update_restricted(P, ph, s, states, innovation, dx):
         dx[a] = gain[a] * innovation
 
 
+# ----------------------------------------------------------------------------- the filter's steps
+@_jit
+def _inject(x, dx):
+    """`Estimator._inject`: the error-state correction into the nominal state, q <- Exp(d_theta) q."""
+    ex, ey, ez = dx[ATT], dx[ATT + 1], dx[ATT + 2]
+    qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
+    angle = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if angle > 0.0:
+        s = math.sin(0.5 * angle) / angle
+        cw, cx, cy, cz = math.cos(0.5 * angle), ex * s, ey * s, ez * s
+        qw, qx, qy, qz = (cw * qw - cx * qx - cy * qy - cz * qz, cw * qx + cx * qw + cy * qz - cz * qy,
+                          cw * qy - cx * qz + cy * qw + cz * qx, cw * qz + cx * qy - cy * qx + cz * qw)
+        k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw * k, qx * k, qy * k, qz * k
+    x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3] = qw, qx, qy, qz
+    for k in range(3):
+        x[X_VEL + k] += dx[VEL + k]
+        x[X_POS + k] += dx[POS + k]
+        x[X_GYRO_BIAS + k] += dx[GYRO_BIAS + k]
+    x[X_ACCEL_BIAS_Z] += dx[ACCEL_BIAS_Z]
+    for k in range(3):
+        x[X_CORR + k] += dx[POS + k]
+        x[X_CORR + 3 + k] += dx[VEL + k]
+
+
+@_jit
+def _reset_states(x, P, indices, innovations, variance):
+    """`Estimator._reset_states`: the states moved to the measurement, their correlations forgotten."""
+    dx = np.zeros(N_STATES)
+    for k in range(indices.size):
+        dx[indices[k]] = innovations[k]
+    _inject(x, dx)
+    for i in indices:
+        P[i, :] = 0.0
+        P[:, i] = 0.0
+        P[i, i] = variance
+
+
+@_jit
+def _predict(x, P, work, config):
+    """`Estimator._predict_covariance` over the pending interval, which it then clears."""
+    dt, dt2 = x[X_PENDING], x[X_PENDING + 1]
+    dvn, dve, dvd = x[X_PENDING + 2], x[X_PENDING + 3], x[X_PENDING + 4]
+    x[X_PENDING:X_PENDING + 5] = 0.0
+    qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
+    r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy)
+    r10, r11, r12 = 2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx)
+    r20, r21, r22 = 2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+    h = 0.5 * dt
+    hh = -0.5 * dt * dt
+    f = np.array((
+        -r00 * dt, -r01 * dt, -r02 * dt, -r10 * dt, -r11 * dt, -r12 * dt, -r20 * dt, -r21 * dt, -r22 * dt,
+        dvd, -dve, -dvd, dvn, dve, -dvn, -r02 * dt, -r12 * dt, -r22 * dt,
+        dt, dt, dt, dvd * h, -dve * h, -dvd * h, dvn * h, dve * h, -dvn * h, r02 * hh, r12 * hh, r22 * hh))
+    q_diag = np.empty(N_STATES)
+    for i in range(N_STATES):
+        q_diag[i] = config[K_Q_PER_DT2 + i] * dt2 + config[K_Q_PER_DT + i] * dt
+    predict_covariance(P, F_ROWS, F_COLS, f, q_diag, work)
+
+
+@_jit
+def integrate(x, c, history, P, work, config, t_us, gx, gy, gz, ax, ay, az):
+    """`Estimator.update_imu` once aligned: the strapdown over the interval since the previous
+    sample, a history row, and the covariance prediction when due. Returns SAMPLE_IGNORED (a
+    repeated or out-of-order sample), SAMPLE_INTEGRATED, or HISTORY_FULL (nothing done: the
+    caller grows `history` and calls again)."""
+    tp = c[C_PREV_IMU_US]
+    if t_us <= tp:
+        return SAMPLE_IGNORED
+    # drop the rows older than the history keeps, and make room for this one
+    start, end = c[C_HISTORY_START], c[C_HISTORY_END]
+    oldest_us = t_us - config[K_HISTORY_US]
+    while start < end and history[start, H_T] < oldest_us:
+        start += 1
+    if end == history.shape[0]:
+        if start == 0:
+            return HISTORY_FULL
+        for row in range(end - start):  # forward: the rows only move down
+            history[row, :] = history[start + row, :]
+        start, end = 0, end - start
+    c[C_HISTORY_START] = start
+
+    pgx, pgy, pgz = x[X_PREV_GYRO], x[X_PREV_GYRO + 1], x[X_PREV_GYRO + 2]
+    pax, pay, paz = x[X_PREV_ACCEL], x[X_PREV_ACCEL + 1], x[X_PREV_ACCEL + 2]
+    x[X_PREV_GYRO], x[X_PREV_GYRO + 1], x[X_PREV_GYRO + 2] = gx, gy, gz
+    x[X_PREV_ACCEL], x[X_PREV_ACCEL + 1], x[X_PREV_ACCEL + 2] = ax, ay, az
+    c[C_PREV_IMU_US] = t_us
+    dt = (t_us - tp) * 1e-6
+    bgx, bgy, bgz, baz = x[X_GYRO_BIAS], x[X_GYRO_BIAS + 1], x[X_GYRO_BIAS + 2], x[X_ACCEL_BIAS_Z]
+    x[X_RATE], x[X_RATE + 1], x[X_RATE + 2] = gx - bgx, gy - bgy, gz - bgz
+    tx = (0.5 * (gx + pgx) - bgx) * dt
+    ty = (0.5 * (gy + pgy) - bgy) * dt
+    tz = (0.5 * (gz + pgz) - bgz) * dt
+    dvx = 0.5 * (ax + pax) * dt
+    dvy = 0.5 * (ay + pay) * dt
+    dvz = (0.5 * (az + paz) - baz) * dt
+    # the specific force rotated at the mid-interval attitude: dv + (d_theta / 2) x dv
+    ux = dvx + 0.5 * (ty * dvz - tz * dvy)
+    uy = dvy + 0.5 * (tz * dvx - tx * dvz)
+    uz = dvz + 0.5 * (tx * dvy - ty * dvx)
+    qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
+    vn, ve, vd = x[X_VEL], x[X_VEL + 1], x[X_VEL + 2]
+    pn, pe, pd = x[X_POS], x[X_POS + 1], x[X_POS + 2]
+    cx = 2.0 * (qy * uz - qz * uy)
+    cy = 2.0 * (qz * ux - qx * uz)
+    cz = 2.0 * (qx * uy - qy * ux)
+    dn = ux + qw * cx + (qy * cz - qz * cy)
+    de = uy + qw * cy + (qz * cx - qx * cz)
+    dd = uz + qw * cz + (qx * cy - qy * cx)
+    gravity = config[K_GRAVITY]
+    vn1, ve1, vd1 = vn + dn, ve + de, vd + dd + gravity * dt
+    pn += 0.5 * (vn + vn1) * dt
+    pe += 0.5 * (ve + ve1) * dt
+    pd += 0.5 * (vd + vd1) * dt
+    # q <- q * dq, dq = (1 - |d_theta|^2 / 8, d_theta / 2), renormalised
+    hx, hy, hz = 0.5 * tx, 0.5 * ty, 0.5 * tz
+    hw = 1.0 - 0.5 * (hx * hx + hy * hy + hz * hz)
+    nw = qw * hw - qx * hx - qy * hy - qz * hz
+    nx = qw * hx + qx * hw + qy * hz - qz * hy
+    ny = qw * hy - qx * hz + qy * hw + qz * hx
+    nz = qw * hz + qx * hy - qy * hx + qz * hw
+    k = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3] = nw * k, nx * k, ny * k, nz * k
+    x[X_VEL], x[X_VEL + 1], x[X_VEL + 2] = vn1, ve1, vd1
+    x[X_POS], x[X_POS + 1], x[X_POS + 2] = pn, pe, pd
+    inv_dt = 1.0 / dt
+    x[X_ACCEL_NED], x[X_ACCEL_NED + 1], x[X_ACCEL_NED + 2] = dn * inv_dt, de * inv_dt, dd * inv_dt + gravity
+    c[C_T_US] = t_us
+    x[X_PENDING] += dt
+    x[X_PENDING + 1] += dt * dt
+    x[X_PENDING + 2] += dn
+    x[X_PENDING + 3] += de
+    x[X_PENDING + 4] += dd
+    history[end, H_T] = t_us
+    history[end, H_POS], history[end, H_POS + 1], history[end, H_POS + 2] = pn, pe, pd
+    history[end, H_VEL], history[end, H_VEL + 1], history[end, H_VEL + 2] = vn1, ve1, vd1
+    history[end, H_CORR:H_CORR + 6] = x[X_CORR:X_CORR + 6]
+    c[C_HISTORY_END] = end + 1
+    if t_us - c[C_LAST_PREDICT_US] >= config[K_PREDICT_PERIOD_US]:
+        c[C_LAST_PREDICT_US] = t_us
+        _predict(x, P, work, config)
+    return SAMPLE_INTEGRATED
+
+
+@_jit
+def _past_state(x, c, history, t_us, past):
+    """`Estimator._past_state` into `past` (pn, pe, pd, vn, ve, vd); False before the history."""
+    start, end = c[C_HISTORY_START], c[C_HISTORY_END]
+    if start == end or t_us < history[start, H_T]:
+        return False
+    last = end - 1
+    if t_us >= history[last, H_T]:
+        for k in range(6):
+            past[k] = history[last, H_POS + k] + x[X_CORR + k] - history[last, H_CORR + k]
+        return True
+    lo, hi = start, last  # bisect_right: the first row later than t_us, in (start, last]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if t_us < history[mid, H_T]:
+            hi = mid
+        else:
+            lo = mid + 1
+    a, b = lo - 1, lo
+    w = (t_us - history[a, H_T]) / (history[b, H_T] - history[a, H_T])
+    for k in range(6):
+        ca, cb = history[a, H_CORR + k], history[b, H_CORR + k]
+        past[k] = (history[a, H_POS + k] + w * (history[b, H_POS + k] - history[a, H_POS + k])
+                   + x[X_CORR + k] - (ca + w * (cb - ca)))
+    return True
+
+
+@_jit
+def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes):
+    """`Estimator._fuse_groups`: group g is the measurements bounds[g]:bounds[g + 1] (one variance
+    and gate per group) and modes[g] says whether it may be reset; returns the bit mask of the
+    groups fused or reset."""
+    chosen = np.empty(indices.size, np.int64)
+    m = 0
+    taken = 0
+    for g in range(bounds.size - 1):
+        lo, hi = bounds[g], bounds[g + 1]
+        accepted = modes[g] != RESET
+        if accepted:
+            limit = gates[lo] * gates[lo]
+            for k in range(lo, hi):
+                v, i = innovations[k], indices[k]
+                if not v * v <= limit * (P[i, i] + variances[k]):
+                    accepted = False
+                    break
+        if accepted:
+            for k in range(lo, hi):
+                chosen[m] = k
+                m += 1
+            taken |= 1 << g
+        elif modes[g] != GATE_ONLY:
+            _reset_states(x, P, indices[lo:hi], innovations[lo:hi], variances[lo])
+            taken |= 1 << g
+    if m:
+        dx = np.empty(N_STATES)
+        update_direct(P, indices[chosen[:m]], innovations[chosen[:m]], variances[chosen[:m]], dx)
+        _inject(x, dx)
+    return taken
+
+
+@_jit
+def fuse_gps(x, c, history, P, t_us, pn, pe, pd, vn, ve, vd, var_h, var_v, var_vel, gate_position,
+             gate_velocity, mode_velocity, mode_horizontal, mode_vertical):
+    """`Estimator.fuse_gps` from the fix's NED position and velocity: the groups velocity (bit 0),
+    horizontal position (bit 1) and altitude (bit 2) against the state at `t_us`; returns the bit
+    mask of the groups fused or reset, or NO_PAST_STATE."""
+    past = np.empty(6)
+    if not _past_state(x, c, history, t_us, past):
+        return NO_PAST_STATE
+    indices = np.array((VEL, VEL + 1, VEL + 2, POS, POS + 1, POS + 2))
+    innovations = np.array((vn - past[3], ve - past[4], vd - past[5], pn - past[0], pe - past[1], pd - past[2]))
+    variances = np.array((var_vel, var_vel, var_vel, var_h, var_h, var_v))
+    gates = np.array((gate_velocity, gate_velocity, gate_velocity, gate_position, gate_position, gate_position))
+    return _fuse_groups(x, P, indices, innovations, variances, gates, np.array((0, 3, 5, 6)),
+                        np.array((mode_velocity, mode_horizontal, mode_vertical)))
+
+
+@_jit
+def fuse_baro(x, c, history, P, t_us, down_m, variance, gate, mode):
+    """`Estimator.fuse_baro` from the baro's down position: 1 if fused or reset, 0 if rejected,
+    NO_PAST_STATE."""
+    past = np.empty(6)
+    if not _past_state(x, c, history, t_us, past):
+        return NO_PAST_STATE
+    return _fuse_groups(x, P, np.array((POS + 2,)), np.array((down_m - past[2],)), np.array((variance,)),
+                        np.array((gate,)), np.array((0, 1)), np.array((mode,)))
+
+
+@_jit
+def fuse_heading(x, P, mx, my, mz, declination_rad, noise_gauss, gate, mode):
+    """`Estimator.fuse_mag` once aligned: the magnetic heading, gain restricted to the heading
+    states. Returns HEADING_NO_FIELD, HEADING_REJECTED, HEADING_FUSED or HEADING_RESET."""
+    qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
+    tx = 2.0 * (qy * mz - qz * my)  # the field rotated into NED (frames.rotate_body_to_ned)
+    ty = 2.0 * (qz * mx - qx * mz)
+    tz = 2.0 * (qx * my - qy * mx)
+    bn = mx + qw * tx + (qy * tz - qz * ty)
+    be = my + qw * ty + (qz * tx - qx * tz)
+    bd = mz + qw * tz + (qx * ty - qy * tx)
+    horizontal = math.hypot(bn, be)
+    if horizontal <= 0.0:
+        return HEADING_NO_FIELD
+    innovation = (declination_rad - math.atan2(be, bn) + math.pi) % (2.0 * math.pi) - math.pi
+    var = (noise_gauss / horizontal) ** 2
+    tan_incl = bd / horizontal
+    h = np.zeros(N_STATES)
+    h[ATT] = -tan_incl * math.cos(declination_rad)
+    h[ATT + 1] = -tan_incl * math.sin(declination_rad)
+    h[ATT + 2] = 1.0
+    ph = np.empty(N_STATES)
+    s = project(P, h, ph) + var
+    if innovation * innovation > gate ** 2 * s:
+        if mode == GATE_ONLY:
+            return HEADING_REJECTED
+        _reset_states(x, P, np.array((ATT + 2,)), np.array((innovation,)), var)
+        return HEADING_RESET
+    dx = np.empty(N_STATES)
+    update_restricted(P, ph, s, HEADING_STATES, innovation, dx)
+    _inject(x, dx)
+    return HEADING_FUSED
+
+
+@_jit
+def output(x, c, t_us, out):
+    """`Estimator.state` into `out`: position, velocity, q, rate, roll, pitch, yaw, carried from the
+    last IMU sample to `t_us` at the last rate and acceleration."""
+    qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
+    vn, ve, vd = x[X_VEL], x[X_VEL + 1], x[X_VEL + 2]
+    pn, pe, pd = x[X_POS], x[X_POS + 1], x[X_POS + 2]
+    wx, wy, wz = x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]
+    dt = (t_us - c[C_T_US]) * 1e-6 if c[C_ALIGNED] else 0.0
+    if dt:
+        an, ae, ad = x[X_ACCEL_NED], x[X_ACCEL_NED + 1], x[X_ACCEL_NED + 2]
+        pn += (vn + 0.5 * an * dt) * dt
+        pe += (ve + 0.5 * ae * dt) * dt
+        pd += (vd + 0.5 * ad * dt) * dt
+        vn, ve, vd = vn + an * dt, ve + ae * dt, vd + ad * dt
+        hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+        qw, qx, qy, qz = (qw - qx * hx - qy * hy - qz * hz, qx + qw * hx + qy * hz - qz * hy,
+                          qy + qw * hy - qx * hz + qz * hx, qz + qw * hz + qx * hy - qy * hx)
+        k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw * k, qx * k, qy * k, qz * k
+    out[0], out[1], out[2], out[3], out[4], out[5] = pn, pe, pd, vn, ve, vd
+    out[6], out[7], out[8], out[9], out[10], out[11], out[12] = qw, qx, qy, qz, wx, wy, wz
+    # frames.euler_from_quat
+    out[13] = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    sin_pitch = 2.0 * (qw * qy - qz * qx)
+    out[14] = math.asin(1.0 if sin_pitch > 1.0 else -1.0 if sin_pitch < -1.0 else sin_pitch)
+    out[15] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+KERNELS = (integrate, fuse_gps, fuse_baro, fuse_heading, output)  # what `CompiledEstimator` calls
+
+
+# ----------------------------------------------------------------------------- the estimator on them
+GPS_GROUPS = ("gps_velocity", "gps_horizontal", "gps_vertical")  # bits 0, 1, 2 of `fuse_gps`
+
+
+class CompiledEstimator(Estimator):
+    """`Estimator` with its nominal state, history and covariance in arrays, each message handled
+    by one kernel call. `Estimator(..., backend="numba")` (or "auto" with numba) builds this.
+
+    Before alignment it is the reference (`Estimator.update_imu` and `fuse_mag` align it); the
+    reference's own nominal-state attributes are then left unused. The gates' reset timeouts and
+    `status` stay the reference's."""
+
+    def __init__(self, params: EstimatorParams | dict[str, float], origin: GeodeticPoint,
+                 initial_attitude: tuple[float, float, float, float] | None = None,
+                 initial_attitude_sd_rad: float | None = None, backend: str = "numba"):
+        super().__init__(params, origin, initial_attitude, initial_attitude_sd_rad, backend)
+        warm_up()
+        self._x = np.zeros(N_X)
+        self._x[X_Q] = 1.0
+        self._c = np.zeros(N_C, np.int64)
+        self._history = np.empty((HISTORY_ROWS, N_H))
+        self._work = np.empty((N_STATES, N_STATES))
+        self._out = np.empty(N_OUT)
+        config = np.zeros(N_K)
+        config[K_GRAVITY] = GRAVITY_MPS2
+        config[K_PREDICT_PERIOD_US] = PREDICT_PERIOD_US
+        config[K_HISTORY_US] = HISTORY_US
+        config[K_Q_PER_DT2:K_Q_PER_DT2 + N_STATES] = self._q_per_dt2
+        config[K_Q_PER_DT:K_Q_PER_DT + N_STATES] = self._q_per_dt
+        self._config = config
+
+    @property
+    def backend(self) -> str:
+        return "numba"
+
+    def update_imu(self, imu: SensorImu) -> None:
+        if not self._aligned:
+            super().update_imu(imu)
+            return
+        gx, gy, gz = imu.gyro_frd_radps
+        ax, ay, az = imu.accel_frd_mps2
+        if integrate(self._x, self._c, self._history, self._P, self._work, self._config, imu.timestamp_us,
+                     gx, gy, gz, ax, ay, az) == HISTORY_FULL:
+            self._grow_history()
+            self.update_imu(imu)
+
+    def _grow_history(self) -> None:
+        """Twice the rows: the IMU samples faster than HISTORY_ROWS per HISTORY_US."""
+        history = np.empty((2 * self._history.shape[0], N_H))
+        start, end = self._c[C_HISTORY_START], self._c[C_HISTORY_END]
+        history[:end - start] = self._history[start:end]
+        self._c[C_HISTORY_START], self._c[C_HISTORY_END] = 0, end - start
+        self._history = history
+
+    def _align(self, q, attitude_sd_rad: float, t_us: int) -> None:
+        super()._align(q, attitude_sd_rad, t_us)  # the covariance, the flags and times
+        t_prev, *sample = self._prev_imu  # the sample the strapdown starts from
+        self._x[X_Q:X_Q + 4] = q
+        self._x[X_PREV_GYRO:X_PREV_GYRO + 6] = sample
+        c = self._c
+        c[C_T_US] = c[C_LAST_PREDICT_US] = t_us
+        c[C_PREV_IMU_US] = t_prev
+        c[C_ALIGNED] = 1
+
+    def fuse_gps(self, gps: SensorGps) -> None:
+        if not self._aligned or gps.fix_type < 3:
+            return
+        t = gps.timestamp_us
+        p = self.params
+        if self._gps_started:
+            modes = [RESET_IF_REJECTED if self._rejected_too_long(name, t) else GATE_ONLY for name in GPS_GROUPS]
+        else:  # the first fix sets position and velocity
+            modes = (RESET, RESET, RESET)
+        taken = fuse_gps(self._x, self._c, self._history, self._P, t,
+                         *self._projection.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m), *gps.velocity_ned_mps,
+                         max(p.gps_horizontal_noise_m, gps.eph_m) ** 2, max(p.gps_vertical_noise_m, gps.epv_m) ** 2,
+                         p.gps_velocity_noise_mps ** 2, p.gps_position_gate, p.gps_velocity_gate, *modes)
+        if taken == NO_PAST_STATE:
+            return
+        self._gps_started = True
+        for bit, name in enumerate(GPS_GROUPS):
+            if taken >> bit & 1:
+                self._accepted_us[name] = t
+
+    def fuse_baro(self, baro: SensorBaro) -> None:
+        if not self._aligned:
+            return
+        t = baro.timestamp_us
+        p = self.params
+        down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa)
+        mode = RESET_IF_REJECTED if self._rejected_too_long("baro", t) else GATE_ONLY
+        if fuse_baro(self._x, self._c, self._history, self._P, t, down_m, p.baro_noise_m ** 2, p.baro_gate,
+                     mode) == 1:
+            self._accepted_us["baro"] = t
+
+    def fuse_mag(self, mag: SensorMag) -> None:
+        if not self._aligned:
+            super().fuse_mag(mag)
+            return
+        t = mag.timestamp_us
+        p = self.params
+        mode = RESET_IF_REJECTED if self._rejected_too_long("mag", t) else GATE_ONLY
+        if fuse_heading(self._x, self._P, *mag.field_frd_gauss, p.mag_declination_rad, p.mag_noise_gauss,
+                        p.mag_gate, mode) > HEADING_REJECTED:
+            self._accepted_us["mag"] = t
+
+    def state(self, timestamp_us: int) -> VehicleState:
+        out = self._out
+        output(self._x, self._c, timestamp_us, out)
+        pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, roll, pitch, yaw = out.tolist()
+        return VehicleState(timestamp_us, (pn, pe, pd), (vn, ve, vd), (qw, qx, qy, qz), (wx, wy, wz),
+                            roll, pitch, yaw)
+
+    def bias_estimates(self) -> tuple[tuple[float, float, float], float]:
+        bx, by, bz, baz = self._x[X_GYRO_BIAS:X_GYRO_BIAS + 4].tolist()
+        return (bx, by, bz), baz
+
+
 _warm = False
 
 
-def warm_up() -> float:
-    """Compile (or load from numba's cache) the kernels once per process; return the seconds it
-    took (0.0 when already done or without numba)."""
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel once per process, with the argument types
+    `CompiledEstimator` passes, so that none compiles inside the control loop."""
     global _warm
     if _warm or not NUMBA_AVAILABLE:
-        return 0.0
-    import time
-    start = time.perf_counter()
-    n = 3
-    P, F, work, dx = np.eye(n), np.eye(n), np.empty((n, n)), np.empty(n)
-    index = np.array([0, 1])
-    predict_covariance(P, F, index, index[::-1].copy(), np.zeros(n), work)
-    update_direct(P, index, np.zeros(2), np.ones(2), dx)
-    ph = np.empty(n)
-    s = project(P, np.ones(n), ph) + 1.0
-    update_restricted(P, ph, s, index, 0.0, dx)
+        return
+    x, c, history = np.zeros(N_X), np.zeros(N_C, np.int64), np.zeros((4, N_H))
+    x[X_Q] = 1.0
+    P, work, config, out = np.eye(N_STATES), np.empty((N_STATES, N_STATES)), np.zeros(N_K), np.empty(N_OUT)
+    config[K_PREDICT_PERIOD_US], config[K_HISTORY_US] = 1.0, 1e6
+    for t_us in (1, 2):
+        integrate(x, c, history, P, work, config, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    fuse_gps(x, c, history, P, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0, GATE_ONLY, RESET, RESET)
+    fuse_baro(x, c, history, P, 1, 0.0, 1.0, 5.0, GATE_ONLY)
+    fuse_heading(x, P, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY)
+    output(x, c, 2, out)
     _warm = True
-    return time.perf_counter() - start
+

@@ -1,11 +1,9 @@
-"""The EKF's compiled covariance kernels (slidequad_fc.estimator_kernel) against the numpy reference.
+"""The EKF's compiled backend (slidequad_fc.estimator_kernel.CompiledEstimator) against the reference.
 
-The kernels compute the reference's formulas in their own floating-point order (BLAS sums in
-another), so the backends agree to rounding, not to the last bit. Measured on the recorded flights
-below (tests/fc/test_estimator.py's `_fly`): the states within 2.4e-13, the covariance within
-2.9e-12 of sd_i sd_j, the largest just after the first baro fusion, where P_dd falls from 100 m^2
-to 0.01 m^2 and the subtraction cancels four digits; elsewhere ~1e-14. The tolerances below leave
-a factor of three to four.
+The kernels repeat the reference's scalar code in its floating-point order, but the matrix
+arithmetic runs as loops where the reference calls BLAS, which sums in another order: the backends
+agree to rounding, not to the last bit. Measured on the flights below: the states within 7e-15,
+the covariance within 1.6e-14 of sd_i sd_j; the tolerances leave a factor of sixty.
 """
 
 from __future__ import annotations
@@ -13,6 +11,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,14 +19,20 @@ import pytest
 pytest.importorskip("numba", reason="numba is not installed: the compiled estimator backend is not available "
                                     "(pip install 'numba>=0.59', the 'fast' extra)")
 
+from firmware_sim.pacing import LOCKSTEP  # noqa: E402
+from firmware_sim.sitl import Sitl, SitlConfig  # noqa: E402
+from firmware_sim.sensors import SensorSuite  # noqa: E402
 from slidequad_fc import estimator as ekf  # noqa: E402
+from slidequad_fc.atmosphere import altitude_from_pressure_m, pressure_from_altitude_pa  # noqa: E402
 from slidequad_fc import estimator_kernel as kernel  # noqa: E402
 from slidequad_fc.estimator import Estimator  # noqa: E402
-from test_estimator import (EKF_DEFAULTS, HOME, _fly, _shift_east, _starting_at,  # noqa: E402
-                            _wrong_start)
+from slidequad_fc.messages import SensorMag, TrajectorySetpoint  # noqa: E402
+from slidequad_fc.trajectories import FigureEight  # noqa: E402
+from test_estimator import (EKF_DEFAULTS, HOME, SENSOR_DEFAULTS, THRUST_MPS2, _accelerating, _fly,  # noqa: E402
+                            _shift_east, _starting_at, _wrong_start)
 
-STATE_ATOL = 1e-12       # m, m/s, rad, rad/s: the estimate's values are of order one
-COVARIANCE_RTOL = 1e-11  # of sd_i sd_j
+STATE_ATOL = 5e-13       # m, m/s, rad, rad/s: the estimate's values are of order one
+COVARIANCE_RTOL = 1e-12  # of sd_i sd_j
 N = ekf.N_STATES
 
 
@@ -37,71 +42,221 @@ def flight_events():
     return _fly(6.0, laps=1)["default"].events
 
 
-def _gps_jump(kind, message):
-    """Every fix from 15 s on moved 20 m east: the position groups are rejected, then reset."""
-    return _shift_east(message, 20.0) if kind == "gps" and message.timestamp_us >= 15_000_000 else message
+class _Recorder:
+    """Stands in for the firmware's estimator: records each call, then makes it."""
+
+    def __init__(self, estimator: Estimator, calls: list):
+        self._estimator, self._calls = estimator, calls
+
+    def __getattr__(self, name):
+        method = getattr(self._estimator, name)
+        if name not in ("update_imu", "fuse_gps", "fuse_baro", "fuse_mag", "state", "status"):
+            return method
+
+        def recorded(argument):
+            self._calls.append((name, argument))
+            return method(argument)
+        return recorded
 
 
-def _replay_both(events, edit=None, **estimator_args):
-    """Feed the same messages to a reference and a kernel estimator; after each truth message
-    compare them and return (worst state difference, worst scaled covariance difference, the pair)."""
+@pytest.fixture(scope="module")
+def firmware_calls():
+    """The calls of the firmware's own estimator task (update_imu, the fusions of new samples,
+    state: 250 Hz; status: 25 Hz) on a closed-loop lockstep flight: 3 s on the ground, armed,
+    4 s climbing to 1 m, then the figure-eight to 32 s."""
+    calls = []
+    trajectory = FigureEight()
+    with Sitl(SitlConfig(timing=LOCKSTEP, seed=1)) as sitl:
+        sitl.firmware.estimator = _Recorder(sitl.firmware.estimator, calls)
+        sitl.run_for(3.0)
+        armed_us = sitl.now_us()
+
+        def setpoint(now_us, state):
+            flying_s = (now_us - armed_us) * 1e-6
+            if flying_s < 4.0:
+                return TrajectorySetpoint(now_us, (0.3, 0.0, -1.0))
+            return trajectory.setpoint(flying_s - 4.0, now_us)
+        sitl.firmware.setpoint_source = setpoint
+        assert sitl.firmware.arm(sitl.now_us()).accepted
+        sitl.run_for(29.0)
+    return calls
+
+
+def _with_lasting_faults(calls, from_us: int = 15_000_000):
+    """From `from_us` on: every fix 20 m east and 30 m up, the baro 30 m up with it, the
+    magnetometer's field turned 60 deg about body z. Each is gated out, then reset after EKF_RESET_S."""
+    c, s = math.cos(math.radians(60.0)), math.sin(math.radians(60.0))
+    out = []
+    for name, m in calls:
+        if name in ("fuse_gps", "fuse_baro", "fuse_mag") and m.timestamp_us >= from_us:
+            if name == "fuse_gps":
+                m = replace(_shift_east(m, 20.0), alt_amsl_m=m.alt_amsl_m + 30.0)
+            elif name == "fuse_baro":
+                m = replace(m, pressure_pa=pressure_from_altitude_pa(altitude_from_pressure_m(m.pressure_pa) + 30.0))
+            else:
+                x, y, z = m.field_frd_gauss
+                m = SensorMag(m.timestamp_us, (c * x + s * y, -s * x + c * y, z))
+        out.append((name, m))
+    return out
+
+
+def _state_values(state) -> np.ndarray:
+    return np.array((*state.position_ned_m, *state.velocity_ned_mps, *state.q, *state.rate_frd_radps,
+                     state.roll_rad, state.pitch_rad, state.yaw_rad))
+
+
+def _covariance_difference(a: Estimator, b: Estimator) -> float:
+    """The largest |P_a - P_b| in units of sd_i sd_j (of a)."""
+    sd = np.sqrt(np.maximum(np.diag(a._P), 0.0))
+    scale = np.outer(sd, sd)
+    scaled = np.abs(a._P - b._P)[scale > 0] / scale[scale > 0]
+    return float(scaled.max()) if scaled.size else 0.0
+
+
+def _both(**estimator_args) -> tuple[Estimator, Estimator]:
     ref = Estimator(EKF_DEFAULTS, HOME, backend="python", **estimator_args)
     fast = Estimator(EKF_DEFAULTS, HOME, backend="numba", **estimator_args)
     assert (ref.backend, fast.backend) == ("python", "numba")
+    assert type(fast) is kernel.CompiledEstimator and isinstance(fast, Estimator)
+    return ref, fast
+
+
+def _replay_calls(calls) -> tuple[float, float, Estimator]:
+    """Make the same calls on a reference and a compiled estimator; compare every state and
+    status they return, and the covariance and biases at every status call. Returns (worst
+    state difference, worst scaled covariance difference, the reference)."""
+    ref, fast = _both()
+    worst_state = worst_p = 0.0
+    for name, argument in calls:
+        a, b = getattr(ref, name)(argument), getattr(fast, name)(argument)
+        if name == "state":
+            assert a.timestamp_us == b.timestamp_us
+            worst_state = max(worst_state, float(np.abs(_state_values(a) - _state_values(b)).max()))
+        elif name == "status":
+            assert a == b
+            (gyro_a, accel_a), (gyro_b, accel_b) = ref.bias_estimates(), fast.bias_estimates()
+            worst_state = max(worst_state, abs(accel_a - accel_b), *(abs(x - y) for x, y in zip(gyro_a, gyro_b)))
+            worst_p = max(worst_p, _covariance_difference(ref, fast))
+    return worst_state, worst_p, ref
+
+
+def _replay_events(events, edit=None, **estimator_args) -> tuple[float, float, Estimator, Estimator]:
+    """Feed recorded sensor messages to both backends; after each one compare the states at
+    the last IMU sample and 1.5 ms later (carried forward), and at each truth message the
+    status, biases and covariance. Returns (worst state difference, worst scaled covariance
+    difference, the reference, the compiled estimator)."""
+    ref, fast = _both(**estimator_args)
     calls = [{"imu": e.update_imu, "gps": e.fuse_gps, "baro": e.fuse_baro, "mag": e.fuse_mag} for e in (ref, fast)]
     worst_state = worst_p = 0.0
+    last_imu_us = 0
     for kind, message in events:
-        if kind != "truth":
-            if edit is not None:
-                message = edit(kind, message)
-            for fuse in calls:
-                fuse[kind](message)
+        if kind == "truth":
+            t = message.timestamp_us
+            assert ref.status(t) == fast.status(t)
+            (gyro_a, accel_a), (gyro_b, accel_b) = ref.bias_estimates(), fast.bias_estimates()
+            worst_state = max(worst_state, abs(accel_a - accel_b), *(abs(x - y) for x, y in zip(gyro_a, gyro_b)))
+            worst_p = max(worst_p, _covariance_difference(ref, fast))
             continue
-        t = message.timestamp_us
-        a, b = ref.state(t), fast.state(t)
-        assert ref.status(t) == fast.status(t)
-        values_a = (*a.position_ned_m, *a.velocity_ned_mps, *a.q, *a.rate_frd_radps, a.roll_rad, a.pitch_rad,
-                    a.yaw_rad, *ref.bias_estimates()[0], ref.bias_estimates()[1])
-        values_b = (*b.position_ned_m, *b.velocity_ned_mps, *b.q, *b.rate_frd_radps, b.roll_rad, b.pitch_rad,
-                    b.yaw_rad, *fast.bias_estimates()[0], fast.bias_estimates()[1])
-        worst_state = max(worst_state, *(abs(x - y) for x, y in zip(values_a, values_b)))
-        sd = np.sqrt(np.diag(ref._P))
-        scale = np.outer(sd, sd)
-        scaled = np.abs(ref._P - fast._P)[scale > 0] / scale[scale > 0]
-        if scaled.size:
-            worst_p = max(worst_p, float(scaled.max()))
+        if edit is not None:
+            message = edit(kind, message)
+        if kind == "imu":
+            last_imu_us = message.timestamp_us
+        for fuse in calls:
+            fuse[kind](message)
+        for t in (last_imu_us, last_imu_us + 1500):
+            difference = np.abs(_state_values(ref.state(t)) - _state_values(fast.state(t)))
+            worst_state = max(worst_state, float(difference.max()))
     return worst_state, worst_p, ref, fast
 
 
-def test_kernels_follow_the_reference_through_a_flight(flight_events):
+def test_backends_agree_on_the_firmwares_calls_through_a_flight(firmware_calls):
+    # GIVEN the firmware's own calls, at its rates, through alignment, arming, take-off and the
+    # figure-eight (every fusion, every state and status the firmware asked for)
+    worst_state, worst_p, ref = _replay_calls(firmware_calls)
+    # THEN the compiled backend returns what the reference returns, to rounding, all the way
+    assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
+    last_status_us = next(t for name, t in reversed(firmware_calls) if name == "status")
+    assert ref.status(last_status_us).position_valid  # a healthy filter was compared
+
+
+def test_backends_agree_through_gps_baro_and_yaw_resets(firmware_calls):
+    # GIVEN the same calls with lasting faults of the fixes, the baro and the magnetometer from 15 s
+    faulty = _with_lasting_faults(firmware_calls)
+    worst_state, worst_p, ref = _replay_calls(faulty)
+    assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
+    # (the resets did happen: the estimate sits on the faulty sensors at the end)
+    last_state_us = next(t for name, t in reversed(faulty) if name == "state")
+    honest, _ = _both()
+    for name, argument in firmware_calls:
+        getattr(honest, name)(argument)
+    faulty_state, honest_state = ref.state(last_state_us), honest.state(last_state_us)
+    assert faulty_state.position_ned_m[1] - honest_state.position_ned_m[1] == pytest.approx(20.0, abs=0.5)
+    assert faulty_state.position_ned_m[2] - honest_state.position_ned_m[2] == pytest.approx(-30.0, abs=0.5)
+    assert abs(math.remainder(faulty_state.yaw_rad - honest_state.yaw_rad, math.tau)) > math.radians(50.0)
+
+
+def test_backends_agree_on_recorded_sensors_between_and_on_the_imu_ticks(flight_events):
     # GIVEN a recorded flight: alignment, the first fix, hover, the figure-eight (all fusions)
-    worst_state, worst_p, ref, _ = _replay_both(flight_events)
-    # THEN the compiled backend follows the numpy reference to rounding all the way
+    worst_state, worst_p, ref, _ = _replay_events(flight_events)
     assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
-    assert ref.status(flight_events[-1][1].timestamp_us).position_valid  # a healthy filter was compared
+    assert ref.status(flight_events[-1][1].timestamp_us).position_valid
 
 
-def test_kernels_follow_the_reference_through_a_gps_reset(flight_events):
-    # GIVEN the same flight with a lasting 20 m jump of the fixes: gated out, then the reset
-    worst_state, worst_p, ref, _ = _replay_both(flight_events, _gps_jump)
-    assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
-    # (the reset did happen: the estimate now sits on the jumped fixes)
-    last_truth = next(m for k, m in reversed(flight_events) if k == "truth")
-    east_offset = ref.state(last_truth.timestamp_us).position_ned_m[1] - last_truth.position_ned_m[1]
-    assert east_offset == pytest.approx(20.0, abs=0.5)
-
-
-def test_kernels_follow_the_reference_through_a_yaw_reset(flight_events):
+def test_backends_agree_through_a_yaw_reset_after_a_wrong_start(flight_events):
     # GIVEN a filter switched on in flight 40 deg off in heading and over-confident: the
     # magnetometer is gated out until its states are reset to it
     events = _starting_at(flight_events, 12.0)
-    worst_state, worst_p, ref, _ = _replay_both(events, initial_attitude=_wrong_start(events))
+    worst_state, worst_p, ref, _ = _replay_events(events, initial_attitude=_wrong_start(events))
     assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
     last_truth = next(m for k, m in reversed(events) if k == "truth")
     assert abs(ref.state(last_truth.timestamp_us).yaw_rad - last_truth.yaw_rad) < math.radians(2.0)
 
 
-# ----------------------------------------------------------------------------- each kernel alone
+def test_a_fast_imu_grows_the_history_and_repeated_samples_are_ignored():
+    # GIVEN a 4 kHz IMU (2001 past states in the 0.5 s history: more than the initial rows), GPS
+    # 100 ms late, and every tenth sample delivered twice and one stale sample after it
+    quiet = {name: 0.0 for name in SENSOR_DEFAULTS if name != "SIM_GPS_LAG_MS"}
+    suite = SensorSuite({**SENSOR_DEFAULTS, **quiet}, HOME, 1)
+    events, previous = [], None
+    for t_us in range(0, 2_000_001, 250):
+        truth = _accelerating(t_us)
+        sample = suite.imu.sample(truth, (0.0, 0.0, -THRUST_MPS2), t_us)
+        events.append(("imu", sample))
+        if t_us % 2500 == 0 and previous is not None:
+            events += [("imu", sample), ("imu", previous)]
+        previous = sample
+        if t_us % 20_000 == 0:
+            events += [("baro", suite.baro.sample(truth, t_us)), ("mag", suite.mag.sample(truth, t_us))]
+        if t_us % 100_000 == 0:
+            fix = suite.gps.sample(truth, t_us)
+            if fix is not None:
+                events.append(("gps", fix))
+        if t_us % 20_000 == 0:
+            events.append(("truth", truth))
+    worst_state, worst_p, ref, fast = _replay_events(events, initial_attitude=_accelerating(0).q)
+    assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
+    # (the history did outgrow its initial rows, and kept what the reference's deque keeps)
+    assert len(ref._history) == 2001
+    assert fast._history.shape[0] > kernel.HISTORY_ROWS
+    start, end = fast._c[kernel.C_HISTORY_START], fast._c[kernel.C_HISTORY_END]
+    assert end - start == 2001
+
+
+def test_no_kernel_compiles_after_the_warm_up(flight_events):
+    # GIVEN the kernels warmed up by the first estimator, then a whole flight
+    _replay_events(_starting_at(flight_events, 20.0))
+    # THEN each kernel still has the one compiled signature of the warm-up
+    assert all(len(k.signatures) == 1 for k in kernel.KERNELS), [k.signatures for k in kernel.KERNELS]
+
+
+def test_the_kernels_layouts_are_the_reference_ones():
+    assert (kernel.ATT, kernel.VEL, kernel.POS, kernel.GYRO_BIAS, kernel.ACCEL_BIAS_Z, kernel.N_STATES) == \
+        (ekf.ATT, ekf.VEL, ekf.POS, ekf.GYRO_BIAS, ekf.ACCEL_BIAS_Z, ekf.N_STATES)
+    assert kernel.HEADING_STATES.tolist() == ekf.HEADING_STATES
+    assert np.array_equal(kernel.F_ROWS, ekf._F_ROWS) and np.array_equal(kernel.F_COLS, ekf._F_COLS)
+
+
+# ----------------------------------------------------------------------------- each matrix kernel alone
 def _random_covariance(rng) -> np.ndarray:
     a = rng.standard_normal((N, N)) * rng.uniform(0.01, 3.0, N)
     return a @ a.T + np.diag(rng.uniform(1e-6, 1.0, N))
@@ -111,11 +266,12 @@ def test_prediction_kernel_matches_the_dense_product():
     rng = np.random.default_rng(1)
     for _ in range(20):
         P = _random_covariance(rng)
+        f = rng.standard_normal(ekf._F_INDEX.size)
         F = np.eye(N)
-        F.flat[ekf._F_INDEX] = rng.standard_normal(ekf._F_INDEX.size)
+        F.flat[ekf._F_INDEX] = f
         q = rng.uniform(0.0, 1e-3, N)
         expected = F @ P @ F.T + np.diag(q)
-        kernel.predict_covariance(P, F, ekf._F_ROWS, ekf._F_COLS, q, np.empty((N, N)))
+        kernel.predict_covariance(P, kernel.F_ROWS, kernel.F_COLS, f, q, np.empty((N, N)))
         np.testing.assert_allclose(P, 0.5 * (expected + expected.T), rtol=1e-13, atol=1e-13 * np.abs(expected).max())
         assert np.array_equal(P, P.T)
 
@@ -146,7 +302,7 @@ def test_restricted_update_kernels_match_the_joseph_form():
     gain[ekf.HEADING_STATES] = (P @ h)[ekf.HEADING_STATES] / s
     joseph = (np.eye(N) - np.outer(gain, h)) @ P @ (np.eye(N) - np.outer(gain, h)).T + 0.01 * np.outer(gain, gain)
     dx = np.empty(N)
-    kernel.update_restricted(P, ph, s, ekf._HEADING_INDEX, 0.3, dx)
+    kernel.update_restricted(P, ph, s, kernel.HEADING_STATES, 0.3, dx)
     np.testing.assert_allclose(P, joseph, rtol=1e-11, atol=1e-13 * np.abs(joseph).max())
     np.testing.assert_allclose(dx, 0.3 * gain, rtol=1e-13)
 
@@ -154,6 +310,7 @@ def test_restricted_update_kernels_match_the_joseph_form():
 # ----------------------------------------------------------------------------- choosing the backend
 def test_auto_picks_numba_and_python_forces_the_reference():
     assert Estimator(EKF_DEFAULTS, HOME).backend == "numba"
+    assert type(Estimator(EKF_DEFAULTS, HOME, backend="python")) is Estimator
     assert Estimator(EKF_DEFAULTS, HOME, backend="python").backend == "python"
     with pytest.raises(ValueError, match="backend"):
         Estimator(EKF_DEFAULTS, HOME, backend="fortran")
