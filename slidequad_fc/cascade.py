@@ -70,8 +70,7 @@ class Cascade:
             self._buf = kernel.new_buffer()
             self._buf[kernel.INERTIA:kernel.INERTIA + 6] = self._mass.inertia_kg_m2
             self._load_buffer()
-            self._k_mass, self._k_position = kernel.mass_properties, kernel.position
-            self._k_attitude, self._k_arms = kernel.attitude, kernel.arms
+            self._k_mass, self._k_position, self._k_attitude, self._k_arms = kernel.entry_points()
 
     @property
     def backend(self) -> str:
@@ -116,30 +115,26 @@ class Cascade:
 
     def update_mass_properties(self, arm: ArmState) -> MassProperties:
         """The paper's parameter-estimation module: CoG and J from the measured arm positions."""
-        dx, dy = arm.displacement_m
         if self._buf is None:
-            self._mass = self._mass_model.mass_properties(dx, dy, arm.timestamp_us)
+            dx, dy = arm.displacement_m
+            mass = self._mass_model.mass_properties(dx, dy, arm.timestamp_us)
         else:
-            cog, inertia, lever_arms = self._k_mass(self._buf, dx, dy)
-            self._mass = MassProperties(arm.timestamp_us, self._mass_kg, cog, inertia, lever_arms,
-                                        self._arm_mass_fraction)
-        return self._mass
+            cog, inertia, lever_arms = self._k_mass(self._buf, arm.displacement_m)
+            mass = MassProperties(arm.timestamp_us, self._mass_kg, cog, inertia, lever_arms, self._arm_mass_fraction)
+        self._mass = mass
+        return mass
 
     def update_position(self, setpoint: TrajectorySetpoint, state: VehicleState, dt_s: float) -> AttitudeSetpoint:
         if self._buf is None:
-            self._attitude_setpoint = self.position.update(setpoint, state, self._mass.mass_kg, dt_s)
+            sp = self.position.update(setpoint, state, self._mass.mass_kg, dt_s)
         else:
-            sp_n, sp_e, sp_d = setpoint.position_ned_m
-            p_n, p_e, p_d = state.position_ned_m
-            vsp_n, vsp_e, vsp_d = setpoint.velocity_ned_mps
-            v_n, v_e, v_d = state.velocity_ned_mps
-            ff_n, ff_e, ff_d = setpoint.acceleration_ned_mps2
             yaw = setpoint.yaw_rad
             roll, pitch, thrust, hover_speed = self._k_position(
-                self._buf, sp_n - p_n, sp_e - p_e, sp_d - p_d, vsp_n - v_n, vsp_e - v_e, vsp_d - v_d,
-                ff_n, ff_e, ff_d, yaw, self._mass.mass_kg, dt_s)
-            self._attitude_setpoint = AttitudeSetpoint(state.timestamp_us, roll, pitch, yaw, thrust, hover_speed)
-        return self._attitude_setpoint
+                self._buf, setpoint.position_ned_m, state.position_ned_m, setpoint.velocity_ned_mps,
+                state.velocity_ned_mps, setpoint.acceleration_ned_mps2, yaw, self._mass.mass_kg, dt_s)
+            sp = AttitudeSetpoint(state.timestamp_us, roll, pitch, yaw, thrust, hover_speed)
+        self._attitude_setpoint = sp
+        return sp
 
     def update_attitude(self, state: VehicleState, dt_s: float) -> ActuatorCommand:
         """Rotor loop and mixer; the arm command is the latest from `update_arms`."""
@@ -150,11 +145,11 @@ class Cascade:
             speeds, deltas = self.mixer.rotor_speeds(sp.hover_speed_radps, alpha, self._mass,
                                                      attitude.rotors_steer_roll_pitch)
         else:
-            p, q, r = state.rate_frd_radps
-            speeds, deltas = self._k_attitude(self._buf, state.roll_rad, state.pitch_rad, state.yaw_rad, p, q, r,
-                                              dt_s)
-        self._command = ActuatorCommand(state.timestamp_us, speeds, self._command.arm_displacement_m, deltas)
-        return self._command
+            speeds, deltas = self._k_attitude(self._buf, state.roll_rad, state.pitch_rad, state.yaw_rad,
+                                              state.rate_frd_radps, dt_s)
+        self._command = command = ActuatorCommand(state.timestamp_us, speeds, self._command.arm_displacement_m,
+                                                  deltas)
+        return command
 
     def update_arms(self, state: VehicleState, dt_s: float) -> ActuatorCommand:
         """Arm loop: roll/pitch error -> arm displacement commands through the arm authority."""
@@ -166,10 +161,11 @@ class Cascade:
                                                                mixer.arm_acc_limits(mass, speeds), dt_s)
             arms = mixer.arm_displacements(alpha_roll, alpha_pitch, mass, speeds)
         else:
-            p, q, _ = state.rate_frd_radps
-            arms = self._k_arms(self._buf, state.roll_rad, state.pitch_rad, p, q, dt_s)
-        self._command = ActuatorCommand(c.timestamp_us, c.rotor_speed_radps, arms, c.rotor_delta_radps)
-        return self._command
+            arms = self._k_arms(self._buf, state.roll_rad, state.pitch_rad, state.rate_frd_radps, dt_s)
+            if arms is None:  # the arm command `command` holds, to the last bit: that is the new command
+                return c
+        self._command = command = ActuatorCommand(c.timestamp_us, c.rotor_speed_radps, arms, c.rotor_delta_radps)
+        return command
 
 
 def _mixer(params: dict[str, float], airframe: Airframe) -> Mixer:

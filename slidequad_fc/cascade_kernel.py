@@ -13,8 +13,9 @@ them side by side in all three control modes. The thrust-vector inversion
 CPython algorithm is not the C library's.
 
 All state lives in one float64 array per Cascade (`new_buffer`), at the offsets below: each PID's
-gains and integral, the allocation constants, the mass model's coefficients, the latest inertia
-(written by `mass_properties`) and the latest rotor speeds (written by `attitude`, read by `arms`).
+gains and integral, the allocation constants, the mass model's coefficients, and the latest of
+what the loops pass on: the inertia (written by `mass_properties`), the attitude setpoint (by
+`position`), the rotor speeds (by `attitude`, read by `arms`) and the arm command (by `arms`).
 `load` fills in the constants from the reference objects, so both backends use the same numbers.
 
 numba is optional (extra "fast"): without it this module still imports, `NUMBA_AVAILABLE` is
@@ -54,7 +55,8 @@ INERTIA = 137                           # latest (xx, yy, zz, xy, xz, yz) about 
 SPEEDS = 143                            # latest rotor speed command
 SETPOINT = 147                          # latest attitude setpoint: roll, pitch, yaw [rad], w_h [rad/s]
 ACC_Z_MAX, TAN_TILT_MAX, POS_KF4, GRAVITY = 151, 152, 153, 154  # position loop constants
-SIZE = 155
+ARMS = 155                              # latest arm displacement command dX, dY [m]
+SIZE = 157
 
 CONVENTIONAL, ARM_ONLY = 0.0, 1.0       # ControlMode values as stored at MODE
 DBL_MIN = 2.2250738585072014e-308       # the smallest normal float
@@ -118,6 +120,12 @@ def _clamp(value, limit):
 
 
 @_jit
+def _same_bits(x, y):
+    """x and y are the same float (0.0 is not -0.0, NaN is nothing)."""
+    return x == y and math.copysign(1.0, x) == math.copysign(1.0, y)
+
+
+@_jit
 def _poly(buf, i, dx_m, dy_m, dxx, dyy, dxy):
     c = COEF + 6 * i
     return (buf[c] + buf[c + 1] * dx_m + buf[c + 2] * dy_m + buf[c + 3] * dxx + buf[c + 4] * dyy
@@ -133,8 +141,10 @@ def _lever_arm(buf, i, dx_m, dy_m, cx, cy, cz):
 
 
 @_jit
-def mass_properties(buf, dx_m, dy_m):
-    """`QuadraticMassModel.mass_properties`: (cog, inertia, rotor lever arms); keeps the inertia."""
+def mass_properties(buf, displacement_m):
+    """`QuadraticMassModel.mass_properties` at the arm displacements (dX, dY): (cog, inertia, rotor
+    lever arms); keeps the inertia."""
+    dx_m, dy_m = displacement_m
     dxx, dyy, dxy = dx_m * dx_m, dy_m * dy_m, dx_m * dy_m
     cx = _poly(buf, 0, dx_m, dy_m, dxx, dyy, dxy)
     cy = _poly(buf, 1, dx_m, dy_m, dxx, dyy, dxy)
@@ -197,12 +207,16 @@ def _hypot(x, y):
 
 
 @_jit
-def position(buf, e_n, e_e, e_d, rate_n, rate_e, rate_d, ff_n, ff_e, ff_d, yaw_rad, mass_kg, dt_s):
-    """`PositionControl.update` from the position errors, velocity errors and acceleration
-    feed-forward [NED]: (roll, pitch [rad], thrust [N], w_h [rad/s]); keeps the setpoint."""
-    a_n = _pid(buf, POS_N, e_n, rate_n, dt_s, buf[POS_N + PID_OUT_MAX]) + ff_n
-    a_e = _pid(buf, POS_E, e_e, rate_e, dt_s, buf[POS_E + PID_OUT_MAX]) + ff_e
-    a_d = _pid(buf, POS_D, e_d, rate_d, dt_s, buf[POS_D + PID_OUT_MAX]) + ff_d
+def position(buf, position_sp_m, position_m, velocity_sp_mps, velocity_mps, acceleration_ff_mps2, yaw_rad,
+             mass_kg, dt_s):
+    """`PositionControl.update` (vectors NED, as in the messages): (roll, pitch [rad], thrust [N],
+    w_h [rad/s]); keeps the setpoint."""
+    a_n = _pid(buf, POS_N, position_sp_m[0] - position_m[0], velocity_sp_mps[0] - velocity_mps[0], dt_s,
+               buf[POS_N + PID_OUT_MAX]) + acceleration_ff_mps2[0]
+    a_e = _pid(buf, POS_E, position_sp_m[1] - position_m[1], velocity_sp_mps[1] - velocity_mps[1], dt_s,
+               buf[POS_E + PID_OUT_MAX]) + acceleration_ff_mps2[1]
+    a_d = _pid(buf, POS_D, position_sp_m[2] - position_m[2], velocity_sp_mps[2] - velocity_mps[2], dt_s,
+               buf[POS_D + PID_OUT_MAX]) + acceleration_ff_mps2[2]
     # PositionControl.attitude_from_acceleration
     g = buf[GRAVITY]
     a_z_max = buf[ACC_Z_MAX]
@@ -235,9 +249,10 @@ def _wrap_pi(angle_rad):
 
 
 @_jit
-def attitude(buf, roll, pitch, yaw, p, q, r, dt_s):
+def attitude(buf, roll, pitch, yaw, rate_frd_radps, dt_s):
     """`AttitudeControl.update_rotor` then `Mixer.rotor_speeds` on the latest setpoint: (rotor
     speeds, applied deltas); keeps the rotor speeds for `arms`."""
+    p, q, r = rate_frd_radps
     sp = SETPOINT
     sp_roll, sp_pitch, sp_yaw, hover_speed_radps = buf[sp], buf[sp + 1], buf[sp + 2], buf[sp + 3]
     acc_max = buf[ACC_MAX]
@@ -272,9 +287,12 @@ def attitude(buf, roll, pitch, yaw, p, q, r, dt_s):
 
 
 @_jit
-def arms(buf, roll, pitch, p, q, dt_s):
+def arms(buf, roll, pitch, rate_frd_radps, dt_s):
     """`Mixer.arm_acc_limits`, `AttitudeControl.update_arm` and `Mixer.arm_displacements` on the
-    latest setpoint and rotor speeds: the arm displacement commands (dX, dY)."""
+    latest setpoint and rotor speeds: the arm displacement commands (dX, dY), or None when they are
+    the latest command's to the last bit (a command not worth rebuilding: arms held centred in
+    conventional mode, or both at their end stops)."""
+    p, q = rate_frd_radps[0], rate_frd_radps[1]
     sp_roll, sp_pitch = buf[SETPOINT], buf[SETPOINT + 1]
     kf, s = buf[KF], SPEEDS
     w1, w2, w3, w4 = buf[s], buf[s + 1], buf[s + 2], buf[s + 3]
@@ -295,7 +313,28 @@ def arms(buf, roll, pitch, p, q, dt_s):
     tau_y = jxy * ar + jyy * ap
     dx = _clamp(tau_y / auth_x, stroke) if auth_x > 1e-6 else 0.0
     dy = _clamp(-tau_x / auth_y, stroke) if auth_y > 1e-6 else 0.0
+    if _same_bits(dx, buf[ARMS]) and _same_bits(dy, buf[ARMS + 1]):
+        return None
+    buf[ARMS], buf[ARMS + 1] = dx, dy
     return dx, dy
+
+
+def entry_points() -> tuple:
+    """(mass_properties, position, attitude, arms), compiled, as the machine-code entries for the
+    buffer, floats and tuples of floats (the messages' fields): called directly they skip the
+    dispatcher's per-call matching of argument types, a third of a call's cost at 750 calls per
+    simulated second (ints and bools are taken as floats, as the reference does; anything but a
+    tuple of the right length is a TypeError or ValueError). Where numba does not expose an
+    entry, that kernel's dispatcher."""
+    warm_up()
+    array, f, v2, v3 = (_numba.typeof(new_buffer()), _numba.types.float64, _numba.types.UniTuple(_numba.types.float64, 2),
+                        _numba.types.UniTuple(_numba.types.float64, 3))
+    entries = []
+    for kernel, signature in ((mass_properties, (array, v2)), (position, (array, v3, v3, v3, v3, v3, f, f, f)),
+                              (attitude, (array, f, f, f, v3, f)), (arms, (array, f, f, v3, f))):
+        overload = getattr(kernel, "overloads", {}).get(signature)
+        entries.append(getattr(overload, "entry_point", kernel))
+    return tuple(entries)
 
 
 def warm_up() -> None:
@@ -304,8 +343,9 @@ def warm_up() -> None:
         buf = new_buffer()
         buf[KF:ARM_LENGTH + 1] = 1.0
         buf[INERTIA:INERTIA + 3] = 1.0
-        mass_properties(buf, 0.0, 0.0)
+        mass_properties(buf, (0.0, 0.0))
         buf[POS_KF4], buf[GRAVITY] = 1.0, GRAVITY_MPS2
-        position(buf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.01)
-        attitude(buf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.004)
-        arms(buf, 0.0, 0.0, 0.0, 0.0, 0.004)
+        zero = (0.0, 0.0, 0.0)
+        position(buf, zero, zero, zero, zero, zero, 0.0, 1.0, 0.01)
+        attitude(buf, 0.0, 0.0, 0.0, zero, 0.004)
+        arms(buf, 0.0, 0.0, zero, 0.004)
