@@ -6,9 +6,11 @@ whatever it computes: the strapdown's tuple juggling, the history deque, numpy c
 matrices, the messages' arithmetic. `CompiledEstimator` keeps the nominal state, the history of
 past states and the covariance in preallocated arrays, and handles each message with one compiled
 call: `integrate` (strapdown, history, covariance prediction when due), `fuse_gps`, `fuse_baro`,
-`fuse_heading` (past-state lookup, gates, resets, Kalman update, injection) and `output` (the
-published state). What stays in Python is the message unpacking, the geodesy and atmosphere
-conversions, the alignment (once) and the reset-timeout bookkeeping.
+`fuse_heading` (past-state lookup, gates, resets, Kalman update, injection). Each leaves the
+published state (position, velocity, q, rate, Euler angles) ready in the buffer, so `state` on the
+IMU tick, as the firmware asks for it, only reads it; `carry` serves other times. What stays in
+Python is the message unpacking, the geodesy and atmosphere conversions, the alignment (once) and
+the reset-timeout bookkeeping.
 
 The reference is `Estimator` itself (backend "python"): each kernel follows its formulas in the
 same order, except the matrix arithmetic (loops here, BLAS there: the sums run in another order),
@@ -18,7 +20,7 @@ recorded flights through both.
 The layouts below (the error state, F's sparsity) repeat `slidequad_fc.estimator`'s (a test pins
 them equal): numba freezes globals into the compiled code and its cache only notices changes to
 this file. Constants that are the reference's to change (gravity, the prediction period, the
-history length, the process noise) come in the `config` array instead.
+history length, the process noise) are copied into the buffer instead.
 
 numba is optional (extra "fast"): without it this module still imports, `NUMBA_AVAILABLE` is
 False, and `Estimator` runs the reference.
@@ -62,26 +64,29 @@ F_ROWS, F_COLS = np.array((
     (POS, ATT + 1), (POS, ATT + 2), (POS + 1, ATT), (POS + 1, ATT + 2), (POS + 2, ATT), (POS + 2, ATT + 1),
     (POS, ACCEL_BIAS_Z), (POS + 1, ACCEL_BIAS_Z), (POS + 2, ACCEL_BIAS_Z))).T.copy()
 
-# the nominal state `x` (float64): attitude q (body FRD -> NED), velocity and position NED, gyro bias,
-# accelerometer z bias, the last bias-corrected rate, the last NED acceleration, what the next
-# covariance prediction integrates (dt, sum dt^2, specific-force delta-v NED), the running sum of
-# the position and velocity corrections, and the previous IMU sample (gyro, accelerometer)
+# the buffer `x` (float64). The nominal state: attitude q (body FRD -> NED), velocity and position
+# NED, gyro bias, accelerometer z bias; the last bias-corrected rate and NED acceleration; what the
+# next covariance prediction integrates (dt, sum dt^2, specific-force delta-v NED); the running sum
+# of the position and velocity corrections; the previous IMU sample (gyro, accelerometer). Then the
+# published state (`VehicleState`'s position, velocity, q, rate, roll, pitch, yaw) of the nominal
+# state, and the constants: gravity, the prediction period and history length [us], and the
+# process noise per dt^2 and per dt of each error state.
 X_Q, X_VEL, X_POS, X_GYRO_BIAS, X_ACCEL_BIAS_Z = 0, 4, 7, 10, 13
 X_RATE, X_ACCEL_NED, X_PENDING, X_CORR, X_PREV_GYRO, X_PREV_ACCEL = 14, 17, 20, 25, 31, 34
-N_X = 37
+X_OUT = 37
+N_OUT = 16
+X_GRAVITY, X_PREDICT_PERIOD_US, X_HISTORY_US = X_OUT + N_OUT, X_OUT + N_OUT + 1, X_OUT + N_OUT + 2
+X_Q_PER_DT2 = X_HISTORY_US + 1
+X_Q_PER_DT = X_Q_PER_DT2 + N_STATES
+N_X = X_Q_PER_DT + N_STATES
 # the clock `c` (int64): time of the nominal state, of the last prediction and of the previous IMU
-# sample [us], the valid rows [start, end) of the history, and whether the filter is aligned
-C_T_US, C_LAST_PREDICT_US, C_PREV_IMU_US, C_HISTORY_START, C_HISTORY_END, C_ALIGNED = range(6)
-N_C = 6
+# sample [us], and the valid rows [start, end) of the history
+C_T_US, C_LAST_PREDICT_US, C_PREV_IMU_US, C_HISTORY_START, C_HISTORY_END = range(5)
+N_C = 5
 # one history row per IMU sample: time [us], position and velocity NED, the correction sum then
 H_T, H_POS, H_VEL, H_CORR = 0, 1, 4, 7
 N_H = 13
 HISTORY_ROWS = 1024  # initial capacity: 0.5 s up to 2 kHz IMU; grown if a faster IMU needs more
-# `config` (float64): constants and process noise the reference owns
-K_GRAVITY, K_PREDICT_PERIOD_US, K_HISTORY_US, K_Q_PER_DT2, K_Q_PER_DT = 0, 1, 2, 3, 3 + N_STATES
-N_K = 3 + 2 * N_STATES
-# `output`: the published state
-N_OUT = 16
 
 # `integrate` results
 SAMPLE_IGNORED, SAMPLE_INTEGRATED, HISTORY_FULL = 0, 1, 2
@@ -246,7 +251,7 @@ def _reset_states(x, P, indices, innovations, variance):
 
 
 @_jit
-def _predict(x, P, work, config):
+def _predict(x, P):
     """`Estimator._predict_covariance` over the pending interval, which it then clears."""
     dt, dt2 = x[X_PENDING], x[X_PENDING + 1]
     dvn, dve, dvd = x[X_PENDING + 2], x[X_PENDING + 3], x[X_PENDING + 4]
@@ -263,12 +268,12 @@ def _predict(x, P, work, config):
         dt, dt, dt, dvd * h, -dve * h, -dvd * h, dvn * h, dve * h, -dvn * h, r02 * hh, r12 * hh, r22 * hh))
     q_diag = np.empty(N_STATES)
     for i in range(N_STATES):
-        q_diag[i] = config[K_Q_PER_DT2 + i] * dt2 + config[K_Q_PER_DT + i] * dt
-    predict_covariance(P, F_ROWS, F_COLS, f, q_diag, work)
+        q_diag[i] = x[X_Q_PER_DT2 + i] * dt2 + x[X_Q_PER_DT + i] * dt
+    predict_covariance(P, F_ROWS, F_COLS, f, q_diag, np.empty((N_STATES, N_STATES)))
 
 
 @_jit
-def integrate(x, c, history, P, work, config, t_us, gx, gy, gz, ax, ay, az):
+def integrate(x, c, history, P, t_us, gx, gy, gz, ax, ay, az):
     """`Estimator.update_imu` once aligned: the strapdown over the interval since the previous
     sample, a history row, and the covariance prediction when due. Returns SAMPLE_IGNORED (a
     repeated or out-of-order sample), SAMPLE_INTEGRATED, or HISTORY_FULL (nothing done: the
@@ -278,7 +283,7 @@ def integrate(x, c, history, P, work, config, t_us, gx, gy, gz, ax, ay, az):
         return SAMPLE_IGNORED
     # drop the rows older than the history keeps, and make room for this one
     start, end = c[C_HISTORY_START], c[C_HISTORY_END]
-    oldest_us = t_us - config[K_HISTORY_US]
+    oldest_us = t_us - x[X_HISTORY_US]
     while start < end and history[start, H_T] < oldest_us:
         start += 1
     if end == history.shape[0]:
@@ -316,7 +321,7 @@ def integrate(x, c, history, P, work, config, t_us, gx, gy, gz, ax, ay, az):
     dn = ux + qw * cx + (qy * cz - qz * cy)
     de = uy + qw * cy + (qz * cx - qx * cz)
     dd = uz + qw * cz + (qx * cy - qy * cx)
-    gravity = config[K_GRAVITY]
+    gravity = x[X_GRAVITY]
     vn1, ve1, vd1 = vn + dn, ve + de, vd + dd + gravity * dt
     pn += 0.5 * (vn + vn1) * dt
     pe += 0.5 * (ve + ve1) * dt
@@ -345,9 +350,10 @@ def integrate(x, c, history, P, work, config, t_us, gx, gy, gz, ax, ay, az):
     history[end, H_VEL], history[end, H_VEL + 1], history[end, H_VEL + 2] = vn1, ve1, vd1
     history[end, H_CORR:H_CORR + 6] = x[X_CORR:X_CORR + 6]
     c[C_HISTORY_END] = end + 1
-    if t_us - c[C_LAST_PREDICT_US] >= config[K_PREDICT_PERIOD_US]:
+    if t_us - c[C_LAST_PREDICT_US] >= x[X_PREDICT_PERIOD_US]:
         c[C_LAST_PREDICT_US] = t_us
-        _predict(x, P, work, config)
+        _predict(x, P)
+    _publish(x)
     return SAMPLE_INTEGRATED
 
 
@@ -404,10 +410,16 @@ def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes):
         elif modes[g] != GATE_ONLY:
             _reset_states(x, P, indices[lo:hi], innovations[lo:hi], variances[lo])
             taken |= 1 << g
-    if m:
+    if m == indices.size:  # every group accepted
+        dx = np.empty(N_STATES)
+        update_direct(P, indices, innovations, variances, dx)
+        _inject(x, dx)
+    elif m:
         dx = np.empty(N_STATES)
         update_direct(P, indices[chosen[:m]], innovations[chosen[:m]], variances[chosen[:m]], dx)
         _inject(x, dx)
+    if taken:
+        _publish(x)
     return taken
 
 
@@ -466,22 +478,50 @@ def fuse_heading(x, P, mx, my, mz, declination_rad, noise_gauss, gate, mode):
         if mode == GATE_ONLY:
             return HEADING_REJECTED
         _reset_states(x, P, np.array((ATT + 2,)), np.array((innovation,)), var)
+        _publish(x)
         return HEADING_RESET
     dx = np.empty(N_STATES)
     update_restricted(P, ph, s, HEADING_STATES, innovation, dx)
     _inject(x, dx)
+    _publish(x)
     return HEADING_FUSED
 
 
 @_jit
-def output(x, c, t_us, out):
-    """`Estimator.state` into `out`: position, velocity, q, rate, roll, pitch, yaw, carried from the
-    last IMU sample to `t_us` at the last rate and acceleration."""
+def _euler(qw, qx, qy, qz, out):
+    """frames.euler_from_quat into out[0:3]."""
+    out[0] = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    sin_pitch = 2.0 * (qw * qy - qz * qx)
+    out[1] = math.asin(1.0 if sin_pitch > 1.0 else -1.0 if sin_pitch < -1.0 else sin_pitch)
+    out[2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+@_jit
+def _publish(x):
+    """The published state of the nominal state (`Estimator.state` at its own time)."""
+    o = X_OUT
+    x[o:o + 3] = x[X_POS:X_POS + 3]
+    x[o + 3:o + 6] = x[X_VEL:X_VEL + 3]
+    x[o + 6:o + 10] = x[X_Q:X_Q + 4]
+    x[o + 10:o + 13] = x[X_RATE:X_RATE + 3]
+    _euler(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], x[o + 13:o + 16])
+
+
+@_jit
+def publish(x):
+    """`_publish` for Python (after the alignment)."""
+    _publish(x)
+
+
+@_jit
+def carry(x, c, t_us, out):
+    """`Estimator.state` at another time than the nominal state's, into `out` (laid out as the
+    published state): carried from the last IMU sample at the last rate and acceleration."""
     qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
     vn, ve, vd = x[X_VEL], x[X_VEL + 1], x[X_VEL + 2]
     pn, pe, pd = x[X_POS], x[X_POS + 1], x[X_POS + 2]
     wx, wy, wz = x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]
-    dt = (t_us - c[C_T_US]) * 1e-6 if c[C_ALIGNED] else 0.0
+    dt = (t_us - c[C_T_US]) * 1e-6
     if dt:
         an, ae, ad = x[X_ACCEL_NED], x[X_ACCEL_NED + 1], x[X_ACCEL_NED + 2]
         pn += (vn + 0.5 * an * dt) * dt
@@ -495,14 +535,10 @@ def output(x, c, t_us, out):
         qw, qx, qy, qz = qw * k, qx * k, qy * k, qz * k
     out[0], out[1], out[2], out[3], out[4], out[5] = pn, pe, pd, vn, ve, vd
     out[6], out[7], out[8], out[9], out[10], out[11], out[12] = qw, qx, qy, qz, wx, wy, wz
-    # frames.euler_from_quat
-    out[13] = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    sin_pitch = 2.0 * (qw * qy - qz * qx)
-    out[14] = math.asin(1.0 if sin_pitch > 1.0 else -1.0 if sin_pitch < -1.0 else sin_pitch)
-    out[15] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    _euler(qw, qx, qy, qz, out[13:16])
 
 
-KERNELS = (integrate, fuse_gps, fuse_baro, fuse_heading, output)  # what `CompiledEstimator` calls
+KERNELS = (integrate, fuse_gps, fuse_baro, fuse_heading, publish, carry)  # what `CompiledEstimator` calls
 
 
 # ----------------------------------------------------------------------------- the estimator on them
@@ -522,19 +558,16 @@ class CompiledEstimator(Estimator):
                  initial_attitude_sd_rad: float | None = None, backend: str = "numba"):
         super().__init__(params, origin, initial_attitude, initial_attitude_sd_rad, backend)
         warm_up()
-        self._x = np.zeros(N_X)
-        self._x[X_Q] = 1.0
+        self._x = x = np.zeros(N_X)
+        x[X_Q] = 1.0
+        x[X_GRAVITY], x[X_PREDICT_PERIOD_US], x[X_HISTORY_US] = GRAVITY_MPS2, PREDICT_PERIOD_US, HISTORY_US
+        x[X_Q_PER_DT2:X_Q_PER_DT2 + N_STATES] = self._q_per_dt2
+        x[X_Q_PER_DT:X_Q_PER_DT + N_STATES] = self._q_per_dt
+        publish(x)
+        self._published = x[X_OUT:X_OUT + N_OUT]  # a view: `state` reads it
+        self._carried = np.empty(N_OUT)
         self._c = np.zeros(N_C, np.int64)
         self._history = np.empty((HISTORY_ROWS, N_H))
-        self._work = np.empty((N_STATES, N_STATES))
-        self._out = np.empty(N_OUT)
-        config = np.zeros(N_K)
-        config[K_GRAVITY] = GRAVITY_MPS2
-        config[K_PREDICT_PERIOD_US] = PREDICT_PERIOD_US
-        config[K_HISTORY_US] = HISTORY_US
-        config[K_Q_PER_DT2:K_Q_PER_DT2 + N_STATES] = self._q_per_dt2
-        config[K_Q_PER_DT:K_Q_PER_DT + N_STATES] = self._q_per_dt
-        self._config = config
 
     @property
     def backend(self) -> str:
@@ -544,10 +577,13 @@ class CompiledEstimator(Estimator):
         if not self._aligned:
             super().update_imu(imu)
             return
+        t = imu.timestamp_us
         gx, gy, gz = imu.gyro_frd_radps
         ax, ay, az = imu.accel_frd_mps2
-        if integrate(self._x, self._c, self._history, self._P, self._work, self._config, imu.timestamp_us,
-                     gx, gy, gz, ax, ay, az) == HISTORY_FULL:
+        done = integrate(self._x, self._c, self._history, self._P, t, gx, gy, gz, ax, ay, az)
+        if done == SAMPLE_INTEGRATED:
+            self._t_us = t  # the time of the published state
+        elif done == HISTORY_FULL:
             self._grow_history()
             self.update_imu(imu)
 
@@ -567,7 +603,7 @@ class CompiledEstimator(Estimator):
         c = self._c
         c[C_T_US] = c[C_LAST_PREDICT_US] = t_us
         c[C_PREV_IMU_US] = t_prev
-        c[C_ALIGNED] = 1
+        publish(self._x)
 
     def fuse_gps(self, gps: SensorGps) -> None:
         if not self._aligned or gps.fix_type < 3:
@@ -612,9 +648,12 @@ class CompiledEstimator(Estimator):
             self._accepted_us["mag"] = t
 
     def state(self, timestamp_us: int) -> VehicleState:
-        out = self._out
-        output(self._x, self._c, timestamp_us, out)
-        pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, roll, pitch, yaw = out.tolist()
+        if timestamp_us == self._t_us or not self._aligned:
+            published = self._published
+        else:
+            published = self._carried
+            carry(self._x, self._c, timestamp_us, published)
+        pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, roll, pitch, yaw = published.tolist()
         return VehicleState(timestamp_us, (pn, pe, pd), (vn, ve, vd), (qw, qx, qy, qz), (wx, wy, wz),
                             roll, pitch, yaw)
 
@@ -632,15 +671,13 @@ def warm_up() -> None:
     global _warm
     if _warm or not NUMBA_AVAILABLE:
         return
-    x, c, history = np.zeros(N_X), np.zeros(N_C, np.int64), np.zeros((4, N_H))
-    x[X_Q] = 1.0
-    P, work, config, out = np.eye(N_STATES), np.empty((N_STATES, N_STATES)), np.zeros(N_K), np.empty(N_OUT)
-    config[K_PREDICT_PERIOD_US], config[K_HISTORY_US] = 1.0, 1e6
+    x, c, history, P = np.zeros(N_X), np.zeros(N_C, np.int64), np.zeros((4, N_H)), np.eye(N_STATES)
+    x[X_Q], x[X_PREDICT_PERIOD_US], x[X_HISTORY_US] = 1.0, 1.0, 1e6
     for t_us in (1, 2):
-        integrate(x, c, history, P, work, config, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        integrate(x, c, history, P, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     fuse_gps(x, c, history, P, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0, GATE_ONLY, RESET, RESET)
     fuse_baro(x, c, history, P, 1, 0.0, 1.0, 5.0, GATE_ONLY)
     fuse_heading(x, P, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY)
-    output(x, c, 2, out)
+    publish(x)
+    carry(x, c, 3, np.empty(N_OUT))
     _warm = True
-
