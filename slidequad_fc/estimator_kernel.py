@@ -90,7 +90,8 @@ HISTORY_ROWS = 1024  # initial capacity: 0.5 s up to 2 kHz IMU; grown if a faste
 
 # `integrate` results
 SAMPLE_IGNORED, SAMPLE_INTEGRATED, HISTORY_FULL = 0, 1, 2
-# what a measurement group may do when its gate rejects it
+# how a measurement group is taken: through its gate; through its gate, else reset (it has been
+# rejected for longer than EKF_RESET_S); reset without a gate (the first fix)
 GATE_ONLY, RESET_IF_REJECTED, RESET = 0, 1, 2
 # `fuse_heading` results (`fuse_gps` and `fuse_baro` return a bit mask of the groups taken)
 NO_PAST_STATE = -1
