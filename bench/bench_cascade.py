@@ -12,7 +12,8 @@ call of update_mass_properties (125 Hz), update_position (125 Hz), update_attitu
 update_arms (250 Hz), and their sum at those rates: microseconds of CPU per simulated second. Each
 figure is the median over the repeats (with the range of the repeats' sums); a repeat's mean
 leaves out calls over 10x its median, which the OS interrupted. Outputs are compared message by
-message, to the last bit, against the first variant.
+message, to the last bit, against the first variant. A last row times building the returned
+messages again, alone (slidequad_fc.messages' constructors): the floor under any cascade.
 
 Variants: the current Cascade on each backend ("python": the loop objects; "numba": the compiled
 kernels), and with --reference-commit, the cascade modules (cascade, position_control,
@@ -39,6 +40,7 @@ RATES_HZ = {"update_mass_properties": 125, "update_position": 125, "update_attit
 CALLS = ("set_params", "reset") + tuple(RATES_HZ)
 MODULES = ("cascade", "position_control", "attitude_control", "mixer", "pid", "airframe")
 REPO = Path(__file__).resolve().parents[1]
+MESSAGES_ALONE = "messages alone"
 # (seconds after arming, parameter, value): mode switches, a gain, a lower rotor ceiling, a shorter stroke
 PARAM_SCRIPT = ((8, "SQ_CTRL_MODE", 1.0), (14, "SQ_CTRL_MODE", 0.0), (20, "SQ_CTRL_MODE", 2.0),
                 (28, "MC_ROLL_P", 140.0), (30, "SQ_CTRL_MODE", 1.0), (36, "SQ_CTRL_MODE", 0.0),
@@ -116,7 +118,8 @@ def _flat(value):
 
 
 def replay(make_cascade, boot_params, calls, outputs: list | None = None) -> dict[str, list[int]]:
-    """Run the recorded calls through a fresh cascade; the nanoseconds of every call, by name."""
+    """Run the recorded calls through a fresh cascade; the nanoseconds of every call, by name.
+    `outputs` receives (name, returned message) of every call."""
     cascade = make_cascade(boot_params)
     times: dict[str, list[int]] = {name: [] for name in CALLS}
     clock = time.perf_counter_ns
@@ -126,7 +129,21 @@ def replay(make_cascade, boot_params, calls, outputs: list | None = None) -> dic
         out = method(*args)
         times[name].append(clock() - start)
         if outputs is not None:
-            outputs.append(repr(_flat(out)))
+            outputs.append((name, out))
+    return times
+
+
+def rebuild_messages(outputs) -> dict[str, list[int]]:
+    """The nanoseconds of building each returned message again from its fields: the part of a
+    call that is slidequad_fc.messages' constructors, whatever the cascade computes."""
+    times: dict[str, list[int]] = {name: [] for name in RATES_HZ}
+    clock = time.perf_counter_ns
+    for name, message in outputs:
+        if name in times:
+            cls, fields = type(message), tuple(getattr(message, slot) for slot in message.__slots__)
+            start = clock()
+            cls(*fields)
+            times[name].append(clock() - start)
     return times
 
 
@@ -185,13 +202,16 @@ def main() -> None:
         names = list(variants)
         outputs = {}
         for name in names:  # first pass: warm-up, and the outputs to compare
-            outputs[name] = []
-            replay(variants[name], boot_params, calls, outputs[name])
+            returned = []
+            replay(variants[name], boot_params, calls, returned)
+            outputs[name] = [repr(_flat(message)) for _, message in returned]
+        variants[MESSAGES_ALONE] = lambda _: rebuild_messages(returned)
         overhead_ns = _timer_overhead_ns()
-        means = {name: {call: [] for call in RATES_HZ} for name in names}
+        means = {name: {call: [] for call in RATES_HZ} for name in names + [MESSAGES_ALONE]}
         for r in range(args.repeats):
-            for name in names[r % len(names):] + names[:r % len(names)]:  # a different one first each time
-                times = replay(variants[name], boot_params, calls)
+            rows = names + [MESSAGES_ALONE]
+            for name in rows[r % len(rows):] + rows[:r % len(rows)]:  # a different one first each time
+                times = variants[name](None) if name == MESSAGES_ALONE else replay(variants[name], boot_params, calls)
                 for call in RATES_HZ:
                     means[name][call].append(_uninterrupted_mean(times[call]) - overhead_ns)
 
@@ -210,6 +230,11 @@ def main() -> None:
             f"DIFFER from call {next(i for i, (a, b) in enumerate(zip(outputs[name], outputs[first])) if a != b)}")
         cells = "".join(f"{per_call[call]:17.2f}" for call in RATES_HZ)
         print(f"{name:24s}{cells}   {totals[name]:17.0f} {f'{min(sums):.0f}-{max(sums):.0f}':>15s}  {same}")
+    per_call = {call: statistics.median(means[MESSAGES_ALONE][call]) / 1000.0 for call in RATES_HZ}
+    sums = [sum(means[MESSAGES_ALONE][call][r] / 1000.0 * hz for call, hz in RATES_HZ.items()) for r in range(args.repeats)]
+    cells = "".join(f"{per_call[call]:17.2f}" for call in RATES_HZ)
+    print(f"{MESSAGES_ALONE:24s}{cells}   {statistics.median(sums):17.0f} {f'{min(sums):.0f}-{max(sums):.0f}':>15s}  "
+          "(building the returned messages again, alone)")
     for name in names[1:]:
         print(f"{name}: {totals[first] / totals[name]:.2f}x less CPU per simulated second than {first}")
     print(f"load average at end: {_loadavg()}")

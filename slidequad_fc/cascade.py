@@ -33,7 +33,6 @@ def _load_kernel(backend: str):
         return None
     from slidequad_fc import cascade_kernel  # imports numba: only done when it may be used
     if cascade_kernel.NUMBA_AVAILABLE:
-        cascade_kernel.warm_up()  # compile or load the cached kernels now, not in the first cycle
         return cascade_kernel
     if backend == "numba":
         raise RuntimeError("Cascade(backend='numba') needs numba, which is not installed: "
@@ -70,6 +69,7 @@ class Cascade:
             self._buf = kernel.new_buffer()
             self._buf[kernel.INERTIA:kernel.INERTIA + 6] = self._mass.inertia_kg_m2
             self._load_buffer()
+            # compiled (or loaded from numba's cache) now, not in the first control cycle
             self._k_mass, self._k_position, self._k_attitude, self._k_arms = kernel.entry_points()
 
     @property

@@ -8,9 +8,9 @@ itself and the output message.
 The classes of position_control, attitude_control, mixer, pid and airframe.QuadraticMassModel are
 the reference. These kernels repeat their expressions in the same floating-point order (no
 fastmath, the same libm), so both backends give the same bits: tests/fc/test_control_law.py flies
-them side by side in all three control modes. The thrust-vector inversion
-(`PositionControl.attitude_from_acceleration`) stays in Python for both: it uses math.hypot, whose
-CPython algorithm is not the C library's.
+them side by side in all three control modes. One function needed more than a transcription: the
+tilt limit's math.hypot, whose CPython algorithm rounds differently from the C library's hypot
+that numba calls, is written out as CPython computes it (`_hypot`).
 
 All state lives in one float64 array per Cascade (`new_buffer`), at the offsets below: each PID's
 gains and integral, the allocation constants, the mass model's coefficients, and the latest of
@@ -74,7 +74,7 @@ def new_buffer() -> np.ndarray:
 
 def load(buf: np.ndarray, position, attitude, mixer, mass_model) -> None:
     """Copy the constants of the reference objects (gains, limits, mode, mass model) into `buf`;
-    integrals, inertia and rotor speeds are left as they are."""
+    the integrals and what the loops pass on are left as they are."""
     pids = position.pids + attitude.pids
     for offset, pid in zip(PIDS, pids):
         buf[offset:offset + PID_INTEGRAL] = (pid.kp, pid.ki, pid.kd, pid.integral_limit, pid.output_limit,

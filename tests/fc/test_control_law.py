@@ -664,3 +664,11 @@ def test_unknown_backend_is_refused_and_python_runs_the_reference_objects():
     with pytest.raises(ValueError, match="backend"):
         Cascade(params(), AIRFRAME, backend="fortran")
     assert Cascade(params(), AIRFRAME, backend="python").backend == "python"
+    assert Cascade(params(), AIRFRAME).backend == ("numba" if cascade_kernel.NUMBA_AVAILABLE else "python")
+
+
+def test_without_numba_auto_runs_python_and_numba_is_an_error(monkeypatch):
+    monkeypatch.setattr(cascade_kernel, "NUMBA_AVAILABLE", False)
+    assert Cascade(params(), AIRFRAME).backend == "python"
+    with pytest.raises(RuntimeError, match="needs numba"):
+        Cascade(params(), AIRFRAME, backend="numba")
