@@ -4,12 +4,13 @@ over UDP loopback against `slidequad-sitl` at 1x.
     python bench/bench_mavlink.py [--tick-s 4] [--tick-repeats 3] [--sizes 4 500 5000] [--repeats 3]
                                   [--rate-window-s 5]
 
-1. The cost of the two MAVLink tasks (`mavlink_rx` + `mavlink_tx`, mean execution time per 250 Hz
-   tick, from the scheduler's own statistics) in a vehicle paced at 1x on the ground, for
-   `--tick-s` simulated seconds after a warm-up, `--tick-repeats` times (median, min, max): idle
-   (both PX4 link kinds listening, no peer) and with PX4's default telemetry on both (a GCS link
-   at NORMAL rates and an API link at ONBOARD rates, sending first to a UDP sink in another
-   process, so every stream is built, packed and sent and the receiver is woken as a GCS would be).
+1. The cost of the two MAVLink tasks (`mavlink_rx` + `mavlink_tx`, mean CPU time per 250 Hz tick)
+   in a vehicle on the ground, paced at 1x (as users run it: the process sleeps between ticks, so
+   caches are cold and each system call costs more) and in lockstep, for `--tick-s` simulated
+   seconds after a warm-up, `--tick-repeats` times (median, min, max): idle (both PX4 link kinds
+   listening, no peer) and with PX4's default telemetry on both (a GCS link at NORMAL rates and an
+   API link at ONBOARD rates, sending first to a UDP sink in another process, so every stream is
+   built, packed and sent, and the receiver is woken as a GCS would be).
 2. For each mission size: the median (and spread) of upload and download wall times with pymavlink
    (the vehicle running in real time, as a user's would). Then requested versus achieved rates of a
    few streams after SET_MESSAGE_INTERVAL, and the control loop's lateness over the whole run (from
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -36,8 +38,9 @@ from udp_sink import telemetry_sink
 
 from firmware_sim.mavlink_link import Link, UdpEndpoint
 from firmware_sim.mavlink_profiles import PROFILES
-from firmware_sim.mavlink_vehicle import MavlinkVehicle
+from firmware_sim.mavlink_vehicle import LINK_RATE_HZ, MavlinkVehicle
 from firmware_sim.pacing import LOCKSTEP, PACED
+from firmware_sim.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from gcs_scripts import mission_client as mc
 from gcs_scripts.plan_files import PlanItem
@@ -84,21 +87,42 @@ def default_links(firmware, sink: tuple[str, int] | None) -> MavlinkVehicle:
     return MavlinkVehicle(firmware, link, {e: e.name for e in link.endpoints}, PROFILES["px4"], 1)
 
 
+class _CpuMeter:
+    """Runs a task and adds up the CPU time of this thread it took: on a shared machine a wall-clock
+    measure would count the time other processes had the core."""
+
+    def __init__(self, run: Callable[[int], None]):
+        self.run, self.total_ns, self.calls = run, 0, 0
+
+    def __call__(self, now_us: int) -> None:
+        start_ns = time.thread_time_ns()
+        self.run(now_us)
+        self.total_ns += time.thread_time_ns() - start_ns
+        self.calls += 1
+
+    def mean_us(self) -> float:
+        return self.total_ns / self.calls / 1000
+
+
 def tick_cost_us(sink: tuple[str, int] | None, seconds: float, timing: str = PACED,
                  make_vehicle: Callable = default_links) -> float:
-    """Mean rx + tx execution time per tick [us] of `make_vehicle(firmware, sink)`'s tasks."""
+    """CPU time of rx + tx per tick [us] of `make_vehicle(firmware, sink)`'s tasks, less what the
+    meter itself costs (measured on an empty task in the same run)."""
     with Sitl(SitlConfig(timing=timing, seed=1)) as sitl:
         vehicle = make_vehicle(sitl.firmware, sink)
         try:
-            for task in vehicle.tasks():
-                sitl.add_task(task)
+            meters = []
+            for task in vehicle.tasks() + (Task("meter_zero", lambda now_us: None, LINK_RATE_HZ, 100, 22),):
+                meters.append(_CpuMeter(task.run))
+                sitl.add_task(dataclasses.replace(task, run=meters[-1]))
             sitl.run_for(TICK_WARM_UP_S)
-            sitl.reset_stats()
+            for meter in meters:
+                meter.total_ns = meter.calls = 0
             sitl.run_for(seconds)
-            tasks = {t["task"]: t for t in sitl.summary()["tasks"]}
         finally:
             vehicle.close()
-    return tasks["mavlink_rx"]["mean_exec_us"] + tasks["mavlink_tx"]["mean_exec_us"]
+    rx, tx, zero = (meter.mean_us() for meter in meters)
+    return rx + tx - 2 * zero
 
 
 def _loadavg() -> str:
@@ -143,12 +167,14 @@ def main() -> None:
     args = parser.parse_args()
     print(f"load average {_loadavg()}")
     if args.tick_s > 0:
-        print(f"\nMAVLink rx + tx per 250 Hz tick, paced at 1x on the ground, {args.tick_repeats} x {args.tick_s:g} s:")
         with sink_process() as sink:
-            for name, target in (("idle (listening, no peer)", None), ("default telemetry, GCS + API links", sink)):
-                costs = [tick_cost_us(target, args.tick_s) for _ in range(args.tick_repeats)]
-                print(f"  {name:36s} median {statistics.median(costs):6.1f} us "
-                      f"(min {min(costs):.1f}, max {max(costs):.1f})")
+            for timing, how in ((PACED, "paced at 1x"), (LOCKSTEP, "in lockstep (flat out)")):
+                print(f"\nMAVLink rx + tx, CPU per 250 Hz tick, {how}, on the ground, "
+                      f"{args.tick_repeats} x {args.tick_s:g} s:")
+                for name, target in (("idle (listening, no peer)", None), ("default telemetry, GCS + API links", sink)):
+                    costs = [tick_cost_us(target, args.tick_s, timing) for _ in range(args.tick_repeats)]
+                    print(f"  {name:36s} median {statistics.median(costs):6.1f} us "
+                          f"(min {min(costs):.1f}, max {max(costs):.1f})")
         print()
     port = _free_port()
     with tempfile.TemporaryDirectory() as state:
