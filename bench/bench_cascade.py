@@ -10,7 +10,8 @@ Then replays the recorded calls, in order, through each variant, alternating the
 repeat (the machine's drift hits all alike), and times each call. Prints, per variant, the mean
 call of update_mass_properties (125 Hz), update_position (125 Hz), update_attitude (250 Hz) and
 update_arms (250 Hz), and their sum at those rates: microseconds of CPU per simulated second. Each
-figure is the median over the repeats (with the range of the repeats' sums); a repeat's mean
+figure is the median over the repeats (with the range of the repeats' sums, and the median of
+each repeat's own ratio to the first variant, which drift between repeats spares); a repeat's mean
 leaves out calls over 10x its median, which the OS interrupted. Outputs are compared message by
 message, to the last bit, against the first variant. A last row times building the returned
 messages again, alone (slidequad_fc.messages' constructors): the floor under any cascade.
@@ -219,12 +220,12 @@ def main() -> None:
           "alternating; cost = sum of call x rate")
     header = "".join(f"{call.removeprefix('update_'):>17s}" for call in RATES_HZ)
     print(f"{'variant':24s}{header}   {'us CPU per sim-s':>17s} {'(range)':>15s}  outputs")
-    totals = {}
+    totals, repeat_sums = {}, {}
     first = names[0]
     for name in names:
         per_call = {call: statistics.median(means[name][call]) / 1000.0 for call in RATES_HZ}
         sums = [sum(means[name][call][r] / 1000.0 * hz for call, hz in RATES_HZ.items()) for r in range(args.repeats)]
-        totals[name] = statistics.median(sums)
+        totals[name], repeat_sums[name] = statistics.median(sums), sums
         same = "the reference" if name == first else (
             "identical" if outputs[name] == outputs[first] else
             f"DIFFER from call {next(i for i, (a, b) in enumerate(zip(outputs[name], outputs[first])) if a != b)}")
@@ -236,7 +237,9 @@ def main() -> None:
     print(f"{MESSAGES_ALONE:24s}{cells}   {statistics.median(sums):17.0f} {f'{min(sums):.0f}-{max(sums):.0f}':>15s}  "
           "(building the returned messages again, alone)")
     for name in names[1:]:
-        print(f"{name}: {totals[first] / totals[name]:.2f}x less CPU per simulated second than {first}")
+        paired = statistics.median(a / b for a, b in zip(repeat_sums[first], repeat_sums[name]))
+        print(f"{name}: {totals[first] / totals[name]:.2f}x less CPU per simulated second than {first} "
+              f"(median of the repeats' own ratios: {paired:.2f}x)")
     print(f"load average at end: {_loadavg()}")
 
 
