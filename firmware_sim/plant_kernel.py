@@ -4,7 +4,7 @@ The pure-Python code of `Plant` (the closure of `_make_derivative`, `_step_refer
 `_ground_contact`, `_settle_on_ground`, `_outputs_reference`) is the reference; this module repeats
 the same equations, in the same floating-point operation order, as functions of float64 numpy
 arrays and scalars so numba can compile them (`@njit(cache=True)`, no fastmath: the results match
-the reference to the last bit, see tests/sim/test_plant_backends.py).
+the reference to the last bit on this machine, see tests/sim/test_plant_backends.py).
 
 numba is optional. Without it this module still imports, `NUMBA_AVAILABLE` is False, and the
 functions below are the plain-Python versions (correct, but slower than the reference closure).
