@@ -7,8 +7,36 @@ Hamilton (w, x, y, z) body-to-NED. Estimate and ground truth share a type.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
 from enum import IntEnum
+
+
+def message(cls):
+    """`@dataclass(frozen=True, slots=True)` with a constructor that costs about half as much.
+
+    The stack builds a dozen messages every 4 ms. A frozen dataclass's `__init__` sets each field
+    through `object.__setattr__` (its own `__setattr__` refuses); this one writes the slots through
+    their descriptors. Instances stay immutable, and equality, hashing, repr, `replace` and
+    `astuple` are the dataclass's own.
+    """
+    cls = dataclasses.dataclass(frozen=True, slots=True)(cls)
+    fields = dataclasses.fields(cls)
+    namespace = {f"_set_{f.name}": cls.__dict__[f.name].__set__ for f in fields}
+    params = []
+    for f in fields:
+        if f.default_factory is not dataclasses.MISSING:
+            raise TypeError(f"{cls.__name__}.{f.name}: message fields take plain (immutable) defaults")
+        if f.default is dataclasses.MISSING:
+            params.append(f.name)
+        else:
+            namespace[f"_default_{f.name}"] = f.default
+            params.append(f"{f.name}=_default_{f.name}")
+    body = "".join(f"    _set_{f.name}(self, {f.name})\n" for f in fields)
+    exec(f"def __init__(self, {', '.join(params)}):\n{body}", namespace)  # noqa: S102 - our own field names
+    init = namespace["__init__"]
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    cls.__init__ = init
+    return cls
 
 
 class ControlMode(IntEnum):
@@ -27,7 +55,7 @@ class ControlMode(IntEnum):
                              f"choose from {', '.join(m.name.lower() for m in cls)}") from None
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class MassProperties:
     """Mass properties about the current CoG, body FRD axes, from the arm displacements.
 
@@ -45,7 +73,7 @@ class MassProperties:
     arm_mass_fraction: tuple[float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class VehicleState:
     """Rigid-body state of the body reference point (the geometric centre of the frame)."""
 
@@ -59,7 +87,7 @@ class VehicleState:
     yaw_rad: float
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class ArmState:
     """Measured arm displacements: arm X (rotors 1, 3) along body x, arm Y (rotors 2, 4) along y."""
 
@@ -68,7 +96,7 @@ class ArmState:
     velocity_mps: tuple[float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class TrajectorySetpoint:
     """Position setpoint with optional velocity and acceleration feed-forward, NED."""
 
@@ -79,7 +107,7 @@ class TrajectorySetpoint:
     yaw_rad: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class AttitudeSetpoint:
     """Roll/pitch/yaw setpoint and the collective rotor speed w_h that holds the thrust."""
 
@@ -91,7 +119,7 @@ class AttitudeSetpoint:
     hover_speed_radps: float
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class ActuatorCommand:
     """Commands to the six actuators: four rotor speeds and two arm displacements.
 
@@ -105,7 +133,7 @@ class ActuatorCommand:
     rotor_delta_radps: tuple[float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class SensorImu:
     """One IMU sample: body rates and specific force (what an accelerometer reads: a - g), FRD."""
 
@@ -114,7 +142,7 @@ class SensorImu:
     accel_frd_mps2: tuple[float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class SensorGps:
     """A GNSS fix. `timestamp_us` is when the position was true (the receiver's latency is already
     behind it when the sample arrives). Altitude is above mean sea level."""
@@ -130,7 +158,7 @@ class SensorGps:
     satellites_visible: int
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class SensorBaro:
     """Static pressure and temperature."""
 
@@ -139,7 +167,7 @@ class SensorBaro:
     temperature_degc: float
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class SensorMag:
     """Magnetic field in body FRD [gauss]."""
 
@@ -147,7 +175,7 @@ class SensorMag:
     field_frd_gauss: tuple[float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class EstimatorStatus:
     """Health of the state estimate, for arming checks and SYS_STATUS."""
 
@@ -160,7 +188,7 @@ class EstimatorStatus:
     mag_fused: bool
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class VehicleStatus:
     """Arming state and who is steering."""
 
@@ -170,7 +198,7 @@ class VehicleStatus:
     flying_on_truth: bool  # the controller is fed ground truth (paper reproduction), not the estimate
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class HomePosition:
     """Where the vehicle returns to and what relative altitudes are measured from (HOME_POSITION).
 
@@ -188,7 +216,7 @@ class HomePosition:
     manual: bool
 
 
-@dataclass(frozen=True, slots=True)
+@message
 class BatteryState:
     """What the power module measures."""
 
