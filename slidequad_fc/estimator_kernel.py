@@ -4,8 +4,8 @@ Why: at the firmware's rates (IMU and state 250 Hz, baro and mag 50 Hz, GPS 10 H
 many small steps, and in Python each costs microseconds of interpreter and numpy-call overhead
 whatever it computes: the strapdown's tuple juggling, the history deque, numpy calls on 13 x 13
 matrices, the messages' arithmetic. `CompiledEstimator` keeps the nominal state, the history of
-past states and the covariance in preallocated arrays, and handles each message with one compiled
-call: `integrate` (strapdown, history, covariance prediction when due), `fuse_gps`, `fuse_baro`,
+past states and the covariance in preallocated arrays (two: numba's call overhead grows with each
+array passed), and handles each message with one compiled call: `integrate` (strapdown, history, covariance prediction when due), `fuse_gps`, `fuse_baro`,
 `fuse_heading` (past-state lookup, gates, resets, Kalman update, injection). Each leaves the
 published state (position, velocity, q, rate, Euler angles) ready in the buffer, so `state` on the
 IMU tick, as the firmware asks for it, only reads it; `carry` serves other times. What stays in
@@ -69,20 +69,20 @@ F_ROWS, F_COLS = np.array((
 # next covariance prediction integrates (dt, sum dt^2, specific-force delta-v NED); the running sum
 # of the position and velocity corrections; the previous IMU sample (gyro, accelerometer). Then the
 # published state (`VehicleState`'s position, velocity, q, rate, roll, pitch, yaw) of the nominal
-# state, and the constants: gravity, the prediction period and history length [us], and the
-# process noise per dt^2 and per dt of each error state.
+# state; the clock: the time of the nominal state, of the last prediction and of the previous IMU
+# sample [us] and the valid rows [start, end) of the history (whole numbers, exact in a float64);
+# the constants: gravity, the prediction period and history length [us], the process noise per
+# dt^2 and per dt of each error state; last the covariance P, row-major.
 X_Q, X_VEL, X_POS, X_GYRO_BIAS, X_ACCEL_BIAS_Z = 0, 4, 7, 10, 13
 X_RATE, X_ACCEL_NED, X_PENDING, X_CORR, X_PREV_GYRO, X_PREV_ACCEL = 14, 17, 20, 25, 31, 34
 X_OUT = 37
 N_OUT = 16
-X_GRAVITY, X_PREDICT_PERIOD_US, X_HISTORY_US = X_OUT + N_OUT, X_OUT + N_OUT + 1, X_OUT + N_OUT + 2
+X_T_US, X_LAST_PREDICT_US, X_PREV_IMU_US, X_HISTORY_START, X_HISTORY_END = range(X_OUT + N_OUT, X_OUT + N_OUT + 5)
+X_GRAVITY, X_PREDICT_PERIOD_US, X_HISTORY_US = X_HISTORY_END + 1, X_HISTORY_END + 2, X_HISTORY_END + 3
 X_Q_PER_DT2 = X_HISTORY_US + 1
 X_Q_PER_DT = X_Q_PER_DT2 + N_STATES
-N_X = X_Q_PER_DT + N_STATES
-# the clock `c` (int64): time of the nominal state, of the last prediction and of the previous IMU
-# sample [us], and the valid rows [start, end) of the history
-C_T_US, C_LAST_PREDICT_US, C_PREV_IMU_US, C_HISTORY_START, C_HISTORY_END = range(5)
-N_C = 5
+X_P = X_Q_PER_DT + N_STATES
+N_X = X_P + N_STATES * N_STATES
 # one history row per IMU sample: time [us], position and velocity NED, the correction sum then
 H_T, H_POS, H_VEL, H_CORR = 0, 1, 4, 7
 N_H = 13
@@ -215,6 +215,12 @@ def update_restricted(P, ph, s, states, innovation, dx):
 
 # ----------------------------------------------------------------------------- the filter's steps
 @_jit
+def _covariance(x):
+    """P: a view of the buffer."""
+    return x[X_P:X_P + N_STATES * N_STATES].reshape((N_STATES, N_STATES))
+
+
+@_jit
 def _inject(x, dx):
     """`Estimator._inject`: the error-state correction into the nominal state, q <- Exp(d_theta) q."""
     ex, ey, ez = dx[ATT], dx[ATT + 1], dx[ATT + 2]
@@ -274,16 +280,16 @@ def _predict(x, P):
 
 
 @_jit
-def integrate(x, c, history, P, t_us, gx, gy, gz, ax, ay, az):
+def integrate(x, history, t_us, gx, gy, gz, ax, ay, az):
     """`Estimator.update_imu` once aligned: the strapdown over the interval since the previous
     sample, a history row, and the covariance prediction when due. Returns SAMPLE_IGNORED (a
     repeated or out-of-order sample), SAMPLE_INTEGRATED, or HISTORY_FULL (nothing done: the
     caller grows `history` and calls again)."""
-    tp = c[C_PREV_IMU_US]
+    tp = x[X_PREV_IMU_US]
     if t_us <= tp:
         return SAMPLE_IGNORED
     # drop the rows older than the history keeps, and make room for this one
-    start, end = c[C_HISTORY_START], c[C_HISTORY_END]
+    start, end = int(x[X_HISTORY_START]), int(x[X_HISTORY_END])
     oldest_us = t_us - x[X_HISTORY_US]
     while start < end and history[start, H_T] < oldest_us:
         start += 1
@@ -293,13 +299,13 @@ def integrate(x, c, history, P, t_us, gx, gy, gz, ax, ay, az):
         for row in range(end - start):  # forward: the rows only move down
             history[row, :] = history[start + row, :]
         start, end = 0, end - start
-    c[C_HISTORY_START] = start
+    x[X_HISTORY_START] = start
 
     pgx, pgy, pgz = x[X_PREV_GYRO], x[X_PREV_GYRO + 1], x[X_PREV_GYRO + 2]
     pax, pay, paz = x[X_PREV_ACCEL], x[X_PREV_ACCEL + 1], x[X_PREV_ACCEL + 2]
     x[X_PREV_GYRO], x[X_PREV_GYRO + 1], x[X_PREV_GYRO + 2] = gx, gy, gz
     x[X_PREV_ACCEL], x[X_PREV_ACCEL + 1], x[X_PREV_ACCEL + 2] = ax, ay, az
-    c[C_PREV_IMU_US] = t_us
+    x[X_PREV_IMU_US] = t_us
     dt = (t_us - tp) * 1e-6
     bgx, bgy, bgz, baz = x[X_GYRO_BIAS], x[X_GYRO_BIAS + 1], x[X_GYRO_BIAS + 2], x[X_ACCEL_BIAS_Z]
     x[X_RATE], x[X_RATE + 1], x[X_RATE + 2] = gx - bgx, gy - bgy, gz - bgz
@@ -340,7 +346,7 @@ def integrate(x, c, history, P, t_us, gx, gy, gz, ax, ay, az):
     x[X_POS], x[X_POS + 1], x[X_POS + 2] = pn, pe, pd
     inv_dt = 1.0 / dt
     x[X_ACCEL_NED], x[X_ACCEL_NED + 1], x[X_ACCEL_NED + 2] = dn * inv_dt, de * inv_dt, dd * inv_dt + gravity
-    c[C_T_US] = t_us
+    x[X_T_US] = t_us
     x[X_PENDING] += dt
     x[X_PENDING + 1] += dt * dt
     x[X_PENDING + 2] += dn
@@ -350,18 +356,18 @@ def integrate(x, c, history, P, t_us, gx, gy, gz, ax, ay, az):
     history[end, H_POS], history[end, H_POS + 1], history[end, H_POS + 2] = pn, pe, pd
     history[end, H_VEL], history[end, H_VEL + 1], history[end, H_VEL + 2] = vn1, ve1, vd1
     history[end, H_CORR:H_CORR + 6] = x[X_CORR:X_CORR + 6]
-    c[C_HISTORY_END] = end + 1
-    if t_us - c[C_LAST_PREDICT_US] >= x[X_PREDICT_PERIOD_US]:
-        c[C_LAST_PREDICT_US] = t_us
-        _predict(x, P)
+    x[X_HISTORY_END] = end + 1
+    if t_us - x[X_LAST_PREDICT_US] >= x[X_PREDICT_PERIOD_US]:
+        x[X_LAST_PREDICT_US] = t_us
+        _predict(x, _covariance(x))
     _publish(x)
     return SAMPLE_INTEGRATED
 
 
 @_jit
-def _past_state(x, c, history, t_us, past):
+def _past_state(x, history, t_us, past):
     """`Estimator._past_state` into `past` (pn, pe, pd, vn, ve, vd); False before the history."""
-    start, end = c[C_HISTORY_START], c[C_HISTORY_END]
+    start, end = int(x[X_HISTORY_START]), int(x[X_HISTORY_END])
     if start == end or t_us < history[start, H_T]:
         return False
     last = end - 1
@@ -425,35 +431,35 @@ def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes):
 
 
 @_jit
-def fuse_gps(x, c, history, P, t_us, pn, pe, pd, vn, ve, vd, var_h, var_v, var_vel, gate_position,
+def fuse_gps(x, history, t_us, pn, pe, pd, vn, ve, vd, var_h, var_v, var_vel, gate_position,
              gate_velocity, mode_velocity, mode_horizontal, mode_vertical):
     """`Estimator.fuse_gps` from the fix's NED position and velocity: the groups velocity (bit 0),
     horizontal position (bit 1) and altitude (bit 2) against the state at `t_us`; returns the bit
     mask of the groups fused or reset, or NO_PAST_STATE."""
     past = np.empty(6)
-    if not _past_state(x, c, history, t_us, past):
+    if not _past_state(x, history, t_us, past):
         return NO_PAST_STATE
     indices = np.array((VEL, VEL + 1, VEL + 2, POS, POS + 1, POS + 2))
     innovations = np.array((vn - past[3], ve - past[4], vd - past[5], pn - past[0], pe - past[1], pd - past[2]))
     variances = np.array((var_vel, var_vel, var_vel, var_h, var_h, var_v))
     gates = np.array((gate_velocity, gate_velocity, gate_velocity, gate_position, gate_position, gate_position))
-    return _fuse_groups(x, P, indices, innovations, variances, gates, np.array((0, 3, 5, 6)),
+    return _fuse_groups(x, _covariance(x), indices, innovations, variances, gates, np.array((0, 3, 5, 6)),
                         np.array((mode_velocity, mode_horizontal, mode_vertical)))
 
 
 @_jit
-def fuse_baro(x, c, history, P, t_us, down_m, variance, gate, mode):
+def fuse_baro(x, history, t_us, down_m, variance, gate, mode):
     """`Estimator.fuse_baro` from the baro's down position: 1 if fused or reset, 0 if rejected,
     NO_PAST_STATE."""
     past = np.empty(6)
-    if not _past_state(x, c, history, t_us, past):
+    if not _past_state(x, history, t_us, past):
         return NO_PAST_STATE
-    return _fuse_groups(x, P, np.array((POS + 2,)), np.array((down_m - past[2],)), np.array((variance,)),
-                        np.array((gate,)), np.array((0, 1)), np.array((mode,)))
+    return _fuse_groups(x, _covariance(x), np.array((POS + 2,)), np.array((down_m - past[2],)),
+                        np.array((variance,)), np.array((gate,)), np.array((0, 1)), np.array((mode,)))
 
 
 @_jit
-def fuse_heading(x, P, mx, my, mz, declination_rad, noise_gauss, gate, mode):
+def fuse_heading(x, mx, my, mz, declination_rad, noise_gauss, gate, mode):
     """`Estimator.fuse_mag` once aligned: the magnetic heading, gain restricted to the heading
     states. Returns HEADING_NO_FIELD, HEADING_REJECTED, HEADING_FUSED or HEADING_RESET."""
     qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
@@ -473,6 +479,7 @@ def fuse_heading(x, P, mx, my, mz, declination_rad, noise_gauss, gate, mode):
     h[ATT] = -tan_incl * math.cos(declination_rad)
     h[ATT + 1] = -tan_incl * math.sin(declination_rad)
     h[ATT + 2] = 1.0
+    P = _covariance(x)
     ph = np.empty(N_STATES)
     s = project(P, h, ph) + var
     if innovation * innovation > gate ** 2 * s:
@@ -515,14 +522,14 @@ def publish(x):
 
 
 @_jit
-def carry(x, c, t_us, out):
+def carry(x, t_us, out):
     """`Estimator.state` at another time than the nominal state's, into `out` (laid out as the
     published state): carried from the last IMU sample at the last rate and acceleration."""
     qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
     vn, ve, vd = x[X_VEL], x[X_VEL + 1], x[X_VEL + 2]
     pn, pe, pd = x[X_POS], x[X_POS + 1], x[X_POS + 2]
     wx, wy, wz = x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]
-    dt = (t_us - c[C_T_US]) * 1e-6
+    dt = (t_us - x[X_T_US]) * 1e-6
     if dt:
         an, ae, ad = x[X_ACCEL_NED], x[X_ACCEL_NED + 1], x[X_ACCEL_NED + 2]
         pn += (vn + 0.5 * an * dt) * dt
@@ -565,9 +572,9 @@ class CompiledEstimator(Estimator):
         x[X_Q_PER_DT2:X_Q_PER_DT2 + N_STATES] = self._q_per_dt2
         x[X_Q_PER_DT:X_Q_PER_DT + N_STATES] = self._q_per_dt
         publish(x)
-        self._published = x[X_OUT:X_OUT + N_OUT]  # a view: `state` reads it
+        self._published = x[X_OUT:X_OUT + N_OUT]  # views: `state` reads the one, the reference P the other
+        self._P = x[X_P:].reshape(N_STATES, N_STATES)
         self._carried = np.empty(N_OUT)
-        self._c = np.zeros(N_C, np.int64)
         self._history = np.empty((HISTORY_ROWS, N_H))
 
     @property
@@ -581,7 +588,7 @@ class CompiledEstimator(Estimator):
         t = imu.timestamp_us
         gx, gy, gz = imu.gyro_frd_radps
         ax, ay, az = imu.accel_frd_mps2
-        done = integrate(self._x, self._c, self._history, self._P, t, gx, gy, gz, ax, ay, az)
+        done = integrate(self._x, self._history, t, gx, gy, gz, ax, ay, az)
         if done == SAMPLE_INTEGRATED:
             self._t_us = t  # the time of the published state
         elif done == HISTORY_FULL:
@@ -591,20 +598,23 @@ class CompiledEstimator(Estimator):
     def _grow_history(self) -> None:
         """Twice the rows: the IMU samples faster than HISTORY_ROWS per HISTORY_US."""
         history = np.empty((2 * self._history.shape[0], N_H))
-        start, end = self._c[C_HISTORY_START], self._c[C_HISTORY_END]
+        start, end = int(self._x[X_HISTORY_START]), int(self._x[X_HISTORY_END])
         history[:end - start] = self._history[start:end]
-        self._c[C_HISTORY_START], self._c[C_HISTORY_END] = 0, end - start
+        self._x[X_HISTORY_START], self._x[X_HISTORY_END] = 0, end - start
         self._history = history
 
     def _align(self, q, attitude_sd_rad: float, t_us: int) -> None:
-        super()._align(q, attitude_sd_rad, t_us)  # the covariance, the flags and times
+        P = self._P
+        super()._align(q, attitude_sd_rad, t_us)  # the covariance (a new array), the flags and times
+        P[:, :] = self._P
+        self._P = P
+        x = self._x
         t_prev, *sample = self._prev_imu  # the sample the strapdown starts from
-        self._x[X_Q:X_Q + 4] = q
-        self._x[X_PREV_GYRO:X_PREV_GYRO + 6] = sample
-        c = self._c
-        c[C_T_US] = c[C_LAST_PREDICT_US] = t_us
-        c[C_PREV_IMU_US] = t_prev
-        publish(self._x)
+        x[X_Q:X_Q + 4] = q
+        x[X_PREV_GYRO:X_PREV_GYRO + 6] = sample
+        x[X_T_US] = x[X_LAST_PREDICT_US] = t_us
+        x[X_PREV_IMU_US] = t_prev
+        publish(x)
 
     def fuse_gps(self, gps: SensorGps) -> None:
         if not self._aligned or gps.fix_type < 3:
@@ -615,7 +625,7 @@ class CompiledEstimator(Estimator):
             modes = [RESET_IF_REJECTED if self._rejected_too_long(name, t) else GATE_ONLY for name in GPS_GROUPS]
         else:  # the first fix sets position and velocity
             modes = (RESET, RESET, RESET)
-        taken = fuse_gps(self._x, self._c, self._history, self._P, t,
+        taken = fuse_gps(self._x, self._history, t,
                          *self._projection.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m), *gps.velocity_ned_mps,
                          max(p.gps_horizontal_noise_m, gps.eph_m) ** 2, max(p.gps_vertical_noise_m, gps.epv_m) ** 2,
                          p.gps_velocity_noise_mps ** 2, p.gps_position_gate, p.gps_velocity_gate, *modes)
@@ -633,8 +643,7 @@ class CompiledEstimator(Estimator):
         p = self.params
         down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa)
         mode = RESET_IF_REJECTED if self._rejected_too_long("baro", t) else GATE_ONLY
-        if fuse_baro(self._x, self._c, self._history, self._P, t, down_m, p.baro_noise_m ** 2, p.baro_gate,
-                     mode) == 1:
+        if fuse_baro(self._x, self._history, t, down_m, p.baro_noise_m ** 2, p.baro_gate, mode) == 1:
             self._accepted_us["baro"] = t
 
     def fuse_mag(self, mag: SensorMag) -> None:
@@ -644,8 +653,8 @@ class CompiledEstimator(Estimator):
         t = mag.timestamp_us
         p = self.params
         mode = RESET_IF_REJECTED if self._rejected_too_long("mag", t) else GATE_ONLY
-        if fuse_heading(self._x, self._P, *mag.field_frd_gauss, p.mag_declination_rad, p.mag_noise_gauss,
-                        p.mag_gate, mode) > HEADING_REJECTED:
+        if fuse_heading(self._x, *mag.field_frd_gauss, p.mag_declination_rad, p.mag_noise_gauss, p.mag_gate,
+                        mode) > HEADING_REJECTED:
             self._accepted_us["mag"] = t
 
     def state(self, timestamp_us: int) -> VehicleState:
@@ -653,7 +662,7 @@ class CompiledEstimator(Estimator):
             published = self._published
         else:
             published = self._carried
-            carry(self._x, self._c, timestamp_us, published)
+            carry(self._x, timestamp_us, published)
         pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, roll, pitch, yaw = published.tolist()
         return VehicleState(timestamp_us, (pn, pe, pd), (vn, ve, vd), (qw, qx, qy, qz), (wx, wy, wz),
                             roll, pitch, yaw)
@@ -672,13 +681,14 @@ def warm_up() -> None:
     global _warm
     if _warm or not NUMBA_AVAILABLE:
         return
-    x, c, history, P = np.zeros(N_X), np.zeros(N_C, np.int64), np.zeros((4, N_H)), np.eye(N_STATES)
+    x, history = np.zeros(N_X), np.zeros((4, N_H))
     x[X_Q], x[X_PREDICT_PERIOD_US], x[X_HISTORY_US] = 1.0, 1.0, 1e6
+    x[X_P:X_P + N_STATES * N_STATES:N_STATES + 1] = 1.0
     for t_us in (1, 2):
-        integrate(x, c, history, P, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    fuse_gps(x, c, history, P, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0, GATE_ONLY, RESET, RESET)
-    fuse_baro(x, c, history, P, 1, 0.0, 1.0, 5.0, GATE_ONLY)
-    fuse_heading(x, P, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY)
+        integrate(x, history, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    fuse_gps(x, history, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0, GATE_ONLY, RESET, RESET)
+    fuse_baro(x, history, 1, 0.0, 1.0, 5.0, GATE_ONLY)
+    fuse_heading(x, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY)
     publish(x)
-    carry(x, c, 3, np.empty(N_OUT))
+    carry(x, 3, np.empty(N_OUT))
     _warm = True

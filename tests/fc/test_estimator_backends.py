@@ -238,7 +238,7 @@ def test_a_fast_imu_grows_the_history_and_repeated_samples_are_ignored():
     # (the history did outgrow its initial rows, and kept what the reference's deque keeps)
     assert len(ref._history) == 2001
     assert fast._history.shape[0] > kernel.HISTORY_ROWS
-    start, end = fast._c[kernel.C_HISTORY_START], fast._c[kernel.C_HISTORY_END]
+    start, end = fast._x[kernel.X_HISTORY_START], fast._x[kernel.X_HISTORY_END]
     assert end - start == 2001
 
 
