@@ -16,6 +16,12 @@ over UDP loopback against `slidequad-sitl` at 1x.
    few streams after SET_MESSAGE_INTERVAL, and the control loop's lateness over the whole run (from
    the emulator's exit summary), to show the transfers did not starve it.
 Prints /proc/loadavg before and after.
+
+Measured (part 1, rx + tx CPU per tick, medians of 7 runs of 4 s alternating with the implementation
+before commit d89d9f4, in one process, on the shared 2-core machine at load average 3.6-5.4):
+paced at 1x, idle 134.8 -> 29.5 us, default telemetry on both links 265.5 -> 176.1 us; in lockstep,
+idle 81.2 -> 12.6 us, telemetry 186.0 -> 121.0 us. What is left idle is the one select; with
+telemetry, pymavlink's packing and one sendto per endpoint and tick.
 """
 
 from __future__ import annotations
