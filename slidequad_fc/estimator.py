@@ -171,7 +171,8 @@ class Estimator:
 
     `backend`: "python" runs the code below, the reference; "numba" builds its compiled twin
     (`slidequad_fc.estimator_kernel.CompiledEstimator`: arrays and one compiled call per message,
-    several times cheaper, equal to the reference to rounding; an error if numba is missing);
+    a fifth or less of the reference's cost per simulated second at the firmware's rates,
+    bench/bench_estimator.py; equal to the reference to rounding; an error if numba is missing);
     "auto" is numba when installed.
     """
 
