@@ -23,8 +23,8 @@ from firmware_sim.pacing import LOCKSTEP  # noqa: E402
 from firmware_sim.sitl import Sitl, SitlConfig  # noqa: E402
 from firmware_sim.sensors import SensorSuite  # noqa: E402
 from slidequad_fc import estimator as ekf  # noqa: E402
-from slidequad_fc.atmosphere import altitude_from_pressure_m, pressure_from_altitude_pa  # noqa: E402
 from slidequad_fc import estimator_kernel as kernel  # noqa: E402
+from slidequad_fc.atmosphere import altitude_from_pressure_m, pressure_from_altitude_pa  # noqa: E402
 from slidequad_fc.estimator import Estimator  # noqa: E402
 from slidequad_fc.messages import SensorMag, TrajectorySetpoint  # noqa: E402
 from slidequad_fc.trajectories import FigureEight  # noqa: E402
@@ -186,7 +186,7 @@ def test_backends_agree_through_gps_baro_and_yaw_resets(firmware_calls):
     assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
     # (the resets did happen: the estimate sits on the faulty sensors at the end)
     last_state_us = next(t for name, t in reversed(faulty) if name == "state")
-    honest, _ = _both()
+    honest = Estimator(EKF_DEFAULTS, HOME, backend="python")
     for name, argument in firmware_calls:
         getattr(honest, name)(argument)
     faulty_state, honest_state = ref.state(last_state_us), honest.state(last_state_us)
