@@ -15,6 +15,7 @@ windows, so a GCS user can be told when the machine is too slow for the speed as
 
 from __future__ import annotations
 
+import math
 import time
 
 PACED, LOCKSTEP, FREE_RUNNING = "paced", "lockstep", "free-running"
@@ -73,3 +74,40 @@ class SlowPaceWarning:
             self.warned = False
             return f"Sim pace back: {meter.factor:.2f}x of {meter.requested:g}x"
         return None
+
+
+class WallPacer:
+    """Holds simulated time to the wall clock x speed-up, sleeping as seldom as it can.
+
+    `hold(sim_us)` is called after each step of simulated time. It sleeps only once simulated time
+    is a whole quantum ahead of its pace, and then until it is on pace again: a wake-up costs tens
+    of microseconds of CPU on a virtual machine, so one every 4 ms cycle would cost more than the
+    flight stack. Simulated time thus leads the wall clock by less than a quantum. Falling behind
+    (a slow cycle, a descheduled process) is repaid by not sleeping, up to `MAX_DEBT_NS`; beyond
+    that the pace is re-anchored (`dilations` counts it) and simulated time has run slower for good.
+    """
+
+    QUANTUM_NS = 20_000_000
+    MAX_DEBT_NS = 100_000_000
+
+    def __init__(self, speedup: float, wall_ns=time.monotonic_ns, sleep=time.sleep):
+        if not speedup > 0:
+            raise ValueError("speedup must be positive")
+        self.speedup = speedup
+        self.dilations = 0
+        self._wall_ns, self._sleep = wall_ns, sleep
+        self._ns_per_us = 1000 / speedup if math.isfinite(speedup) else 0.0
+        self._anchor_ns: int | None = None  # wall time of simulated time `_anchor_sim_us`
+        self._anchor_sim_us = 0
+
+    def hold(self, sim_us: int) -> None:
+        now_ns = self._wall_ns()
+        if self._anchor_ns is None:  # the first step starts the pace: boot time is not owed
+            self._anchor_ns, self._anchor_sim_us = now_ns, sim_us
+            return
+        ahead_ns = self._anchor_ns + int((sim_us - self._anchor_sim_us) * self._ns_per_us) - now_ns
+        if ahead_ns >= self.QUANTUM_NS:
+            self._sleep(ahead_ns * 1e-9)
+        elif ahead_ns < -self.MAX_DEBT_NS:
+            self._anchor_ns, self._anchor_sim_us = now_ns, sim_us
+            self.dilations += 1

@@ -23,7 +23,7 @@ import time
 
 from firmware_sim.clock import LockstepClock, MonotonicClock
 from firmware_sim.hal import Hal
-from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED, PaceMeter
+from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED, PaceMeter, WallPacer
 
 
 def _steps_to(plant, target_us: int) -> int:
@@ -33,17 +33,26 @@ def _steps_to(plant, target_us: int) -> int:
 
 
 class InlinePlant:
-    """Flat-out lockstep: the plant steps in the firmware's own thread, inside its sleeps."""
+    """Lockstep with the plant stepped in the firmware's own thread, inside its sleeps: flat out,
+    or held to the wall clock by `pacer`."""
 
-    def __init__(self, hal: Hal):
+    def __init__(self, hal: Hal, pacer: WallPacer | None = None):
         self.hal = hal
+        self.pacer = pacer
         plant = hal.plant
         self.clock = LockstepClock(lambda: plant.time_us, self._advance_to)
-        self.meter = PaceMeter(None, plant.time_us)
+        self.meter = PaceMeter(pacer.speedup if pacer else None, plant.time_us)
+
+    @property
+    def dilations(self) -> int:
+        return self.pacer.dilations if self.pacer else 0
 
     def _advance_to(self, target_us: int) -> None:
-        self.hal.advance_plant(_steps_to(self.hal.plant, target_us))
-        self.meter.note(self.hal.plant.time_us)
+        plant = self.hal.plant
+        self.hal.advance_plant(_steps_to(plant, target_us))
+        if self.pacer is not None:
+            self.pacer.hold(plant.time_us)
+        self.meter.note(plant.time_us)
 
     def start(self) -> None:
         """Nothing runs on its own."""
@@ -85,26 +94,23 @@ class _PlantThread:
 class PacedPlantThread(_PlantThread):
     """Paced lockstep: strict alternation with the firmware, each hand-back held to the wall clock."""
 
-    MAX_DEBT_NS = 100_000_000  # how far behind its pace the plant may be and still catch up
-
     def __init__(self, hal: Hal, speedup: float = 1.0, wall_ns=time.monotonic_ns, sleep=time.sleep):
         """`speedup` may be infinite (flat out, in the thread); `wall_ns` and `sleep` are for tests."""
-        if not speedup > 0:
-            raise ValueError("speedup must be positive")
         super().__init__(hal)
-        self.speedup = speedup
-        self._wall_ns, self._sleep = wall_ns, sleep
+        self.pacer = WallPacer(speedup, wall_ns, sleep)
         plant = hal.plant
         self.clock = LockstepClock(lambda: plant.time_us, self._advance_to)
         self.meter = PaceMeter(speedup if math.isfinite(speedup) else None, plant.time_us, wall_ns)
-        self.dilations = 0  # times the pace was re-anchored: simulated time fell behind for good
-        self._anchor_ns: int | None = None  # wall time of simulated time `_anchor_sim_us`
-        self._anchor_sim_us = 0
         self._target_us = 0
         self._wake = threading.Lock()
         self._done = threading.Lock()
         self._wake.acquire()
         self._done.acquire()
+
+    @property
+    def dilations(self) -> int:
+        """Times the pace was re-anchored: simulated time fell behind for good."""
+        return self.pacer.dilations
 
     def stop(self) -> None:
         self._stop.set()
@@ -125,27 +131,15 @@ class PacedPlantThread(_PlantThread):
             raise RuntimeError("the plant thread failed") from self.error
 
     def _run(self) -> None:
-        hal, plant, meter = self.hal, self.hal.plant, self.meter
+        hal, plant, meter, pacer = self.hal, self.hal.plant, self.meter, self.pacer
         while True:
             self._wake.acquire()
             if self._stop.is_set():
                 return
             hal.advance_plant(_steps_to(plant, self._target_us))
-            self._hold_to_wall_clock(plant.time_us)
+            pacer.hold(plant.time_us)
             meter.note(plant.time_us)
             self._done.release()
-
-    def _hold_to_wall_clock(self, sim_us: int) -> None:
-        now_ns = self._wall_ns()
-        if self._anchor_ns is None:  # the first hand-off starts the pace: boot time is not owed
-            self._anchor_ns, self._anchor_sim_us = now_ns, sim_us
-            return
-        due_ns = self._anchor_ns + int((sim_us - self._anchor_sim_us) * 1000 / self.speedup)
-        if due_ns > now_ns:
-            self._sleep((due_ns - now_ns) * 1e-9)
-        elif now_ns - due_ns > self.MAX_DEBT_NS:
-            self._anchor_ns, self._anchor_sim_us = now_ns, sim_us
-            self.dilations += 1
 
 
 class FreeRunningPlantThread(_PlantThread):

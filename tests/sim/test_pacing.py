@@ -4,15 +4,75 @@ from __future__ import annotations
 
 import pytest
 
-from firmware_sim.pacing import SLOW_WARNING_WINDOWS, PaceMeter, SlowPaceWarning
+from firmware_sim.pacing import SLOW_WARNING_WINDOWS, PaceMeter, SlowPaceWarning, WallPacer
 
 
 class FakeWall:
+    """A wall clock, and a sleep that advances it."""
+
     def __init__(self):
         self.ns = 0
+        self.slept_ns: list[int] = []
 
     def __call__(self) -> int:
         return self.ns
+
+    def sleep(self, seconds: float) -> None:
+        self.slept_ns.append(round(seconds * 1e9))
+        self.ns += round(seconds * 1e9)
+
+
+def hold_cycles(pacer: WallPacer, first_us: int, cycles: int, cycle_us: int = 4000) -> int:
+    """`cycles` steps of simulated time taking no wall time; returns the simulated time reached."""
+    sim_us = first_us
+    for _ in range(cycles):
+        sim_us += cycle_us
+        pacer.hold(sim_us)
+    return sim_us
+
+
+def test_the_pacer_sleeps_a_quantum_at_a_time_and_keeps_the_average_speed_exact():
+    wall = FakeWall()
+    pacer = WallPacer(1.0, wall, wall.sleep)
+    pacer.hold(0)  # starts the pace
+    hold_cycles(pacer, 0, 250)
+    # one second of simulated time took one second of wall time, in sleeps of one quantum
+    assert wall.ns == 1_000_000_000 and wall.slept_ns == [WallPacer.QUANTUM_NS] * 50
+    assert pacer.dilations == 0
+
+
+def test_a_short_stall_is_repaid_by_not_sleeping_and_a_long_one_dilates_time():
+    wall = FakeWall()
+    pacer = WallPacer(1.0, wall, wall.sleep)
+    pacer.hold(0)
+    # WHEN the process loses 50 ms of wall time, less than the debt it may repay
+    wall.ns += 50_000_000
+    sim = hold_cycles(pacer, 0, 25)
+    # THEN it ran flat out until it was a quantum ahead again, so the 50 ms were repaid: simulated
+    #      time leads the wall clock by less than a quantum, and the pace was never re-anchored
+    assert 0 <= sim * 1000 - wall.ns < WallPacer.QUANTUM_NS and pacer.dilations == 0
+    assert wall.slept_ns[0] > WallPacer.QUANTUM_NS  # the first sleep came only once it was ahead
+    # WHEN it then loses a whole second
+    wall.ns += 1_000_000_000
+    stalled_at_ns, stalled_at_us = wall.ns, sim
+    sim = hold_cycles(pacer, sim, 10)
+    # THEN the second is not repaid: the pace starts again from the first step after the stall
+    assert pacer.dilations == 1
+    elapsed_sim_ns = (sim - stalled_at_us - 4000) * 1000
+    assert 0 <= elapsed_sim_ns - (wall.ns - stalled_at_ns) < WallPacer.QUANTUM_NS
+
+
+def test_the_pacer_holds_to_the_speedup_and_never_sleeps_flat_out():
+    wall = FakeWall()
+    pacer = WallPacer(4.0, wall, wall.sleep)
+    pacer.hold(0)
+    hold_cycles(pacer, 0, 1000)  # 4 s simulated
+    assert wall.ns == 1_000_000_000
+    flat = WallPacer(float("inf"), wall, wall.sleep)
+    flat.hold(0)
+    wall.slept_ns.clear()
+    hold_cycles(flat, 0, 1000)
+    assert wall.slept_ns == []
 
 
 def run_seconds(meter: PaceMeter, wall: FakeWall, sim_us: int, factor: float, seconds: int) -> int:

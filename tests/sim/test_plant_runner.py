@@ -9,6 +9,7 @@ import pytest
 
 from firmware_sim.hal import Hal
 from firmware_sim.plant import Plant, PlantConfig
+from firmware_sim.pacing import WallPacer
 from firmware_sim.plant_runner import FreeRunningPlantThread, InlinePlant, PacedPlantThread
 from slidequad_fc.messages import ActuatorCommand
 
@@ -92,39 +93,14 @@ def test_paced_hand_backs_are_held_to_the_wall_clock_at_the_requested_speed():
     try:
         start_ns = wall.ns
         runner.clock.sleep_until_us(4000)  # the first hand-off starts the pace
-        # WHEN the firmware asks for ten more 4 ms cycles, each taking no time
-        for k in range(2, 12):
+        # WHEN the firmware asks for 100 more 4 ms cycles, each taking no wall time
+        for k in range(2, 102):
             runner.clock.sleep_until_us(4000 * k)
-        # THEN each hand-back waited until its simulated time / 2 on the wall clock: 2 ms per cycle
-        assert wall.slept_ns == [2_000_000] * 10
-        assert wall.ns - start_ns == 20_000_000 and hal.plant.time_us == 44_000
-        assert runner.dilations == 0
-    finally:
-        runner.stop()
-
-
-def test_a_stalled_process_catches_up_a_short_debt_and_dilates_time_after_a_long_one():
-    wall = FakeWall()
-    hal = new_hal()
-    runner = PacedPlantThread(hal, speedup=1.0, wall_ns=wall.now_ns, sleep=wall.sleep)
-    runner.start()
-    try:
-        runner.clock.sleep_until_us(4000)
-        # WHEN the process loses 50 ms of wall time (less than the debt it may repay)
-        wall.ns += 50_000_000
-        for k in range(2, 20):
-            runner.clock.sleep_until_us(4000 * k)
-        # THEN it runs flat out until it is back on its pace, then waits 4 ms a cycle again
-        assert wall.slept_ns[:1] == [2_000_000] and wall.slept_ns[1:] == [4_000_000] * (len(wall.slept_ns) - 1)
-        assert runner.dilations == 0
-        # WHEN it then loses a whole second
-        wall.slept_ns.clear()
-        wall.ns += 1_000_000_000
-        for k in range(20, 30):
-            runner.clock.sleep_until_us(4000 * k)
-        # THEN simulated time has run slower for good (no burst to repay it) and the pace goes on from there
-        assert runner.dilations == 1
-        assert wall.slept_ns == [4_000_000] * 9
+        # THEN the plant stepped to each, and the hand-backs were held until the wall clock had run
+        #      (simulated time) / 2, a quantum at a time: 400 ms simulated in 200 ms of wall time
+        assert hal.plant.time_us == 404_000
+        assert wall.ns - start_ns == 200_000_000
+        assert wall.slept_ns == [WallPacer.QUANTUM_NS] * 10 and runner.dilations == 0
     finally:
         runner.stop()
 
