@@ -24,6 +24,7 @@ from pathlib import Path
 
 from firmware_sim import swarm
 from firmware_sim.cli_args import param_assignment
+from firmware_sim.compile_notice import compile_notice
 from firmware_sim.mavlink_profiles import PROFILES
 from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED
 from firmware_sim.scheduler import Task
@@ -243,7 +244,8 @@ def main(argv: list[str] | None = None) -> int:
                         log_dir=None if args.no_log else args.log_dir or state_dir / "logs",
                         log_rate_hz=args.log_rate)
     try:
-        sitl = Sitl(config)
+        with compile_notice():
+            sitl = Sitl(config)
     except (ParamError, OSError) as exc:
         print(f"slidequad-sitl: {exc}", file=sys.stderr)
         return 2

@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 from typing import TextIO
 
+from firmware_sim.compile_notice import compile_notice
 from firmware_sim.forked_process import ForkedProcess
 from firmware_sim.pacing import LOCKSTEP
 from slidequad_fc.geodesy import LocalProjection
@@ -106,7 +107,8 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
 def warm_up() -> None:
     """Import the flight stack and load (or compile) its kernels here, once, before forking."""
     from firmware_sim.sitl import Sitl, SitlConfig
-    Sitl(SitlConfig(timing=LOCKSTEP)).close()
+    with compile_notice():
+        Sitl(SitlConfig(timing=LOCKSTEP)).close()
     gc.collect()
     gc.freeze()  # the children's collections then leave the shared objects (and their pages) alone
 
