@@ -1,11 +1,13 @@
 """Wall time of the scripted mission suite run serially versus in parallel, as a user runs it.
 
-    python bench/bench_scripted.py [--speedup 2] [--scenarios paper_waypoints_conventional ...]
+    python bench/bench_scripted.py [--speedup 4] [--scenarios paper_waypoints_conventional ...]
 
-Serial: one `slidequad-sitl` and one `slidequad-gcs test` at a time. Parallel: every scenario on
-its own vehicle (its own instance and loopback port), all at once. Prints both wall times, the
-ratio, and each scenario's verdict and mission time, so a slower parallel run that started failing
-is visible rather than hidden in a faster number.
+Serial: one `slidequad-sitl` (paced lockstep at --speedup) and one `slidequad-gcs test` at a time.
+Parallel: every scenario on its own vehicle (its own instance and loopback port), all at once.
+Prints both wall times, the ratio, and per scenario and run the verdict, the mission time (the
+vehicle's clock), the cross-track error (max and RMS), the worst closest approach to an item and
+the largest arm displacement: a parallel run that flew differently is visible, not hidden in a
+faster number.
 """
 
 from __future__ import annotations
@@ -64,9 +66,22 @@ def _run_batch(names: list[str], speedup: str, work: Path) -> tuple[float, list[
     return wall, [json.loads((work / name / "report.json").read_text()) for name in names]
 
 
+def _row(report: dict) -> str:
+    """Verdict, mission time, cross-track max / RMS, worst closest approach, largest arm displacement."""
+    flight = report.get("flight") or {}
+    approaches = [i["closest_approach_m"] for i in flight.get("items", []) if i["closest_approach_m"] is not None]
+
+    def num(value, fmt):
+        return format(value, fmt) if value is not None else "-"
+    arm = flight.get("max_arm_displacement_m")
+    return (f"{'pass' if report['passed'] else 'FAIL':7s} {num(flight.get('mission_time_s'), '9.1f')} "
+            f"{num(flight.get('max_cross_track_m'), '8.2f')} / {num(flight.get('rms_cross_track_m'), '.2f'):>6s} "
+            f"{num(max(approaches) if approaches else None, '16.2f')} {num(arm * 1000 if arm is not None else None, '10.0f')}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--speedup", default="2", help="each vehicle's pace (as the e2e tests use)")
+    parser.add_argument("--speedup", default="4", help="each vehicle's pace (as the e2e tests use)")
     parser.add_argument("--scenarios", nargs="+", default=DEFAULT)
     args = parser.parse_args()
     print(f"load average before: {open('/proc/loadavg').read().split()[:3]}")
@@ -78,11 +93,11 @@ def main() -> int:
             serial_wall += wall
             serial_reports += reports
         parallel_wall, parallel_reports = _run_batch(args.scenarios, args.speedup, work / "parallel")
-    print(f"{'scenario':32s} {'serial':>14s} {'parallel':>14s}   (verdict, mission time s)")
+    print(f"{'scenario':30s} {'run':8s} {'verdict':7s} {'mission s':>9s} {'x-track max/RMS m':>17s} "
+          f"{'worst approach m':>16s} {'max arm mm':>10s}")
     for name, s, p in zip(args.scenarios, serial_reports, parallel_reports):
-        def cell(r):
-            return f"{'pass' if r['passed'] else 'FAIL'} {r.get('flight', {}).get('mission_time_s')}"
-        print(f"{name:32s} {cell(s):>14s} {cell(p):>14s}")
+        for run, report in (("serial", s), ("parallel", p)):
+            print(f"{name:30s} {run:8s} {_row(report)}")
     print(f"serial wall time:   {serial_wall:7.1f} s")
     print(f"parallel wall time: {parallel_wall:7.1f} s  ({len(args.scenarios)} vehicles at once)")
     print(f"speed-up from running in parallel: {serial_wall / parallel_wall:.2f}x on {os.cpu_count()} cores")

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_sim import kernels
 from firmware_sim.firmware import BASE_RATE_HZ, Firmware
 from firmware_sim.hal import Hal
 from firmware_sim.mavlink_link import Link, TcpServerEndpoint, UdpEndpoint
@@ -143,6 +144,7 @@ class Sitl:
         for name, value in config.params.items():  # the command line wins over the saved state
             self.store.set(name, value)
         values = self.store.values()
+        kernels.warm_up_all()  # compiled (after an install) or loaded now, before simulated time starts
         airframe = Airframe.from_geometry()
         profile = PROFILES[config.link.profile] if config.link else PROFILES["px4"]
         self.plant = Plant(PlantConfig.from_params(values, airframe=airframe))

@@ -43,7 +43,7 @@ class SitlProcess:
     def output(self) -> str:
         return "".join(self._lines)
 
-    def wait_until_serving(self, timeout_s: float = 30.0) -> None:
+    def wait_until_serving(self, timeout_s: float = 120.0) -> None:
         """Until the banner has listed the endpoints (they are bound by then)."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
