@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from functools import partial
 
 from slidequad_fc.airframe import Airframe, Carrier, QuadraticMassModel
+from slidequad_fc.backends import BACKENDS, load_kernel
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_body_to_ned
 from slidequad_fc.messages import ArmState, VehicleState
 from slidequad_fc.params import ParamDef
@@ -53,20 +54,6 @@ PARAMS = (
 )
 
 STATE_SIZE = 17
-BACKENDS = ("auto", "python", "numba")
-
-
-def _load_kernel(backend: str):
-    """The plant_kernel module for `backend`, or None for the pure-Python step."""
-    if backend == "python":
-        return None
-    from firmware_sim import plant_kernel  # imports numba: only done when it may be used
-    if plant_kernel.NUMBA_AVAILABLE:
-        return plant_kernel
-    if backend == "numba":
-        raise RuntimeError("PlantConfig(backend='numba') needs numba, which is not installed: "
-                           "pip install 'numba>=0.59' (the project's 'fast' extra), or use backend='python'")
-    return None
 
 
 def _packer(buf, index: int, count: int):
@@ -136,7 +123,7 @@ class Plant:
                              math.exp(-self._step_s / config.motor_tau_s))
         self._arm_cmd_cell = [0.0, 0.0]  # read by the derivative closure
         self._derivative = self._make_derivative()
-        self._kernel = kernel = _load_kernel(config.backend)
+        self._kernel = kernel = load_kernel("PlantConfig", config.backend, "firmware_sim.plant_kernel")
         if kernel is not None:
             self._k_buf = kernel.make_buffer(
                 config.kf, config.km, config.gravity_mps2, self._mass, self._inv_mass, config.servo_wn_radps,

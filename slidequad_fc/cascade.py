@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from slidequad_fc.airframe import Airframe, QuadraticMassModel
 from slidequad_fc.attitude_control import AttitudeControl, AttitudeGains
+from slidequad_fc.backends import load_kernel
 from slidequad_fc.messages import (ActuatorCommand, ArmState, AttitudeSetpoint, ControlMode, MassProperties,
                                    TrajectorySetpoint, VehicleState)
 from slidequad_fc.mixer import ActuatorLimits, Mixer
@@ -22,22 +23,6 @@ PARAMS = (
     ParamDef("CA_ARM_STROKE", 0.06, 0.0, 0.2, "m", "Arm travel the allocation may use"),
 )
 
-BACKENDS = ("auto", "python", "numba")
-
-
-def _load_kernel(backend: str):
-    """The cascade_kernel module for `backend`, or None for the reference objects."""
-    if backend not in BACKENDS:
-        raise ValueError(f"Cascade backend must be one of {BACKENDS}, not {backend!r}")
-    if backend == "python":
-        return None
-    from slidequad_fc import cascade_kernel  # imports numba: only done when it may be used
-    if cascade_kernel.NUMBA_AVAILABLE:
-        return cascade_kernel
-    if backend == "numba":
-        raise RuntimeError("Cascade(backend='numba') needs numba, which is not installed: "
-                           "pip install 'numba>=0.59' (the project's 'fast' extra), or use backend='python'")
-    return None
 
 
 class Cascade:
@@ -63,7 +48,7 @@ class Cascade:
         self._mass = airframe.mass_properties(0.0, 0.0)
         self._attitude_setpoint = AttitudeSetpoint(0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._command = ActuatorCommand(0, (0.0,) * 4, (0.0, 0.0), (0.0, 0.0, 0.0))
-        self._kernel = kernel = _load_kernel(backend)
+        self._kernel = kernel = load_kernel("Cascade", backend, "slidequad_fc.cascade_kernel")
         self._buf = None
         if kernel is not None:
             self._buf = kernel.new_buffer()

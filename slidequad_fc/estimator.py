@@ -55,6 +55,7 @@ from operator import itemgetter
 import numpy as np
 
 from slidequad_fc.atmosphere import altitude_from_pressure_m
+from slidequad_fc.backends import load_kernel
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_body_to_ned, wrap_pi
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.messages import EstimatorStatus, SensorBaro, SensorGps, SensorImu, SensorMag, VehicleState
@@ -94,7 +95,6 @@ _F_ROWS, _F_COLS = np.array((
     (POS, ATT + 1), (POS, ATT + 2), (POS + 1, ATT), (POS + 1, ATT + 2), (POS + 2, ATT), (POS + 2, ATT + 1),
     (POS, ACCEL_BIAS_Z), (POS + 1, ACCEL_BIAS_Z), (POS + 2, ACCEL_BIAS_Z))).T.copy()
 _F_INDEX = _F_ROWS * N_STATES + _F_COLS  # flat (row-major) indices of the same entries
-BACKENDS = ("auto", "python", "numba")
 
 PREDICT_PERIOD_US = 10_000    # covariance prediction at 100 Hz; the strapdown runs every IMU sample
 HISTORY_US = 500_000          # past states kept for delayed measurements (covers the largest GPS lag)
@@ -139,21 +139,6 @@ class EstimatorParams:
                    values["EKF_MAG_GATE"], values["EKF_RESET_S"])
 
 
-def _load_kernel(backend: str):
-    """The estimator_kernel module for `backend`, or None for the reference."""
-    if backend not in BACKENDS:
-        raise ValueError(f"Estimator backend must be one of {BACKENDS}, not {backend!r}")
-    if backend == "python":
-        return None
-    from slidequad_fc import estimator_kernel  # imports numba: only done when it may be used
-    if estimator_kernel.NUMBA_AVAILABLE:
-        return estimator_kernel
-    if backend == "numba":
-        raise RuntimeError("Estimator(backend='numba') needs numba, which is not installed: "
-                           "pip install 'numba>=0.59' (the project's 'fast' extra), or use backend='python'")
-    return None
-
-
 def _tilt_compensated_heading(roll_rad: float, pitch_rad: float, mx: float, my: float,
                               mz: float) -> tuple[float, float]:
     """(magnetic heading [rad], horizontal field strength) of a body-frame field at this tilt."""
@@ -180,7 +165,7 @@ class Estimator:
                 backend: str = "auto"):
         """`Estimator(...)` is the compiled subclass when `backend` selects numba."""
         if cls is Estimator and params is not None:  # (not when copy or pickle recreate an instance)
-            kernel = _load_kernel(backend)
+            kernel = load_kernel("Estimator", backend, "slidequad_fc.estimator_kernel")
             if kernel is not None:
                 cls = kernel.CompiledEstimator
         return super().__new__(cls)
