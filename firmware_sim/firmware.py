@@ -70,6 +70,11 @@ class Firmware:
         self._gps_sub = self.bus.subscribe("sensor_gps")
         self._baro_sub = self.bus.subscribe("sensor_baro")
         self._mag_sub = self.bus.subscribe("sensor_mag")
+        # each control loop runs on a new state only (see `_estimator`)
+        self._position_sub = self.bus.subscribe("control_state")
+        self._attitude_sub = self.bus.subscribe("control_state")
+        self._arm_sub = self.bus.subscribe("control_state")
+        self._state_imu_us: int | None = None  # the IMU sample the last published state is from
         self._publish_status(0)
 
     def tasks(self) -> tuple[Task, ...]:
@@ -150,9 +155,16 @@ class Firmware:
         self.bus.publish("arm_state", self.sensors.encoders.sample(self._truth.arm, now_us))
 
     def _estimator(self, now_us: int) -> None:
-        """The EKF always runs; with SIM_TRUTH_EST the controller is fed truth (+ noise) instead."""
+        """The EKF always runs; with SIM_TRUTH_EST the controller is fed truth (+ noise) instead.
+
+        A new state is published only for a new IMU sample. In free-running real time the plant may
+        not have stepped since the last tick (its thread descheduled): the sample is then held, and
+        loops closed on it wind up with no feedback, a command the plant then applies open loop for
+        the whole lag when it catches up (a 250 ms stall at a waypoint: 0.4 rad of tilt, GPS
+        rejected, a fly-away). On a held sample the loops hold their last command instead."""
         estimator = self.estimator
-        estimator.update_imu(self.bus.latest("sensor_imu"))
+        imu = self.bus.latest("sensor_imu")
+        estimator.update_imu(imu)
         gps = self._gps_sub.update()
         if gps is not None:
             estimator.fuse_gps(gps)
@@ -162,6 +174,9 @@ class Firmware:
         mag = self._mag_sub.update()
         if mag is not None:
             estimator.fuse_mag(mag)
+        if self._state_imu_us is not None and imu.timestamp_us <= self._state_imu_us:
+            return  # a held sample: nothing new to fly on
+        self._state_imu_us = imu.timestamp_us
         estimate = estimator.state(now_us)
         self.bus.publish("vehicle_state", estimate)
         feed = self.truth_feed
@@ -187,7 +202,9 @@ class Firmware:
         self._note_arming(now_us)
 
     def _position_control(self, now_us: int) -> None:
-        state = self.bus.latest("control_state")
+        state = self._position_sub.update()
+        if state is None:  # no new state since the last cycle: the last setpoint stands
+            return
         commander = self.commander
         landed = self.land_detector.update(now_us, state, commander.armed, self.cascade.attitude_setpoint.thrust_n,
                                            self._weight_n)
@@ -200,12 +217,14 @@ class Firmware:
         self.bus.publish("attitude_setpoint", self.cascade.update_position(setpoint, state, 1.0 / POSITION_RATE_HZ))
 
     def _attitude_control(self, now_us: int) -> None:
-        if self.commander.armed:
-            self.cascade.update_attitude(self.bus.latest("control_state"), 1.0 / ATTITUDE_RATE_HZ)
+        state = self._attitude_sub.update()
+        if state is not None and self.commander.armed:
+            self.cascade.update_attitude(state, 1.0 / ATTITUDE_RATE_HZ)
 
     def _arm_control(self, now_us: int) -> None:
-        if self.commander.armed:
-            self.cascade.update_arms(self.bus.latest("control_state"), 1.0 / ARM_RATE_HZ)
+        state = self._arm_sub.update()
+        if state is not None and self.commander.armed:
+            self.cascade.update_arms(state, 1.0 / ARM_RATE_HZ)
 
     def _actuator_output(self, now_us: int) -> None:
         # SAFETY: disarmed means rotors stopped and arms centred, whatever the controller last said

@@ -104,6 +104,13 @@ ATTITUDE_VALID_SD_RAD = 0.1
 INITIAL_VELOCITY_SD_MPS = 0.5  # until the first GPS fix sets velocity and position
 INITIAL_POSITION_SD_M = 10.0
 POSITION_PROCESS_NOISE_M2 = 1e-9  # keeps the position block well conditioned between fixes
+# `state` carries the estimate from the last IMU sample to the time asked for by at most this: a
+# sample period (250 Hz), the gap between an IMU sample and the tick that reads it. A longer gap
+# means the sample is held (no newer one exists: in free-running real time, a plant that has
+# fallen behind the firmware's clock), and carrying it on at the last rate and acceleration is a
+# guess that grows as the gap squared: with the plant 29 s behind after a slow boot it put the
+# published estimate 10-80 m away, where the commander took its home.
+MAX_EXTRAPOLATION_US = 4_000
 
 
 @dataclass(frozen=True)
@@ -507,10 +514,13 @@ class Estimator:
     # ------------------------------------------------------------------ outputs
     def state(self, timestamp_us: int) -> VehicleState:
         """The estimate at the body reference point, carried from the last IMU sample to
-        `timestamp_us` at the last rate and acceleration (zero gap when called on the IMU tick)."""
+        `timestamp_us` at the last rate and acceleration (zero gap when called on the IMU tick),
+        by at most MAX_EXTRAPOLATION_US either way: beyond that the estimate is the last sample's."""
         qw, qx, qy, qz, vn, ve, vd, pn, pe, pd = self._nav
         wx, wy, wz = self._rate
-        dt = (timestamp_us - self._t_us) * 1e-6 if self._aligned else 0.0
+        gap_us = timestamp_us - self._t_us if self._aligned else 0
+        gap_us = gap_us if gap_us < MAX_EXTRAPOLATION_US else MAX_EXTRAPOLATION_US
+        dt = (gap_us if gap_us > -MAX_EXTRAPOLATION_US else -MAX_EXTRAPOLATION_US) * 1e-6
         if dt:
             an, ae, ad = self._accel_ned
             pn += (vn + 0.5 * an * dt) * dt

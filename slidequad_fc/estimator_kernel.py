@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from slidequad_fc.atmosphere import altitude_from_pressure_m
-from slidequad_fc.estimator import HISTORY_US, PREDICT_PERIOD_US, Estimator, EstimatorParams
+from slidequad_fc.estimator import HISTORY_US, MAX_EXTRAPOLATION_US, PREDICT_PERIOD_US, Estimator, EstimatorParams
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.messages import SensorBaro, SensorGps, SensorImu, SensorMag, VehicleState
@@ -524,12 +524,15 @@ def publish(x):
 @_jit
 def carry(x, t_us, out):
     """`Estimator.state` at another time than the nominal state's, into `out` (laid out as the
-    published state): carried from the last IMU sample at the last rate and acceleration."""
+    published state): carried from the last IMU sample at the last rate and acceleration, by at
+    most MAX_EXTRAPOLATION_US either way."""
     qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
     vn, ve, vd = x[X_VEL], x[X_VEL + 1], x[X_VEL + 2]
     pn, pe, pd = x[X_POS], x[X_POS + 1], x[X_POS + 2]
     wx, wy, wz = x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]
-    dt = (t_us - x[X_T_US]) * 1e-6
+    gap_us = t_us - x[X_T_US]
+    gap_us = gap_us if gap_us < MAX_EXTRAPOLATION_US else float(MAX_EXTRAPOLATION_US)
+    dt = (gap_us if gap_us > -MAX_EXTRAPOLATION_US else -float(MAX_EXTRAPOLATION_US)) * 1e-6
     if dt:
         an, ae, ad = x[X_ACCEL_NED], x[X_ACCEL_NED + 1], x[X_ACCEL_NED + 2]
         pn += (vn + 0.5 * an * dt) * dt

@@ -393,11 +393,12 @@ def _accelerating(t_us: int) -> VehicleState:
                         Q_ACCEL, (0.0, 0.0, 0.0), 0.0, PITCH_RAD, 0.0)
 
 
-def _exact_run(seconds: float, restamp_gps: bool) -> tuple[Estimator, list[tuple[float, float, float]]]:
+def _exact_run(seconds: float, restamp_gps: bool,
+               backend: str = "auto") -> tuple[Estimator, list[tuple[float, float, float]]]:
     """Constant 1 m/s^2 north from rest, noise-free sensors; returns (estimator, [(t, |dv|, |dp|)])."""
     quiet = {name: 0.0 for name in SENSOR_DEFAULTS if name != "SIM_GPS_LAG_MS"}
     suite = SensorSuite({**SENSOR_DEFAULTS, **quiet}, HOME, 1)
-    estimator = Estimator(EKF_DEFAULTS, HOME, initial_attitude=Q_ACCEL)
+    estimator = Estimator(EKF_DEFAULTS, HOME, initial_attitude=Q_ACCEL, backend=backend)
     errors = []
     for t_us in range(0, round(seconds * 1e6) + 1, IMU_US):
         truth = _accelerating(t_us)
@@ -427,6 +428,25 @@ def test_delayed_fixes_fused_at_their_own_time_leave_an_exact_estimate_exact():
     truth = _accelerating(8_001_000)
     assert math.dist(later.position_ned_m, truth.position_ned_m) < 1e-3
     assert math.dist(later.velocity_ned_mps, truth.velocity_ned_mps) < 1e-3
+
+
+@pytest.mark.parametrize("backend", ["python", "auto"])
+def test_a_held_imu_sample_is_carried_one_sample_period_at_most(backend):
+    # GIVEN the exact accelerating run, its last IMU sample at 8 s
+    estimator, _ = _exact_run(8.0, restamp_gps=False, backend=backend)
+    one_period = estimator.state(8_000_000 + IMU_US)
+    # WHEN the state is asked for 20 s later with no newer sample (in free-running real time, a
+    # plant 20 s behind the firmware's clock after a slow boot, or a stalled one)
+    later = estimator.state(28_000_000)
+    # THEN it is the last sample's estimate carried one sample period, not 20 s at the last
+    # rate and acceleration (that put it 360 m ahead); the same either side of the sample
+    assert later.timestamp_us == 28_000_000
+    assert later.position_ned_m == one_period.position_ned_m
+    assert later.velocity_ned_mps == one_period.velocity_ned_mps and later.q == one_period.q
+    truth = _accelerating(8_000_000 + IMU_US)
+    assert math.dist(later.position_ned_m, truth.position_ned_m) < 1e-3
+    earlier = estimator.state(8_000_000 - 20_000_000)
+    assert math.dist(earlier.position_ned_m, _accelerating(8_000_000 - IMU_US).position_ned_m) < 1e-3
 
 
 def test_ignoring_the_gps_latency_costs_about_acceleration_times_lag():

@@ -105,6 +105,24 @@ def test_paced_hand_backs_are_held_to_the_wall_clock_at_the_requested_speed():
         runner.stop()
 
 
+@pytest.mark.parametrize("speedup", [1.0, 2.0])
+def test_a_free_running_clock_starts_with_the_plant_however_long_the_boot_took(speedup):
+    # GIVEN a free-running plant thread whose clock was made 30 s before the vehicle starts (the
+    #       rest of the vehicle is built in between: numba compiling the estimator, ~15 s cold)
+    hal = new_hal()
+    runner = FreeRunningPlantThread(hal, speedup=speedup)
+    runner.clock._start_ns -= 30 * 10**9
+    # WHEN it starts
+    runner.start()
+    try:
+        # THEN the clock reads the plant's time, not 30 s (x speed-up) ahead of it: a plant that far
+        #      behind the firmware takes seconds to catch up, its samples that old meanwhile (on a cold
+        #      cache: estimates 10-80 m off, a home 12 m underground, missions flown 20 m away)
+        assert runner.clock.now_us() - hal.plant.time_us < 1_000_000
+    finally:
+        runner.stop()
+
+
 @pytest.mark.parametrize("speedup", [1.0, 20.0])
 def test_a_free_running_plant_advances_on_its_own_and_stops_cleanly(speedup):
     hal = new_hal()
