@@ -91,17 +91,18 @@ class WallPacer:
     MAX_DEBT_NS = 100_000_000
 
     def __init__(self, speedup: float, wall_ns=time.monotonic_ns, sleep=time.sleep):
+        """`speedup` may be infinite (flat out); `wall_ns` and `sleep` are for tests."""
         if not speedup > 0:
             raise ValueError("speedup must be positive")
-        self.speedup = speedup
+        self.requested = speedup if math.isfinite(speedup) else None
         self.dilations = 0
-        self._wall_ns, self._sleep = wall_ns, sleep
+        self.wall_ns, self._sleep = wall_ns, sleep
         self._ns_per_us = 1000 / speedup if math.isfinite(speedup) else 0.0
         self._anchor_ns: int | None = None  # wall time of simulated time `_anchor_sim_us`
         self._anchor_sim_us = 0
 
     def hold(self, sim_us: int) -> None:
-        now_ns = self._wall_ns()
+        now_ns = self.wall_ns()
         if self._anchor_ns is None:  # the first step starts the pace: boot time is not owed
             self._anchor_ns, self._anchor_sim_us = now_ns, sim_us
             return

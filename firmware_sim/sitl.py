@@ -205,7 +205,10 @@ class Sitl:
             print(f"slidequad: could not save state: {exc}", file=sys.stderr)
 
     def _check_pace(self, now_us: int) -> None:
-        """Warn the console and the ground station when the machine cannot keep the pace asked."""
+        """Warn the console and the ground station when the machine cannot keep the pace asked;
+        stop the vehicle when its plant has failed (a free-running plant's thread)."""
+        if self.runner.error is not None:
+            raise RuntimeError("the plant failed") from self.runner.error
         text = self._pace_warning.check()
         if text is None:
             return
@@ -295,6 +298,6 @@ class Sitl:
                 "cpu_percent": round(100 * cpu_s / wall_s, 1) if wall_s > 0 else None,
                 "cpu_ms_per_sim_s": round(1000 * cpu_s / sim_s, 2) if sim_s > 0 else None,
                 "skipped_releases": sum(t["skipped"] for t in tasks),
-                "pace_dilations": getattr(self.runner, "dilations", 0),
+                "pace_dilations": self.runner.dilations,
                 "log_dir": str(self.log_run_dir) if self.log_run_dir else None,
                 "tasks": tasks}

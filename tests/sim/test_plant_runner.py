@@ -1,5 +1,5 @@
-"""The plant runners: lockstep hand-off inline and in a thread, pacing to a (fake) wall clock, time
-dilation when the process falls behind, free-running on the wall clock, errors, clean stops."""
+"""The plant runners: lockstep stepping (flat out and paced to a fake wall clock), free-running on
+the wall clock in a thread of its own, failures, clean stops."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from firmware_sim.hal import Hal
 from firmware_sim.plant import Plant, PlantConfig
 from firmware_sim.pacing import WallPacer
-from firmware_sim.plant_runner import FreeRunningPlantThread, InlinePlant, PacedPlantThread
+from firmware_sim.plant_runner import FreeRunningPlantThread, LockstepPlant
 from slidequad_fc.messages import ActuatorCommand
 
 
@@ -37,10 +37,11 @@ class FakeWall:
         self.ns += round(seconds * 1e9)
 
 
-@pytest.fixture(params=["inline", "thread"])
+@pytest.fixture(params=["flat out", "paced"])
 def lockstep(request):
     hal = new_hal()
-    runner = InlinePlant(hal) if request.param == "inline" else PacedPlantThread(hal, speedup=float("inf"))
+    wall = FakeWall()
+    runner = LockstepPlant(hal, None if request.param == "flat out" else WallPacer(1.0, wall.now_ns, wall.sleep))
     runner.start()
     yield hal, runner
     runner.stop()
@@ -69,40 +70,35 @@ def test_an_actuator_command_takes_effect_on_the_next_plant_step(lockstep):
     assert truth.timestamp_us == 1000 and truth.rotor_speed_radps == hal.plant.rotor_speeds()
 
 
-def test_a_failure_in_the_plant_thread_reaches_the_firmware():
+def test_a_failure_in_the_free_running_plant_thread_is_kept_and_ends_the_thread():
     hal = new_hal()
-    runner = PacedPlantThread(hal)
+    runner = FreeRunningPlantThread(hal)
 
     def broken_advance(steps):
         raise ZeroDivisionError("boom")
     hal.advance_plant = broken_advance
     runner.start()
-    with pytest.raises(RuntimeError, match="plant thread failed") as info:
-        runner.clock.sleep_until_us(1000)
-    assert isinstance(info.value.__cause__, ZeroDivisionError)
+    runner._thread.join(timeout=5.0)
+    assert isinstance(runner.error, ZeroDivisionError) and not runner._thread.is_alive()
     runner.stop()
-    assert not runner._thread.is_alive()
 
 
-def test_paced_hand_backs_are_held_to_the_wall_clock_at_the_requested_speed():
+def test_paced_lockstep_is_held_to_the_wall_clock_at_the_requested_speed():
     # GIVEN a paced runner at 2x on a fake wall clock
     wall = FakeWall()
     hal = new_hal()
-    runner = PacedPlantThread(hal, speedup=2.0, wall_ns=wall.now_ns, sleep=wall.sleep)
-    runner.start()
-    try:
-        start_ns = wall.ns
-        runner.clock.sleep_until_us(4000)  # the first hand-off starts the pace
-        # WHEN the firmware asks for 100 more 4 ms cycles, each taking no wall time
-        for k in range(2, 102):
-            runner.clock.sleep_until_us(4000 * k)
-        # THEN the plant stepped to each, and the hand-backs were held until the wall clock had run
-        #      (simulated time) / 2, a quantum at a time: 400 ms simulated in 200 ms of wall time
-        assert hal.plant.time_us == 404_000
-        assert wall.ns - start_ns == 200_000_000
-        assert wall.slept_ns == [WallPacer.QUANTUM_NS] * 10 and runner.dilations == 0
-    finally:
-        runner.stop()
+    runner = LockstepPlant(hal, WallPacer(2.0, wall.now_ns, wall.sleep))
+    start_ns = wall.ns
+    runner.clock.sleep_until_us(4000)  # the first step starts the pace
+    # WHEN the firmware sleeps to 100 more 4 ms releases, each cycle taking no wall time
+    for k in range(2, 102):
+        runner.clock.sleep_until_us(4000 * k)
+    # THEN the plant stepped to each, and simulated time was held until the wall clock had run
+    #      (simulated time) / 2, a quantum at a time: 400 ms simulated in 200 ms of wall time
+    assert hal.plant.time_us == 404_000
+    assert wall.ns - start_ns == 200_000_000
+    assert wall.slept_ns == [WallPacer.QUANTUM_NS] * 10 and runner.dilations == 0
+    assert runner.meter.requested == 2.0
 
 
 @pytest.mark.parametrize("speedup", [1.0, 2.0])

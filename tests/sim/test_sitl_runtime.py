@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import signal
 import subprocess
@@ -64,11 +63,11 @@ def test_lockstep_runs_are_bit_for_bit_repeatable_and_the_seed_matters():
     assert first[-1][2] < -0.8
 
 
-def test_the_plant_stepped_inline_in_a_thread_or_paced_at_1x_flies_the_same_flight_bit_for_bit():
-    inline = fly_and_trace(5, seconds=2.0)
-    # the plant in its own thread, flat out, and paced to the wall clock at 1x: same alternation, same flight
-    assert fly_and_trace(5, seconds=2.0, timing=PACED, speedup=math.inf) == inline
-    assert fly_and_trace(5, seconds=2.0, timing=PACED, speedup=1.0) == inline
+def test_flat_out_and_paced_at_1x_and_at_3x_fly_the_same_flight_bit_for_bit():
+    flat_out = fly_and_trace(5, seconds=2.0)
+    # held to the wall clock, at two speeds: the same alternation, so the same flight
+    assert fly_and_trace(5, seconds=2.0, timing=PACED, speedup=1.0) == flat_out
+    assert fly_and_trace(5, seconds=2.0, timing=PACED, speedup=3.0) == flat_out
 
 
 def test_a_paced_vehicle_beside_a_cpu_hog_slows_down_but_skips_no_release_and_flies_the_same_flight():
