@@ -27,10 +27,8 @@ telemetry, pymavlink's packing and one sendto per endpoint and tick.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
-import multiprocessing
 import os
 import socket
 import statistics
@@ -66,25 +64,6 @@ def _free_port() -> int:
 def _mission(size: int) -> list[PlanItem]:
     points = [(10.0 * (k % 20), 10.0 * (k // 20 % 20), 5.0 + k % 7) for k in range(size)]
     return mc.relative_waypoints(47.397742, 8.545594, points)
-
-
-def _serve_sink(connection) -> None:
-    with telemetry_sink() as address:
-        connection.send(address)
-        connection.recv()  # until told to stop
-
-
-@contextlib.contextmanager
-def sink_process():
-    """A UDP telemetry sink in a process of its own (one in this one would contend for its GIL)."""
-    ours, theirs = multiprocessing.Pipe()
-    process = multiprocessing.Process(target=_serve_sink, args=(theirs,), daemon=True)
-    process.start()
-    try:
-        yield ours.recv()
-    finally:
-        ours.send(None)
-        process.join(timeout=5.0)
 
 
 def default_links(firmware, sink: tuple[str, int] | None) -> MavlinkVehicle:
@@ -173,7 +152,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"load average {_loadavg()}")
     if args.tick_s > 0:
-        with sink_process() as sink:
+        with telemetry_sink() as sink:
             for timing, how in ((PACED, "paced at 1x"), (LOCKSTEP, "in lockstep (flat out)")):
                 print(f"\nMAVLink rx + tx, CPU per 250 Hz tick, {how}, on the ground, "
                       f"{args.tick_repeats} x {args.tick_s:g} s:")
