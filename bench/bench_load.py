@@ -71,7 +71,8 @@ def fly(args, work: Path) -> dict:
     if gcs.returncode != 0:
         raise SystemExit(f"the flight failed:\n{gcs.stdout}{gcs.stderr}\nvehicle:\n{err}")
     summary = json.loads(out.strip().splitlines()[-1])
-    return {"summary": summary, "report": json.loads(report_file.read_text())[0]}
+    report = json.loads(report_file.read_text())
+    return {"summary": summary, "report": report[0] if isinstance(report, list) else report}
 
 
 def main() -> None:
