@@ -76,9 +76,12 @@ def run_swarm(count: int, args, port: int) -> tuple[list[dict], list[dict], dict
             while time.monotonic() < sample_at and proc.poll() is None:
                 time.sleep(0.2)
             sampled.extend(m for m in (memory_kb(pid) for pid in pids) if m)
-            sampled.append(dict(memory_kb(proc.pid), supervisor=True))
+            if count > 1:
+                sampled.append(dict(memory_kb(proc.pid), supervisor=True))
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
+        if count == 1:
+            pids.append(proc.pid)  # a plain run: the vehicle is the process itself
         for line in proc.stdout:
             if match := PID_LINE.match(line.strip()):
                 pids.append(int(match.group(1)))

@@ -34,6 +34,10 @@ from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 
 LINK_RATE_HZ = 250  # both tasks: receive latency and the fastest stream (4 ms)
 TRANSFER_SLICE_US = 2_000  # wall time the receive task may spend per tick answering a mission transfer
+# the sockets are polled at most this often in wall time (outside transfers): a select is a system
+# call of tens of microseconds on a virtual machine, and flat out or in a paced burst the ticks come
+# far faster than any ground station talks
+RX_POLL_INTERVAL_US = 1_000
 STATUSTEXT_MAX_CHARS = 50
 _UNBUILT = object()
 
@@ -70,6 +74,7 @@ class MavlinkVehicle:
                          for endpoint in link.endpoints}
         self._next_due_us = self._next_wall_due_us = 0  # of any stream of any endpoint with an audience
         self._peers_version = link.peers_version
+        self._next_poll_us = 0  # wall time of the next poll of the sockets
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)
         for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True)):
             for kind in server.MESSAGE_TYPES:
@@ -89,6 +94,9 @@ class MavlinkVehicle:
 
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:
+        busy = self.mission_server.transfer_in_progress or self.param_server.listing
+        if not busy and self._clock_us() < self._next_poll_us:
+            return
         received = self._drain(now_us)
         # A mission transfer is one round trip per item: while the peer keeps answering, keep
         # answering it for a bounded slice of wall time instead of one item per tick (a slow peer
@@ -106,6 +114,7 @@ class MavlinkVehicle:
     def _drain(self, now_us: int) -> bool:
         """Handle everything that has arrived; whether anything had."""
         wall_us = self._clock_us()
+        self._next_poll_us = wall_us + RX_POLL_INTERVAL_US
         received = self.link.poll(wall_us)
         if self.link.peers_version != self._peers_version:  # an endpoint gained or lost its audience
             self._peers_version = self.link.peers_version
