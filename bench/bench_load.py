@@ -3,12 +3,14 @@ on a quiet machine and beside busy processes, same seed.
 
     python bench/bench_load.py [--busy 3] [--speedup 1] [--seed 1] [--timing paced|free-running]
 
-For each condition (quiet, then `--busy` processes spinning `while True: pass`, killed by their
-PIDs afterwards): one `slidequad-sitl` (paced lockstep by default, telemetry on its listen link,
-no logs) and one `slidequad-gcs fly examples/paper_waypoints.plan --relocate` against it. Prints
-the vehicle's skipped releases (summed over its tasks), its achieved real-time factor and CPU, the
-flight's wall time and mission time (the vehicle's clock), the closest approach to each
-waypoint in both runs and their largest difference, and /proc/loadavg before and after.
+For each condition (quiet; `--busy` processes spinning `while True: pass`, killed by their PIDs
+afterwards; quiet again): one `slidequad-sitl` (paced lockstep by default, telemetry on its listen
+link, no logs) and one `slidequad-gcs fly examples/paper_waypoints.plan --relocate` against it.
+Prints the vehicle's skipped releases (summed over its tasks), its achieved real-time factor and
+CPU, the flight's wall time and mission time (the vehicle's clock), the closest approach to each
+waypoint in every run and its largest difference from the first quiet run, and /proc/loadavg
+before and after. The second quiet run shows the floor: the GCS's commands reach the vehicle at
+wall-clock moments, so two flights differ a little even on an idle machine.
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ def main() -> None:
     parser.add_argument("--timing", choices=("paced", "free-running"), default="paced")
     args = parser.parse_args()
     runs = {}
-    for name, busy in (("quiet", 0), (f"{args.busy} busy", args.busy)):
+    for name, busy in (("quiet", 0), (f"{args.busy} busy", args.busy), ("quiet again", 0)):
         with tempfile.TemporaryDirectory() as tmp, busy_processes(busy):
             before = loadavg()
             started = time.perf_counter()
@@ -91,22 +93,24 @@ def main() -> None:
             runs[name]["bench_wall_s"] = time.perf_counter() - started
             runs[name]["load"] = f"{before} -> {loadavg()}"
     print(f"paper waypoints over MAVLink, {args.timing} at {args.speedup:g}x, seed {args.seed}")
-    print(f"{'':10s} {'skipped':>7s} {'factor':>7s} {'CPU %':>6s} {'fly wall s':>10s} {'mission s':>9s}  load average")
+    print(f"{'':12s} {'skipped':>7s} {'factor':>7s} {'CPU %':>6s} {'fly wall s':>10s} {'mission s':>9s}  load average")
     for name, run in runs.items():
         s, r = run["summary"], run["report"]
-        print(f"{name:10s} {s['skipped_releases']:7d} {s['real_time_factor']:7.3f} {s['cpu_percent']:6.1f} "
+        print(f"{name:12s} {s['skipped_releases']:7d} {s['real_time_factor']:7.3f} {s['cpu_percent']:6.1f} "
               f"{r['wall_time_s']:10.1f} {r['mission_time_s']:9.2f}  {run['load']}")
-    quiet, loaded = (runs[name]["report"]["items"] for name in runs)
-    print("closest approach per waypoint [m]:")
-    worst = 0.0
-    for a, b in zip(quiet, loaded):
-        if a["closest_approach_m"] is None:
+    names = list(runs)
+    items = {name: runs[name]["report"]["items"] for name in names}
+    print("closest approach per waypoint [m]: " + "  ".join(names))
+    worst = dict.fromkeys(names[1:], 0.0)
+    for k, first in enumerate(items[names[0]]):
+        if first["closest_approach_m"] is None:
             continue
-        diff = abs(a["closest_approach_m"] - b["closest_approach_m"])
-        worst = max(worst, diff)
-        print(f"  item {a['seq']} {a['command']:24s} quiet {a['closest_approach_m']:.3f}  "
-              f"loaded {b['closest_approach_m']:.3f}  difference {diff:.3f}")
-    print(f"largest difference {worst:.3f} m")
+        row = [items[name][k]["closest_approach_m"] for name in names]
+        for name, value in zip(names[1:], row[1:]):
+            worst[name] = max(worst[name], abs(value - row[0]))
+        print(f"  item {first['seq']} {first['command']:24s} " + "  ".join(f"{v:.3f}" for v in row))
+    for name, diff in worst.items():
+        print(f"largest difference from the first quiet run, {name}: {diff:.3f} m")
 
 
 if __name__ == "__main__":
