@@ -57,10 +57,6 @@ class Hal:
                 self._command = None
             self.plant.advance(steps)
 
-    def step_plant(self) -> None:
-        """One plant step with the latest actuator command."""
-        self.advance_plant(1)
-
 
 class ImuReader:
     """An accelerometer's view of the truth: the specific force averaged over the interval since

@@ -184,9 +184,6 @@ class Scheduler:
             self._frame = 0
             self._cycle_us += self.hyperperiod_us
 
-    def next_release_us(self) -> int:
-        return self._release_us()
-
     def run(self, until_us: int | None = None) -> None:
         """Sleep until each frame and run it, until `until_us` or `stop_event`."""
         clock, stop = self.clock, self.stop_event

@@ -48,7 +48,7 @@ def test_advance_plant_latches_once_and_equals_as_many_single_steps(backend):
         for hal in (one_by_one, batched):
             hal.write_actuators(command(rotors, (0.01 * math.sin(k / 10), 0.0)))
         for _ in range(4):
-            one_by_one.step_plant()
+            one_by_one.advance_plant(1)
         batched.advance_plant(4)
         # THEN the two plants are identical to the last bit
         assert batched.sample_truth() == one_by_one.sample_truth()

@@ -33,7 +33,7 @@ class LaggingPlantClock:
         self._now_us = max(self._now_us, wake_us)
         plant, target = self._hal.plant, self._now_us - self._lag_us(self._now_us)
         while plant.time_us + plant.config.step_us <= target:
-            self._hal.step_plant()
+            self._hal.advance_plant(1)
 
 
 def _vehicle(lag_us, start_us: int = 0):
