@@ -150,7 +150,7 @@ class Scheduler:
     """Runs a task table on a clock until stopped; `cpu_ns` measures execution time."""
 
     def __init__(self, tasks: tuple[Task, ...], base_rate_hz: int, clock,
-                 cpu_ns: Callable[[], int] = time.perf_counter_ns):
+                 cpu_ns: Callable[[], int] = time.perf_counter_ns, stop_event: threading.Event | None = None):
         validate_task_table(tasks, base_rate_hz)
         self.clock = clock
         self._cpu_ns = cpu_ns
@@ -173,7 +173,7 @@ class Scheduler:
         self._frame = 0
         while self._release_us() < start:
             self._next_frame()
-        self.stop_event = threading.Event()
+        self.stop_event = stop_event or threading.Event()
 
     def _release_us(self) -> int:
         return self._cycle_us + self._frames[self._frame][0]

@@ -11,6 +11,7 @@ docs/flight_logs.md): the MAVLink telemetry log `flight.tlog` and the truth log 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -171,6 +172,7 @@ class Sitl:
                 if self.mavlink is not None:
                     self.mavlink.close()
                 raise
+        self._stop = threading.Event()
         self._pace_warning = SlowPaceWarning(self.runner.meter)
         self._tasks.append(Task("pace_monitor", self._check_pace, PACE_CHECK_RATE_HZ, 100, 40))
         self.scheduler: Scheduler | None = None
@@ -236,7 +238,7 @@ class Sitl:
     def start(self) -> None:
         if self.scheduler is None:
             self.runner.start()
-            self.scheduler = Scheduler(tuple(self._tasks), BASE_RATE_HZ, self.runner.clock)
+            self.scheduler = Scheduler(tuple(self._tasks), BASE_RATE_HZ, self.runner.clock, stop_event=self._stop)
             self._wall_start_ns, self._cpu_start_ns = time.perf_counter_ns(), time.process_time_ns()
             self._sim_start_us = self.scheduler.start_us
 
@@ -264,9 +266,13 @@ class Sitl:
         self.run_until(self.now_us() + int(round(duration_s * 1e6)))
 
     def stop(self) -> None:
-        """Ask a running `run_until` to return (from a task or another thread)."""
-        if self.scheduler is not None:
-            self.scheduler.stop_event.set()
+        """Ask a running `run_until` to return (from a task, a signal handler or another thread);
+        asked before the vehicle starts, it never runs."""
+        self._stop.set()
+
+    @property
+    def stop_requested(self) -> bool:
+        return self._stop.is_set()
 
     def close(self) -> None:
         self.stop()

@@ -34,6 +34,7 @@ from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.params import ParamError
 
 STATUS_TASK_RATE_HZ = 10
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _home(text: str) -> GeodeticPoint:
@@ -210,6 +211,13 @@ def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
             print(f"  {line}", flush=True)
 
 
+def _stop(sitl: Sitl) -> None:
+    if sitl.stop_requested:  # asked again: the run did not end at the next frame, so interrupt it
+        raise KeyboardInterrupt
+    print("slidequad-sitl: stopping", file=sys.stderr, flush=True)
+    sitl.stop()
+
+
 def _run(sitl: Sitl, duration_s: float | None, stats_after_s: float) -> None:
     """Run for `duration_s` (None: until stopped), the statistics starting afresh after `stats_after_s`."""
     sitl.start()
@@ -251,19 +259,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.status_interval > 0:
         sitl.add_task(Task("status_line", StatusLine(sitl, args.status_interval), STATUS_TASK_RATE_HZ, 500, 50))
-    # SIGTERM (kill, a process manager) ends the run as cleanly as Ctrl-C does
-    signal.signal(signal.SIGTERM, lambda signum, frame: sitl.stop())
+    # Ctrl-C and SIGTERM (kill, a process manager) stop the run between two frames of the task table,
+    # never half-way through a task (a KeyboardInterrupt could land in the middle of a state-file
+    # write or a mission transfer)
+    previous = {signum: signal.signal(signum, lambda signum, frame: _stop(sitl)) for signum in STOP_SIGNALS}
     try:
         _print_banner(sitl, config, args)
         # the ~130k objects of the boot (modules, numba, pymavlink) live as long as the process: a full
         # collection rescans them all, 38 ms (nine 250 Hz releases skipped) every two minutes or so
         gc.freeze()  # (undone at the end, for a caller that runs main() in its own process)
         _run(sitl, args.duration, args.stats_after)
-    except KeyboardInterrupt:
-        print("slidequad-sitl: stopping", file=sys.stderr)
     finally:
         gc.unfreeze()
         sitl.close()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     _print_summary(sitl.summary(), args.json_summary)
     return 0
 
