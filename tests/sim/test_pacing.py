@@ -3,23 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from fake_wall import FakeWall
 
 from firmware_sim.pacing import SLOW_WARNING_WINDOWS, PaceMeter, SlowPaceWarning, WallPacer
-
-
-class FakeWall:
-    """A wall clock, and a sleep that advances it."""
-
-    def __init__(self):
-        self.ns = 0
-        self.slept_ns: list[int] = []
-
-    def __call__(self) -> int:
-        return self.ns
-
-    def sleep(self, seconds: float) -> None:
-        self.slept_ns.append(round(seconds * 1e9))
-        self.ns += round(seconds * 1e9)
 
 
 def hold_cycles(pacer: WallPacer, first_us: int, cycles: int, cycle_us: int = 4000) -> int:

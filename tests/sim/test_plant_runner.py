@@ -6,10 +6,11 @@ from __future__ import annotations
 import time
 
 import pytest
+from fake_wall import FakeWall
 
 from firmware_sim.hal import Hal
-from firmware_sim.plant import Plant, PlantConfig
 from firmware_sim.pacing import WallPacer
+from firmware_sim.plant import Plant, PlantConfig
 from firmware_sim.plant_runner import FreeRunningPlantThread, LockstepPlant
 from slidequad_fc.messages import ActuatorCommand
 
@@ -22,26 +23,11 @@ def new_hal() -> Hal:
     return Hal(Plant(PlantConfig(backend="python")))
 
 
-class FakeWall:
-    """A wall clock and a sleep that advances it, so pacing is checked without waiting."""
-
-    def __init__(self):
-        self.ns = 10_000_000_000
-        self.slept_ns: list[int] = []
-
-    def now_ns(self) -> int:
-        return self.ns
-
-    def sleep(self, seconds: float) -> None:
-        self.slept_ns.append(round(seconds * 1e9))
-        self.ns += round(seconds * 1e9)
-
-
 @pytest.fixture(params=["flat out", "paced"])
 def lockstep(request):
     hal = new_hal()
     wall = FakeWall()
-    runner = LockstepPlant(hal, None if request.param == "flat out" else WallPacer(1.0, wall.now_ns, wall.sleep))
+    runner = LockstepPlant(hal, None if request.param == "flat out" else WallPacer(1.0, wall, wall.sleep))
     runner.start()
     yield hal, runner
     runner.stop()
@@ -87,7 +73,7 @@ def test_paced_lockstep_is_held_to_the_wall_clock_at_the_requested_speed():
     # GIVEN a paced runner at 2x on a fake wall clock
     wall = FakeWall()
     hal = new_hal()
-    runner = LockstepPlant(hal, WallPacer(2.0, wall.now_ns, wall.sleep))
+    runner = LockstepPlant(hal, WallPacer(2.0, wall, wall.sleep))
     start_ns = wall.ns
     runner.clock.sleep_until_us(4000)  # the first step starts the pace
     # WHEN the firmware sleeps to 100 more 4 ms releases, each cycle taking no wall time
