@@ -3,7 +3,7 @@
     python bench/bench_estimator.py [--seconds S] [--repeats R] [--backend python|numba|both]
 
 The messages are those of a vehicle circling at 1 m/s, 1 m up, sampled by the simulated sensors at
-the firmware's rates and fed in its order (firmware_sim.firmware `_estimator`, then `_commander`):
+the firmware's rates and fed in its order (firmware_sim.runtime.firmware `_estimator`, then `_commander`):
 each 4 ms cycle update_imu, fuse_gps / fuse_baro / fuse_mag when a sample is new (GPS 10 Hz, baro
 and mag 50 Hz), state; every tenth cycle status (25 Hz). Each repeat runs a fresh estimator per
 backend, the backends alternating, twice: once timing each 0.2 s of simulated time (50 cycles,
@@ -21,8 +21,8 @@ import os
 import statistics
 import time
 
-from firmware_sim.sensors import PARAMS as SENSOR_PARAMS
-from firmware_sim.sensors import SensorSuite
+from firmware_sim.sim.sensors import PARAMS as SENSOR_PARAMS
+from firmware_sim.sim.sensors import SensorSuite
 from slidequad_fc.estimator import PARAMS as ESTIMATOR_PARAMS
 from slidequad_fc.estimator import Estimator
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler

@@ -40,11 +40,11 @@ from typing import Callable
 
 from udp_sink import telemetry_sink
 
-from firmware_sim.mavlink_link import Link, UdpEndpoint
-from firmware_sim.mavlink_profiles import PROFILES
-from firmware_sim.mavlink_vehicle import LINK_RATE_HZ, MavlinkVehicle
-from firmware_sim.pacing import LOCKSTEP, PACED
-from firmware_sim.scheduler import Task
+from firmware_sim.mavlink.link import Link, UdpEndpoint
+from firmware_sim.mavlink.profiles import PROFILES
+from firmware_sim.mavlink.vehicle import LINK_RATE_HZ, MavlinkVehicle
+from firmware_sim.runtime.pacing import LOCKSTEP, PACED
+from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from gcs_scripts import mission_client as mc
 from gcs_scripts.plan_files import PlanItem

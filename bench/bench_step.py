@@ -5,7 +5,7 @@
 Prints the median over R repeats (and the spread) for: the plant alone (the original case, which
 ends up in ground contact, and one that stays in free flight), and the plant with the cascade at
 its loop rates in hover and along the figure-eight, for the pure-Python plant and
-the numba kernel (firmware_sim.plant_kernel), with the speed-up of the plant backend.
+the numba kernel (firmware_sim.sim.plant_kernel), with the speed-up of the plant backend.
 Then, per firmware cycle (250 Hz, N / 4 cycles), what the world costs the firmware's IMU task:
 the plant advanced 4 steps through the HAL, the accelerometer reader's truth sample, and the IMU
 model, in hover and resting on the ground.
@@ -17,17 +17,17 @@ import argparse
 import statistics
 import time
 
-from firmware_sim.hal import Hal
-from firmware_sim.param_table import default_store
-from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.sensors import SensorSuite
+from firmware_sim.sim.hal import Hal
+from firmware_sim.emulator_params import default_store
+from firmware_sim.sim.plant import Plant, PlantConfig
+from firmware_sim.sim.sensors import SensorSuite
 from slidequad_fc.airframe import Airframe
 from slidequad_fc.cascade import Cascade
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.messages import ActuatorCommand, TrajectorySetpoint
 from slidequad_fc.trajectories import FigureEight
 
-# the firmware's loop periods (firmware_sim/firmware.py)
+# the firmware's loop periods (firmware_sim/runtime/firmware.py)
 ATTITUDE_PERIOD_US, ARM_PERIOD_US, POSITION_PERIOD_US = 2000, 4000, 10_000
 CYCLE_STEPS = 4  # plant steps per firmware cycle (the IMU task's 4 ms)
 
@@ -108,7 +108,7 @@ def _kernel_load_s() -> float | None:
     """Seconds to import numba and compile (or load from numba's cache) the plant kernel; None
     when numba is missing."""
     start = time.perf_counter()
-    from firmware_sim import plant_kernel
+    from firmware_sim.sim import plant_kernel
     if not plant_kernel.NUMBA_AVAILABLE:
         return None
     plant_kernel.warm_up()

@@ -17,7 +17,7 @@ import sys
 import time
 
 # the longest to compile first, so that the others share the remaining cores meanwhile
-MODULES = ("slidequad_fc.estimator_kernel", "slidequad_fc.cascade_kernel", "firmware_sim.plant_kernel")
+MODULES = ("slidequad_fc.estimator_kernel", "slidequad_fc.cascade_kernel", "firmware_sim.sim.plant_kernel")
 COMPILE_TIMEOUT_S = 900
 POLL_S = 0.1
 

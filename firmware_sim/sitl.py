@@ -20,19 +20,19 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim import kernels
-from firmware_sim.firmware import BASE_RATE_HZ, Firmware
-from firmware_sim.hal import Hal
-from firmware_sim.mavlink_link import Link, TcpServerEndpoint, UdpEndpoint
-from firmware_sim.mavlink_profiles import PROFILES
-from firmware_sim.mavlink_vehicle import MavlinkVehicle
-from firmware_sim.param_table import default_store
-from firmware_sim.pacing import LOCKSTEP, PACED, TIMINGS, SlowPaceWarning
-from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.plant_runner import make_plant_runner
-from firmware_sim.scheduler import Scheduler, Task
-from firmware_sim.state_file import VehicleStateFile
-from firmware_sim.tlog import TlogWriter
-from firmware_sim.truth_log import DEFAULT_RATE_HZ, TASK_BUDGET_US, TASK_PRIORITY, TruthLog, check_rate
+from firmware_sim.runtime.firmware import BASE_RATE_HZ, Firmware
+from firmware_sim.sim.hal import Hal
+from firmware_sim.mavlink.link import Link, TcpServerEndpoint, UdpEndpoint
+from firmware_sim.mavlink.profiles import PROFILES
+from firmware_sim.mavlink.vehicle import MavlinkVehicle
+from firmware_sim.emulator_params import default_store
+from firmware_sim.runtime.pacing import LOCKSTEP, PACED, TIMINGS, SlowPaceWarning
+from firmware_sim.sim.plant import Plant, PlantConfig
+from firmware_sim.runtime.plant_runner import make_plant_runner
+from firmware_sim.runtime.scheduler import Scheduler, Task
+from firmware_sim.runtime.state_file import VehicleStateFile
+from firmware_sim.logs.tlog import TlogWriter
+from firmware_sim.logs.truth_log import DEFAULT_RATE_HZ, TASK_BUDGET_US, TASK_PRIORITY, TruthLog, check_rate
 from slidequad_fc.airframe import Airframe
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.mission_items import MissionStore
@@ -66,7 +66,7 @@ class LinkConfig:
 
 @dataclass(frozen=True)
 class SitlConfig:
-    timing: str = PACED                   # see firmware_sim.pacing: "paced", "lockstep" or "free-running"
+    timing: str = PACED                   # see firmware_sim.runtime.pacing: "paced", "lockstep" or "free-running"
     speedup: float = 1.0                  # simulated seconds per wall second asked for (not in lockstep)
     seed: int = 0
     home: GeodeticPoint = DEFAULT_HOME

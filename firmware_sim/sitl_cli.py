@@ -25,11 +25,11 @@ from pathlib import Path
 from firmware_sim import swarm
 from firmware_sim.cli_args import param_assignment
 from firmware_sim.compile_notice import compile_notice
-from firmware_sim.mavlink_profiles import PROFILES
-from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED
-from firmware_sim.scheduler import Task
+from firmware_sim.mavlink.profiles import PROFILES
+from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED
+from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import DEFAULT_HOME, LinkConfig, Sitl, SitlConfig
-from firmware_sim.truth_log import DEFAULT_RATE_HZ, check_rate
+from firmware_sim.logs.truth_log import DEFAULT_RATE_HZ, check_rate
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.params import ParamError
 

@@ -33,7 +33,7 @@ from typing import TextIO
 
 from firmware_sim.compile_notice import compile_notice
 from firmware_sim.forked_process import ForkedProcess
-from firmware_sim.pacing import LOCKSTEP
+from firmware_sim.runtime.pacing import LOCKSTEP
 from slidequad_fc.geodesy import LocalProjection
 
 MAX_INSTANCE = 254  # system id = instance + 1 <= 255

@@ -8,7 +8,7 @@ import time
 import pytest
 from conftest import E2E_SPEEDUP, free_port
 
-from firmware_sim.param_table import default_store
+from firmware_sim.emulator_params import default_store
 from gcs_scripts import mission_client as mc
 from gcs_scripts import param_client
 from gcs_scripts.param_client import ParamRefused

@@ -325,7 +325,7 @@ def test_landed_state_for_extended_sys_state():
 def test_closed_loop_the_papers_mission_with_a_landing_on_the_full_sitl_runtime():
     # GIVEN the SITL runtime (whose firmware runs the commander and the land detector) flying on
     #       truth, with the paper's waypoints then a landing as its plan
-    from firmware_sim.scheduler import Task
+    from firmware_sim.runtime.scheduler import Task
     from firmware_sim.sitl import Sitl, SitlConfig
     from slidequad_fc.trajectories import PAPER_WAYPOINTS_M
     from toy_flight import global_item

@@ -11,7 +11,7 @@ import random
 
 import pytest
 
-from firmware_sim.param_table import default_store
+from firmware_sim.emulator_params import default_store
 from slidequad_fc.airframe import Airframe, AirframeGeometry
 from slidequad_fc.attitude_control import AttitudeControl, AttitudeGains
 from slidequad_fc import cascade_kernel
@@ -573,7 +573,7 @@ def _twin_flight(seconds: float = 20.0, seed: int = 7):
     The script: a hold, a 6.4 m step with a yaw step (tilt limit, PID and rotor saturation), a
     step back across yaw +-pi, a figure-eight with feed-forward on a lowered rotor ceiling, a short
     arm stroke (arm end stops), an integrator reset, and mode switches 2 -> 1 -> 0 -> 2 -> 1."""
-    from firmware_sim.plant import Plant, PlantConfig
+    from firmware_sim.sim.plant import Plant, PlantConfig
     values = params()
     plant = Plant(PlantConfig.from_params(values, airframe=AIRFRAME))
     plant.reset((0.0, 0.0, -1.0), rotor_speed_radps=(plant.hover_speed_radps(),) * 4)

@@ -1,7 +1,7 @@
 """The EKF (slidequad_fc.estimator) open loop, on real flights and on exact synthetic motion.
 
 Flights: the runtime flies the controller on truth while the simulated sensors
-(firmware_sim.sensors, default noise) sample the plant at the firmware's rates: IMU 250 Hz, baro
+(firmware_sim.sim.sensors, default noise) sample the plant at the firmware's rates: IMU 250 Hz, baro
 and mag 50 Hz, GPS 10 Hz with 100 ms latency. The recorded messages are replayed into estimators,
 which are compared with truth at 50 Hz. Attitude error is the angle of q_est^-1 q_true; tilt error
 the angle between the estimated and true directions of gravity in body axes (heading left out).
@@ -25,10 +25,10 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
-from firmware_sim import sensors
-from firmware_sim.scheduler import Task
+from firmware_sim.sim import sensors
+from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
-from firmware_sim.sensors import ImuModel, SensorSuite
+from firmware_sim.sim.sensors import ImuModel, SensorSuite
 from slidequad_fc import estimator as ekf
 from slidequad_fc.estimator import Estimator, EstimatorParams
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_ned_to_body

@@ -19,9 +19,9 @@ import pytest
 pytest.importorskip("numba", reason="numba is not installed: the compiled estimator backend is not available "
                                     "(pip install 'numba>=0.59', the 'fast' extra)")
 
-from firmware_sim.pacing import LOCKSTEP  # noqa: E402
+from firmware_sim.runtime.pacing import LOCKSTEP  # noqa: E402
 from firmware_sim.sitl import Sitl, SitlConfig  # noqa: E402
-from firmware_sim.sensors import SensorSuite  # noqa: E402
+from firmware_sim.sim.sensors import SensorSuite  # noqa: E402
 from slidequad_fc import estimator as ekf  # noqa: E402
 from slidequad_fc import estimator_kernel as kernel  # noqa: E402
 from slidequad_fc.atmosphere import altitude_from_pressure_m, pressure_from_altitude_pa  # noqa: E402

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_service import BROADCAST
+from firmware_sim.mavlink.service import BROADCAST
 
 
 class FakeGcs:

@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from firmware_sim.scheduler import Task
+from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc.messages import TrajectorySetpoint
 

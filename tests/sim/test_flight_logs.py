@@ -22,9 +22,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from firmware_sim import sitl_cli  # noqa: E402
-from firmware_sim.scheduler import Task  # noqa: E402
+from firmware_sim.runtime.scheduler import Task  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig, new_log_run_dir  # noqa: E402
-from firmware_sim.truth_log import COLUMNS  # noqa: E402
+from firmware_sim.logs.truth_log import COLUMNS  # noqa: E402
 from slidequad_fc.messages import TrajectorySetpoint  # noqa: E402
 
 mavlink = mavutil.mavlink

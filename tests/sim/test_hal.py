@@ -1,4 +1,4 @@
-"""The HAL (firmware_sim.hal): actuator latching, multi-step plant advances, truth samples and the
+"""The HAL (firmware_sim.sim.hal): actuator latching, multi-step plant advances, truth samples and the
 accelerometer reader's view of the ground's impulses, on both plant backends."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from firmware_sim.hal import Hal, TruthSample
-from firmware_sim.plant import Plant, PlantConfig
+from firmware_sim.sim.hal import Hal, TruthSample
+from firmware_sim.sim.plant import Plant, PlantConfig
 from slidequad_fc.messages import ActuatorCommand
 
 G = 9.80665

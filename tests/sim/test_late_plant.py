@@ -12,11 +12,11 @@ import math
 
 import pytest
 
-from firmware_sim.firmware import BASE_RATE_HZ, Firmware
-from firmware_sim.hal import Hal
-from firmware_sim.param_table import default_store
-from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.scheduler import Scheduler
+from firmware_sim.runtime.firmware import BASE_RATE_HZ, Firmware
+from firmware_sim.sim.hal import Hal
+from firmware_sim.emulator_params import default_store
+from firmware_sim.sim.plant import Plant, PlantConfig
+from firmware_sim.runtime.scheduler import Scheduler
 from firmware_sim.sitl import DEFAULT_HOME
 from slidequad_fc.airframe import Airframe
 from slidequad_fc.messages import TrajectorySetpoint

@@ -8,7 +8,7 @@ import pytest
 from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_link import (EXPIRY_INTERVAL_US, MAX_DATAGRAM_BYTES, PEER_TIMEOUT_US, Link,
+from firmware_sim.mavlink.link import (EXPIRY_INTERVAL_US, MAX_DATAGRAM_BYTES, PEER_TIMEOUT_US, Link,
                                        TcpServerEndpoint, UdpEndpoint)
 
 WALL_US = 9_000_000_000  # the wall clock is not zero at boot

@@ -17,8 +17,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fake_gcs import FakeGcs
 
-from firmware_sim.clock import FakeClock
-from firmware_sim.mavlink_mission import RETRY_INTERVAL_US, TRANSFER_TIMEOUT_US, MissionServer
+from firmware_sim.runtime.clock import FakeClock
+from firmware_sim.mavlink.mission import RETRY_INTERVAL_US, TRANSFER_TIMEOUT_US, MissionServer
 from slidequad_fc.mission_items import MAX_MISSION_ITEMS, MissionItem, MissionStore, check_item
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1

@@ -14,10 +14,10 @@ import pytest
 from fake_gcs import FakeGcs
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim import mavlink_params
-from firmware_sim.mavlink_params import (BROADCAST, PARAM_BURST, PARAM_INTERVAL_US, ParamServer, param_name,
+from firmware_sim.mavlink import params as mavlink_params
+from firmware_sim.mavlink.params import (BROADCAST, PARAM_BURST, PARAM_INTERVAL_US, ParamServer, param_name,
                                          value_from_wire)
-from firmware_sim.param_table import default_store
+from firmware_sim.emulator_params import default_store
 from slidequad_fc.params import ParamDef, ParamStore
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1

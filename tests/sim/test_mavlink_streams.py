@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_streams import HEARTBEAT_WALL_MAX_US, NEVER_US, StreamTable
+from firmware_sim.mavlink.streams import HEARTBEAT_WALL_MAX_US, NEVER_US, StreamTable
 
 HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE

@@ -14,12 +14,12 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim import mavlink_vehicle
-from firmware_sim.clock import FakeClock
-from firmware_sim.mavlink_link import Link, UdpEndpoint
-from firmware_sim.mavlink_mission import RETRY_INTERVAL_US, TRANSFER_TIMEOUT_US
-from firmware_sim.mavlink_params import PARAM_BURST, PARAM_INTERVAL_US
-from firmware_sim.mavlink_profiles import PROFILES
+from firmware_sim.mavlink import vehicle as mavlink_vehicle
+from firmware_sim.runtime.clock import FakeClock
+from firmware_sim.mavlink.link import Link, UdpEndpoint
+from firmware_sim.mavlink.mission import RETRY_INTERVAL_US, TRANSFER_TIMEOUT_US
+from firmware_sim.mavlink.params import PARAM_BURST, PARAM_INTERVAL_US
+from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.sitl import Sitl, SitlConfig
 
 TICK_US = 4_000  # the MAVLink tasks' period in simulated time

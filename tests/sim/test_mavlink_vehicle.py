@@ -18,9 +18,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from firmware_sim import sitl as sitl_module  # noqa: E402
-from firmware_sim.clock import FakeClock  # noqa: E402
-from firmware_sim.mavlink_commands import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME  # noqa: E402
-from firmware_sim.mavlink_vehicle import MavlinkVehicle  # noqa: E402
+from firmware_sim.runtime.clock import FakeClock  # noqa: E402
+from firmware_sim.mavlink.commands import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME  # noqa: E402
+from firmware_sim.mavlink.vehicle import MavlinkVehicle  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
 
 mavlink = mavutil.mavlink

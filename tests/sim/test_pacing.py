@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from fake_wall import FakeWall
 
-from firmware_sim.pacing import SLOW_WARNING_WINDOWS, PaceMeter, SlowPaceWarning, WallPacer
+from firmware_sim.runtime.pacing import SLOW_WARNING_WINDOWS, PaceMeter, SlowPaceWarning, WallPacer
 
 
 def hold_cycles(pacer: WallPacer, first_us: int, cycles: int, cycle_us: int = 4000) -> int:

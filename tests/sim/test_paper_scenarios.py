@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from firmware_sim import paper_cli
-from firmware_sim.paper_metrics import figure_eight_metrics, waypoint_metrics
-from firmware_sim.paper_scenarios import fly_figure_eight, fly_waypoints
+from firmware_sim.paper import cli as paper_cli
+from firmware_sim.paper.metrics import figure_eight_metrics, waypoint_metrics
+from firmware_sim.paper.scenarios import fly_figure_eight, fly_waypoints
 from slidequad_fc.messages import ControlMode
 from slidequad_fc.trajectories import PAPER_WAYPOINTS_M
 

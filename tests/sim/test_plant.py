@@ -1,4 +1,4 @@
-"""Physics tests of the truth model (firmware_sim.plant).
+"""Physics tests of the truth model (firmware_sim.sim.plant).
 
 Frames: NED world, FRD body, thrust along -z body, Hamilton quaternion (w, x, y, z) body -> NED.
 Expected values are computed independently of the plant: mass properties from the component list
@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from firmware_sim.plant import Plant, PlantConfig
+from firmware_sim.sim.plant import Plant, PlantConfig
 from slidequad_fc.airframe import Airframe, Carrier, Cuboid, Cylinder
 
 G = 9.80665

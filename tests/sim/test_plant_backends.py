@@ -1,4 +1,4 @@
-"""The numba plant kernel (firmware_sim.plant_kernel) against the pure-Python reference step.
+"""The numba plant kernel (firmware_sim.sim.plant_kernel) against the pure-Python reference step.
 
 Both backends are run side by side from identical starts with identical command sequences, and
 their state lists, rotor speeds and ground flags are compared after every step. The kernel repeats
@@ -20,8 +20,8 @@ import pytest
 pytest.importorskip("numba", reason="numba is not installed: the compiled plant backend is not available "
                                     "(pip install 'numba>=0.59', the 'fast' extra)")
 
-from firmware_sim import plant_kernel  # noqa: E402
-from firmware_sim.plant import Plant, PlantConfig  # noqa: E402
+from firmware_sim.sim import plant_kernel  # noqa: E402
+from firmware_sim.sim.plant import Plant, PlantConfig  # noqa: E402
 
 RTOL = 1e-12
 ATOL = 1e-15  # for elements that cross zero (quaternion parts, rates): far below any physical meaning
@@ -246,7 +246,7 @@ def test_auto_picks_numba_and_python_forces_python():
 
 
 def test_from_params_passes_the_backend():
-    from firmware_sim.param_table import default_store
+    from firmware_sim.emulator_params import default_store
     values = default_store().values()
     assert Plant(PlantConfig.from_params(values)).backend == "numba"
     assert Plant(PlantConfig.from_params(values, backend="python")).backend == "python"
@@ -264,8 +264,8 @@ def test_without_numba_auto_falls_back_and_numba_raises(monkeypatch):
 def test_kernel_module_imports_without_numba():
     # GIVEN a fresh interpreter in which `import numba` fails
     code = ("import sys; sys.modules['numba'] = None\n"
-            "from firmware_sim import plant_kernel\n"
-            "from firmware_sim.plant import Plant, PlantConfig\n"
+            "from firmware_sim.sim import plant_kernel\n"
+            "from firmware_sim.sim.plant import Plant, PlantConfig\n"
             "assert plant_kernel.NUMBA_AVAILABLE is False\n"
             "p = Plant(); p.step(); assert p.backend == 'python'\n"
             "try:\n    Plant(PlantConfig(backend='numba'))\nexcept RuntimeError as e:\n    print('ok', e)\n")

@@ -8,10 +8,10 @@ import time
 import pytest
 from fake_wall import FakeWall
 
-from firmware_sim.hal import Hal
-from firmware_sim.pacing import WallPacer
-from firmware_sim.plant import Plant, PlantConfig
-from firmware_sim.plant_runner import FreeRunningPlantThread, LockstepPlant
+from firmware_sim.sim.hal import Hal
+from firmware_sim.runtime.pacing import WallPacer
+from firmware_sim.sim.plant import Plant, PlantConfig
+from firmware_sim.runtime.plant_runner import FreeRunningPlantThread, LockstepPlant
 from slidequad_fc.messages import ActuatorCommand
 
 

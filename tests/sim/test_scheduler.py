@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from firmware_sim.clock import FakeClock
-from firmware_sim.scheduler import Scheduler, Task, TaskTableError
+from firmware_sim.runtime.clock import FakeClock
+from firmware_sim.runtime.scheduler import Scheduler, Task, TaskTableError
 
 
 class FakeCpu:

@@ -1,4 +1,4 @@
-"""The simulated sensors (firmware_sim.sensors) against their parameters.
+"""The simulated sensors (firmware_sim.sim.sensors) against their parameters.
 
 Statistics use fixed seeds and enough samples that the tolerances sit at about four standard errors.
 Expected values come from outside the models where possible: the ISA formula written out here,
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from firmware_sim import plant, sensors
-from firmware_sim.sensors import (EARTH_FIELD_NED_GAUSS, ArmEncoderModel, BaroModel, GpsModel, ImuModel, MagModel,
+from firmware_sim.sim import plant, sensors
+from firmware_sim.sim.sensors import (EARTH_FIELD_NED_GAUSS, ArmEncoderModel, BaroModel, GpsModel, ImuModel, MagModel,
                                   NormalStream, SensorSuite)
 from slidequad_fc.atmosphere import altitude_from_pressure_m
 from slidequad_fc.frames import euler_from_quat, quat_from_euler

@@ -13,8 +13,8 @@ import threading
 import pytest
 
 from firmware_sim import sitl_cli
-from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED
-from firmware_sim.scheduler import Task
+from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED
+from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc.messages import TrajectorySetpoint
 

@@ -10,8 +10,8 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.param_table import default_store
-from firmware_sim.state_file import FILE_NAME, LoadReport, VehicleStateFile
+from firmware_sim.emulator_params import default_store
+from firmware_sim.runtime.state_file import FILE_NAME, LoadReport, VehicleStateFile
 from slidequad_fc.mission_items import MissionItem, MissionStore
 from slidequad_fc.params import ParamDef, ParamStore
 

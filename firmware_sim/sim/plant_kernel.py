@@ -1,4 +1,4 @@
-"""Optional numba-compiled copy of the truth model (`firmware_sim.plant`): steps, ground and outputs.
+"""Optional numba-compiled copy of the truth model (`firmware_sim.sim.plant`): steps, ground and outputs.
 
 The pure-Python code of `Plant` (the closure of `_make_derivative`, `_step_reference`,
 `_ground_contact`, `_settle_on_ground`, `_outputs_reference`) is the reference; this module repeats

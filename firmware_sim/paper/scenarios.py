@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from firmware_sim.flight_record import FlightRecord
-from firmware_sim.scheduler import Task
+from firmware_sim.paper.flight_record import FlightRecord
+from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc.messages import ControlMode, TrajectorySetpoint
 from slidequad_fc.trajectories import PAPER_WAYPOINTS_M, FigureEight, WaypointSequencer, paper_to_ned

@@ -1,6 +1,6 @@
 """The vehicle side of the MAVLink parameter microservice: list, read by name or index, write.
 
-Same shape as the mission server (firmware_sim.mavlink_mission): no sockets or clocks of its own;
+Same shape as the mission server (firmware_sim.mavlink.mission): no sockets or clocks of its own;
 the link hands it each decoded message with the peer it came from (`handle`), calls `update` at
 its own rate for the paced list stream while `listing`, and gives it a `send(message, target)`;
 BROADCAST (None) means every peer. Its `now_us` is the vehicle's wall clock: the pacing protects
@@ -53,7 +53,7 @@ from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_service import BROADCAST, STATUSTEXT_MAX_BYTES, Partner, ProtocolServer, Send
+from firmware_sim.mavlink.service import BROADCAST, STATUSTEXT_MAX_BYTES, Partner, ProtocolServer, Send
 from slidequad_fc.params import ParamError, ParamStore
 
 PARAM_INTERVAL_US = 2_000

@@ -68,7 +68,7 @@ from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_service import BROADCAST, STATUSTEXT_MAX_BYTES, Partner, ProtocolServer, Send
+from firmware_sim.mavlink.service import BROADCAST, STATUSTEXT_MAX_BYTES, Partner, ProtocolServer, Send
 from slidequad_fc.mission_items import (Check, Mission, MissionItem, MissionStore, check_count,
                                         check_item, coordinate_to_float, coordinates_from_float, legacy_frame)
 

@@ -13,8 +13,8 @@ import sys
 from pathlib import Path
 
 from firmware_sim.cli_args import param_assignment
-from firmware_sim.paper_metrics import figure_eight_metrics, waypoint_metrics
-from firmware_sim.paper_scenarios import FEEDS, fly_figure_eight, fly_waypoints
+from firmware_sim.paper.metrics import figure_eight_metrics, waypoint_metrics
+from firmware_sim.paper.scenarios import FEEDS, fly_figure_eight, fly_waypoints
 from slidequad_fc.messages import ControlMode
 from slidequad_fc.params import ParamError
 
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"slidequad-paper: {exc}", file=sys.stderr)
         return 2
     if args.plot:
-        from firmware_sim.paper_plots import plot_figure_eight, plot_waypoints
+        from firmware_sim.paper.plots import plot_figure_eight, plot_waypoints
         plot = plot_waypoints if args.study == "waypoints" else plot_figure_eight
         for path in plot(runs, args.plot):
             print(f"wrote {path}", file=sys.stderr)

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from firmware_sim.flight_record import FlightRecord
-from firmware_sim.paper_scenarios import FigureEightRun, WaypointRun
+from firmware_sim.paper.flight_record import FlightRecord
+from firmware_sim.paper.scenarios import FigureEightRun, WaypointRun
 
 SETTLE_RADIUS_M = 0.10
 

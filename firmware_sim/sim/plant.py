@@ -20,7 +20,7 @@ weight the vehicle rests level (no sinking, no bouncing).
 
 Integration is fixed-step RK4 on 21 scalar states, written as plain float code: this runs at
 1 kHz and small numpy arrays cost ten times more here (see reference/physics-anchors.md section 4).
-That code is the reference. `PlantConfig.backend` may instead select `firmware_sim.plant_kernel`,
+That code is the reference. `PlantConfig.backend` may instead select `firmware_sim.sim.plant_kernel`,
 the same steps, ground and outputs compiled with numba, many times faster; "auto", the default,
 uses it whenever numba is installed. With the kernel the state lives in its buffer: `advance(n)`
 is one call whatever n, and `state`, `rotors` and `contact_dv_total_ned` become Python lists only
@@ -81,7 +81,7 @@ class PlantConfig:
     gravity_mps2: float = GRAVITY_MPS2
     step_us: int = 1000
     # integrator of `Plant.advance`: "python" (the reference code below), "numba" (the compiled copy
-    # in firmware_sim.plant_kernel; an error if numba is missing) or "auto" (numba when installed)
+    # in firmware_sim.sim.plant_kernel; an error if numba is missing) or "auto" (numba when installed)
     backend: str = "auto"
 
     def __post_init__(self):
@@ -123,7 +123,7 @@ class Plant:
                              math.exp(-self._step_s / config.motor_tau_s))
         self._arm_cmd_cell = [0.0, 0.0]  # read by the derivative closure
         self._derivative = self._make_derivative()
-        self._kernel = kernel = load_kernel("PlantConfig", config.backend, "firmware_sim.plant_kernel")
+        self._kernel = kernel = load_kernel("PlantConfig", config.backend, "firmware_sim.sim.plant_kernel")
         if kernel is not None:
             self._k_buf = kernel.make_buffer(
                 config.kf, config.km, config.gravity_mps2, self._mass, self._inv_mass, config.servo_wn_radps,

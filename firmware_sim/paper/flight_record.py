@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firmware_sim.hal import TruthSample
+from firmware_sim.sim.hal import TruthSample
 from slidequad_fc.messages import ActuatorCommand, TrajectorySetpoint
 
 COLUMNS = (

@@ -10,7 +10,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass
 
-from firmware_sim.plant import Plant
+from firmware_sim.sim.plant import Plant
 from slidequad_fc.frames import rotate_ned_to_body
 from slidequad_fc.messages import ActuatorCommand, ArmState, VehicleState
 

@@ -24,7 +24,7 @@ NEVER_US = 1 << 62  # a due time no clock reaches
 _AT_ONCE_US = -1  # the due time of a stream just (re)started: the next `due` sends it and sets its phase
 
 # ACTUATOR_OUTPUT_STATUS carries rotor speeds [rad/s] and arm displacements [m]; NAMED_VALUE_FLOAT
-# carries the arm displacements and the mass properties under the names in firmware_sim.mavlink_vehicle.
+# carries the arm displacements and the mass properties under the names in firmware_sim.mavlink.vehicle.
 NAMED_VALUES_ID = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
 
 _COMMON_GCS = {

@@ -14,7 +14,7 @@ from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_streams import DATA_STREAM_GROUPS
+from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS
 from slidequad_fc.commander import CommandResult
 from slidequad_fc.geodesy import GeodeticPoint
 

@@ -1,6 +1,7 @@
 """Every parameter of the emulator: the flight code's first, then the simulation's (SIM_)."""
 
-from firmware_sim import battery, firmware, plant, sensors
+from firmware_sim.runtime import firmware
+from firmware_sim.sim import battery, plant, sensors
 from slidequad_fc.param_table import FLIGHT_PARAMS
 from slidequad_fc.params import ParamStore
 

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from typing import Callable
 
-from firmware_sim.battery import BatteryModel
-from firmware_sim.bus import Bus
-from firmware_sim.hal import Hal
-from firmware_sim.scheduler import Task
-from firmware_sim.sensors import SensorSuite
-from firmware_sim.truth_feed import TruthFeed
+from firmware_sim.sim.battery import BatteryModel
+from firmware_sim.runtime.bus import Bus
+from firmware_sim.sim.hal import Hal
+from firmware_sim.runtime.scheduler import Task
+from firmware_sim.sim.sensors import SensorSuite
+from firmware_sim.sim.truth_feed import TruthFeed
 from slidequad_fc.airframe import Airframe
 from slidequad_fc.cascade import Cascade
 from slidequad_fc.commander import Commander, CommandResult

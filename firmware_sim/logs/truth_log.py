@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from firmware_sim.firmware import BASE_RATE_HZ, Firmware
-from firmware_sim.hal import Hal
+from firmware_sim.runtime.firmware import BASE_RATE_HZ, Firmware
+from firmware_sim.sim.hal import Hal
 
 COLUMNS = (
     "time_us", "armed", "on_ground", "ctrl_mode",

@@ -11,7 +11,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_streams import NAMED_VALUES_ID
+from firmware_sim.mavlink.streams import NAMED_VALUES_ID
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.messages import VehicleState
 

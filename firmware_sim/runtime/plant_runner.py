@@ -1,4 +1,4 @@
-"""Who steps the plant, and when: one runner per timing mode of `firmware_sim.pacing`.
+"""Who steps the plant, and when: one runner per timing mode of `firmware_sim.runtime.pacing`.
 
 Every runner has a `clock` for the scheduler, `start()`/`stop()`, a `meter` (the achieved factor)
 and `dilations` (how often a stall was too long to repay). The firmware sleeps on the clock until
@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import threading
 
-from firmware_sim.clock import LockstepClock, MonotonicClock
-from firmware_sim.hal import Hal
-from firmware_sim.pacing import FREE_RUNNING, LOCKSTEP, PACED, PaceMeter, WallPacer
+from firmware_sim.runtime.clock import LockstepClock, MonotonicClock
+from firmware_sim.sim.hal import Hal
+from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED, PaceMeter, WallPacer
 
 
 def _steps_to(plant, target_us: int) -> int:
@@ -102,7 +102,7 @@ class FreeRunningPlantThread:
 
 
 def make_plant_runner(hal: Hal, timing: str, speedup: float = 1.0):
-    """The runner of `timing` (see `firmware_sim.pacing`)."""
+    """The runner of `timing` (see `firmware_sim.runtime.pacing`)."""
     if timing == LOCKSTEP:
         return LockstepPlant(hal)
     if timing == PACED:

@@ -22,14 +22,14 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink_commands import FLIGHT_SW_VERSION, RELATIVE_INT_FRAMES, VEHICLE_UID, CommandHandler
-from firmware_sim.mavlink_link import Link, Peer
-from firmware_sim.mavlink_mission import BROADCAST, MissionServer
-from firmware_sim.mavlink_params import ParamServer
-from firmware_sim.mavlink_profiles import Profile
-from firmware_sim.mavlink_streams import DEFAULT_RATES_HZ, NEVER_US, StreamTable
-from firmware_sim.mavlink_telemetry import TelemetryBuilder
-from firmware_sim.scheduler import Task
+from firmware_sim.mavlink.commands import FLIGHT_SW_VERSION, RELATIVE_INT_FRAMES, VEHICLE_UID, CommandHandler
+from firmware_sim.mavlink.link import Link, Peer
+from firmware_sim.mavlink.mission import BROADCAST, MissionServer
+from firmware_sim.mavlink.params import ParamServer
+from firmware_sim.mavlink.profiles import Profile
+from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ, NEVER_US, StreamTable
+from firmware_sim.mavlink.telemetry import TelemetryBuilder
+from firmware_sim.runtime.scheduler import Task
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 
 LINK_RATE_HZ = 250  # both tasks: receive latency and the fastest stream (4 ms)
