@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         print("slidequad-sitl: --stats-after must be shorter than --duration", file=sys.stderr)
         return 2
     if args.count > 1:
-        return swarm.run(args)
+        return swarm.run(args, main)
     link = None if args.no_mavlink else LinkConfig(args.instance, args.profile, not args.no_default_links,
                                                    tuple(args.gcs), tuple(args.listen), tuple(args.tcp), tuple(args.api))
     state_dir = args.state_dir or default_state_dir(args.instance)

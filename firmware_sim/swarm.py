@@ -29,7 +29,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import TextIO
+from typing import Callable, TextIO
 
 from firmware_sim.compile_notice import compile_notice
 from firmware_sim.forked_process import ForkedProcess
@@ -116,8 +116,7 @@ def warm_up() -> None:
 class _Vehicle:
     """One forked child process and the threads copying its output, line by line, prefixed."""
 
-    def __init__(self, args: argparse.Namespace, k: int, lock: threading.Lock):
-        from firmware_sim import sitl_cli
+    def __init__(self, args: argparse.Namespace, k: int, lock: threading.Lock, vehicle_main: Callable[[list], int]):
         self.instance = args.instance + k
         self.system_id = self.instance + 1
         self.summary: dict | None = None
@@ -125,7 +124,7 @@ class _Vehicle:
         self._json = args.json_summary
         self._lock = lock
         argv = child_argv(args, k)
-        self.proc = ForkedProcess(lambda: sitl_cli.main(argv), reset_signals=tuple(FORWARDED))
+        self.proc = ForkedProcess(lambda: vehicle_main(argv), reset_signals=tuple(FORWARDED))
         self._readers = [threading.Thread(target=self._copy, args=(self.proc.stdout, sys.stdout, True), daemon=True),
                          threading.Thread(target=self._copy, args=(self.proc.stderr, sys.stderr, False), daemon=True)]
 
@@ -172,9 +171,10 @@ class _Vehicle:
 class Swarm:
     """Starts the vehicles, forwards signals, waits for all of them (see the module notes)."""
 
-    def __init__(self, args: argparse.Namespace):
+    def __init__(self, args: argparse.Namespace, vehicle_main: Callable[[list], int]):
         check(args)
         self.args = args
+        self._vehicle_main = vehicle_main
         self.vehicles: list[_Vehicle] = []
         self._lock = threading.Lock()
         self._stop_requested_at: float | None = None
@@ -202,7 +202,7 @@ class Swarm:
                 if self._stop_requested_at is not None:
                     break
                 try:
-                    vehicle = _Vehicle(args, k, self._lock)
+                    vehicle = _Vehicle(args, k, self._lock, self._vehicle_main)
                 except OSError as exc:  # no process to start: stop the ones that did start
                     self._say(f"cannot start vehicle {k + 1} of {args.count}: {exc}", sys.stderr)
                     self._forward(signal.SIGTERM, None)
@@ -258,9 +258,10 @@ class Swarm:
                       f"{others} other{'s' if others != 1 else ''} still running", sys.stderr)
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace, vehicle_main: Callable[[list], int]) -> int:
+    """Run `args.count` vehicles, each child calling `vehicle_main` (the single-vehicle CLI) with its argv."""
     try:
-        swarm = Swarm(args)
+        swarm = Swarm(args, vehicle_main)
     except SwarmError as exc:
         print(f"slidequad-sitl: {exc}", file=sys.stderr)
         return 2
