@@ -1,11 +1,57 @@
-"""Every parameter of the emulator: the flight code's first, then the simulation's (SIM_)."""
+"""Every parameter of the emulator, the flight code's and the simulation's (SIM_), in MAVLink index order.
 
-from firmware_sim.runtime import firmware
-from firmware_sim.sim import battery, plant, sensors
-from slidequad_fc.param_table import FLIGHT_PARAMS
-from slidequad_fc.params import ParamStore
+Each module declares its parameters in its own `PARAMS`; `INDEX_ROWS` is the one place that orders
+them. A row `(module, count)` takes the next `count` parameters of `module.PARAMS`, so a table's
+index order is the rows' order, not the order the modules happen to be listed in.
 
-ALL_PARAMS = FLIGHT_PARAMS + plant.PARAMS + sensors.PARAMS + firmware.PARAMS + battery.PARAMS
+The rule: new parameters append. Add a parameter at the end of its module's `PARAMS` and a row
+`(module, 1)` at the end of `INDEX_ROWS` (`index_order` refuses a table the rows do not cover
+exactly, and says which row to append): it takes the next free index and no other index moves, as
+ground stations cache the table by index. Never reorder, remove or grow a row in the middle.
+`tests/sim/test_param_index.py` checks the order against `tests/data/param_index.txt`; after
+appending, pin the new names too by regenerating that file:
+
+    .venv/bin/python -c "from firmware_sim.emulator_params import ALL_PARAMS; print(*(p.name for p in ALL_PARAMS), sep='\\n')" > tests/data/param_index.txt
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+from firmware_sim.sim import battery, plant, sensors, truth_feed
+from slidequad_fc import (attitude_control, cascade, commander, estimator, land_detector, navigation,
+                          position_control)
+from slidequad_fc.params import ParamDef, ParamStore
+
+INDEX_ROWS = (
+    (attitude_control, 19), (position_control, 11), (cascade, 5), (estimator, 18), (navigation, 13),
+    (commander, 4), (land_detector, 4),
+    (plant, 10), (sensors, 14), (truth_feed, 2), (battery, 5),
+    # new rows here, at the end
+)
+
+
+def index_order(rows) -> tuple[ParamDef, ...]:
+    """The parameters `rows` place, in index order. ValueError when a row asks for more parameters
+    than its module has left, or when the rows leave some of a module's out."""
+    placed: dict[ModuleType, int] = {}
+    table: list[ParamDef] = []
+    for module, count in rows:
+        start = placed.get(module, 0)
+        if start + count > len(module.PARAMS):
+            raise ValueError(f"{module.__name__}.PARAMS has {len(module.PARAMS)} parameters; the index rows "
+                             f"place {start + count}")
+        table.extend(module.PARAMS[start:start + count])
+        placed[module] = start + count
+    for module, count in placed.items():
+        if count < len(module.PARAMS):
+            raise ValueError(f"{module.__name__}.PARAMS has {len(module.PARAMS)} parameters; the index rows "
+                             f"place {count}: append the row ({module.__name__}, {len(module.PARAMS) - count}) "
+                             "at the end of INDEX_ROWS")
+    return tuple(table)
+
+
+ALL_PARAMS = index_order(INDEX_ROWS)
 
 
 def default_store() -> ParamStore:

@@ -23,18 +23,13 @@ from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.land_detector import LandDetector
 from slidequad_fc.messages import ActuatorCommand, TrajectorySetpoint, VehicleState, VehicleStatus
 from slidequad_fc.mission_items import MissionStore
-from slidequad_fc.params import ParamDef, ParamStore
+from slidequad_fc.params import ParamStore
 
 BASE_RATE_HZ = 1000      # the plant's step; the firmware's loops run on a 4 ms grid inside it
 ATTITUDE_RATE_HZ = 250   # IMU, estimator, attitude and arm loops (PX4 flies attitude at ~250 Hz)
 ARM_RATE_HZ = 250
 POSITION_RATE_HZ = 125   # every second attitude cycle
 BATTERY_RATE_HZ = 10
-
-PARAMS = (
-    ParamDef("SIM_TRUTH_EST", 0.0, 0.0, 1.0, "bool", "1: the controller flies on ground truth, not the EKF"),
-    ParamDef("SIM_TRUTH_NOISE", 0.0, 0.0, 20.0, "deg", "Uniform roll/pitch noise on truth (paper: 2)"),
-)
 
 SetpointSource = Callable[[int, VehicleState], TrajectorySetpoint]
 
