@@ -1,7 +1,10 @@
-"""What the estimator costs per simulated second at the firmware's rates, for each backend.
+"""What the estimator costs per simulated second at the firmware's rates, for each backend, and how
+accurate it is in flight.
 
     python bench/bench_estimator.py [--seconds S] [--repeats R] [--backend python|numba|both]
+                                    [--seed N] [--no-accuracy | --accuracy-only]
 
+Cost.
 The messages are those of a vehicle circling at 1 m/s, 1 m up, sampled by the simulated sensors at
 the firmware's rates and fed in its order (firmware_sim.runtime.firmware `_estimator`, then `_commander`):
 each 4 ms cycle update_imu, fuse_gps / fuse_baro / fuse_mag when a sample is new (GPS 10 Hz, baro
@@ -11,6 +14,18 @@ the same mix of calls in each) as a whole, for the total per simulated second as
 those chunks (robust to the preemptions of a shared machine), and once timing every call, for
 the median and mean of each and its share of a simulated second. Figures are medians over the
 repeats; the first second (alignment, the first fix) is left out.
+
+Accuracy (the README's estimator figures). Two flights through the whole runtime in lockstep
+(`firmware_sim.sitl.Sitl`, default parameters, `--seed`): 5 s armed at idle on the ground (the
+filter aligns and learns the gyro bias), take-off to 1 m, then 32 s of hover; and the same start,
+6 s of hover, then two laps of the paper's figure-eight (`slidequad_fc.trajectories.FigureEight`).
+The controller flies on ground truth with the paper's +-2 deg roll/pitch noise (SIM_TRUTH_EST=1,
+SIM_TRUTH_NOISE=2), so the flight does not depend on the filter, while the firmware's own EKF runs
+open loop on the simulated sensors, as always. A probe task after the control tasks compares the
+EKF's `vehicle_state` with the plant's truth at 50 Hz from take-off on: attitude error (the angle
+of q_est^-1 q_true), tilt error (the angle between the estimated and true gravity directions in
+body axes, heading left out), horizontal position, height and velocity errors, RMS and maximum.
+Prints the load average at the start and at the end.
 """
 
 from __future__ import annotations
@@ -21,18 +36,23 @@ import os
 import statistics
 import time
 
+from firmware_sim.runtime.firmware import ATTITUDE_RATE_HZ
+from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sim.sensors import PARAMS as SENSOR_PARAMS
 from firmware_sim.sim.sensors import SensorSuite
+from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc.estimator import PARAMS as ESTIMATOR_PARAMS
 from slidequad_fc.estimator import Estimator
-from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler
+from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_ned_to_body
 from slidequad_fc.geodesy import GeodeticPoint
-from slidequad_fc.messages import VehicleState
+from slidequad_fc.messages import TrajectorySetpoint, VehicleState
 from slidequad_fc.params import ParamStore
+from slidequad_fc.trajectories import FigureEight
 
 HOME = GeodeticPoint(47.397742, 8.545594, 488.0)
 SPEED_MPS, RADIUS_M = 1.0, 2.0
-CYCLE_US = 4000                      # the estimator task: 250 Hz
+CYCLE_US = 1_000_000 // ATTITUDE_RATE_HZ  # the estimator task's period (the task table's rate)
+# the sensor tasks and the commander (which asks the status) of firmware_sim.runtime.firmware: 50, 10, 25 Hz
 BARO_MAG_US, GPS_US, STATUS_US = 20_000, 100_000, 40_000
 SKIP_US = 1_000_000                  # alignment and the first fix: not the steady cost
 CHUNK_US = 200_000                   # a whole number of periods of every call
@@ -112,12 +132,92 @@ def _per_call_us(calls, backend: str) -> dict[str, list[float]]:
     return times
 
 
+# ----------------------------------------------------------------------------- accuracy in flight
+GROUND_S = 5.0                   # armed at idle on the ground before take-off
+PROBE_RATE_HZ = 50               # comparisons per second
+BELOW_GROUND = TrajectorySetpoint(0, (0.0, 0.0, 1.0))  # keeps the thrust below the weight
+HOVER = TrajectorySetpoint(0, (0.0, 0.0, -1.0))
+ERRORS = ("attitude_deg", "tilt_deg", "horizontal_m", "height_m", "velocity_mps")
+LEVEL = (1.0, 0.0, 0.0, 0.0)
+
+
+def _tilt_rad(a, b) -> float:
+    za, zb = rotate_ned_to_body(*a, 0.0, 0.0, 1.0), rotate_ned_to_body(*b, 0.0, 0.0, 1.0)
+    return math.acos(max(-1.0, min(1.0, sum(x * y for x, y in zip(za, zb)))))
+
+
+def _errors(est: VehicleState, true: VehicleState) -> tuple[float, ...]:
+    dot = abs(sum(x * y for x, y in zip(est.q, true.q)))
+    dp = [a - b for a, b in zip(est.position_ned_m, true.position_ned_m)]
+    dv = [a - b for a, b in zip(est.velocity_ned_mps, true.velocity_ned_mps)]
+    return (math.degrees(2.0 * math.acos(min(1.0, dot))), math.degrees(_tilt_rad(est.q, true.q)),
+            math.hypot(dp[0], dp[1]), abs(dp[2]), math.sqrt(sum(x * x for x in dv)),
+            math.degrees(_tilt_rad(LEVEL, true.q)))
+
+
+def fly(hover_s: float, laps: int, seed: int) -> list[tuple[float, ...]]:
+    """One flight (see the module's docstring); the errors of every probe tick after take-off."""
+    trajectory = FigureEight()
+    take_off_us = round(GROUND_S * 1e6)
+    tracking_us = take_off_us + round(hover_s * 1e6)
+    end_us = tracking_us + round(laps * trajectory.period_s * 1e6)
+    rows = []
+    with Sitl(SitlConfig(timing="lockstep", seed=seed, params={"SIM_TRUTH_EST": 1.0, "SIM_TRUTH_NOISE": 2.0})) as sitl:
+        bus = sitl.firmware.bus
+
+        def probe(now_us: int) -> None:
+            if now_us >= take_off_us:
+                rows.append(_errors(bus.latest("vehicle_state"), bus.latest("vehicle_state_groundtruth")))
+
+        def setpoint(now_us: int, state) -> TrajectorySetpoint:
+            if now_us >= tracking_us:
+                return trajectory.setpoint((now_us - tracking_us) * 1e-6, now_us)
+            return HOVER if now_us >= take_off_us else BELOW_GROUND
+        sitl.add_task(Task("accuracy_probe", probe, PROBE_RATE_HZ, 1000, 90))
+        sitl.firmware.setpoint_source = setpoint
+        sitl.run_for(CYCLE_US * 1e-6)
+        assert sitl.firmware.arm(sitl.now_us(), force=True).accepted  # before the EKF has aligned
+        sitl.run_until(end_us + 1)
+    return rows
+
+
+def accuracy(seed: int) -> None:
+    print(f"\nEKF accuracy in flight (seed {seed}, controller on truth + 2 deg noise, EKF open loop, "
+          f"from take-off, {PROBE_RATE_HZ} Hz)")
+    print(f"{'flight':22s} " + " ".join(f"{name + ' rms/max':>21s}" for name in ERRORS) + "  true tilt max deg")
+    for name, hover_s, laps in (("hover 32 s", 32.0, 0), ("figure-eight, 2 laps", 6.0, 2)):
+        rows = fly(hover_s, laps, seed)
+        columns = list(zip(*rows))
+        cells = []
+        for column in columns[:len(ERRORS)]:
+            rms = math.sqrt(statistics.fmean(x * x for x in column))
+            cells.append(f"{rms:.3f}/{max(column):.3f}")
+        print(f"{name:22s} " + " ".join(f"{cell:>21s}" for cell in cells) + f"  {max(columns[-1]):17.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per repeat")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--backend", choices=("python", "numba", "both"), default="both")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the accuracy flights")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--no-accuracy", action="store_true", help="time the estimator only")
+    which.add_argument("--accuracy-only", action="store_true", help="fly the accuracy flights only")
     args = parser.parse_args()
+    print(f"load average at start {_loadavg()}")
+    if not args.accuracy_only:
+        cost(args)
+    if not args.no_accuracy:
+        accuracy(args.seed)
+    print(f"load average at end {_loadavg()}")
+
+
+def _loadavg() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def cost(args) -> None:
     backends = ("python", "numba") if args.backend == "both" else (args.backend,)
     calls = _calls(args.seconds)
     counted_s = (args.seconds * 1e6 - SKIP_US) * 1e-6
@@ -130,8 +230,8 @@ def main() -> None:
             totals[backend].append(_per_second_us(calls, backend))
             runs[backend].append(_per_call_us(calls, backend))
     print(f"{args.repeats} repeats of {args.seconds:g} simulated s (the first {SKIP_US * 1e-6:g} s left out), "
-          f"firmware rates: update_imu and state 250 Hz, baro and mag 50 Hz, GPS 10 Hz, status 25 Hz; "
-          f"load average {os.getloadavg()[0]:.2f}")
+          f"firmware rates: update_imu and state {1_000_000 // CYCLE_US} Hz, baro and mag "
+          f"{1_000_000 // BARO_MAG_US} Hz, GPS {1_000_000 // GPS_US} Hz, status {1_000_000 // STATUS_US} Hz")
     for backend in backends:
         print(f"\nbackend {backend}")
         print(f"{'call':12s} {'calls/s':>8s} {'median us':>10s} {'mean us':>8s} {'us per sim s':>13s}")
@@ -143,7 +243,7 @@ def main() -> None:
             print(f"{name:12s} {len(samples[0]) / counted_s:8.0f} {median_us:10.2f} {mean_us:8.2f} {share:13.0f}")
         total = statistics.median(totals[backend])
         print(f"{'total':12s} {'':8s} {'':10s} {'':8s} {total:13.0f}   ({total * 1e-4:.2f} % of real time, "
-              f"{total * CYCLE_US * 1e-6:.1f} us per 4 ms cycle; repeats "
+              f"{total * CYCLE_US * 1e-6:.1f} us per {CYCLE_US / 1000:g} ms cycle; repeats "
               f"{min(totals[backend]):.0f}..{max(totals[backend]):.0f})")
 
 
