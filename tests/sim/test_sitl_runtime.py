@@ -11,12 +11,38 @@ import sys
 import threading
 
 import pytest
+from fake_wall import FakeWall
 
 from firmware_sim import sitl_cli
-from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED
+from firmware_sim.runtime import plant_runner
+from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED, WallPacer
 from firmware_sim.runtime.scheduler import Task
-from firmware_sim.sitl import Sitl, SitlConfig
+from firmware_sim.sitl import PACE_CHECK_RATE_HZ, Sitl, SitlConfig
 from slidequad_fc.messages import TrajectorySetpoint
+
+TRACE_RATE_HZ = 100
+
+
+def task_table_rates(sitl: Sitl, extra: dict[str, int] | None = None) -> dict[str, int]:
+    """Every task's rate [Hz] as the vehicle's task table declares it (not as the summary reports it):
+    the firmware's table, the vehicle's pace monitor, and the tasks a test added."""
+    rates = {task.name: task.rate_hz for task in sitl.firmware.tasks()}
+    rates["pace_monitor"] = PACE_CHECK_RATE_HZ
+    rates.update(extra or {})
+    return rates
+
+
+def assert_every_release_ran_once(summary: dict, rates: dict[str, int], seconds: float) -> None:
+    """Each task of the table ran once for each of its releases in [0, seconds) of a run from boot
+    (at 0, 1/rate, 2/rate, ...: rate x seconds of them, rounded up), at the table's rate, none skipped."""
+    by_task = {t["task"]: t for t in summary["tasks"]}
+    assert sorted(by_task) == sorted(rates)
+    duration_us = round(seconds * 1e6)
+    for name, rate_hz in rates.items():
+        task, period_us = by_task[name], 1_000_000 // rate_hz
+        releases = -(-duration_us // period_us)
+        assert (task["rate_hz"], task["runs"], task["skipped"]) == (rate_hz, releases, 0), task
+    assert summary["skipped_releases"] == 0
 
 
 def fly_and_trace(seed: int, seconds: float = 4.0, timing: str = LOCKSTEP, speedup: float = 1.0,
@@ -24,15 +50,16 @@ def fly_and_trace(seed: int, seconds: float = 4.0, timing: str = LOCKSTEP, speed
     """Arm on the estimator after 3 s on the ground, climb to 1 m, trace truth at 100 Hz."""
     trace = []
     with Sitl(SitlConfig(timing=timing, speedup=speedup, seed=seed)) as sitl:
-        sitl.add_task(Task("trace", lambda now: trace.append(tuple(sitl.plant.state)), 100, 500, 90))
+        sitl.add_task(Task("trace", lambda now: trace.append(tuple(sitl.plant.state)), TRACE_RATE_HZ, 500, 90))
         with during():
             sitl.run_for(3.0)
             sitl.firmware.setpoint_source = lambda now_us, state: TrajectorySetpoint(now_us, (0.3, 0.0, -1.0))
             sitl.firmware.arm(sitl.now_us())
             sitl.run_for(seconds)
         summary = sitl.summary()
-    assert summary["skipped_releases"] == 0
-    assert {t["task"]: t["runs"] for t in summary["tasks"]}["sensors_imu"] == 250 * (3 + seconds)
+        rates = task_table_rates(sitl, {"trace": TRACE_RATE_HZ})
+    assert summary["sim_time_s"] == 3 + seconds
+    assert_every_release_ran_once(summary, rates, 3 + seconds)
     return trace
 
 
@@ -91,6 +118,33 @@ def test_the_vehicle_boots_disarmed_at_rest_on_the_ground_and_the_estimator_alig
         assert max(abs(a - b) for a, b in zip(estimate.position_ned_m, truth.position_ned_m)) < 1.0
 
 
+def test_a_paced_run_releases_every_task_of_the_table_exactly_and_holds_the_factor_asked(monkeypatch):
+    # GIVEN the vehicle paced at 2x, its pacer and pace meter on a fake wall clock (wall time passes
+    #       only in the pacer's sleeps, so the run is exact and independent of the machine's load)
+    wall = FakeWall()
+    monkeypatch.setattr(plant_runner, "WallPacer", lambda speedup: WallPacer(speedup, wall, wall.sleep))
+    with Sitl(SitlConfig(timing=PACED, speedup=2.0, seed=2)) as sitl:
+        # WHEN it runs for 4 simulated seconds
+        sitl.run_for(4.0)
+        summary = sitl.summary()
+        rates = task_table_rates(sitl)
+        meter = sitl.runner.meter
+    # THEN every task of the table ran exactly rate x 4 s times, and not one release was skipped
+    assert summary["timing"] == PACED and summary["speedup_requested"] == 2.0
+    assert summary["sim_time_s"] == 4.0
+    assert_every_release_ran_once(summary, rates, 4.0)
+    # AND simulated time was held to the fake wall at 2x: 4 s took 2 s of wall time, less than the
+    #     lead the pacer allows (one quantum, plus the first 4 ms frame, which starts the pace unpaid),
+    #     slept a whole quantum at a time, never re-anchored
+    frame_ns = 4000 * 1000 // 2
+    assert 0 <= 2_000_000_000 - wall.ns < WallPacer.QUANTUM_NS + frame_ns
+    assert set(wall.slept_ns) == {WallPacer.QUANTUM_NS} and sum(wall.slept_ns) == wall.ns
+    assert summary["pace_dilations"] == 0
+    # AND the meter's achieved factor over its closed one-second wall window is the 2x asked for
+    #     (2.004: the unpaid first frame, 4 ms of simulated time, falls in that window)
+    assert meter.factor == pytest.approx(2.0, abs=0.005) and meter.slow_windows == 0
+
+
 def test_a_free_running_run_accounts_for_every_release_run_or_skipped():
     # GIVEN the stack free-running on the wall clock at 10x for one simulated second
     with Sitl(SitlConfig(timing=FREE_RUNNING, speedup=10.0, seed=2)) as sitl:
@@ -100,6 +154,9 @@ def test_a_free_running_run_accounts_for_every_release_run_or_skipped():
     #      skipped (none lost, none doubled), whatever the machine's load, and every task ran. A late tick
     #      near the end may also account for releases past the second, up to the run's end, which is read
     #      from the clock after the final sleep (a loaded machine may oversleep it by milliseconds).
+    #      How many are skipped depends on the load, so it is not bounded here: that the late path runs
+    #      every release it can and skips only missed ones is checked exactly on a fake clock
+    #      (tests/sim/test_scheduler.py), and a paced run's exact counts above.
     for task in summary["tasks"]:
         accounted = task["runs"] + task["skipped"]
         assert 1.0 * task["rate_hz"] - 1 <= accounted <= summary["sim_time_s"] * task["rate_hz"] + 1, task
