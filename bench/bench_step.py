@@ -24,6 +24,7 @@ import time
 from firmware_sim.emulator_params import default_store
 from firmware_sim.runtime.firmware import ARM_RATE_HZ, ATTITUDE_RATE_HZ, BASE_RATE_HZ, POSITION_RATE_HZ
 from firmware_sim.sim.hal import Hal
+from firmware_sim.sim.imu_truth import ImuReader
 from firmware_sim.sim.plant import Plant, PlantConfig
 from firmware_sim.sim.sensors import SensorSuite
 from slidequad_fc.airframe import Airframe
@@ -101,7 +102,7 @@ def _time_cycle(cycles: int, backend: str, in_flight: bool) -> tuple[float, floa
         rotors = (0.5 * w_h,) * 4  # idling on the ground: the contact acts at every step
     commands = [ActuatorCommand(0, rotors, (0.01 * (k % 2), 0.0), (0.0, 0.0, 0.0)) for k in range(2)]
     hal = Hal(plant)
-    reader = hal.imu_reader()
+    reader = ImuReader(hal)
     imu = SensorSuite(values, GeodeticPoint(47.397742, 8.545594, 488.0), 1).imu
     clock = time.perf_counter
     advance_s = read_s = imu_s = 0.0

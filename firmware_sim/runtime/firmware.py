@@ -11,6 +11,7 @@ from typing import Callable
 from firmware_sim.sim.battery import BatteryModel
 from firmware_sim.runtime.bus import Bus
 from firmware_sim.sim.hal import Hal
+from firmware_sim.sim.imu_truth import ImuReader
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sim.sensors import SensorSuite
 from firmware_sim.sim.truth_feed import TruthFeed
@@ -42,7 +43,7 @@ class Firmware:
         self.store = store
         values = store.values()
         self.hal = hal
-        self._imu_reader = hal.imu_reader()
+        self._imu_reader = ImuReader(hal)
         self.origin = home  # the estimator's local-frame origin; home itself is set at arming
         self.bus = Bus()
         self.sensors = SensorSuite(values, home, seed)

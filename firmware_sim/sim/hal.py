@@ -11,7 +11,6 @@ import threading
 from dataclasses import dataclass
 
 from firmware_sim.sim.plant import Plant
-from slidequad_fc.frames import rotate_ned_to_body
 from slidequad_fc.messages import ActuatorCommand, ArmState, VehicleState
 
 
@@ -36,13 +35,11 @@ class Hal:
         self._command: ActuatorCommand | None = None
 
     def sample_truth(self) -> TruthSample:
-        """A consistent snapshot; its specific force is the rotors' alone (see `ImuReader`)."""
+        """A consistent snapshot; its specific force is the rotors' alone (an accelerometer's view,
+        ground impulses included, is `firmware_sim.sim.imu_truth.ImuReader`)."""
         with self.lock:
             now_us, state, force, arm, rotors, on_ground, _ = self.plant.truth()
         return TruthSample(now_us, state, force, arm, rotors, on_ground)
-
-    def imu_reader(self) -> "ImuReader":
-        return ImuReader(self)
 
     def write_actuators(self, command: ActuatorCommand) -> None:
         self._command = command  # a reference swap is atomic; the plant latches it before its next step
@@ -56,31 +53,3 @@ class Hal:
                 self.plant.set_actuators(command.rotor_speed_radps, command.arm_displacement_m)
                 self._command = None
             self.plant.advance(steps)
-
-
-class ImuReader:
-    """An accelerometer's view of the truth: the specific force averaged over the interval since
-    this reader's previous sample, so the ground's impulses (touchdown, resting) are in it."""
-
-    def __init__(self, hal: Hal):
-        self._hal = hal
-        with hal.lock:
-            self._last_us, _, self._last_force, _, _, _, self._last_dv = hal.plant.truth()
-
-    def sample(self) -> TruthSample:
-        """The sample is stamped with the plant's time: in real time the reader's clock and the
-        plant's drift apart by a step or so, and an interval of no plant time repeats the last
-        reading (there is nothing new to average) instead of reading the rotors' force alone."""
-        hal = self._hal
-        with hal.lock:
-            now_us, state, force, arm, rotors, on_ground, dv_total = hal.plant.truth()
-        interval_s = (now_us - self._last_us) * 1e-6
-        if interval_s <= 0.0:
-            force = self._last_force
-        elif dv_total != self._last_dv:
-            before = self._last_dv
-            kick = rotate_ned_to_body(*state.q, (dv_total[0] - before[0]) / interval_s,
-                                      (dv_total[1] - before[1]) / interval_s, (dv_total[2] - before[2]) / interval_s)
-            force = (force[0] + kick[0], force[1] + kick[1], force[2] + kick[2])
-        self._last_us, self._last_dv, self._last_force = now_us, dv_total, force
-        return TruthSample(now_us, state, force, arm, rotors, on_ground)

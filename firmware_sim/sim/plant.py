@@ -149,7 +149,7 @@ class Plant:
         self._rotors = [0.0, 0.0, 0.0, 0.0]
         # every velocity change the ground has imposed, summed since boot [m/s, NED]: contact is an
         # instantaneous inelastic stop that no single instant shows, but an accelerometer integrating
-        # over its sample interval does see it (Hal.ImuReader turns it into specific force)
+        # over its sample interval does see it (imu_truth.ImuReader turns it into specific force)
         self._contact_dv = [0.0, 0.0, 0.0]
         self._rotor_cmd = (0.0, 0.0, 0.0, 0.0)
         self.on_ground = config.ground_enabled

@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 from firmware_sim.sim import sensors
+from firmware_sim.sim.imu_truth import ImuReader
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from firmware_sim.sim.sensors import ImuModel, SensorSuite
@@ -69,7 +70,7 @@ def _fly(hover_s: float, laps: int = 0, seed: int = 1, variants=None) -> dict[st
     tracking_us = take_off_us + round(hover_s * 1e6)
     end_us = tracking_us + round(laps * trajectory.period_s * 1e6)
     with Sitl(SitlConfig(timing="lockstep", seed=seed, params={"SIM_TRUTH_EST": 1.0, "SIM_TRUTH_NOISE": 2.0})) as sitl:
-        imu = sitl.hal.imu_reader()  # our own accelerometer view, ground impulses included
+        imu = ImuReader(sitl.hal)  # our own accelerometer view, ground impulses included
 
         def probe(t):
             sample = imu.sample()

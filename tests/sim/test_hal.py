@@ -1,5 +1,6 @@
-"""The HAL (firmware_sim.sim.hal): actuator latching, multi-step plant advances, truth samples and the
-accelerometer reader's view of the ground's impulses, on both plant backends."""
+"""The HAL (firmware_sim.sim.hal): actuator latching, multi-step plant advances and truth samples; and
+the accelerometer reader through it (firmware_sim.sim.imu_truth), its view of the ground's impulses;
+on both plant backends."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import math
 import pytest
 
 from firmware_sim.sim.hal import Hal, TruthSample
+from firmware_sim.sim.imu_truth import ImuReader
 from firmware_sim.sim.plant import Plant, PlantConfig
 from slidequad_fc.messages import ActuatorCommand
 
@@ -93,7 +95,7 @@ def test_imu_reader_in_flight_reads_the_rotor_force_alone(backend):
     hal = Hal(Plant(PlantConfig(backend=backend)))
     hal.plant.reset((0.0, 0.0, -5.0), rotor_speed_radps=(W_H,) * 4)
     hal.write_actuators(command((W_H,) * 4))
-    reader = hal.imu_reader()
+    reader = ImuReader(hal)
     for _ in range(10):
         hal.advance_plant(4)
         # WHEN the reader samples: THEN, with no ground impulse, it is the plain truth sample
@@ -104,7 +106,7 @@ def test_imu_reader_in_flight_reads_the_rotor_force_alone(backend):
 def test_imu_reader_resting_on_the_ground_reads_minus_g(backend):
     # GIVEN a plant at rest on the ground with the rotors stopped (their force is zero)
     hal = Hal(Plant(PlantConfig(backend=backend)))
-    reader = hal.imu_reader()
+    reader = ImuReader(hal)
     for _ in range(5):
         hal.advance_plant(4)
         # WHEN the reader samples every 4 ms
@@ -117,7 +119,7 @@ def test_imu_reader_resting_on_the_ground_reads_minus_g(backend):
 
 def test_imu_reader_repeats_its_reading_over_no_plant_time(backend):
     hal = Hal(Plant(PlantConfig(backend=backend)))
-    reader = hal.imu_reader()
+    reader = ImuReader(hal)
     hal.advance_plant(4)
     first = reader.sample()
     # WHEN it samples again before the plant has moved on
@@ -132,7 +134,7 @@ def test_imu_reader_sees_the_touchdown_as_a_deceleration(backend):
     # GIVEN a plant dropped from 0.5 m, rotors off
     hal = Hal(Plant(PlantConfig(backend=backend)))
     hal.plant.reset((0.0, 0.0, -0.5))
-    reader = hal.imu_reader()
+    reader = ImuReader(hal)
     readings = []
     while not hal.plant.on_ground:
         hal.advance_plant(4)
