@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from saved_figures import (annotations, assert_line, assert_line_3d, capture_saved_figures, horizontal_lines_y,
+                           legend_labels, lines, vertical_lines_x)
 
 from gcs_scripts import track_plots
 from gcs_scripts.track_plots import cross_track_m, plot_mission_track
@@ -106,19 +108,72 @@ def png_shape(path) -> tuple:
     return image.imread(path).shape
 
 
-def test_mission_track_figures(tmp_path):
-    paths = plot_mission_track(tmp_path / "report", PLANNED, flown_trace(), REACHED, "paper waypoints")
+def test_mission_track_figures(tmp_path, monkeypatch):
+    figures = capture_saved_figures(monkeypatch)
+    trace = flown_trace()
+    paths = plot_mission_track(tmp_path / "report", PLANNED, trace, REACHED, "paper waypoints")
     assert [p.name for p in paths] == ["track.png", "errors.png", "arms.png"]
     for p in paths:
         assert p.is_file() and p.parent == tmp_path / "report"
         height, width, channels = png_shape(p)
         assert height > 200 and width > 400 and channels in (3, 4)
+    assert sorted(figures) == ["arms.png", "errors.png", "track.png"]
+    north, east, down, t = trace["north_m"], trace["east_m"], trace["down_m"], trace["time_s"]
+
+    # track.png: plan view (east across, north up), 3-D view (N, E, up), altitude (up) against time
+    plan, view, alt = figures["track.png"].axes
+    assert figures["track.png"]._suptitle.get_text() == "paper waypoints: planned vs flown track"
+    drawn = lines(plan)
+    assert_line(drawn["planned"], PLANNED[:, 1], PLANNED[:, 0])
+    assert drawn["planned"].get_marker() == "o" and drawn["planned"].get_linestyle() == "--"
+    assert_line(drawn["flown"], east, north)
+    assert_line(drawn["start"], east[:1], north[:1])
+    assert_line(drawn["end"], east[-1:], north[-1:])
+    assert legend_labels(plan) == ["planned", "flown", "start", "end"]
+    assert (plan.get_xlabel(), plan.get_ylabel()) == ("y (east) [m]", "x (north) [m]")
+    # each waypoint is numbered by its row, at its (east, north)
+    assert annotations(plan) == {str(k): (e, n) for k, (n, e, _) in enumerate(PLANNED)}
+    drawn = lines(view)
+    assert_line_3d(drawn["planned"], PLANNED[:, 0], PLANNED[:, 1], -PLANNED[:, 2])
+    assert_line_3d(drawn["flown"], north, east, -down)
+    assert (view.get_xlabel(), view.get_ylabel(), view.get_zlabel()) == ("x (north) [m]", "y (east) [m]",
+                                                                          "z (up) [m]")
+    assert_line(lines(alt)["flown"], t, -down)
+    assert sorted(horizontal_lines_y(alt)) == [1.0, 2.0]  # the planned altitudes, once each
+    assert vertical_lines_x(alt) == [0.0, 10.0, 20.0, 30.0]  # MISSION_ITEM_REACHED, by seq
+    assert "reached" not in lines(alt)  # rows and seqs are not known to agree without waypoint_seqs
+    assert (alt.get_xlabel(), alt.get_ylabel()) == ("time [s]", "altitude (up) [m]")
+    assert legend_labels(alt) == ["flown", "planned altitudes"]
+
+    # errors.png: cross-track, distance to the current target, current seq (a step), against time
+    cross, target, seq = figures["errors.png"].axes
+    assert_line(lines(cross)["cross-track"], t, trace["cross_track_m"])
+    assert_line(lines(target)["to current target"], t, trace["target_distance_m"])
+    assert_line(lines(seq)["current item"], t, trace["current_seq"])
+    assert lines(seq)["current item"].get_drawstyle() == "steps-post"
+    assert [ax.get_ylabel() for ax in (cross, target, seq)] == ["cross-track [m]", "target distance [m]",
+                                                                "current seq"]
+    assert seq.get_xlabel() == "time [s]"
+    assert all(vertical_lines_x(ax) == [0.0, 10.0, 20.0, 30.0] for ax in (cross, target, seq))
+
+    # arms.png: dX in millimetres (NaN before the first report); dY, all unknown, says so
+    arm_x, arm_y = figures["arms.png"].axes
+    assert_line(lines(arm_x)["dX"], t, 1000.0 * trace["arm_x_m"])
+    assert lines(arm_y) == {} and [text.get_text() for text in arm_y.texts] == ["no data"]
+    assert (arm_x.get_ylabel(), arm_y.get_ylabel(), arm_y.get_xlabel()) == ("dX [mm]", "dY [mm]", "time [s]")
 
 
-def test_waypoint_seqs_number_the_markers(tmp_path):
-    paths = plot_mission_track(tmp_path, PLANNED, flown_trace(), {2: 0.0, 3: 10.0, 4: 20.0, 5: 30.0}, "takeoff first",
+def test_waypoint_seqs_number_the_markers(tmp_path, monkeypatch):
+    figures = capture_saved_figures(monkeypatch)
+    reached = {2: 0.0, 3: 10.0, 4: 20.0, 5: 30.0}
+    paths = plot_mission_track(tmp_path, PLANNED, flown_trace(), reached, "takeoff first",
                                waypoint_seqs=[2, 3, 4, 5])
     assert [p.name for p in paths] == ["track.png", "errors.png", "arms.png"]
+    plan, _, alt = figures["track.png"].axes
+    # THEN the markers carry the mission seqs, at the waypoints' coordinates
+    assert annotations(plan) == {str(seq): (e, n) for seq, (n, e, _) in zip([2, 3, 4, 5], PLANNED)}
+    # AND the altitude plot marks each waypoint's altitude at the time it was reached
+    assert_line(lines(alt)["reached"], [0.0, 10.0, 20.0, 30.0], -PLANNED[:, 2])
     with pytest.raises(ValueError, match="waypoint_seqs has 3 entries for 4 waypoints"):
         plot_mission_track(tmp_path, PLANNED, flown_trace(), {}, "x", waypoint_seqs=[1, 2, 3])
 
