@@ -14,11 +14,12 @@ Each group of signals has its own time base, because a tlog's messages arrive at
     heartbeat_time_s  armed (0/1)
     setpoint_time_s   sp_north_m sp_east_m sp_down_m (NaN where the vehicle has no setpoint)
 
-A truth.csv also has every one of its columns under its own name (true_*, arm_*_cmd_m, ...) and
-`time_s` (= time_us / 1e6, the vehicle's time since boot); all the group time keys are that same
-array. For a tlog the times are seconds since the log's first packet (of any system), taken from
-the logger's per-packet timestamps, and every key is present even when its message never came
-(empty arrays).
+A truth.csv is read by the names in its header, whatever their order: it must have the columns of
+`TRUTH_CSV_NEEDS`, and every column it has is returned under its own name (true_*, arm_*_cmd_m,
+...: the list is the vehicle's, see docs/flight_logs.md), with `time_s` (= time_us / 1e6, the
+vehicle's time since boot); all the group time keys are that same array. For a tlog the times are
+seconds since the log's first packet (of any system), taken from the logger's per-packet
+timestamps, and every key is present even when its message never came (empty arrays).
 """
 
 from __future__ import annotations
@@ -34,21 +35,17 @@ import numpy as np
 
 PLOT_EXTRA_HINT = "install the plot extra: pip install 'slidequad[plot]'"
 
-TRUTH_COLUMNS = (
-    "time_us", "armed", "on_ground", "ctrl_mode",
-    "true_north_m", "true_east_m", "true_down_m", "est_north_m", "est_east_m", "est_down_m",
-    "true_vn_mps", "true_ve_mps", "true_vd_mps", "est_vn_mps", "est_ve_mps", "est_vd_mps",
-    "true_roll_rad", "true_pitch_rad", "true_yaw_rad", "est_roll_rad", "est_pitch_rad", "est_yaw_rad",
-    "sp_north_m", "sp_east_m", "sp_down_m",
-    "rotor1_radps", "rotor2_radps", "rotor3_radps", "rotor4_radps",
-    "arm_x_m", "arm_y_m", "arm_x_cmd_m", "arm_y_cmd_m",
-)
-
 TIME_KEYS = ("position_time_s", "attitude_time_s", "actuator_time_s", "heartbeat_time_s", "setpoint_time_s")
 POSITION_KEYS = ("est_north_m", "est_east_m", "est_down_m", "est_vn_mps", "est_ve_mps", "est_vd_mps")
 ATTITUDE_KEYS = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad")
 ACTUATOR_KEYS = ("rotor1_radps", "rotor2_radps", "rotor3_radps", "rotor4_radps", "arm_x_m", "arm_y_m")
 SETPOINT_KEYS = ("sp_north_m", "sp_east_m", "sp_down_m")
+# What a truth.csv must have, found by the names in its header: the vehicle writes the file and owns
+# its columns (their order, and any more it adds: all are loaded, under their own names). These are
+# the time, every signal `load_log` returns for any log, and the truth next to each estimate.
+TRUTH_CSV_NEEDS = ("time_us", "armed", *POSITION_KEYS, *ATTITUDE_KEYS,
+                   *(f"true_{key.removeprefix('est_')}" for key in POSITION_KEYS + ATTITUDE_KEYS),
+                   *SETPOINT_KEYS, *ACTUATOR_KEYS)
 
 # MAVLink constants used here (common.xml), so this module needs no dialect at import time
 _MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -89,17 +86,18 @@ def _log_kind(path: Path) -> str:
     if suffix in (".tlog", ".mavlink", ".raw"):
         return "tlog"
     with path.open("rb") as f:
-        head = f.read(64)
+        head = f.read(4096)
     if len(head) > 8 and head[8] in (0xFD, 0xFE):  # 8-byte timestamp, then a MAVLink 2 / 1 magic byte
         return "tlog"
-    if head.lstrip().startswith(b"time_us"):
+    header = head.lstrip().split(b"\n", 1)[0]
+    if b"time_us" in (name.strip().strip(b'"') for name in header.split(b",")):
         return "csv"
-    raise ValueError(f"{path}: neither a truth.csv (header starting 'time_us,') nor a MAVLink .tlog")
+    raise ValueError(f"{path}: neither a truth.csv (a header naming time_us) nor a MAVLink .tlog")
 
 
 def _check_header(path: Path, header_line: str) -> list[str]:
     names = [name.strip().strip('"') for name in header_line.strip().split(",")]
-    missing = [name for name in TRUTH_COLUMNS if name not in names]
+    missing = [name for name in TRUTH_CSV_NEEDS if name not in names]
     if missing:
         raise ValueError(f"{path}: not a truth.csv, missing columns: {', '.join(missing)}")
     duplicated = sorted({name for name in names if names.count(name) > 1})
@@ -150,7 +148,7 @@ def _load_csv_slowly(path: Path, names: list[str]) -> dict[str, np.ndarray] | No
         try:
             columns[name] = np.array([float(c) if c else math.nan for c in cells])
         except ValueError:
-            if name in TRUTH_COLUMNS and name != "ctrl_mode":
+            if name in TRUTH_CSV_NEEDS:
                 bad = next(c for c in cells if c and not _is_float(c))
                 raise ValueError(f"{path}: column {name} is not numeric (e.g. {bad!r})") from None
             columns[name] = np.array(cells)

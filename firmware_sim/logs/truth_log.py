@@ -4,7 +4,8 @@ What the tlog cannot show: the real state of the vehicle. Each row pairs a fresh
 the HAL with what the firmware's bus holds at that tick (estimate, status, setpoint, actuator
 command), so estimator and controller errors can be plotted directly. Floats get 9 significant
 digits (0.1 mm at 10 km; the exact `repr` would triple the formatting cost, the bulk of a row's).
-Columns: `COLUMNS`; units and frames in docs/flight_logs.md.
+Columns: `COLUMNS`, declared here only: the header line names them, and readers (the ground
+station's `gcs_scripts.log_plots`) find them by those names. Units and frames in docs/flight_logs.md.
 """
 
 from __future__ import annotations

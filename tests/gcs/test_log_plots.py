@@ -16,7 +16,7 @@ from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs_scripts import log_plots
-from gcs_scripts.log_plots import TRUTH_COLUMNS, load_log, plot_log
+from gcs_scripts.log_plots import TRUTH_CSV_NEEDS, load_log, plot_log
 
 LOG_START_US = 1_700_000_000_000_000  # a tlog's timestamps are wall-clock microseconds
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -57,7 +57,11 @@ def circle_rows(n: int = 400, dt_s: float = 0.01) -> list[dict]:
     return rows
 
 
-def write_csv(path, rows, columns=TRUTH_COLUMNS, cell=repr) -> None:
+# the columns of a truth.csv as the vehicle writes them (the reader takes them by name: this is a sample)
+COLUMNS = tuple(circle_rows(1)[0])
+
+
+def write_csv(path, rows, columns=COLUMNS, cell=repr) -> None:
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(columns)
@@ -70,7 +74,7 @@ def test_truth_csv_loads_exactly(tmp_path):
     path = tmp_path / "truth.csv"
     write_csv(path, rows)
     data = load_log(path)
-    for column in TRUTH_COLUMNS:
+    for column in COLUMNS:
         expected = np.array([float(r[column]) for r in rows])
         np.testing.assert_array_equal(data[column], expected, err_msg=column)
     np.testing.assert_array_equal(data["time_s"], np.array([r["time_us"] for r in rows]) * 1e-6)
@@ -97,10 +101,10 @@ def test_truth_csv_with_blank_cells_text_mode_and_a_line_being_written(tmp_path)
 
 def test_truth_csv_of_100k_rows_loads_fast(tmp_path):
     n = 100_000
-    table = np.random.default_rng(1).normal(size=(n, len(TRUTH_COLUMNS)))
+    table = np.random.default_rng(1).normal(size=(n, len(COLUMNS)))
     table[:, 0] = np.arange(n) * 4000
     path = tmp_path / "truth.csv"
-    np.savetxt(path, table, delimiter=",", header=",".join(TRUTH_COLUMNS), comments="", fmt="%.6f")
+    np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.6f")
     start = time.perf_counter()
     data = load_log(path)
     assert time.perf_counter() - start < 5.0
@@ -109,11 +113,30 @@ def test_truth_csv_of_100k_rows_loads_fast(tmp_path):
 
 
 def test_truth_csv_missing_columns_are_named(tmp_path):
-    columns = [c for c in TRUTH_COLUMNS if c not in ("est_yaw_rad", "arm_y_cmd_m")]
+    columns = [c for c in COLUMNS if c not in ("true_east_m", "est_yaw_rad", "arm_y_cmd_m")]
     path = tmp_path / "truth.csv"
     write_csv(path, circle_rows(5), columns=columns)
-    with pytest.raises(ValueError, match="missing columns: est_yaw_rad, arm_y_cmd_m"):
+    # arm_y_cmd_m is not needed: only the needed ones are named
+    with pytest.raises(ValueError, match="missing columns: est_yaw_rad, true_east_m$"):
         load_log(path)
+
+
+def test_truth_csv_columns_are_read_by_their_header_names(tmp_path):
+    # GIVEN a truth.csv of a later vehicle: columns in another order, one more, the optional ones left out
+    rows = circle_rows(30)
+    for r in rows:
+        r["battery_v"] = 16.8
+    optional = {"on_ground", "ctrl_mode", "arm_x_cmd_m", "arm_y_cmd_m"}
+    columns = sorted(set(COLUMNS) - optional) + ["battery_v"]
+    assert columns[0] != "time_us" and set(TRUTH_CSV_NEEDS) <= set(columns)
+    path = tmp_path / "truth.log"  # no .csv: recognised by its header
+    write_csv(path, rows, columns=columns)
+    # WHEN the ground station loads it THEN every column comes back under its name
+    data = load_log(path)
+    for column in columns:
+        np.testing.assert_array_equal(data[column], [float(r[column]) for r in rows], err_msg=column)
+    assert not optional & set(data)
+    np.testing.assert_array_equal(data["time_s"], np.array([r["time_us"] for r in rows]) * 1e-6)
 
 
 def test_truth_csv_with_a_non_numeric_value_names_the_column(tmp_path):
@@ -131,7 +154,7 @@ def test_empty_and_garbage_files_give_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="empty"):
         load_log(empty)
     header_only = tmp_path / "header.csv"
-    header_only.write_text(",".join(TRUTH_COLUMNS) + "\n")
+    header_only.write_text(",".join(COLUMNS) + "\n")
     with pytest.raises(ValueError, match="no data rows"):
         load_log(header_only)
     text = tmp_path / "notes.csv"

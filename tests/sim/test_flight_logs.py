@@ -16,6 +16,7 @@ import sys
 from datetime import datetime
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -205,6 +206,16 @@ def test_the_truth_columns_are_what_the_plant_reports(flight):
         assert logged == pytest.approx(plant, rel=1e-8, abs=1e-12)  # 9 significant digits
 
 
+def test_the_ground_station_reads_every_column_by_the_header_the_vehicle_writes(flight):
+    # gcs_scripts may not import the emulator: the header is the contract, the writer owns the columns
+    from gcs_scripts.log_plots import load_log
+    path = flight["run_dir"] / "truth.csv"
+    data = load_log(path)
+    _, rows = read_truth(path)
+    for name in COLUMNS:
+        np.testing.assert_array_equal(data[name], [r[name] for r in rows], err_msg=name)
+
+
 # ------------------------------------------------------------------------------ run directories and the CLI
 def test_run_directories_are_named_by_time_and_never_reused(tmp_path):
     when = datetime(2024, 5, 17, 9, 3, 7)
@@ -266,9 +277,3 @@ def test_the_library_refuses_a_bad_log_rate_before_writing_anything(tmp_path):
     with pytest.raises(ValueError, match="must divide the firmware's 1000 Hz"):
         Sitl(SitlConfig(timing="lockstep", log_dir=tmp_path / "logs", log_rate_hz=300))
     assert not (tmp_path / "logs").exists()
-
-
-def test_the_ground_station_reads_exactly_the_columns_the_vehicle_writes():
-    # gcs_scripts may not import the emulator, so it keeps its own copy of the header
-    from gcs_scripts.log_plots import TRUTH_COLUMNS
-    assert tuple(TRUTH_COLUMNS) == COLUMNS
