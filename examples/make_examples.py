@@ -23,10 +23,10 @@ from pathlib import Path
 from pymavlink import mavextra
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs_scripts.fly_mission import PAPER_WAYPOINTS_NEU_M
 from gcs_scripts.plan_files import Plan, PlanItem, write_plan
 
 HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home, Zurich: lat_deg, lon_deg, alt_m AMSL
-PAPER_WAYPOINTS_NEU_M = ((1.0, 1.0, 1.0), (1.0, 2.0, 2.0), (2.0, 2.0, 1.0), (2.0, 3.0, 2.0))
 FIGURE_EIGHT_NORTH_M, FIGURE_EIGHT_EAST_M, FIGURE_EIGHT_UP_M = 1.0, 0.5, 1.0
 FIGURE_EIGHT_SEGMENTS = 24  # a 6.1 m lap: 0.25 m legs on average, 0.36 m at most
 GROUND_SPEED = 1  # DO_CHANGE_SPEED param1: speed type ground speed

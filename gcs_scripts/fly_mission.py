@@ -20,6 +20,8 @@ from gcs_scripts import mission_flight
 from gcs_scripts.mission_flight import MissionTracker
 from gcs_scripts.plan_files import PlanItem
 
+# the paper's waypoint study, (north, east, up) metres from home: the ground station's copy of the
+# flight code's PAPER_WAYPOINTS_M (it may not import the flight code; tests/gcs/test_paper_waypoints.py)
 PAPER_WAYPOINTS_NEU_M = ((1.0, 1.0, 1.0), (1.0, 2.0, 2.0), (2.0, 2.0, 1.0), (2.0, 3.0, 2.0))
 
 

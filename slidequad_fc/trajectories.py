@@ -1,8 +1,8 @@
 """Reference trajectories of the paper's two studies, as setpoint generators.
 
-Paper coordinates (x, y, z) with z up are mapped to NED as (north, east, -up): the waypoints
-(1,1,1) (1,2,2) (2,2,1) (2,3,2) m become NED (1,1,-1) (1,2,-2) (2,2,-1) (2,3,-2). The mapping is
-a mirror image of the paper's ENU picture, which the symmetric plus frame flies identically.
+Paper coordinates (x, y, z) with z up are mapped to NED as (north, east, -up) (`paper_to_ned`): a
+waypoint (x, y, z) of `PAPER_WAYPOINTS_M` is flown x north, y east and z up from home. The mapping
+is a mirror image of the paper's ENU picture, which the symmetric plus frame flies identically.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 from slidequad_fc.messages import TrajectorySetpoint
 
+# the paper's waypoint study, (x, y, z up) metres; the ground station's demo mission has them too
+# (gcs_scripts.fly_mission.PAPER_WAYPOINTS_NEU_M, pinned equal by tests/gcs/test_paper_waypoints.py)
 PAPER_WAYPOINTS_M = ((1.0, 1.0, 1.0), (1.0, 2.0, 2.0), (2.0, 2.0, 1.0), (2.0, 3.0, 2.0))
 
 

@@ -1,9 +1,10 @@
 """A mission flight with the real MAVSDK client (mavsdk >= 4: the C++ library through `mavsdk.asyncio`).
 
-Only MAVLink crosses this boundary: nothing here imports the emulator. Every wait is bounded
-(`asyncio.wait_for`, wall-clock seconds; the vehicle may run faster than real time) and raises
-`FlightError` saying what was expected and what was seen last, never hangs. `fly()` returns a
-`FlightReport`; the test decides what it must contain.
+Only MAVLink crosses this boundary: nothing here imports the emulator (the paper's waypoints are
+the ground station's, from `gcs_scripts.fly_mission`). Every wait is bounded (`asyncio.wait_for`,
+wall-clock seconds; the vehicle may run faster than real time) and raises `FlightError` saying
+what was expected and what was seen last, never hangs. `fly()` returns a `FlightReport`; the test
+decides what it must contain.
 
 What MAVSDK's mission plugin puts on the wire for a `MissionItem` (MAVSDK
 src/mavsdk/plugins/mission/mission_impl.cpp, `convert_to_int_items`; sniffed from 4.1.0): a
@@ -33,8 +34,7 @@ from mavsdk.logging import log_subscribe, log_unsubscribe
 from mavsdk.plugins.telemetry import FlightMode, LandedState
 from pymavlink import mavextra
 
-# the paper's waypoints, (north, east, up) metres from home
-PAPER_WAYPOINTS_NEU_M = ((1.0, 1.0, 1.0), (1.0, 2.0, 2.0), (2.0, 2.0, 1.0), (2.0, 3.0, 2.0))
+from gcs_scripts.fly_mission import PAPER_WAYPOINTS_NEU_M
 
 MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3

@@ -37,12 +37,12 @@ if importlib.util.find_spec("MAVProxy") is None or importlib.util.find_spec("MAV
 
 from pymavlink import mavextra, mavutil  # noqa: E402
 
+from gcs_scripts.fly_mission import PAPER_WAYPOINTS_NEU_M  # noqa: E402
 from mavproxy_driver import MavproxyDriver, MavproxyError  # noqa: E402
 
 mavlink = mavutil.mavlink
 
 HOME = (47.397742, 8.545594, 488.0)  # slidequad-sitl's default home (lat, lon, alt AMSL)
-PAPER_WAYPOINTS_NEU_M = ((1.0, 1.0, 1.0), (1.0, 2.0, 2.0), (2.0, 2.0, 1.0), (2.0, 3.0, 2.0))
 ACCEPTANCE_M = 0.3
 CASE_BUDGET_S = 90.0  # wall seconds per profile (a good run takes 10-45 s); both stay under 240 s
 
