@@ -22,20 +22,20 @@ link sends it, so refusals are not also queued as events):
 
 Landed, as the land detector reports it, drives three things: a landed vehicle whose mode does not
 ask to climb rests on the ground (`PathFollower.rest_on_ground`); takeoff and touchdown are noted
-(events, STATUSTEXT); and an armed vehicle landed for COM_DISARM_LAND after a flight, or for
+(events, and a StatusText); and an armed vehicle landed for COM_DISARM_LAND after a flight, or for
 COM_DISARM_PRFLT after arming without one, is disarmed (PX4's auto-disarm, in any mode).
 
 Home: taken from the estimate when it first becomes valid (`note_estimate`) and again at every
 arming (PX4), unless set by `set_home` (DO_SET_HOME), which sticks. Speeds set by `change_speed` (or a mission's DO_CHANGE_SPEED) hold until changed again or
 the vehicle disarms.
 
-Events, drained with `pop_events()`, for the telemetry layer:
-    ("mission_current", seq)         the current mission item changed
-    ("mission_item_reached", seq)    MISSION_ITEM_REACHED
-    ("status_text", severity, text)  STATUSTEXT (MAV_SEVERITY_*)
-    ("home", HomePosition)           home was set (send HOME_POSITION)
-    ("landed",)                      touchdown after a flight
-    ("disarmed", reason)             the commander disarmed (the runtime stops the motors)
+Events (slidequad_fc.events), drained with `pop_events()` in the order they happened:
+    MissionCurrentChanged(seq)       the current mission item changed
+    MissionItemReached(seq)          the mission reached an item
+    StatusText(severity, text)       a line for the operator
+    HomeChanged(home)                home was set
+    Landed()                         touchdown after a flight
+    Disarmed(reason)                 the commander disarmed (the runtime stops the motors)
 """
 
 from __future__ import annotations
@@ -45,13 +45,13 @@ import math
 from enum import IntEnum
 from typing import NamedTuple
 
-from pymavlink.dialects.v20 import common as mavlink
-
+from slidequad_fc.events import Disarmed, Event, HomeChanged, Landed, Severity, StatusText
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
-from slidequad_fc.land_detector import FlightPhase, mav_landed_state
+from slidequad_fc.land_detector import FlightPhase, LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, TrajectorySetpoint, VehicleState
-from slidequad_fc.mission_executor import MissionExecutor, MissionRequest
+from slidequad_fc.mission_executor import MissionExecutor, MissionRequest, MissionState
 from slidequad_fc.mission_items import MissionStore
+from slidequad_fc.mission_protocol import SpeedType
 from slidequad_fc.navigation import (MotionLimits, PathFollower, SpeedLimits, apply_speed_change,
                                      within)
 from slidequad_fc.params import ParamDef
@@ -104,7 +104,7 @@ class Commander:
         self._home: HomePosition | None = None
         self._rtl_phase = _RtlPhase.CLIMB
         self._state: VehicleState | None = None
-        self._events: list[tuple] = []
+        self._events: list[Event] = []
 
     def set_params(self, v: dict[str, float]) -> None:
         """Re-read the tunables; a cruise speed not overridden by a speed change follows its parameter."""
@@ -152,15 +152,15 @@ class Commander:
         return self._follower.speeds
 
     @property
-    def landed_state(self) -> int:
-        """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
-        return mav_landed_state(self._landed, self._flight_phase())
+    def landed_state(self) -> LandedState:
+        """Where the vehicle is with respect to the ground (EXTENDED_SYS_STATE on the link)."""
+        return landed_state_of(self._landed, self._flight_phase())
 
-    def mission_status(self) -> tuple[int, int]:
-        """(MISSION_STATE, mission_mode) for MISSION_CURRENT: mode 1 in MISSION, 2 suspended."""
-        return self._executor.mission_state, 1 if self._nav_state is NavState.MISSION else 2
+    def mission_status(self) -> tuple[MissionState, bool]:
+        """How far the plan has been flown, and whether the vehicle is in MISSION (else it is suspended)."""
+        return self._executor.mission_state, self._nav_state is NavState.MISSION
 
-    def pop_events(self) -> list[tuple]:
+    def pop_events(self) -> list[Event]:
         self._drain_executor()
         events, self._events = self._events, []
         return events
@@ -184,7 +184,7 @@ class Commander:
         if self._nav_state is NavState.MISSION:
             if self._home is None:  # forced without a position: nothing to measure altitudes from
                 self._nav_state = NavState.HOLD
-                self._status(mavlink.MAV_SEVERITY_WARNING, "Mission not started: no home position")
+                self._status(Severity.WARNING, "Mission not started: no home position")
             else:
                 self._start_mission()
         return ACCEPTED
@@ -215,7 +215,7 @@ class Commander:
         self._leave_mission()
         self._nav_state = NavState.HOLD
         self._follower.set_speeds(self._default_speeds)
-        self._events.append(("disarmed", reason))
+        self._events.append(Disarmed(reason))
 
     # ------------------------------------------------------------------ modes and commands
     def set_nav_mode(self, mode: NavState, now_us: int) -> CommandResult:
@@ -285,7 +285,7 @@ class Commander:
         return ACCEPTED
 
     def change_speed(self, now_us: int, speed_mps: float,
-                     speed_type: int = mavlink.SPEED_TYPE_GROUNDSPEED) -> CommandResult:
+                     speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
         """DO_CHANGE_SPEED: ground/air speed sets the cruise, climb/descent the vertical speeds."""
         try:
             speeds = apply_speed_change(self._follower.speeds, self._default_speeds, speed_type, speed_mps,
@@ -359,7 +359,7 @@ class Commander:
 
     def _publish_home(self, home: HomePosition) -> None:
         self._home = home
-        self._events.append(("home", home))
+        self._events.append(HomeChanged(home))
 
     # ------------------------------------------------------------------ the cycle
     def update(self, now_us: int, state: VehicleState, landed: bool) -> TrajectorySetpoint | None:
@@ -382,16 +382,16 @@ class Commander:
             if self._armed and landed:
                 self._landed_since_us = now_us
                 if self._airborne_since_arming:
-                    self._events.append(("landed",))
-                    self._status(mavlink.MAV_SEVERITY_INFO, "Landing detected")
+                    self._events.append(Landed())
+                    self._status(Severity.INFO, "Landing detected")
             elif self._armed:
                 self._airborne_since_arming = True
-                self._status(mavlink.MAV_SEVERITY_INFO, "Takeoff detected")
+                self._status(Severity.INFO, "Takeoff detected")
         if self._armed and self._landed:
             timeout_s = self._disarm_land_s if self._airborne_since_arming else self._disarm_preflight_s
             if timeout_s > 0.0 and now_us - self._landed_since_us >= timeout_s * 1e6:
                 reason = "auto: landed" if self._airborne_since_arming else "auto: no takeoff"
-                self._status(mavlink.MAV_SEVERITY_INFO, f"Disarmed ({reason})")
+                self._status(Severity.INFO, f"Disarmed ({reason})")
                 self._disarm(reason)
 
     def _progress(self, now_us: int, state: VehicleState) -> None:
@@ -399,7 +399,7 @@ class Commander:
         if nav is NavState.TAKEOFF:
             if self._follower.arrived and self._at(self._follower.position_ned_m, state, math.inf):
                 self._nav_state = NavState.HOLD
-                self._status(mavlink.MAV_SEVERITY_INFO, "Takeoff complete, holding")
+                self._status(Severity.INFO, "Takeoff complete, holding")
         elif nav is NavState.RTL and not self._landed:  # landed: nothing to return from, it rests
             self._progress_rtl(state)
         elif nav is NavState.MISSION:
@@ -431,7 +431,7 @@ class Commander:
         else:
             self._rtl_phase = _RtlPhase.LAND
             follower.descend(self._land_speed_mps)
-            self._status(mavlink.MAV_SEVERITY_INFO, "RTL: landing")
+            self._status(Severity.INFO, "RTL: landing")
 
     def _wants_flight(self) -> bool:
         if self._nav_state is NavState.TAKEOFF:
@@ -451,5 +451,5 @@ class Commander:
     def _at(self, point, state: VehicleState, horizontal_m: float) -> bool:
         return within(point, state.position_ned_m, horizontal_m, self._altitude_acceptance_m)
 
-    def _status(self, severity: int, text: str) -> None:
-        self._events.append(("status_text", severity, text))
+    def _status(self, severity: Severity, text: str) -> None:
+        self._events.append(StatusText(severity, text))

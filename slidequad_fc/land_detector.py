@@ -13,16 +13,15 @@ Landed once all of these have held for LNDMC_TRIG_TIME:
 Airborne as soon as one fails: a takeoff must not wait for a timer. Disarmed means landed (rotors
 stopped: on the ground, or about to be).
 
-`mav_landed_state` turns the verdict and the commander's phase into MAV_LANDED_STATE for
-EXTENDED_SYS_STATE, as PX4 does (taking off and landing are in the air, in a phase that says so).
+`landed_state_of` turns the verdict and the commander's phase into the vehicle's LandedState (the
+link sends it as EXTENDED_SYS_STATE's MAV_LANDED_STATE), as PX4 does: taking off and landing are
+in the air, in a phase that says so.
 """
 
 from __future__ import annotations
 
 import math
-from enum import IntEnum
-
-from pymavlink.dialects.v20 import common as mavlink
+from enum import Enum, IntEnum
 
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.messages import VehicleState
@@ -37,21 +36,30 @@ PARAMS = (
 
 
 class FlightPhase(IntEnum):
-    """What the commander is doing with the vehicle's height, for MAV_LANDED_STATE."""
+    """What the commander is doing with the vehicle's height, for the LandedState."""
 
     CRUISE = 0
     TAKEOFF = 1
     LANDING = 2
 
 
-def mav_landed_state(landed: bool, phase: FlightPhase) -> int:
+class LandedState(Enum):
+    """Where the vehicle is with respect to the ground, as reported to the operator."""
+
+    ON_GROUND = "on ground"
+    IN_AIR = "in air"
+    TAKEOFF = "taking off"
+    LANDING = "landing"
+
+
+def landed_state_of(landed: bool, phase: FlightPhase) -> LandedState:
     if landed:
-        return mavlink.MAV_LANDED_STATE_ON_GROUND
+        return LandedState.ON_GROUND
     if phase is FlightPhase.TAKEOFF:
-        return mavlink.MAV_LANDED_STATE_TAKEOFF
+        return LandedState.TAKEOFF
     if phase is FlightPhase.LANDING:
-        return mavlink.MAV_LANDED_STATE_LANDING
-    return mavlink.MAV_LANDED_STATE_IN_AIR
+        return LandedState.LANDING
+    return LandedState.IN_AIR
 
 
 class LandDetector:

@@ -9,7 +9,7 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
   used (PX4 multicopter). Already higher: done at once (a takeoff never descends).
 - NAV_WAYPOINT: fly a straight leg to the point. Reached when the setpoint has stopped on it and
   the vehicle is within param2 horizontally (0 or NaN: NAV_ACC_RAD) and NAV_MC_ALT_RAD
-  vertically; MISSION_ITEM_REACHED then, and the next item after param1 s of hold (NaN: 0).
+  vertically; MissionItemReached then, and the next item after param1 s of hold (NaN: 0).
   param4 yaw in degrees; NaN keeps the yaw held (not "face the direction of travel": the
   sliding-arm study compares attitudes, and a heading that follows the path would change them).
   Legs stop on every waypoint (no corner cutting), so the path is the polyline of the plan.
@@ -18,12 +18,12 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
   reached on touchdown. A landing ends the mission (the commander disarms after COM_DISARM_LAND).
 - NAV_RETURN_TO_LAUNCH: reached at once; the mission ends and the commander switches to RTL (PX4).
 - DO_CHANGE_SPEED: param1 speed type, param2 m/s (-1 no change, -2 default), from the next leg
-  on (or the current one, slowing at the deceleration limit). Invalid values: STATUSTEXT, ignored.
+  on (or the current one, slowing at the deceleration limit). Invalid values: a StatusText, ignored.
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
   times. Counters restart with a new plan, a mission start, a restart after completion, or a
   set-current that asks for it (DO_SET_MISSION_CURRENT param2).
 DO items execute at once, in the same cycle as the item before them completes; they get neither
-MISSION_ITEM_REACHED nor a MISSION_CURRENT event (PX4 reports the navigation items).
+MissionItemReached nor MissionCurrentChanged (PX4 reports the navigation items).
 `autocontinue` is not honoured (PX4 and ArduPilot ignore it for these items too).
 
 Frames: GLOBAL_RELATIVE_ALT(_INT) altitude above home; GLOBAL(_INT) AMSL; LOCAL_NED x, y in
@@ -52,16 +52,16 @@ import dataclasses
 import math
 from enum import Enum, IntEnum
 
-from pymavlink.dialects.v20 import common as mavlink
-
+from slidequad_fc.events import Event, MissionCurrentChanged, MissionItemReached, Severity, StatusText
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_items import DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, MissionItem, MissionStore
+from slidequad_fc.mission_protocol import MissionCommand, MissionFrame
 from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
 
-_RELATIVE_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
-_AMSL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT})
+_RELATIVE_FRAMES = frozenset({MissionFrame.GLOBAL_RELATIVE_ALT, MissionFrame.GLOBAL_RELATIVE_ALT_INT})
+_AMSL_FRAMES = frozenset({MissionFrame.GLOBAL, MissionFrame.GLOBAL_INT})
 
 Vector = tuple[float, float, float]
 
@@ -73,7 +73,7 @@ def item_position_ned(item: MissionItem, projection: LocalProjection, home_ned_m
         if item.frame in _RELATIVE_FRAMES:
             down = home_ned_m[2] - item.z
         return north, east, down
-    if item.frame == mavlink.MAV_FRAME_LOCAL_NED:
+    if item.frame == MissionFrame.LOCAL_NED:
         return item.x / LOCAL_UNITS_PER_M, item.y / LOCAL_UNITS_PER_M, float(item.z)
     raise ValueError(f"item {item.seq}: frame {item.frame} carries no position")
 
@@ -86,6 +86,16 @@ class MissionRequest(Enum):
     NO_MISSION = 2   # the plan was cleared while flying it
 
 
+class MissionState(Enum):
+    """How far the plan has been flown, as reported to the operator."""
+
+    NO_MISSION = "no mission"
+    NOT_STARTED = "not started"
+    ACTIVE = "active"
+    PAUSED = "paused"
+    COMPLETE = "complete"
+
+
 class _Phase(IntEnum):
     CLIMB_FIRST = 0  # vertical climb off the ground before the item's own leg
     FLY = 1          # the leg to the item
@@ -93,7 +103,7 @@ class _Phase(IntEnum):
     DESCEND = 3      # a landing's descent
 
 
-_NAV_POINTS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_TIME})
+_NAV_POINTS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME})
 
 
 class MissionExecutor:
@@ -120,7 +130,7 @@ class MissionExecutor:
         self._dwell_until_us = 0
         self._request = MissionRequest.NONE
         self._reported_seq = self._seq
-        self._events: list[tuple] = []
+        self._events: list[Event] = []
 
     def set_params(self, v: dict[str, float]) -> None:
         self._acceptance_m = v["NAV_ACC_RAD"]
@@ -136,15 +146,14 @@ class MissionExecutor:
         return len(self._items()) > self.first_item_seq
 
     @property
-    def mission_state(self) -> int:
-        """MISSION_STATE for MISSION_CURRENT."""
+    def mission_state(self) -> MissionState:
         if not self.has_mission:
-            return mavlink.MISSION_STATE_NO_MISSION
+            return MissionState.NO_MISSION
         if self._finished:
-            return mavlink.MISSION_STATE_COMPLETE
+            return MissionState.COMPLETE
         if not self._started:
-            return mavlink.MISSION_STATE_NOT_STARTED
-        return mavlink.MISSION_STATE_ACTIVE if self._active else mavlink.MISSION_STATE_PAUSED
+            return MissionState.NOT_STARTED
+        return MissionState.ACTIVE if self._active else MissionState.PAUSED
 
     @property
     def wants_flight(self) -> bool:
@@ -158,11 +167,11 @@ class MissionExecutor:
         if self._phase is _Phase.DESCEND:
             return FlightPhase.LANDING
         if self._phase is _Phase.CLIMB_FIRST or (
-                self._phase is _Phase.FLY and self._current_item().command == mavlink.MAV_CMD_NAV_TAKEOFF):
+                self._phase is _Phase.FLY and self._current_item().command == MissionCommand.NAV_TAKEOFF):
             return FlightPhase.TAKEOFF
         return FlightPhase.CRUISE
 
-    def pop_events(self) -> list[tuple]:
+    def pop_events(self) -> list[Event]:
         events, self._events = self._events, []
         return events
 
@@ -223,24 +232,24 @@ class MissionExecutor:
         command = item.command
         if command in _NAV_POINTS:
             return self._fly_to_point(item, now_us, state, landed, home_ned_m)
-        if command == mavlink.MAV_CMD_NAV_TAKEOFF:
+        if command == MissionCommand.NAV_TAKEOFF:
             return self._take_off(item, state, home_ned_m)
-        if command == mavlink.MAV_CMD_NAV_LAND:
+        if command == MissionCommand.NAV_LAND:
             return self._land(item, state, landed, home_ned_m)
-        if command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        if command == MissionCommand.NAV_RETURN_TO_LAUNCH:
             self._reached(item)
             self._request = MissionRequest.RTL
             return len(self._items())
-        if command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+        if command == MissionCommand.DO_CHANGE_SPEED:
             self._change_speed(item)
             return item.seq + 1
-        if command == mavlink.MAV_CMD_DO_JUMP:
+        if command == MissionCommand.DO_JUMP:
             done = self._jumps_done.get(item.seq, 0)
             if done < int(item.param2):
                 self._jumps_done[item.seq] = done + 1
                 return int(item.param1)
             return item.seq + 1
-        self._status(mavlink.MAV_SEVERITY_WARNING, f"Item {item.seq}: command {command} skipped")
+        self._status(Severity.WARNING, f"Item {item.seq}: command {command} skipped")
         return item.seq + 1
 
     def _fly_to_point(self, item: MissionItem, now_us: int, state: VehicleState, landed: bool,
@@ -308,7 +317,7 @@ class MissionExecutor:
             follower.set_speeds(apply_speed_change(follower.speeds, self._default_speeds, int(item.param1),
                                                    item.param2, self._horizontal_max_mps))
         except ValueError as error:
-            self._status(mavlink.MAV_SEVERITY_WARNING, f"Item {item.seq}: {error}, speed unchanged")
+            self._status(Severity.WARNING, f"Item {item.seq}: {error}, speed unchanged")
 
     # ------------------------------------------------------------------ helpers
     def _start_leg(self, item: MissionItem) -> None:
@@ -317,13 +326,13 @@ class MissionExecutor:
         self._phase = _Phase.FLY
 
     def _reached(self, item: MissionItem) -> None:
-        self._events.append(("mission_item_reached", item.seq))
+        self._events.append(MissionItemReached(item.seq))
 
     def _finish(self, last: MissionItem) -> None:
         self._finished = True
         self._phase = None
-        if last.command not in (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH):
-            self._status(mavlink.MAV_SEVERITY_INFO, "Mission finished, holding")
+        if last.command not in (MissionCommand.NAV_LAND, MissionCommand.NAV_RETURN_TO_LAUNCH):
+            self._status(Severity.INFO, "Mission finished, holding")
 
     def _go_to_item(self, seq: int) -> None:
         self._seq = seq
@@ -334,7 +343,7 @@ class MissionExecutor:
         return within(point, state.position_ned_m, horizontal_m, self._altitude_acceptance_m)
 
     def _radius(self, item: MissionItem) -> float:
-        radius = item.param2 if item.command == mavlink.MAV_CMD_NAV_WAYPOINT else math.nan
+        radius = item.param2 if item.command == MissionCommand.NAV_WAYPOINT else math.nan
         return self._acceptance_m if math.isnan(radius) or radius <= 0.0 else radius
 
     def _takeoff_speeds(self) -> SpeedLimits:
@@ -350,8 +359,8 @@ class MissionExecutor:
     def _current_item(self) -> MissionItem:
         return self._items()[self._seq]
 
-    def _status(self, severity: int, text: str) -> None:
-        self._events.append(("status_text", severity, text))
+    def _status(self, severity: Severity, text: str) -> None:
+        self._events.append(StatusText(severity, text))
 
     def _sync_with_store(self) -> bool:
         """Follow a new plan or a current item set from outside; True if the plan flown was cleared."""
@@ -365,16 +374,16 @@ class MissionExecutor:
                 self._seq, self._finished, self._started = store.current_seq, False, False
                 if self._active:
                     self._active = False
-                    self._status(mavlink.MAV_SEVERITY_WARNING, "Mission cleared, holding")
+                    self._status(Severity.WARNING, "Mission cleared, holding")
                     return True
                 return False
             if flying and self._seq < len(self._items()):
                 store.set_current(self._seq)
-                self._status(mavlink.MAV_SEVERITY_INFO, f"Mission changed, continuing at item {self._seq}")
+                self._status(Severity.INFO, f"Mission changed, continuing at item {self._seq}")
             elif flying:
                 self._finished = True
                 self._follower.brake()
-                self._status(mavlink.MAV_SEVERITY_WARNING, f"Mission changed: no item {self._seq}, holding")
+                self._status(Severity.WARNING, f"Mission changed: no item {self._seq}, holding")
             else:
                 self._seq, self._finished, self._started = store.current_seq, False, self._active
         elif store.current_seq != self._seq:
@@ -382,7 +391,7 @@ class MissionExecutor:
         return False
 
     def _report_current(self) -> None:
-        """A MISSION_CURRENT event when the item the mission rests on changes (not for DO items passed)."""
+        """A MissionCurrentChanged event when the item the mission rests on changes (not for DO items passed)."""
         if self._seq != self._reported_seq:
             self._reported_seq = self._seq
-            self._events.append(("mission_current", self._seq))
+            self._events.append(MissionCurrentChanged(self._seq))

@@ -1,9 +1,9 @@
 """Mission items exactly as a ground station uploaded them, the stored plans, and the acceptance rules.
 
 Pure data and pure functions: no I/O, no clock, no threads. The vocabulary is MAVLink's own
-(MAV_CMD, MAV_FRAME, MAV_MISSION_RESULT numbers, taken from pymavlink's common dialect) because a
-mission item *is* a MAVLink command: translating it into a private enum would only add a place
-where the two could disagree.
+(MAV_CMD, MAV_FRAME, MAV_MISSION_RESULT numbers, written out in slidequad_fc.mission_protocol)
+because a mission item *is* a MAVLink command: translating it into a private numbering would only
+add a place where the two could disagree.
 
 Coordinates. `x` and `y` are int32, as MISSION_ITEM_INT carries them (common.xml, MISSION_ITEM_INT):
 - global frames (GLOBAL, GLOBAL_RELATIVE_ALT and their _INT variants): degrees * 1e7. A
@@ -26,15 +26,15 @@ import zlib
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
-from pymavlink.dialects.v20 import common as mavlink
+from slidequad_fc.mission_protocol import MissionCommand, MissionFrame, MissionResult, MissionType, SpeedType
 
 MAX_MISSION_ITEMS = 10_000  # the store's capacity; a larger MISSION_COUNT gets MAV_MISSION_NO_SPACE
-SUPPORTED_MISSION_TYPES = frozenset({mavlink.MAV_MISSION_TYPE_MISSION})  # no geofence, no rally points
+SUPPORTED_MISSION_TYPES = frozenset({MissionType.MISSION})  # no geofence, no rally points
 
-GLOBAL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                           mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
-LOCAL_FRAMES = frozenset({mavlink.MAV_FRAME_LOCAL_NED})
-SUPPORTED_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES | {mavlink.MAV_FRAME_MISSION}
+GLOBAL_FRAMES = frozenset({MissionFrame.GLOBAL, MissionFrame.GLOBAL_RELATIVE_ALT,
+                           MissionFrame.GLOBAL_INT, MissionFrame.GLOBAL_RELATIVE_ALT_INT})
+LOCAL_FRAMES = frozenset({MissionFrame.LOCAL_NED})
+SUPPORTED_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES | {MissionFrame.MISSION}
 
 DEG_E7_PER_DEG = 10_000_000
 LOCAL_UNITS_PER_M = 10_000
@@ -64,7 +64,7 @@ class MissionItem:
     x: int
     y: int
     z: float
-    mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION
+    mission_type: int = MissionType.MISSION
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,10 +89,10 @@ class Check:
 
     @property
     def accepted(self) -> bool:
-        return self.result == mavlink.MAV_MISSION_ACCEPTED
+        return self.result == MissionResult.ACCEPTED
 
 
-ACCEPTED = Check(mavlink.MAV_MISSION_ACCEPTED)
+ACCEPTED = Check(MissionResult.ACCEPTED)
 
 
 def plan_id(mission_type: int, items: Iterable[MissionItem]) -> int:
@@ -135,7 +135,7 @@ class MissionStore:
     def supported_types(self) -> tuple[int, ...]:
         return tuple(self._missions)
 
-    def mission(self, mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION) -> Mission:
+    def mission(self, mission_type: int = MissionType.MISSION) -> Mission:
         return self._missions[mission_type]
 
     @property
@@ -158,7 +158,7 @@ class MissionStore:
             raise ValueError(f"current item {current_seq} outside a {len(items)}-item plan")
         mission = Mission(mission_type, items, plan_id(mission_type, items))
         self._missions[mission_type] = mission
-        if mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+        if mission_type == MissionType.MISSION:
             self._current_seq = current_seq
         self._generation += 1
         return mission
@@ -168,7 +168,7 @@ class MissionStore:
 
     def set_current(self, seq: int) -> bool:
         """Make flight-plan item `seq` current; False (and no change) if there is no such item."""
-        if not 0 <= seq < len(self._missions[mavlink.MAV_MISSION_TYPE_MISSION].items):
+        if not 0 <= seq < len(self._missions[MissionType.MISSION].items):
             return False
         self._current_seq = seq
         return True
@@ -177,7 +177,7 @@ class MissionStore:
 def check_count(count: int) -> Check:
     """Whether a plan of `count` items fits (MISSION_COUNT); the spec's answer otherwise is NO_SPACE."""
     if count > MAX_MISSION_ITEMS:
-        return Check(mavlink.MAV_MISSION_NO_SPACE, f"Only {MAX_MISSION_ITEMS} mission items fit")
+        return Check(MissionResult.NO_SPACE, f"Only {MAX_MISSION_ITEMS} mission items fit")
     return ACCEPTED
 
 
@@ -207,8 +207,7 @@ def _speed_or_sentinel(value: float) -> bool:
     return math.isfinite(value) and (value >= 0 or value in (-1.0, -2.0))
 
 
-_SPEED_TYPES = frozenset({mavlink.SPEED_TYPE_AIRSPEED, mavlink.SPEED_TYPE_GROUNDSPEED,
-                          mavlink.SPEED_TYPE_CLIMB_SPEED, mavlink.SPEED_TYPE_DESCENT_SPEED})
+_SPEED_TYPES = frozenset(SpeedType)
 _ParamRule = tuple[str, Callable[[float], bool], str]  # (field, predicate, what it must be)
 
 _WAYPOINT_RULES: tuple[_ParamRule, ...] = (
@@ -217,31 +216,31 @@ _WAYPOINT_RULES: tuple[_ParamRule, ...] = (
     ("param3", _nan_or_finite, "pass radius must be finite"),
     ("param4", _nan_or_finite, "yaw must be finite or NaN"))
 _PARAM_RULES: dict[int, tuple[_ParamRule, ...]] = {
-    mavlink.MAV_CMD_NAV_WAYPOINT: _WAYPOINT_RULES,
-    mavlink.MAV_CMD_NAV_TAKEOFF: (("param1", _nan_or_finite, "pitch must be finite or NaN"),
+    MissionCommand.NAV_WAYPOINT: _WAYPOINT_RULES,
+    MissionCommand.NAV_TAKEOFF: (("param1", _nan_or_finite, "pitch must be finite or NaN"),
                                   ("param4", _nan_or_finite, "yaw must be finite or NaN")),
-    mavlink.MAV_CMD_NAV_LAND: (("param1", _nan_or_finite, "abort altitude must be finite or NaN"),
+    MissionCommand.NAV_LAND: (("param1", _nan_or_finite, "abort altitude must be finite or NaN"),
                                ("param4", _nan_or_finite, "yaw must be finite or NaN")),
-    mavlink.MAV_CMD_NAV_LOITER_TIME: (("param1", _nonnegative, "loiter time must be >= 0 s"),
+    MissionCommand.NAV_LOITER_TIME: (("param1", _nonnegative, "loiter time must be >= 0 s"),
                                       ("param3", _nan_or_finite, "radius must be finite or NaN"),
                                       ("param4", _nan_or_finite, "yaw must be finite or NaN")),
-    mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: (),
-    mavlink.MAV_CMD_DO_CHANGE_SPEED: (
+    MissionCommand.NAV_RETURN_TO_LAUNCH: (),
+    MissionCommand.DO_CHANGE_SPEED: (
         ("param1", lambda v: _is_integer(v) and int(v) in _SPEED_TYPES, "speed type must be a SPEED_TYPE"),
         ("param2", _speed_or_sentinel, "speed must be >= 0, -1 or -2"),
         ("param3", _speed_or_sentinel, "throttle must be >= 0, -1 or -2")),
-    mavlink.MAV_CMD_DO_JUMP: (("param2", lambda v: _is_integer(v) and v >= 0,
+    MissionCommand.DO_JUMP: (("param2", lambda v: _is_integer(v) and v >= 0,
                                "repeat count must be an integer >= 0"),),
 }
 # Commands whose x, y, z are a position in the item's frame. MAV_CMD_DO_SET_MISSION_CURRENT is
 # deliberately absent: common.xml defines it as a command that moves the vehicle's current item
 # and emits MISSION_CURRENT (the command protocol's job); inside a plan DO_JUMP does that.
-POSITIONAL_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKEOFF,
-                                 mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_LOITER_TIME})
+POSITIONAL_COMMANDS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_TAKEOFF,
+                                 MissionCommand.NAV_LAND, MissionCommand.NAV_LOITER_TIME})
 SUPPORTED_COMMANDS = frozenset(_PARAM_RULES)
 
-_INVALID_PARAM = {"param1": mavlink.MAV_MISSION_INVALID_PARAM1, "param2": mavlink.MAV_MISSION_INVALID_PARAM2,
-                  "param3": mavlink.MAV_MISSION_INVALID_PARAM3, "param4": mavlink.MAV_MISSION_INVALID_PARAM4}
+_INVALID_PARAM = {"param1": MissionResult.INVALID_PARAM1, "param2": MissionResult.INVALID_PARAM2,
+                  "param3": MissionResult.INVALID_PARAM3, "param4": MissionResult.INVALID_PARAM4}
 
 
 def check_item(item: MissionItem, count: int, first_item_seq: int = 0) -> Check:
@@ -251,9 +250,9 @@ def check_item(item: MissionItem, count: int, first_item_seq: int = 0) -> Check:
     there. Frame first, then command, then values, each with the most specific MAV_MISSION_RESULT.
     """
     if item.frame not in SUPPORTED_FRAMES:
-        return Check(mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"Item {item.seq}: frame {item.frame} unsupported")
+        return Check(MissionResult.UNSUPPORTED_FRAME, f"Item {item.seq}: frame {item.frame} unsupported")
     if item.command not in SUPPORTED_COMMANDS:
-        return Check(mavlink.MAV_MISSION_UNSUPPORTED, f"Item {item.seq}: command {item.command} unsupported")
+        return Check(MissionResult.UNSUPPORTED, f"Item {item.seq}: command {item.command} unsupported")
     if item.command in POSITIONAL_COMMANDS:
         position = _check_position(item)
         if not position.accepted:
@@ -261,23 +260,23 @@ def check_item(item: MissionItem, count: int, first_item_seq: int = 0) -> Check:
     for field, valid, requirement in _PARAM_RULES[item.command]:
         if not valid(getattr(item, field)):
             return Check(_INVALID_PARAM[field], f"Item {item.seq}: {requirement}")
-    if item.command == mavlink.MAV_CMD_DO_JUMP:
+    if item.command == MissionCommand.DO_JUMP:
         target = item.param1
         if not _is_integer(target) or not first_item_seq <= target < count or target == item.seq:
-            return Check(mavlink.MAV_MISSION_INVALID_PARAM1, f"Item {item.seq}: no jump target {target:g}")
+            return Check(MissionResult.INVALID_PARAM1, f"Item {item.seq}: no jump target {target:g}")
     return ACCEPTED
 
 
 def _check_position(item: MissionItem) -> Check:
-    if item.frame == mavlink.MAV_FRAME_MISSION:  # devguide: MISSION frame is for non-positional items
-        return Check(mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"Item {item.seq}: position needs a real frame")
+    if item.frame == MissionFrame.MISSION:  # devguide: MISSION frame is for non-positional items
+        return Check(MissionResult.UNSUPPORTED_FRAME, f"Item {item.seq}: position needs a real frame")
     if item.frame in GLOBAL_FRAMES:
         if not -_LAT_LIMIT_DEG_E7 <= item.x <= _LAT_LIMIT_DEG_E7:
-            return Check(mavlink.MAV_MISSION_INVALID_PARAM5_X, f"Item {item.seq}: latitude out of range")
+            return Check(MissionResult.INVALID_PARAM5_X, f"Item {item.seq}: latitude out of range")
         if not -_LON_LIMIT_DEG_E7 <= item.y <= _LON_LIMIT_DEG_E7:
-            return Check(mavlink.MAV_MISSION_INVALID_PARAM6_Y, f"Item {item.seq}: longitude out of range")
+            return Check(MissionResult.INVALID_PARAM6_Y, f"Item {item.seq}: longitude out of range")
     if not math.isfinite(item.z):
-        return Check(mavlink.MAV_MISSION_INVALID_PARAM7, f"Item {item.seq}: altitude must be finite")
+        return Check(MissionResult.INVALID_PARAM7, f"Item {item.seq}: altitude must be finite")
     return ACCEPTED
 
 
@@ -297,10 +296,10 @@ def coordinates_from_float(frame: int, command: int, x: float, y: float) -> tupl
     so an old GCS that fills unused fields with NaN is not refused; the item's frame and command
     are judged afterwards by `check_item`.
     """
-    positional = command in POSITIONAL_COMMANDS and frame in SUPPORTED_FRAMES and frame != mavlink.MAV_FRAME_MISSION
+    positional = command in POSITIONAL_COMMANDS and frame in SUPPORTED_FRAMES and frame != MissionFrame.MISSION
     scale = _coordinate_scale(frame)
     converted = []
-    for value, invalid in ((x, mavlink.MAV_MISSION_INVALID_PARAM5_X), (y, mavlink.MAV_MISSION_INVALID_PARAM6_Y)):
+    for value, invalid in ((x, MissionResult.INVALID_PARAM5_X), (y, MissionResult.INVALID_PARAM6_Y)):
         scaled = round(value * scale) if math.isfinite(value) else None
         if scaled is None or not _INT32_MIN <= scaled <= _INT32_MAX:
             if positional:
@@ -315,8 +314,8 @@ def coordinate_to_float(frame: int, value: int) -> float:
     return value / _coordinate_scale(frame)
 
 
-_UNSCALED_FRAME = {mavlink.MAV_FRAME_GLOBAL_INT: mavlink.MAV_FRAME_GLOBAL,
-                   mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT}
+_UNSCALED_FRAME = {MissionFrame.GLOBAL_INT: MissionFrame.GLOBAL,
+                   MissionFrame.GLOBAL_RELATIVE_ALT_INT: MissionFrame.GLOBAL_RELATIVE_ALT}
 
 
 def legacy_frame(frame: int) -> int:

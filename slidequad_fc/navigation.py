@@ -34,10 +34,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from pymavlink.dialects.v20 import common as mavlink
-
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.messages import TrajectorySetpoint, VehicleState
+from slidequad_fc.mission_protocol import SpeedType
 from slidequad_fc.params import ParamDef
 
 PARAMS = (
@@ -119,8 +118,8 @@ def apply_speed_change(current: SpeedLimits, defaults: SpeedLimits, speed_type: 
     Horizontal speeds are capped at MPC_XY_VEL_MAX; vertical ones at their defaults, which are the
     MPC_Z_VEL_MAX_* limits themselves.
     """
-    fields = {mavlink.SPEED_TYPE_AIRSPEED: "horizontal_mps", mavlink.SPEED_TYPE_GROUNDSPEED: "horizontal_mps",
-              mavlink.SPEED_TYPE_CLIMB_SPEED: "up_mps", mavlink.SPEED_TYPE_DESCENT_SPEED: "down_mps"}
+    fields = {SpeedType.AIRSPEED: "horizontal_mps", SpeedType.GROUNDSPEED: "horizontal_mps",
+              SpeedType.CLIMB_SPEED: "up_mps", SpeedType.DESCENT_SPEED: "down_mps"}
     field = fields.get(speed_type)
     if field is None:
         raise ValueError(f"speed type {speed_type} unknown")

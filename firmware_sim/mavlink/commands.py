@@ -5,6 +5,10 @@ addressed to anyone else), with ACCEPTED, DENIED (+ a STATUSTEXT saying why), FA
 UNSUPPORTED (at once, for anything we do not implement) or COMMAND_UNSUPPORTED_MAV_FRAME.
 REQUEST_MESSAGE answers ACCEPTED and sends the message straight after, as QGC needs both.
 Also here: SET_MODE (#11, no ACK by definition) and REQUEST_DATA_STREAM (#66).
+
+The handler is given exactly what it acts on and reads (the commander, arming through the
+firmware, the profile, command positions, the stream tables, the messages a request may ask for,
+a STATUSTEXT sender and the mission server's set-current), not the vehicle that assembles them.
 """
 
 from __future__ import annotations
@@ -14,28 +18,47 @@ from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS
-from slidequad_fc.commander import CommandResult
+from firmware_sim.mavlink.command_position import GLOBAL_INT_FRAMES, RELATIVE_INT_FRAMES, CommandPositions
+from firmware_sim.mavlink.profiles import Profile
+from firmware_sim.mavlink.service import Send
+from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
+from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.geodesy import GeodeticPoint
 
 # common.xml MAV_RESULT 9 (2023); pymavlink 2.4.50's dialect predates it, the number is the spec's
 MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME = getattr(mavlink, "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME", 9)
 # COMPONENT_ARM_DISARM param2: arm/disarm whatever the checks say (MAVLink's; ArduPilot's arming one)
 FORCE_MAGIC = {21196, 2989}
-GLOBAL_INT_FRAMES = {mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT}
-RELATIVE_INT_FRAMES = {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
-FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
-VEHICLE_UID = 0x51_1D_E0_AD  # non-zero: QGC keys its parameter cache on it
+
+Arming = Callable[..., CommandResult]  # (now_us, force=False): the firmware's arm or disarm
+StatusTextSender = Callable[[int, str, Hashable], None]  # (MAV_SEVERITY, text, target)
 
 
 class CommandHandler:
-    """Decodes commands and mode requests and carries them out on the firmware's commander."""
+    """Decodes commands and mode requests and carries them out on the commander.
+
+    `arm` / `disarm`: the firmware's (they go through the commander and reset the controllers);
+    `streams_for(peer)`: the stream table of the peer's endpoint; `message_for_request(msg_id,
+    now_us)`: what REQUEST_MESSAGE sends (None: unsupported); `set_current_item(seq)`: the mission
+    server's set-current (False: no such item).
+    """
 
     MESSAGE_TYPES = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "REQUEST_DATA_STREAM")
 
-    def __init__(self, vehicle, send: Callable[[object, Hashable], None]):
-        self.vehicle = vehicle  # MavlinkVehicle: firmware, profile, streams, telemetry, ids
-        self.send = send
+    def __init__(self, system_id: int, component_id: int, send: Send, *, commander: Commander, arm: Arming,
+                 disarm: Arming, profile: Profile, positions: CommandPositions,
+                 streams_for: Callable[[Hashable], StreamTable], message_for_request: Callable[[int, int], object],
+                 status_text: StatusTextSender, set_current_item: Callable[[int], bool]):
+        self.system_id, self.component_id = system_id, component_id
+        self._send = send
+        self._commander = commander
+        self._arm, self._disarm = arm, disarm
+        self._profile = profile
+        self._positions = positions
+        self._streams_for = streams_for
+        self._message_for_request = message_for_request
+        self._status_text = status_text
+        self._set_current_item = set_current_item
 
     # ------------------------------------------------------------------ entry
     def handle(self, msg, target, now_us: int) -> None:
@@ -44,14 +67,14 @@ class CommandHandler:
             if self._for_us(msg.target_system, msg.target_component):
                 self._command(msg, kind == "COMMAND_INT", target, now_us)
         elif kind == "SET_MODE":
-            if msg.target_system in (0, self.vehicle.system_id):
+            if msg.target_system in (0, self.system_id):
                 self._set_mode(msg.custom_mode, target, now_us)
         elif kind == "REQUEST_DATA_STREAM":
             if self._for_us(msg.target_system, msg.target_component):
                 self._request_data_stream(msg, target)
 
     def _for_us(self, system: int, component: int) -> bool:
-        return system in (0, self.vehicle.system_id) and component in (0, self.vehicle.component_id)
+        return system in (0, self.system_id) and component in (0, self.component_id)
 
     def _command(self, msg, is_int: bool, target, now_us: int) -> None:
         params = [msg.param1, msg.param2, msg.param3, msg.param4]
@@ -67,30 +90,30 @@ class CommandHandler:
             follow_up = None
         else:
             result, follow_up = handler(self, params, frame, is_int, target, now_us)
-        self.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
-                                                      msg.get_srcComponent()), target)
+        self._send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                       msg.get_srcComponent()), target)
         if follow_up is not None:
             follow_up()
 
     def _result(self, outcome: CommandResult, target):
         if outcome.accepted:
             return mavlink.MAV_RESULT_ACCEPTED, None
-        return mavlink.MAV_RESULT_DENIED, lambda: self.vehicle.status_text(mavlink.MAV_SEVERITY_WARNING,
-                                                                           outcome.reason, target)
+        return mavlink.MAV_RESULT_DENIED, lambda: self._status_text(mavlink.MAV_SEVERITY_WARNING, outcome.reason,
+                                                                    target)
 
     # ------------------------------------------------------------------ commands
     def _request_message(self, p, frame, is_int, target, now_us):
         msg_id = int(p[0]) if math.isfinite(p[0]) else -1
         if msg_id == mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
             return self._get_message_interval([p[1]], frame, is_int, target, now_us)
-        message = self.vehicle.message_for_request(msg_id, now_us)
+        message = self._message_for_request(msg_id, now_us)
         if message is None:
             return mavlink.MAV_RESULT_UNSUPPORTED, None
         return mavlink.MAV_RESULT_ACCEPTED, lambda: self._send_all(message, target)
 
     def _send_all(self, message, target) -> None:
         for m in message if isinstance(message, list) else [message]:
-            self.send(m, target)
+            self._send(m, target)
 
     def _get_home_position(self, p, frame, is_int, target, now_us):
         return self._request_message([mavlink.MAVLINK_MSG_ID_HOME_POSITION], frame, is_int, target, now_us)
@@ -101,84 +124,83 @@ class CommandHandler:
     def _set_message_interval(self, p, frame, is_int, target, now_us):
         if not (math.isfinite(p[0]) and math.isfinite(p[1])):
             return mavlink.MAV_RESULT_DENIED, None
-        ok = self.vehicle.streams_for(target).set_interval(int(p[0]), p[1])
+        ok = self._streams_for(target).set_interval(int(p[0]), p[1])
         return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_UNSUPPORTED), None
 
     def _get_message_interval(self, p, frame, is_int, target, now_us):
         if not math.isfinite(p[0]):
             return mavlink.MAV_RESULT_DENIED, None
         msg_id = int(p[0])
-        interval = self.vehicle.streams_for(target).interval_us(msg_id)
+        interval = self._streams_for(target).interval_us(msg_id)
         reply = mavlink.MAVLink_message_interval_message(msg_id, interval if interval > 0 else -1)
-        return mavlink.MAV_RESULT_ACCEPTED, lambda: self.send(reply, target)
+        return mavlink.MAV_RESULT_ACCEPTED, lambda: self._send(reply, target)
 
     def _arm_disarm(self, p, frame, is_int, target, now_us):
         force = math.isfinite(p[1]) and int(p[1]) in FORCE_MAGIC
         if p[0] == 1.0:
-            outcome = self.vehicle.firmware.arm(now_us, force=force)
+            outcome = self._arm(now_us, force=force)
         elif p[0] == 0.0:
-            outcome = self.vehicle.firmware.disarm(now_us, force=force)
+            outcome = self._disarm(now_us, force=force)
         else:
             return mavlink.MAV_RESULT_DENIED, None
         return self._result(outcome, target)
 
     def _do_set_mode(self, p, frame, is_int, target, now_us):
-        state = self.vehicle.profile.do_set_mode_state(p[1], p[2])
+        state = self._profile.do_set_mode_state(p[1], p[2])
         if state is None:
-            return mavlink.MAV_RESULT_UNSUPPORTED, lambda: self.vehicle.status_text(
+            return mavlink.MAV_RESULT_UNSUPPORTED, lambda: self._status_text(
                 mavlink.MAV_SEVERITY_WARNING, "Mode not supported", target)
-        return self._result(self.vehicle.firmware.commander.set_nav_mode(state, now_us), target)
+        return self._result(self._commander.set_nav_mode(state, now_us), target)
 
     def _set_mode(self, custom_mode: int, target, now_us: int) -> None:
-        state = self.vehicle.profile.requested_state(custom_mode)
+        state = self._profile.requested_state(custom_mode)
         if state is None:
-            self.vehicle.status_text(mavlink.MAV_SEVERITY_WARNING, "Mode not supported", target)
+            self._status_text(mavlink.MAV_SEVERITY_WARNING, "Mode not supported", target)
             return
-        outcome = self.vehicle.firmware.commander.set_nav_mode(state, now_us)
+        outcome = self._commander.set_nav_mode(state, now_us)
         if not outcome.accepted:
-            self.vehicle.status_text(mavlink.MAV_SEVERITY_WARNING, outcome.reason, target)
+            self._status_text(mavlink.MAV_SEVERITY_WARNING, outcome.reason, target)
 
     def _takeoff(self, p, frame, is_int, target, now_us):
-        commander = self.vehicle.firmware.commander
         altitude = p[6]
-        if math.isfinite(altitude) and self.vehicle.profile.takeoff_altitude_is_amsl:
-            home = commander.home_geodetic or self.vehicle.origin
-            altitude -= home.alt_m
-        return self._result(commander.takeoff(now_us, altitude if math.isfinite(altitude) else math.nan), target)
+        if math.isfinite(altitude) and self._profile.takeoff_altitude_is_amsl:
+            altitude -= self._positions.home_alt_m()
+        return self._result(self._commander.takeoff(now_us, altitude if math.isfinite(altitude) else math.nan),
+                            target)
 
     def _land(self, p, frame, is_int, target, now_us):
-        return self._result(self.vehicle.firmware.commander.land(now_us), target)
+        return self._result(self._commander.land(now_us), target)
 
     def _rtl(self, p, frame, is_int, target, now_us):
-        return self._result(self.vehicle.firmware.commander.rtl(now_us), target)
+        return self._result(self._commander.rtl(now_us), target)
 
     def _mission_start(self, p, frame, is_int, target, now_us):
         first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
-        return self._result(self.vehicle.firmware.commander.mission_start(now_us, first), target)
+        return self._result(self._commander.mission_start(now_us, first), target)
 
     def _reposition(self, p, frame, is_int, target, now_us):
         if is_int and frame not in GLOBAL_INT_FRAMES | RELATIVE_INT_FRAMES:
             return MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, None
-        target_ned = self.vehicle.ned_of(p[4], p[5], p[6], is_int, frame)
+        target_ned = self._positions.ned_of(p[4], p[5], p[6], is_int, frame)
         if target_ned is None:
             return mavlink.MAV_RESULT_DENIED, None
-        return self._result(self.vehicle.firmware.commander.reposition(now_us, target_ned, p[3]), target)
+        return self._result(self._commander.reposition(now_us, target_ned, p[3]), target)
 
     def _change_speed(self, p, frame, is_int, target, now_us):
         speed_type = int(p[0]) if math.isfinite(p[0]) else mavlink.SPEED_TYPE_GROUNDSPEED
-        return self._result(self.vehicle.firmware.commander.change_speed(now_us, p[1], speed_type), target)
+        return self._result(self._commander.change_speed(now_us, p[1], speed_type), target)
 
     def _set_mission_current(self, p, frame, is_int, target, now_us):
         if not math.isfinite(p[0]) or p[0] < 0:
             return mavlink.MAV_RESULT_DENIED, None
-        ok = self.vehicle.mission_server.set_current(int(p[0]))
+        ok = self._set_current_item(int(p[0]))
         if not ok:
             return mavlink.MAV_RESULT_FAILED, None
-        outcome = self.vehicle.firmware.commander.set_mission_current(now_us, int(p[0]), p[1] == 1.0)
+        outcome = self._commander.set_mission_current(now_us, int(p[0]), p[1] == 1.0)
         return self._result(outcome, target)
 
     def _set_home(self, p, frame, is_int, target, now_us):
-        commander = self.vehicle.firmware.commander
+        commander = self._commander
         if p[0] == 1.0:
             return self._result(commander.set_home(now_us), target)
         lat, lon = (p[4] / 1e7, p[5] / 1e7) if is_int else (p[4], p[5])
@@ -210,6 +232,6 @@ class CommandHandler:
         messages = DATA_STREAM_GROUPS.get(msg.req_stream_id)
         if messages is None:
             return
-        streams = self.vehicle.streams_for(target)
+        streams = self._streams_for(target)
         for msg_id in messages:
             streams.set_rate_hz(msg_id, msg.req_message_rate if msg.start_stop else 0)

@@ -1,11 +1,11 @@
 """The vehicle side of the MAVLink mission microservice: upload, download, clear, set current.
 
 A state machine without sockets or clocks of its own: the link hands it each decoded message
-with the peer it came from (`handle`), calls `update` at its own rate (100-250 Hz) for the
-timers while `transfer_in_progress` (there are none otherwise), and gives it a `send(message,
-target)` to answer with. The `now_us` of both is the clock the timers run on: the vehicle passes
-its wall clock, because a GCS retries and gives up on its own wall clock whatever the speed of
-simulated time. `target` is whatever hashable
+with the peer it came from (`handle`), calls `update` for the timers while `transfer_in_progress`
+(there are none otherwise; the vehicle calls it on every receive tick, 250 Hz), and gives it a
+`send(message, target)` to answer with. The `now_us` of both is the clock the timers run on: the
+vehicle passes its wall clock, because a GCS retries and gives up on its own wall clock whatever
+the speed of simulated time. `target` is whatever hashable
 the link uses to name a peer (e.g. ("udp", addr)); BROADCAST (None) means every peer. The
 sender's MAVLink ids are read from the message header (`get_srcSystem` / `get_srcComponent`),
 which pymavlink's decoder fills from the wire, so the ids we answer cannot disagree with the
@@ -68,7 +68,8 @@ from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink.service import BROADCAST, STATUSTEXT_MAX_BYTES, Partner, ProtocolServer, Send
+from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_message
+from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.mission_items import (Check, Mission, MissionItem, MissionStore, check_count,
                                         check_item, coordinate_to_float, coordinates_from_float, legacy_frame)
 
@@ -77,7 +78,13 @@ TRANSFER_TIMEOUT_US = 5_000_000
 NO_MISSION_TOTAL = 0xFFFF  # MISSION_CURRENT.total when there is no plan (common.xml)
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 
-MissionStatus = Callable[[], tuple[int, int]]  # (MISSION_STATE, mission_mode) from the executor
+MissionStatus = Callable[[], tuple[MissionState, bool]]  # the commander's: progress, whether in MISSION mode
+MAV_MISSION_STATE = {MissionState.NO_MISSION: mavlink.MISSION_STATE_NO_MISSION,
+                     MissionState.NOT_STARTED: mavlink.MISSION_STATE_NOT_STARTED,
+                     MissionState.ACTIVE: mavlink.MISSION_STATE_ACTIVE,
+                     MissionState.PAUSED: mavlink.MISSION_STATE_PAUSED,
+                     MissionState.COMPLETE: mavlink.MISSION_STATE_COMPLETE}
+MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 1, 2  # MISSION_CURRENT.mission_mode (0: unknown)
 
 
 @dataclass
@@ -120,7 +127,7 @@ class MissionServer(ProtocolServer):
                  retry_interval_us: int = RETRY_INTERVAL_US, transfer_timeout_us: int = TRANSFER_TIMEOUT_US):
         """`item0_is_home`: ArduPilot convention, item 0 of the flight plan is home (stored and
         returned as uploaded, never current, not counted in MISSION_CURRENT.total, no jump target).
-        `mission_status`: the executor's (MISSION_STATE, mission_mode) for MISSION_CURRENT."""
+        `mission_status`: the commander's (MissionState, in MISSION mode) for MISSION_CURRENT."""
         self.store = store
         self.system_id = system_id
         self.component_id = component_id
@@ -182,7 +189,11 @@ class MissionServer(ProtocolServer):
         """MISSION_CURRENT for the stream (~1 Hz) and for set-current events."""
         mission = self.store.mission(_MISSION)
         flyable = max(0, len(mission.items) - self.first_item_seq)
-        state, mode = self._mission_status() if self._mission_status else (mavlink.MISSION_STATE_UNKNOWN, 0)
+        state, mode = mavlink.MISSION_STATE_UNKNOWN, 0
+        if self._mission_status is not None:
+            progress, in_mission = self._mission_status()
+            state = MAV_MISSION_STATE[progress]
+            mode = MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_SUSPENDED
         if not flyable:
             state = mavlink.MISSION_STATE_NO_MISSION
         return mavlink.MAVLink_mission_current_message(
@@ -340,7 +351,7 @@ class MissionServer(ProtocolServer):
 
     def _on_set_current(self, msg, partner: Partner, target, now_us: int) -> None:
         if not self.set_current(msg.seq):
-            self._send(_statustext(mavlink.MAV_SEVERITY_WARNING, f"No mission item {msg.seq} to make current"),
+            self._send(statustext_message(mavlink.MAV_SEVERITY_WARNING, f"No mission item {msg.seq} to make current"),
                        BROADCAST)
 
     # --- sending -------------------------------------------------------------------------------
@@ -353,7 +364,7 @@ class MissionServer(ProtocolServer):
     def _reject(self, partner: Partner, target, mission_type: int, verdict: Check) -> None:
         """End an operation with an error ACK, and say why in a STATUSTEXT for the user's screen."""
         self._ack(partner, target, mission_type, verdict.result)
-        self._send(_statustext(mavlink.MAV_SEVERITY_WARNING, verdict.reason), target)
+        self._send(statustext_message(mavlink.MAV_SEVERITY_WARNING, verdict.reason), target)
 
     _HANDLERS = {"MISSION_COUNT": _on_count, "MISSION_ITEM_INT": _on_item, "MISSION_ITEM": _on_item,
                  "MISSION_REQUEST_LIST": _on_request_list, "MISSION_REQUEST_INT": _on_request,
@@ -372,10 +383,6 @@ def _unsupported_type(mission_type: int) -> Check:
 def _extension(message_class, field_name: str, value: int) -> dict:
     """`{field_name: value}` if this pymavlink's message has that MAVLink 2 extension, else nothing."""
     return {field_name: value} if field_name in message_class.fieldnames else {}
-
-
-def _statustext(severity: int, text: str) -> mavlink.MAVLink_statustext_message:
-    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:STATUSTEXT_MAX_BYTES])
 
 
 def _item_from_message(msg) -> MissionItem | Check:

@@ -1,8 +1,11 @@
-"""What the socket-free protocol servers (missions, parameters) share: addressing and dispatch.
+"""What the socket-free protocol servers (missions, parameters) share: addressing, dispatch, STATUSTEXT.
 
 The link hands a server each decoded message with the peer it came from (`target`, opaque to the
 server); the requester's MAVLink ids are read from the message header, which pymavlink's decoder
 fills from the wire, so an answer cannot be addressed differently from the packet it answers.
+
+Every STATUSTEXT the vehicle sends is built by `statustext_message`, so the field's limit is
+enforced in one place.
 """
 
 from __future__ import annotations
@@ -12,9 +15,15 @@ from typing import Callable, Hashable, NamedTuple
 from pymavlink.dialects.v20 import common as mavlink
 
 BROADCAST = None  # a target meaning every peer
-STATUSTEXT_MAX_BYTES = 50
+STATUSTEXT_MAX_BYTES = 50  # STATUSTEXT.text: char[50], no terminator needed when full
 
 Send = Callable[[mavlink.MAVLink_message, Hashable], None]
+
+
+def statustext_message(severity: int, text: str) -> mavlink.MAVLink_statustext_message:
+    """STATUSTEXT with MAV_SEVERITY `severity`: `text` in ASCII (anything else becomes "?", one byte
+    per character, so a cut never splits a character), cut to the field's 50 bytes."""
+    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:STATUSTEXT_MAX_BYTES])
 
 
 class Partner(NamedTuple):

@@ -17,14 +17,14 @@ import heapq
 from pymavlink.dialects.v20 import common as mavlink
 
 US_PER_S = 1_000_000
-MAX_RATE_HZ = 200  # the transmit task's rate: nothing can go out faster
+MAX_RATE_HZ = 200  # the fastest a stream may be set to (the transmit task runs at 250 Hz)
 HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 HEARTBEAT_WALL_MAX_US = 1_000_000  # the longest wall-clock gap between heartbeats
 NEVER_US = 1 << 62  # a due time no clock reaches
 _AT_ONCE_US = -1  # the due time of a stream just (re)started: the next `due` sends it and sets its phase
 
 # ACTUATOR_OUTPUT_STATUS carries rotor speeds [rad/s] and arm displacements [m]; NAMED_VALUE_FLOAT
-# carries the arm displacements and the mass properties under the names in firmware_sim.mavlink.vehicle.
+# carries the arm displacements and the mass properties under the names in firmware_sim.mavlink.telemetry.
 NAMED_VALUES_ID = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
 
 _COMMON_GCS = {

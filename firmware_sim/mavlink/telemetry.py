@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.streams import NAMED_VALUES_ID
 from slidequad_fc.geodesy import LocalProjection
+from slidequad_fc.land_detector import LandedState
 from slidequad_fc.messages import VehicleState
 
 UINT16_MAX = 0xFFFF
@@ -24,6 +25,10 @@ CONTROL = (mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mavlink.MAV_SYS_
            | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
 ESTIMATION = mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
 PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+MAV_LANDED_STATE = {LandedState.ON_GROUND: mavlink.MAV_LANDED_STATE_ON_GROUND,
+                    LandedState.IN_AIR: mavlink.MAV_LANDED_STATE_IN_AIR,
+                    LandedState.TAKEOFF: mavlink.MAV_LANDED_STATE_TAKEOFF,
+                    LandedState.LANDING: mavlink.MAV_LANDED_STATE_LANDING}
 
 # NAMED_VALUE_FLOAT names (<= 10 chars): this airframe's shape, for any GCS that plots named values
 NAMED_VALUES = ("ARM_DX", "ARM_DY", "COG_X", "COG_Y", "COG_Z", "J_XX", "J_YY", "J_ZZ", "J_XY")
@@ -183,7 +188,7 @@ class TelemetryBuilder:
 
     def extended_sys_state(self, now_us: int):
         return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED,
-                                                          self.firmware.commander.landed_state)
+                                                          MAV_LANDED_STATE[self.firmware.commander.landed_state])
 
     def vfr_hud(self, now_us: int):
         s = self._state()

@@ -33,9 +33,8 @@ import struct
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from pymavlink.dialects.v20 import common as mavlink
-
 from slidequad_fc.mission_items import MissionItem, MissionStore, check_item
+from slidequad_fc.mission_protocol import MissionType
 from slidequad_fc.params import ParamError, ParamStore
 
 FILE_NAME = "slidequad-state.json"
@@ -103,7 +102,7 @@ class VehicleStateFile:
         file cannot be written). Call it after set-current too if a reboot should resume there."""
         plans = {}
         for mission_type in missions.supported_types:
-            current_seq = missions.current_seq if mission_type == mavlink.MAV_MISSION_TYPE_MISSION else 0
+            current_seq = missions.current_seq if mission_type == MissionType.MISSION else 0
             plans[str(mission_type)] = {"current_seq": current_seq,
                                         "items": [_encode_item(item) for item in missions.mission(mission_type).items]}
         self._write(missions=plans)

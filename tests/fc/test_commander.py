@@ -12,7 +12,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.commander import Commander, NavState
-from slidequad_fc.land_detector import FlightPhase, LandDetector, mav_landed_state
+from slidequad_fc.events import Disarmed, HomeChanged, Landed, MissionItemReached
+from slidequad_fc.land_detector import FlightPhase, LandDetector, LandedState, landed_state_of
+from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_items import MissionStore
 from toy_flight import G, HOME, MASS_KG, VALID, Flight, params, store_with, waypoint
@@ -71,7 +73,7 @@ def test_disarming_in_the_air_needs_force():
     result = flight.commander.disarm(flight.now_us)
     assert not result.accepted and "in air" in result.reason and flight.commander.armed
     assert flight.commander.disarm(flight.now_us, force=True).accepted
-    assert flight.kinds("disarmed")[-1] == ("disarmed", "forced in air")
+    assert flight.kinds(Disarmed)[-1] == Disarmed("forced in air")
     assert flight.commander.nav_state is NavState.HOLD
 
 
@@ -86,7 +88,7 @@ def test_arming_takes_home_from_the_estimate_unless_it_was_set_explicitly():
     home = flight.commander.home
     assert home.position_ned_m == pytest.approx((3.0, 4.0, 0.0)) and not home.manual
     assert flight.commander.home_geodetic.lat_deg == pytest.approx(HOME.lat_deg + 3.0 / 111_200, abs=1e-6)
-    assert flight.kinds("home")[-1] == ("home", home)
+    assert flight.kinds(HomeChanged)[-1] == HomeChanged(home)
     # WHEN home is set by command and the vehicle re-arms elsewhere
     assert flight.commander.disarm(flight.now_us).accepted
     assert flight.commander.set_home(flight.now_us, HOME).accepted
@@ -107,7 +109,7 @@ def test_an_armed_vehicle_that_never_takes_off_disarms_after_com_disarm_prflt():
     assert flight.arm().accepted
     assert flight.run(10.0, until=Flight.disarmed)
     assert flight.t_s - armed_at_s == pytest.approx(3.0, abs=0.05)
-    assert flight.kinds("disarmed") == [("disarmed", "auto: no takeoff")]
+    assert flight.kinds(Disarmed) == [Disarmed("auto: no takeoff")]
 
 
 # ---------------------------------------------------------------------- modes
@@ -126,10 +128,10 @@ def test_takeoff_is_refused_while_disarmed_and_climbs_vertically_to_the_altitude
     # THEN it climbed straight up at MPC_TKO_SPEED, reported TAKEOFF while climbing, holds at 3 m
     assert max(math.hypot(*s.position_ned_m[:2]) for _, s, _ in flight.trace) < 1e-9
     assert vertical_speed(flight, 1.0, 1.6) == pytest.approx(-1.5, abs=0.05)
-    assert mavlink.MAV_LANDED_STATE_TAKEOFF in phases
+    assert LandedState.TAKEOFF in phases
     flight.run(3.0)
     assert flight.state.position_ned_m[2] == pytest.approx(-3.0, abs=0.02)
-    assert flight.commander.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+    assert flight.commander.landed_state is LandedState.IN_AIR
 
 
 def test_land_descends_at_the_land_speed_touches_down_and_disarms_after_com_disarm_land():
@@ -140,8 +142,8 @@ def test_land_descends_at_the_land_speed_touches_down_and_disarms_after_com_disa
     # WHEN it is told to land
     start_s = flight.t_s
     assert flight.commander.land(flight.now_us).accepted
-    assert flight.commander.landed_state == mavlink.MAV_LANDED_STATE_LANDING
-    assert flight.run(30.0, until=lambda f: f.kinds("landed"))
+    assert flight.commander.landed_state is LandedState.LANDING
+    assert flight.run(30.0, until=lambda f: f.kinds(Landed))
     landed_s = flight.t_s
     assert flight.run(10.0, until=Flight.disarmed)
     # THEN it came down at MPC_LAND_SPEED where it was, was detected landed, and disarmed 2 s later
@@ -149,8 +151,8 @@ def test_land_descends_at_the_land_speed_touches_down_and_disarms_after_com_disa
     assert flight.state.position_ned_m == pytest.approx((2.0, 0.0, 0.0), abs=0.02)
     assert landed_s - start_s == pytest.approx(4.0 / 0.7, abs=2.0)
     assert flight.t_s - landed_s == pytest.approx(2.0, abs=0.05)
-    assert flight.kinds("disarmed") == [("disarmed", "auto: landed")]
-    assert flight.commander.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+    assert flight.kinds(Disarmed) == [Disarmed("auto: landed")]
+    assert flight.commander.landed_state is LandedState.ON_GROUND
     assert flight.commander.nav_state is NavState.HOLD
 
 
@@ -169,7 +171,7 @@ def test_rtl_climbs_first_flies_home_and_lands_there():
     assert first_move[2] == pytest.approx(-6.0, abs=0.5)
     assert min(p[2] for p in path) == pytest.approx(-6.0, abs=0.05)
     assert flight.state.position_ned_m == pytest.approx((0.0, 0.0, 0.0), abs=0.05)
-    assert flight.kinds("disarmed")[-1] == ("disarmed", "auto: landed")
+    assert flight.kinds(Disarmed)[-1] == Disarmed("auto: landed")
 
 
 def test_rtl_from_above_the_return_altitude_keeps_its_altitude():
@@ -268,13 +270,13 @@ def test_land_and_rtl_are_refused_while_disarmed():
 def test_mission_status_reports_the_mode_for_mission_current():
     flight = Flight(store=store_with(waypoint(0, 1.0, 0.0, 2.0)))
     flight.run(0.2)
-    assert flight.commander.mission_status() == (mavlink.MISSION_STATE_NOT_STARTED, 2)
+    assert flight.commander.mission_status() == (MissionState.NOT_STARTED, False)
     assert flight.commander.set_nav_mode(NavState.MISSION, flight.now_us).accepted
     assert flight.arm().accepted
     flight.run(0.5)
-    assert flight.commander.mission_status() == (mavlink.MISSION_STATE_ACTIVE, 1)
+    assert flight.commander.mission_status() == (MissionState.ACTIVE, True)
     assert flight.commander.set_nav_mode(NavState.HOLD, flight.now_us).accepted
-    assert flight.commander.mission_status() == (mavlink.MISSION_STATE_PAUSED, 2)
+    assert flight.commander.mission_status() == (MissionState.PAUSED, False)
 
 
 # ---------------------------------------------------------------------- land detector
@@ -312,11 +314,11 @@ def test_a_disarmed_vehicle_is_landed():
     assert detector.update(10_000, state((0.0, 0.0, 3.0)), False, 0.0, HOVER_N)
 
 
-def test_landed_state_for_extended_sys_state():
-    assert mav_landed_state(True, FlightPhase.LANDING) == mavlink.MAV_LANDED_STATE_ON_GROUND
-    assert mav_landed_state(False, FlightPhase.TAKEOFF) == mavlink.MAV_LANDED_STATE_TAKEOFF
-    assert mav_landed_state(False, FlightPhase.LANDING) == mavlink.MAV_LANDED_STATE_LANDING
-    assert mav_landed_state(False, FlightPhase.CRUISE) == mavlink.MAV_LANDED_STATE_IN_AIR
+def test_landed_state_is_the_verdict_and_in_the_air_the_phase():
+    assert landed_state_of(True, FlightPhase.LANDING) is LandedState.ON_GROUND
+    assert landed_state_of(False, FlightPhase.TAKEOFF) is LandedState.TAKEOFF
+    assert landed_state_of(False, FlightPhase.LANDING) is LandedState.LANDING
+    assert landed_state_of(False, FlightPhase.CRUISE) is LandedState.IN_AIR
 
 
 # ---------------------------------------------------------------------- closed loop on the runtime
@@ -352,8 +354,8 @@ def test_closed_loop_the_papers_mission_with_a_landing_on_the_full_sitl_runtime(
         sitl.run_for(25.0)
         truth = firmware.bus.latest("vehicle_state_groundtruth")
         # THEN every item was reached in order, it landed at the last point and disarmed itself,
-        assert [e[1] for e in events if e[0] == "mission_item_reached"] == [0, 1, 2, 3, 4]
-        assert ("disarmed", "auto: landed") in events and not firmware.armed
+        assert [e.seq for e in events if isinstance(e, MissionItemReached)] == [0, 1, 2, 3, 4]
+        assert Disarmed("auto: landed") in events and not firmware.armed
         assert sitl.plant.on_ground and truth.position_ned_m[:2] == pytest.approx((2.0, 3.0), abs=0.1)
         # and the real position loop tracked the moving setpoint closely all the way (no saturating steps)
         assert errors and max(errors) < 0.5

@@ -11,8 +11,10 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.commander import NavState
+from slidequad_fc.events import Disarmed, MissionCurrentChanged, MissionItemReached, Severity, StatusText
 from slidequad_fc.geodesy import LocalProjection
-from slidequad_fc.mission_executor import item_position_ned
+from slidequad_fc.land_detector import LandedState
+from slidequad_fc.mission_executor import MissionState, item_position_ned
 from slidequad_fc.trajectories import PAPER_WAYPOINTS_M
 from toy_flight import HOME, Flight, ToyVehicle, do_item, global_item, local_item, store_with, waypoint
 
@@ -32,7 +34,7 @@ def mission_flight(*items, vehicle=None, **overrides) -> Flight:
 
 
 def finished(flight: Flight) -> bool:
-    return flight.commander.mission_status()[0] == mavlink.MISSION_STATE_COMPLETE
+    return flight.commander.mission_status()[0] is MissionState.COMPLETE
 
 
 def state_at(flight: Flight, t_s: float):
@@ -61,8 +63,8 @@ def test_the_papers_four_waypoints_fly_in_order_from_the_ground_and_end_holding(
     assert flight.run(60.0, until=finished)
     # THEN each waypoint was reached in order, with the vehicle on it, current items announced,
     assert flight.reached() == [0, 1, 2, 3]
-    assert [e[1] for e in flight.kinds("mission_current")] == [1, 2, 3]
-    for t_s, point in zip(flight.times("mission_item_reached"), ned):
+    assert [e.seq for e in flight.kinds(MissionCurrentChanged)] == [1, 2, 3]
+    for t_s, point in zip(flight.times(MissionItemReached), ned):
         assert math.dist(state_at(flight, t_s).position_ned_m, point) < 0.5
     # the flight began with a vertical climb to the first waypoint's altitude (1 m),
     climb = [s.position_ned_m for _, s, _ in flight.trace if s.position_ned_m[2] > -0.95]
@@ -76,7 +78,7 @@ def test_the_papers_four_waypoints_fly_in_order_from_the_ground_and_end_holding(
     flight.run(5.0)
     assert flight.state.position_ned_m == pytest.approx(ned[-1], abs=0.02)
     assert flight.commander.armed and flight.commander.nav_state is NavState.MISSION
-    assert ("status_text", mavlink.MAV_SEVERITY_INFO, "Mission finished, holding") in flight.events
+    assert StatusText(Severity.INFO, "Mission finished, holding") in flight.events
 
 
 def test_a_mission_ending_with_a_landing_lands_at_its_position_and_disarms():
@@ -86,8 +88,8 @@ def test_a_mission_ending_with_a_landing_lands_at_its_position_and_disarms():
     assert flight.run(60.0, until=lambda f: phases.append(f.commander.landed_state) or f.disarmed())
     assert flight.reached() == [0, 1, 2]
     assert flight.state.position_ned_m == pytest.approx((8.0, 2.0, 0.0), abs=0.02)
-    assert flight.kinds("disarmed") == [("disarmed", "auto: landed")]
-    assert {mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_LANDING} <= set(phases)
+    assert flight.kinds(Disarmed) == [Disarmed("auto: landed")]
+    assert {LandedState.TAKEOFF, LandedState.LANDING} <= set(phases)
     assert finished(flight) or flight.commander.nav_state is NavState.HOLD
 
 
@@ -120,7 +122,7 @@ def test_do_jump_repeats_exactly_the_number_of_times_asked(repeats, expected):
                             do_item(3, mavlink.MAV_CMD_DO_JUMP, 1, repeats), waypoint(4, 0.0, 2.0, 2.0))
     assert flight.run(120.0, until=finished)
     assert flight.reached() == expected
-    assert 3 not in [e[1] for e in flight.kinds("mission_current")]  # DO items pass unannounced
+    assert 3 not in [e.seq for e in flight.kinds(MissionCurrentChanged)]  # DO items pass unannounced
 
 
 def test_mission_start_resets_the_jump_counters_and_starts_at_the_item_asked():
@@ -152,8 +154,8 @@ def test_loiter_time_and_hold_time_keep_the_vehicle_at_the_point(command):
     flight = mission_flight(takeoff_item(0, 2.0), global_item(1, command, 4.0, 0.0, 2.0, (6.0, 0.0, 0.0, math.nan)),
                             waypoint(2, 4.0, 3.0, 2.0))
     assert flight.run(60.0, until=finished)
-    reached = dict(zip(flight.reached(), flight.times("mission_item_reached")))
-    next_current = flight.times("mission_current")[-1]
+    reached = dict(zip(flight.reached(), flight.times(MissionItemReached)))
+    next_current = flight.times(MissionCurrentChanged)[-1]
     # THEN the next item became current 6 s after the point was reached, and it stayed there meanwhile
     assert next_current - reached[1] == pytest.approx(6.0, abs=0.03)
     for t, s, sp in flight.trace:
@@ -218,7 +220,7 @@ def test_set_mission_current_jumps_to_the_item_at_once():
     flight = mission_flight(*line_mission(5))
     assert flight.run(30.0, until=lambda f: f.reached() == [0])
     assert flight.commander.set_mission_current(flight.now_us, 3).accepted
-    assert flight.kinds("mission_current")[-1] == ("mission_current", 3)
+    assert flight.kinds(MissionCurrentChanged)[-1] == MissionCurrentChanged(3)
     assert flight.run(60.0, until=finished)
     assert flight.reached() == [0, 3, 4]
     assert not flight.commander.set_mission_current(flight.now_us, 5).accepted
@@ -256,7 +258,7 @@ def test_a_plan_cleared_in_flight_stops_the_mission_and_holds():
     assert flight.commander.nav_state is NavState.HOLD
     assert flight.state.position_ned_m[0] - cleared_at_m == pytest.approx(25.0 / 6.0, abs=0.3)
     assert flight.state.velocity_ned_mps[0] == pytest.approx(0.0, abs=0.01)
-    assert ("status_text", mavlink.MAV_SEVERITY_WARNING, "Mission cleared, holding") in flight.events
+    assert StatusText(Severity.WARNING, "Mission cleared, holding") in flight.events
 
 
 def test_a_mission_completed_on_the_ground_flies_again_from_the_start():

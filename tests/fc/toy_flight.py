@@ -13,6 +13,7 @@ import math
 
 from slidequad_fc import commander, land_detector, navigation, position_control
 from slidequad_fc.commander import Commander
+from slidequad_fc.events import Event, MissionItemReached
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.land_detector import LandDetector
 from slidequad_fc.messages import EstimatorStatus, TrajectorySetpoint, VehicleState
@@ -85,7 +86,7 @@ class Flight:
         self.vehicle = vehicle or ToyVehicle()
         self.dt_us = 1_000_000 // rate_hz
         self.now_us = 0
-        self.events: list[tuple] = []
+        self.events: list[Event] = []
         self.event_times_s: list[float] = []  # when each event was drained, parallel to `events`
         self.trace: list[tuple[float, VehicleState, TrajectorySetpoint | None]] = []
 
@@ -118,14 +119,14 @@ class Flight:
     def arm(self):
         return self.commander.arm(self.now_us, self.state, VALID)
 
-    def kinds(self, kind: str) -> list[tuple]:
-        """The events of `kind` so far, including those of commands given since the last step."""
+    def kinds(self, kind: type) -> list[Event]:
+        """The events of type `kind` so far, including those of commands given since the last step."""
         self._drain()
-        return [e for e in self.events if e[0] == kind]
+        return [e for e in self.events if isinstance(e, kind)]
 
-    def times(self, kind: str) -> list[float]:
+    def times(self, kind: type) -> list[float]:
         self._drain()
-        return [t for t, e in zip(self.event_times_s, self.events) if e[0] == kind]
+        return [t for t, e in zip(self.event_times_s, self.events) if isinstance(e, kind)]
 
     def _drain(self) -> None:
         events = self.commander.pop_events()
@@ -133,7 +134,7 @@ class Flight:
         self.event_times_s.extend([self.t_s] * len(events))
 
     def reached(self) -> list[int]:
-        return [e[1] for e in self.kinds("mission_item_reached")]
+        return [e.seq for e in self.kinds(MissionItemReached)]
 
     def disarmed(self) -> bool:
         return not self.commander.armed

@@ -19,11 +19,12 @@ from fake_gcs import FakeGcs
 
 from firmware_sim.runtime.clock import FakeClock
 from firmware_sim.mavlink.mission import RETRY_INTERVAL_US, TRANSFER_TIMEOUT_US, MissionServer
+from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.mission_items import MAX_MISSION_ITEMS, MissionItem, MissionStore, check_item
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
 GCS_SYSID, GCS_COMPID = 255, mavlink.MAV_COMP_ID_MISSIONPLANNER
-TICK_US = 10_000  # the runtime calls update at 100 Hz
+TICK_US = 10_000  # update at 100 Hz here (the vehicle calls it on every receive tick, 250 Hz)
 NAN = float("nan")
 LAT_E7, LON_E7 = 473_977_419, 85_455_938
 
@@ -757,7 +758,7 @@ def test_set_current_to_a_missing_item_changes_nothing_and_says_so():
 
 def test_mission_current_reports_state_from_the_executor_and_no_mission_when_empty():
     # GIVEN an executor reporting an active mission in mission mode
-    bench = Bench(mission_status=lambda: (mavlink.MISSION_STATE_ACTIVE, 1))
+    bench = Bench(mission_status=lambda: (MissionState.ACTIVE, True))
     gcs = bench.gcs()
     # WHEN there is no plan THEN NO_MISSION with total UINT16_MAX, whatever the executor says
     current = bench.server.current_message()

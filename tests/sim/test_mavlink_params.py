@@ -22,7 +22,7 @@ from slidequad_fc.params import ParamDef, ParamStore
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
 GCS_SYSID, GCS_COMPID = 255, mavlink.MAV_COMP_ID_MISSIONPLANNER
-TICK_US = 10_000  # the runtime calls update at 100 Hz
+TICK_US = 10_000  # update at 100 Hz here (the vehicle calls it on every receive tick, 250 Hz)
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 NAN, INF = float("nan"), float("inf")
 LONG_NAME = "SIXTEEN_CHARS_XY"  # exactly 16: sent without a NUL

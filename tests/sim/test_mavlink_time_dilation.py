@@ -14,7 +14,8 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink import vehicle as mavlink_vehicle
+from firmware_sim.mavlink import outbound
+from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.runtime.clock import FakeClock
 from firmware_sim.mavlink.link import Link, UdpEndpoint
 from firmware_sim.mavlink.mission import RETRY_INTERVAL_US, TRANSFER_TIMEOUT_US
@@ -70,8 +71,8 @@ class Bench:
         link = Link([UdpEndpoint("gcs", ("127.0.0.1", 0), 1, 1, remote=self.gcs.address),
                      UdpEndpoint("api", ("127.0.0.1", 0), 1, 1, remote=self.api.address)])
         kinds = dict(zip(link.endpoints, ("gcs", "api")))
-        self.vehicle = mavlink_vehicle.MavlinkVehicle(self.sitl.firmware, link, kinds, PROFILES["px4"], 1,
-                                                      housekeeping_clock_us=self.wall.now_us)
+        self.vehicle = MavlinkVehicle(self.sitl.firmware, link, kinds, PROFILES["px4"], 1,
+                                      housekeeping_clock_us=self.wall.now_us)
         self._rx, self._tx = (task.run for task in self.vehicle.tasks())
         self.run_wall(TICK_US)  # one tick: both stations learn the vehicle's address
 
@@ -101,7 +102,7 @@ def make_bench(monkeypatch):
 
     def make(speed: float, heartbeats_only: bool = False) -> Bench:
         if heartbeats_only:  # protocol tests: no telemetry to read past
-            monkeypatch.setattr(mavlink_vehicle, "DEFAULT_RATES_HZ", HEARTBEATS_ONLY)
+            monkeypatch.setattr(outbound, "DEFAULT_RATES_HZ", HEARTBEATS_ONLY)
         benches.append(Bench(speed))
         return benches[-1]
     yield make
