@@ -8,9 +8,9 @@ step back across yaw +-pi and a figure-eight with feed-forward, with control-mod
 (combined, arm_only, conventional), gain and limit changes, and a disarm and re-arm in the air.
 Then replays the recorded calls, in order, through each variant, alternating the variants every
 repeat (the machine's drift hits all alike), and times each call. Prints, per variant, the mean
-call of update_mass_properties (125 Hz), update_position (125 Hz), update_attitude (250 Hz) and
-update_arms (250 Hz), and their sum at those rates: microseconds of CPU per simulated second. Each
-figure is the median over the repeats (with the range of the repeats' sums, and the median of
+call of update_mass_properties and update_position (125 Hz), update_attitude and update_arms
+(250 Hz; the task table's rates, imported from firmware_sim.runtime.firmware), and their sum at
+those rates: microseconds of CPU per simulated second. Each figure is the median over the repeats (with the range of the repeats' sums, and the median of
 each repeat's own ratio to the first variant, which drift between repeats spares); a repeat's mean
 leaves out calls over 10x its median, which the OS interrupted. Outputs are compared message by
 message, to the last bit, against the first variant. A last row times building the returned
@@ -34,10 +34,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from firmware_sim.runtime.firmware import ARM_RATE_HZ, ATTITUDE_RATE_HZ, POSITION_RATE_HZ
 from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc.messages import TrajectorySetpoint
 
-RATES_HZ = {"update_mass_properties": 125, "update_position": 125, "update_attitude": 250, "update_arms": 250}
+# the rates of the tasks that make these calls (firmware_sim.runtime.firmware: mass_properties runs
+# at the position rate)
+RATES_HZ = {"update_mass_properties": POSITION_RATE_HZ, "update_position": POSITION_RATE_HZ,
+            "update_attitude": ATTITUDE_RATE_HZ, "update_arms": ARM_RATE_HZ}
 CALLS = ("set_params", "reset") + tuple(RATES_HZ)
 MODULES = ("cascade", "position_control", "attitude_control", "mixer", "pid", "airframe")
 REPO = Path(__file__).resolve().parents[1]

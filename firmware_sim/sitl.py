@@ -127,7 +127,8 @@ def build_link(config: LinkConfig) -> tuple[Link, dict]:
 
 
 class Sitl:
-    """Build with a config, optionally `add_task`, then `run_for`/`run_until`; `close` joins the thread."""
+    """Build with a config, optionally `add_task`, then `run_for`/`run_until`; `close` stops the plant
+    runner (joining the plant's thread when free-running) and closes the link and the logs."""
 
     def __init__(self, config: SitlConfig):
         self.config = config

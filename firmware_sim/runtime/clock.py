@@ -1,7 +1,7 @@
 """Clocks: integer microseconds since boot, injected into everything that needs time.
 
 - `MonotonicClock`: the wall clock (time.monotonic_ns), optionally run N times faster.
-- `LockstepClock`: time is the plant's; sleeping steps the plant (or hands it the step) until then.
+- `LockstepClock`: time is the plant's; sleeping steps the plant, in the sleeper's thread, until then.
 - `FakeClock`: set and advanced by tests.
 
 `releases_on_time` tells the scheduler whether waking up late is possible at all: on a lockstep
