@@ -10,9 +10,10 @@ Then replays the recorded calls, in order, through each variant, alternating the
 repeat (the machine's drift hits all alike), and times each call. Prints, per variant, the mean
 call of update_mass_properties and update_position (125 Hz), update_attitude and update_arms
 (250 Hz; the task table's rates, imported from firmware_sim.runtime.firmware), and their sum at
-those rates: microseconds of CPU per simulated second. Each figure is the median over the repeats (with the range of the repeats' sums, and the median of
-each repeat's own ratio to the first variant, which drift between repeats spares); a repeat's mean
-leaves out calls over 10x its median, which the OS interrupted. Outputs are compared message by
+those rates: microseconds of CPU per simulated second. Each figure is the median over the
+repeats (with the range of the repeats' sums, and the median of each repeat's own ratio to the
+first variant, which drift between repeats spares); a repeat's mean leaves out calls over 10x
+its median, which the OS interrupted. Outputs are compared message by
 message, to the last bit, against the first variant. A last row times building the returned
 messages again, alone (slidequad_fc.messages' constructors): the floor under any cascade.
 
