@@ -13,7 +13,7 @@ from slidequad_fc.messages import VehicleState
 from slidequad_fc.navigation import (MotionLimits, PathFollower, SpeedLimits, apply_speed_change, within)
 
 G = 9.80665
-DT_US = 10_000  # 100 Hz, the position-loop rate
+DT_US = 10_000  # 100 Hz (the firmware runs the position loop at 125 Hz; the follower takes any rate)
 LIMITS = MotionLimits(acc_horizontal_mps2=2.0, acc_up_mps2=3.0, acc_down_mps2=1.0, max_lead_m=2.0,
                       yaw_rate_radps=math.radians(45.0))
 SPEEDS = SpeedLimits(horizontal_mps=4.0, up_mps=2.0, down_mps=1.0)
