@@ -36,7 +36,7 @@ import os
 import statistics
 import time
 
-from firmware_sim.runtime.firmware import ATTITUDE_RATE_HZ
+from firmware_sim.runtime.firmware import ATTITUDE_RATE_HZ, BARO_MAG_RATE_HZ, COMMANDER_RATE_HZ, GPS_RATE_HZ
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sim.sensors import PARAMS as SENSOR_PARAMS
 from firmware_sim.sim.sensors import SensorSuite
@@ -52,8 +52,8 @@ from slidequad_fc.trajectories import FigureEight
 HOME = GeodeticPoint(47.397742, 8.545594, 488.0)
 SPEED_MPS, RADIUS_M = 1.0, 2.0
 CYCLE_US = 1_000_000 // ATTITUDE_RATE_HZ  # the estimator task's period (the task table's rate)
-# the sensor tasks and the commander (which asks the status) of firmware_sim.runtime.firmware: 50, 10, 25 Hz
-BARO_MAG_US, GPS_US, STATUS_US = 20_000, 100_000, 40_000
+# the sensor tasks and the commander (which asks the status) of the task table
+BARO_MAG_US, GPS_US, STATUS_US = (1_000_000 // hz for hz in (BARO_MAG_RATE_HZ, GPS_RATE_HZ, COMMANDER_RATE_HZ))
 SKIP_US = 1_000_000                  # alignment and the first fix: not the steady cost
 CHUNK_US = 200_000                   # a whole number of periods of every call
 CALLS = ("update_imu", "fuse_gps", "fuse_baro", "fuse_mag", "state", "status")

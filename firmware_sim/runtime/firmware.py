@@ -19,6 +19,7 @@ from slidequad_fc.airframe import Airframe
 from slidequad_fc.cascade import Cascade
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.estimator import Estimator
+from slidequad_fc.events import Event
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.land_detector import LandDetector
@@ -26,10 +27,13 @@ from slidequad_fc.messages import ActuatorCommand, TrajectorySetpoint, VehicleSt
 from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.params import ParamStore
 
-BASE_RATE_HZ = 1000      # the plant's step; the firmware's loops run on a 4 ms grid inside it
-ATTITUDE_RATE_HZ = 250   # IMU, estimator, attitude and arm loops (PX4 flies attitude at ~250 Hz)
-ARM_RATE_HZ = 250
+BASE_RATE_HZ = 1000      # the scheduler's base tick: every task's rate divides it
+ATTITUDE_RATE_HZ = 250   # IMU, estimator, attitude loop, outputs (PX4 flies attitude at ~250 Hz)
+ARM_RATE_HZ = 250        # arm encoders and the arm loop
 POSITION_RATE_HZ = 125   # every second attitude cycle
+BARO_MAG_RATE_HZ = 50
+GPS_RATE_HZ = 10
+COMMANDER_RATE_HZ = 25
 BATTERY_RATE_HZ = 10
 
 SetpointSource = Callable[[int, VehicleState], TrajectorySetpoint]
@@ -58,7 +62,7 @@ class Firmware:
         self._max_thrust_n = 4.0 * values["CA_KF"] * values["CA_W_MAX"] ** 2
         # an override of the commander's setpoint (paper studies, tests): called at the position rate
         self.setpoint_source: SetpointSource | None = None
-        self.event_listeners: list[Callable[[tuple], None]] = []  # the commander's events, as they happen
+        self.event_listeners: list[Callable[[Event], None]] = []  # the commander's events, as they happen
         self.load_source: Callable[[], int] = lambda: 0           # CPU load [permille], for SYS_STATUS
         self.latest_truth = None
         self._was_armed = False
@@ -74,20 +78,20 @@ class Firmware:
         self._publish_status(0)
 
     def tasks(self) -> tuple[Task, ...]:
-        """The task table, in data-flow order (rates divide the 1 kHz base tick)."""
+        """The task table, in data-flow order (every rate divides BASE_RATE_HZ)."""
         return (
             #    name                run                      Hz  budget us  prio
             # drivers first: everything after them needs a fresh sample
             Task("sensors_imu",      self._sensors_imu,      ATTITUDE_RATE_HZ, 40, 0),
-            Task("sensors_baro_mag", self._sensors_baro_mag,  50,    40,      1),
-            Task("sensors_gps",      self._sensors_gps,       10,    60,      2),
-            Task("arm_encoders",     self._arm_encoders,     250,    20,      3),
+            Task("sensors_baro_mag", self._sensors_baro_mag, BARO_MAG_RATE_HZ, 40, 1),
+            Task("sensors_gps",      self._sensors_gps,      GPS_RATE_HZ,      60, 2),
+            Task("arm_encoders",     self._arm_encoders,     ARM_RATE_HZ,      20, 3),
             # the estimate the whole cascade flies on
             Task("estimator",        self._estimator,        ATTITUDE_RATE_HZ, 250, 4),
             # the paper's parameter estimation: J and CoG from the measured arm positions
             Task("mass_properties",  self._mass_properties,  POSITION_RATE_HZ, 80, 5),
             # arming, parameters and mode changes take effect here, between control cycles
-            Task("commander",        self._commander,         25,    80,      6),
+            Task("commander",        self._commander,        COMMANDER_RATE_HZ, 80, 6),
             Task("position_control", self._position_control, POSITION_RATE_HZ, 120, 7),
             Task("attitude_control", self._attitude_control, ATTITUDE_RATE_HZ, 80, 8),
             Task("arm_control",      self._arm_control,      ARM_RATE_HZ,      60, 9),

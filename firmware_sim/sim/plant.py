@@ -18,8 +18,8 @@ Servos: G(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2) with a slew-rate limit and a ha
 Ground: a flat plane at NED down = 0 under O; contact is inelastic, and while thrust is below the
 weight the vehicle rests level (no sinking, no bouncing).
 
-Integration is fixed-step RK4 on 21 scalar states, written as plain float code: this runs at
-1 kHz and small numpy arrays cost ten times more here (see reference/physics-anchors.md section 4).
+Integration is fixed-step RK4 on 17 scalar states (`STATE_SIZE`), written as plain float code: this
+runs at 1 kHz and small numpy arrays cost ten times more here (see reference/physics-anchors.md section 4).
 That code is the reference. `PlantConfig.backend` may instead select `firmware_sim.sim.plant_kernel`,
 the same steps, ground and outputs compiled with numba, many times faster; "auto", the default,
 uses it whenever numba is installed. With the kernel the state lives in its buffer: `advance(n)`
@@ -520,7 +520,7 @@ class Plant:
     def truth(self) -> tuple:
         """Everything a truth sample holds, from one read of the state: (time_us, `vehicle_state()`,
         `specific_force_frd()`, `arm_state()`, `rotor_speeds()`, on_ground, `contact_dv_total_ned`
-        as a tuple). The HAL's readers call this at every IMU sample."""
+        as a tuple). `imu_truth.ImuReader` calls this at every IMU sample, `Hal.sample_truth` when asked."""
         (pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, roll, pitch, yaw, fz,
          ax, avx, ay, avy, r1, r2, r3, r4, dvn, dve, dvd) = self._outputs()
         t = self.time_us

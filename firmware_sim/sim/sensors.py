@@ -2,13 +2,15 @@
 
 Each model turns the truth it needs (a `VehicleState` of the body reference point O, the specific
 force, the arm state) into the message the real driver would publish, with seeded noise. The
-caller decides the rates (the firmware samples the IMU at 500 Hz, GPS at 10 Hz, baro and mag at
-50 Hz, encoders at 250 Hz). Every noise level is a SIM_ parameter.
+caller decides the rates (the firmware's task table, `firmware_sim.runtime.firmware`). Every noise
+level is a SIM_ parameter; the specific force the IMU model is given, ground impulses included, is
+`firmware_sim.sim.imu_truth`'s.
 
 Noise comes from one `NormalStream` per sensor, seeded from (suite seed, sensor), so a sensor's
 noise does not depend on how often another one is sampled. `random.Random.gauss` costs about
-0.9 us per draw in CPython, and the IMU needs twelve draws per sample (six noises, six bias
-steps) at 500 Hz; a block of numpy normals handed out as Python floats costs about 0.03 us each.
+0.9 us per draw in CPython, and the IMU, the most frequent sensor, needs twelve per sample (six
+noises, six bias steps); a block of numpy normals handed out as Python floats costs about 0.03 us
+each.
 
 Known simplifications: the accelerometer reads the specific force at the current CoG (what the
 plant gives), not at a fixed point of the frame; GPS noise is white, where a real receiver's
@@ -88,8 +90,8 @@ class ImuModel:
         self._gyro_step = self._acc_step = 0.0
 
     def sample(self, truth: VehicleState, specific_force_frd_mps2, timestamp_us: int) -> SensorImu:
-        """One reading at `timestamp_us` (250 Hz in the firmware: the row is unpacked into locals, as
-        indexing it twelve times costs more than the arithmetic)."""
+        """One reading at `timestamp_us` (at the firmware's IMU rate: the row is unpacked into locals,
+        as indexing it twelve times costs more than the arithmetic)."""
         n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11 = self._noise.row()
         bg, ba = self.gyro_bias_radps, self.accel_bias_mps2
         if self._last_us is not None:

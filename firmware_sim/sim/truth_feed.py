@@ -1,7 +1,8 @@
 """Ground truth in place of the estimate, with the paper's roll/pitch measurement noise.
 
 For reproducing the paper (`SIM_TRUTH_EST=1`, `SIM_TRUTH_NOISE=2`): the controller sees the true
-state with uniform +-noise on roll and pitch, drawn at every attitude step from a seeded generator.
+state with uniform +-noise on roll and pitch, drawn for every new state the control loops get (each
+new IMU sample, at the estimator's rate) from a seeded generator.
 """
 
 from __future__ import annotations

@@ -27,6 +27,7 @@ import pytest
 
 from firmware_sim.sim import sensors
 from firmware_sim.sim.imu_truth import ImuReader
+from firmware_sim.runtime.firmware import ATTITUDE_RATE_HZ, BARO_MAG_RATE_HZ, GPS_RATE_HZ
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from firmware_sim.sim.sensors import ImuModel, SensorSuite
@@ -41,7 +42,9 @@ from slidequad_fc.trajectories import FigureEight
 HOME = GeodeticPoint(47.397742, 8.545594, 488.0)
 SENSOR_DEFAULTS = ParamStore(sensors.PARAMS).values()
 EKF_DEFAULTS = ParamStore(ekf.PARAMS).values()
-IMU_US, BARO_MAG_US, GPS_US, TRUTH_US = 4000, 20_000, 100_000, 20_000  # the firmware's sensor rates
+# the firmware's sensor rates (its task table), and the comparison with truth
+IMU_US, BARO_MAG_US, GPS_US = (1_000_000 // hz for hz in (ATTITUDE_RATE_HZ, BARO_MAG_RATE_HZ, GPS_RATE_HZ))
+TRUTH_US = 20_000
 
 
 # ----------------------------------------------------------------------------- flights and replay
