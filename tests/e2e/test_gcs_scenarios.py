@@ -8,6 +8,23 @@ from gcs_cli import run_scenarios_in_parallel, start_vehicles
 
 MODES = ("conventional", "arm_only", "combined")
 
+# What the flights measure, bounded here more tightly than the scenario files' pass/fail limits
+# (examples/scenarios/*.toml: 0.50 m / 40 s for the paper waypoints, 0.30 m / 90 s for the figure
+# eight), so that a regression in the flight or in the ground station's measurement shows. Measured
+# over 13 flights of the paper waypoints and 15 of the figure eight: all three modes, vehicle seeds
+# 1-9 (this test's 1-3, then 4-6, 7-9 twice), one of the runs beside a busy process (`python3 -c
+# "while True: pass"`); the vehicles are paced at E2E_SPEEDUP, so a figure varies with the ground
+# station's timing as well as with the seed (seeds 7-9 flown twice differed by up to 0.04 m).
+# mission: (max cross-track [m], worst closest approach [m], mission time range [s])
+MEASURED_BOUNDS = {
+    # cross-track 0.11-0.32 m (arm-only the largest, 0.29-0.32), bound 0.40 m (+0.08 m, 25 %);
+    # closest approach 0.055-0.20 m, bound 0.25 m (+0.05 m); mission time 9.2-10.2 s, bound 8-12 s
+    "paper_waypoints": (0.40, 0.25, (8.0, 12.0)),
+    # cross-track 0.09-0.24 m, bound 0.30 m (+0.06 m, 25 %); closest approach 0.056-0.233 m, bound
+    # 0.30 m; mission time 18.0-19.2 s, bound 16-23 s (+3.8 s, 20 %)
+    "figure_eight": (0.30, 0.30, (16.0, 23.0)),
+}
+
 
 def _failures(results) -> str:
     return "\n\n".join(output for status, _, output in results if status != 0)
@@ -28,10 +45,19 @@ def test_each_control_mode_flies_the_mission_within_its_tolerances(sitl_process,
         flight = report["flight"]
         assert flight["all_reached"] and flight["landed"] and flight["disarmed"]
         assert len(report["plots"]) >= 2 and all(p.endswith(".png") for p in report["plots"])
+        # AND it flew as well as it was measured to (see MEASURED_BOUNDS)
+        max_cross_track_m, max_closest_m, (min_time_s, max_time_s) = MEASURED_BOUNDS[mission]
+        measured = {c["check"]: c["measured"] for c in report["checks"]}
+        assert flight["max_cross_track_m"] == measured["max_cross_track_m"] <= max_cross_track_m, output
+        assert measured["closest_approach_m"] <= max_closest_m, output
+        assert min_time_s <= flight["mission_time_s"] <= max_time_s, output
     # AND the arm-only vehicle steered with its arms, the conventional one did not move them
+    #     (measured: arm-only 0.024-0.025 m on the paper waypoints, 0.052-0.060 m on the figure eight;
+    #     combined 0.018-0.021 m and 0.038-0.039 m; conventional exactly 0 in all 10 flights)
     by_mode = {mode: report["flight"] for mode, (_, report, _) in zip(MODES, results)}
-    assert by_mode["arm_only"]["max_arm_displacement_m"] > 0.005
-    assert by_mode["conventional"]["max_arm_displacement_m"] < 1e-3
+    assert by_mode["arm_only"]["max_arm_displacement_m"] > 0.015
+    assert by_mode["combined"]["max_arm_displacement_m"] > 0.010
+    assert by_mode["conventional"]["max_arm_displacement_m"] == 0.0
 
 
 def test_an_unreachable_tolerance_fails_with_a_report_naming_it_and_a_mode_switch_in_flight_holds(
