@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from firmware_sim.paper import cli as paper_cli
+from firmware_sim.paper import plots as paper_plots
 from firmware_sim.paper.metrics import figure_eight_metrics, waypoint_metrics
 from firmware_sim.paper.scenarios import fly_figure_eight, fly_waypoints
 from slidequad_fc.messages import ControlMode
@@ -85,14 +88,73 @@ def test_cli_prints_one_json_object_per_mode(capsys):
     assert [json.loads(line)["mode"] for line in lines] == ["conventional", "arm_only", "combined"]
 
 
-def test_cli_writes_the_paper_figures(tmp_path, capsys):
+def saved_figures(monkeypatch) -> dict:
+    """File name -> the matplotlib Figure saved there, for every figure saved from now on."""
+    figure = pytest.importorskip("matplotlib.figure")
+    saved, original = {}, figure.Figure.savefig
+
+    def savefig(self, fname, *args, **kwargs):
+        saved[Path(fname).name] = self
+        return original(self, fname, *args, **kwargs)
+    monkeypatch.setattr(figure.Figure, "savefig", savefig)
+    return saved
+
+
+def labelled_lines(ax) -> dict:
+    return {line.get_label(): line for line in ax.get_lines() if not line.get_label().startswith("_")}
+
+
+def assert_drawn(line, x, y) -> None:
+    np.testing.assert_array_equal(line.get_xdata(), np.asarray(x, dtype=float), err_msg=line.get_label())
+    np.testing.assert_array_equal(line.get_ydata(), np.asarray(y, dtype=float), err_msg=line.get_label())
+
+
+def test_cli_writes_the_paper_figures(tmp_path, capsys, monkeypatch):
     pytest.importorskip("matplotlib")
+    figures = saved_figures(monkeypatch)
+    flown = []  # the runs the command line hands to the figures, to compare what they draw with
+    original = paper_plots.plot_figure_eight
+
+    def plot_figure_eight(runs, directory):
+        flown.extend(runs)
+        return original(runs, directory)
+    monkeypatch.setattr(paper_plots, "plot_figure_eight", plot_figure_eight)
     status = paper_cli.main(["figure8", "--mode", "arm_only", "--laps", "1", "--plot", str(tmp_path)])
     assert status == 0
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["figure8_arm_displacements.png", "figure8_euler.png", "figure8_rotor_speeds.png",
                      "figure8_trajectory_2d.png"]
-    assert all((tmp_path / n).stat().st_size > 10_000 for n in names)
+    assert sorted(figures) == names
+    (run,) = flown
+    record = run.record
+    t = record.array("time_s")
+    # THEN the trajectory figure draws the reference path and the flown one, east across, north up
+    (ax,) = figures["figure8_trajectory_2d.png"].axes
+    drawn = labelled_lines(ax)
+    assert sorted(drawn) == ["arm_only", "reference"]
+    reference = run.trajectory.sample_path(1000)
+    assert_drawn(drawn["reference"], [p[1] for p in reference], [p[0] for p in reference])
+    assert_drawn(drawn["arm_only"], record.array("east_m"), record.array("north_m"))
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("y (east) [m]", "x (north) [m]")
+    assert ax.get_title() == "Two-dimensional trajectory (+-2 deg noise)"
+    assert [text.get_text() for text in ax.get_legend().get_texts()] == ["reference", "arm_only"]
+    # AND the Euler angles in degrees, the arm displacements in metres, the four rotor speeds, against time
+    axes = figures["figure8_euler.png"].axes
+    for ax, angle in zip(axes, ("roll", "pitch", "yaw"), strict=True):
+        assert_drawn(labelled_lines(ax)["arm_only"], t, record.array(f"{angle}_rad") * (180.0 / math.pi))
+        assert ax.get_ylabel() == f"{angle} [deg]"
+    assert axes[-1].get_xlabel() == "time [s]"
+    axes = figures["figure8_arm_displacements.png"].axes
+    for ax, axis in zip(axes, ("x", "y"), strict=True):
+        assert_drawn(labelled_lines(ax)["arm_only"], t, record.array(f"arm_{axis}_m"))
+        assert ax.get_ylabel() == f"d{axis.upper()} [m]"
+    assert np.abs(record.array("arm_x_m")).max() > 0.005  # the arms did move: the lines are not flat
+    (ax,) = figures["figure8_rotor_speeds.png"].axes
+    drawn = labelled_lines(ax)
+    assert sorted(drawn) == [f"rotor {i}" for i in range(1, 5)]
+    for i in range(1, 5):
+        assert_drawn(drawn[f"rotor {i}"], t, record.array(f"rotor{i}_radps"))
+    assert (ax.get_title(), ax.get_ylabel()) == ("arm_only", "w [rad/s]")
 
 
 def test_cli_refuses_a_bad_parameter_with_a_clear_message(capsys):
