@@ -38,6 +38,7 @@ class ScriptedLink:
         self.silent = False
         self.inbox: deque = deque()
         self.requests: list[tuple] = []
+        self.clock: FakeMonotonic | None = None  # when set, waiting for a message moves it, not the wall
 
     # --- what the vehicle sends ------------------------------------------------------------
     def deliver(self, msg, system: int = 1, component: int = 1) -> None:
@@ -90,8 +91,22 @@ class ScriptedLink:
             msg = self.inbox.popleft()
             if msg.get_type() in types:
                 return msg
-        time.sleep(min(timeout or 0.0, 0.01))
+        if self.clock is not None:
+            self.clock.now_s += timeout or 0.0
+        else:
+            time.sleep(min(timeout or 0.0, 0.01))
         return None
+
+
+class FakeMonotonic:
+    """Stands in for param_client's `time` module: `monotonic()` reads `now_s`, which only the
+    link's waits move, so how long the client waited is known exactly and costs no wall time."""
+
+    def __init__(self):
+        self.now_s = 0.0
+
+    def monotonic(self) -> float:
+        return self.now_s
 
 
 TABLE = {f"P_{index:02d}": float32(index / 10) for index in range(30)}
@@ -119,14 +134,26 @@ def test_fetch_all_takes_values_from_the_targeted_autopilot_only():
     assert {name: p.value for name, p in param_client.fetch_all(link, timeout_s=10).items()} == TABLE
 
 
-def test_fetch_all_gives_up_on_a_silent_vehicle_after_three_lists():
+def test_fetch_all_gives_up_on_a_silent_vehicle_after_three_lists(monkeypatch):
+    # GIVEN a vehicle that never answers, and the client's clock moved only by its waits on the link
+    clock = FakeMonotonic()
+    monkeypatch.setattr(param_client, "time", clock)
     link = ScriptedLink(TABLE)
-    link.silent = True
-    started = time.monotonic()
+    link.silent, link.clock = True, clock
+    sent_at = []
+    send = link.param_request_list_send
+    link.param_request_list_send = lambda *ids: (sent_at.append(clock.now_s), send(*ids))
+    # WHEN the GCS fetches the list THEN it gives up, saying why, after three lists
     with pytest.raises(GcsError, match="no PARAM_VALUE from vehicle 1 after 3 PARAM_REQUEST_LIST"):
         param_client.fetch_all(link, timeout_s=10)
     assert link.requests == [("list",)] * 3
-    assert time.monotonic() - started < 3
+    # AND each list was sent again once the link had been quiet for LIST_QUIET_S (to within one
+    #     poll), and it gave up one quiet period after the third: 1.5 s, not the 10 s timeout
+    gave_up_at = clock.now_s
+    waits = [b - a for a, b in zip(sent_at, [*sent_at[1:], gave_up_at])]
+    assert sent_at[0] == 0.0 and len(waits) == 3
+    assert all(param_client.LIST_QUIET_S <= wait <= param_client.LIST_QUIET_S + param_client._POLL_S + 1e-9
+               for wait in waits), waits
 
 
 def test_fetch_all_refuses_a_table_whose_count_changes():
