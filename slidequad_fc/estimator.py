@@ -17,7 +17,8 @@ That is what PX4 EKF2 and ArduPilot EKF do, and this filter follows them:
   ArduPilot EKF2: without yaw manoeuvres the horizontal biases are indistinguishable from tilt
   (a bias b reads like a tilt of b / g), so their states would be unobservable and the covariance
   badly conditioned; their effect remains as a tilt error of about b / g;
-- covariance prediction at 100 Hz over the accumulated IMU interval (13 x 13);
+- covariance prediction once 10 ms of IMU samples have accumulated (every third 4 ms sample, about
+  83 Hz), over the accumulated interval (13 x 13);
 - fusions as Kalman updates with innovation gates: GPS position and velocity, baro height, and
   the magnetometer as a heading: the declination of the body field rotated into NED by the
   estimate. Its model includes how a tilt error moves that heading (tan(inclination) times the
@@ -96,7 +97,7 @@ _F_ROWS, _F_COLS = np.array((
     (POS, ACCEL_BIAS_Z), (POS + 1, ACCEL_BIAS_Z), (POS + 2, ACCEL_BIAS_Z))).T.copy()
 _F_INDEX = _F_ROWS * N_STATES + _F_COLS  # flat (row-major) indices of the same entries
 
-PREDICT_PERIOD_US = 10_000    # covariance prediction at 100 Hz; the strapdown runs every IMU sample
+PREDICT_PERIOD_US = 10_000    # least IMU interval between covariance predictions; the strapdown runs every sample
 HISTORY_US = 500_000          # past states kept for delayed measurements (covers the largest GPS lag)
 ALIGN_MIN_SAMPLES = 10        # accelerometer samples averaged before levelling
 FUSION_TIMEOUT_US = 1_000_000  # a sensor counts as fused if accepted this recently

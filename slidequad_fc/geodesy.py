@@ -6,7 +6,8 @@ projection with the exact local scale). This is how PX4 and ArduPilot SITL relat
 to GLOBAL_POSITION_INT. Compared with an exact ellipsoidal tangent plane (pymap3d, in the tests),
 the difference is below 0.3 m within 1 km of the origin up to 70 deg latitude (0.1 m near the
 equator). An exact library conversion costs
-about 300 us per call in Python, which the 1 kHz loop cannot afford; this costs about 1 us.
+about 300 us per call in Python, too much for the GPS model, the telemetry and every command
+position; this costs about 1 us.
 """
 
 from __future__ import annotations

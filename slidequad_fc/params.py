@@ -1,7 +1,7 @@
 """Parameters declared once: name, default, bounds, unit, description.
 
-Every module keeps its own tuple of `ParamDef` next to its code; `param_table` joins them in a
-fixed order, which is also the MAVLink `param_index`. Algorithms never read the store: the
+Every module keeps its own tuple of `ParamDef` next to its code; the emulator's parameter table
+(`firmware_sim.emulator_params`) joins them in an append-only order, which is also the MAVLink `param_index`. Algorithms never read the store: the
 runtime reads values out of it and hands plain floats to the algorithms.
 """
 

@@ -5,7 +5,7 @@ horizontal part into roll and pitch about the desired yaw with a small-angle inv
 an ENU frame; here the thrust vector f = m (a_des - g) is inverted exactly in NED, which reduces to
 the paper's formulas with NED signs for small angles:
     pitch_d ~ -(a_N cos psi + a_E sin psi) / g,   roll_d ~ (-a_N sin psi + a_E cos psi) / g.
-The collective is |f|, so the tilt compensation the paper leaves out (erratum E7) is built in, and
+The collective is |f|, so the tilt compensation the paper leaves out (docs/paper_errata.md, E7) is built in, and
 w_h = sqrt(|f| / (4 k_f)) is eq. 6 with gravity included.
 """
 

@@ -21,7 +21,7 @@ Timing (integer microseconds, constructor arguments):
   20 re-requests, four times the spec's retry budget of 5, so only a peer that has gone is given up.
   Progress, not traffic, resets it: a peer sending only wrong items is given up on too.
 
-Decisions where the anchors differ (spec = devguide, "Errors" and "Timeouts and Retries"):
+Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" and "Timeouts and Retries"):
 - Upload is staged and committed only when the last item arrives and passes `check_item`;
   any error ACK ends the transfer and leaves the old plan untouched (spec: "restore the mission
   to its previous state"; PX4 does this, ArduPilot does not).

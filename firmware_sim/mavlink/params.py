@@ -5,7 +5,8 @@ the link hands it each decoded message with the peer it came from (`handle`), ca
 its own rate for the paced list stream while `listing`, and gives it a `send(message, target)`;
 BROADCAST (None) means every peer. Its `now_us` is the vehicle's wall clock: the pacing protects
 the GCS's link, which runs on wall time. The requester's ids are read from the message header. Spec: mavlink-devguide
-services/parameter.md; /work/shared/reference/mavlink-conformance.md section 5.
+services/parameter.md. QGC and MAVProxy re-send a PARAM_SET until the echoed PARAM_VALUE matches, and
+read `param_count`/`param_index` once per session, so both stay fixed for the store's life.
 
 Encoding. Every parameter is sent as MAV_PARAM_TYPE_REAL32, the one type that reads the same under
 PARAM_ENCODE_BYTEWISE (PX4) and PARAM_ENCODE_C_CAST (ArduPilot). `param_count` is the table's

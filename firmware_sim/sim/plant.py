@@ -4,7 +4,7 @@ Frames are those of `slidequad_fc.frames` (NED world, FRD body). The translation
 position and velocity of the vehicle's centre of mass, so an arm sliding inside the frame does not
 move it (paper eqs. 1-2) but does move the body reference point O (the frame centre) the other way.
 
-Rotational dynamics about the CoG (paper eq. 3, with the errata of DESIGN.md section 2):
+Rotational dynamics about the CoG (paper eq. 3, corrected as docs/paper_errata.md E3-E6 say):
     J w' = tau - w x (J w)                                    (moving_mass_terms = False, the paper)
     J w' = tau - w x (J w + h) - J' w - h'                    (moving_mass_terms = True)
 where tau = sum rho_i x (0, 0, -F_i) + yaw reaction, rho_i is rotor i's thrust point relative to the
@@ -19,7 +19,7 @@ Ground: a flat plane at NED down = 0 under O; contact is inelastic, and while th
 weight the vehicle rests level (no sinking, no bouncing).
 
 Integration is fixed-step RK4 on 17 scalar states (`STATE_SIZE`), written as plain float code: this
-runs at 1 kHz and small numpy arrays cost ten times more here (see reference/physics-anchors.md section 4).
+runs at 1 kHz and small numpy arrays cost ten times more here than float arithmetic.
 That code is the reference. `PlantConfig.backend` may instead select `firmware_sim.sim.plant_kernel`,
 the same steps, ground and outputs compiled with numba, many times faster; "auto", the default,
 uses it whenever numba is installed. With the kernel the state lives in its buffer: `advance(n)`

@@ -8,8 +8,7 @@ mode, the mission flown to its last item, landed, and the vehicle disarms itself
 - ardupilot profile: ArduCopter mode numbers, so `mode auto` / `mode land` work as on ArduCopter,
   and item 0 is home (never flown): the flown items are 1..4.
 - px4 profile: MAVProxy's `mode` for AUTO.MISSION is unreliable (with a PX4 autopilot its mode
-  table holds (base, main, sub) tuples, which `mode` passes on as DO_SET_MODE param1; DESIGN.md
-  section 4), so `long DO_SET_MODE 1 4 4` (main AUTO, sub MISSION) and `long NAV_LAND`. MAVProxy
+  table holds (base, main, sub) tuples, which `mode` passes on as DO_SET_MODE param1), so `long DO_SET_MODE 1 4 4` (main AUTO, sub MISSION) and `long NAV_LAND`. MAVProxy
   uploads the file as it is and PX4 has no home item: item 0 (home, on the ground) is a waypoint
   like the others, so the flown items are 0..4.
 

@@ -160,7 +160,7 @@ def test_jxy_equals_mass_times_cog_product(airframe, dx, dy):
     cx, cy, _ = mp.cog_m
     # THEN the element J_xy = -sum m (x-cx)(y-cy) = +M cx cy
     assert mp.inertia_kg_m2[3] == pytest.approx(mp.mass_kg * cx * cy, abs=1e-15)
-    # AND its value matches the reference table of physics-anchors section 1.5 where listed
+    # AND its value matches M cx cy worked out by hand for this mass split where listed
     table = {(0.05, 0.05): 1.44e-4, (-0.05, 0.03): -8.65e-5, (0.05, 0.0): 0.0, (0.0, 0.0): 0.0}
     if (dx, dy) in table:
         assert mp.inertia_kg_m2[3] == pytest.approx(table[(dx, dy)], abs=1e-6)

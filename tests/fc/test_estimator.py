@@ -7,10 +7,9 @@ which are compared with truth at 50 Hz. Attitude error is the angle of q_est^-1 
 the angle between the estimated and true directions of gravity in body axes (heading left out).
 
 Each flight starts with 5 s armed at idle on the ground (the filter aligns and learns the gyro
-bias there, as before a real take-off). Reached airborne with the default parameters (seed 1):
-hover RMS attitude error 0.26 deg (max 0.56), tilt 0.19 deg, horizontal position 0.054 m (max
-0.12), height 0.010 m, velocity 0.021 m/s (max 0.053); the figure-eight 0.27 deg (max 0.56), 0.054 m,
-0.019 m/s. Most of the attitude error is the horizontal accelerometer bias, unobservable without
+bias there, as before a real take-off). The accuracies reached airborne with the default
+parameters (seed 1) are written next to the bounds of `_assert_accurate`; `bench/bench_estimator.py`
+prints the firmware's own EKF's. Most of the attitude error is the horizontal accelerometer bias, unobservable without
 yaw turns: it reads as a tilt of b / g (0.19 deg for seed 1; seeds 2-4 reach 0.55, 0.16, 0.46 deg
 RMS for their biases) and twice that in heading through the 63 deg field inclination. Without it
 the error is 0.12-0.14 deg RMS (tilt 0.05 deg).
@@ -187,12 +186,17 @@ def figure_eight_result(figure_eight_events):
 
 # ----------------------------------------------------------------------------- accuracy in flight
 def _assert_accurate(result):
+    """Bounds: measured on seed 1 (hover / figure-eight, RMS and max), plus about 25 %: the flights are
+    deterministic, so the margin is for changes that re-draw the noise, not for run-to-run scatter."""
     r = _after(result, GROUND_S)  # airborne
-    assert _rms(r["att_rad"]) < math.radians(0.5) and r["att_rad"].max() < math.radians(1.0)
-    assert _rms(r["tilt_rad"]) < math.radians(0.35)
-    assert _rms(r["pos_h_m"]) < 0.12 and r["pos_h_m"].max() < 0.3
-    assert _rms(r["down_m"]) < 0.05 and r["down_m"].max() < 0.1
-    assert _rms(r["vel_mps"]) < 0.05 and r["vel_mps"].max() < 0.15
+    # attitude 0.284 / 0.285 deg RMS, max 0.60; tilt 0.200 / 0.195 deg RMS
+    assert _rms(r["att_rad"]) < math.radians(0.35) and r["att_rad"].max() < math.radians(0.75)
+    assert _rms(r["tilt_rad"]) < math.radians(0.25)
+    # horizontal position 0.054 / 0.055 m RMS, max 0.124; height 0.009 / 0.010 m, max 0.027
+    assert _rms(r["pos_h_m"]) < 0.07 and r["pos_h_m"].max() < 0.16
+    assert _rms(r["down_m"]) < 0.013 and r["down_m"].max() < 0.035
+    # velocity 0.022 m/s RMS, max 0.055
+    assert _rms(r["vel_mps"]) < 0.028 and r["vel_mps"].max() < 0.07
 
 
 def test_hover_estimate_follows_truth(hover_result):

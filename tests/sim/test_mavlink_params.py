@@ -2,7 +2,7 @@
 
 Every message crosses a real pymavlink MAVLink 2 encoder and decoder in both directions, so
 param_id padding, float32 rounding and source ids are what a socket would carry. Spec:
-mavlink-devguide services/parameter.md; conformance notes section 5.
+mavlink-devguide services/parameter.md.
 """
 
 from __future__ import annotations
