@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pkgutil
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -39,3 +41,9 @@ def test_every_room_says_what_it_owns_and_what_it_may_import():
         if info.ispkg:
             doc = __import__(f"firmware_sim.{info.name}", fromlist=["_"]).__doc__ or ""
             assert "May import" in doc, info.name
+
+
+def test_the_task_table_of_the_architecture_doc_is_the_code_s():
+    script = PYPROJECT.parent / "docs" / "task_table.py"
+    done = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
