@@ -33,7 +33,7 @@ class StatusText:
 
 @dataclass(frozen=True, slots=True)
 class MissionItemReached:
-    """The mission reached item `seq` (navigation items only)."""
+    """The mission reached (completed) item `seq`: any item but DO_JUMP."""
 
     seq: int
 
