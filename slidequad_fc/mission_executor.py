@@ -22,8 +22,11 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
   times. Counters restart with a new plan, a mission start, a restart after completion, or a
   set-current that asks for it (DO_SET_MISSION_CURRENT param2).
-DO items execute at once, in the same cycle as the item before them completes; they get neither
-MissionItemReached nor MissionCurrentChanged (PX4 reports the navigation items).
+DO items execute at once, in the same cycle as the item before them completes. Every item the
+mission completes gets a MissionItemReached with its own seq, DO items included (PX4 marks each
+item reached as it completes it, so DO_CHANGE_SPEED is reported too); DO_JUMP does not, since it
+is not an item flown but a change of which item comes next (neither PX4 nor ArduPilot reports
+it). DO items get no MissionCurrentChanged: the mission never rests on them.
 `autocontinue` is not honoured (PX4 and ArduPilot ignore it for these items too).
 
 Frames: GLOBAL_RELATIVE_ALT(_INT) altitude above home; GLOBAL(_INT) AMSL; LOCAL_NED x, y in
@@ -242,6 +245,7 @@ class MissionExecutor:
             return len(self._items())
         if command == MissionCommand.DO_CHANGE_SPEED:
             self._change_speed(item)
+            self._reached(item)
             return item.seq + 1
         if command == MissionCommand.DO_JUMP:
             done = self._jumps_done.get(item.seq, 0)

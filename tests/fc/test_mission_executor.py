@@ -121,7 +121,7 @@ def test_do_jump_repeats_exactly_the_number_of_times_asked(repeats, expected):
     flight = mission_flight(takeoff_item(0, 2.0), waypoint(1, 2.0, 0.0, 2.0), waypoint(2, 2.0, 2.0, 2.0),
                             do_item(3, mavlink.MAV_CMD_DO_JUMP, 1, repeats), waypoint(4, 0.0, 2.0, 2.0))
     assert flight.run(120.0, until=finished)
-    assert flight.reached() == expected
+    assert flight.reached() == expected  # never 3: a jump is not an item reached (PX4, ArduPilot)
     assert 3 not in [e.seq for e in flight.kinds(MissionCurrentChanged)]  # DO items pass unannounced
 
 
@@ -142,6 +142,11 @@ def test_do_change_speed_sets_the_speed_of_the_next_legs_and_minus_two_restores_
                             do_item(3, mavlink.MAV_CMD_DO_CHANGE_SPEED, GROUND_SPEED, -2.0, -1),
                             waypoint(4, 80.0, 0.0, 3.0))
     assert flight.run(120.0, until=finished)
+    # every item is reported reached with its own seq, the speed changes too (PX4), each as it is
+    # done: in the cycle the item before it completes
+    assert flight.reached() == [0, 1, 2, 3, 4]
+    times = flight.times(MissionItemReached)
+    assert times[1] == times[0] and times[3] == times[2]
     speeds_first = [sp.velocity_ned_mps[0] for _, _, sp in flight.trace if sp and 10 < sp.position_ned_m[0] < 30]
     speeds_second = [sp.velocity_ned_mps[0] for _, _, sp in flight.trace if sp and 50 < sp.position_ned_m[0] < 70]
     assert min(speeds_first) == pytest.approx(2.0, abs=0.01) and max(speeds_first) == pytest.approx(2.0, abs=0.01)
