@@ -16,6 +16,12 @@ from gcs_scripts.plan_files import Plan, PlanItem, read_plan, write_plan
 
 NAV_WAYPOINT, RELATIVE_ALT = 16, 3
 
+# sysid: (max cross-track [m], mission time range [s]) of its mission, at the plans' default cruise
+# speed. Measured over three runs of this test, one beside a busy process (`python3 -c "while True:
+# pass"`): paper waypoints 0.245-0.269 m, 6.00-6.26 s; figure eight 0.121-0.126 m, 17.90-17.94 s;
+# square 0.317-0.356 m, 7.42-7.67 s. Bounds: cross-track +0.07-0.09 m (25-30 %), times -+20 %.
+FLOWN = {1: (0.35, (5.0, 7.5)), 2: (0.20, (15.0, 21.5)), 3: (0.45, (6.0, 9.2))}
+
 
 def _square(home: tuple[float, float, float], side_m: float) -> Plan:
     """A square 1.5 m up, its corners `side_m` apart, planned around `home`."""
@@ -61,8 +67,13 @@ def test_three_vehicles_fly_different_missions_at_once_from_one_connection(tmp_p
     reports = {r["sysid"]: r for r in json.loads(report_file.read_text())}
     assert sorted(reports) == [1, 2, 3]
     assert [len(reports[s]["items"]) for s in (1, 2, 3)] == [len(read_plan(plans[s]).items) for s in (1, 2, 3)]
-    for report in reports.values():
+    for sysid, report in reports.items():
         assert report["all_reached"] and report["in_order"] and report["landed"] and report["disarmed"], report
-        assert report["max_cross_track_m"] < 0.5
-    # AND they flew at the same time: each one's flight overlaps the others' (wall time from one start)
-    assert all(r["wall_time_s"] is not None for r in reports.values())
+        # AND each flew its mission as well and as long as measured (see FLOWN)
+        max_cross_track_m, (min_time_s, max_time_s) = FLOWN[sysid]
+        assert report["max_cross_track_m"] <= max_cross_track_m, report
+        assert min_time_s <= report["mission_time_s"] <= max_time_s, report
+        # AND its wall time, from its start to disarmed, is real: a paced vehicle never runs ahead of
+        #     the wall clock, so it took at least its mission time over the speed-up (measured: 3.2-3.3,
+        #     6.0 and 3.5 s of wall time for 1.5-1.6, 4.5 and 1.9 s of mission time over 4)
+        assert report["wall_time_s"] >= report["mission_time_s"] / float(E2E_SPEEDUP), report
