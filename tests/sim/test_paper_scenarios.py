@@ -28,15 +28,20 @@ def waypoint_run(request):
 def test_every_mode_reaches_and_settles_on_all_four_waypoints(waypoint_run):
     # GIVEN the vehicle at rest on the ground at the origin, WHEN it flies the paper's waypoints
     run, metrics = waypoint_run
-    # THEN each is reached in order and the vehicle ends settled within 0.10 m of the last one
+    # THEN each is reached in order and the vehicle ends settled close to the last one: over the last
+    #      2 s, measured 0.035-0.041 m from it on truth and 0.061-0.068 m on the EKF, in the three
+    #      modes; bounds 0.06 m and 0.09 m (+0.02 m)
+    settle_m = {"truth": 0.06, "ekf": 0.09}[run.feed]
     assert [w["target_m"] for w in metrics["waypoints"]] == [list(map(float, w)) for w in PAPER_WAYPOINTS_M]
     assert all(w["reached"] for w in metrics["waypoints"]), metrics["waypoints"]
     times = [w["time_s"] for w in metrics["waypoints"]]
     assert times == sorted(times)
-    assert metrics["settled_at_last"] and metrics["final_error_max_m"] <= 0.10
+    # in the time measured: the first at 3.75-4.26 s, the last at 13.78-14.79 s (bounds 3-5 s, 12-17 s)
+    assert 3.0 <= times[0] <= 5.0 and 12.0 <= times[-1] <= 17.0, times
+    assert metrics["settled_at_last"] and metrics["final_error_max_m"] <= settle_m
     positions = run.record.positions()
     last = run.record.array("time_s") >= run.record.array("time_s")[-1] - 2.0
-    assert max(math.dist(p, run.waypoints_ned_m[-1]) for p in positions[last]) <= 0.10
+    assert max(math.dist(p, run.waypoints_ned_m[-1]) for p in positions[last]) <= settle_m
 
 
 def test_arm_only_flies_with_roll_and_pitch_rotor_deltas_exactly_zero(waypoint_run):
@@ -57,20 +62,24 @@ def test_figure_eight_with_noise_tracks_within_tolerance(mode):
     # GIVEN one lap of the figure-eight on truth with the paper's +-2 deg roll/pitch noise
     run = fly_figure_eight(mode, noise_deg=2.0, seed=3, laps=1)
     metrics = figure_eight_metrics(run)
-    # THEN after the start transient the vehicle stays within 10 cm of the moving reference
-    assert metrics["steady_tracking_error_max_m"] < 0.10
-    assert metrics["cross_track_max_m"] < 0.10
-    assert metrics["peak_roll_deg"] < 15.0 and metrics["peak_pitch_deg"] < 15.0
+    # THEN after the start transient the vehicle stays within 5 cm of the moving reference (measured
+    #      with seeds 1-3 over the three modes: steady 0.022-0.037 m, cross-track 0.019-0.034 m; bound
+    #      0.05 m, +35 %), tilting at most 9 deg (measured 4.1-6.5 deg; the noise alone is 2 deg)
+    assert metrics["steady_tracking_error_max_m"] < 0.05
+    assert metrics["cross_track_max_m"] < 0.05
+    assert metrics["peak_roll_deg"] < 9.0 and metrics["peak_pitch_deg"] < 9.0
     if mode is ControlMode.ARM_ONLY:
         assert metrics["max_abs_roll_pitch_rotor_delta_radps"] == 0.0
 
 
 @pytest.mark.parametrize("mode", list(ControlMode), ids=lambda m: m.name.lower())
 def test_figure_eight_on_the_estimator_tracks_within_gps_grade_tolerance(mode):
-    # GIVEN one lap flown on the EKF (GPS 0.3 m noise): the truth stays within 0.2 m of the reference
+    # GIVEN one lap flown on the EKF (GPS 0.3 m noise): the truth stays within 0.15 m of the reference
+    #       (measured with seeds 3 and 1 over the three modes: steady 0.091-0.130 m, cross-track
+    #       0.073-0.118 m; bounds 0.16 m and 0.15 m, +0.03 m)
     metrics = figure_eight_metrics(fly_figure_eight(mode, noise_deg=0.0, seed=3, laps=1, feed="ekf"))
-    assert metrics["steady_tracking_error_max_m"] < 0.20
-    assert metrics["cross_track_max_m"] < 0.20
+    assert metrics["steady_tracking_error_max_m"] < 0.16
+    assert metrics["cross_track_max_m"] < 0.15
 
 
 def test_figure_eight_noise_is_seeded():
