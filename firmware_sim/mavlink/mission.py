@@ -25,12 +25,18 @@ Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" an
 - Upload is staged and committed only when the last item arrives and passes `check_item`;
   any error ACK ends the transfer and leaves the old plan untouched (spec: "restore the mission
   to its previous state"; PX4 does this, ArduPilot does not).
-- Out-of-sequence item: not an error (spec: "recoverable ... the expected item should be
-  re-requested"). An item ahead of the expected one is dropped and the expected one re-requested
-  at once; an item behind it (a duplicate, e.g. from a router) is dropped silently, since the
-  retry timer already re-requests and answering every duplicate would double the traffic for the
-  rest of the transfer. MAV_MISSION_INVALID_SEQUENCE is never sent: a client ends its upload
-  on any error ACK (MAVSDK reports InvalidSequence), for a loss the spec calls recoverable.
+- Out-of-sequence item during an upload: MISSION_ACK(MAV_MISSION_INVALID_SEQUENCE) at once, as
+  ArduPilot sends, and the transfer goes on: the item is dropped and the expected one requested
+  again at once (spec: "the out-of-sequence item is dropped", "the expected item should be
+  re-requested"; PX4 re-requests too, without the ACK); it is no progress, so the timeouts run
+  on unchanged. A client that takes any error ACK as the end (MAVSDK: InvalidSequence) stops
+  there; one that reads the ACK as ArduPilot means it (QGC, MAVProxy) carries on.
+  Except a duplicate of the item just accepted (seq one behind the expected): no error and no
+  answer. It is what the normal retry traffic produces (our 250 ms re-request crossing a late
+  item, a router delivering a packet twice, a GCS resending after it missed our next request),
+  none of it a mistake of the client: PX4 never errors on it, the spec calls out-of-sequence
+  recoverable, and an INVALID_SEQUENCE for it would end a MAVSDK upload that was going well.
+  Our own retry timer asks again for the expected item if the request really was lost.
 - Peers are told apart by their MAVLink (sysid, compid), as PX4 and ArduPilot do; replies go to
   the link target the peer's latest message came from (a router may duplicate a GCS's packets
   over two paths, which must not make it a second GCS).
@@ -55,10 +61,10 @@ Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" an
   a MISSION_ACK(UNSUPPORTED) from the uploader switches the request type and asks again (PX4).
 - MISSION_SET_CURRENT: on success MISSION_CURRENT is broadcast, on failure a STATUSTEXT (spec
   "Set Current Mission Item"); the current item does not change.
-- opaque_id (the plan id, `Mission.opaque_id`) goes into MISSION_ACK, MISSION_COUNT and
-  MISSION_CURRENT (as mission_id) only when pymavlink's dialect has those MAVLink 2 extension
-  fields; pymavlink 2.4.50's common.xml predates them, so with it the id is available from
-  `opaque_id()` only.
+- opaque_id (the plan id, `Mission.opaque_id`, 0 without a plan) goes into the final MISSION_ACK
+  of an upload, MISSION_COUNT and MISSION_CURRENT.mission_id (spec "Detecting Mission/Plan
+  Changes"), as the MAVLink 2 extension fields of extensions.py; fence_id and rally_points_id
+  are 0 (spec: "not supported"). Error and other ACKs carry 0.
 """
 
 from __future__ import annotations
@@ -68,6 +74,7 @@ from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_sim.mavlink.extensions import MissionAck, MissionCount, MissionCurrent
 from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_message
 from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.mission_items import (Check, Mission, MissionItem, MissionStore, check_count,
@@ -185,7 +192,7 @@ class MissionServer(ProtocolServer):
         self._send(self.current_message(), BROADCAST)
         return True
 
-    def current_message(self) -> mavlink.MAVLink_mission_current_message:
+    def current_message(self) -> MissionCurrent:
         """MISSION_CURRENT for the stream (~1 Hz) and for set-current events."""
         mission = self.store.mission(_MISSION)
         flyable = max(0, len(mission.items) - self.first_item_seq)
@@ -196,9 +203,7 @@ class MissionServer(ProtocolServer):
             mode = MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_SUSPENDED
         if not flyable:
             state = mavlink.MISSION_STATE_NO_MISSION
-        return mavlink.MAVLink_mission_current_message(
-            self.store.current_seq, flyable or NO_MISSION_TOTAL, state, mode,
-            **_extension(mavlink.MAVLink_mission_current_message, "mission_id", mission.opaque_id))
+        return MissionCurrent(self.store.current_seq, flyable or NO_MISSION_TOTAL, state, mode, mission.opaque_id)
 
     # --- upload --------------------------------------------------------------------------------
 
@@ -240,7 +245,8 @@ class MissionServer(ProtocolServer):
         upload.target = target
         expected = len(upload.items)
         if msg.seq != expected:
-            if msg.seq > expected:
+            if msg.seq != expected - 1:  # not a duplicate of the item just accepted (module notes)
+                self._ack(partner, target, mission_type, mavlink.MAV_MISSION_INVALID_SEQUENCE)
                 self._request_item(upload, now_us)
             return
         item = _item_from_message(msg)
@@ -296,9 +302,8 @@ class MissionServer(ProtocolServer):
             return
         mission = self.store.mission(mission_type)
         self._downloads[(partner, mission_type)] = _Download(mission, self.store.current_seq, now_us)
-        self._send(mavlink.MAVLink_mission_count_message(
-            partner.system_id, partner.component_id, len(mission.items), mission_type,
-            **_extension(mavlink.MAVLink_mission_count_message, "opaque_id", mission.opaque_id)), target)
+        self._send(MissionCount(partner.system_id, partner.component_id, len(mission.items), mission_type,
+                                mission.opaque_id), target)
 
     def _on_request(self, msg, partner: Partner, target, now_us: int) -> None:
         mission_type = msg.mission_type
@@ -357,9 +362,7 @@ class MissionServer(ProtocolServer):
     # --- sending -------------------------------------------------------------------------------
 
     def _ack(self, partner: Partner, target, mission_type: int, result: int, opaque_id: int = 0) -> None:
-        self._send(mavlink.MAVLink_mission_ack_message(
-            partner.system_id, partner.component_id, result, mission_type,
-            **_extension(mavlink.MAVLink_mission_ack_message, "opaque_id", opaque_id)), target)
+        self._send(MissionAck(partner.system_id, partner.component_id, result, mission_type, opaque_id), target)
 
     def _reject(self, partner: Partner, target, mission_type: int, verdict: Check) -> None:
         """End an operation with an error ACK, and say why in a STATUSTEXT for the user's screen."""
@@ -378,11 +381,6 @@ _DENIED_BUSY = Check(mavlink.MAV_MISSION_DENIED, "Mission transfer in progress w
 
 def _unsupported_type(mission_type: int) -> Check:
     return Check(mavlink.MAV_MISSION_UNSUPPORTED, f"Mission type {mission_type} not supported")
-
-
-def _extension(message_class, field_name: str, value: int) -> dict:
-    """`{field_name: value}` if this pymavlink's message has that MAVLink 2 extension, else nothing."""
-    return {field_name: value} if field_name in message_class.fieldnames else {}
 
 
 def _item_from_message(msg) -> MissionItem | Check:

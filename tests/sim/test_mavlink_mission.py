@@ -115,11 +115,13 @@ class Bench:
         self.vehicle_decoder = mavlink.MAVLink(None)
         self._gcs_decoder = mavlink.MAVLink(None)
         self.outbox: list[tuple[object, object]] = []  # (target, decoded message), in send order
+        self.server_sent: list = []  # the messages as the server built them, in send order
         self.server = MissionServer(self.store, VEHICLE_SYSID, VEHICLE_COMPID, self._on_send, **server_options)
 
     def _on_send(self, message, target):
         (decoded,) = self._gcs_decoder.parse_buffer(message.pack(self._vehicle_encoder))
         self.outbox.append((target, decoded))
+        self.server_sent.append(message)
 
     def gcs(self, target="gcs-a", system_id=GCS_SYSID, component_id=GCS_COMPID) -> "Gcs":
         return Gcs(self, target, system_id, component_id)
@@ -492,27 +494,70 @@ def test_count_zero_clears_the_plan_and_acks():
     assert bench.server.current_message().total == 0xFFFF
 
 
-def test_an_item_ahead_of_sequence_is_dropped_and_the_expected_one_requested_again():
-    # GIVEN an upload expecting item 1
+def test_an_item_out_of_sequence_is_answered_invalid_sequence_and_the_upload_goes_on():
+    # GIVEN an upload of 4 items expecting item 1
+    bench = Bench()
+    gcs = bench.gcs()
+    plan = waypoints(4)
+    gcs.send(count_message(4))
+    gcs.take()
+    gcs.send(item_int_message(plan[0]))
+    gcs.take()
+    # WHEN item 2 arrives instead THEN INVALID_SEQUENCE at once (ArduPilot) and item 1 is asked for again
+    gcs.send(item_int_message(plan[2]))
+    ack, request = [m for m in gcs.take() if m.get_type() != "STATUSTEXT"]
+    assert ack.get_type() == "MISSION_ACK" and ack.type == mavlink.MAV_MISSION_INVALID_SEQUENCE
+    assert addressed_to(gcs, ack) and ack.mission_type == MISSION
+    assert request.get_type() == "MISSION_REQUEST_INT" and request.seq == 1
+    # AND the upload is still in progress: the next right item is taken and the plan completes in order
+    assert bench.server.upload_in_progress
+    gcs.send(item_int_message(plan[1]))
+    assert gcs.take_one("MISSION_REQUEST_INT").seq == 2
+    # WHEN an item far behind arrives (not the one just accepted) THEN that is out of sequence too
+    gcs.send(item_int_message(plan[0]))
+    assert [m.get_type() for m in gcs.take()] == ["MISSION_ACK", "MISSION_REQUEST_INT"]
+    for it in plan[2:]:
+        gcs.send(item_int_message(it))
+        last = gcs.take_one_of("MISSION_REQUEST_INT", "MISSION_ACK")
+    assert last.get_type() == "MISSION_ACK" and last.type == ACCEPTED
+    assert [it.x for it in bench.store.mission().items] == [it.x for it in plan]
+
+
+def test_a_duplicate_of_the_item_just_accepted_is_no_error_and_gets_no_answer():
+    # GIVEN an upload that has just accepted item 1 and asked for item 2
     bench = Bench()
     gcs = bench.gcs()
     plan = waypoints(3)
     gcs.send(count_message(3))
-    gcs.take()
-    gcs.send(item_int_message(plan[0]))
-    gcs.take()
-    # WHEN item 2 arrives first THEN it is not an error (spec): item 1 is requested again at once
-    gcs.send(item_int_message(plan[2]))
-    assert gcs.take_one("MISSION_REQUEST_INT").seq == 1
-    # WHEN a stale duplicate of item 0 arrives THEN it is dropped without an answer
-    gcs.send(item_int_message(plan[0]))
-    assert gcs.take() == []
-    # AND the upload still completes in order
+    for it in plan[:2]:
+        gcs.take()
+        gcs.send(item_int_message(it))
+    assert gcs.take_one("MISSION_REQUEST_INT").seq == 2
+    # WHEN item 1 arrives again (our retry crossed its first copy, or a router doubled it)
     gcs.send(item_int_message(plan[1]))
+    # THEN no error ACK and no answer: the request for item 2 is already out
+    assert gcs.take() == []
+    # AND if that request was the one lost, the retry timer asks again, and the upload completes
+    bench.run_for(RETRY_INTERVAL_US)
     assert gcs.take_one("MISSION_REQUEST_INT").seq == 2
     gcs.send(item_int_message(plan[2]))
     assert gcs.take_one("MISSION_ACK").type == ACCEPTED
-    assert [it.x for it in bench.store.mission().items] == [it.x for it in plan]
+
+
+def test_items_only_out_of_sequence_are_no_progress_and_the_upload_still_times_out():
+    # GIVEN an upload WHEN the GCS sends only wrong items for the whole transfer timeout
+    bench = Bench()
+    gcs = bench.gcs()
+    gcs.send(count_message(3))
+    gcs.take()
+    for _ in range(TRANSFER_TIMEOUT_US // RETRY_INTERVAL_US):
+        gcs.send(item_int_message(waypoints(3)[2]))
+        bench.run_for(RETRY_INTERVAL_US)
+    # THEN it is abandoned as stalled, with OPERATION_CANCELLED, after the unchanged timeout
+    acks = [m.type for m in gcs.take() if m.get_type() == "MISSION_ACK"]
+    assert acks[-1] == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert set(acks[:-1]) == {mavlink.MAV_MISSION_INVALID_SEQUENCE}
+    assert not bench.server.upload_in_progress
 
 
 def test_clear_all_clears_and_acks_and_is_refused_during_an_upload():
@@ -713,16 +758,50 @@ def test_the_plan_id_changes_with_each_new_plan_and_is_zero_without_one():
     assert bench.server.opaque_id() == 0
 
 
-@pytest.mark.skipif("opaque_id" not in mavlink.MAVLink_mission_ack_message.fieldnames,
-                    reason="this pymavlink's common.xml predates the MAVLink 2 opaque_id extension")
+def extension_uint32s(message, base_class, n: int) -> tuple[int, ...]:
+    """The `n` uint32 extension fields after `base_class`'s payload in `message` as the vehicle
+    packs it for MAVLink 2 (trailing zeros the packing strips put back). pymavlink 2.4.50's own
+    decoder drops them: it is the wire that is checked here."""
+    packet = message.pack(mavlink.MAVLink(None, srcSystem=VEHICLE_SYSID, srcComponent=VEHICLE_COMPID))
+    payload = packet[10:10 + packet[1]]
+    size = base_class.unpacker.size
+    return struct.unpack(f"<{n}I", payload[size:].ljust(4 * n, b"\0"))
+
+
 def test_the_plan_id_is_on_the_wire_in_ack_count_and_mission_current():
     # GIVEN a completed upload WHEN the plan is listed THEN ACK, COUNT and MISSION_CURRENT carry its id
     bench = Bench()
     gcs = bench.gcs()
-    ack = gcs.upload(waypoints(2))
+    gcs.send(count_message(2))
+    for it in waypoints(2):
+        gcs.take()
+        gcs.send(item_int_message(it))
+    assert gcs.take_one("MISSION_ACK").type == ACCEPTED  # a common-dialect decoder reads it as before
+    plan_id = bench.server.opaque_id()
+    assert plan_id != 0
+    sent = [m for m in bench.server_sent if m.get_type() == "MISSION_ACK"]
+    assert extension_uint32s(sent[-1], mavlink.MAVLink_mission_ack_message, 1) == (plan_id,)
     gcs.send(request_list_message())
-    count = gcs.take_one("MISSION_COUNT")
-    assert ack.opaque_id == count.opaque_id == bench.server.current_message().mission_id == bench.server.opaque_id()
+    count = [m for m in bench.server_sent if m.get_type() == "MISSION_COUNT"][-1]
+    assert extension_uint32s(count, mavlink.MAVLink_mission_count_message, 1) == (plan_id,)
+    # mission_id, then no fence and no rally plan (0)
+    current = bench.server.current_message()
+    assert extension_uint32s(current, mavlink.MAVLink_mission_current_message, 3) == (plan_id, 0, 0)
+    assert gcs.take_one("MISSION_COUNT").count == 2
+    # AND an error ACK carries no plan id
+    gcs.send(item_int_message(waypoints(3)[2]))
+    error = [m for m in bench.server_sent if m.get_type() == "MISSION_ACK"][-1]
+    assert error.type == mavlink.MAV_MISSION_ERROR
+    assert extension_uint32s(error, mavlink.MAVLink_mission_ack_message, 1) == (0,)
+
+
+def test_the_plan_ids_are_left_off_over_mavlink1():
+    bench = Bench()
+    bench.gcs().upload(waypoints(2))
+    current = bench.server.current_message()
+    packet = current.pack(mavlink.MAVLink(None, srcSystem=VEHICLE_SYSID, srcComponent=VEHICLE_COMPID),
+                          force_mavlink1=True)
+    assert packet[0] == 0xFE and packet[1] == mavlink.MAVLink_mission_current_message.unpacker.size
 
 
 # --- current item ----------------------------------------------------------------------------------
