@@ -77,12 +77,13 @@ def test_vehicle_moves_toward_setpoint(flights, mode, direction):
     sign = 1.0 if direction[0] == "+" else -1.0
     # WHEN it is commanded 0.5 m along one horizontal axis for 1.5 s
     final = fly(flight, target, 1.5)
-    # THEN it has moved more than 0.1 m toward the setpoint, and less than 0.05 m sideways
+    # THEN it has moved toward the setpoint as far as measured, and not sideways (measured, the same
+    #      in all four directions: 0.367 m conventional, 0.408 m arm-only, 0.369 m combined, bounds
+    #      0.30-0.48 m; sideways under 4e-6 m, bound 1 mm; altitude 6.2-7.1 mm off, bound 12 mm)
     moved = final.position_ned_m[axis] - START[axis]
-    assert sign * moved > 0.1, f"moved {moved:+.3f} m along axis {axis}"
-    assert sign * moved < 0.6  # no wild overshoot past a 0.5 m setpoint
-    assert abs(final.position_ned_m[other] - START[other]) < 0.05
-    assert abs(final.position_ned_m[2] - START[2]) < 0.05
+    assert 0.30 < sign * moved < 0.48, f"moved {moved:+.3f} m along axis {axis}"
+    assert abs(final.position_ned_m[other] - START[other]) < 1e-3
+    assert abs(final.position_ned_m[2] - START[2]) < 0.012
 
 
 @pytest.mark.parametrize("direction", ["+x", "-y"])
@@ -102,8 +103,9 @@ def test_arm_only_uses_arms_and_never_rotor_roll_pitch(flights, direction):
     # WHEN it flies toward a horizontal setpoint for 1.5 s, sampled every step
     fly(flight, DIRECTIONS[direction], 1.5, check)
     # THEN the rotor roll/pitch deltas were exactly 0.0 at every step and the arms really moved
+    #      (measured 9.7 mm either way; bound 5 mm)
     assert deltas_nonzero == []
-    assert max_arm[0] > 1e-3
+    assert max_arm[0] > 0.005
 
 
 def test_conventional_keeps_arms_exactly_centred(flights):
@@ -151,12 +153,13 @@ def test_mode_switch_conventional_to_arm_only_in_flight(flights):
             deltas_after_switch.append(d)
 
     fly(flight, target, 7.0, watch_after)
-    # THEN it kept flying upright (< 20 deg), with rotor roll/pitch deltas off, and reached the
-    #      setpoint within 0.1 m inside 8 s
-    assert math.degrees(max_tilt[0]) < 20.0
+    # THEN it kept flying upright, with rotor roll/pitch deltas off, and reached the setpoint within
+    #      0.1 m (measured: 10.3 deg of tilt at most, bound 15 deg; reached at 2.19 s, bound 3 s; 0.017 m
+    #      off at 8 s, bound 0.05 m)
+    assert math.degrees(max_tilt[0]) < 15.0
     assert deltas_after_switch == []
-    assert reached_at[0] is not None and reached_at[0] <= 8.0
-    assert math.dist(flight.plant.vehicle_state().position_ned_m, target) < 0.1
+    assert reached_at[0] is not None and reached_at[0] <= 3.0
+    assert math.dist(flight.plant.vehicle_state().position_ned_m, target) < 0.05
 
 
 @pytest.mark.parametrize("mode", list(MODES), ids=list(MODES.values()))
@@ -180,6 +183,7 @@ def test_saturation_robustness_with_low_rotor_ceiling(flights, mode):
     # WHEN it is given a 3 m step and flies for up to 12 s
     fly(flight, target, 12.0, watch)
     # THEN it stays upright, never commands a rotor outside the limits, and gets within 0.2 m
-    assert math.degrees(max_tilt[0]) < 45.0
+    #      (measured: 27.8-35.4 deg of tilt at most, bound 42 deg; reached at 2.33-2.45 s, bound 3.5 s)
+    assert math.degrees(max_tilt[0]) < 42.0
     assert out_of_range == []
-    assert reached_at[0] is not None and reached_at[0] <= 12.0
+    assert reached_at[0] is not None and reached_at[0] <= 3.5
