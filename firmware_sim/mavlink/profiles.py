@@ -2,7 +2,8 @@
 
 One table: HEARTBEAT.autopilot, how navigation states are encoded in custom_mode (and which
 custom modes a GCS may ask for), how a mode change arrives, what NAV_TAKEOFF's altitude means,
-whether mission item 0 is home, and which parameter-encoding capability bit is declared.
+whether mission item 0 is home, which parameter-encoding capability bit is declared, and what
+the modes are called in AVAILABLE_MODES (firmware_sim/mavlink/standard_modes.py).
 A mode a profile cannot display truthfully is refused rather than shown as something else.
 
 - px4 (default): QGC's full PX4 fly view and MAVSDK's native path. custom_mode =
@@ -15,9 +16,10 @@ A mode a profile cannot display truthfully is refused rather than shown as somet
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Callable
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
 
+from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.commander import NavState
@@ -26,6 +28,11 @@ PX4_MAIN_AUTO = 4
 PX4_SUB = {NavState.TAKEOFF: 2, NavState.HOLD: 3, NavState.MISSION: 4, NavState.RTL: 5, NavState.LAND: 6}
 ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9}
 ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND}
+ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot's COPTER_MODE enum
+                    for number, entry in ardupilotmega.enums["COPTER_MODE"].items()}
+# PX4's names of these navigation states (QGC shows the same), also used for the generic numbering
+NAV_STATE_NAMES = {NavState.HOLD: "Hold", NavState.TAKEOFF: "Takeoff", NavState.MISSION: "Mission",
+                   NavState.RTL: "Return", NavState.LAND: "Land"}
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,9 @@ class Profile:
     takeoff_altitude_is_amsl: bool
     item0_is_home: bool
     param_encoding_capability: int
+    # custom_mode -> name of every mode shown or accepted, in the order AVAILABLE_MODES lists them
+    mode_names: Mapping[int, str] = field(default_factory=dict)
+    standard_modes: bool = True  # each mode declared as its MAV_STANDARD_MODE (PX4); False: NON_STANDARD (ArduPilot)
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -73,13 +83,19 @@ PROFILES = {
     "px4": Profile("px4", mavlink.MAV_AUTOPILOT_PX4,
                    lambda state: _px4_custom(PX4_MAIN_AUTO, PX4_SUB[state]), _px4_requested,
                    takeoff_altitude_is_amsl=True, item0_is_home=False,
-                   param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE),
+                   param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+                   mode_names={_px4_custom(PX4_MAIN_AUTO, sub): NAV_STATE_NAMES[state]
+                               for state, sub in PX4_SUB.items()}),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,
-                         param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST),
+                         param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+                         mode_names={number: ARDUCOPTER_NAMES[number]
+                                     for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
+                         standard_modes=False),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,
-                       param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE),
+                       param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+                       mode_names={int(state) + 1: NAV_STATE_NAMES[state] for state in NavState}),
 }
