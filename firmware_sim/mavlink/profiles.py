@@ -8,8 +8,15 @@ A mode a profile cannot display truthfully is refused rather than shown as somet
 
 - px4 (default): QGC's full PX4 fly view and MAVSDK's native path. custom_mode =
   (sub_mode << 24) | (main_mode << 16) with main AUTO (4) and the AUTO sub-modes (pymavlink px4_map).
-- ardupilot: ArduCopter mode numbers (GUIDED 4 holds and takes off, AUTO 3, RTL 6, LAND 9), takeoff
-  altitude relative to home, mission item 0 is home (MAVProxy / Mission Planner habits).
+- ardupilot: ArduCopter mode numbers (GUIDED 4 holds and takes off, AUTO 3, RTL 6, LAND 9, and the
+  holds a copter keeps without a pilot: LOITER 5, POSHOLD 16, BRAKE 17), takeoff altitude relative
+  to home, mission item 0 is home (MAVProxy / Mission Planner habits). The modes that need a pilot's
+  sticks (STABILIZE, ALT_HOLD, ...) are not built in, answered as ArduCopter answers a mode its
+  build lacks.
+
+How a refusal is answered differs too: PX4 answers TEMPORARILY_REJECTED, ArduPilot FAILED, ours
+DENIED; and a SET_MODE message gets a COMMAND_ACK from both autopilots (PX4 runs it as
+DO_SET_MODE, 176; ArduPilot acknowledges it as command 11), none from ours.
 - generic: MAV_AUTOPILOT_GENERIC with our own numbering (custom_mode = NavState + 1).
 """
 
@@ -26,13 +33,17 @@ from slidequad_fc.commander import NavState
 
 PX4_MAIN_AUTO = 4
 PX4_SUB = {NavState.TAKEOFF: 2, NavState.HOLD: 3, NavState.MISSION: 4, NavState.RTL: 5, NavState.LAND: 6}
-ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9}
-ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND}
+ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9,
+              NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17}
+ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND,
+                       5: NavState.LOITER, 16: NavState.POSHOLD, 17: NavState.BRAKE}
 ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot's COPTER_MODE enum
                     for number, entry in ardupilotmega.enums["COPTER_MODE"].items()}
-# PX4's names of these navigation states (QGC shows the same), also used for the generic numbering
+# PX4's names of these navigation states (QGC shows the same); the generic numbering names the
+# others after the state
 NAV_STATE_NAMES = {NavState.HOLD: "Hold", NavState.TAKEOFF: "Takeoff", NavState.MISSION: "Mission",
-                   NavState.RTL: "Return", NavState.LAND: "Land"}
+                   NavState.RTL: "Return", NavState.LAND: "Land", NavState.LOITER: "Loiter",
+                   NavState.POSHOLD: "Position Hold", NavState.BRAKE: "Brake"}
 
 
 @dataclass(frozen=True)
@@ -48,6 +59,8 @@ class Profile:
     # custom_mode -> name of every mode shown or accepted, in the order AVAILABLE_MODES lists them
     mode_names: Mapping[int, str] = field(default_factory=dict)
     standard_modes: bool = True  # each mode declared as its MAV_STANDARD_MODE (PX4); False: NON_STANDARD (ArduPilot)
+    refused_result: int = mavlink.MAV_RESULT_DENIED  # the MAV_RESULT of a command refused for the vehicle's state
+    set_mode_ack_command: int | None = None  # the COMMAND_ACK.command answering a SET_MODE message (None: no ACK)
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -85,17 +98,21 @@ PROFILES = {
                    takeoff_altitude_is_amsl=True, item0_is_home=False,
                    param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
                    mode_names={_px4_custom(PX4_MAIN_AUTO, sub): NAV_STATE_NAMES[state]
-                               for state, sub in PX4_SUB.items()}),
+                               for state, sub in PX4_SUB.items()},
+                   refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+                   set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,
                          param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
                          mode_names={number: ARDUCOPTER_NAMES[number]
                                      for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
-                         standard_modes=False),
+                         standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
+                         set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,
                        param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
-                       mode_names={int(state) + 1: NAV_STATE_NAMES[state] for state in NavState}),
+                       mode_names={int(state) + 1: NAV_STATE_NAMES.get(state, state.name.title())
+                                   for state in NavState}),
 }
