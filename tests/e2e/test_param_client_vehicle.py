@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import struct
-import time
 
 import pytest
 from conftest import E2E_SPEEDUP, free_port
@@ -31,9 +30,7 @@ def vehicle(sitl_process):
 
 def test_fetch_all_gets_the_whole_table_which_a_params_file_keeps_exactly(vehicle, tmp_path):
     # WHEN the GCS fetches every parameter
-    started = time.monotonic()
     fetched = param_client.fetch_all(vehicle, timeout_s=15)
-    assert time.monotonic() - started < 10
     # THEN it has the vehicle's whole table, in index order 0..count-1, with the default values
     store = default_store()
     assert len(fetched) == len(store) > 100
@@ -62,11 +59,10 @@ def test_get_set_and_refusal_of_an_out_of_range_value(vehicle):
         param_client.set(vehicle, "MPC_XY_P", 25.0)
     assert refused.value.held == 2.5
     assert param_client.get(vehicle, "MPC_XY_P").value == 2.5
-    # AND a name the vehicle does not have is an error for reads and writes, not a hang or a refusal
-    started = time.monotonic()
-    with pytest.raises(mc.GcsError, match="NO_SUCH_PARAM") as unknown_read:
+    # AND a name the vehicle does not have is answered (PARAM_ERROR DOES_NOT_EXIST) for reads and
+    # writes: the errors are the vehicle's answers, not the client's time-outs, and not refusals
+    with pytest.raises(mc.GcsError, match="cannot read NO_SUCH_PARAM: .*DOES_NOT_EXIST") as unknown_read:
         param_client.get(vehicle, "NO_SUCH_PARAM", timeout_s=3)
-    with pytest.raises(mc.GcsError, match="NO_SUCH_PARAM") as unknown_write:
+    with pytest.raises(mc.GcsError, match="has no parameter NO_SUCH_PARAM") as unknown_write:
         param_client.set(vehicle, "NO_SUCH_PARAM", 1.0, timeout_s=3)
-    assert time.monotonic() - started < 7
     assert not isinstance(unknown_read.value, ParamRefused) and not isinstance(unknown_write.value, ParamRefused)

@@ -8,7 +8,6 @@ import os
 import struct
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -20,6 +19,10 @@ from gcs_scripts.log_plots import TRUTH_CSV_NEEDS, load_log, plot_log
 
 LOG_START_US = 1_700_000_000_000_000  # a tlog's timestamps are wall-clock microseconds
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+def _must_not_be_called(*_args):
+    raise AssertionError("the row-by-row fallback ran on a well-formed file")
 
 
 def f32(values) -> np.ndarray:
@@ -99,15 +102,14 @@ def test_truth_csv_with_blank_cells_text_mode_and_a_line_being_written(tmp_path)
     assert list(data["ctrl_mode"][:2]) == ["POSITION", "POSITION"]
 
 
-def test_truth_csv_of_100k_rows_loads_fast(tmp_path):
+def test_truth_csv_of_100k_rows_loads_in_one_vectorised_read(tmp_path, monkeypatch):
     n = 100_000
     table = np.random.default_rng(1).normal(size=(n, len(COLUMNS)))
     table[:, 0] = np.arange(n) * 4000
     path = tmp_path / "truth.csv"
     np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.6f")
-    start = time.perf_counter()
+    monkeypatch.setattr(log_plots, "_load_csv_slowly", _must_not_be_called)  # the row-by-row fallback
     data = load_log(path)
-    assert time.perf_counter() - start < 5.0
     assert data["time_s"].shape == (n,)
     assert data["time_s"][-1] == pytest.approx((n - 1) * 0.004)
 
