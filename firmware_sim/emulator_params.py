@@ -28,6 +28,7 @@ INDEX_ROWS = (
     (commander, 4), (land_detector, 4),
     (plant, 10), (sensors, 14), (truth_feed, 2), (battery, 5),
     # new rows here, at the end
+    (sensors, 9),
 )
 
 

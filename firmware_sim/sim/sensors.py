@@ -12,6 +12,22 @@ noise does not depend on how often another one is sampled. `random.Random.gauss`
 noises, six bias steps); a block of numpy normals handed out as Python floats costs about 0.03 us
 each.
 
+Faults (SIM_*_FAIL, SIM_*_GLITCH*; ArduPilot SITL's idea), read again whenever the parameters
+change, so PARAM_SET injects and clears them in flight. Each failure is what that part does when
+it breaks on a real board:
+- gyro, accelerometer (SIM_GYRO_FAIL, SIM_ACC_FAIL): the device stops answering on its bus and
+  the driver gets no new sample; the IMU message needs both, so either failure stops it (the EKF
+  then stops integrating). `ImuModel.gyro_data_us` / `accel_data_us` say when each device last
+  delivered, what the driver's health check sees.
+- barometer, magnetometer, arm encoders (SIM_BARO_FAIL, SIM_MAG_FAIL, SIM_ENC_FAIL): no new
+  samples (a sensor lost on I2C/SPI).
+- GPS (SIM_GPS_FAIL): the receiver keeps talking at its rate but has no fix (fix type 1, no
+  satellites, no position): a dead antenna or a jammed band, not a dead serial link.
+- SIM_GPS_GLITCH_N/_E: the fixes jump by that many metres (a multipath glitch); SIM_BARO_GLITCH:
+  the barometer reads that many metres too high (a drift).
+While a sensor is failed its noise stream still advances, so a seed's noise does not depend on
+when a fault was injected.
+
 Known simplifications: the accelerometer reads the specific force at the current CoG (what the
 plant gives), not at a fixed point of the frame; GPS noise is white, where a real receiver's
 position error wanders slowly; the barometer has no offset or drift.
@@ -44,11 +60,22 @@ PARAMS = (
     ParamDef("SIM_MAG_NOISE", 0.003, 0.0, 1.0, "gauss", "Magnetometer noise, 1-sigma per axis"),
     ParamDef("SIM_ENC_NOISE", 2e-4, 0.0, 0.01, "m", "Arm encoder displacement noise, 1-sigma"),
     ParamDef("SIM_ENC_V_NOISE", 2e-3, 0.0, 1.0, "m/s", "Arm encoder velocity noise, 1-sigma"),
+    ParamDef("SIM_GYRO_FAIL", 0.0, 0.0, 1.0, "bool", "1: the gyro delivers no data"),
+    ParamDef("SIM_ACC_FAIL", 0.0, 0.0, 1.0, "bool", "1: the accelerometer delivers no data"),
+    ParamDef("SIM_GPS_FAIL", 0.0, 0.0, 1.0, "bool", "1: the GPS receiver reports no fix"),
+    ParamDef("SIM_BARO_FAIL", 0.0, 0.0, 1.0, "bool", "1: the barometer delivers no data"),
+    ParamDef("SIM_MAG_FAIL", 0.0, 0.0, 1.0, "bool", "1: the magnetometer delivers no data"),
+    ParamDef("SIM_ENC_FAIL", 0.0, 0.0, 1.0, "bool", "1: the arm encoders deliver no data"),
+    ParamDef("SIM_GPS_GLITCH_N", 0.0, -1000.0, 1000.0, "m", "GPS position error north (a glitch)"),
+    ParamDef("SIM_GPS_GLITCH_E", 0.0, -1000.0, 1000.0, "m", "GPS position error east (a glitch)"),
+    ParamDef("SIM_BARO_GLITCH", 0.0, -1000.0, 1000.0, "m", "Baro altitude error (a drift)"),
 )
 
 # The simulated earth field in NED [gauss]: 0.21 north, no declination, 63 deg inclination
 EARTH_FIELD_NED_GAUSS = (0.21, 0.0, 0.42)
 GPS_SATELLITES = 12
+GPS_NO_FIX = 1             # MAVLink GPS_FIX_TYPE_NO_FIX: the receiver is there, without a solution
+NO_FIX_ACCURACY_M = 999.0  # eph and epv of a receiver without a fix
 _BLOCK_ROWS = 1024
 
 
@@ -88,10 +115,14 @@ class ImuModel:
         self._last_us: int | None = None
         self._dt_us = 0
         self._gyro_step = self._acc_step = 0.0
+        self.gyro_failed = self.accel_failed = False
+        # when each device last delivered a reading (None: never), for the driver's health checks
+        self.gyro_data_us: int | None = None
+        self.accel_data_us: int | None = None
 
-    def sample(self, truth: VehicleState, specific_force_frd_mps2, timestamp_us: int) -> SensorImu:
+    def sample(self, truth: VehicleState, specific_force_frd_mps2, timestamp_us: int) -> SensorImu | None:
         """One reading at `timestamp_us` (at the firmware's IMU rate: the row is unpacked into locals,
-        as indexing it twelve times costs more than the arithmetic)."""
+        as indexing it twelve times costs more than the arithmetic); None while a device has failed."""
         n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11 = self._noise.row()
         bg, ba = self.gyro_bias_radps, self.accel_bias_mps2
         if self._last_us is not None:
@@ -108,6 +139,12 @@ class ImuModel:
             ba[1] += as_ * n10
             ba[2] += as_ * n11
         self._last_us = timestamp_us
+        if not self.gyro_failed:
+            self.gyro_data_us = timestamp_us
+        if not self.accel_failed:
+            self.accel_data_us = timestamp_us
+        if self.gyro_failed or self.accel_failed:
+            return None
         wx, wy, wz = truth.rate_frd_radps
         fx, fy, fz = specific_force_frd_mps2
         sg, sa = self._gyro_sd, self._acc_sd
@@ -132,6 +169,8 @@ class GpsModel:
         self.lag_us = lag_us
         self._sd_h, self._sd_v, self._sd_vel = horizontal_noise_m, vertical_noise_m, velocity_noise_mps
         self._pending: list[tuple[int, VehicleState]] = []  # (sample time, truth), oldest first
+        self.failed = False
+        self.glitch_ne_m = (0.0, 0.0)
 
     def sample(self, truth: VehicleState, timestamp_us: int) -> SensorGps | None:
         pending = self._pending
@@ -145,8 +184,12 @@ class GpsModel:
         fix_us, fix = pending[ready - 1]
         del pending[:ready]
         n = self._noise.row()
+        if self.failed:
+            return SensorGps(fix_us, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), GPS_NO_FIX, NO_FIX_ACCURACY_M,
+                             NO_FIX_ACCURACY_M, 0)
         north, east, down = fix.position_ned_m
-        point = self._projection.to_geodetic(north + self._sd_h * n[0], east + self._sd_h * n[1],
+        glitch_n, glitch_e = self.glitch_ne_m
+        point = self._projection.to_geodetic(north + glitch_n + self._sd_h * n[0], east + glitch_e + self._sd_h * n[1],
                                              down + self._sd_v * n[2])
         vn, ve, vd = fix.velocity_ned_mps
         sv = self._sd_vel
@@ -167,10 +210,15 @@ class BaroModel:
         self._home_alt_m = home.alt_m
         slope_pa_per_m = pressure_from_altitude_pa(home.alt_m - 0.5) - pressure_from_altitude_pa(home.alt_m + 0.5)
         self.noise_pa = noise_m * slope_pa_per_m
+        self.failed = False
+        self.glitch_m = 0.0
 
-    def sample(self, truth: VehicleState, timestamp_us: int) -> SensorBaro:
+    def sample(self, truth: VehicleState, timestamp_us: int) -> SensorBaro | None:
+        noise = self._noise.row()[0]
+        if self.failed:
+            return None
         alt_m = self._home_alt_m - truth.position_ned_m[2]
-        return SensorBaro(timestamp_us, pressure_from_altitude_pa(alt_m) + self.noise_pa * self._noise.row()[0],
+        return SensorBaro(timestamp_us, pressure_from_altitude_pa(alt_m + self.glitch_m) + self.noise_pa * noise,
                           temperature_at_altitude_degc(alt_m))
 
 
@@ -181,10 +229,13 @@ class MagModel:
         self._noise = noise
         self._sd = noise_gauss
         self.field_ned_gauss = tuple(field_ned_gauss)
+        self.failed = False
 
-    def sample(self, truth: VehicleState, timestamp_us: int) -> SensorMag:
-        bx, by, bz = rotate_ned_to_body(*truth.q, *self.field_ned_gauss)
+    def sample(self, truth: VehicleState, timestamp_us: int) -> SensorMag | None:
         n, sd = self._noise.row(), self._sd
+        if self.failed:
+            return None
+        bx, by, bz = rotate_ned_to_body(*truth.q, *self.field_ned_gauss)
         return SensorMag(timestamp_us, (bx + sd * n[0], by + sd * n[1], bz + sd * n[2]))
 
 
@@ -194,9 +245,12 @@ class ArmEncoderModel:
     def __init__(self, noise: NormalStream, displacement_noise_m: float, velocity_noise_mps: float):
         self._noise = noise
         self._sd_x, self._sd_v = displacement_noise_m, velocity_noise_mps
+        self.failed = False
 
-    def sample(self, truth: ArmState, timestamp_us: int) -> ArmState:
+    def sample(self, truth: ArmState, timestamp_us: int) -> ArmState | None:
         n, sx, sv = self._noise.row(), self._sd_x, self._sd_v
+        if self.failed:
+            return None
         (dx, dy), (vx, vy) = truth.displacement_m, truth.velocity_mps
         return ArmState(timestamp_us, (dx + sx * n[0], dy + sx * n[1]), (vx + sv * n[2], vy + sv * n[3]))
 
@@ -213,3 +267,15 @@ class SensorSuite:
         self.baro = BaroModel(NormalStream(seed, 2, 1), home, values["SIM_BARO_NOISE"])
         self.mag = MagModel(NormalStream(seed, 3, 3), values["SIM_MAG_NOISE"])
         self.encoders = ArmEncoderModel(NormalStream(seed, 4, 4), values["SIM_ENC_NOISE"], values["SIM_ENC_V_NOISE"])
+        self.set_params(values)
+
+    def set_params(self, values: dict[str, float]) -> None:
+        """Re-read the fault parameters (the noise levels are fixed at boot)."""
+        self.imu.gyro_failed = values["SIM_GYRO_FAIL"] >= 0.5
+        self.imu.accel_failed = values["SIM_ACC_FAIL"] >= 0.5
+        self.gps.failed = values["SIM_GPS_FAIL"] >= 0.5
+        self.gps.glitch_ne_m = (values["SIM_GPS_GLITCH_N"], values["SIM_GPS_GLITCH_E"])
+        self.baro.failed = values["SIM_BARO_FAIL"] >= 0.5
+        self.baro.glitch_m = values["SIM_BARO_GLITCH"]
+        self.mag.failed = values["SIM_MAG_FAIL"] >= 0.5
+        self.encoders.failed = values["SIM_ENC_FAIL"] >= 0.5
