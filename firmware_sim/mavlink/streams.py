@@ -16,6 +16,8 @@ import heapq
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_sim.mavlink.standard_modes import CURRENT_MODE_ID
+
 US_PER_S = 1_000_000
 MAX_RATE_HZ = 200  # the fastest a stream may be set to (the transmit task runs at 250 Hz)
 HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
@@ -45,6 +47,7 @@ _COMMON_GCS = {
     mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 0.5,
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 2.0,
     NAMED_VALUES_ID: 1.0,
+    CURRENT_MODE_ID: 0.5,  # the spec's nominal rate; also sent at every mode change
 }
 
 _COMMON_API = {
@@ -65,6 +68,7 @@ _COMMON_API = {
     mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0,
     NAMED_VALUES_ID: 5.0,
+    CURRENT_MODE_ID: 0.5,
 }
 
 DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}

@@ -3,9 +3,10 @@
 MavlinkVehicle assembles the pieces and routes what arrives. `mavlink_rx` drains every endpoint
 and routes each message to its server (commands, missions, parameters) or answers it itself
 (TIMESYNC, PING, FTP's NAK), and runs the servers' timers; `mavlink_tx` sends the messages the
-flight code's events call for (event_messages) and whatever each endpoint's stream table says is
-due (outbound). Neither blocks: the control loop never waits for the network, and a tick with
-nothing to do costs one select (receive) and one comparison (transmit).
+flight code's events call for (event_messages), CURRENT_MODE when the mode has changed
+(standard_modes), and whatever each endpoint's stream table says is due (outbound). Neither
+blocks: the control loop never waits for the network, and a tick with nothing to do costs one
+select (receive) and two comparisons (transmit).
 
 Two clocks. Simulated time (`now_us`, the tasks' argument) is what messages say and what streams
 are paced by. The housekeeping clock (wall time, `housekeeping_clock_us`) is what ground stations
@@ -16,6 +17,7 @@ on it: a vehicle whose simulated time runs at 0.3x or at 50x still looks alive a
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from typing import Callable
@@ -33,6 +35,7 @@ from firmware_sim.mavlink.outbound import OutboundStreams
 from firmware_sim.mavlink.params import ParamServer
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import BROADCAST, statustext_message
+from firmware_sim.mavlink.standard_modes import AVAILABLE_MODES_ID, CURRENT_MODE_ID, StandardModes
 from firmware_sim.mavlink.telemetry import TelemetryBuilder
 from firmware_sim.runtime.scheduler import Task
 from slidequad_fc.events import Event
@@ -72,8 +75,9 @@ class MavlinkVehicle:
                                             mission_status=commander.mission_status)
         self.param_server = ParamServer(firmware.store, system_id, component_id, self._send,
                                         on_change=on_params_changed)
+        self.standard_modes = StandardModes(profile, lambda: commander.nav_state)
         self.telemetry = TelemetryBuilder(firmware, self.mission_server, profile, LocalProjection(origin))
-        self.outbound = OutboundStreams(link, endpoint_kinds, self.telemetry.build, self._clock_us)
+        self.outbound = OutboundStreams(link, endpoint_kinds, self._build, self._clock_us)
         self.commands = CommandHandler(
             system_id, component_id, self._send, commander=commander, arm=firmware.arm, disarm=firmware.disarm,
             profile=profile, positions=CommandPositions(origin, lambda: commander.home_geodetic),
@@ -171,14 +175,27 @@ class MavlinkVehicle:
                 message = self._event_messages.message(event, now_us)
                 if message is not None:
                     self._send(message, BROADCAST)
+        current_mode = self.standard_modes.current_mode_if_changed()
+        if current_mode is not None:
+            self._send(current_mode, BROADCAST)
         self.outbound.send_due(now_us)
 
     # ------------------------------------------------------------------ for the servers
     def _send(self, message, target: Peer | None) -> None:
         self.link.send(message, target)
 
-    def _message_for_request(self, msg_id: int, now_us: int):
-        """What MAV_CMD_REQUEST_MESSAGE answers with, or None (-> UNSUPPORTED)."""
+    def _build(self, msg_id: int, now_us: int):
+        """A streamed message: the telemetry's, or CURRENT_MODE."""
+        if msg_id == CURRENT_MODE_ID:
+            return self.standard_modes.current_mode()
+        return self.telemetry.build(msg_id, now_us)
+
+    def _message_for_request(self, msg_id: int, now_us: int, params=()):
+        """What MAV_CMD_REQUEST_MESSAGE answers with, or None (-> UNSUPPORTED); `params`: its
+        param2 on, the message-specific ones (AVAILABLE_MODES: param2 the mode index, 0 all)."""
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return autopilot_version(self.profile, self.system_id)
-        return self.telemetry.build(msg_id, now_us)
+        if msg_id == AVAILABLE_MODES_ID:
+            index = params[0] if params and math.isfinite(params[0]) else 0  # unset (NaN, MAVSDK): all
+            return self.standard_modes.available_modes(int(index))
+        return self._build(msg_id, now_us)
