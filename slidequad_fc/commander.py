@@ -8,16 +8,23 @@ Navigation states (NavState; PX4's AUTO sub-modes, so a profile table can map th
 - LAND: descend at MPC_LAND_SPEED at the current horizontal position (after braking) until the
   land detector reports touchdown.
 - RTL: climb to RTL_RETURN_ALT above home if lower, fly home at that altitude, land.
-A disarmed vehicle is in HOLD or MISSION (MISSION selected on the ground starts on arming, PX4);
-every disarm returns to HOLD, so a re-arm never resumes a landing or a return by itself.
+- LOITER, POSHOLD: ArduCopter's pilot position holds; with no pilot (no RC) both hold where they
+  stop, like HOLD. BRAKE: ArduCopter's Brake, stopping at BRAKE_DECEL_MPS2, then holding.
 
-Rules (commands answer CommandResult(accepted, reason); the reason is for STATUSTEXT, and the
-link sends it, so refusals are not also queued as events):
-- MISSION needs a plan; TAKEOFF, LAND and RTL need the vehicle armed (a profile whose GCS sends
-  takeoff before arming arms first); TAKEOFF, RTL and MISSION need a home. Reposition needs the
-  vehicle armed and in the air.
+Any mode may be selected while disarmed (PX4 and ArduCopter both skip their checks then): the
+mode is taken and acts on arming, nothing moves before. So QGC's PX4 takeoff (NAV_TAKEOFF, then
+arm once it is accepted) climbs on arming, and MISSION selected on the ground starts on arming.
+A disarm returns TAKEOFF, LAND, RTL and MISSION to HOLD (PX4 does not keep takeoff, landing or
+return as the mode after disarming), so a re-arm never resumes a landing or a return by itself;
+the holds stay selected.
+
+Rules (commands answer CommandResult(accepted, reason); the reason is a short phrase the link
+renders in its autopilot's words, and sends, so refusals are not also queued as events):
+- Armed, every mode but LAND needs a valid position estimate ("requires position"), MISSION a
+  plan, RTL and MISSION a home.
 - Arming needs a valid attitude, velocity and position estimate (position: also for home), the
-  vehicle landed, and a plan when MISSION is selected; `force` skips those checks (21196).
+  vehicle landed, a plan when MISSION is selected, and a mode one may arm in (not LAND, RTL,
+  BRAKE: PX4's and ArduCopter's "prevent arming" modes); `force` skips those checks (21196).
 - Disarming in the air needs `force`.
 
 Landed, as the land detector reports it, drives three things: a landed vehicle whose mode does not
@@ -26,8 +33,8 @@ ask to climb rests on the ground (`PathFollower.rest_on_ground`); takeoff and to
 COM_DISARM_PRFLT after arming without one, is disarmed (PX4's auto-disarm, in any mode).
 
 Home: taken from the estimate when it first becomes valid (`note_estimate`) and again at every
-arming (PX4), unless set by `set_home` (DO_SET_HOME), which sticks. Speeds set by `change_speed` (or a mission's DO_CHANGE_SPEED) hold until changed again or
-the vehicle disarms.
+arming (PX4), unless set by `set_home` (DO_SET_HOME), which sticks. Speeds set by
+`change_speed` (or a mission's DO_CHANGE_SPEED) hold until changed again or the vehicle disarms.
 
 Events (slidequad_fc.events), drained with `pop_events()` in the order they happened:
     MissionCurrentChanged(seq)       the current mission item changed
@@ -70,6 +77,20 @@ class NavState(IntEnum):
     MISSION = 2
     LAND = 3
     RTL = 4
+    LOITER = 5
+    POSHOLD = 6
+    BRAKE = 7
+
+
+HOLDS = frozenset({NavState.HOLD, NavState.LOITER, NavState.POSHOLD, NavState.BRAKE})
+NO_ARMING = frozenset({NavState.LAND, NavState.RTL, NavState.BRAKE})
+# ArduCopter's Brake deceleration (BRAKE_MODE_DECEL_RATE, 750 cm/s^2: a constant, not a parameter)
+BRAKE_DECEL_MPS2 = 7.5
+
+# refusal reasons (the link words them as its autopilot does)
+REQUIRES_POSITION = "requires position"
+NO_MISSION = "no mission"
+NO_HOME = "no home position"
 
 
 class CommandResult(NamedTuple):
@@ -97,6 +118,8 @@ class Commander:
         self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq)
         self.set_params(params)
         self._armed = False
+        self._position_valid = False
+        self._takeoff_down_m = math.nan  # the stored takeoff target (local down), NaN: MIS_TAKEOFF_ALT up
         self._nav_state = NavState.HOLD
         self._landed = True
         self._airborne_since_arming = False
@@ -132,6 +155,11 @@ class Commander:
     @property
     def nav_state(self) -> NavState:
         return self._nav_state
+
+    @property
+    def landed(self) -> bool:
+        """The land detector's verdict, as last given to `update`."""
+        return self._landed
 
     @property
     def home(self) -> HomePosition | None:
@@ -175,6 +203,7 @@ class Commander:
             if reason:
                 return CommandResult(False, reason)
         self._armed = True
+        self._position_valid = estimator_status.position_valid
         self._airborne_since_arming = False
         self._landed_since_us = now_us
         self._state = state
@@ -187,6 +216,8 @@ class Commander:
                 self._status(Severity.WARNING, "Mission not started: no home position")
             else:
                 self._start_mission()
+        elif self._nav_state is NavState.TAKEOFF:
+            self._start_takeoff()
         return ACCEPTED
 
     def disarm(self, now_us: int, force: bool = False) -> CommandResult:
@@ -208,35 +239,39 @@ class Commander:
             return "Arming denied: vehicle not landed"
         if self._nav_state is NavState.MISSION and not self._executor.has_mission:
             return "Arming denied: MISSION selected without a mission"
+        if self._nav_state in NO_ARMING:
+            return "Arming denied: mode not suitable for arming"
         return ""
 
     def _disarm(self, reason: str) -> None:
         self._armed = False
         self._leave_mission()
-        self._nav_state = NavState.HOLD
+        if self._nav_state not in HOLDS:
+            self._nav_state = NavState.HOLD
         self._follower.set_speeds(self._default_speeds)
         self._events.append(Disarmed(reason))
 
     # ------------------------------------------------------------------ modes and commands
     def set_nav_mode(self, mode: NavState, now_us: int) -> CommandResult:
-        """Switch to `mode` (TAKEOFF: to MIS_TAKEOFF_ALT).
+        """Switch to `mode` (TAKEOFF: to MIS_TAKEOFF_ALT); disarmed, the mode acts on arming.
 
-        The same mode again changes nothing, except HOLD, which stops a reposition in progress.
+        The same mode again changes nothing, except a hold, which stops a reposition in progress.
         """
         if mode is NavState.TAKEOFF:
             return self.takeoff(now_us)
         refusal = self._refusal(mode)
         if refusal:
             return CommandResult(False, refusal)
-        if mode is self._nav_state and mode is not NavState.HOLD:
+        if mode is self._nav_state and mode not in HOLDS:
             return ACCEPTED
         self._leave_mission()
         self._nav_state = mode
+        if not self._armed:
+            return ACCEPTED
         if mode is NavState.MISSION:
-            if self._armed:
-                self._start_mission()
-        elif self._armed and mode is NavState.HOLD:
-            self._follower.brake()
+            self._start_mission()
+        elif mode in HOLDS:
+            self._follower.brake(BRAKE_DECEL_MPS2 if mode is NavState.BRAKE else None)
         elif mode is NavState.LAND:
             self._follower.descend(self._land_speed_mps)
         elif mode is NavState.RTL:
@@ -244,19 +279,35 @@ class Commander:
         return ACCEPTED
 
     def takeoff(self, now_us: int, altitude_m: float = math.nan) -> CommandResult:
-        """Climb vertically to `altitude_m` above home (NaN: MIS_TAKEOFF_ALT), then HOLD."""
+        """TAKEOFF: climb vertically to `altitude_m` above home (NaN: MIS_TAKEOFF_ALT above where
+        the climb starts), then HOLD.
+
+        Disarmed, the mode and the altitude are stored and the climb starts on arming (PX4's
+        navigator runs no mode while disarmed). A target below the vehicle is not flown down to
+        (PX4: "Already higher than takeoff altitude"), so in the air this just holds.
+        """
         refusal = self._refusal(NavState.TAKEOFF)
         if refusal:
             return CommandResult(False, refusal)
-        altitude_m = self._takeoff_alt_m if math.isnan(altitude_m) else altitude_m
-        if not altitude_m > 0.0:
-            return CommandResult(False, f"Takeoff denied: altitude {altitude_m:g} m is not above home")
+        reference_down_m = self._home.position_ned_m[2] if self._home is not None else 0.0
+        self._takeoff_down_m = math.nan if math.isnan(altitude_m) else reference_down_m - altitude_m
         self._leave_mission()
         self._nav_state = NavState.TAKEOFF
-        here = self._follower.stopping_point_ned_m
-        target = (here[0], here[1], self._home.position_ned_m[2] - altitude_m)
-        self._follower.go_to(target, dataclasses.replace(self._follower.speeds, up_mps=self._takeoff_speed_mps))
+        if self._armed:
+            self._start_takeoff()
         return ACCEPTED
+
+    def _start_takeoff(self) -> None:
+        here = self._follower.stopping_point_ned_m
+        target_down_m = self._takeoff_down_m
+        if math.isnan(target_down_m):
+            target_down_m = here[2] - self._takeoff_alt_m
+            self._status(Severity.INFO, f"Using default takeoff altitude: {self._takeoff_alt_m:.1f} m")
+        if target_down_m > here[2]:
+            target_down_m = here[2]
+            self._status(Severity.CRITICAL, "Already higher than takeoff altitude")
+        self._follower.go_to((here[0], here[1], target_down_m),
+                             dataclasses.replace(self._follower.speeds, up_mps=self._takeoff_speed_mps))
 
     def land(self, now_us: int) -> CommandResult:
         return self.set_nav_mode(NavState.LAND, now_us)
@@ -266,20 +317,23 @@ class Commander:
 
     def reposition(self, now_us: int, target_ned_m: tuple[float, float, float] | None = None,
                    yaw_rad: float = math.nan) -> CommandResult:
-        """Fly to `target_ned_m` and HOLD there; None, or NaN components, keep where the vehicle stops.
+        """HOLD, flying to `target_ned_m` first; None, or NaN components, keep where the vehicle stops.
 
         So DO_REPOSITION covers QGC's "Go to" (a point), "Pause" (all NaN) and "Change altitude"
-        (only the altitude given). `yaw_rad` NaN keeps the yaw.
+        (only the altitude given). `yaw_rad` NaN keeps the yaw. A vehicle that is not flying only
+        changes mode (PX4's navigator keeps no reposition point while disarmed, and ArduCopter's
+        GUIDED does not take off for one).
         """
-        if not self._armed:
-            return CommandResult(False, "Reposition denied: disarmed")
-        if self._landed:
-            return CommandResult(False, "Reposition denied: landed, take off first")
+        refusal = self._refusal(NavState.HOLD)
+        if refusal:
+            return CommandResult(False, refusal)
+        self._leave_mission()
+        self._nav_state = NavState.HOLD
+        if not self._armed or self._landed:
+            return ACCEPTED
         stop = self._follower.stopping_point_ned_m
         wanted = target_ned_m if target_ned_m is not None else (math.nan,) * 3
         target = tuple(s if math.isnan(t) else float(t) for s, t in zip(stop, wanted))
-        self._leave_mission()
-        self._nav_state = NavState.HOLD
         self._follower.go_to(target)
         self._follower.set_yaw(yaw_rad)
         return ACCEPTED
@@ -297,6 +351,8 @@ class Commander:
 
     def mission_start(self, now_us: int, first_seq: int | None = None) -> CommandResult:
         """MISSION_START: fly the plan from `first_seq` (None: its first item), jump counters reset."""
+        if not self._executor.has_mission:
+            return CommandResult(False, NO_MISSION)
         refusal = self._refusal(NavState.MISSION)
         if refusal:
             return CommandResult(False, refusal)
@@ -326,12 +382,15 @@ class Commander:
         return ACCEPTED
 
     def _refusal(self, mode: NavState) -> str:
+        """Why `mode` cannot be entered now ("" if it can); disarmed, every mode can."""
+        if not self._armed:
+            return ""
+        if mode is not NavState.LAND and not self._position_valid:
+            return REQUIRES_POSITION
         if mode is NavState.MISSION and not self._executor.has_mission:
-            return "Mission denied: no mission"
-        if mode in (NavState.TAKEOFF, NavState.LAND, NavState.RTL) and not self._armed:
-            return f"{mode.name.capitalize()} denied: disarmed"
-        if mode in (NavState.TAKEOFF, NavState.RTL, NavState.MISSION) and self._armed and self._home is None:
-            return f"{mode.name.capitalize()} denied: no home position"
+            return NO_MISSION
+        if mode in (NavState.RTL, NavState.MISSION) and self._home is None:
+            return NO_HOME
         return ""
 
     def _start_mission(self) -> None:
@@ -348,7 +407,9 @@ class Commander:
 
     def note_estimate(self, now_us: int, state: VehicleState, estimator_status: EstimatorStatus) -> None:
         """Take a first home as soon as the position estimate is valid on the ground (PX4 does):
-        ground stations (MAVSDK's health check, QGC's takeoff) want one before arming."""
+        ground stations (MAVSDK's health check, QGC's takeoff) want one before arming. The estimate's
+        validity is kept for the armed mode checks."""
+        self._position_valid = estimator_status.position_valid
         if self._home is None and not self._armed and estimator_status.position_valid:
             self._set_home(now_us, state.position_ned_m, state.yaw_rad, manual=False)
 
@@ -390,8 +451,12 @@ class Commander:
         if self._armed and self._landed:
             timeout_s = self._disarm_land_s if self._airborne_since_arming else self._disarm_preflight_s
             if timeout_s > 0.0 and now_us - self._landed_since_us >= timeout_s * 1e6:
-                reason = "auto: landed" if self._airborne_since_arming else "auto: no takeoff"
-                self._status(Severity.INFO, f"Disarmed ({reason})")
+                # PX4's words: "Disarmed by " and the arm_disarm_reason
+                if self._airborne_since_arming:
+                    reason, text = "auto: landed", "Disarmed by landing"
+                else:
+                    reason, text = "auto: no takeoff", "Disarmed by auto preflight disarming"
+                self._status(Severity.INFO, text)
                 self._disarm(reason)
 
     def _progress(self, now_us: int, state: VehicleState) -> None:

@@ -16,6 +16,9 @@ largest speed or acceleration along the leg's direction that keeps every axis wi
 limit. `a_stop` is the acceleration opposite to the leg (braking a climb accelerates downwards).
 A speed lowered mid-leg (DO_CHANGE_SPEED) is reached at a_stop, not by a step.
 
+A brake stops the setpoint on its line at a_stop, or at a harder deceleration given with it
+(ArduCopter's BRAKE mode), then holds there.
+
 A new target while the setpoint moves: the setpoint first stops on its current line (braking at
 a_stop), then starts the new leg from rest, so there is no velocity step and the path stays a
 polyline. A target further along the same line (beyond the stopping point) continues the leg.
@@ -174,6 +177,7 @@ class _Leg:
     target: Vector | None
     direction: Vector
     speeds: SpeedLimits | None  # None: the follower's current cruise limits
+    deceleration_mps2: float | None = None  # None: the motion limits' a_stop
 
 
 class PathFollower:
@@ -206,12 +210,15 @@ class PathFollower:
         """Go straight down at `speed_mps` until told otherwise: a landing, which ends on the ground."""
         self._request(None, SpeedLimits(math.inf, math.inf, speed_mps))
 
-    def brake(self) -> None:
-        """Stop as soon as the acceleration limits allow and hold there."""
+    def brake(self, deceleration_mps2: float | None = None) -> None:
+        """Stop as soon as the acceleration limits (or `deceleration_mps2`, if given) allow and hold there."""
         self._pending = None
         leg = self._leg
-        if leg is not None:
-            self._leg = _Leg(self.stopping_point_ned_m, leg.direction, leg.speeds) if self._speed_mps > 0.0 else None
+        if leg is None or self._speed_mps == 0.0:
+            self._leg = None
+            return
+        deceleration = self._a_stop(leg) if deceleration_mps2 is None else deceleration_mps2
+        self._leg = _Leg(self._stopping_point(leg, deceleration), leg.direction, leg.speeds, deceleration)
 
     def set_yaw(self, yaw_rad: float) -> None:
         """Turn towards `yaw_rad` at the yaw rate limit; NaN keeps the yaw held."""
@@ -238,10 +245,7 @@ class PathFollower:
         leg = self._leg
         if leg is None or self._speed_mps == 0.0:
             return self._position
-        distance = self._speed_mps ** 2 / (2.0 * self.limits.acceleration_along(tuple(-c for c in leg.direction)))
-        if leg.target is not None:
-            distance = min(distance, math.dist(self._position, leg.target))
-        return tuple(p + distance * u for p, u in zip(self._position, leg.direction))
+        return self._stopping_point(leg, self._a_stop(leg))
 
     # ------------------------------------------------------------------ the setpoint
     def update(self, now_us: int, state: VehicleState) -> TrajectorySetpoint:
@@ -259,7 +263,7 @@ class PathFollower:
         dt_leg_s = dt_s * stretch
         u = leg.direction
         a_start = self.limits.acceleration_along(u)
-        a_stop = self.limits.acceleration_along(tuple(-c for c in u))
+        a_stop = self._a_stop(leg)
         remaining_m = math.inf if leg.target is None else math.dist(self._position, leg.target)
         v0 = self._speed_mps
         v_ramp = _ramp_speed(v0, remaining_m, a_stop, dt_leg_s)
@@ -305,6 +309,18 @@ class PathFollower:
             return
         self.brake()
         self._pending = (target, speeds)
+
+    def _a_stop(self, leg: _Leg) -> float:
+        """The deceleration that ends `leg`: its own (a brake's), else the limit opposite to it."""
+        if leg.deceleration_mps2 is not None:
+            return leg.deceleration_mps2
+        return self.limits.acceleration_along(tuple(-c for c in leg.direction))
+
+    def _stopping_point(self, leg: _Leg, deceleration_mps2: float) -> Vector:
+        distance = self._speed_mps ** 2 / (2.0 * deceleration_mps2)
+        if leg.target is not None:
+            distance = min(distance, math.dist(self._position, leg.target))
+        return tuple(p + distance * u for p, u in zip(self._position, leg.direction))
 
     def _start(self, target: Vector | None, speeds: SpeedLimits | None) -> None:
         """Begin a leg from the setpoint's position, from rest (callers brake first)."""

@@ -4,7 +4,14 @@ The ACK goes to the sender (target_system/target_component = its ids: MAVSDK dro
 addressed to anyone else), with ACCEPTED, DENIED (+ a STATUSTEXT saying why), FAILED,
 UNSUPPORTED (at once, for anything we do not implement) or COMMAND_UNSUPPORTED_MAV_FRAME.
 REQUEST_MESSAGE answers ACCEPTED and sends the message straight after, as QGC needs both.
-Also here: SET_MODE (#11, no ACK by definition) and REQUEST_DATA_STREAM (#66).
+Also here: SET_MODE (#11; no ACK by definition, but PX4 and ArduPilot send one, see profiles) and
+REQUEST_DATA_STREAM (#66).
+
+The flight commands answer as the profile's autopilot does (section "autopilot semantics"):
+PX4 takes NAV_TAKEOFF, LAND, RTL and DO_REPOSITION on the ground as mode changes, refuses with
+TEMPORARILY_REJECTED and "Switching to <mode> is currently not available", accepts any
+DO_CHANGE_SPEED; ArduCopter takes off only armed on the ground in GUIDED and refuses a mode with
+FAILED and "Mode change to <MODE> failed: <reason>".
 
 The handler is given exactly what it acts on and reads (the commander, arming through the
 firmware, the profile, command positions, the stream tables, the messages a request may ask for,
@@ -22,13 +29,16 @@ from firmware_sim.mavlink.command_position import GLOBAL_INT_FRAMES, RELATIVE_IN
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import Send
 from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
-from slidequad_fc.commander import Commander, CommandResult
+from slidequad_fc.commander import NO_MISSION, REQUIRES_POSITION, Commander, CommandResult, NavState
 from slidequad_fc.geodesy import GeodeticPoint
 
 # common.xml MAV_RESULT 9 (2023); pymavlink 2.4.50's dialect predates it, the number is the spec's
 MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME = getattr(mavlink, "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME", 9)
 # COMPONENT_ARM_DISARM param2: arm/disarm whatever the checks say (MAVLink's; ArduPilot's arming one)
 FORCE_MAGIC = {21196, 2989}
+PX4, ARDUPILOT = mavlink.MAV_AUTOPILOT_PX4, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+# the modes in which ArduCopter's GUIDED speed and takeoff commands act (shown as GUIDED or AUTO)
+ARDUCOPTER_GUIDED = frozenset({NavState.HOLD, NavState.TAKEOFF})
 
 Arming = Callable[..., CommandResult]  # (now_us, force=False): the firmware's arm or disarm
 StatusTextSender = Callable[[int, str, Hashable], None]  # (MAV_SEVERITY, text, target)
@@ -68,7 +78,7 @@ class CommandHandler:
                 self._command(msg, kind == "COMMAND_INT", target, now_us)
         elif kind == "SET_MODE":
             if msg.target_system in (0, self.system_id):
-                self._set_mode(msg.custom_mode, target, now_us)
+                self._set_mode(msg, target, now_us)
         elif kind == "REQUEST_DATA_STREAM":
             if self._for_us(msg.target_system, msg.target_component):
                 self._request_data_stream(msg, target)
@@ -95,11 +105,10 @@ class CommandHandler:
         if follow_up is not None:
             follow_up()
 
-    def _result(self, outcome: CommandResult, target):
+    def _result(self, outcome: CommandResult, target, refused: int = mavlink.MAV_RESULT_DENIED):
         if outcome.accepted:
             return mavlink.MAV_RESULT_ACCEPTED, None
-        return mavlink.MAV_RESULT_DENIED, lambda: self._status_text(mavlink.MAV_SEVERITY_WARNING, outcome.reason,
-                                                                    target)
+        return refused, lambda: self._status_text(mavlink.MAV_SEVERITY_WARNING, outcome.reason, target)
 
     # ------------------------------------------------------------------ commands
     def _request_message(self, p, frame, is_int, target, now_us):
@@ -143,52 +152,138 @@ class CommandHandler:
             outcome = self._disarm(now_us, force=force)
         else:
             return mavlink.MAV_RESULT_DENIED, None
-        return self._result(outcome, target)
+        return self._result(outcome, target, self._profile.refused_result)
 
+    # ------------------------------------------------------------------ autopilot semantics
     def _do_set_mode(self, p, frame, is_int, target, now_us):
+        if self._profile.autopilot == ARDUPILOT and not _has_custom_flag(p[0]):
+            return mavlink.MAV_RESULT_UNSUPPORTED, None  # ArduPilot: base modes without the custom flag
         state = self._profile.do_set_mode_state(p[1], p[2])
         if state is None:
-            return mavlink.MAV_RESULT_UNSUPPORTED, lambda: self._status_text(
-                mavlink.MAV_SEVERITY_WARNING, "Mode not supported", target)
-        return self._result(self._commander.set_nav_mode(state, now_us), target)
+            return self._unknown_mode(p[1], target)
+        return self._select(state, target, now_us)
 
-    def _set_mode(self, custom_mode: int, target, now_us: int) -> None:
-        state = self._profile.requested_state(custom_mode)
-        if state is None:
-            self._status_text(mavlink.MAV_SEVERITY_WARNING, "Mode not supported", target)
-            return
-        outcome = self._commander.set_nav_mode(state, now_us)
-        if not outcome.accepted:
-            self._status_text(mavlink.MAV_SEVERITY_WARNING, outcome.reason, target)
+    def _set_mode(self, msg, target, now_us: int) -> None:
+        """SET_MODE: as DO_SET_MODE, with the ACK the profile's autopilot sends for it (if any)."""
+        profile = self._profile
+        state = profile.requested_state(msg.custom_mode)
+        if profile.autopilot == ARDUPILOT and not _has_custom_flag(msg.base_mode):
+            result, follow_up = mavlink.MAV_RESULT_UNSUPPORTED, None
+        elif state is None:
+            result, follow_up = self._unknown_mode(msg.custom_mode, target)
+        else:
+            result, follow_up = self._select(state, target, now_us)
+        if profile.set_mode_ack_command is not None:
+            self._send(mavlink.MAVLink_command_ack_message(profile.set_mode_ack_command, result, 0, 0,
+                                                           msg.get_srcSystem(), msg.get_srcComponent()), target)
+        if follow_up is not None:
+            follow_up()
+
+    def _unknown_mode(self, number: float, target):
+        if self._profile.autopilot == ARDUPILOT:  # what ArduCopter says of a mode its build lacks
+            return mavlink.MAV_RESULT_FAILED, lambda: self._status_text(
+                mavlink.MAV_SEVERITY_WARNING, f"No such mode {int(number)}", target)
+        return mavlink.MAV_RESULT_UNSUPPORTED, lambda: self._status_text(
+            mavlink.MAV_SEVERITY_WARNING, "Mode not supported", target)
+
+    def _select(self, state: NavState, target, now_us: int):
+        """A mode request; the mode already shown is no change (both autopilots answer it at once)."""
+        profile = self._profile
+        if profile.custom_mode(self._commander.nav_state) == profile.custom_mode(state):
+            return mavlink.MAV_RESULT_ACCEPTED, None
+        return self._mode_result(state, self._commander.set_nav_mode(state, now_us), target)
+
+    def _mode_result(self, state: NavState, outcome: CommandResult, target):
+        """The answer to a mode change `outcome` (into `state`), worded as the profile's autopilot words it."""
+        if outcome.accepted:
+            return mavlink.MAV_RESULT_ACCEPTED, None
+        name = self._profile.mode_names.get(self._profile.custom_mode(state), state.name)
+        autopilot = self._profile.autopilot
+        if autopilot == PX4:  # commander's printRejectMode
+            severity, text = mavlink.MAV_SEVERITY_CRITICAL, f"Switching to {name} is currently not available"
+        elif autopilot == ARDUPILOT:  # Copter::mode_change_failed; AUTO's and RTL's init refuse the rest
+            why = outcome.reason if outcome.reason == REQUIRES_POSITION else "init failed"
+            severity, text = mavlink.MAV_SEVERITY_WARNING, f"Mode change to {name} failed: {why}"
+        else:
+            severity, text = mavlink.MAV_SEVERITY_WARNING, f"{name} denied: {outcome.reason}"
+        return self._profile.refused_result, lambda: self._status_text(severity, text, target)
+
+    def _info_if_accepted(self, answer, text: str, target):
+        """PX4 says what an accepted LAND or RTL command does."""
+        if answer[0] != mavlink.MAV_RESULT_ACCEPTED or self._profile.autopilot != PX4:
+            return answer
+        return answer[0], lambda: self._status_text(mavlink.MAV_SEVERITY_INFO, text, target)
 
     def _takeoff(self, p, frame, is_int, target, now_us):
+        commander = self._commander
         altitude = p[6]
         if math.isfinite(altitude) and self._profile.takeoff_altitude_is_amsl:
             altitude -= self._positions.home_alt_m()
-        return self._result(self._commander.takeoff(now_us, altitude if math.isfinite(altitude) else math.nan),
-                            target)
+        altitude = altitude if math.isfinite(altitude) else math.nan
+        if self._profile.autopilot == ARDUPILOT:
+            if is_int and frame not in RELATIVE_INT_FRAMES:
+                return mavlink.MAV_RESULT_DENIED, None
+            # Mode::do_user_takeoff: armed, on the ground, in GUIDED, upwards; silently FAILED otherwise
+            if not (commander.armed and commander.landed and commander.nav_state in ARDUCOPTER_GUIDED
+                    and altitude > 0.0):
+                return mavlink.MAV_RESULT_FAILED, None
+        return self._mode_result(NavState.TAKEOFF, commander.takeoff(now_us, altitude), target)
 
     def _land(self, p, frame, is_int, target, now_us):
-        return self._result(self._commander.land(now_us), target)
+        answer = self._mode_result(NavState.LAND, self._commander.land(now_us), target)
+        return self._info_if_accepted(answer, "Landing at current position", target)
 
     def _rtl(self, p, frame, is_int, target, now_us):
-        return self._result(self._commander.rtl(now_us), target)
+        answer = self._mode_result(NavState.RTL, self._commander.rtl(now_us), target)
+        return self._info_if_accepted(answer, "Returning to launch", target)
 
     def _mission_start(self, p, frame, is_int, target, now_us):
         first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
-        return self._result(self._commander.mission_start(now_us, first), target)
+        outcome = self._commander.mission_start(now_us, first)
+        if self._profile.autopilot != PX4:
+            return self._mode_result(NavState.MISSION, outcome, target)
+        if outcome.reason == NO_MISSION:
+            return mavlink.MAV_RESULT_DENIED, lambda: self._status_text(
+                mavlink.MAV_SEVERITY_CRITICAL, "Mission start denied! No valid mission", target)
+        if outcome.accepted and not self._commander.armed:  # PX4 arms for a mission start
+            outcome = self._arm(now_us)
+        return self._mode_result(NavState.MISSION, outcome, target)
 
     def _reposition(self, p, frame, is_int, target, now_us):
         if is_int and frame not in GLOBAL_INT_FRAMES | RELATIVE_INT_FRAMES:
             return MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, None
+        change_mode = math.isfinite(p[1]) and int(p[1]) == mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        autopilot = self._profile.autopilot
+        if autopilot == PX4 and not change_mode:  # PX4 takes exactly the change-mode flag
+            return mavlink.MAV_RESULT_UNSUPPORTED, None
+        if autopilot == ARDUPILOT and not change_mode and self._commander.nav_state not in ARDUCOPTER_GUIDED:
+            return mavlink.MAV_RESULT_DENIED, None
         target_ned = self._positions.ned_of(p[4], p[5], p[6], is_int, frame)
         if target_ned is None:
             return mavlink.MAV_RESULT_DENIED, None
-        return self._result(self._commander.reposition(now_us, target_ned, p[3]), target)
+        return self._mode_result(NavState.HOLD, self._commander.reposition(now_us, target_ned, p[3]), target)
 
     def _change_speed(self, p, frame, is_int, target, now_us):
+        commander = self._commander
+        autopilot = self._profile.autopilot
+        if autopilot == PX4:
+            # navigator: a positive speed is the cruise (ground or air alike), anything else resets
+            # it; always ACCEPTED
+            speed = p[1] if math.isfinite(p[1]) and p[1] > 0.0 else -2.0
+            commander.change_speed(now_us, speed, mavlink.SPEED_TYPE_GROUNDSPEED)
+            return mavlink.MAV_RESULT_ACCEPTED, None
+        if autopilot == ARDUPILOT:
+            # ArduCopter: a positive speed, param1 3 descent, 2 climb, else horizontal; only the
+            # modes with a speed of their own (GUIDED, AUTO) take it
+            if not (math.isfinite(p[1]) and p[1] > 0.0) or commander.nav_state not in ARDUCOPTER_GUIDED | {
+                    NavState.MISSION}:
+                return mavlink.MAV_RESULT_FAILED, None
+            kind = p[0] if math.isfinite(p[0]) else 0.0
+            speed_type = (mavlink.SPEED_TYPE_DESCENT_SPEED if kind > 2.9 else mavlink.SPEED_TYPE_CLIMB_SPEED
+                          if kind > 1.9 else mavlink.SPEED_TYPE_GROUNDSPEED)
+            return self._result(commander.change_speed(now_us, p[1], speed_type), target, mavlink.MAV_RESULT_FAILED)
         speed_type = int(p[0]) if math.isfinite(p[0]) else mavlink.SPEED_TYPE_GROUNDSPEED
-        return self._result(self._commander.change_speed(now_us, p[1], speed_type), target)
+        return self._result(commander.change_speed(now_us, p[1], speed_type), target)
 
     def _set_mission_current(self, p, frame, is_int, target, now_us):
         if not math.isfinite(p[0]) or p[0] < 0:
@@ -235,3 +330,7 @@ class CommandHandler:
         streams = self._streams_for(target)
         for msg_id in messages:
             streams.set_rate_hz(msg_id, msg.req_message_rate if msg.start_stop else 0)
+
+
+def _has_custom_flag(base_mode: float) -> bool:
+    return math.isfinite(base_mode) and bool(int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)

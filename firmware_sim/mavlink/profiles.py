@@ -13,11 +13,11 @@ A mode a profile cannot display truthfully is refused rather than shown as somet
   to home, mission item 0 is home (MAVProxy / Mission Planner habits). The modes that need a pilot's
   sticks (STABILIZE, ALT_HOLD, ...) are not built in, answered as ArduCopter answers a mode its
   build lacks.
+- generic: MAV_AUTOPILOT_GENERIC with our own numbering (custom_mode = NavState + 1).
 
 How a refusal is answered differs too: PX4 answers TEMPORARILY_REJECTED, ArduPilot FAILED, ours
 DENIED; and a SET_MODE message gets a COMMAND_ACK from both autopilots (PX4 runs it as
 DO_SET_MODE, 176; ArduPilot acknowledges it as command 11), none from ours.
-- generic: MAV_AUTOPILOT_GENERIC with our own numbering (custom_mode = NavState + 1).
 """
 
 from __future__ import annotations

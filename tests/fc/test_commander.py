@@ -11,8 +11,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from slidequad_fc.commander import Commander, NavState
-from slidequad_fc.events import Disarmed, HomeChanged, Landed, MissionItemReached
+from slidequad_fc.commander import REQUIRES_POSITION, Commander, NavState
+from slidequad_fc.events import Disarmed, HomeChanged, Landed, MissionItemReached, Severity, StatusText
+from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.land_detector import FlightPhase, LandDetector, LandedState, landed_state_of
 from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.messages import VehicleState
@@ -102,6 +103,10 @@ def test_arming_takes_home_from_the_estimate_unless_it_was_set_explicitly():
     assert flight.commander.home_ned_m == pytest.approx((10.0, 0.0, 0.0))
 
 
+def texts(flight: Flight) -> list[str]:
+    return [e.text for e in flight.kinds(StatusText)]
+
+
 def test_an_armed_vehicle_that_never_takes_off_disarms_after_com_disarm_prflt():
     flight = Flight(COM_DISARM_PRFLT=3.0)
     flight.run(0.2)
@@ -110,28 +115,72 @@ def test_an_armed_vehicle_that_never_takes_off_disarms_after_com_disarm_prflt():
     assert flight.run(10.0, until=Flight.disarmed)
     assert flight.t_s - armed_at_s == pytest.approx(3.0, abs=0.05)
     assert flight.kinds(Disarmed) == [Disarmed("auto: no takeoff")]
+    assert "Disarmed by auto preflight disarming" in texts(flight)  # PX4's words
+
+
+def test_a_negative_com_disarm_prflt_never_disarms_a_vehicle_on_the_ground():
+    flight = Flight(COM_DISARM_PRFLT=-1.0)
+    flight.run(0.2)
+    assert flight.arm().accepted
+    assert not flight.run(20.0, until=Flight.disarmed)
 
 
 # ---------------------------------------------------------------------- modes
 
 
-def test_takeoff_is_refused_while_disarmed_and_climbs_vertically_to_the_altitude_when_armed():
+def test_takeoff_while_disarmed_is_taken_as_the_mode_and_climbs_once_armed():
+    # GIVEN a vehicle on the ground, told to take off to 3 m while disarmed (QGC's PX4 takeoff)
     flight = Flight()
     flight.run(0.2)
-    result = flight.commander.takeoff(flight.now_us, 3.0)
-    assert not result.accepted and "disarmed" in result.reason
-    assert flight.arm().accepted
     assert flight.commander.takeoff(flight.now_us, 3.0).accepted
+    # THEN it is in TAKEOFF and nothing moves
+    assert flight.commander.nav_state is NavState.TAKEOFF and not flight.commander.armed
+    flight.run(2.0)
+    assert flight.state.position_ned_m == (0.0, 0.0, 0.0)
+    # WHEN it is armed, THEN it climbs to the stored altitude
+    armed_s = flight.t_s
+    assert flight.arm().accepted
     phases = []
     assert flight.run(20.0, until=lambda f: phases.append(f.commander.landed_state)
                       or f.commander.nav_state is NavState.HOLD)
     # THEN it climbed straight up at MPC_TKO_SPEED, reported TAKEOFF while climbing, holds at 3 m
     assert max(math.hypot(*s.position_ned_m[:2]) for _, s, _ in flight.trace) < 1e-9
-    assert vertical_speed(flight, 1.0, 1.6) == pytest.approx(-1.5, abs=0.05)
+    assert vertical_speed(flight, armed_s + 1.0, armed_s + 1.6) == pytest.approx(-1.5, abs=0.05)
     assert LandedState.TAKEOFF in phases
     flight.run(3.0)
     assert flight.state.position_ned_m[2] == pytest.approx(-3.0, abs=0.02)
     assert flight.commander.landed_state is LandedState.IN_AIR
+
+
+def test_takeoff_without_an_altitude_climbs_mis_takeoff_alt_above_where_it_starts():
+    # GIVEN home set 2 m below where the vehicle rests, MIS_TAKEOFF_ALT 4 m
+    flight = Flight(MIS_TAKEOFF_ALT=4.0)
+    flight.run(0.2)
+    assert flight.commander.set_home(flight.now_us, GeodeticPoint(HOME.lat_deg, HOME.lon_deg, HOME.alt_m - 2.0)).accepted
+    assert flight.commander.takeoff(flight.now_us).accepted  # MAVSDK's takeoff: every param NaN
+    # WHEN armed
+    assert flight.arm().accepted
+    assert flight.run(20.0, until=lambda f: f.commander.nav_state is NavState.HOLD)
+    flight.run(3.0)
+    # THEN it holds 4 m above where it took off (not above home), and said so as PX4 does
+    assert flight.state.position_ned_m[2] == pytest.approx(-4.0, abs=0.02)
+    assert "Using default takeoff altitude: 4.0 m" in texts(flight)
+
+
+def test_takeoff_in_the_air_climbs_to_a_higher_altitude_and_holds_below_it():
+    flight = airborne(3.0)
+    # a lower takeoff altitude is not flown down to: PX4's "Already higher than takeoff altitude"
+    assert flight.commander.takeoff(flight.now_us, 1.0).accepted
+    assert flight.run(5.0, until=lambda f: f.commander.nav_state is NavState.HOLD)
+    flight.run(3.0)
+    assert flight.state.position_ned_m[2] == pytest.approx(-3.0, abs=0.02)
+    critical = [e.text for e in flight.kinds(StatusText) if e.severity is Severity.CRITICAL]
+    assert critical == ["Already higher than takeoff altitude"]
+    # a higher one is climbed to
+    assert flight.commander.takeoff(flight.now_us, 5.0).accepted
+    assert flight.run(10.0, until=lambda f: f.commander.nav_state is NavState.HOLD)
+    flight.run(3.0)
+    assert flight.state.position_ned_m[2] == pytest.approx(-5.0, abs=0.02)
 
 
 def test_land_descends_at_the_land_speed_touches_down_and_disarms_after_com_disarm_land():
@@ -152,6 +201,7 @@ def test_land_descends_at_the_land_speed_touches_down_and_disarms_after_com_disa
     assert landed_s - start_s == pytest.approx(4.0 / 0.7, abs=2.0)
     assert flight.t_s - landed_s == pytest.approx(2.0, abs=0.05)
     assert flight.kinds(Disarmed) == [Disarmed("auto: landed")]
+    assert "Disarmed by landing" in texts(flight)  # PX4's words
     assert flight.commander.landed_state is LandedState.ON_GROUND
     assert flight.commander.nav_state is NavState.HOLD
 
@@ -197,13 +247,35 @@ def test_reposition_flies_to_a_point_and_nan_components_keep_the_current_ones():
     assert flight.state.position_ned_m == pytest.approx((6.0, -2.0, -2.0), abs=0.02)
 
 
-def test_reposition_is_refused_on_the_ground():
+def test_reposition_on_the_ground_only_selects_hold():
+    # GIVEN a vehicle on the ground with TAKEOFF selected
     flight = Flight()
     flight.run(0.2)
-    assert not flight.commander.reposition(flight.now_us, (1.0, 0.0, -2.0)).accepted
+    assert flight.commander.takeoff(flight.now_us, 3.0).accepted
+    # WHEN repositioned, disarmed and then armed: the mode becomes HOLD and nothing moves
+    assert flight.commander.reposition(flight.now_us, (1.0, 0.0, -2.0)).accepted
+    assert flight.commander.nav_state is NavState.HOLD
     assert flight.arm().accepted
-    result = flight.commander.reposition(flight.now_us, (1.0, 0.0, -2.0))
-    assert not result.accepted and "landed" in result.reason
+    assert flight.commander.reposition(flight.now_us, (1.0, 0.0, -2.0)).accepted
+    flight.run(3.0)
+    assert flight.state.position_ned_m == (0.0, 0.0, 0.0) and flight.commander.landed_state is LandedState.ON_GROUND
+
+
+@pytest.mark.parametrize("mode, stop_m", [(NavState.HOLD, 25.0 / 6.0), (NavState.LOITER, 25.0 / 6.0),
+                                          (NavState.POSHOLD, 25.0 / 6.0), (NavState.BRAKE, 25.0 / 15.0)])
+def test_the_holds_brake_in_flight_brake_hardest_and_stay_where_they_stop(mode, stop_m):
+    # GIVEN a vehicle cruising north on a 100 m reposition at 5 m/s
+    flight = airborne(3.0)
+    assert flight.commander.reposition(flight.now_us, (100.0, 0.0, -3.0)).accepted
+    flight.run(8.0)
+    north_m = flight.state.position_ned_m[0]
+    # WHEN a hold is selected
+    assert flight.commander.set_nav_mode(mode, flight.now_us).accepted
+    flight.run(10.0)
+    # THEN it stops within v^2 / (2 a): MPC_ACC_HOR 3 m/s^2, ArduCopter's BRAKE 7.5 m/s^2, and holds
+    assert flight.state.position_ned_m[0] - north_m == pytest.approx(stop_m, abs=0.3)
+    assert flight.state.velocity_ned_mps == pytest.approx((0.0, 0.0, 0.0), abs=0.01)
+    assert flight.commander.nav_state is mode
 
 
 def test_hold_in_flight_brakes_and_stays_where_it_stops():
@@ -243,28 +315,60 @@ def test_a_cruise_parameter_change_applies_unless_a_speed_change_overrode_it():
     assert commander.speeds.horizontal_mps == 1.0
 
 
-def test_mission_is_refused_without_a_mission_and_arming_in_mission_mode_needs_one():
+def test_mission_without_a_mission_may_be_selected_on_the_ground_but_not_armed_in_or_flown():
+    # disarmed, any mode may be selected (PX4); arming in it needs a plan
     flight = Flight()
     flight.run(0.2)
-    result = flight.commander.set_nav_mode(NavState.MISSION, flight.now_us)
-    assert not result.accepted and "no mission" in result.reason
-    assert not flight.commander.mission_start(flight.now_us).accepted
-    assert flight.commander.nav_state is NavState.HOLD
-    # a plan selected, then cleared before arming
-    flight.store.replace(mavlink.MAV_MISSION_TYPE_MISSION, [waypoint(0, 1.0, 1.0, 1.0)])
     assert flight.commander.set_nav_mode(NavState.MISSION, flight.now_us).accepted
-    flight.store.clear(mavlink.MAV_MISSION_TYPE_MISSION)
     result = flight.arm()
     assert not result.accepted and "mission" in result.reason
+    assert not flight.commander.mission_start(flight.now_us).accepted
+    # armed (in HOLD), MISSION without a plan is refused
+    assert flight.commander.set_nav_mode(NavState.HOLD, flight.now_us).accepted
+    assert flight.arm().accepted
+    result = flight.commander.set_nav_mode(NavState.MISSION, flight.now_us)
+    assert not result.accepted and "no mission" in result.reason
+    assert flight.commander.nav_state is NavState.HOLD
 
 
-def test_land_and_rtl_are_refused_while_disarmed():
+@pytest.mark.parametrize("mode", [NavState.LAND, NavState.RTL, NavState.BRAKE])
+def test_land_rtl_and_brake_are_mode_changes_on_the_ground_that_arming_refuses(mode):
     flight = Flight()
     flight.run(0.2)
-    for mode in (NavState.LAND, NavState.RTL, NavState.TAKEOFF):
-        result = flight.commander.set_nav_mode(mode, flight.now_us)
-        assert not result.accepted and "disarmed" in result.reason
+    assert flight.commander.set_nav_mode(mode, flight.now_us).accepted
+    assert flight.commander.nav_state is mode
+    result = flight.arm()
+    assert not result.accepted and "mode not suitable for arming" in result.reason
+    assert not flight.commander.armed and flight.commander.nav_state is mode
     assert flight.commander.set_nav_mode(NavState.HOLD, flight.now_us).accepted
+    assert flight.arm().accepted
+
+
+def test_disarming_returns_takeoff_land_and_rtl_to_hold_and_keeps_a_hold():
+    flight = airborne(3.0)
+    assert flight.commander.land(flight.now_us).accepted
+    assert flight.run(30.0, until=Flight.disarmed)
+    assert flight.commander.nav_state is NavState.HOLD
+    assert flight.commander.set_nav_mode(NavState.LOITER, flight.now_us).accepted
+    assert flight.arm().accepted
+    assert flight.commander.disarm(flight.now_us).accepted
+    assert flight.commander.nav_state is NavState.LOITER
+
+
+def test_armed_without_a_position_estimate_only_land_may_be_selected():
+    # GIVEN a vehicle armed by force with no position estimate
+    flight = Flight()
+    flight.run(0.2)
+    no_position = dataclasses.replace(VALID, position_valid=False)
+    assert flight.commander.arm(flight.now_us, flight.state, no_position, force=True).accepted
+    # THEN the position modes say why they cannot be entered, and LAND can
+    for mode in (NavState.LOITER, NavState.BRAKE, NavState.TAKEOFF, NavState.RTL):
+        assert flight.commander.set_nav_mode(mode, flight.now_us) == (False, REQUIRES_POSITION)
+    assert flight.commander.reposition(flight.now_us) == (False, REQUIRES_POSITION)
+    assert flight.commander.set_nav_mode(NavState.LAND, flight.now_us).accepted
+    # AND the estimate coming back lifts that
+    flight.commander.note_estimate(flight.now_us, flight.state, VALID)
+    assert flight.commander.set_nav_mode(NavState.LOITER, flight.now_us).accepted
 
 
 def test_mission_status_reports_the_mode_for_mission_current():

@@ -169,9 +169,9 @@ def test_set_message_interval_changes_the_rate_and_minus_one_stops_it(gcs):
 
 
 def test_arming_is_refused_with_a_reason_until_the_estimate_is_good_then_accepted(gcs):
-    # GIVEN a vehicle just booted (the EKF has not aligned yet)
+    # GIVEN a vehicle just booted (the EKF has not aligned yet): PX4's refusal
     replies = gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    assert acks(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[0].result == mavlink.MAV_RESULT_DENIED
+    assert acks(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[0].result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     texts = [m.text for m in of_type(replies, "STATUSTEXT")]
     assert any("Arming denied" in t for t in texts), texts
     # WHEN the estimate has converged (SYS_STATUS says pre-arm checks pass)
@@ -202,7 +202,8 @@ def test_takeoff_hold_reposition_and_land_through_commands(gcs):
     # DO_REPOSITION (COMMAND_INT, global relative frame) 5 m north at 4 m
     lat = int(round((47.397742 + 5.0 / 111_195.0) * 1e7))
     gcs.conn.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_DO_REPOSITION,
-                                  0, 0, -1, 0, 0, math.nan, lat, int(8.545594 * 1e7), 4.0)
+                                  0, 0, -1, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, math.nan, lat,
+                                  int(8.545594 * 1e7), 4.0)
     replies = gcs.run(8.0)
     assert acks(replies, mavlink.MAV_CMD_DO_REPOSITION)[0].result == mavlink.MAV_RESULT_ACCEPTED
     local = of_type(replies, "LOCAL_POSITION_NED")[-1]
@@ -220,9 +221,15 @@ def test_takeoff_hold_reposition_and_land_through_commands(gcs):
 
 def test_set_mode_message_and_do_set_mode_show_in_the_next_heartbeat(gcs):
     gcs.run(0.5)
-    # MISSION without a mission is refused (DENIED, with a reason)
-    replies = gcs.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4)
-    assert acks(replies, mavlink.MAV_CMD_DO_SET_MODE)[0].result == mavlink.MAV_RESULT_DENIED
+    # on the ground any mode may be selected (PX4), MISSION without a mission too
+    replies = gcs.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4, seconds=1.2)
+    assert acks(replies, mavlink.MAV_CMD_DO_SET_MODE)[0].result == mavlink.MAV_RESULT_ACCEPTED
+    assert of_type(replies, "HEARTBEAT")[-1].custom_mode == (4 << 24) | (4 << 16)
+    # SET_MODE (QGC's way with PX4) is answered with a COMMAND_ACK for DO_SET_MODE, as PX4 does
+    gcs.conn.mav.set_mode_send(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, (3 << 24) | (4 << 16))
+    replies = gcs.run(1.2)
+    assert [a.result for a in acks(replies, mavlink.MAV_CMD_DO_SET_MODE)] == [mavlink.MAV_RESULT_ACCEPTED]
+    assert of_type(replies, "HEARTBEAT")[-1].custom_mode == (3 << 24) | (4 << 16)
     # a PX4 mode we do not have (POSCTL) is UNSUPPORTED; the heartbeat stays AUTO.LOITER
     replies = gcs.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3, 0, seconds=1.2)
     assert acks(replies, mavlink.MAV_CMD_DO_SET_MODE)[0].result == mavlink.MAV_RESULT_UNSUPPORTED
