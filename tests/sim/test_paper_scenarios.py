@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+from saved_figures import capture_saved_figures, lines as labelled_lines
 
 from firmware_sim.paper import cli as paper_cli
 from firmware_sim.paper import plots as paper_plots
@@ -97,22 +98,6 @@ def test_cli_prints_one_json_object_per_mode(capsys):
     assert [json.loads(line)["mode"] for line in lines] == ["conventional", "arm_only", "combined"]
 
 
-def saved_figures(monkeypatch) -> dict:
-    """File name -> the matplotlib Figure saved there, for every figure saved from now on."""
-    figure = pytest.importorskip("matplotlib.figure")
-    saved, original = {}, figure.Figure.savefig
-
-    def savefig(self, fname, *args, **kwargs):
-        saved[Path(fname).name] = self
-        return original(self, fname, *args, **kwargs)
-    monkeypatch.setattr(figure.Figure, "savefig", savefig)
-    return saved
-
-
-def labelled_lines(ax) -> dict:
-    return {line.get_label(): line for line in ax.get_lines() if not line.get_label().startswith("_")}
-
-
 def assert_drawn(line, x, y) -> None:
     np.testing.assert_array_equal(line.get_xdata(), np.asarray(x, dtype=float), err_msg=line.get_label())
     np.testing.assert_array_equal(line.get_ydata(), np.asarray(y, dtype=float), err_msg=line.get_label())
@@ -120,7 +105,7 @@ def assert_drawn(line, x, y) -> None:
 
 def test_cli_writes_the_paper_figures(tmp_path, capsys, monkeypatch):
     pytest.importorskip("matplotlib")
-    figures = saved_figures(monkeypatch)
+    figures = capture_saved_figures(monkeypatch)
     flown = []  # the runs the command line hands to the figures, to compare what they draw with
     original = paper_plots.plot_figure_eight
 
