@@ -34,6 +34,12 @@ consistent with later corrections through a running sum of the position and velo
 The approximation is that the error does not change over the latency; ignoring the latency instead
 costs a velocity error of acceleration x lag and a position error of speed x lag.
 
+Innovation test ratios (what ESTIMATOR_STATUS reports, as PX4 EKF2 does): each measured component's
+innovation^2 / (gate^2 * innovation variance), so 1 is the gate's edge, kept signed (the innovation's
+sign) and low-passed with a 0.5 s time constant; `status` reports per group the square root of the
+largest filtered magnitude among the components measured within FUSION_TIMEOUT_US (NaN when none
+was), the raw ratios of the last fix for the GPS glitch flag, and the position's 1-sigma accuracy.
+
 Robustness: a measurement group rejected by its gate for longer than EKF_RESET_S resets its states
 to the measurement (position, velocity, height, or yaw), as PX4 does after a GPS glitch that lasts.
 
@@ -112,6 +118,11 @@ POSITION_PROCESS_NOISE_M2 = 1e-9  # keeps the position block well conditioned be
 # guess that grows as the gap squared: with the plant 29 s behind after a slow boot it put the
 # published estimate 10-80 m away, where the commander took its home.
 MAX_EXTRAPOLATION_US = 4_000
+# innovation test ratio slots: the GPS components in the order a fix is fused (velocity N, E, D,
+# position N, E, altitude), then the baro height and the magnetic heading
+RATIO_GPS_VELOCITY, RATIO_GPS_HORIZONTAL, RATIO_GPS_VERTICAL, RATIO_BARO, RATIO_MAG = 0, 3, 5, 6, 7
+N_RATIOS = 8
+RATIO_TAU_S = 0.5  # PX4's low-pass of the test ratios
 
 
 @dataclass(frozen=True)
@@ -218,6 +229,10 @@ class Estimator:
         self._accepted_us: dict[str, int | None] = dict.fromkeys(
             ("gps_horizontal", "gps_vertical", "gps_velocity", "baro", "mag"))
         self._aligned_at_us = 0
+        # per ratio slot: the filtered signed test ratio, the last raw one and when it was measured
+        self._ratio_filtered = [0.0] * N_RATIOS
+        self._ratio_raw = [0.0] * N_RATIOS
+        self._ratio_us: list[int | None] = [None] * N_RATIOS
 
     # ------------------------------------------------------------------ IMU: strapdown (hot path)
     def update_imu(self, imu: SensorImu) -> None:
@@ -352,12 +367,14 @@ class Estimator:
         var_v = max(p.gps_vertical_noise_m, gps.epv_m) ** 2
         var_vel = p.gps_velocity_noise_mps ** 2
         # in state order, so that a fully accepted fix is one contiguous block of P (VEL..POS + 2)
-        groups = (("gps_velocity", (VEL, VEL + 1, VEL + 2), innovation[3:6], var_vel, p.gps_velocity_gate),
-                  ("gps_horizontal", (POS, POS + 1), innovation[0:2], var_h, p.gps_position_gate),
-                  ("gps_vertical", (POS + 2,), innovation[2:3], var_v, p.gps_position_gate))
+        groups = (("gps_velocity", (VEL, VEL + 1, VEL + 2), innovation[3:6], var_vel, p.gps_velocity_gate,
+                   RATIO_GPS_VELOCITY),
+                  ("gps_horizontal", (POS, POS + 1), innovation[0:2], var_h, p.gps_position_gate,
+                   RATIO_GPS_HORIZONTAL),
+                  ("gps_vertical", (POS + 2,), innovation[2:3], var_v, p.gps_position_gate, RATIO_GPS_VERTICAL))
         if not self._gps_started:  # the first fix sets position and velocity
             self._gps_started = True
-            for name, indices, innov, var, _ in groups:
+            for name, indices, innov, var, *_ in groups:
                 self._reset_states(indices, innov, var)
                 self._accepted_us[name] = t
             return
@@ -373,7 +390,7 @@ class Estimator:
             return
         down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa)
         p = self.params
-        self._fuse_groups(t, (("baro", (POS + 2,), [down_m - past[2]], p.baro_noise_m ** 2, p.baro_gate),))
+        self._fuse_groups(t, (("baro", (POS + 2,), [down_m - past[2]], p.baro_noise_m ** 2, p.baro_gate, RATIO_BARO),))
 
     def fuse_mag(self, mag: SensorMag) -> None:
         """Fuse the tilt-compensated magnetic heading: yaw only, never roll or pitch.
@@ -408,6 +425,8 @@ class Estimator:
         ph = P @ h
         s = float(h @ ph) + var
         t = mag.timestamp_us
+        ratio = innovation * innovation / (p.mag_gate * p.mag_gate * s)
+        self._note_ratios(t, RATIO_MAG, (ratio if innovation >= 0.0 else -ratio,))
         if innovation * innovation > p.mag_gate ** 2 * s:
             if self._rejected_too_long("mag", t):
                 self._reset_states((ATT + 2,), (innovation,), var)
@@ -426,12 +445,14 @@ class Estimator:
 
     def _fuse_groups(self, t_us: int, groups) -> None:
         """Gate each group of direct state measurements (name, state indices, innovations, variance,
-        gate), then fuse the accepted ones in one batch update; reset a group's states
-        when it has been rejected for longer than the reset timeout."""
+        gate, first ratio slot), then fuse the accepted ones in one batch update; reset a group's
+        states when it has been rejected for longer than the reset timeout."""
         P = self._P
         accepted = []
-        for name, indices, innov, var, gate in groups:
+        for name, indices, innov, var, gate, slot in groups:
             limit = gate * gate
+            ratios = [float(v * v / (limit * (P[i, i] + var))) for i, v in zip(indices, innov)]
+            self._note_ratios(t_us, slot, [r if v >= 0.0 else -r for r, v in zip(ratios, innov)])
             if all(v * v <= limit * (P[i, i] + var) for i, v in zip(indices, innov)):
                 accepted.extend((i, v, var) for i, v in zip(indices, innov))
                 self._accepted_us[name] = t_us
@@ -460,6 +481,21 @@ class Estimator:
         gain = np.linalg.solve(s, ph.T).T
         P -= gain @ ph.T
         self._inject(gain @ np.array(innovations))
+
+    def _note_ratios(self, t_us: int, slot: int, signed_ratios) -> None:
+        """Low-pass the signed test ratios of the components from `slot` on, measured at `t_us`
+        (PX4's aid-source status: alpha = dt / (dt + tau), dt clamped to 1 ms..1 s; the first
+        measurement, or one not newer than the last, starts the filter at its own value)."""
+        filtered, raw, times = self._ratio_filtered, self._ratio_raw, self._ratio_us
+        for k, ratio in enumerate(signed_ratios, slot):
+            last = times[k]
+            if last is None or t_us <= last:
+                filtered[k] = ratio
+            else:
+                dt = min(max((t_us - last) * 1e-6, 0.001), 1.0)
+                filtered[k] += dt / (dt + RATIO_TAU_S) * (ratio - filtered[k])
+            raw[k] = abs(ratio)
+            times[k] = t_us
 
     def _rejected_too_long(self, name: str, t_us: int) -> bool:
         last = self._accepted_us[name]
@@ -538,19 +574,45 @@ class Estimator:
                             roll, pitch, yaw)
 
     def status(self, timestamp_us: int) -> EstimatorStatus:
+        """Validity, aiding, test ratios and accuracy at `timestamp_us`. The attitude is valid
+        while aligned, converged and integrating IMU samples (none for FUSION_TIMEOUT_US: invalid)."""
         def recent(name: str) -> bool:
             last = accepted_us[name]
             return last is not None and timestamp_us - last <= FUSION_TIMEOUT_US
 
+        def measured(k: int) -> bool:
+            last = ratio_us[k]
+            return last is not None and timestamp_us - last <= FUSION_TIMEOUT_US
+
+        def reported(slots) -> float:
+            values = [abs(filtered[k]) for k in slots if measured(k)]
+            return math.sqrt(max(values)) if values else math.nan
+
         accepted_us, aligned = self._accepted_us, self._aligned
+        filtered, ratio_us = self._ratio_filtered, self._ratio_us
         P, limit = self._P, ATTITUDE_VALID_SD_RAD ** 2
-        attitude_valid = aligned and bool(P[ATT, ATT] < limit and P[ATT + 1, ATT + 1] < limit
-                                          and P[ATT + 2, ATT + 2] < limit)
-        return EstimatorStatus(timestamp_us, attitude_valid,
-                               attitude_valid and recent("gps_velocity"),
-                               attitude_valid and recent("gps_horizontal"),
-                               recent("gps_horizontal") or recent("gps_vertical") or recent("gps_velocity"),
-                               aligned and recent("baro"), aligned and recent("mag"))
+        attitude_valid = aligned and timestamp_us - self._t_us <= FUSION_TIMEOUT_US and bool(
+            P[ATT, ATT] < limit and P[ATT + 1, ATT + 1] < limit and P[ATT + 2, ATT + 2] < limit)
+        gps_slots = range(RATIO_GPS_VELOCITY, RATIO_BARO)
+        if aligned:
+            horizontal_accuracy_m = math.sqrt(max(float(P[POS, POS] + P[POS + 1, POS + 1]), 0.0))
+            vertical_accuracy_m = math.sqrt(max(float(P[POS + 2, POS + 2]), 0.0))
+        else:
+            horizontal_accuracy_m = vertical_accuracy_m = math.nan
+        return EstimatorStatus(
+            timestamp_us, attitude_valid,
+            attitude_valid and recent("gps_velocity"),
+            attitude_valid and recent("gps_horizontal"),
+            recent("gps_horizontal") or recent("gps_vertical") or recent("gps_velocity"),
+            aligned and recent("baro"), aligned and recent("mag"),
+            height_aided=aligned and (recent("baro") or recent("gps_vertical")),
+            gps_glitch=any(self._ratio_raw[k] > 1.0 for k in gps_slots if measured(k)),
+            vel_horiz_ratio=reported((RATIO_GPS_VELOCITY, RATIO_GPS_VELOCITY + 1)),
+            vel_vert_ratio=reported((RATIO_GPS_VELOCITY + 2,)),
+            pos_horiz_ratio=reported((RATIO_GPS_HORIZONTAL, RATIO_GPS_HORIZONTAL + 1)),
+            pos_vert_ratio=reported((RATIO_GPS_VERTICAL, RATIO_BARO)),
+            mag_ratio=reported((RATIO_MAG,)),
+            pos_horiz_accuracy_m=horizontal_accuracy_m, pos_vert_accuracy_m=vertical_accuracy_m)
 
     def attitude_sd_rad(self) -> tuple[float, float, float]:
         """1-sigma of the attitude error about north, east and down (tilt, tilt, heading)."""

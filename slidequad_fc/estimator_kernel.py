@@ -6,7 +6,7 @@ whatever it computes: the strapdown's tuple juggling, the history deque, numpy c
 matrices, the messages' arithmetic. `CompiledEstimator` keeps the nominal state, the history of
 past states and the covariance in preallocated arrays (two: numba's call overhead grows with each
 array passed), and handles each message with one compiled call: `integrate` (strapdown, history, covariance prediction when due), `fuse_gps`, `fuse_baro`,
-`fuse_heading` (past-state lookup, gates, resets, Kalman update, injection). Each leaves the
+`fuse_heading` (past-state lookup, test ratios, gates, resets, Kalman update, injection). Each leaves the
 published state (position, velocity, q, rate, Euler angles) ready in the buffer, so `state` on the
 IMU tick, as the firmware asks for it, only reads it; `carry` serves other times. What stays in
 Python is the message unpacking, the geodesy and atmosphere conversions, the alignment (once) and
@@ -71,15 +71,20 @@ F_ROWS, F_COLS = np.array((
 # published state (`VehicleState`'s position, velocity, q, rate, roll, pitch, yaw) of the nominal
 # state; the clock: the time of the nominal state, of the last prediction and of the previous IMU
 # sample [us] and the valid rows [start, end) of the history (whole numbers, exact in a float64);
-# the constants: gravity, the prediction period and history length [us], the process noise per
-# dt^2 and per dt of each error state; last the covariance P, row-major.
+# the constants: gravity, the prediction period and history length [us]; the signed innovation
+# test ratios of the last measurement of each component (the reference's ratio slots: GPS
+# velocity N E D, position N E, altitude, baro, heading), which Python filters; the process noise
+# per dt^2 and per dt of each error state; last the covariance P, row-major.
 X_Q, X_VEL, X_POS, X_GYRO_BIAS, X_ACCEL_BIAS_Z = 0, 4, 7, 10, 13
 X_RATE, X_ACCEL_NED, X_PENDING, X_CORR, X_PREV_GYRO, X_PREV_ACCEL = 14, 17, 20, 25, 31, 34
 X_OUT = 37
 N_OUT = 16
 X_T_US, X_LAST_PREDICT_US, X_PREV_IMU_US, X_HISTORY_START, X_HISTORY_END = range(X_OUT + N_OUT, X_OUT + N_OUT + 5)
 X_GRAVITY, X_PREDICT_PERIOD_US, X_HISTORY_US = X_HISTORY_END + 1, X_HISTORY_END + 2, X_HISTORY_END + 3
-X_Q_PER_DT2 = X_HISTORY_US + 1
+RATIO_GPS_VELOCITY, RATIO_GPS_HORIZONTAL, RATIO_GPS_VERTICAL, RATIO_BARO, RATIO_MAG = 0, 3, 5, 6, 7
+N_RATIOS = 8
+X_RATIO = X_HISTORY_US + 1
+X_Q_PER_DT2 = X_RATIO + N_RATIOS
 X_Q_PER_DT = X_Q_PER_DT2 + N_STATES
 X_P = X_Q_PER_DT + N_STATES
 N_X = X_P + N_STATES * N_STATES
@@ -392,18 +397,22 @@ def _past_state(x, history, t_us, past):
 
 
 @_jit
-def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes):
+def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, slot):
     """`Estimator._fuse_groups`: group g is the measurements bounds[g]:bounds[g + 1] (one variance
-    and gate per group) and modes[g] says whether it may be reset; returns the bit mask of the
-    groups fused or reset."""
+    and gate per group) and modes[g] says whether it may be reset; measurement k's signed test
+    ratio goes to ratio slot `slot` + k. Returns the bit mask of the groups fused or reset."""
     chosen = np.empty(indices.size, np.int64)
     m = 0
     taken = 0
     for g in range(bounds.size - 1):
         lo, hi = bounds[g], bounds[g + 1]
+        limit = gates[lo] * gates[lo]
+        for k in range(lo, hi):
+            v, i = innovations[k], indices[k]
+            ratio = v * v / (limit * (P[i, i] + variances[k]))
+            x[X_RATIO + slot + k] = ratio if v >= 0.0 else -ratio
         accepted = modes[g] != RESET
         if accepted:
-            limit = gates[lo] * gates[lo]
             for k in range(lo, hi):
                 v, i = innovations[k], indices[k]
                 if not v * v <= limit * (P[i, i] + variances[k]):
@@ -444,7 +453,7 @@ def fuse_gps(x, history, t_us, pn, pe, pd, vn, ve, vd, var_h, var_v, var_vel, ga
     variances = np.array((var_vel, var_vel, var_vel, var_h, var_h, var_v))
     gates = np.array((gate_velocity, gate_velocity, gate_velocity, gate_position, gate_position, gate_position))
     return _fuse_groups(x, _covariance(x), indices, innovations, variances, gates, np.array((0, 3, 5, 6)),
-                        np.array((mode_velocity, mode_horizontal, mode_vertical)))
+                        np.array((mode_velocity, mode_horizontal, mode_vertical)), RATIO_GPS_VELOCITY)
 
 
 @_jit
@@ -455,7 +464,7 @@ def fuse_baro(x, history, t_us, down_m, variance, gate, mode):
     if not _past_state(x, history, t_us, past):
         return NO_PAST_STATE
     return _fuse_groups(x, _covariance(x), np.array((POS + 2,)), np.array((down_m - past[2],)),
-                        np.array((variance,)), np.array((gate,)), np.array((0, 1)), np.array((mode,)))
+                        np.array((variance,)), np.array((gate,)), np.array((0, 1)), np.array((mode,)), RATIO_BARO)
 
 
 @_jit
@@ -482,6 +491,8 @@ def fuse_heading(x, mx, my, mz, declination_rad, noise_gauss, gate, mode):
     P = _covariance(x)
     ph = np.empty(N_STATES)
     s = project(P, h, ph) + var
+    ratio = innovation * innovation / (gate * gate * s)
+    x[X_RATIO + RATIO_MAG] = ratio if innovation >= 0.0 else -ratio
     if innovation * innovation > gate ** 2 * s:
         if mode == GATE_ONLY:
             return HEADING_REJECTED
@@ -561,8 +572,9 @@ class CompiledEstimator(Estimator):
     by one kernel call. `Estimator(..., backend="numba")` (or "auto" with numba) builds this.
 
     Before alignment it is the reference (`Estimator.update_imu` and `fuse_mag` align it); the
-    reference's own nominal-state attributes are then left unused. The gates' reset timeouts and
-    `status` stay the reference's."""
+    reference's own nominal-state attributes are then left unused. The gates' reset timeouts, the
+    test ratios' filter (on the raw ratios the kernels leave in the buffer) and `status` stay the
+    reference's."""
 
     def __init__(self, params: EstimatorParams | dict[str, float], origin: GeodeticPoint,
                  initial_attitude: tuple[float, float, float, float] | None = None,
@@ -634,6 +646,8 @@ class CompiledEstimator(Estimator):
                          p.gps_velocity_noise_mps ** 2, p.gps_position_gate, p.gps_velocity_gate, *modes)
         if taken == NO_PAST_STATE:
             return
+        if self._gps_started:
+            self._note_ratios(t, RATIO_GPS_VELOCITY, self._x[X_RATIO:X_RATIO + RATIO_BARO].tolist())
         self._gps_started = True
         for bit, name in enumerate(GPS_GROUPS):
             if taken >> bit & 1:
@@ -646,7 +660,11 @@ class CompiledEstimator(Estimator):
         p = self.params
         down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa)
         mode = RESET_IF_REJECTED if self._rejected_too_long("baro", t) else GATE_ONLY
-        if fuse_baro(self._x, self._history, t, down_m, p.baro_noise_m ** 2, p.baro_gate, mode) == 1:
+        taken = fuse_baro(self._x, self._history, t, down_m, p.baro_noise_m ** 2, p.baro_gate, mode)
+        if taken == NO_PAST_STATE:
+            return
+        self._note_ratios(t, RATIO_BARO, (float(self._x[X_RATIO + RATIO_BARO]),))
+        if taken == 1:
             self._accepted_us["baro"] = t
 
     def fuse_mag(self, mag: SensorMag) -> None:
@@ -656,8 +674,12 @@ class CompiledEstimator(Estimator):
         t = mag.timestamp_us
         p = self.params
         mode = RESET_IF_REJECTED if self._rejected_too_long("mag", t) else GATE_ONLY
-        if fuse_heading(self._x, *mag.field_frd_gauss, p.mag_declination_rad, p.mag_noise_gauss, p.mag_gate,
-                        mode) > HEADING_REJECTED:
+        taken = fuse_heading(self._x, *mag.field_frd_gauss, p.mag_declination_rad, p.mag_noise_gauss, p.mag_gate,
+                             mode)
+        if taken == HEADING_NO_FIELD:
+            return
+        self._note_ratios(t, RATIO_MAG, (float(self._x[X_RATIO + RATIO_MAG]),))
+        if taken > HEADING_REJECTED:
             self._accepted_us["mag"] = t
 
     def state(self, timestamp_us: int) -> VehicleState:

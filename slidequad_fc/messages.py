@@ -8,6 +8,7 @@ Hamilton (w, x, y, z) body-to-NED. Estimate and ground truth share a type.
 from __future__ import annotations
 
 import dataclasses
+import math
 from enum import IntEnum
 
 
@@ -177,7 +178,14 @@ class SensorMag:
 
 @message
 class EstimatorStatus:
-    """Health of the state estimate, for arming checks and SYS_STATUS."""
+    """Health of the state estimate, for arming checks, SYS_STATUS and ESTIMATOR_STATUS.
+
+    The ratios are the EKF's innovation test ratios as PX4 reports them: sqrt of the largest
+    low-passed innovation^2 / (gate^2 * innovation variance) of the group's components, so 1 is
+    the gate's edge; NaN when the group was not measured lately. The accuracies are 1-sigma of the
+    position estimate (sqrt of the horizontal covariance trace, of the vertical variance); NaN
+    before alignment. `gps_glitch`: a component of the last fix beyond its gate (raw ratio > 1).
+    """
 
     timestamp_us: int
     attitude_valid: bool
@@ -186,6 +194,40 @@ class EstimatorStatus:
     gps_fused: bool
     baro_fused: bool
     mag_fused: bool
+    height_aided: bool = False  # baro or GPS altitude fused lately
+    gps_glitch: bool = False
+    vel_horiz_ratio: float = math.nan
+    vel_vert_ratio: float = math.nan
+    pos_horiz_ratio: float = math.nan
+    pos_vert_ratio: float = math.nan  # GPS altitude and baro
+    mag_ratio: float = math.nan
+    pos_horiz_accuracy_m: float = math.nan
+    pos_vert_accuracy_m: float = math.nan
+
+
+class HealthComponent(IntEnum):
+    """What the health checks judge; bit `1 << component` of a `HealthReport` mask."""
+
+    GYRO = 0
+    ACCEL = 1
+    MAG = 2
+    BARO = 3
+    GPS = 4
+    ARM_ENCODERS = 5
+    ATTITUDE_ESTIMATE = 6
+    POSITION_ESTIMATE = 7  # the local (horizontal) position estimate
+
+
+@message
+class HealthReport:
+    """The health checks' verdict (PX4's health_report): the components that exist (`present`),
+    those failing their checks (`failing`, a required one that is missing included), and the
+    failures that block arming, as the operator is told them (PX4's "Preflight Fail: ..." texts)."""
+
+    timestamp_us: int
+    present: int
+    failing: int
+    arming_failures: tuple[str, ...]
 
 
 @message

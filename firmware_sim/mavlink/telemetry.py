@@ -14,16 +14,23 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim.mavlink.streams import NAMED_VALUES_ID
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import LandedState
-from slidequad_fc.messages import VehicleState
+from slidequad_fc.messages import HealthComponent, VehicleState
 
 UINT16_MAX = 0xFFFF
-SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-           | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-           | mavlink.MAV_SYS_STATUS_SENSOR_GPS)
-CONTROL = (mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-           | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-           | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
-ESTIMATION = mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+# SYS_STATUS bits of each health component, as PX4 maps its health report (the arm encoders have none)
+HEALTH_BITS = {
+    HealthComponent.GYRO: mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO,
+    HealthComponent.ACCEL: mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+    HealthComponent.MAG: mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG,
+    HealthComponent.BARO: mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+    HealthComponent.GPS: mavlink.MAV_SYS_STATUS_SENSOR_GPS,
+    HealthComponent.ATTITUDE_ESTIMATE: mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION,
+    HealthComponent.POSITION_ESTIMATE: mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL,
+}
+# the loops that run only armed: present always, enabled while armed (ArduPilot's sense of enabled)
+ARMED_LOOPS = (mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+               | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+BATTERY = mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
 PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 MAV_LANDED_STATE = {LandedState.ON_GROUND: mavlink.MAV_LANDED_STATE_ON_GROUND,
                     LandedState.IN_AIR: mavlink.MAV_LANDED_STATE_IN_AIR,
@@ -50,6 +57,35 @@ def cdeg_heading(yaw_rad: float) -> int:
 
 def _clamp_int16(value: float) -> int:
     return max(-32768, min(32767, int(round(value))))
+
+
+def estimator_flags(status) -> int:
+    """ESTIMATOR_STATUS_FLAGS from the EKF's status, PX4's mapping (get_ekf_soln_status): the
+    velocity and relative horizontal position flags are the local position's validity, the
+    vertical ones height aiding, the predicted ones GPS position aiding whatever the attitude;
+    CONST_POS_MODE (the spec's: not using external measurements) a valid attitude with no
+    horizontal aiding; GPS_GLITCH a component of the last fix beyond its gate."""
+    flags = 0
+    if status.attitude_valid:
+        flags |= mavlink.ESTIMATOR_ATTITUDE
+        if not (status.position_valid or status.velocity_valid):
+            flags |= mavlink.ESTIMATOR_CONST_POS_MODE
+    if status.velocity_valid:
+        flags |= mavlink.ESTIMATOR_VELOCITY_HORIZ
+    if status.position_valid:
+        flags |= mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_HORIZ_ABS
+    if status.height_aided:
+        flags |= mavlink.ESTIMATOR_VELOCITY_VERT | mavlink.ESTIMATOR_POS_VERT_ABS
+    if status.gps_fused:
+        flags |= mavlink.ESTIMATOR_PRED_POS_HORIZ_REL | mavlink.ESTIMATOR_PRED_POS_HORIZ_ABS
+    if status.gps_glitch:
+        flags |= mavlink.ESTIMATOR_GPS_GLITCH
+    return flags
+
+
+def _nan_max(a: float, b: float) -> float:
+    """The larger of two ratios, ignoring a NaN (not measured) one; NaN when both are."""
+    return b if math.isnan(a) else a if math.isnan(b) else max(a, b)
 
 
 class TelemetryBuilder:
@@ -98,8 +134,11 @@ class TelemetryBuilder:
         return mode
 
     def prearm_ok(self) -> bool:
-        status = self.firmware.bus.latest("estimator_status")
-        return bool(status and status.attitude_valid and status.velocity_valid and status.position_valid)
+        """No health check blocks arming and the commander has the estimate it arms on."""
+        bus = self.firmware.bus
+        status, report = bus.latest("estimator_status"), bus.latest("health_report")
+        return bool(report and not report.arming_failures and status and status.attitude_valid
+                    and status.velocity_valid and status.position_valid)
 
     # ------------------------------------------------------------------ builders
     def heartbeat(self, now_us: int):
@@ -109,21 +148,37 @@ class TelemetryBuilder:
                                                  self.profile.custom_mode(commander.nav_state), system_status, 3)
 
     def sys_status(self, now_us: int):
+        """Present / enabled / health from the health report as PX4 fills them (enabled = present
+        or failing: a required sensor that is missing shows enabled and unhealthy); the loops that
+        fly only armed are enabled while armed, healthy when their sensor and estimate are;
+        PREARM_CHECK in the health field only, when arming would pass (PX4)."""
         bus = self.firmware.bus
-        status = bus.latest("estimator_status")
-        healthy = SENSORS | CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+        report, status = bus.latest("health_report"), bus.latest("estimator_status")
+        present = failing = 0
+        if report is not None:
+            for component, bits in HEALTH_BITS.items():
+                if report.present >> component & 1:
+                    present |= bits
+                if report.failing >> component & 1:
+                    failing |= bits
+        enabled = present | failing
+        healthy = (present | failing) & ~failing
+        present |= ARMED_LOOPS | BATTERY
+        enabled |= BATTERY | (ARMED_LOOPS if self.firmware.commander.armed else 0)
+        healthy |= BATTERY | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        if report is not None and not report.failing >> HealthComponent.GYRO & 1:
+            healthy |= mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
         if status is not None and status.attitude_valid:
-            healthy |= mavlink.MAV_SYS_STATUS_AHRS
-        if status is None or not status.gps_fused:
-            healthy &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
+            healthy |= mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+        if status is not None and status.height_aided:
+            healthy |= mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
         if self.prearm_ok():
             healthy |= PREARM
-        present = SENSORS | CONTROL | ESTIMATION | PREARM
         battery = bus.latest("battery")
         volts_mv = int(battery.voltage_v * 1000) if battery else UINT16_MAX
         current_ca = int(battery.current_a * 100) if battery else -1
         remaining = int(round(battery.remaining_fraction * 100)) if battery else -1
-        return mavlink.MAVLink_sys_status_message(present, present, healthy, self.firmware.cpu_load_permille(),
+        return mavlink.MAVLink_sys_status_message(present, enabled, healthy, self.firmware.cpu_load_permille(),
                                                   volts_mv, current_ca, remaining, 0, 0, 0, 0, 0, 0)
 
     def attitude(self, now_us: int):
@@ -219,18 +274,15 @@ class TelemetryBuilder:
         return self.mission_server.current_message()
 
     def estimator_status(self, now_us: int):
+        """The EKF's test ratios, accuracies and solution flags, as PX4 sends them. No range finder
+        and no airspeed sensor: hagl_ratio and tas_ratio are NaN (no such source)."""
         status = self.firmware.bus.latest("estimator_status")
         if status is None:
             return None
-        flags = 0
-        if status.attitude_valid:
-            flags |= mavlink.ESTIMATOR_ATTITUDE
-        if status.velocity_valid:
-            flags |= mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT
-        if status.position_valid:
-            flags |= (mavlink.ESTIMATOR_POS_HORIZ_REL | mavlink.ESTIMATOR_POS_HORIZ_ABS
-                      | mavlink.ESTIMATOR_POS_VERT_ABS)
-        return mavlink.MAVLink_estimator_status_message(now_us, flags, 0, 0, 0, 0, 0, 0, 0, 0)
+        return mavlink.MAVLink_estimator_status_message(
+            status.timestamp_us, estimator_flags(status), _nan_max(status.vel_horiz_ratio, status.vel_vert_ratio),
+            status.pos_horiz_ratio, status.pos_vert_ratio, status.mag_ratio, math.nan, math.nan,
+            status.pos_horiz_accuracy_m, status.pos_vert_accuracy_m)
 
     def actuator_output_status(self, now_us: int):
         """Rotor speeds [rad/s] in actuator 0-3 and arm displacements [m] in 4-5 (measured)."""

@@ -24,6 +24,7 @@ TOPICS: dict[str, type] = {
     "actuator_command": m.ActuatorCommand,
     "vehicle_status": m.VehicleStatus,
     "battery": m.BatteryState,
+    "health_report": m.HealthReport,              # the health and arming checks' verdict
 }
 
 

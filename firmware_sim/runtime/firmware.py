@@ -19,11 +19,13 @@ from slidequad_fc.airframe import Airframe
 from slidequad_fc.cascade import Cascade
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.estimator import Estimator
-from slidequad_fc.events import Event
+from slidequad_fc.events import Event, Severity, StatusText
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
+from slidequad_fc.health import assess as assess_health
 from slidequad_fc.land_detector import LandDetector
-from slidequad_fc.messages import ActuatorCommand, TrajectorySetpoint, VehicleState, VehicleStatus
+from slidequad_fc.messages import (ActuatorCommand, HealthComponent, HealthReport, TrajectorySetpoint, VehicleState,
+                                   VehicleStatus)
 from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.params import ParamStore
 
@@ -35,6 +37,10 @@ BARO_MAG_RATE_HZ = 50
 GPS_RATE_HZ = 10
 COMMANDER_RATE_HZ = 25
 BATTERY_RATE_HZ = 10
+HEALTH_RATE_HZ = 10      # PX4's commander runs its health checks at about this rate
+
+# what `arm` answers while a health check fails, after each failure's own "Preflight Fail: ..." (PX4)
+ARMING_DENIED_HEALTH = "Arming denied: Resolve system health failures first"
 
 SetpointSource = Callable[[int, VehicleState], TrajectorySetpoint]
 
@@ -75,6 +81,10 @@ class Firmware:
         self._attitude_sub = self.bus.subscribe("control_state")
         self._arm_sub = self.bus.subscribe("control_state")
         self._state_imu_us: int | None = None  # the IMU sample the last published state is from
+        # when each driver last got a sample (None: never), for the health checks
+        self._data_us: dict[HealthComponent, int | None] = dict.fromkeys(
+            (HealthComponent.GYRO, HealthComponent.ACCEL, HealthComponent.MAG, HealthComponent.BARO,
+             HealthComponent.GPS, HealthComponent.ARM_ENCODERS))
         self._publish_status(0)
 
     def tasks(self) -> tuple[Task, ...]:
@@ -99,6 +109,8 @@ class Firmware:
             Task("actuator_output",  self._actuator_output,  ATTITUDE_RATE_HZ, 20, 10),
             # the power module: what the rotors drew since the last sample
             Task("battery",          self._battery,           BATTERY_RATE_HZ, 40, 11),
+            # health and arming checks, for SYS_STATUS (after the logs, before the link sends it)
+            Task("health",           self._health,            HEALTH_RATE_HZ,  60, 13),
         )
 
     # ------------------------------------------------------------------ commands from outside
@@ -107,8 +119,16 @@ class Firmware:
         return self.commander.armed
 
     def arm(self, now_us: int, force: bool = False) -> CommandResult:
-        """Arm through the commander's pre-arm checks (`force`: skip them, MAVLink's 21196)."""
+        """Arm through the health checks and the commander's pre-arm checks (`force`: skip them,
+        MAVLink's 21196). A failing health check refuses as PX4 does: each failure's text to every
+        listener (STATUSTEXT critical), then ARMING_DENIED_HEALTH as the reason."""
         status = self.estimator.status(now_us)
+        if not force and not self.commander.armed:
+            failures = self.assess_health(now_us).arming_failures
+            if failures:
+                for text in failures:
+                    self._emit(StatusText(Severity.CRITICAL, text))
+                return CommandResult(False, ARMING_DENIED_HEALTH)
         result = self.commander.arm(now_us, self.bus.latest("control_state"), status, force)
         self._note_arming(now_us)
         return result
@@ -125,6 +145,16 @@ class Firmware:
         self._was_armed = armed
         self._publish_status(now_us)
 
+    def assess_health(self, now_us: int) -> HealthReport:
+        """The health checks on the drivers' data and the estimator as they are at `now_us`."""
+        gps = self.bus.latest("sensor_gps")
+        return assess_health(now_us, self._data_us, None if gps is None else gps.fix_type,
+                             self.estimator.status(now_us), self.commander.armed)
+
+    def _emit(self, event: Event) -> None:
+        for listener in self.event_listeners:
+            listener(event)
+
     def cpu_load_permille(self) -> int:
         return self.load_source()
 
@@ -138,21 +168,35 @@ class Firmware:
         self._truth = self.latest_truth = truth
         self.bus.publish("vehicle_state_groundtruth", truth.state)
         # stamped with the truth's time, so the EKF integrates over the interval the data covers
-        self.bus.publish("sensor_imu", self.sensors.imu.sample(truth.state, truth.specific_force_frd_mps2,
-                                                               truth.timestamp_us))
+        imu = self.sensors.imu
+        sample = imu.sample(truth.state, truth.specific_force_frd_mps2, truth.timestamp_us)
+        self._data_us[HealthComponent.GYRO] = imu.gyro_data_us
+        self._data_us[HealthComponent.ACCEL] = imu.accel_data_us
+        if sample is not None:
+            self.bus.publish("sensor_imu", sample)
 
     def _sensors_baro_mag(self, now_us: int) -> None:
         state = self._truth.state
-        self.bus.publish("sensor_baro", self.sensors.baro.sample(state, now_us))
-        self.bus.publish("sensor_mag", self.sensors.mag.sample(state, now_us))
+        baro = self.sensors.baro.sample(state, now_us)
+        if baro is not None:
+            self._data_us[HealthComponent.BARO] = now_us
+            self.bus.publish("sensor_baro", baro)
+        mag = self.sensors.mag.sample(state, now_us)
+        if mag is not None:
+            self._data_us[HealthComponent.MAG] = now_us
+            self.bus.publish("sensor_mag", mag)
 
     def _sensors_gps(self, now_us: int) -> None:
         sample = self.sensors.gps.sample(self._truth.state, now_us)
         if sample is not None:
+            self._data_us[HealthComponent.GPS] = now_us
             self.bus.publish("sensor_gps", sample)
 
     def _arm_encoders(self, now_us: int) -> None:
-        self.bus.publish("arm_state", self.sensors.encoders.sample(self._truth.arm, now_us))
+        sample = self.sensors.encoders.sample(self._truth.arm, now_us)
+        if sample is not None:
+            self._data_us[HealthComponent.ARM_ENCODERS] = now_us
+            self.bus.publish("arm_state", sample)
 
     def _estimator(self, now_us: int) -> None:
         """The EKF always runs; with SIM_TRUTH_EST the controller is fed truth (+ noise) instead.
@@ -164,6 +208,8 @@ class Firmware:
         rejected, a fly-away). On a held sample the loops hold their last command instead."""
         estimator = self.estimator
         imu = self.bus.latest("sensor_imu")
+        if imu is None:  # the IMU has never delivered: nothing to estimate with
+            return
         estimator.update_imu(imu)
         gps = self._gps_sub.update()
         if gps is not None:
@@ -183,22 +229,26 @@ class Firmware:
         self.bus.publish("control_state", feed.apply(self._truth.state) if feed.enabled else estimate)
 
     def _mass_properties(self, now_us: int) -> None:
+        if self.bus.latest("arm_state") is None:  # the encoders have never delivered
+            return
         self.bus.publish("mass_properties", self.cascade.update_mass_properties(self.bus.latest("arm_state")))
 
     def _commander(self, now_us: int) -> None:
         status = self.estimator.status(now_us)
         self.bus.publish("estimator_status", status)
-        self.commander.note_estimate(now_us, self.bus.latest("vehicle_state"), status)
+        state = self.bus.latest("vehicle_state")
+        if state is not None:
+            self.commander.note_estimate(now_us, state, status)
         if self.store.generation != self._param_generation:
             self._param_generation = self.store.generation
             values = self.store.values()
+            self.sensors.set_params(values)
             self.cascade.set_params(values)
             self.truth_feed.set_params(values)
             self.commander.set_params(values)
             self.land_detector.set_params(values)
         for event in self.commander.pop_events():
-            for listener in self.event_listeners:
-                listener(event)
+            self._emit(event)
         self._note_arming(now_us)
 
     def _position_control(self, now_us: int) -> None:
@@ -236,6 +286,9 @@ class Firmware:
     def _battery(self, now_us: int) -> None:
         truth = self._truth
         self.bus.publish("battery", self.battery.update(truth.rotor_speed_radps, 1.0 / BATTERY_RATE_HZ, now_us))
+
+    def _health(self, now_us: int) -> None:
+        self.bus.publish("health_report", self.assess_health(now_us))
 
     def _publish_status(self, now_us: int) -> None:
         self.bus.publish("vehicle_status", VehicleStatus(now_us, self.commander.armed, self.cascade.attitude.mode,

@@ -8,6 +8,7 @@ the covariance within 1.6e-14 of sd_i sd_j; the tolerances leave a factor of six
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -33,6 +34,7 @@ from test_estimator import (EKF_DEFAULTS, HOME, SENSOR_DEFAULTS, THRUST_MPS2, _a
 
 STATE_ATOL = 5e-13       # m, m/s, rad, rad/s: the estimate's values are of order one
 COVARIANCE_RTOL = 1e-12  # of sd_i sd_j
+STATUS_RTOL = 1e-9       # test ratios and accuracies: from the covariance, filtered
 N = ekf.N_STATES
 
 
@@ -100,6 +102,16 @@ def _with_lasting_faults(calls, from_us: int = 15_000_000):
     return out
 
 
+def _assert_same_status(a, b) -> None:
+    """The flags equal; the test ratios and accuracies equal to rounding, or both NaN."""
+    for field in dataclasses.fields(a):
+        x, y = getattr(a, field.name), getattr(b, field.name)
+        if isinstance(x, float):
+            assert (math.isnan(x) and math.isnan(y)) or x == pytest.approx(y, rel=STATUS_RTOL, abs=1e-15), field.name
+        else:
+            assert x == y, field.name
+
+
 def _state_values(state) -> np.ndarray:
     return np.array((*state.position_ned_m, *state.velocity_ned_mps, *state.q, *state.rate_frd_radps,
                      state.roll_rad, state.pitch_rad, state.yaw_rad))
@@ -133,7 +145,7 @@ def _replay_calls(calls) -> tuple[float, float, Estimator]:
             assert a.timestamp_us == b.timestamp_us
             worst_state = max(worst_state, float(np.abs(_state_values(a) - _state_values(b)).max()))
         elif name == "status":
-            assert a == b
+            _assert_same_status(a, b)
             (gyro_a, accel_a), (gyro_b, accel_b) = ref.bias_estimates(), fast.bias_estimates()
             worst_state = max(worst_state, abs(accel_a - accel_b), *(abs(x - y) for x, y in zip(gyro_a, gyro_b)))
             worst_p = max(worst_p, _covariance_difference(ref, fast))
@@ -152,7 +164,7 @@ def _replay_events(events, edit=None, **estimator_args) -> tuple[float, float, E
     for kind, message in events:
         if kind == "truth":
             t = message.timestamp_us
-            assert ref.status(t) == fast.status(t)
+            _assert_same_status(ref.status(t), fast.status(t))
             (gyro_a, accel_a), (gyro_b, accel_b) = ref.bias_estimates(), fast.bias_estimates()
             worst_state = max(worst_state, abs(accel_a - accel_b), *(abs(x - y) for x, y in zip(gyro_a, gyro_b)))
             worst_p = max(worst_p, _covariance_difference(ref, fast))
@@ -254,6 +266,10 @@ def test_the_kernels_layouts_are_the_reference_ones():
         (ekf.ATT, ekf.VEL, ekf.POS, ekf.GYRO_BIAS, ekf.ACCEL_BIAS_Z, ekf.N_STATES)
     assert kernel.HEADING_STATES.tolist() == ekf.HEADING_STATES
     assert np.array_equal(kernel.F_ROWS, ekf._F_ROWS) and np.array_equal(kernel.F_COLS, ekf._F_COLS)
+    assert (kernel.RATIO_GPS_VELOCITY, kernel.RATIO_GPS_HORIZONTAL, kernel.RATIO_GPS_VERTICAL, kernel.RATIO_BARO,
+            kernel.RATIO_MAG, kernel.N_RATIOS) == (ekf.RATIO_GPS_VELOCITY, ekf.RATIO_GPS_HORIZONTAL,
+                                                   ekf.RATIO_GPS_VERTICAL, ekf.RATIO_BARO, ekf.RATIO_MAG,
+                                                   ekf.N_RATIOS)
 
 
 # ----------------------------------------------------------------------------- each matrix kernel alone

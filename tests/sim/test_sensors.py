@@ -254,3 +254,85 @@ def test_sensors_are_deterministic_by_seed_and_independent_of_each_other():
     # sampling the GPS or not leaves every other sensor's noise unchanged
     without_gps = _sequence(SensorSuite(DEFAULTS, HOME, 7), with_gps=False)
     assert [m for m in first if not (m is None or type(m).__name__ == "SensorGps")] == without_gps
+
+
+# ----------------------------------------------------------------------------- faults
+def _fault(**overrides) -> dict[str, float]:
+    return {**DEFAULTS, **overrides}
+
+
+def _samples_at(suite: SensorSuite, t_us: int):
+    truth = _moving_truth(t_us)
+    return (suite.imu.sample(truth, (0.1, 0.0, -9.8), t_us), suite.baro.sample(truth, t_us),
+            suite.mag.sample(truth, t_us), suite.encoders.sample(ArmState(t_us, (0.01, 0.0), (0.0, 0.0)), t_us),
+            suite.gps.sample(truth, t_us))
+
+
+def test_fault_parameters_default_off_and_are_read_by_the_suite():
+    names = ("SIM_GYRO_FAIL", "SIM_ACC_FAIL", "SIM_GPS_FAIL", "SIM_BARO_FAIL", "SIM_MAG_FAIL", "SIM_ENC_FAIL",
+             "SIM_GPS_GLITCH_N", "SIM_GPS_GLITCH_E", "SIM_BARO_GLITCH")
+    assert all(DEFAULTS[name] == 0.0 for name in names)
+    suite = SensorSuite(DEFAULTS, HOME, 1)
+    for name in names:
+        partial = {k: v for k, v in DEFAULTS.items() if k != name}
+        with pytest.raises(KeyError):
+            suite.set_params(partial)
+
+
+@pytest.mark.parametrize("fail, silent", [("SIM_GYRO_FAIL", 0), ("SIM_ACC_FAIL", 0), ("SIM_BARO_FAIL", 1),
+                                          ("SIM_MAG_FAIL", 2), ("SIM_ENC_FAIL", 3)])
+def test_a_failed_sensor_delivers_nothing_until_cleared_and_its_noise_goes_on_as_if_it_had_not(fail, silent):
+    # GIVEN two suites of one seed, one of them with the sensor failed from 20 ms to 40 ms
+    healthy, faulty = SensorSuite(DEFAULTS, HOME, 3), SensorSuite(DEFAULTS, HOME, 3)
+    for k in range(30):
+        t_us = k * 2000
+        if t_us == 20_000:
+            faulty.set_params(_fault(**{fail: 1.0}))
+        if t_us == 40_000:
+            faulty.set_params(DEFAULTS)
+        expected, got = _samples_at(healthy, t_us), _samples_at(faulty, t_us)
+        if 20_000 <= t_us < 40_000:
+            # THEN that sensor gives nothing while failed, the others are untouched
+            assert got[silent] is None
+            assert all(g == e for n, (g, e) in enumerate(zip(got, expected)) if n != silent)
+        else:
+            # and afterwards it reads exactly what it would have read
+            assert got == expected
+    # the IMU's devices say which of them stopped delivering, and when
+    if fail == "SIM_GYRO_FAIL":
+        assert (faulty.imu.gyro_data_us, faulty.imu.accel_data_us) == (58_000, 58_000)
+        faulty.set_params(_fault(SIM_GYRO_FAIL=1.0))
+        _samples_at(faulty, 60_000)
+        assert (faulty.imu.gyro_data_us, faulty.imu.accel_data_us) == (58_000, 60_000)
+
+
+def test_a_failed_gps_keeps_reporting_without_a_fix():
+    suite = SensorSuite(_fault(SIM_GPS_FAIL=1.0), HOME, 1)
+    fixes = [suite.gps.sample(_moving_truth(k * 100_000), k * 100_000) for k in range(5)]
+    assert fixes[0] is None  # the receiver's latency, as ever
+    for fix in fixes[1:]:
+        assert (fix.fix_type, fix.satellites_visible) == (sensors.GPS_NO_FIX, 0)
+        assert (fix.lat_deg, fix.lon_deg) == (0.0, 0.0) and fix.eph_m >= 100.0
+    suite.set_params(DEFAULTS)
+    assert suite.gps.sample(_moving_truth(500_000), 500_000).fix_type == 3
+
+
+def test_glitches_move_the_gps_fix_and_the_baro_altitude_by_their_metres():
+    # GIVEN the same seed with and without glitches: the noise is the same, the offset is the glitch
+    plain = SensorSuite(DEFAULTS, HOME, 2)
+    glitched = SensorSuite(_fault(SIM_GPS_GLITCH_N=12.0, SIM_GPS_GLITCH_E=-7.0, SIM_BARO_GLITCH=4.0), HOME, 2)
+    projection = LocalProjection(HOME)
+    for k in range(6):
+        t_us = k * 100_000
+        truth = _moving_truth(t_us)
+        a, b = plain.gps.sample(truth, t_us), glitched.gps.sample(truth, t_us)
+        if k == 0:  # the receiver's latency
+            assert a is b is None
+            continue
+        (na, ea, da), (nb, eb, db) = (projection.to_ned(f.lat_deg, f.lon_deg, f.alt_amsl_m) for f in (a, b))
+        assert (nb - na, eb - ea, db - da) == pytest.approx((12.0, -7.0, 0.0), abs=1e-6)
+        assert b.velocity_ned_mps == a.velocity_ned_mps
+        pa, pb = plain.baro.sample(truth, t_us), glitched.baro.sample(truth, t_us)
+        # the noise is a pressure, so the glitch shows as height up to the pressure slope's change
+        assert altitude_from_pressure_m(pb.pressure_pa) - altitude_from_pressure_m(pa.pressure_pa) == \
+            pytest.approx(4.0, abs=1e-3)
