@@ -492,3 +492,79 @@ def test_parameters_are_ekf_names_matching_the_simulated_noise():
     assert {e: EKF_DEFAULTS[e] for e in pairs} == {e: SENSOR_DEFAULTS[s] for e, s in pairs.items()}
     # the store's values and the typed parameters build the same filter
     assert Estimator(EKF_DEFAULTS, HOME).params == Estimator(EstimatorParams.from_values(EKF_DEFAULTS), HOME).params
+
+
+# ----------------------------------------------------------------------------- test ratios and accuracy
+def _statuses(events, estimator: Estimator, edit=None, every_us: int = 100_000) -> dict[float, object]:
+    """The status at every `every_us` of truth time, by time [s] (rounded to 10 ms)."""
+    fuse = {"imu": estimator.update_imu, "gps": estimator.fuse_gps, "baro": estimator.fuse_baro,
+            "mag": estimator.fuse_mag}
+    out = {}
+    for kind, message in events:
+        if kind == "truth":
+            if message.timestamp_us % every_us == 0:
+                out[round(message.timestamp_us * 1e-6, 2)] = estimator.status(message.timestamp_us)
+            continue
+        fuse[kind](edit(kind, message) if edit is not None else message)
+    return out
+
+
+RATIOS = ("vel_horiz_ratio", "vel_vert_ratio", "pos_horiz_ratio", "pos_vert_ratio", "mag_ratio")
+
+
+def test_test_ratios_in_a_healthy_hover_are_well_below_one_and_the_accuracy_matches_the_errors(
+        hover_events, hover_result):
+    statuses = _statuses(hover_events["default"].events, Estimator(EKF_DEFAULTS, HOME))
+    hovering = [s for t, s in statuses.items() if t >= GROUND_S + 3.0]
+    # measured (seed 1, 32 s at 1 m): means 0.14 vel horizontal, 0.12 vertical, 0.14 position,
+    # 0.12 height, 0.08 heading; no value above 0.3
+    for name in RATIOS:
+        values = [getattr(s, name) for s in hovering]
+        assert 0.03 < float(np.mean(values)) < 0.3 and max(values) < 0.5, name
+    assert not any(s.gps_glitch for s in hovering)
+    # the reported 1-sigma (sqrt of the covariance) is the size of the actual error
+    result, _ = hover_result
+    airborne = _after(result, GROUND_S + 3.0)
+    horizontal = float(np.mean([s.pos_horiz_accuracy_m for s in hovering]))
+    vertical = float(np.mean([s.pos_vert_accuracy_m for s in hovering]))
+    assert 0.5 < horizontal / _rms(airborne["pos_h_m"]) < 2.0
+    assert 0.5 < vertical / _rms(airborne["down_m"]) < 2.0
+
+
+def test_a_gps_jump_sends_the_position_ratio_past_one_with_a_glitch_flag_then_it_decays(hover_events):
+    # GIVEN 20 m jumps east in every fix stamped between 15 and 17 s
+    def glitch(kind, message):
+        if kind == "gps" and 15_000_000 <= message.timestamp_us < 17_000_000:
+            return _shift_east(message, 20.0)
+        return message
+
+    statuses = _statuses(hover_events["default"].events, Estimator(EKF_DEFAULTS, HOME), glitch)
+    assert statuses[14.9].pos_horiz_ratio < 0.5 and not statuses[14.9].gps_glitch
+    # THEN (the fixes arrive 100 ms late) the ratio is past the gate and the glitch flagged
+    during = statuses[16.5]
+    assert during.pos_horiz_ratio > 1.0 and during.gps_glitch
+    assert during.vel_horiz_ratio < 0.5 and during.pos_vert_ratio < 0.5  # nothing else is off
+    # AND after the glitch the low-pass (tau 0.5 s) brings it back under PX4's pre-flight 0.5
+    assert not statuses[17.5].gps_glitch
+    assert statuses[21.0].pos_horiz_ratio < 0.5
+
+
+def test_a_baro_offset_sends_the_height_ratio_past_one(hover_events):
+    def biased(kind, message):
+        if kind == "baro" and message.timestamp_us >= 15_000_000:
+            return replace(message, pressure_pa=message.pressure_pa - 60.0)  # about 5 m higher
+        return message
+
+    statuses = _statuses(hover_events["default"].events, Estimator(EKF_DEFAULTS, HOME), biased)
+    assert statuses[14.9].pos_vert_ratio < 0.5
+    assert statuses[16.0].pos_vert_ratio > 1.0 and not statuses[16.0].baro_fused
+    assert statuses[16.0].pos_horiz_ratio < 0.5 and not statuses[16.0].gps_glitch
+
+
+def test_without_imu_samples_the_attitude_stops_being_valid(hover_events):
+    estimator = Estimator(EKF_DEFAULTS, HOME)
+    events = hover_events["default"].events
+    _statuses(events, estimator)
+    last_imu_us = next(m.timestamp_us for k, m in reversed(events) if k == "imu")
+    assert estimator.status(last_imu_us).attitude_valid
+    assert not estimator.status(last_imu_us + ekf.FUSION_TIMEOUT_US + 4000).attitude_valid
