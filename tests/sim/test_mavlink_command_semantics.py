@@ -1,0 +1,259 @@
+"""Flight commands answered as the profile's autopilot answers them, over real UDP loopback.
+
+PX4 (the default profile): what QGroundControl's PX4 fly view and MAVSDK send, with PX4's answers
+(commander and navigator): NAV_TAKEOFF before arming, LAND, RTL and DO_REPOSITION on the ground
+as mode changes, TEMPORARILY_REJECTED refusals, DO_CHANGE_SPEED always accepted, MISSION_START
+arming. ArduPilot: ArduCopter's set_mode and do_user_takeoff (FAILED, "Mode change to <MODE>
+failed: <reason>", "No such mode"), LOITER and BRAKE. The emulator runs in lockstep in-process
+(the Gcs client of test_mavlink_vehicle), so every exchange is deterministic.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import pytest
+
+from firmware_sim import sitl as sitl_module
+from firmware_sim.mavlink.vehicle import MavlinkVehicle
+from firmware_sim.runtime.clock import FakeClock
+from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
+from slidequad_fc.commander import NavState
+from slidequad_fc.mission_items import MissionItem
+from test_mavlink_vehicle import Gcs, acks, free_udp_port, mavlink, of_type
+
+HOME_AMSL_M = 488.0
+PX4_TAKEOFF, PX4_HOLD, PX4_MISSION, PX4_RTL, PX4_LAND = ((sub << 24) | (4 << 16) for sub in (2, 3, 4, 5, 6))
+GUIDED, LOITER, BRAKE = 4, 5, 17
+ALIGN_S = 8.0  # the EKF has aligned and home is known (SYS_STATUS pre-arm bit) well within this
+NAN = math.nan
+
+
+@pytest.fixture
+def vehicle(monkeypatch, request):
+    """A Gcs on a lockstep vehicle; `request.param`: (profile, parameter overrides)."""
+    profile, params = getattr(request, "param", ("px4", {}))
+    port = free_udp_port()
+    wall = FakeClock()
+    monkeypatch.setattr(sitl_module, "MavlinkVehicle",
+                        functools.partial(MavlinkVehicle, housekeeping_clock_us=wall.now_us))
+    sitl = Sitl(SitlConfig(timing="lockstep", seed=1, params=params,
+                           link=LinkConfig(profile=profile, default_links=False, listen=(("127.0.0.1", port),))))
+    client = Gcs(sitl, port, wall)
+    client.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    client.run(0.1)
+    yield client
+    client.close()
+    sitl.close()
+
+
+def ardupilot(**params):
+    return pytest.mark.parametrize("vehicle", [("ardupilot", params)], indirect=True)
+
+
+def px4(**params):
+    return pytest.mark.parametrize("vehicle", [("px4", params)], indirect=True)
+
+
+def result(replies, command_id) -> int:
+    (ack,) = acks(replies, command_id)
+    return ack.result
+
+
+def texts(replies) -> list[str]:
+    return [m.text for m in of_type(replies, "STATUSTEXT")]
+
+
+def shown_mode(replies) -> int:
+    return of_type(replies, "HEARTBEAT")[-1].custom_mode
+
+
+def armed(replies) -> bool:
+    return bool(of_type(replies, "HEARTBEAT")[-1].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def relative_alt_m(replies) -> float:
+    return of_type(replies, "GLOBAL_POSITION_INT")[-1].relative_alt / 1000.0
+
+
+def set_mode(vehicle: Gcs, custom_mode: int, seconds: float = 1.2) -> list:
+    """ArduCopter's DO_SET_MODE as QGC sends it (custom-mode flag, the mode number)."""
+    return vehicle.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode,
+                           seconds=seconds)
+
+
+# ---------------------------------------------------------------------------------- PX4
+
+
+def test_px4_takeoff_sent_disarmed_is_takeoff_mode_and_climbs_to_its_amsl_altitude_once_armed(vehicle):
+    # GIVEN a vehicle ready on the ground
+    vehicle.run(ALIGN_S)
+    # WHEN QGC's takeoff arrives while disarmed: p1 -1, yaw and position NaN, p7 AMSL 3 m above home
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, NAN, NAN, NAN, HOME_AMSL_M + 3.0, seconds=1.2)
+    # THEN it is accepted, the heartbeat shows AUTO.TAKEOFF, and nothing moves
+    assert result(replies, mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_ACCEPTED
+    assert shown_mode(replies) == PX4_TAKEOFF and not armed(replies)
+    assert abs(relative_alt_m(replies)) < 0.1
+    # WHEN QGC then arms, THEN the climb starts and ends holding 3 m above home (AUTO.LOITER)
+    replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=10.0)
+    assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_ACCEPTED
+    assert shown_mode(replies) == PX4_HOLD and armed(replies)
+    assert relative_alt_m(replies) == pytest.approx(3.0, abs=0.3)
+    assert of_type(replies, "EXTENDED_SYS_STATE")[-1].landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+
+
+@px4(COM_DISARM_PRFLT=3.0)
+def test_px4_takeoff_below_the_vehicle_stays_on_the_ground_and_disarms_after_com_disarm_prflt(vehicle):
+    # GIVEN a takeoff to 2.5 m AMSL (a relative altitude sent as AMSL), then arming
+    vehicle.run(ALIGN_S)
+    vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, NAN, NAN, NAN, 2.5)
+    replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=5.0)
+    # THEN PX4's navigator refuses to fly down, and the vehicle disarms itself COM_DISARM_PRFLT later
+    assert "Already higher than takeoff altitude" in texts(replies)
+    assert "Disarmed by auto preflight disarming" in texts(replies)
+    assert not armed(replies) and abs(relative_alt_m(replies)) < 0.1
+
+
+def test_px4_land_rtl_and_reposition_on_the_ground_are_mode_changes_and_land_cannot_be_armed(vehicle):
+    vehicle.run(ALIGN_S)
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) == mavlink.MAV_RESULT_ACCEPTED
+    assert "Returning to launch" in texts(replies) and shown_mode(replies) == PX4_RTL
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_NAV_LAND) == mavlink.MAV_RESULT_ACCEPTED
+    assert "Landing at current position" in texts(replies) and shown_mode(replies) == PX4_LAND
+    # Land prevents arming (PX4's mode requirements): refused as PX4 refuses an arming
+    replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert not armed(replies)
+    # DO_REPOSITION takes exactly the change-mode flag (PX4); with it, it is Hold, and nothing moves
+    replies = vehicle.command(mavlink.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, NAN, NAN, NAN)
+    assert result(replies, mavlink.MAV_CMD_DO_REPOSITION) == mavlink.MAV_RESULT_UNSUPPORTED
+    replies = vehicle.command(mavlink.MAV_CMD_DO_REPOSITION, -1, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0,
+                              NAN, 47.3978, 8.5456, HOME_AMSL_M + 5.0, seconds=3.0)
+    assert result(replies, mavlink.MAV_CMD_DO_REPOSITION) == mavlink.MAV_RESULT_ACCEPTED
+    assert shown_mode(replies) == PX4_HOLD and abs(relative_alt_m(replies)) < 0.1
+
+
+def test_px4_refuses_an_armed_mode_change_it_cannot_fly_temporarily_with_its_words(vehicle):
+    vehicle.run(ALIGN_S)
+    vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    # armed, Mission without a mission cannot run (SET_MODE, as QGC sends it, ACKed as DO_SET_MODE)
+    vehicle.conn.mav.set_mode_send(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                                   PX4_MISSION)
+    replies = vehicle.run(1.2)
+    assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert "Switching to Mission is currently not available" in texts(replies)
+    assert shown_mode(replies) == PX4_HOLD
+
+
+def test_px4_change_speed_is_always_accepted_a_positive_speed_is_the_cruise_anything_else_the_default(vehicle):
+    commander = vehicle.sitl.firmware.commander
+    # QGC's change speed (ground speed 2 m/s, throttle unchanged, absolute), even on the ground
+    replies = vehicle.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1, 0)
+    assert result(replies, mavlink.MAV_CMD_DO_CHANGE_SPEED) == mavlink.MAV_RESULT_ACCEPTED
+    assert commander.speeds.horizontal_mps == 2.0
+    # PX4 does not tell the speed types apart: a "climb speed" sets the cruise too
+    vehicle.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 2, 1.5, -1, 0)
+    assert commander.speeds.horizontal_mps == 1.5 and commander.speeds.up_mps == 3.0
+    # no speed (0, -1, NaN): back to MPC_XY_CRUISE, still ACCEPTED
+    for speed in (0.0, -1.0, NAN):
+        commander.change_speed(0, 2.0)
+        replies = vehicle.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, speed, -1, 0)
+        assert result(replies, mavlink.MAV_CMD_DO_CHANGE_SPEED) == mavlink.MAV_RESULT_ACCEPTED
+        assert commander.speeds.horizontal_mps == 5.0
+
+
+def test_px4_mission_start_is_denied_without_a_mission_and_arms_with_one(vehicle):
+    vehicle.run(ALIGN_S)
+    replies = vehicle.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
+    assert result(replies, mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_DENIED
+    assert "Mission start denied! No valid mission" in texts(replies)
+    vehicle.sitl.firmware.missions.replace(mavlink.MAV_MISSION_TYPE_MISSION, [
+        MissionItem(0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 1, 0.0, 0.0, 0.0,
+                    NAN, 473977420, 85455940, 3.0)])
+    replies = vehicle.command(mavlink.MAV_CMD_MISSION_START, 0, 0, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+    assert armed(replies) and shown_mode(replies) == PX4_MISSION
+
+
+# ---------------------------------------------------------------------------------- ArduPilot
+
+
+@ardupilot()
+def test_ardupilot_takeoff_fails_unless_armed_on_the_ground_in_guided(vehicle):
+    vehicle.run(ALIGN_S)
+    # disarmed (QGC's order is Guided, arm, takeoff; MAVSDK's unset params are 0 for ArduPilot)
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0)
+    assert result(replies, mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_FAILED
+    # armed in GUIDED: FAILED for a takeoff not upwards, then the climb
+    assert result(set_mode(vehicle, GUIDED), mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_ACCEPTED
+    vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0.0)
+    assert result(replies, mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_FAILED
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0, seconds=8.0)
+    assert result(replies, mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_ACCEPTED
+    assert relative_alt_m(replies) == pytest.approx(3.0, abs=0.3) and shown_mode(replies) == GUIDED
+    # and once flying, a second takeoff fails (not on the ground)
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0)
+    assert result(replies, mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_FAILED
+
+
+@ardupilot()
+def test_ardupilot_loiter_and_brake_hold_position_and_brake_cannot_be_armed(vehicle):
+    vehicle.run(ALIGN_S)
+    for mode in (LOITER, BRAKE):
+        replies = set_mode(vehicle, mode)
+        assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_ACCEPTED
+        assert shown_mode(replies) == mode
+    replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_FAILED and not armed(replies)
+    # flying in GUIDED, then BRAKE and LOITER: it holds where it is, shown as the mode chosen
+    set_mode(vehicle, GUIDED)
+    vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0, seconds=8.0)
+    for mode in (BRAKE, LOITER):
+        replies = set_mode(vehicle, mode, seconds=4.0)
+        assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_ACCEPTED
+        assert shown_mode(replies) == mode and relative_alt_m(replies) == pytest.approx(3.0, abs=0.3)
+        local = of_type(replies, "LOCAL_POSITION_NED")[-1]
+        assert math.hypot(local.x, local.y) < 0.3 and math.hypot(local.vx, local.vy) < 0.1
+    # DO_CHANGE_SPEED is for the modes with a speed of their own: not LOITER
+    replies = vehicle.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1, 0)
+    assert result(replies, mavlink.MAV_CMD_DO_CHANGE_SPEED) == mavlink.MAV_RESULT_FAILED
+    set_mode(vehicle, GUIDED)
+    replies = vehicle.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1, 0)
+    assert result(replies, mavlink.MAV_CMD_DO_CHANGE_SPEED) == mavlink.MAV_RESULT_ACCEPTED
+    assert vehicle.sitl.firmware.commander.speeds.horizontal_mps == 2.0
+
+
+@ardupilot()
+def test_ardupilot_answers_the_pilot_modes_as_a_build_without_them_and_acks_set_mode_as_command_11(vehicle):
+    replies = set_mode(vehicle, 2)  # ALT_HOLD
+    assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_FAILED
+    assert "No such mode 2" in texts(replies)
+    # DO_SET_MODE without the custom-mode flag is not a mode ArduPilot sets
+    replies = vehicle.command(mavlink.MAV_CMD_DO_SET_MODE, 0, LOITER)
+    assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_UNSUPPORTED
+    # SET_MODE is acknowledged as a "command" 11
+    vehicle.conn.mav.set_mode_send(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, LOITER)
+    replies = vehicle.run(1.2)
+    assert result(replies, mavlink.MAVLINK_MSG_ID_SET_MODE) == mavlink.MAV_RESULT_ACCEPTED
+    assert shown_mode(replies) == LOITER
+
+
+@ardupilot(SIM_GPS_FAIL=1.0)
+def test_ardupilot_armed_without_a_position_refuses_the_position_modes_in_its_words(vehicle):
+    # GIVEN a copter whose GPS has no fix, armed by force (ArduPilot's 2989)
+    replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989, seconds=3.0)
+    assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_ACCEPTED
+    assert not vehicle.sitl.firmware.estimator.status(vehicle.sitl.now_us()).position_valid
+    # THEN LOITER and BRAKE need a position, LAND does not
+    for mode, name in ((LOITER, "LOITER"), (BRAKE, "BRAKE")):
+        replies = set_mode(vehicle, mode, seconds=0.1)
+        assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_FAILED
+        assert f"Mode change to {name} failed: requires position" in texts(replies)
+    replies = set_mode(vehicle, 9, seconds=0.1)
+    assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_ACCEPTED
+    assert vehicle.sitl.firmware.commander.nav_state is NavState.LAND
