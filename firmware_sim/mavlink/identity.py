@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim.mavlink.profiles import Profile
 
 FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+FIRMWARE_VERSION = ".".join(str((FLIGHT_SW_VERSION >> shift) & 0xFF) for shift in (24, 16, 8))  # "0.1.0"
 VEHICLE_UID = 0x51_1D_E0_AD  # non-zero: QGC keys its parameter cache on it (plus the system id: one per vehicle)
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)  # and the profile's parameter encoding

@@ -2,7 +2,7 @@
 
 MavlinkVehicle assembles the pieces and routes what arrives. `mavlink_rx` drains every endpoint
 and routes each message to its server (commands, missions, parameters) or answers it itself
-(TIMESYNC, PING, FTP's NAK), and runs the servers' timers; `mavlink_tx` sends the messages the
+(TIMESYNC, PING, FTP), and runs the servers' timers; `mavlink_tx` sends the messages the
 flight code's events call for (event_messages), CURRENT_MODE when the mode has changed
 (standard_modes), and whatever each endpoint's stream table says is due (outbound). Neither
 blocks: the control loop never waits for the network, and a tick with nothing to do costs one
@@ -27,8 +27,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim.mavlink.command_position import CommandPositions
 from firmware_sim.mavlink.commands import CommandHandler
 from firmware_sim.mavlink.event_messages import EventMessages
-from firmware_sim.mavlink.ftp import ftp_nak
-from firmware_sim.mavlink.identity import autopilot_version
+from firmware_sim.mavlink.component_metadata import MAVLINK_MSG_ID_COMPONENT_METADATA, ComponentMetadata
+from firmware_sim.mavlink.ftp import FtpServer
+from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version
 from firmware_sim.mavlink.link import Link, Peer
 from firmware_sim.mavlink.mission import MissionServer
 from firmware_sim.mavlink.outbound import OutboundStreams
@@ -76,6 +77,8 @@ class MavlinkVehicle:
         self.param_server = ParamServer(firmware.store, system_id, component_id, self._send,
                                         on_change=on_params_changed)
         self.standard_modes = StandardModes(profile, lambda: commander.nav_state)
+        self.component_metadata = ComponentMetadata(firmware.store, FIRMWARE_VERSION)
+        self.ftp = FtpServer(self.component_metadata.files)
         self.telemetry = TelemetryBuilder(firmware, self.mission_server, profile, LocalProjection(origin))
         self.outbound = OutboundStreams(link, endpoint_kinds, self._build, self._clock_us)
         self.commands = CommandHandler(
@@ -154,7 +157,8 @@ class MavlinkVehicle:
         elif kind == "TIMESYNC" and msg.tc1 == 0:
             self._send(mavlink.MAVLink_timesync_message(now_us * 1000, msg.ts1), peer)
         elif kind == "FILE_TRANSFER_PROTOCOL" and msg.target_system in (0, self.system_id):
-            self._send(ftp_nak(msg), peer)
+            for reply in self.ftp.replies(msg):
+                self._send(reply, peer)
         elif kind == "PING" and msg.target_system == 0:  # a request; answer it to the sender
             self._send(mavlink.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                                     msg.get_srcComponent()), peer)
@@ -195,6 +199,8 @@ class MavlinkVehicle:
         param2 on, the message-specific ones (AVAILABLE_MODES: param2 the mode index, 0 all)."""
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return autopilot_version(self.profile, self.system_id)
+        if msg_id == MAVLINK_MSG_ID_COMPONENT_METADATA:
+            return self.component_metadata.message(now_us)
         if msg_id == AVAILABLE_MODES_ID:
             index = params[0] if params and math.isfinite(params[0]) else 0  # unset (NaN, MAVSDK): all
             return self.standard_modes.available_modes(int(index))

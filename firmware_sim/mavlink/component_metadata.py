@@ -1,0 +1,97 @@
+"""Component metadata: the vehicle describes its own parameters to a ground station (QGC).
+
+The route QGC takes for this (its ComponentInformation manager, the MAVLink component
+information protocol): on connect it asks for COMPONENT_METADATA (REQUEST_MESSAGE 397); the
+message's uri names the general metadata file, an "mftp://" path read over MAVLink FTP (ftp.py);
+that file lists one file per metadata type with its CRC32, and QGC downloads the parameter one
+(type COMP_METADATA_TYPE_PARAMETER) and uses its descriptions, ranges, units and named values
+for the parameter editor instead of its firmware plugin's bundled tables (CompInfoParam). It is
+the only way a GCS learns what our own parameters mean: SQ_CTRL_MODE's control modes appear as
+"Conventional", "Arm only" and "Combined" to choose from, the on/off switches as Disabled and
+Enabled. MAVProxy and MAVSDK do not read it, and lose nothing.
+
+The files are built once from the parameter table (they cannot change while the vehicle runs),
+as compact JSON in the schema QGC reads (PX4 generates the same for its parameters): version 1,
+"parameters": [{name, type "Float" (every parameter is REAL32 on the wire), shortDesc, units,
+default, min, max, values}]. The CRCs are zlib's CRC-32, PX4's too; QGC caches a file under it.
+COMPONENT_METADATA itself is not in pymavlink 2.4.50's dialects: its class here follows
+common.xml (id 397, CRC_EXTRA 182; a common-dialect pymavlink client sees an unknown id).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from enum import IntEnum
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from slidequad_fc.messages import ControlMode
+from slidequad_fc.params import ParamDef, ParamStore
+
+MAVLINK_MSG_ID_COMPONENT_METADATA = 397
+COMP_METADATA_TYPE_PARAMETER = 1  # common.xml COMP_METADATA_TYPE
+URI_MAX_BYTES = 100  # COMPONENT_METADATA.uri
+GENERAL_PATH = "metadata/general.json"
+PARAMETERS_PATH = "metadata/parameters.json"
+# parameters whose values name a choice (unit "enum"), and the flight code's enum naming them
+ENUM_PARAMETERS: dict[str, type[IntEnum]] = {"SQ_CTRL_MODE": ControlMode}
+_NOT_UNITS = {"enum", "bool", ""}
+
+
+class ComponentMetadataMessage(mavlink.MAVLink_message):
+    """COMPONENT_METADATA (common.xml): time_boot_ms, file_crc (of the general metadata), uri."""
+
+    id = MAVLINK_MSG_ID_COMPONENT_METADATA
+    msgname = "COMPONENT_METADATA"
+    fieldnames = ["time_boot_ms", "file_crc", "uri"]
+    crc_extra = 182
+    _unpacker = struct.Struct(f"<II{URI_MAX_BYTES}s")
+
+    def __init__(self, time_boot_ms: int, file_crc: int, uri: str):
+        super().__init__(self.id, self.msgname)
+        self._fieldnames = self.fieldnames
+        self.time_boot_ms, self.file_crc, self.uri = time_boot_ms, file_crc, uri
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        payload = self._unpacker.pack(self.time_boot_ms, self.file_crc, self.uri.encode("ascii"))
+        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
+
+
+def _mftp(path: str) -> str:
+    return f"mftp://{path}"
+
+
+def _parameter(definition: ParamDef) -> dict:
+    entry = {"name": definition.name, "type": "Float", "shortDesc": definition.description,
+             "default": definition.default, "min": definition.min_value, "max": definition.max_value}
+    if definition.unit not in _NOT_UNITS:
+        entry["units"] = definition.unit
+    if definition.unit == "bool":
+        entry["values"] = [{"value": 0, "description": "Disabled"}, {"value": 1, "description": "Enabled"}]
+    choices = ENUM_PARAMETERS.get(definition.name)
+    if choices is not None:
+        entry["values"] = [{"value": int(choice), "description": choice.name.replace("_", " ").capitalize()}
+                           for choice in choices]
+    return entry
+
+
+def _json(document: dict) -> bytes:
+    return json.dumps(document, separators=(",", ":")).encode("ascii")
+
+
+class ComponentMetadata:
+    """The metadata files of `store`'s parameters (`files`, for the FTP server) and the message naming them."""
+
+    def __init__(self, store: ParamStore, firmware_version: str):
+        parameters = _json({"version": 1, "parameters": [_parameter(d) for d in store]})
+        general = _json({"version": 1, "vendorName": "slidequad", "modelName": "sliding-arm quadcopter (SITL)",
+                         "firmwareVersion": firmware_version,
+                         "metadataTypes": [{"type": COMP_METADATA_TYPE_PARAMETER, "uri": _mftp(PARAMETERS_PATH),
+                                            "fileCrc": zlib.crc32(parameters)}]})
+        self.files = {GENERAL_PATH: general, PARAMETERS_PATH: parameters}
+        self._general_crc = zlib.crc32(general)
+
+    def message(self, now_us: int) -> ComponentMetadataMessage:
+        return ComponentMetadataMessage((now_us // 1000) & 0xFFFFFFFF, self._general_crc, _mftp(GENERAL_PATH))
