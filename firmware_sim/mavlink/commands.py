@@ -49,16 +49,18 @@ class CommandHandler:
 
     `arm` / `disarm`: the firmware's (they go through the commander and reset the controllers);
     `streams_for(peer)`: the stream table of the peer's endpoint; `message_for_request(msg_id,
-    now_us)`: what REQUEST_MESSAGE sends (None: unsupported); `set_current_item(seq)`: the mission
-    server's set-current (False: no such item).
+    now_us, params)`: what REQUEST_MESSAGE sends (params: its param2 on; None: unsupported);
+    `set_current_item(seq)`: the mission server's set-current (False: no such item);
+    `standard_mode_state(standard_mode)`: the state DO_SET_STANDARD_MODE enters (None: no such mode).
     """
 
     MESSAGE_TYPES = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "REQUEST_DATA_STREAM")
 
     def __init__(self, system_id: int, component_id: int, send: Send, *, commander: Commander, arm: Arming,
                  disarm: Arming, profile: Profile, positions: CommandPositions,
-                 streams_for: Callable[[Hashable], StreamTable], message_for_request: Callable[[int, int], object],
-                 status_text: StatusTextSender, set_current_item: Callable[[int], bool]):
+                 streams_for: Callable[[Hashable], StreamTable], message_for_request: Callable[..., object],
+                 status_text: StatusTextSender, set_current_item: Callable[[int], bool],
+                 standard_mode_state: Callable[[int], NavState | None]):
         self.system_id, self.component_id = system_id, component_id
         self._send = send
         self._commander = commander
@@ -69,6 +71,7 @@ class CommandHandler:
         self._message_for_request = message_for_request
         self._status_text = status_text
         self._set_current_item = set_current_item
+        self._standard_mode_state = standard_mode_state
 
     # ------------------------------------------------------------------ entry
     def handle(self, msg, target, now_us: int) -> None:
@@ -115,7 +118,7 @@ class CommandHandler:
         msg_id = int(p[0]) if math.isfinite(p[0]) else -1
         if msg_id == mavlink.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
             return self._get_message_interval([p[1]], frame, is_int, target, now_us)
-        message = self._message_for_request(msg_id, now_us)
+        message = self._message_for_request(msg_id, now_us, p[1:])  # with the message-specific params
         if message is None:
             return mavlink.MAV_RESULT_UNSUPPORTED, None
         return mavlink.MAV_RESULT_ACCEPTED, lambda: self._send_all(message, target)
@@ -161,6 +164,14 @@ class CommandHandler:
         state = self._profile.do_set_mode_state(p[1], p[2])
         if state is None:
             return self._unknown_mode(p[1], target)
+        return self._select(state, target, now_us)
+
+    def _do_set_standard_mode(self, p, frame, is_int, target, now_us):
+        if not self._profile.standard_modes:  # ArduPilot has no such command
+            return mavlink.MAV_RESULT_UNSUPPORTED, None
+        state = self._standard_mode_state(int(p[0])) if math.isfinite(p[0]) else None
+        if state is None:  # no mode of this vehicle is that standard mode (PX4: FAILED)
+            return mavlink.MAV_RESULT_FAILED, None
         return self._select(state, target, now_us)
 
     def _set_mode(self, msg, target, now_us: int) -> None:
@@ -312,6 +323,7 @@ class CommandHandler:
         mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
         mavlink.MAV_CMD_COMPONENT_ARM_DISARM: _arm_disarm,
         mavlink.MAV_CMD_DO_SET_MODE: _do_set_mode,
+        mavlink.MAV_CMD_DO_SET_STANDARD_MODE: _do_set_standard_mode,
         mavlink.MAV_CMD_NAV_TAKEOFF: _takeoff,
         mavlink.MAV_CMD_NAV_LAND: _land,
         mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: _rtl,

@@ -15,10 +15,14 @@ Per mode, as PX4 fills them (src/lib/modes/standard_modes.hpp, streams/AVAILABLE
 - mode_name: only for NON_STANDARD modes (a GCS names the standard ones itself), the profile's
   name (PX4's "Hold"; ArduCopter's "GUIDED", "AUTO", ...).
 - properties: NOT_USER_SELECTABLE for a mode the vehicle shows but does not accept in a mode
-  request (SET_MODE / DO_SET_MODE); none of our modes is ADVANCED.
+  request (SET_MODE, DO_SET_MODE, DO_SET_STANDARD_MODE); none of our modes is ADVANCED.
 mode_index counts from 1; index 0 asks for every mode, one message each; an index beyond the
 list is no message (the request then fails). The list never changes while the vehicle runs, so
 AVAILABLE_MODES_MONITOR, which announces changes, is never sent (PX4 sends it only after one).
+
+MAV_CMD_DO_SET_STANDARD_MODE (262) enters the selectable mode declared as the standard mode asked
+for, and answers as any mode request does; FAILED when no mode is (PX4), UNSUPPORTED under the
+ardupilot profile (ArduPilot has no such command).
 
 CURRENT_MODE goes out at every mode change and in the stream table at 0.5 Hz (the spec's
 nominal rate). intended_custom_mode is the mode flown: no failsafe of ours overrides the user's
@@ -81,6 +85,13 @@ class StandardModes:
             state = requested if requested is not None else shown.get(custom_mode)
             modes.append(Mode(custom_mode, name, state, self._standard_mode(state), requested is not None))
         return modes
+
+    def standard_mode_state(self, standard_mode: int) -> NavState | None:
+        """The state MAV_CMD_DO_SET_STANDARD_MODE asks for: the selectable mode declared as that
+        standard mode (PX4's reverse mapping), else None (NON_STANDARD names no mode)."""
+        if standard_mode == NON_STANDARD:
+            return None
+        return next((m.state for m in self.modes() if m.selectable and m.standard_mode == standard_mode), None)
 
     def available_modes(self, index: int) -> list | None:
         """AVAILABLE_MODES for mode `index` (from 1), or every mode for 0; None beyond the list."""

@@ -1,10 +1,10 @@
-"""MAVLink standard modes (AVAILABLE_MODES 435, CURRENT_MODE 436).
+"""MAVLink standard modes (AVAILABLE_MODES 435, CURRENT_MODE 436, DO_SET_STANDARD_MODE 262).
 
 The list built from each profile's mode table, then the vehicle over real UDP loopback in
 lockstep: a client on pymavlink's development dialect asks for the modes as QGC does (index 1, 2,
 ... until mode_index reaches number_modes) and all at once (index 0), sees CURRENT_MODE at every
-mode change and at 0.5 Hz; a client on the common dialect gets the new messages as unknown ids
-and goes on working.
+mode change and at 0.5 Hz, and sets a mode by its standard mode; a client on the common dialect
+gets the new messages as unknown ids and goes on working.
 """
 
 from __future__ import annotations
@@ -76,6 +76,9 @@ def test_the_list_is_read_from_the_profile_when_asked_and_a_mode_it_refuses_is_n
     assert modes[PX4_TAKEOFF].properties == NOT_SELECTABLE
     assert modes[PX4_TAKEOFF].standard_mode == development.MAV_STANDARD_MODE_TAKEOFF
     assert all(m.properties == 0 for c, m in modes.items() if c != PX4_TAKEOFF)
+    # AND DO_SET_STANDARD_MODE no longer finds it
+    assert px4_modes(profile=profile).standard_mode_state(development.MAV_STANDARD_MODE_TAKEOFF) is None
+    assert px4_modes().standard_mode_state(development.MAV_STANDARD_MODE_TAKEOFF) is NavState.TAKEOFF
 
 
 def test_one_mode_by_index_and_none_beyond_the_list():
@@ -219,6 +222,20 @@ def test_current_mode_streams_at_half_a_hertz_and_comes_at_once_on_a_mode_change
     assert ack_of(replies, development.MAV_CMD_DO_SET_MODE) == development.MAV_RESULT_ACCEPTED
     assert [(m.custom_mode, m.standard_mode) for m in of_type(replies, "CURRENT_MODE")] == [
         (PX4_LAND, development.MAV_STANDARD_MODE_LAND)]
+
+
+def test_do_set_standard_mode_enters_the_mode_and_fails_for_one_the_vehicle_lacks(vehicle):
+    client = connect(vehicle, development)
+    replies = client.command(development.MAV_CMD_DO_SET_STANDARD_MODE, development.MAV_STANDARD_MODE_SAFE_RECOVERY,
+                             seconds=1.2)
+    assert ack_of(replies, development.MAV_CMD_DO_SET_STANDARD_MODE) == development.MAV_RESULT_ACCEPTED
+    assert of_type(replies, "HEARTBEAT")[-1].custom_mode == PX4_RTL
+    assert of_type(replies, "CURRENT_MODE")[0].standard_mode == development.MAV_STANDARD_MODE_SAFE_RECOVERY
+    # no manual modes here: POSITION_HOLD is not ours (PX4: FAILED); NON_STANDARD names no mode
+    for standard in (development.MAV_STANDARD_MODE_POSITION_HOLD, development.MAV_STANDARD_MODE_NON_STANDARD):
+        replies = client.command(development.MAV_CMD_DO_SET_STANDARD_MODE, standard, seconds=1.2)
+        assert ack_of(replies, development.MAV_CMD_DO_SET_STANDARD_MODE) == development.MAV_RESULT_FAILED
+        assert of_type(replies, "HEARTBEAT")[-1].custom_mode == PX4_RTL
 
 
 def test_a_common_dialect_client_gets_them_as_unknown_ids_and_keeps_working(vehicle):

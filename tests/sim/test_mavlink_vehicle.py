@@ -126,10 +126,11 @@ def test_qgc_connect_sequence_is_answered_completely(gcs):
     assert not version.capabilities & (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
                                        | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
     assert version.uid != 0
-    # standard modes and component metadata: not implemented, so UNSUPPORTED at once
+    # standard modes and component metadata are answered at once (their contents:
+    # tests/sim/test_mavlink_standard_modes.py, test_mavlink_ftp_metadata.py)
     for msg_id in (435, 397):
         replies = gcs.command(mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id, 1)
-        assert [a.result for a in acks(replies, mavlink.MAV_CMD_REQUEST_MESSAGE)] == [mavlink.MAV_RESULT_UNSUPPORTED]
+        assert [a.result for a in acks(replies, mavlink.MAV_CMD_REQUEST_MESSAGE)] == [mavlink.MAV_RESULT_ACCEPTED]
     # the whole parameter set, indices 0..count-1, REAL32
     gcs.conn.mav.param_request_list_send(1, 0)
     values = of_type(gcs.run(1.0), "PARAM_VALUE")
