@@ -26,6 +26,7 @@ from typing import Callable, Hashable
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.command_position import GLOBAL_INT_FRAMES, RELATIVE_INT_FRAMES, CommandPositions
+from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import Send
 from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
@@ -132,6 +133,9 @@ class CommandHandler:
 
     def _request_autopilot_capabilities(self, p, frame, is_int, target, now_us):
         return self._request_message([mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION], frame, is_int, target, now_us)
+
+    def _request_protocol_version(self, p, frame, is_int, target, now_us):
+        return self._request_message([ProtocolVersion.id], frame, is_int, target, now_us)
 
     def _set_message_interval(self, p, frame, is_int, target, now_us):
         if not (math.isfinite(p[0]) and math.isfinite(p[1])):
@@ -318,6 +322,7 @@ class CommandHandler:
     _HANDLERS = {
         mavlink.MAV_CMD_REQUEST_MESSAGE: _request_message,
         mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _request_autopilot_capabilities,
+        mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION: _request_protocol_version,
         mavlink.MAV_CMD_GET_HOME_POSITION: _get_home_position,
         mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
         mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,

@@ -14,49 +14,26 @@ The files are built once from the parameter table (they cannot change while the 
 as compact JSON in the schema QGC reads (PX4 generates the same for its parameters): version 1,
 "parameters": [{name, type "Float" (every parameter is REAL32 on the wire), shortDesc, units,
 default, min, max, values}]. The CRCs are zlib's CRC-32, PX4's too; QGC caches a file under it.
-COMPONENT_METADATA itself is not in pymavlink 2.4.50's dialects: its class here follows
-common.xml (id 397, CRC_EXTRA 182; a common-dialect pymavlink client sees an unknown id).
+COMPONENT_METADATA itself is not in pymavlink 2.4.50's dialects (extensions.py has it).
 """
 
 from __future__ import annotations
 
 import json
-import struct
 import zlib
 from enum import IntEnum
 
-from pymavlink.dialects.v20 import common as mavlink
-
+from firmware_sim.mavlink import extensions
 from slidequad_fc.messages import ControlMode
 from slidequad_fc.params import ParamDef, ParamStore
 
-MAVLINK_MSG_ID_COMPONENT_METADATA = 397
+MAVLINK_MSG_ID_COMPONENT_METADATA = extensions.ComponentMetadata.id
 COMP_METADATA_TYPE_PARAMETER = 1  # common.xml COMP_METADATA_TYPE
-URI_MAX_BYTES = 100  # COMPONENT_METADATA.uri
 GENERAL_PATH = "metadata/general.json"
 PARAMETERS_PATH = "metadata/parameters.json"
 # parameters whose values name a choice (unit "enum"), and the flight code's enum naming them
 ENUM_PARAMETERS: dict[str, type[IntEnum]] = {"SQ_CTRL_MODE": ControlMode}
 _NOT_UNITS = {"enum", "bool", ""}
-
-
-class ComponentMetadataMessage(mavlink.MAVLink_message):
-    """COMPONENT_METADATA (common.xml): time_boot_ms, file_crc (of the general metadata), uri."""
-
-    id = MAVLINK_MSG_ID_COMPONENT_METADATA
-    msgname = "COMPONENT_METADATA"
-    fieldnames = ["time_boot_ms", "file_crc", "uri"]
-    crc_extra = 182
-    _unpacker = struct.Struct(f"<II{URI_MAX_BYTES}s")
-
-    def __init__(self, time_boot_ms: int, file_crc: int, uri: str):
-        super().__init__(self.id, self.msgname)
-        self._fieldnames = self.fieldnames
-        self.time_boot_ms, self.file_crc, self.uri = time_boot_ms, file_crc, uri
-
-    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
-        payload = self._unpacker.pack(self.time_boot_ms, self.file_crc, self.uri.encode("ascii"))
-        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
 
 
 def _mftp(path: str) -> str:
@@ -93,5 +70,5 @@ class ComponentMetadata:
         self.files = {GENERAL_PATH: general, PARAMETERS_PATH: parameters}
         self._general_crc = zlib.crc32(general)
 
-    def message(self, now_us: int) -> ComponentMetadataMessage:
-        return ComponentMetadataMessage((now_us // 1000) & 0xFFFFFFFF, self._general_crc, _mftp(GENERAL_PATH))
+    def message(self, now_us: int) -> extensions.ComponentMetadata:
+        return extensions.ComponentMetadata((now_us // 1000) & 0xFFFFFFFF, self._general_crc, _mftp(GENERAL_PATH))

@@ -1,4 +1,4 @@
-"""The plan ids of the mission protocol on the wire, which pymavlink 2.4.50's common dialect lacks.
+"""What pymavlink 2.4.50's dialects lack: the plan ids of the mission protocol, and two messages.
 
 common.xml has since added MAVLink 2 extension fields for them: MISSION_ACK.opaque_id and
 MISSION_COUNT.opaque_id (uint32, after mission_type), MISSION_CURRENT.mission_id, fence_id and
@@ -10,6 +10,11 @@ off, as MAVLink 1 has no extensions.
 
 Once pymavlink's dialect has the fields, its own classes should be used: the import fails then,
 instead of appending the fields twice.
+
+The messages: PROTOCOL_VERSION (300; older QGC falls back to MAVLink 1 without it) and
+COMPONENT_METADATA (397, component_metadata.py), as common.xml defines them (their CRC_EXTRA
+computed as mavgen does: 217 and 182). A client whose dialect lacks them (pymavlink 2.4.50)
+sees messages of an unknown id, which it skips.
 """
 
 from __future__ import annotations
@@ -78,3 +83,46 @@ class MissionCurrent(mavlink.MAVLink_mission_current_message):
         base = self.unpacker.pack(self.seq, self.total, self.mission_state, self.mission_mode)
         ids = _CURRENT_IDS.pack(self.mission_id, self.fence_id, self.rally_points_id)
         return _pack_with(self, mav, base, ids, force_mavlink1)
+
+
+class _Message(mavlink.MAVLink_message):
+    """A whole message pymavlink lacks: `fieldnames` packed in that order by `_struct`."""
+
+    id: int
+    msgname: str
+    fieldnames: list[str]
+    crc_extra: int
+    _struct: struct.Struct
+
+    def __init__(self, *values):
+        super().__init__(self.id, self.msgname)
+        self._fieldnames = self.fieldnames
+        for name, value in zip(self.fieldnames, values, strict=True):
+            setattr(self, name, value)
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        values = [getattr(self, name) for name in self.fieldnames]
+        payload = self._struct.pack(*(v.encode("ascii") if isinstance(v, str) else v for v in self._flat(values)))
+        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
+
+    @staticmethod
+    def _flat(values):
+        for value in values:
+            yield from value if isinstance(value, (list, tuple)) else (value,)
+
+
+class ProtocolVersion(_Message):
+    """PROTOCOL_VERSION: version, min_version, max_version (100 = 1.0, 200 = 2.0), and the first 8
+    bytes of the git hashes of the message definitions and the library (zeros: not known)."""
+
+    id, msgname, crc_extra = 300, "PROTOCOL_VERSION", 217
+    fieldnames = ["version", "min_version", "max_version", "spec_version_hash", "library_version_hash"]
+    _struct = struct.Struct("<HHH8B8B")
+
+
+class ComponentMetadata(_Message):
+    """COMPONENT_METADATA: time_boot_ms, file_crc (of the general metadata file) and its uri."""
+
+    id, msgname, crc_extra = 397, "COMPONENT_METADATA", 182
+    fieldnames = ["time_boot_ms", "file_crc", "uri"]
+    _struct = struct.Struct("<II100s")

@@ -25,11 +25,12 @@ from typing import Callable
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.command_position import CommandPositions
+from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.commands import CommandHandler
 from firmware_sim.mavlink.event_messages import EventMessages
 from firmware_sim.mavlink.component_metadata import MAVLINK_MSG_ID_COMPONENT_METADATA, ComponentMetadata
 from firmware_sim.mavlink.ftp import FtpServer
-from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version
+from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
 from firmware_sim.mavlink.link import Link, Peer
 from firmware_sim.mavlink.mission import MissionServer
 from firmware_sim.mavlink.outbound import OutboundStreams
@@ -200,6 +201,8 @@ class MavlinkVehicle:
         param2 on, the message-specific ones (AVAILABLE_MODES: param2 the mode index, 0 all)."""
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return autopilot_version(self.profile, self.system_id)
+        if msg_id == ProtocolVersion.id:
+            return protocol_version()
         if msg_id == MAVLINK_MSG_ID_COMPONENT_METADATA:
             return self.component_metadata.message(now_us)
         if msg_id == AVAILABLE_MODES_ID:

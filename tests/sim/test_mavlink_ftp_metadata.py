@@ -1,5 +1,5 @@
 """Component metadata over MAVLink FTP: the read-only FTP server, the metadata files, and the
-COMPONENT_METADATA answer a lockstep vehicle gives over UDP.
+COMPONENT_METADATA (and PROTOCOL_VERSION) answers a lockstep vehicle gives over UDP.
 
 The FTP exchanges cross a real pymavlink encoder and decoder; the download by pymavlink's own
 FTP client (MAVFTP) against a vehicle process is in tests/e2e/test_component_metadata.py.
@@ -168,3 +168,15 @@ def test_the_vehicle_answers_component_metadata_and_serves_its_files_over_ftp(ve
     data = b"".join(bytes(m.payload)[12:12 + m.payload[4]] for m in of_type(client.run(0.04), "FILE_TRANSFER_PROTOCOL"))
     assert len(data) == size and zlib.crc32(data) == file_crc
     assert json.loads(data)["metadataTypes"][0]["uri"] == f"mftp://{PARAMETERS_PATH}"
+
+
+def test_protocol_version_is_answered_by_request_message_and_by_its_own_command(vehicle):
+    client = connect(vehicle, mavlink)
+    for command, param1 in ((mavlink.MAV_CMD_REQUEST_MESSAGE, 300), (mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1)):
+        replies = client.command(command, param1)
+        (ack,) = [m for m in of_type(replies, "COMMAND_ACK") if m.command == command]
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        (raw,) = [m for m in replies if m.get_type() == "UNKNOWN_300"]
+        assert raw.get_msgbuf()[0] == 0xFD  # MAVLink 2 framing: what the answer is for
+        payload = bytes(raw.get_msgbuf()[10:-2]).ljust(22, b"\0")
+        assert struct.unpack_from("<HHH", payload) == (200, 100, 200)
