@@ -162,7 +162,7 @@ class TelemetryBuilder:
                 if report.failing >> component & 1:
                     failing |= bits
         enabled = present | failing
-        healthy = (present | failing) & ~failing
+        healthy = enabled & ~failing
         present |= ARMED_LOOPS | BATTERY
         enabled |= BATTERY | (ARMED_LOOPS if self.firmware.commander.armed else 0)
         healthy |= BATTERY | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS

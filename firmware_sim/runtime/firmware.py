@@ -41,6 +41,7 @@ HEALTH_RATE_HZ = 10      # PX4's commander runs its health checks at about this 
 
 # what `arm` answers while a health check fails, after each failure's own "Preflight Fail: ..." (PX4)
 ARMING_DENIED_HEALTH = "Arming denied: Resolve system health failures first"
+ARMING_DENIED_NO_STATE = "Arming denied: no state estimate"
 
 SetpointSource = Callable[[int, VehicleState], TrajectorySetpoint]
 
@@ -122,14 +123,16 @@ class Firmware:
         """Arm through the health checks and the commander's pre-arm checks (`force`: skip them,
         MAVLink's 21196). A failing health check refuses as PX4 does: each failure's text to every
         listener (STATUSTEXT critical), then ARMING_DENIED_HEALTH as the reason."""
-        status = self.estimator.status(now_us)
         if not force and not self.commander.armed:
             failures = self.assess_health(now_us).arming_failures
             if failures:
                 for text in failures:
                     self._emit(StatusText(Severity.CRITICAL, text))
                 return CommandResult(False, ARMING_DENIED_HEALTH)
-        result = self.commander.arm(now_us, self.bus.latest("control_state"), status, force)
+        state = self.bus.latest("control_state")
+        if state is None:  # the IMU never delivered: not even a forced arming has a state to fly on
+            return CommandResult(False, ARMING_DENIED_NO_STATE)
+        result = self.commander.arm(now_us, state, self.estimator.status(now_us), force)
         self._note_arming(now_us)
         return result
 

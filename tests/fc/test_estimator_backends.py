@@ -133,12 +133,13 @@ def _both(**estimator_args) -> tuple[Estimator, Estimator]:
     return ref, fast
 
 
-def _replay_calls(calls) -> tuple[float, float, Estimator]:
+def _replay_calls(calls) -> tuple[float, float, Estimator, list]:
     """Make the same calls on a reference and a compiled estimator; compare every state and
     status they return, and the covariance and biases at every status call. Returns (worst
-    state difference, worst scaled covariance difference, the reference)."""
+    state difference, worst scaled covariance difference, the reference, its statuses)."""
     ref, fast = _both()
     worst_state = worst_p = 0.0
+    statuses = []
     for name, argument in calls:
         a, b = getattr(ref, name)(argument), getattr(fast, name)(argument)
         if name == "state":
@@ -146,10 +147,11 @@ def _replay_calls(calls) -> tuple[float, float, Estimator]:
             worst_state = max(worst_state, float(np.abs(_state_values(a) - _state_values(b)).max()))
         elif name == "status":
             _assert_same_status(a, b)
+            statuses.append(a)
             (gyro_a, accel_a), (gyro_b, accel_b) = ref.bias_estimates(), fast.bias_estimates()
             worst_state = max(worst_state, abs(accel_a - accel_b), *(abs(x - y) for x, y in zip(gyro_a, gyro_b)))
             worst_p = max(worst_p, _covariance_difference(ref, fast))
-    return worst_state, worst_p, ref
+    return worst_state, worst_p, ref, statuses
 
 
 def _replay_events(events, edit=None, **estimator_args) -> tuple[float, float, Estimator, Estimator]:
@@ -184,18 +186,25 @@ def _replay_events(events, edit=None, **estimator_args) -> tuple[float, float, E
 def test_backends_agree_on_the_firmwares_calls_through_a_flight(firmware_calls):
     # GIVEN the firmware's own calls, at its rates, through alignment, arming, take-off and the
     # figure-eight (every fusion, every state and status the firmware asked for)
-    worst_state, worst_p, ref = _replay_calls(firmware_calls)
+    worst_state, worst_p, ref, statuses = _replay_calls(firmware_calls)
     # THEN the compiled backend returns what the reference returns, to rounding, all the way
     assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
     last_status_us = next(t for name, t in reversed(firmware_calls) if name == "status")
     assert ref.status(last_status_us).position_valid  # a healthy filter was compared
+    # ... with its test ratios (NaN only until the fix after the one that set the position)
+    ratios = [s.pos_horiz_ratio for s in statuses if s.position_valid]
+    measured = ratios[next(k for k, r in enumerate(ratios) if not math.isnan(r)):]
+    assert not any(map(math.isnan, measured)) and max(measured) < 0.5
 
 
 def test_backends_agree_through_gps_baro_and_yaw_resets(firmware_calls):
     # GIVEN the same calls with lasting faults of the fixes, the baro and the magnetometer from 15 s
     faulty = _with_lasting_faults(firmware_calls)
-    worst_state, worst_p, ref = _replay_calls(faulty)
+    worst_state, worst_p, ref, statuses = _replay_calls(faulty)
     assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
+    # (the test ratios compared include the rejections: past the gate, with the glitch flag)
+    assert any(s.gps_glitch and s.pos_horiz_ratio > 1.0 and s.pos_vert_ratio > 1.0 and s.mag_ratio > 1.0
+               for s in statuses)
     # (the resets did happen: the estimate sits on the faulty sensors at the end)
     last_state_us = next(t for name, t in reversed(faulty) if name == "state")
     honest = Estimator(EKF_DEFAULTS, HOME, backend="python")

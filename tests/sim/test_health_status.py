@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.telemetry import TelemetryBuilder
-from firmware_sim.runtime.firmware import ARMING_DENIED_HEALTH
+from firmware_sim.runtime.firmware import ARMING_DENIED_HEALTH, ARMING_DENIED_NO_STATE
 from firmware_sim.runtime.pacing import LOCKSTEP
 from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc import health
@@ -187,6 +187,8 @@ def test_a_sensor_dead_from_boot_is_missing_enabled_and_unhealthy(param, bit, te
         # (no estimate without it: the attitude is not valid, and nothing crashed)
         if param != "SIM_BARO_FAIL":
             assert not v.estimator_status().flags & mavlink.ESTIMATOR_ATTITUDE
+        if param == "SIM_GYRO_FAIL":  # not even forced: there is no state to fly on
+            assert v.firmware.arm(v.sitl.now_us(), force=True) == (False, ARMING_DENIED_NO_STATE)
     finally:
         v.sitl.close()
 
