@@ -8,9 +8,10 @@ The list is read from the active profile each time it is asked for (profiles.py:
 `custom_mode`, `requested_state`), so a mode added to a profile is listed without a change here.
 Per mode, as PX4 fills them (src/lib/modes/standard_modes.hpp, streams/AVAILABLE_MODES.hpp):
 - standard_mode: PX4's mapping of its navigation states, where we have them: AUTO_TAKEOFF ->
-  TAKEOFF, AUTO_MISSION -> MISSION, AUTO_RTL -> SAFE_RECOVERY, AUTO_LAND -> LAND; Hold
-  (AUTO_LOITER) is not a standard mode. POSCTL -> POSITION_HOLD and ALTCTL -> ALTITUDE_HOLD do
-  not arise: this vehicle has no manual modes. The ardupilot profile declares every mode
+  TAKEOFF, AUTO_MISSION -> MISSION, AUTO_RTL -> SAFE_RECOVERY, AUTO_LAND -> LAND, and POSCTL ->
+  POSITION_HOLD for our position hold (POSHOLD, listed by the generic numbering); Hold
+  (AUTO_LOITER), and so our other holds (LOITER, BRAKE), is not a standard mode, and ALTCTL ->
+  ALTITUDE_HOLD does not arise (no altitude-only mode). The ardupilot profile declares every mode
   NON_STANDARD, as ArduPilot does.
 - mode_name: only for NON_STANDARD modes (a GCS names the standard ones itself), the profile's
   name (PX4's "Hold"; ArduCopter's "GUIDED", "AUTO", ...).
@@ -46,7 +47,8 @@ from slidequad_fc.commander import NavState
 STANDARD_MODE = {NavState.TAKEOFF: development.MAV_STANDARD_MODE_TAKEOFF,
                  NavState.MISSION: development.MAV_STANDARD_MODE_MISSION,
                  NavState.RTL: development.MAV_STANDARD_MODE_SAFE_RECOVERY,
-                 NavState.LAND: development.MAV_STANDARD_MODE_LAND}
+                 NavState.LAND: development.MAV_STANDARD_MODE_LAND,
+                 NavState.POSHOLD: development.MAV_STANDARD_MODE_POSITION_HOLD}
 NON_STANDARD = development.MAV_STANDARD_MODE_NON_STANDARD
 CURRENT_MODE_ID = development.MAVLINK_MSG_ID_CURRENT_MODE
 AVAILABLE_MODES_ID = development.MAVLINK_MSG_ID_AVAILABLE_MODES

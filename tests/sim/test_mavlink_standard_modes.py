@@ -66,6 +66,16 @@ def test_ardupilot_modes_are_all_non_standard_under_arducopters_own_names_and_nu
     assert [m.custom_mode for m in listed] == list(PROFILES["ardupilot"].mode_names)
 
 
+def test_the_generic_numbering_lists_every_state_and_its_position_hold_is_the_standard_one():
+    modes = StandardModes(PROFILES["generic"], lambda: NavState.HOLD)
+    listed = {m.custom_mode: m for m in modes.available_modes(0)}
+    assert sorted(listed) == [int(state) + 1 for state in NavState]
+    poshold = listed[int(NavState.POSHOLD) + 1]
+    assert (poshold.standard_mode, poshold.mode_name) == (development.MAV_STANDARD_MODE_POSITION_HOLD, "")
+    assert modes.standard_mode_state(development.MAV_STANDARD_MODE_POSITION_HOLD) is NavState.POSHOLD
+    assert listed[int(NavState.BRAKE) + 1].standard_mode == development.MAV_STANDARD_MODE_NON_STANDARD
+
+
 def test_the_list_is_read_from_the_profile_when_asked_and_a_mode_it_refuses_is_not_selectable():
     # GIVEN a px4 profile that shows Takeoff but no longer accepts it in a mode request
     px4 = PROFILES["px4"]
