@@ -267,16 +267,26 @@ class CommandHandler:
     def _reposition(self, p, frame, is_int, target, now_us):
         if is_int and frame not in GLOBAL_INT_FRAMES | RELATIVE_INT_FRAMES:
             return MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, None
-        change_mode = math.isfinite(p[1]) and int(p[1]) == mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        flags = int(p[1]) if math.isfinite(p[1]) else 0
+        commander = self._commander
         autopilot = self._profile.autopilot
-        if autopilot == PX4 and not change_mode:  # PX4 takes exactly the change-mode flag
+        if autopilot == PX4 and flags != mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:  # exactly that flag
             return mavlink.MAV_RESULT_UNSUPPORTED, None
-        if autopilot == ARDUPILOT and not change_mode and self._commander.nav_state not in ARDUCOPTER_GUIDED:
+        if (autopilot == ARDUPILOT and not flags & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+                and commander.nav_state not in ARDUCOPTER_GUIDED):
             return mavlink.MAV_RESULT_DENIED, None
         target_ned = self._positions.ned_of(p[4], p[5], p[6], is_int, frame)
         if target_ned is None:
             return mavlink.MAV_RESULT_DENIED, None
-        return self._mode_result(NavState.HOLD, self._commander.reposition(now_us, target_ned, p[3]), target)
+        was_holding = commander.nav_state is NavState.HOLD
+        outcome = commander.reposition(now_us, target_ned, p[3])
+        if autopilot == PX4 and outcome.accepted and commander.armed:
+            # navigator: param1 > 0 is the speed there; without one, entering Hold resets the cruise
+            if math.isfinite(p[0]) and p[0] > 0.0:
+                commander.change_speed(now_us, p[0], mavlink.SPEED_TYPE_GROUNDSPEED)
+            elif not was_holding:
+                commander.change_speed(now_us, -2.0, mavlink.SPEED_TYPE_GROUNDSPEED)
+        return self._mode_result(NavState.HOLD, outcome, target)
 
     def _change_speed(self, p, frame, is_int, target, now_us):
         commander = self._commander

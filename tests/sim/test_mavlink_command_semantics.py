@@ -165,6 +165,25 @@ def test_px4_change_speed_is_always_accepted_a_positive_speed_is_the_cruise_anyt
         assert commander.speeds.horizontal_mps == 5.0
 
 
+def test_px4_reposition_speed_is_its_param1_and_entering_hold_without_one_resets_the_cruise(vehicle):
+    commander = vehicle.sitl.firmware.commander
+    vehicle.run(ALIGN_S)
+    vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, NAN, NAN, NAN, HOME_AMSL_M + 3.0)
+    vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=8.0)
+    change_mode = mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+    vehicle.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1, 0)
+    # in Hold already, QGC's go-to (param1 -1) keeps the speed set; a positive param1 is the new speed
+    vehicle.command(mavlink.MAV_CMD_DO_REPOSITION, -1, change_mode, 0, NAN, NAN, NAN, NAN)
+    assert commander.speeds.horizontal_mps == 2.0
+    vehicle.command(mavlink.MAV_CMD_DO_REPOSITION, 3.0, change_mode, 0, NAN, NAN, NAN, NAN)
+    assert commander.speeds.horizontal_mps == 3.0
+    # entering Hold from another mode without a speed: back to MPC_XY_CRUISE
+    vehicle.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    replies = vehicle.command(mavlink.MAV_CMD_DO_REPOSITION, -1, change_mode, 0, NAN, NAN, NAN, NAN, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_DO_REPOSITION) == mavlink.MAV_RESULT_ACCEPTED
+    assert shown_mode(replies) == PX4_HOLD and commander.speeds.horizontal_mps == 5.0
+
+
 def test_px4_mission_start_is_denied_without_a_mission_and_arms_with_one(vehicle):
     vehicle.run(ALIGN_S)
     replies = vehicle.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
