@@ -9,7 +9,8 @@ Navigation states (NavState; PX4's AUTO sub-modes, so a profile table can map th
   land detector reports touchdown.
 - RTL: climb to RTL_RETURN_ALT above home if lower, fly home at that altitude, land.
 - LOITER, POSHOLD: ArduCopter's pilot position holds; with no pilot (no RC) both hold where they
-  stop, like HOLD. BRAKE: ArduCopter's Brake, stopping at BRAKE_DECEL_MPS2, then holding.
+  stop, like HOLD, and a takeoff there climbs without leaving them (`takeoff(in_hold=True)`).
+  BRAKE: ArduCopter's Brake, stopping at BRAKE_DECEL_MPS2, then holding.
 
 Any mode may be selected while disarmed (PX4 and ArduCopter both skip their checks then): the
 mode is taken and acts on arming, nothing moves before. So QGC's PX4 takeoff (NAV_TAKEOFF, then
@@ -120,6 +121,7 @@ class Commander:
         self._armed = False
         self._position_valid = False
         self._takeoff_down_m = math.nan  # the stored takeoff target (local down), NaN: MIS_TAKEOFF_ALT up
+        self._climbing_in_hold = False  # a takeoff flown without leaving LOITER / POSHOLD
         self._nav_state = NavState.HOLD
         self._landed = True
         self._airborne_since_arming = False
@@ -245,6 +247,7 @@ class Commander:
 
     def _disarm(self, reason: str) -> None:
         self._armed = False
+        self._climbing_in_hold = False
         self._leave_mission()
         if self._nav_state not in HOLDS:
             self._nav_state = NavState.HOLD
@@ -266,6 +269,7 @@ class Commander:
             return ACCEPTED
         self._leave_mission()
         self._nav_state = mode
+        self._climbing_in_hold = False
         if not self._armed:
             return ACCEPTED
         if mode is NavState.MISSION:
@@ -278,21 +282,26 @@ class Commander:
             self._start_rtl()
         return ACCEPTED
 
-    def takeoff(self, now_us: int, altitude_m: float = math.nan) -> CommandResult:
+    def takeoff(self, now_us: int, altitude_m: float = math.nan, in_hold: bool = False) -> CommandResult:
         """TAKEOFF: climb vertically to `altitude_m` above home (NaN: MIS_TAKEOFF_ALT above where
         the climb starts), then HOLD.
 
         Disarmed, the mode and the altitude are stored and the climb starts on arming (PX4's
         navigator runs no mode while disarmed). A target below the vehicle is not flown down to
-        (PX4: "Already higher than takeoff altitude"), so in the air this just holds.
+        (PX4: "Already higher than takeoff altitude"), so in the air this just holds. `in_hold`:
+        climb without leaving LOITER or POSHOLD (ArduCopter's user takeoff there; armed only).
         """
         refusal = self._refusal(NavState.TAKEOFF)
         if refusal:
             return CommandResult(False, refusal)
+        if in_hold and not (self._armed and self._nav_state in (NavState.LOITER, NavState.POSHOLD)):
+            return CommandResult(False, "not armed in LOITER or POSHOLD")
         reference_down_m = self._home.position_ned_m[2] if self._home is not None else 0.0
         self._takeoff_down_m = math.nan if math.isnan(altitude_m) else reference_down_m - altitude_m
-        self._leave_mission()
-        self._nav_state = NavState.TAKEOFF
+        self._climbing_in_hold = in_hold
+        if not in_hold:
+            self._leave_mission()
+            self._nav_state = NavState.TAKEOFF
         if self._armed:
             self._start_takeoff()
         return ACCEPTED
@@ -329,6 +338,7 @@ class Commander:
             return CommandResult(False, refusal)
         self._leave_mission()
         self._nav_state = NavState.HOLD
+        self._climbing_in_hold = False
         if not self._armed or self._landed:
             return ACCEPTED
         stop = self._follower.stopping_point_ned_m
@@ -461,7 +471,9 @@ class Commander:
 
     def _progress(self, now_us: int, state: VehicleState) -> None:
         nav = self._nav_state
-        if nav is NavState.TAKEOFF:
+        if self._climbing_in_hold:
+            self._climbing_in_hold = not self._follower.arrived
+        elif nav is NavState.TAKEOFF:
             if self._follower.arrived and self._at(self._follower.position_ned_m, state, math.inf):
                 self._nav_state = NavState.HOLD
                 self._status(Severity.INFO, "Takeoff complete, holding")
@@ -499,13 +511,13 @@ class Commander:
             self._status(Severity.INFO, "RTL: landing")
 
     def _wants_flight(self) -> bool:
-        if self._nav_state is NavState.TAKEOFF:
+        if self._nav_state is NavState.TAKEOFF or self._climbing_in_hold:
             return True
         return self._nav_state is NavState.MISSION and self._executor.wants_flight
 
     def _flight_phase(self) -> FlightPhase:
         nav = self._nav_state
-        if nav is NavState.TAKEOFF:
+        if nav is NavState.TAKEOFF or self._climbing_in_hold:
             return FlightPhase.TAKEOFF
         if nav is NavState.LAND or (nav is NavState.RTL and self._rtl_phase is _RtlPhase.LAND):
             return FlightPhase.LANDING

@@ -10,8 +10,8 @@ REQUEST_DATA_STREAM (#66).
 The flight commands answer as the profile's autopilot does (section "autopilot semantics"):
 PX4 takes NAV_TAKEOFF, LAND, RTL and DO_REPOSITION on the ground as mode changes, refuses with
 TEMPORARILY_REJECTED and "Switching to <mode> is currently not available", accepts any
-DO_CHANGE_SPEED; ArduCopter takes off only armed on the ground in GUIDED and refuses a mode with
-FAILED and "Mode change to <MODE> failed: <reason>".
+DO_CHANGE_SPEED; ArduCopter takes off only armed on the ground in GUIDED (or LOITER / POSHOLD,
+staying in them) and refuses a mode with FAILED and "Mode change to <MODE> failed: <reason>".
 
 The handler is given exactly what it acts on and reads (the commander, arming through the
 firmware, the profile, command positions, the stream tables, the messages a request may ask for,
@@ -40,6 +40,7 @@ FORCE_MAGIC = {21196, 2989}
 PX4, ARDUPILOT = mavlink.MAV_AUTOPILOT_PX4, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 # the modes in which ArduCopter's GUIDED speed and takeoff commands act (shown as GUIDED or AUTO)
 ARDUCOPTER_GUIDED = frozenset({NavState.HOLD, NavState.TAKEOFF})
+ARDUCOPTER_USER_TAKEOFF_HOLDS = frozenset({NavState.LOITER, NavState.POSHOLD})
 
 Arming = Callable[..., CommandResult]  # (now_us, force=False): the firmware's arm or disarm
 StatusTextSender = Callable[[int, str, Hashable], None]  # (MAV_SEVERITY, text, target)
@@ -238,10 +239,13 @@ class CommandHandler:
         if self._profile.autopilot == ARDUPILOT:
             if is_int and frame not in RELATIVE_INT_FRAMES:
                 return mavlink.MAV_RESULT_DENIED, None
-            # Mode::do_user_takeoff: armed, on the ground, in GUIDED, upwards; silently FAILED otherwise
-            if not (commander.armed and commander.landed and commander.nav_state in ARDUCOPTER_GUIDED
-                    and altitude > 0.0):
+            # Mode::do_user_takeoff: armed, on the ground, in a mode with a user takeoff (GUIDED, and
+            # LOITER and POSHOLD, which climb without leaving the mode), upwards; silently FAILED otherwise
+            in_hold = commander.nav_state in ARDUCOPTER_USER_TAKEOFF_HOLDS
+            if not (commander.armed and commander.landed and altitude > 0.0
+                    and (commander.nav_state in ARDUCOPTER_GUIDED or in_hold)):
                 return mavlink.MAV_RESULT_FAILED, None
+            return self._mode_result(NavState.TAKEOFF, commander.takeoff(now_us, altitude, in_hold), target)
         return self._mode_result(NavState.TAKEOFF, commander.takeoff(now_us, altitude), target)
 
     def _land(self, p, frame, is_int, target, now_us):

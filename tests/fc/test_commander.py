@@ -183,6 +183,25 @@ def test_takeoff_in_the_air_climbs_to_a_higher_altitude_and_holds_below_it():
     assert flight.state.position_ned_m[2] == pytest.approx(-5.0, abs=0.02)
 
 
+def test_a_takeoff_in_loiter_climbs_without_leaving_it():
+    # GIVEN a vehicle armed on the ground in LOITER (ArduCopter's user takeoff there)
+    flight = Flight()
+    flight.run(0.2)
+    assert not flight.commander.takeoff(flight.now_us, 3.0, in_hold=True).accepted  # disarmed: no
+    assert flight.commander.set_nav_mode(NavState.LOITER, flight.now_us).accepted
+    assert flight.arm().accepted
+    # WHEN it takes off in the mode
+    assert flight.commander.takeoff(flight.now_us, 3.0, in_hold=True).accepted
+    phases = []
+    for _ in range(400):  # 8 s
+        flight.step()
+        phases.append(flight.commander.landed_state)
+    # THEN it climbed (reported as taking off), holds 3 m, and stayed in LOITER throughout
+    assert LandedState.TAKEOFF in phases and flight.commander.landed_state is LandedState.IN_AIR
+    assert flight.state.position_ned_m[2] == pytest.approx(-3.0, abs=0.02)
+    assert flight.commander.nav_state is NavState.LOITER
+
+
 def test_land_descends_at_the_land_speed_touches_down_and_disarms_after_com_disarm_land():
     # GIVEN a vehicle holding 4 m up, 2 m from where it took off
     flight = airborne(4.0)

@@ -220,6 +220,17 @@ def test_ardupilot_takeoff_fails_unless_armed_on_the_ground_in_guided(vehicle):
 
 
 @ardupilot()
+def test_ardupilot_takeoff_in_loiter_climbs_and_stays_in_loiter(vehicle):
+    vehicle.run(ALIGN_S)
+    set_mode(vehicle, LOITER)
+    vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0, seconds=8.0)
+    assert result(replies, mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_ACCEPTED
+    assert relative_alt_m(replies) == pytest.approx(3.0, abs=0.3)
+    assert {m.custom_mode for m in of_type(replies, "HEARTBEAT")} == {LOITER}
+
+
+@ardupilot()
 def test_ardupilot_loiter_and_brake_hold_position_and_brake_cannot_be_armed(vehicle):
     vehicle.run(ALIGN_S)
     for mode in (LOITER, BRAKE):
