@@ -14,11 +14,16 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
   sliding-arm study compares attitudes, and a heading that follows the path would change them).
   Legs stop on every waypoint (no corner cutting), so the path is the polyline of the plan.
 - NAV_LOITER_TIME: like a waypoint with param1 s of loiter at it (param4 yaw as above).
+- NAV_LOITER_UNLIM: like a waypoint, then loiter at it for good: the mission goes on only when
+  the operator moves it on (set current, another mode), as in PX4.
+- NAV_DELAY: hold where the vehicle is for param1 s (PX4), then reached. The time-of-day form
+  (param1 -1) is refused at upload.
 - NAV_LAND: fly to its horizontal position at the current altitude, descend at MPC_LAND_SPEED;
   reached on touchdown. A landing ends the mission (the commander disarms after COM_DISARM_LAND).
 - NAV_RETURN_TO_LAUNCH: reached at once; the mission ends and the commander switches to RTL (PX4).
 - DO_CHANGE_SPEED: param1 speed type, param2 m/s (-1 no change, -2 default), from the next leg
   on (or the current one, slowing at the deceleration limit). Invalid values: a StatusText, ignored.
+- Camera and gimbal items (mission_items.PAYLOAD_COMMANDS): done at once, there being neither.
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
   times. Counters restart with a new plan, a mission start, a restart after completion, or a
   set-current that asks for it (DO_SET_MISSION_CURRENT param2).
@@ -59,7 +64,7 @@ from slidequad_fc.events import Event, MissionCurrentChanged, MissionItemReached
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
-from slidequad_fc.mission_items import DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, MissionItem, MissionStore
+from slidequad_fc.mission_items import DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, PAYLOAD_COMMANDS, MissionItem, MissionStore
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame
 from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
 
@@ -106,7 +111,9 @@ class _Phase(IntEnum):
     DESCEND = 3      # a landing's descent
 
 
-_NAV_POINTS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME})
+_NAV_POINTS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME,
+                         MissionCommand.NAV_LOITER_UNLIM})
+_FOREVER_US = 1 << 62  # a dwell no clock ends (NAV_LOITER_UNLIM)
 
 
 class MissionExecutor:
@@ -243,8 +250,13 @@ class MissionExecutor:
             self._reached(item)
             self._request = MissionRequest.RTL
             return len(self._items())
+        if command == MissionCommand.NAV_DELAY:
+            return self._delay(item, now_us)
         if command == MissionCommand.DO_CHANGE_SPEED:
             self._change_speed(item)
+            self._reached(item)
+            return item.seq + 1
+        if command in PAYLOAD_COMMANDS:
             self._reached(item)
             return item.seq + 1
         if command == MissionCommand.DO_JUMP:
@@ -276,9 +288,22 @@ class MissionExecutor:
                 return None
             self._reached(item)
             self._phase = _Phase.DWELL
-            hold_s = 0.0 if math.isnan(item.param1) else item.param1
-            self._dwell_until_us = now_us + int(round(hold_s * 1e6))
+            if item.command == MissionCommand.NAV_LOITER_UNLIM:
+                self._dwell_until_us = _FOREVER_US
+            else:
+                hold_s = 0.0 if math.isnan(item.param1) else item.param1
+                self._dwell_until_us = now_us + int(round(hold_s * 1e6))
         return item.seq + 1 if now_us >= self._dwell_until_us else None
+
+    def _delay(self, item: MissionItem, now_us: int) -> int | None:
+        if self._phase is None:
+            self._follower.brake()
+            self._phase = _Phase.DWELL
+            self._dwell_until_us = now_us + int(round(item.param1 * 1e6))
+        if now_us < self._dwell_until_us:
+            return None
+        self._reached(item)
+        return item.seq + 1
 
     def _take_off(self, item: MissionItem, state: VehicleState, home_ned_m: Vector) -> int | None:
         follower = self._follower

@@ -224,6 +224,10 @@ _PARAM_RULES: dict[int, tuple[_ParamRule, ...]] = {
     MissionCommand.NAV_LOITER_TIME: (("param1", _nonnegative, "loiter time must be >= 0 s"),
                                       ("param3", _nan_or_finite, "radius must be finite or NaN"),
                                       ("param4", _nan_or_finite, "yaw must be finite or NaN")),
+    MissionCommand.NAV_LOITER_UNLIM: (("param3", _nan_or_finite, "radius must be finite or NaN"),
+                                       ("param4", _nan_or_finite, "yaw must be finite or NaN")),
+    # param1 -1 means "until the time of day in param2..4", which needs a UTC clock we do not keep
+    MissionCommand.NAV_DELAY: (("param1", _nonnegative, "delay must be >= 0 s (no time-of-day delay)"),),
     MissionCommand.NAV_RETURN_TO_LAUNCH: (),
     MissionCommand.DO_CHANGE_SPEED: (
         ("param1", lambda v: _is_integer(v) and int(v) in _SPEED_TYPES, "speed type must be a SPEED_TYPE"),
@@ -232,11 +236,20 @@ _PARAM_RULES: dict[int, tuple[_ParamRule, ...]] = {
     MissionCommand.DO_JUMP: (("param2", lambda v: _is_integer(v) and v >= 0,
                                "repeat count must be an integer >= 0"),),
 }
+# Camera and gimbal items (the ones MAVSDK's mission plugin and QGC's survey generate): accepted
+# with whatever settings they carry and done at once, as PX4 does them with no camera or gimbal
+# attached; this airframe has neither.
+PAYLOAD_COMMANDS = frozenset({
+    MissionCommand.DO_DIGICAM_CONTROL, MissionCommand.DO_MOUNT_CONTROL, MissionCommand.DO_SET_CAM_TRIGG_DIST,
+    MissionCommand.DO_GIMBAL_MANAGER_PITCHYAW, MissionCommand.IMAGE_START_CAPTURE, MissionCommand.IMAGE_STOP_CAPTURE,
+    MissionCommand.VIDEO_START_CAPTURE, MissionCommand.VIDEO_STOP_CAPTURE})
+_PARAM_RULES.update({command: () for command in PAYLOAD_COMMANDS})
 # Commands whose x, y, z are a position in the item's frame. MAV_CMD_DO_SET_MISSION_CURRENT is
 # deliberately absent: common.xml defines it as a command that moves the vehicle's current item
 # and emits MISSION_CURRENT (the command protocol's job); inside a plan DO_JUMP does that.
 POSITIONAL_COMMANDS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_TAKEOFF,
-                                 MissionCommand.NAV_LAND, MissionCommand.NAV_LOITER_TIME})
+                                 MissionCommand.NAV_LAND, MissionCommand.NAV_LOITER_TIME,
+                                 MissionCommand.NAV_LOITER_UNLIM})
 SUPPORTED_COMMANDS = frozenset(_PARAM_RULES)
 
 _INVALID_PARAM = {"param1": MissionResult.INVALID_PARAM1, "param2": MissionResult.INVALID_PARAM2,

@@ -153,6 +153,44 @@ def test_do_change_speed_sets_the_speed_of_the_next_legs_and_minus_two_restores_
     assert min(speeds_second) == pytest.approx(5.0, abs=0.01)
 
 
+def test_loiter_unlimited_holds_at_its_point_until_the_operator_moves_the_mission_on():
+    flight = mission_flight(takeoff_item(0, 2.0), global_item(1, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 3.0, 0.0, 2.0),
+                            waypoint(2, 3.0, 3.0, 2.0))
+    assert flight.run(30.0, until=lambda f: f.reached() == [0, 1])
+    # a minute later it is still there, the mission active on item 1
+    flight.run(60.0)
+    assert flight.reached() == [0, 1] and flight.store.current_seq == 1
+    assert flight.state.position_ned_m == pytest.approx((3.0, 0.0, -2.0), abs=0.05)
+    assert flight.commander.mission_status()[0] is MissionState.ACTIVE
+    # WHEN the operator makes the next item current THEN it is flown
+    assert flight.commander.set_mission_current(flight.now_us, 2).accepted
+    assert flight.run(30.0, until=finished) and flight.reached() == [0, 1, 2]
+
+
+def test_a_delay_holds_where_the_vehicle_is_for_its_time_then_is_reached():
+    flight = mission_flight(takeoff_item(0, 2.0), do_item(1, mavlink.MAV_CMD_NAV_DELAY, 4.0, -1.0),
+                            waypoint(2, 3.0, 0.0, 2.0))
+    assert flight.run(60.0, until=finished)
+    assert flight.reached() == [0, 1, 2]
+    took_off, delayed, _ = flight.times(MissionItemReached)
+    assert delayed - took_off == pytest.approx(4.0, abs=0.05)
+    for t, state, _ in flight.trace:
+        if took_off + 0.5 <= t < delayed:
+            assert math.hypot(*state.position_ned_m[:2]) < 0.02
+
+
+def test_camera_and_gimbal_items_are_done_at_once_and_reported_reached():
+    # GIVEN a survey-like plan with a gimbal pitch, photo start and stop (no camera or gimbal here)
+    flight = mission_flight(takeoff_item(0, 2.0), do_item(1, mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, -90.0, 0.0),
+                            do_item(2, mavlink.MAV_CMD_IMAGE_START_CAPTURE, 0.0, 1.0), waypoint(3, 3.0, 0.0, 2.0),
+                            do_item(4, mavlink.MAV_CMD_IMAGE_STOP_CAPTURE, 0.0, 0.0))
+    assert flight.run(60.0, until=finished)
+    # THEN each is reached in the cycle of the item before it, and the flight is the waypoints'
+    assert flight.reached() == [0, 1, 2, 3, 4]
+    times = flight.times(MissionItemReached)
+    assert times[0] == times[1] == times[2] and times[3] == times[4]
+
+
 @pytest.mark.parametrize("command", [LOITER_TIME, WAYPOINT])
 def test_loiter_time_and_hold_time_keep_the_vehicle_at_the_point(command):
     # GIVEN a loiter (or a waypoint hold) of 6 s at 4 m north, then a waypoint

@@ -51,6 +51,9 @@ def flight_plan() -> list[MissionItem]:
         item(5, mavlink.MAV_CMD_DO_JUMP, MISSION_FRAME, (1.0, 2.0, 0.0, 0.0), x=0, y=0, z=0.0),
         item(6, mavlink.MAV_CMD_NAV_LAND, params=(0.0, 0.0, 0.0, NAN), z=0.0),
         item(7, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, MISSION_FRAME, x=0, y=0, z=0.0),
+        item(8, mavlink.MAV_CMD_NAV_LOITER_UNLIM, params=(0.0, 0.0, 2.0, NAN), z=12.0),
+        item(9, mavlink.MAV_CMD_NAV_DELAY, MISSION_FRAME, (5.0, -1.0, -1.0, -1.0), x=0, y=0, z=0.0),
+        item(10, mavlink.MAV_CMD_IMAGE_START_CAPTURE, MISSION_FRAME, (0.0, 2.0, 0.0, NAN), x=0, y=0, z=NAN),
     ]
 
 
@@ -648,6 +651,8 @@ REJECTIONS = {
                                        param2=-1.0), mavlink.MAV_MISSION_INVALID_PARAM2),
     "unknown speed type": (with_item(1, command=mavlink.MAV_CMD_DO_CHANGE_SPEED, frame=MISSION_FRAME, param1=7.0),
                            mavlink.MAV_MISSION_INVALID_PARAM1),
+    "delay until a time of day": (with_item(1, command=mavlink.MAV_CMD_NAV_DELAY, frame=MISSION_FRAME, param1=-1.0),
+                                  mavlink.MAV_MISSION_INVALID_PARAM1),
     "speed between the sentinels": (with_item(1, command=mavlink.MAV_CMD_DO_CHANGE_SPEED, frame=MISSION_FRAME,
                                               param1=1.0, param2=-1.5), mavlink.MAV_MISSION_INVALID_PARAM2),
 }
