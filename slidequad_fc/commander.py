@@ -3,7 +3,8 @@
 Navigation states (NavState; PX4's AUTO sub-modes, so a profile table can map them to custom_mode):
 - HOLD: hold a point (PX4 LOITER). Entered in flight, the setpoint brakes and holds where it
   stops. DO_REPOSITION is HOLD with a point to fly to first, as in PX4 ("Go to" shows as Hold).
-- TAKEOFF: climb vertically at the current position to an altitude above home, then HOLD.
+- TAKEOFF: climb vertically at the current position to an altitude above home (none given:
+  MIS_TAKEOFF_ALT above where the climb starts; never down), then HOLD.
 - MISSION: the MissionExecutor flies the stored plan.
 - LAND: descend at MPC_LAND_SPEED at the current horizontal position (after braking) until the
   land detector reports touchdown.
@@ -19,8 +20,9 @@ A disarm returns TAKEOFF, LAND, RTL and MISSION to HOLD (PX4 does not keep takeo
 return as the mode after disarming), so a re-arm never resumes a landing or a return by itself;
 the holds stay selected.
 
-Rules (commands answer CommandResult(accepted, reason); the reason is a short phrase the link
-renders in its autopilot's words, and sends, so refusals are not also queued as events):
+Rules (commands answer CommandResult(accepted, reason); a refused mode gives a short reason,
+REQUIRES_POSITION, NO_MISSION or NO_HOME, that the link words as its autopilot does, other
+refusals a sentence for STATUSTEXT; the link sends them, so they are not also queued as events):
 - Armed, every mode but LAND needs a valid position estimate ("requires position"), MISSION a
   plan, RTL and MISSION a home.
 - Arming needs a valid attitude, velocity and position estimate (position: also for home), the
