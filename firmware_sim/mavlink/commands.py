@@ -110,10 +110,11 @@ class CommandHandler:
         if follow_up is not None:
             follow_up()
 
-    def _result(self, outcome: CommandResult, target, refused: int = mavlink.MAV_RESULT_DENIED):
+    def _result(self, outcome: CommandResult, target, refused: int = mavlink.MAV_RESULT_DENIED,
+                severity: int = mavlink.MAV_SEVERITY_WARNING):
         if outcome.accepted:
             return mavlink.MAV_RESULT_ACCEPTED, None
-        return refused, lambda: self._status_text(mavlink.MAV_SEVERITY_WARNING, outcome.reason, target)
+        return refused, lambda: self._status_text(severity, outcome.reason, target)
 
     # ------------------------------------------------------------------ commands
     def _request_message(self, p, frame, is_int, target, now_us):
@@ -160,7 +161,10 @@ class CommandHandler:
             outcome = self._disarm(now_us, force=force)
         else:
             return mavlink.MAV_RESULT_DENIED, None
-        return self._result(outcome, target, self._profile.refused_result)
+        # both autopilots say why arming failed as CRITICAL (mavlink_log_critical, "PreArm:" texts)
+        severity = (mavlink.MAV_SEVERITY_CRITICAL if self._profile.autopilot in (PX4, ARDUPILOT)
+                    else mavlink.MAV_SEVERITY_WARNING)
+        return self._result(outcome, target, self._profile.refused_result, severity)
 
     # ------------------------------------------------------------------ autopilot semantics
     def _do_set_mode(self, p, frame, is_int, target, now_us):

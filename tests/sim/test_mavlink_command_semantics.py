@@ -127,6 +127,8 @@ def test_px4_land_rtl_and_reposition_on_the_ground_are_mode_changes_and_land_can
     replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=1.2)
     assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     assert not armed(replies)
+    critical = [m.text for m in of_type(replies, "STATUSTEXT") if m.severity == mavlink.MAV_SEVERITY_CRITICAL]
+    assert "Arming denied: mode not suitable for arming" in critical
     # DO_REPOSITION takes exactly the change-mode flag (PX4); with it, it is Hold, and nothing moves
     replies = vehicle.command(mavlink.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, NAN, NAN, NAN)
     assert result(replies, mavlink.MAV_CMD_DO_REPOSITION) == mavlink.MAV_RESULT_UNSUPPORTED
