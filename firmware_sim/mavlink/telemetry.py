@@ -24,7 +24,8 @@ HEALTH_BITS = {
     HealthComponent.MAG: mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG,
     HealthComponent.BARO: mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
     HealthComponent.GPS: mavlink.MAV_SYS_STATUS_SENSOR_GPS,
-    HealthComponent.ATTITUDE_ESTIMATE: mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION,
+    HealthComponent.ATTITUDE_ESTIMATE: (mavlink.MAV_SYS_STATUS_AHRS
+                                        | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION),
     HealthComponent.POSITION_ESTIMATE: mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL,
 }
 # the loops that run only armed: present always, enabled while armed (ArduPilot's sense of enabled)

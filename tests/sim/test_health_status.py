@@ -209,7 +209,8 @@ def test_checks_tell_missing_from_silent_and_need_a_3d_fix():
     data[HealthComponent.ACCEL] = None
     data[HealthComponent.MAG] = now - health.SENSOR_TIMEOUT_US - 1
     report = health.assess(now, data, 2, _status(), armed=False)
-    assert report.arming_failures == ("Preflight Fail: Accel Sensor 0 missing", "Preflight Fail: No valid data from Compass 0",
+    assert report.arming_failures == ("Preflight Fail: Accel Sensor 0 missing",
+                                      "Preflight Fail: No valid data from Compass 0",
                                       "Preflight Fail: GPS fix too low")
     assert not report.present >> HealthComponent.ACCEL & 1 and report.present >> HealthComponent.MAG & 1
     assert report.failing == health.bit(HealthComponent.ACCEL) | health.bit(HealthComponent.MAG) | \
