@@ -269,7 +269,11 @@ class CommandHandler:
             return mavlink.MAV_RESULT_DENIED, lambda: self._status_text(
                 mavlink.MAV_SEVERITY_CRITICAL, "Mission start denied! No valid mission", target)
         if outcome.accepted and not self._commander.armed:  # PX4 arms for a mission start
-            outcome = self._arm(now_us)
+            arming = self._arm(now_us)
+            if not arming.accepted:  # the arming's reason, then the mode's refusal
+                result, refusal = self._mode_result(NavState.MISSION, arming, target)
+                return result, lambda: (self._status_text(mavlink.MAV_SEVERITY_CRITICAL, arming.reason, target),
+                                        refusal())
         return self._mode_result(NavState.MISSION, outcome, target)
 
     def _reposition(self, p, frame, is_int, target, now_us):

@@ -199,6 +199,20 @@ def test_px4_mission_start_is_denied_without_a_mission_and_arms_with_one(vehicle
     assert armed(replies) and shown_mode(replies) == PX4_MISSION
 
 
+@px4(SIM_GPS_FAIL=1.0)
+def test_px4_mission_start_that_cannot_arm_is_temporarily_rejected_with_the_arming_reason(vehicle):
+    vehicle.run(ALIGN_S)
+    vehicle.sitl.firmware.missions.replace(mavlink.MAV_MISSION_TYPE_MISSION, [
+        MissionItem(0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 1, 0.0, 0.0, 0.0,
+                    NAN, 473977420, 85455940, 3.0)])
+    replies = vehicle.command(mavlink.MAV_CMD_MISSION_START, 0, 0, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert not armed(replies) and shown_mode(replies) == PX4_MISSION  # the mode is taken, as PX4 does
+    said = texts(replies)
+    assert "Switching to Mission is currently not available" in said
+    assert any(text.startswith("Arming denied") for text in said), said
+
+
 # ---------------------------------------------------------------------------------- ArduPilot
 
 
