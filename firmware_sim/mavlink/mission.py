@@ -29,8 +29,8 @@ Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" an
   ArduPilot sends, and the transfer goes on: the item is dropped and the expected one requested
   again at once (spec: "the out-of-sequence item is dropped", "the expected item should be
   re-requested"; PX4 re-requests too, without the ACK); it is no progress, so the timeouts run
-  on unchanged. A client that takes any error ACK as the end (MAVSDK: InvalidSequence) stops
-  there; one that reads the ACK as ArduPilot means it (QGC, MAVProxy) carries on.
+  on unchanged. A client that ends its upload on any error ACK stops there (MAVSDK reports
+  InvalidSequence), as it would against ArduPilot; one that answers the new request carries on.
   Except a duplicate of the item just accepted (seq one behind the expected): no error and no
   answer. It is what the normal retry traffic produces (our 250 ms re-request crossing a late
   item, a router delivering a packet twice, a GCS resending after it missed our next request),
