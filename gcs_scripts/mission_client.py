@@ -154,7 +154,10 @@ def _renumber_jumps(items: list[PlanItem], offset: int) -> list[PlanItem]:
 
 
 def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> None:
-    """MISSION_COUNT, answer each request, until MISSION_ACK; raises on a NACK or silence."""
+    """MISSION_COUNT, answer each request, until MISSION_ACK; raises on a NACK or silence.
+
+    INVALID_SEQUENCE is not the end of a transfer (ArduPilot sends it for an item that crossed a
+    re-request, then asks again): the next request is answered as usual."""
     master.mav.mission_count_send(master.target_system, master.target_component, len(items),
                                   mavlink.MAV_MISSION_TYPE_MISSION)
     deadline = time.monotonic() + timeout_s
@@ -163,6 +166,8 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> No
         if msg.target_system not in (0, master.source_system):
             continue  # another GCS's transfer
         if msg.get_type() == "MISSION_ACK":
+            if msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+                continue
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
                 raise GcsError(f"mission upload refused: {mavlink.enums['MAV_MISSION_RESULT'][msg.type].name}")
             return
