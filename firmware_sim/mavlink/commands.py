@@ -41,6 +41,8 @@ PX4, ARDUPILOT = mavlink.MAV_AUTOPILOT_PX4, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 # the modes in which ArduCopter's GUIDED speed and takeoff commands act (shown as GUIDED or AUTO)
 ARDUCOPTER_GUIDED = frozenset({NavState.HOLD, NavState.TAKEOFF})
 ARDUCOPTER_USER_TAKEOFF_HOLDS = frozenset({NavState.LOITER, NavState.POSHOLD})
+# the modes whose allows_arming is false (AUTO: AUTO_OPTIONS' allow-arming bit is off by default)
+ARDUCOPTER_NOT_ARMABLE = frozenset({NavState.MISSION, NavState.LAND, NavState.RTL, NavState.BRAKE})
 
 Arming = Callable[..., CommandResult]  # (now_us, force=False): the firmware's arm or disarm
 StatusTextSender = Callable[[int, str, Hashable], None]  # (MAV_SEVERITY, text, target)
@@ -155,6 +157,12 @@ class CommandHandler:
 
     def _arm_disarm(self, p, frame, is_int, target, now_us):
         force = math.isfinite(p[1]) and int(p[1]) in FORCE_MAGIC
+        commander = self._commander
+        if (p[0] == 1.0 and not force and not commander.armed and self._profile.autopilot == ARDUPILOT
+                and commander.nav_state in ARDUCOPTER_NOT_ARMABLE):  # AP_Arming_Copter's mode check
+            name = self._profile.mode_names[self._profile.custom_mode(commander.nav_state)]
+            return mavlink.MAV_RESULT_FAILED, lambda: self._status_text(
+                mavlink.MAV_SEVERITY_CRITICAL, f"Arm: {name} mode not armable", target)
         if p[0] == 1.0:
             outcome = self._arm(now_us, force=force)
         elif p[0] == 0.0:

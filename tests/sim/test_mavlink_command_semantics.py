@@ -255,6 +255,7 @@ def test_ardupilot_loiter_and_brake_hold_position_and_brake_cannot_be_armed(vehi
         assert shown_mode(replies) == mode
     replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=1.2)
     assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_FAILED and not armed(replies)
+    assert "Arm: BRAKE mode not armable" in texts(replies)
     # flying in GUIDED, then BRAKE and LOITER: it holds where it is, shown as the mode chosen
     set_mode(vehicle, GUIDED)
     vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -272,6 +273,19 @@ def test_ardupilot_loiter_and_brake_hold_position_and_brake_cannot_be_armed(vehi
     replies = vehicle.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1, 0)
     assert result(replies, mavlink.MAV_CMD_DO_CHANGE_SPEED) == mavlink.MAV_RESULT_ACCEPTED
     assert vehicle.sitl.firmware.commander.speeds.horizontal_mps == 2.0
+
+
+@ardupilot()
+def test_ardupilot_does_not_arm_in_auto_land_or_rtl_and_arms_in_guided(vehicle):
+    vehicle.run(ALIGN_S)
+    for mode, name in ((3, "AUTO"), (9, "LAND"), (6, "RTL")):
+        set_mode(vehicle, mode, seconds=0.1)
+        replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_FAILED
+        assert f"Arm: {name} mode not armable" in texts(replies)
+    set_mode(vehicle, GUIDED, seconds=0.1)
+    replies = vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, seconds=1.2)
+    assert result(replies, mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_ACCEPTED and armed(replies)
 
 
 @ardupilot()
