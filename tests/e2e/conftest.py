@@ -83,3 +83,19 @@ def sitl_process(tmp_path):
     yield start
     for process in started:
         process.stop()
+
+
+@pytest.fixture(scope="module")
+def module_sitl_process(tmp_path_factory):
+    """`sitl_process` for a vehicle a whole module shares (tests that reset its state between them):
+    `start(args) -> SitlProcess`; every process started is stopped after the module's last test."""
+    started = []
+
+    def start(args: list[str]) -> SitlProcess:
+        process = SitlProcess(args, tmp_path_factory.mktemp("state"))
+        started.append(process)
+        process.wait_until_serving()
+        return process
+    yield start
+    for process in started:
+        process.stop()

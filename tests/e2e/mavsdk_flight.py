@@ -6,6 +6,11 @@ wall-clock seconds; the vehicle may run faster than real time) and raises `Fligh
 what was expected and what was seen last, never hangs. `fly()` returns a `FlightReport`; the test
 decides what it must contain.
 
+The flight takes off with `action.takeoff()` before the mission, as a MAVSDK app does: against
+PX4 MAVSDK sends NAV_TAKEOFF with every parameter NaN (no altitude), so the vehicle climbs to
+MIS_TAKEOFF_ALT (the altitude `get_takeoff_altitude()` reads) and holds there (HOLD) until the
+mission starts.
+
 What MAVSDK's mission plugin puts on the wire for a `MissionItem` (MAVSDK
 src/mavsdk/plugins/mission/mission_impl.cpp, `convert_to_int_items`; sniffed from 4.1.0): a
 NAV_WAYPOINT in frame 3, MAV_FRAME_GLOBAL_RELATIVE_ALT (the source names the deprecated _INT
@@ -55,6 +60,7 @@ class Timeouts:
     health_s: float = 60.0
     transfer_s: float = 30.0
     command_s: float = 15.0
+    takeoff_s: float = 60.0
     mission_s: float = 120.0
     land_s: float = 60.0
     whole_flight_s: float = 210.0
@@ -73,6 +79,8 @@ class FlightReport:
     flight_modes: list[str] = field(default_factory=list)           # distinct, in order
     closest_approach_m: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # (3-D, horiz, vert)
     arm_attempts: list[str] = field(default_factory=list)            # the outcome of each arm request
+    takeoff_altitude_m: float = math.nan                             # get_takeoff_altitude() (MIS_TAKEOFF_ALT)
+    hover_relative_m: float = math.nan                               # above home, holding after takeoff()
     landed_states: list[str] = field(default_factory=list)           # distinct, in order
     landed: bool = False
     disarmed: bool = False
@@ -338,7 +346,7 @@ async def _fly(mavsdk, url, timeouts: Timeouts, points_neu_m, speed_m_s, accepta
         raise FlightError("the mission did not come back as uploaded: "
                           + "; ".join(report.plan_mismatches + report.wire_mismatches))
 
-    # arm, start, follow the progress to the end
+    # arm, take off (the vehicle's own takeoff altitude), start, follow the progress to the end
     progress_done = asyncio.Event()
 
     def on_progress(progress) -> None:
@@ -350,6 +358,15 @@ async def _fly(mavsdk, url, timeouts: Timeouts, points_neu_m, speed_m_s, accepta
     await _arm(action, telemetry, timeouts, report)
     await _poll(telemetry.armed, bool, timeouts.command_s, "telemetry armed")
     step_done("arm")
+    report.takeoff_altitude_m = await _bounded(action.get_takeoff_altitude(), timeouts.command_s,
+                                               "get_takeoff_altitude")
+    await _bounded(action.takeoff(), timeouts.command_s, "takeoff")
+    await _poll(telemetry.flight_mode, lambda m: m == FlightMode.HOLD and "TAKEOFF" in report.flight_modes,
+                timeouts.takeoff_s, "flight mode HOLD after TAKEOFF", describe=lambda m: f"flight mode {m.name}")
+    await _poll(telemetry.velocity_ned, lambda v: abs(v.down_m_s) < 0.1, timeouts.takeoff_s,
+                "climb ended after the takeoff", describe=lambda v: f"down {v.down_m_s:.2f} m/s")
+    report.hover_relative_m = (await telemetry.position()).relative_altitude_m
+    step_done("takeoff")
     await _bounded(mission.start_mission(), timeouts.command_s, "start mission")
     await _poll(telemetry.flight_mode, lambda m: m == FlightMode.MISSION, timeouts.command_s,
                 "flight mode MISSION", describe=lambda m: f"flight mode {m.name}")

@@ -1,9 +1,10 @@
 """MAVSDK (the real C++ client, through mavsdk >= 4's asyncio API) against `slidequad-sitl` in its own process.
 
 The paper's four waypoints as a MAVSDK mission: upload, download (plan and raw items) compared
-with what was sent, arm, start, follow the progress to the end, land, disarmed. Both UDP layouts:
-the vehicle waiting for the GCS (`--listen`, MAVSDK `udpout://`) and the vehicle sending first to
-a MAVSDK that listens (`--gcs`, MAVSDK `udpin://`, as PX4 SITL does towards port 14540).
+with what was sent, arm, take off (`action.takeoff()`: to the vehicle's MIS_TAKEOFF_ALT), start,
+follow the progress to the end, land, disarmed. Both UDP layouts: the vehicle waiting for the GCS
+(`--listen`, MAVSDK `udpout://`) and the vehicle sending first to a MAVSDK that listens (`--gcs`,
+MAVSDK `udpin://`, as PX4 SITL does towards port 14540).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from mavsdk_flight import PAPER_WAYPOINTS_NEU_M, fly  # noqa: E402
 ACCEPTANCE_M = 0.3           # horizontal, the plan's (MISSION_ITEM_INT param2)
 ALTITUDE_ACCEPTANCE_M = 0.5  # vertical: the vehicle's NAV_MC_ALT_RAD default (PX4's too)
 SPEED_M_S = 1.5
+MIS_TAKEOFF_ALT_M = 2.5      # the vehicle's default, PX4's too
 
 
 @pytest.mark.timeout(240)
@@ -45,12 +47,18 @@ def test_mavsdk_flies_the_paper_waypoints_and_lands(sitl_process, layout):
     output = sitl.stop()
     closest = {seq: tuple(round(v, 3) for v in d) for seq, d in report.closest_approach_m.items()}
     print(f"\nMAVSDK {layout}: {wall_s:.1f} s wall, steps {report.durations_s}, arm {report.arm_attempts}, "
-          f"progress {report.progress}, closest (3-D, horizontal, vertical) {closest}")
+          f"takeoff to {report.hover_relative_m:.2f} m, progress {report.progress}, "
+          f"closest (3-D, horizontal, vertical) {closest}")
     # THEN the vehicle was healthy with a home before arming, and the mission came back as uploaded
     assert all(report.health.values()), report.health
     assert report.uploaded_items == len(PAPER_WAYPOINTS_NEU_M)
     assert report.wire_items == 2 * len(PAPER_WAYPOINTS_NEU_M)  # a speed item after every waypoint
     assert not report.plan_mismatches and not report.wire_mismatches
+    # and MAVSDK's takeoff (NAV_TAKEOFF, all NaN) climbed to MIS_TAKEOFF_ALT (PX4's default 2.5 m) and held
+    assert report.takeoff_altitude_m == pytest.approx(MIS_TAKEOFF_ALT_M)
+    assert abs(report.hover_relative_m - MIS_TAKEOFF_ALT_M) < ALTITUDE_ACCEPTANCE_M, report.hover_relative_m
+    in_order = iter(report.flight_modes)
+    assert all(mode in in_order for mode in ("TAKEOFF", "HOLD", "MISSION")), report.flight_modes
     # and it flew the mission in MISSION mode, item after item, through every waypoint, to the end
     assert "MISSION" in report.flight_modes, report.flight_modes
     currents = [current for current, _ in report.progress]
