@@ -158,6 +158,25 @@ def test_descend_goes_down_without_end_and_brake_stops_it():
     assert f.position_ned_m[2] - sps[-1].position_ned_m[2] == pytest.approx(0.7 ** 2 / 6.0, abs=1e-3)
 
 
+@pytest.mark.parametrize("deceleration_mps2", [None, 6.0])
+def test_a_brake_stops_on_the_line_at_the_limit_or_at_the_harder_deceleration_given(deceleration_mps2):
+    # GIVEN a follower cruising north at 4 m/s (MPC_ACC_HOR here 2 m/s^2)
+    f = follower()
+    f.go_to((100.0, 0.0, -5.0))
+    cruise = fly(f, 5.0)
+    north_m = cruise[-1].position_ned_m[0]
+    # WHEN it brakes (ArduCopter's BRAKE gives its own deceleration)
+    f.brake(deceleration_mps2)
+    sps = fly(f, 5.0, start_us=5_000_000)
+    # THEN it stops v^2 / (2 a) further on, slowing at no more than a, and holds there
+    a = 2.0 if deceleration_mps2 is None else deceleration_mps2
+    assert sps[-1].position_ned_m[0] - north_m == pytest.approx(16.0 / (2.0 * a), abs=0.05)
+    speeds = speeds_of(sps)
+    assert max(b - a_ for b, a_ in zip(speeds[1:], speeds)) <= 1e-9  # never speeds up
+    assert max(a_ - b for a_, b in zip(speeds, speeds[1:])) <= a * DT_US * 1e-6 + 1e-9
+    assert f.arrived and sps[-1].position_ned_m[1:] == (0.0, -5.0)
+
+
 def test_yaw_turns_the_short_way_at_the_yaw_rate_and_nan_keeps_it():
     f = follower()
     f.reset((0.0, 0.0, -5.0), math.radians(170.0))
