@@ -12,6 +12,7 @@ import time
 from collections import deque
 
 from gcs_scripts import mission_client as mc
+from gcs_scripts.status_text import StatusTextJoiner
 
 mavlink = mc.mavlink
 
@@ -32,6 +33,7 @@ class TelemetryView:
         self.latest: dict[str, object] = {}
         self.named: dict[str, float] = {}
         self.status_text = ""
+        self._texts = StatusTextJoiner()
         self.others: set[int] = set()
         self._arrivals: deque[float] = deque()
         self._last_heartbeat = -math.inf
@@ -50,7 +52,7 @@ class TelemetryView:
         if kind == "NAMED_VALUE_FLOAT":
             self.named[msg.name] = msg.value
         elif kind == "STATUSTEXT":
-            self.status_text = msg.text
+            self.status_text = self._texts.feed(msg) or self.status_text
         else:
             self.latest[kind] = msg
         if kind == "HEARTBEAT":

@@ -13,7 +13,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink.service import statustext_message
+from firmware_sim.mavlink.service import statustext_messages
 from slidequad_fc.events import (Event, HomeChanged, MissionCurrentChanged, MissionItemReached, Severity,
                                  StatusText)
 
@@ -29,15 +29,15 @@ class EventMessages:
         self._mission_current = mission_current
         self._home_position = home_position
 
-    def message(self, event: Event, now_us: int):
-        """The message to broadcast for `event`, or None."""
+    def messages(self, event: Event, now_us: int) -> list:
+        """The messages to broadcast for `event` (none for Landed and Disarmed)."""
         match event:
             case StatusText(severity, text):
-                return statustext_message(MAV_SEVERITY[severity], text)
+                return statustext_messages(MAV_SEVERITY[severity], text)
             case MissionItemReached(seq):
-                return mavlink.MAVLink_mission_item_reached_message(seq)
+                return [mavlink.MAVLink_mission_item_reached_message(seq)]
             case MissionCurrentChanged():
-                return self._mission_current()
+                return [self._mission_current()]
             case HomeChanged():
-                return self._home_position(now_us)
-        return None
+                return [self._home_position(now_us)]
+        return []

@@ -75,7 +75,7 @@ from typing import Callable, Hashable
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.extensions import MissionAck, MissionCount, MissionCurrent
-from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_message
+from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_messages
 from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.mission_items import (Check, Mission, MissionItem, MissionStore, check_count,
                                         check_item, coordinate_to_float, coordinates_from_float, legacy_frame)
@@ -356,8 +356,7 @@ class MissionServer(ProtocolServer):
 
     def _on_set_current(self, msg, partner: Partner, target, now_us: int) -> None:
         if not self.set_current(msg.seq):
-            self._send(statustext_message(mavlink.MAV_SEVERITY_WARNING, f"No mission item {msg.seq} to make current"),
-                       BROADCAST)
+            self._warn(f"No mission item {msg.seq} to make current", BROADCAST)
 
     # --- sending -------------------------------------------------------------------------------
 
@@ -367,7 +366,11 @@ class MissionServer(ProtocolServer):
     def _reject(self, partner: Partner, target, mission_type: int, verdict: Check) -> None:
         """End an operation with an error ACK, and say why in a STATUSTEXT for the user's screen."""
         self._ack(partner, target, mission_type, verdict.result)
-        self._send(statustext_message(mavlink.MAV_SEVERITY_WARNING, verdict.reason), target)
+        self._warn(verdict.reason, target)
+
+    def _warn(self, text: str, target) -> None:
+        for message in statustext_messages(mavlink.MAV_SEVERITY_WARNING, text):
+            self._send(message, target)
 
     _HANDLERS = {"MISSION_COUNT": _on_count, "MISSION_ITEM_INT": _on_item, "MISSION_ITEM": _on_item,
                  "MISSION_REQUEST_LIST": _on_request_list, "MISSION_REQUEST_INT": _on_request,

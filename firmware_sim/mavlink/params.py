@@ -54,7 +54,7 @@ from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_message
+from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_messages
 from slidequad_fc.params import ParamError, ParamStore
 
 PARAM_INTERVAL_US = 2_000
@@ -156,7 +156,8 @@ class ParamServer(ProtocolServer):
         if HAS_PARAM_ERROR:
             self._send(mavlink.MAVLink_param_error_message(
                 partner.system_id, partner.component_id, name.encode("ascii", "replace"), index, error), target)
-        self._send(statustext_message(mavlink.MAV_SEVERITY_WARNING, reason), target)
+        for message in statustext_messages(mavlink.MAV_SEVERITY_WARNING, reason):
+            self._send(message, target)
 
     _HANDLERS = {"PARAM_REQUEST_LIST": _on_request_list, "PARAM_REQUEST_READ": _on_request_read,
                  "PARAM_SET": _on_set}

@@ -4,12 +4,15 @@ The link hands a server each decoded message with the peer it came from (`target
 server); the requester's MAVLink ids are read from the message header, which pymavlink's decoder
 fills from the wire, so an answer cannot be addressed differently from the packet it answers.
 
-Every STATUSTEXT the vehicle sends is built by `statustext_message`, so the field's limit is
-enforced in one place.
+Every STATUSTEXT the vehicle sends is built by `statustext_messages`, so the field's limit is
+handled in one place: a text longer than the field goes out in chunks, as MAVLink 2 defines them
+(the same nonzero `id` on each, `chunk_seq` from 0, the last chunk shorter than the field), which
+QGroundControl joins again; a client that does not join them shows each chunk in turn.
 """
 
 from __future__ import annotations
 
+import itertools
 from typing import Callable, Hashable, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -20,10 +23,22 @@ STATUSTEXT_MAX_BYTES = 50  # STATUSTEXT.text: char[50], no terminator needed whe
 Send = Callable[[mavlink.MAVLink_message, Hashable], None]
 
 
-def statustext_message(severity: int, text: str) -> mavlink.MAVLink_statustext_message:
+STATUSTEXT_MAX_CHUNKS = 4  # a longer text is cut at 200 bytes: a status line, not a log
+_chunked_ids = itertools.count(1)  # the id of a chunked text: unique per sender, 0 means "one chunk"
+
+
+def statustext_messages(severity: int, text: str) -> list[mavlink.MAVLink_statustext_message]:
     """STATUSTEXT with MAV_SEVERITY `severity`: `text` in ASCII (anything else becomes "?", one byte
-    per character, so a cut never splits a character), cut to the field's 50 bytes."""
-    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:STATUSTEXT_MAX_BYTES])
+    per character, so a chunk never splits a character), in one message when it fits the field's
+    50 bytes, else in chunks (see the module notes)."""
+    data = text.encode("ascii", "replace")[:STATUSTEXT_MAX_BYTES * STATUSTEXT_MAX_CHUNKS]
+    if len(data) <= STATUSTEXT_MAX_BYTES:
+        return [mavlink.MAVLink_statustext_message(severity, data)]
+    chunked_id = next(_chunked_ids) % 0xFFFF + 1
+    chunks = [data[k:k + STATUSTEXT_MAX_BYTES] for k in range(0, len(data), STATUSTEXT_MAX_BYTES)]
+    if len(chunks[-1]) == STATUSTEXT_MAX_BYTES:
+        chunks.append(b"")  # the text ends at the first chunk with a NUL in it
+    return [mavlink.MAVLink_statustext_message(severity, chunk, chunked_id, seq) for seq, chunk in enumerate(chunks)]
 
 
 class Partner(NamedTuple):

@@ -36,7 +36,7 @@ from firmware_sim.mavlink.mission import MissionServer
 from firmware_sim.mavlink.outbound import OutboundStreams
 from firmware_sim.mavlink.params import ParamServer
 from firmware_sim.mavlink.profiles import Profile
-from firmware_sim.mavlink.service import BROADCAST, statustext_message
+from firmware_sim.mavlink.service import BROADCAST, statustext_messages
 from firmware_sim.mavlink.standard_modes import AVAILABLE_MODES_ID, CURRENT_MODE_ID, StandardModes
 from firmware_sim.mavlink.telemetry import TelemetryBuilder
 from firmware_sim.runtime.scheduler import Task
@@ -109,7 +109,8 @@ class MavlinkVehicle:
 
     def status_text(self, severity: int, text: str, target: Peer | None = BROADCAST) -> None:
         """STATUSTEXT with MAV_SEVERITY `severity` to `target` (BROADCAST: every peer)."""
-        self._send(statustext_message(severity, text), target)
+        for message in statustext_messages(severity, text):
+            self._send(message, target)
 
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:
@@ -178,8 +179,7 @@ class MavlinkVehicle:
         if self._events:
             events, self._events[:] = list(self._events), []
             for event in events:
-                message = self._event_messages.message(event, now_us)
-                if message is not None:
+                for message in self._event_messages.messages(event, now_us):
                     self._send(message, BROADCAST)
         current_mode = self.standard_modes.current_mode_if_changed()
         if current_mode is not None:

@@ -9,6 +9,7 @@ import time
 from conftest import E2E_SPEEDUP, free_port
 
 from gcs_scripts import mission_client as mc
+from gcs_scripts.status_text import StatusTextJoiner
 
 mavlink = mc.mavlink
 BARO = mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -25,7 +26,7 @@ def _arm_replies(master, seconds: float = 1.5) -> tuple[int, list[str]]:
     """Send ARM once; the ACK's result and the STATUSTEXTs seen within `seconds` of wall time."""
     master.mav.command_long_send(master.target_system, master.target_component,
                                  mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-    result, texts = None, []
+    result, texts, joiner = None, [], StatusTextJoiner()
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         msg = master.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True, timeout=0.2)
@@ -33,8 +34,8 @@ def _arm_replies(master, seconds: float = 1.5) -> tuple[int, list[str]]:
             continue
         if msg.get_type() == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             result = msg.result
-        elif msg.get_type() == "STATUSTEXT":
-            texts.append(msg.text)
+        elif msg.get_type() == "STATUSTEXT" and (text := joiner.feed(msg)) is not None:
+            texts.append(text)
     return result, texts
 
 
@@ -60,8 +61,8 @@ def test_a_ground_station_reads_truthful_health_and_estimator_status(sitl_proces
         result, texts = _arm_replies(master)
         assert result == mavlink.MAV_RESULT_DENIED or result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED, result
         assert "Preflight Fail: No valid data from Baro 0" in texts, texts
-        # (51 characters: the link cuts STATUSTEXT at its 50)
-        assert "Arming denied: Resolve system health failures first"[:50] in texts, texts
+        # (51 characters: two chunks, joined again)
+        assert "Arming denied: Resolve system health failures first" in texts, texts
         # WHEN it is cleared THEN the vehicle is healthy again
         _set(master, "SIM_BARO_FAIL", 0.0)
         mc.recv(master, "SYS_STATUS", 30.0, lambda m: m.onboard_control_sensors_health & (BARO | PREARM)

@@ -673,8 +673,9 @@ def test_a_bad_item_ends_the_upload_with_its_code_and_keeps_the_old_plan(case):
         if answers[0].get_type() != "MISSION_REQUEST_INT":
             break
         gcs.send(item_int_message(plan[answers[0].seq]))
-    # THEN the ACK carries the specific code, a STATUSTEXT says why, and the old plan is intact
-    assert [m.get_type() for m in answers] == ["MISSION_ACK", "STATUSTEXT"]
+    # THEN the ACK carries the specific code, a STATUSTEXT says why (in chunks if long), and the old plan is intact
+    assert answers[0].get_type() == "MISSION_ACK" and {m.get_type() for m in answers[1:]} == {"STATUSTEXT"}
+    assert [m.chunk_seq for m in answers[1:]] == list(range(len(answers) - 1))
     assert answers[0].type == expected and addressed_to(gcs, answers[0])
     assert bench.store.mission() is old
     # AND the transfer is over: no re-request follows, a further item is an error
