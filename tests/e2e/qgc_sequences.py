@@ -36,6 +36,7 @@ import time
 from abc import ABC, abstractmethod
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -110,6 +111,12 @@ class Change:
     value: int
 
 
+class Ack(NamedTuple):
+    command: int
+    result: int
+    sim_s: float
+
+
 @dataclass
 class Record:
     """Everything seen from the vehicle, in order, for the tests to read after (or during) an action."""
@@ -119,7 +126,7 @@ class Record:
     armed: list[Change] = field(default_factory=list)          # 0/1, as it changed
     landed: list[Change] = field(default_factory=list)         # EXTENDED_SYS_STATE landed_state, as it changed
     reached: list[Change] = field(default_factory=list)        # MISSION_ITEM_REACHED seq (repeats folded)
-    acks: list[tuple[int, int]] = field(default_factory=list)  # every COMMAND_ACK: (command, result)
+    acks: list[Ack] = field(default_factory=list)               # every COMMAND_ACK, in or not in the queue
     texts: list[str] = field(default_factory=list)
 
 
@@ -206,7 +213,7 @@ class Qgc(ABC):
                                                 f"ground speed {p.ground_speed_m_s:.2f} m/s"
         return (f"t={self.sim_s:.1f} s, mode {self.custom_mode:#x}, armed {self.armed}, landed state "
                 f"{self.landed_state}, {where}, mission current {self.mission_current}, "
-                f"acks {self.record.acks[-6:]}, texts {self.record.texts[-6:]}")
+                f"acks {[(a.command, a.result) for a in self.record.acks[-6:]]}, texts {self.record.texts[-6:]}")
 
     @property
     def custom_mode(self) -> int:
@@ -267,7 +274,7 @@ class Qgc(ABC):
         elif kind == "STATUSTEXT":
             record.texts.append(msg.text)
         elif kind == "COMMAND_ACK":
-            record.acks.append((msg.command, msg.result))
+            record.acks.append(Ack(msg.command, msg.result, self.sim_s))
             self._on_ack(msg)
         elif kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
             if msg.target_system in (0, QGC_SYSTEM_ID):

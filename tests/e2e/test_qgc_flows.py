@@ -9,15 +9,23 @@ armed, EXTENDED_SYS_STATE landed state, GLOBAL_POSITION_INT altitudes and positi
 results, MISSION_ITEM_REACHED. Durations are the vehicle's (time_boot_ms), never the wall clock's;
 the waits are bounded on the wall clock, as QGC's are.
 
+The last test checks the driver itself against a silent fake autopilot: only QGC's four retried
+commands go out again (confirmation counting up), the rest once, then NO_RESPONSE.
+
 Tolerances: the figures measured over runs of this file, about doubled (the constants below say
 which figure each comes from); every test prints what it measured (pytest -rP).
 """
 
 from __future__ import annotations
 
+import threading
+import time
+
 import pytest
-from qgc_sequences import (ARDUCOPTER_MODES, NAN, PX4_MODES, ArduCopterFlyView, Px4FlyView, Qgc, QgcError,
-                           distance_m, mavlink, mission_item, offset)  # first: it makes pymavlink speak MAVLink 2
+from qgc_sequences import (ACK_TIMEOUT_S, ARDUCOPTER_MODES, LOCAL_REFUSAL, NAN, NO_RESPONSE, PX4_MODES,
+                           ArduCopterFlyView, Px4FlyView, Qgc, QgcError, distance_m, mavlink, mission_item,
+                           offset)  # first: it makes pymavlink speak MAVLink 2
+from pymavlink import mavutil
 
 from conftest import free_port
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -42,6 +50,11 @@ ARRIVAL_TOL_M = 0.3      # horizontal distance from a go-to target once stopped 
 TOUCHDOWN_TOL_M = 0.3    # horizontal distance of a landing from where it was meant to be (0.17)
 SPEED_TOL_M_S = 0.1      # cruise ground speed about the speed set, mid-leg (0.06)
 RETURN_ALT_TOL_M = 0.2   # the return's highest point about RTL_RETURN_ALT (0.05)
+BRAKING_SLACK_M = 0.5    # a stop's overshoot beyond its braking distance at half the deceleration
+POSITION_PERIOD_S = 0.2  # GLOBAL_POSITION_INT at 5 Hz of vehicle time (PX4's GCS link rate)
+FAR_M = 40.0             # go-to targets and waypoints this far are never reached before the test's command
+MPC_ACC_HOR_M_S2 = 3.0   # PX4's default horizontal acceleration (the vehicle's too)
+BRAKE_DECEL_M_S2 = 7.5   # ArduCopter BRAKE's stopping deceleration
 
 
 # ----------------------------------------------------------------------------------- the shared vehicles
@@ -187,6 +200,22 @@ def reached_speed(qgc: Qgc, speed_m_s: float, what: str) -> None:
     qgc.wait(lambda: qgc.position.ground_speed_m_s > speed_m_s, FLIGHT_S, what)
 
 
+def braking_bound_m(speed_m_s: float, deceleration_m_s2: float) -> float:
+    """The longest stop allowed from `speed_m_s` (the last position before the command was answered):
+    at half the deceleration, plus the way flown until the next position, plus BRAKING_SLACK_M."""
+    return speed_m_s ** 2 / deceleration_m_s2 + speed_m_s * POSITION_PERIOD_S + BRAKING_SLACK_M
+
+
+def sample_at(qgc: Qgc, sim_s: float):
+    """The last position at or before the vehicle's time `sim_s`."""
+    return [s for s in qgc.record.samples if s.sim_s <= sim_s][-1]
+
+
+def answered_s(qgc: Qgc, command: int) -> float:
+    """The vehicle's time of the last COMMAND_ACK for `command`."""
+    return [ack for ack in qgc.record.acks if ack.command == command][-1].sim_s
+
+
 def figures(**measured: float) -> None:
     """Print what a test measured (pytest -rP shows it): the tolerances come from these."""
     print(" ".join(f"{name}={value:.3f}" for name, value in measured.items()))
@@ -287,30 +316,31 @@ def test_px4_return_climbs_flies_home_and_lands(px4):
 
 
 def test_px4_hold_stops_a_go_to_short_of_its_target(px4):
-    # GIVEN the vehicle cruising towards a go-to point 20 m north
+    # GIVEN the vehicle cruising towards a go-to point far north
     px4_airborne(px4)
-    target = offset(*where(px4), 20.0, 0.0)
+    target = offset(*where(px4), FAR_M, 0.0)
     assert px4.go_to_location(*target) == ACCEPTED, px4.describe()
     reached_speed(px4, 3.0, "cruising to the go-to point")
-    at_hold = where(px4)
     # WHEN QGC's Hold: DO_REPOSITION -1, 1, 0, NaN x4
     assert px4.hold() == ACCEPTED, px4.describe()
+    at_hold = sample_at(px4, answered_s(px4, mavlink.MAV_CMD_DO_REPOSITION))
     settle(px4, "stopped after Hold")
     hold = hover_samples(px4)
-    # THEN it braked to a stop on the way (braking distance of ~5 m/s at MPC_ACC_HOR) and holds there, in Hold
+    # THEN it braked to a stop on the way, within the braking distance of its speed then, and holds there in Hold
     assert px4.custom_mode == PX4_MODES["Hold"]
     stop = where(px4)
-    figures(braking_m=distance_m(stop, at_hold), short_of_target_m=distance_m(stop, target),
-            drift_m=max_drift_m(hold, stop))
+    braking_m = distance_m(stop, (at_hold.lat_deg, at_hold.lon_deg))
+    figures(speed_at_hold_m_s=at_hold.ground_speed_m_s, braking_m=braking_m,
+            short_of_target_m=distance_m(stop, target), drift_m=max_drift_m(hold, stop))
     assert distance_m(stop, target) > 5.0, distance_m(stop, target)
-    assert distance_m(stop, at_hold) < 6.0, distance_m(stop, at_hold)
+    assert braking_m < braking_bound_m(at_hold.ground_speed_m_s, MPC_ACC_HOR_M_S2), braking_m
     assert max_drift_m(hold, stop) < HOLD_DRIFT_M
 
 
 def test_px4_pause_stops_then_changes_altitude(px4):
-    # GIVEN the vehicle cruising towards a go-to point 20 m north
+    # GIVEN the vehicle cruising towards a go-to point far north
     px4_airborne(px4)
-    target = offset(*where(px4), 20.0, 0.0)
+    target = offset(*where(px4), FAR_M, 0.0)
     assert px4.go_to_location(*target) == ACCEPTED, px4.describe()
     reached_speed(px4, 3.0, "cruising to the go-to point")
     relative_before_m = px4.position.relative_m
@@ -399,7 +429,7 @@ def test_px4_mission_start_flies_the_plan_and_reports_each_item(px4):
 
 def test_px4_set_waypoint_jumps_the_mission_ahead(px4):
     # GIVEN a mission flying to its first waypoint
-    items, points = px4_plan(px4, [(8.0, 0.0, TAKEOFF_M), (8.0, 8.0, TAKEOFF_M), (0.0, 8.0, TAKEOFF_M)])
+    items, points = px4_plan(px4, [(FAR_M, 0.0, TAKEOFF_M), (FAR_M, 8.0, TAKEOFF_M), (0.0, 8.0, TAKEOFF_M)])
     assert px4.upload_mission(items) == mavlink.MAV_MISSION_ACCEPTED
     mark = px4.mark()
     assert px4.start_mission() == (True, True), px4.describe()
@@ -414,14 +444,14 @@ def test_px4_set_waypoint_jumps_the_mission_ahead(px4):
     flown = px4.since(mark, "samples")
     figures(skipped_closest_m=closest_m(flown, points[1]), target_closest_m=closest_m(flown, points[2]),
             touchdown_offset_m=distance_m(where(px4), points[2]))
-    assert closest_m(flown, points[1]) > 3.0
+    assert closest_m(flown, points[1]) > 8.0
     assert closest_m(flown, points[2]) < ACCEPTANCE_M
     assert distance_m(where(px4), points[2]) < TOUCHDOWN_TOL_M
 
 
 def test_px4_pause_mid_mission_then_continue_resumes_the_item(px4):
-    # GIVEN a mission cruising to its waypoint 12 m north
-    items, points = px4_plan(px4, [(12.0, 0.0, TAKEOFF_M)])
+    # GIVEN a mission cruising to its waypoint 20 m north
+    items, points = px4_plan(px4, [(20.0, 0.0, TAKEOFF_M)])
     assert px4.upload_mission(items) == mavlink.MAV_MISSION_ACCEPTED
     mark = px4.mark()
     assert px4.start_mission() == (True, True), px4.describe()
@@ -454,23 +484,23 @@ def _leg_speeds(samples, start: tuple[float, float], end: tuple[float, float]) -
 
 
 def test_px4_change_speed_during_a_mission_sets_the_ground_speed(px4):
-    # GIVEN a mission out 12 m north and back, flown at the default cruise speed (MPC_XY_CRUISE, 5 m/s)
-    items, points = px4_plan(px4, [(12.0, 0.0, TAKEOFF_M), (0.0, 0.0, TAKEOFF_M)])
+    # GIVEN a mission out 20 m north and back, cruising out at the default speed (MPC_XY_CRUISE, 5 m/s)
+    items, points = px4_plan(px4, [(20.0, 0.0, TAKEOFF_M), (0.0, 0.0, TAKEOFF_M)])
     assert px4.upload_mission(items) == mavlink.MAV_MISSION_ACCEPTED
     mark = px4.mark()
     assert px4.start_mission() == (True, True), px4.describe()
-    px4.wait(lambda: 1 in values(px4.since(mark, "reached")), FLIGHT_S, "the first waypoint reached")
+    reached_speed(px4, 4.0, "cruising out")
     out = px4.since(mark, "samples")
-    # WHEN QGC's Change speed to 2 m/s: DO_CHANGE_SPEED 1 (ground), 2, -1, 0
+    # WHEN QGC's Change speed to 2 m/s on the way out: DO_CHANGE_SPEED 1 (ground), 2, -1, 0
     assert px4.change_speed(2.0) == ACCEPTED, px4.describe()
+    px4.wait(lambda: 1 in values(px4.since(mark, "reached")), FLIGHT_S, "the far waypoint reached")
     back_mark = px4.mark()
     wait_landed_disarmed(px4, "the mission flown, landed and disarmed")
     back = px4.since(back_mark, "samples")
-    # THEN the way out cruised at ~5 m/s and the way back at 2 m/s
-    outward, homeward = _leg_speeds(out, home(px4), points[0]), _leg_speeds(back, points[0], points[1])
-    figures(outward_min_m_s=min(outward, default=NAN), homeward_min_m_s=min(homeward, default=NAN),
+    # THEN it flew back, mid-leg, at 2 m/s
+    homeward = _leg_speeds(back, points[0], points[1])
+    figures(outward_max_m_s=max(s.ground_speed_m_s for s in out), homeward_min_m_s=min(homeward, default=NAN),
             homeward_max_m_s=max(homeward, default=NAN))
-    assert outward and min(outward) > 3.5, outward  # 4.2-4.5 measured
     assert homeward and all(abs(v - 2.0) < SPEED_TOL_M_S for v in homeward), homeward
 
 
@@ -548,17 +578,21 @@ def test_ardupilot_loiter_holds_position_and_altitude(copter):
 
 def test_ardupilot_brake_stops_a_go_to(copter):
     copter_airborne(copter)
-    target = offset(*where(copter), 20.0, 0.0)
+    target = offset(*where(copter), FAR_M, 0.0)
     assert copter.go_to_location(*target) == ACCEPTED, copter.describe()
     reached_speed(copter, 3.0, "cruising to the go-to point")
     # WHEN QGC's Pause on ArduCopter: DO_SET_MODE 1, 17 (Brake)
     assert copter.set_mode("Brake"), copter.describe()
+    at_brake = sample_at(copter, answered_s(copter, mavlink.MAV_CMD_DO_SET_MODE))
     settle(copter, "stopped by Brake")
     hold = hover_samples(copter)
-    # THEN it stopped short of the target and holds there, in Brake
-    figures(short_of_target_m=distance_m(where(copter), target), drift_m=max_drift_m(hold, where(copter)))
+    # THEN it stopped short of the target, within the braking distance of its speed then, and holds, in Brake
     assert copter.custom_mode == ARDUCOPTER_MODES["Brake"]
+    braking_m = distance_m(where(copter), (at_brake.lat_deg, at_brake.lon_deg))
+    figures(speed_at_brake_m_s=at_brake.ground_speed_m_s, braking_m=braking_m,
+            short_of_target_m=distance_m(where(copter), target), drift_m=max_drift_m(hold, where(copter)))
     assert distance_m(where(copter), target) > 5.0
+    assert braking_m < braking_bound_m(at_brake.ground_speed_m_s, BRAKE_DECEL_M_S2), braking_m
     assert max_drift_m(hold, where(copter)) < HOLD_DRIFT_M
 
 
@@ -583,3 +617,65 @@ def test_ardupilot_auto_mission_from_the_ground(copter):
             touchdown_offset_m=distance_m(where(copter), points[1]))
     assert all(closest_m(flown, point) < ACCEPTANCE_M for point in points)
     assert distance_m(where(copter), points[1]) < TOUCHDOWN_TOL_M
+
+
+
+# ----------------------------------------------------------------------------------- the driver itself
+class SilentAutopilot:
+    """A PX4 heartbeat on a loopback port that drops the first REQUEST_MESSAGE and never answers an
+    ARM, noting every COMMAND_LONG as (command, confirmation): what QGC's queue does with silence."""
+
+    def __init__(self, port: int):
+        self.link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+        self.commands: list[tuple[int, int]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        next_beat_s = 0.0
+        while not self._stop.is_set():
+            if time.monotonic() >= next_beat_s:  # reaches QGC once its first heartbeat gave the address
+                self.link.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                             mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MODES["Hold"],
+                                             mavlink.MAV_STATE_STANDBY)
+                next_beat_s = time.monotonic() + 0.2
+            msg = self.link.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.05)
+            if msg is None:
+                continue
+            self.commands.append((msg.command, msg.confirmation))
+            if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE and msg.confirmation > 0:
+                self.link.mav.command_ack_send(msg.command, ACCEPTED, 0, 0, msg.get_srcSystem(),
+                                               msg.get_srcComponent())
+                self.link.mav.autopilot_version_send(mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT, 0, 0, 0, 0,
+                                                     [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.link.close()
+
+
+def test_qgc_driver_retries_only_what_qgc_retries_and_gives_up_after_its_timeout():
+    # GIVEN an autopilot that drops the first REQUEST_MESSAGE and never answers an ARM
+    autopilot = SilentAutopilot(port := free_port())
+    qgc = None
+    try:
+        # WHEN QGC connects (REQUEST_MESSAGE AUTOPILOT_VERSION, one of the four retried commands)
+        qgc = Px4FlyView(f"udpout:127.0.0.1:{port}")
+        # THEN it was sent again after the ACK timeout, confirmation 1 the second time
+        requests = [c for c in autopilot.commands if c[0] == mavlink.MAV_CMD_REQUEST_MESSAGE]
+        assert requests == [(mavlink.MAV_CMD_REQUEST_MESSAGE, 0), (mavlink.MAV_CMD_REQUEST_MESSAGE, 1)]
+        # WHEN it arms, twice while the first ARM is unanswered
+        arm = qgc.send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        again = qgc.send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        # THEN the second is refused locally, the first ends without a response, and ARM went out once
+        assert again.result == LOCAL_REFUSAL
+        assert qgc.result_of(arm) == NO_RESPONSE
+        qgc.pump(ACK_TIMEOUT_S)
+        assert [c for c in autopilot.commands if c[0] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM] == \
+            [(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)]
+    finally:
+        if qgc is not None:
+            qgc.close()
+        autopilot.close()
