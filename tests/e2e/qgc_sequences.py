@@ -57,6 +57,7 @@ MODE_TRIES, MODE_POLLS = 3, 13          # _setFlightModeAndValidate
 ARM_POLLS = 15                          # _armVehicleAndValidate
 POLL_S = 0.1
 PLAN_ACK_TIMEOUT_S, PLAN_MAX_TRIES = 1.5, 5  # PlanManager::_ackTimeoutMilliseconds, _maxRetryCount
+PLAN_POLL_S = 0.01                      # how often the upload looks for the vehicle's next request (QGC: at once)
 GCS_HEARTBEAT_S = 1.0
 QGC_SYSTEM_ID, QGC_COMPONENT_ID = 255, mavlink.MAV_COMP_ID_MISSIONPLANNER
 AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -148,7 +149,6 @@ class Qgc(ABC):
         self.heartbeat = None
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.position: Sample | None = None
-        self.local_ned_m: tuple[float, float, float] | None = None
         self.home_amsl_m: float | None = None
         self.home_lat_lon: tuple[float, float] | None = None
         self.mission_current = -1
@@ -259,8 +259,6 @@ class Qgc(ABC):
             self.position = Sample(self.sim_s, msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0,
                                    msg.relative_alt / 1000.0, math.hypot(msg.vx, msg.vy) / 100.0, -msg.vz / 100.0)
             record.samples.append(self.position)
-        elif kind == "LOCAL_POSITION_NED":
-            self.local_ned_m = (msg.x, msg.y, msg.z)
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
             _changed(record.landed, self.sim_s, msg.landed_state)
@@ -354,9 +352,10 @@ class Qgc(ABC):
         self.send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         return self._poll(lambda: self.armed, ARM_POLLS)
 
-    def _poll(self, condition, polls: int) -> bool:
+    def _poll(self, condition, polls: int, interval_s: float = POLL_S) -> bool:
+        """QGC's validation loops: `polls` times, wait `interval_s`, then look."""
         for _ in range(polls):
-            self.pump(POLL_S)
+            self.pump(interval_s)
             if condition():
                 return True
         return False
@@ -391,15 +390,16 @@ class Qgc(ABC):
         """PlanManager's upload; returns the MISSION_ACK type."""
         self._mission_replies.clear()
         holder = _Target(self.target_system)
+        polls = round(PLAN_ACK_TIMEOUT_S / PLAN_POLL_S)
         for _ in range(PLAN_MAX_TRIES):
             self.master.mav.mission_count_send(self.target_system, AUTOPILOT_COMPONENT, len(items),
                                                mavlink.MAV_MISSION_TYPE_MISSION)
-            if self._poll(lambda: self._mission_replies, int(PLAN_ACK_TIMEOUT_S / POLL_S)):
+            if self._poll(lambda: self._mission_replies, polls, PLAN_POLL_S):
                 break
         else:
             raise QgcError(f"no MISSION_REQUEST after {PLAN_MAX_TRIES} MISSION_COUNTs")
         while True:
-            if not self._poll(lambda: self._mission_replies, int(PLAN_ACK_TIMEOUT_S / POLL_S)):
+            if not self._poll(lambda: self._mission_replies, polls, PLAN_POLL_S):
                 raise QgcError("mission upload: the vehicle went quiet")
             reply = self._mission_replies.pop(0)
             if reply.get_type() == "MISSION_ACK":
@@ -506,9 +506,10 @@ class ArduCopterFlyView(Qgc):
     def set_mode(self, name: str) -> bool:
         return self.set_flight_mode_and_validate(ARDUCOPTER_MODES[name])
 
-    def takeoff(self, relative_alt_m: float) -> int | None:
-        """Takeoff: Guided validated, arm validated, then NAV_TAKEOFF 0 x6, p7 = altitude above home.
-        Returns its result (None: not sent, the mode or the arming failed)."""
+    def takeoff(self, relative_alt_m: float) -> int:
+        """Takeoff: Guided validated, arm validated, then NAV_TAKEOFF 0 x6, p7 = altitude above home
+        (QGC's max(slider, PILOT_TKOFF_ALT): the caller's slider is taken as the larger). Returns its
+        result; a failed mode change or arming raises, with QGC's message."""
         if not self.set_mode("Guided"):
             raise QgcError("Unable to takeoff: Vehicle failed to change to Guided mode.")
         if not self.arm_vehicle_and_validate():
