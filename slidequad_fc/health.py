@@ -13,7 +13,9 @@ The rules, as PX4 applies them:
 - GPS: a receiver that is silent or has less than a 3-D fix: "GPS fix too low".
 - the estimator, while disarmed: an innovation test ratio (as ESTIMATOR_STATUS reports it) above
   PREFLIGHT_TEST_RATIO fails the first of PX4's chain heading, horizontal velocity, vertical
-  velocity, horizontal position, height (EKF2's kMinTestRatioPreflight; NaN, not measured, passes).
+  velocity, horizontal position, height (EKF2's kMinTestRatioPreflight). A ratio that is NaN (no
+  measurement fused in the last second) fails too, told as not yet fused: right after boot the
+  sensors deliver before the filter uses them, and "ready to arm" must mean the estimate is aided.
   An invalid attitude or position makes its component fail (SYS_STATUS) without a text of its own:
   the commander refuses arming on those with its own reason.
 """
@@ -40,12 +42,13 @@ SENSOR_TEXTS = {
 }
 GPS_TEXT = "GPS fix too low"
 # the estimator's preflight innovation checks, in PX4's order: only the first failing one is told
+# (field, text when past the ratio, text when not measured)
 INNOVATION_CHECKS = (
-    ("mag_ratio", "heading estimate not stable"),
-    ("vel_horiz_ratio", "horizontal velocity unstable"),
-    ("vel_vert_ratio", "vertical velocity unstable"),
-    ("pos_horiz_ratio", "horizontal position unstable"),
-    ("pos_vert_ratio", "height estimate not stable"),
+    ("mag_ratio", "heading estimate not stable", "heading not fused yet"),
+    ("vel_horiz_ratio", "horizontal velocity unstable", "horizontal velocity not fused yet"),
+    ("vel_vert_ratio", "vertical velocity unstable", "vertical velocity not fused yet"),
+    ("pos_horiz_ratio", "horizontal position unstable", "horizontal position not fused yet"),
+    ("pos_vert_ratio", "height estimate not stable", "height not fused yet"),
 )
 
 
@@ -79,11 +82,11 @@ def assess(now_us: int, data_us: Mapping[HealthComponent, int | None], gps_fix_t
         if not estimator.position_valid:
             failing |= bit(HealthComponent.POSITION_ESTIMATE)
         if not armed:
-            for field, text in INNOVATION_CHECKS:
+            for field, unstable, unmeasured in INNOVATION_CHECKS:
                 ratio = getattr(estimator, field)
-                if not math.isnan(ratio) and ratio > PREFLIGHT_TEST_RATIO:
+                if math.isnan(ratio) or ratio > PREFLIGHT_TEST_RATIO:
                     failing |= bit(HealthComponent.POSITION_ESTIMATE)
-                    failures.append(PREFIX + text)
+                    failures.append(PREFIX + (unmeasured if math.isnan(ratio) else unstable))
                     break
     else:
         failing |= bit(HealthComponent.ATTITUDE_ESTIMATE) | bit(HealthComponent.POSITION_ESTIMATE)

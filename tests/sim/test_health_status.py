@@ -194,8 +194,11 @@ def test_a_sensor_dead_from_boot_is_missing_enabled_and_unhealthy(param, bit, te
 
 
 # ----------------------------------------------------------------------------- the checks alone
+HEALTHY_RATIOS = dict(vel_horiz_ratio=0.1, vel_vert_ratio=0.1, pos_horiz_ratio=0.1, pos_vert_ratio=0.1, mag_ratio=0.1)
+
+
 def _status(**fields) -> EstimatorStatus:
-    return EstimatorStatus(0, True, True, True, True, True, True, **fields)
+    return EstimatorStatus(0, True, True, True, True, True, True, **(HEALTHY_RATIOS | fields))
 
 
 def _all_fresh(now_us: int) -> dict:
@@ -217,12 +220,21 @@ def test_checks_tell_missing_from_silent_and_need_a_3d_fix():
         health.bit(HealthComponent.GPS)
 
 
-def test_innovation_checks_apply_disarmed_only_first_in_px4_order_and_skip_unmeasured():
+def test_innovation_checks_apply_disarmed_only_first_in_px4_order_and_an_unmeasured_one_fails():
     now = 1_000_000
     data = _all_fresh(now)
-    status = _status(vel_horiz_ratio=0.6, pos_vert_ratio=0.9, mag_ratio=math.nan)
+    status = _status(vel_horiz_ratio=0.6, pos_vert_ratio=0.9)
     report = health.assess(now, data, 3, status, armed=False)
     assert report.arming_failures == ("Preflight Fail: horizontal velocity unstable",)
     assert report.failing == health.bit(HealthComponent.POSITION_ESTIMATE)
     assert health.assess(now, data, 3, status, armed=True).failing == 0
     assert health.assess(now, data, 3, _status(mag_ratio=0.5), armed=False).arming_failures == ()
+
+
+def test_a_vehicle_whose_filter_has_not_fused_a_source_yet_is_not_ready_to_arm():
+    # GIVEN every sensor delivering, but no GPS position fused in the last second (just after boot)
+    now = 1_000_000
+    report = health.assess(now, _all_fresh(now), 3, _status(pos_horiz_ratio=math.nan), armed=False)
+    # THEN arming is blocked, told as not yet fused rather than as unstable
+    assert report.arming_failures == ("Preflight Fail: horizontal position not fused yet",)
+    assert report.failing == health.bit(HealthComponent.POSITION_ESTIMATE)
