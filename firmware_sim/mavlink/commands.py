@@ -55,7 +55,8 @@ class CommandHandler:
     `streams_for(peer)`: the stream table of the peer's endpoint; `message_for_request(msg_id,
     now_us, params)`: what REQUEST_MESSAGE sends (params: its param2 on; None: unsupported);
     `set_current_item(seq)`: the mission server's set-current (False: no such item);
-    `standard_mode_state(standard_mode)`: the state DO_SET_STANDARD_MODE enters (None: no such mode).
+    `standard_mode_state(standard_mode)`: the state DO_SET_STANDARD_MODE enters (None: no such mode);
+    `preflight_failures(now_us)`: what would block arming now, in the texts arming refuses with.
     """
 
     MESSAGE_TYPES = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "REQUEST_DATA_STREAM")
@@ -64,7 +65,8 @@ class CommandHandler:
                  disarm: Arming, profile: Profile, positions: CommandPositions,
                  streams_for: Callable[[Hashable], StreamTable], message_for_request: Callable[..., object],
                  status_text: StatusTextSender, set_current_item: Callable[[int], bool],
-                 standard_mode_state: Callable[[int], NavState | None]):
+                 standard_mode_state: Callable[[int], NavState | None],
+                 preflight_failures: Callable[[int], tuple[str, ...]]):
         self.system_id, self.component_id = system_id, component_id
         self._send = send
         self._commander = commander
@@ -76,6 +78,7 @@ class CommandHandler:
         self._status_text = status_text
         self._set_current_item = set_current_item
         self._standard_mode_state = standard_mode_state
+        self._preflight_failures = preflight_failures
 
     # ------------------------------------------------------------------ entry
     def handle(self, msg, target, now_us: int) -> None:
@@ -137,6 +140,16 @@ class CommandHandler:
 
     def _request_autopilot_capabilities(self, p, frame, is_int, target, now_us):
         return self._request_message([mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION], frame, is_int, target, now_us)
+
+    def _run_prearm_checks(self, p, frame, is_int, target, now_us):
+        """QGC's "check now": ACCEPTED, then each failing check's text, as PX4's forced health report
+        sends them (nothing when the vehicle is ready to arm)."""
+        failures = self._preflight_failures(now_us)
+
+        def report() -> None:
+            for text in failures:
+                self._status_text(mavlink.MAV_SEVERITY_CRITICAL, text, target)
+        return mavlink.MAV_RESULT_ACCEPTED, report
 
     def _request_protocol_version(self, p, frame, is_int, target, now_us):
         return self._request_message([ProtocolVersion.id], frame, is_int, target, now_us)
@@ -357,6 +370,7 @@ class CommandHandler:
         mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
         mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
         mavlink.MAV_CMD_COMPONENT_ARM_DISARM: _arm_disarm,
+        mavlink.MAV_CMD_RUN_PREARM_CHECKS: _run_prearm_checks,
         mavlink.MAV_CMD_DO_SET_MODE: _do_set_mode,
         mavlink.MAV_CMD_DO_SET_STANDARD_MODE: _do_set_standard_mode,
         mavlink.MAV_CMD_NAV_TAKEOFF: _takeoff,

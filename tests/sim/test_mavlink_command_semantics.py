@@ -317,3 +317,19 @@ def test_ardupilot_armed_without_a_position_refuses_the_position_modes_in_its_wo
     replies = set_mode(vehicle, 9, seconds=0.1)
     assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_ACCEPTED
     assert vehicle.sitl.firmware.commander.nav_state is NavState.LAND
+
+
+@px4(SIM_BARO_FAIL=1.0)
+def test_run_prearm_checks_says_what_blocks_arming_and_nothing_when_ready(vehicle):
+    # GIVEN a vehicle whose barometer has failed
+    vehicle.run(ALIGN_S)
+    # WHEN QGC asks for the pre-arm checks THEN they are ACCEPTED and each failure is told, as arming would
+    replies = vehicle.command(mavlink.MAV_CMD_RUN_PREARM_CHECKS, seconds=0.5)
+    assert result(replies, mavlink.MAV_CMD_RUN_PREARM_CHECKS) == mavlink.MAV_RESULT_ACCEPTED
+    assert "Preflight Fail: barometer 0 missing" in texts(replies)
+    # WHEN the fault is cleared and the filter has the baro again THEN the same request says nothing
+    vehicle.sitl.firmware.store.set("SIM_BARO_FAIL", 0.0)
+    vehicle.run(3.0)
+    replies = vehicle.command(mavlink.MAV_CMD_RUN_PREARM_CHECKS, seconds=0.5)
+    assert result(replies, mavlink.MAV_CMD_RUN_PREARM_CHECKS) == mavlink.MAV_RESULT_ACCEPTED
+    assert texts(replies) == []
