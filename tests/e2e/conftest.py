@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import socket
 import subprocess
@@ -70,32 +71,36 @@ class SitlProcess:
         return self.output
 
 
-@pytest.fixture
-def sitl_process(tmp_path):
-    """Start `slidequad-sitl` with extra args: `start(args) -> SitlProcess`, serving; stopped afterwards."""
+def _process_starter(new_state_dir):
+    """`start(args, state_dir=None) -> SitlProcess`, serving, and `stop_all()`; `new_state_dir()` gives
+    the state directory of a start that names none."""
     started = []
 
     def start(args: list[str], state_dir: Path | None = None) -> SitlProcess:
-        process = SitlProcess(args, state_dir or tmp_path / f"state{len(started)}")
+        process = SitlProcess(args, state_dir or new_state_dir())
         started.append(process)
         process.wait_until_serving()
         return process
+
+    def stop_all() -> None:
+        for process in started:
+            process.stop()
+    return start, stop_all
+
+
+@pytest.fixture
+def sitl_process(tmp_path):
+    """Start `slidequad-sitl` with extra args: `start(args) -> SitlProcess`, serving; stopped afterwards."""
+    numbers = itertools.count()
+    start, stop_all = _process_starter(lambda: tmp_path / f"state{next(numbers)}")
     yield start
-    for process in started:
-        process.stop()
+    stop_all()
 
 
 @pytest.fixture(scope="module")
 def module_sitl_process(tmp_path_factory):
     """`sitl_process` for a vehicle a whole module shares (tests that reset its state between them):
     `start(args) -> SitlProcess`; every process started is stopped after the module's last test."""
-    started = []
-
-    def start(args: list[str]) -> SitlProcess:
-        process = SitlProcess(args, tmp_path_factory.mktemp("state"))
-        started.append(process)
-        process.wait_until_serving()
-        return process
+    start, stop_all = _process_starter(lambda: tmp_path_factory.mktemp("state"))
     yield start
-    for process in started:
-        process.stop()
+    stop_all()

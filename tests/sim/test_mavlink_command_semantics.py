@@ -10,18 +10,13 @@ failed: <reason>", "No such mode"), LOITER and BRAKE. The emulator runs in locks
 
 from __future__ import annotations
 
-import functools
 import math
 
 import pytest
 
-from firmware_sim import sitl as sitl_module
-from firmware_sim.mavlink.vehicle import MavlinkVehicle
-from firmware_sim.runtime.clock import FakeClock
-from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.commander import NavState
 from slidequad_fc.mission_items import MissionItem
-from test_mavlink_vehicle import Gcs, acks, free_udp_port, mavlink, of_type
+from test_mavlink_vehicle import Gcs, acks, connected_gcs, mavlink, of_type
 
 HOME_AMSL_M = 488.0
 PX4_TAKEOFF, PX4_HOLD, PX4_MISSION, PX4_RTL, PX4_LAND = ((sub << 24) | (4 << 16) for sub in (2, 3, 4, 5, 6))
@@ -34,18 +29,7 @@ NAN = math.nan
 def vehicle(monkeypatch, request):
     """A Gcs on a lockstep vehicle; `request.param`: (profile, parameter overrides)."""
     profile, params = getattr(request, "param", ("px4", {}))
-    port = free_udp_port()
-    wall = FakeClock()
-    monkeypatch.setattr(sitl_module, "MavlinkVehicle",
-                        functools.partial(MavlinkVehicle, housekeeping_clock_us=wall.now_us))
-    sitl = Sitl(SitlConfig(timing="lockstep", seed=1, params=params,
-                           link=LinkConfig(profile=profile, default_links=False, listen=(("127.0.0.1", port),))))
-    client = Gcs(sitl, port, wall)
-    client.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-    client.run(0.1)
-    yield client
-    client.close()
-    sitl.close()
+    yield from connected_gcs(monkeypatch, profile, params)
 
 
 def ardupilot(**params):

@@ -64,19 +64,26 @@ class Gcs:
         self.conn.close()
 
 
-@pytest.fixture
-def gcs(monkeypatch):
+def connected_gcs(monkeypatch, profile: str = "px4", params=None):
+    """A Gcs on a lockstep vehicle (seed 1, one listening link, housekeeping on a fake wall clock)
+    that has already heard the GCS's heartbeat; a generator: the vehicle is closed after its yield."""
     port = free_udp_port()
     wall = FakeClock()
     monkeypatch.setattr(sitl_module, "MavlinkVehicle",
                         functools.partial(MavlinkVehicle, housekeeping_clock_us=wall.now_us))
-    sitl = Sitl(SitlConfig(timing="lockstep", seed=1, link=LinkConfig(default_links=False, listen=(("127.0.0.1", port),))))
+    sitl = Sitl(SitlConfig(timing="lockstep", seed=1, params=params or {},
+                           link=LinkConfig(profile=profile, default_links=False, listen=(("127.0.0.1", port),))))
     client = Gcs(sitl, port, wall)
     client.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     client.run(0.1)
     yield client
     client.close()
     sitl.close()
+
+
+@pytest.fixture
+def gcs(monkeypatch):
+    yield from connected_gcs(monkeypatch)
 
 
 def of_type(messages, kind):
