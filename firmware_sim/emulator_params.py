@@ -8,7 +8,7 @@ The rule: new parameters append. Add a parameter at the end of its module's `PAR
 `(module, 1)` at the end of `INDEX_ROWS` (`index_order` refuses a table the rows do not cover
 exactly, and says which row to append): it takes the next free index and no other index moves, as
 ground stations cache the table by index. Never reorder, remove or grow a row in the middle.
-`tests/sim/test_param_index.py` checks the order against `tests/data/param_index.txt`; after
+`tests/runtime/test_param_index.py` checks the order against `tests/data/param_index.txt`; after
 appending, pin the new names too by regenerating that file:
 
     .venv/bin/python -c "from firmware_sim.emulator_params import ALL_PARAMS; print(*(p.name for p in ALL_PARAMS), sep='\\n')" > tests/data/param_index.txt

@@ -134,7 +134,7 @@ def test_qgc_connect_sequence_is_answered_completely(gcs):
                                        | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
     assert version.uid != 0
     # standard modes and component metadata are answered at once (their contents:
-    # tests/sim/test_mavlink_standard_modes.py, test_mavlink_ftp_metadata.py)
+    # tests/mavlink/test_mavlink_standard_modes.py, test_mavlink_ftp_metadata.py)
     for msg_id in (435, 397):
         replies = gcs.command(mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id, 1)
         assert [a.result for a in acks(replies, mavlink.MAV_CMD_REQUEST_MESSAGE)] == [mavlink.MAV_RESULT_ACCEPTED]

@@ -156,7 +156,7 @@ def test_a_free_running_run_accounts_for_every_release_run_or_skipped():
     #      from the clock after the final sleep (a loaded machine may oversleep it by milliseconds).
     #      How many are skipped depends on the load, so it is not bounded here: that the late path runs
     #      every release it can and skips only missed ones is checked exactly on a fake clock
-    #      (tests/sim/test_scheduler.py), and a paced run's exact counts above.
+    #      (tests/runtime/test_scheduler.py), and a paced run's exact counts above.
     for task in summary["tasks"]:
         accounted = task["runs"] + task["skipped"]
         assert 1.0 * task["rate_hz"] - 1 <= accounted <= summary["sim_time_s"] * task["rate_hz"] + 1, task
