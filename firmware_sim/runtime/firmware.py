@@ -111,7 +111,7 @@ class Firmware:
             # the power module: what the rotors drew since the last sample
             Task("battery",          self._battery,           BATTERY_RATE_HZ, 40, 11),
             # health and arming checks, for SYS_STATUS (after the logs, before the link sends it)
-            Task("health",           self._health,            HEALTH_RATE_HZ,  60, 13),
+            Task("health",           self._health,            HEALTH_RATE_HZ, 100, 13),
         )
 
     # ------------------------------------------------------------------ commands from outside
