@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim import kernels
 from firmware_sim.runtime.firmware import BASE_RATE_HZ, Firmware
 from firmware_sim.sim.hal import Hal
+from firmware_sim.mavlink.impairment import LinkImpairment
 from firmware_sim.mavlink.link import Link, TcpServerEndpoint, UdpEndpoint
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
@@ -58,6 +59,7 @@ class LinkConfig:
     listen: tuple[tuple[str, int], ...] = ()  # udpin endpoints: wait for the GCS to talk first
     tcp: tuple[int, ...] = ()                  # TCP server ports (ArduPilot style)
     api: tuple[tuple[str, int], ...] = ()     # extra send-first UDP remotes at the API link's (onboard) rates
+    impairment: LinkImpairment = LinkImpairment()  # a bad radio on every UDP endpoint (docs/bad_radio.md)
 
     @property
     def system_id(self) -> int:
@@ -97,8 +99,9 @@ def new_log_run_dir(log_dir: Path, now: datetime | None = None) -> Path:
     raise FileExistsError(f"{log_dir}: {MAX_RUNS_PER_SECOND} run directories for {stamp} exist already")
 
 
-def build_link(config: LinkConfig) -> tuple[Link, dict]:
-    """The endpoints of `config` and the stream-rate kind ("gcs"/"api") of each."""
+def build_link(config: LinkConfig, seed: int = 0) -> tuple[Link, dict]:
+    """The endpoints of `config` and the stream-rate kind ("gcs"/"api") of each; its impairment, if
+    any, seeded from `seed` (streams of their own: the plant's noise draws are untouched)."""
     i, sysid, compid = config.instance, config.system_id, 1
     endpoints, kinds = [], {}
 
@@ -123,7 +126,10 @@ def build_link(config: LinkConfig) -> tuple[Link, dict]:
         for endpoint in endpoints:
             endpoint.close()
         raise
-    return Link(endpoints), kinds
+    link = Link(endpoints)
+    if config.impairment.active:
+        link.impair(config.impairment, seed)
+    return link, kinds
 
 
 class Sitl:
@@ -158,7 +164,7 @@ class Sitl:
         self._tasks: list[Task] = list(self.firmware.tasks())
         self.mavlink: MavlinkVehicle | None = None
         if config.link is not None:
-            link, kinds = build_link(config.link)
+            link, kinds = build_link(config.link, config.seed)
             self.mavlink = MavlinkVehicle(self.firmware, link, kinds, profile, config.link.system_id,
                                           on_params_changed=self._save_params, on_mission_changed=self._save_mission)
             self._tasks.extend(self.mavlink.tasks())
@@ -307,4 +313,5 @@ class Sitl:
                 "skipped_releases": sum(t["skipped"] for t in tasks),
                 "pace_dilations": self.runner.dilations,
                 "log_dir": str(self.log_run_dir) if self.log_run_dir else None,
+                "link_impairment": self.mavlink.link.impairment_counts() if self.mavlink else {},
                 "tasks": tasks}

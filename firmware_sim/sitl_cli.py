@@ -25,6 +25,7 @@ from pathlib import Path
 from firmware_sim import swarm
 from firmware_sim.cli_args import param_assignment
 from firmware_sim.compile_notice import compile_notice
+from firmware_sim.mavlink.impairment import ImpairmentSpec, LinkImpairment
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED
 from firmware_sim.runtime.scheduler import Task
@@ -92,6 +93,47 @@ def _log_rate(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+IMPAIRMENT_FLAGS = {"link_loss": "loss", "link_delay_ms": "delay_ms", "link_jitter_ms": "jitter_ms",
+                     "link_dup": "dup", "link_reorder": "reorder"}  # dest -> ImpairmentSpec field
+
+
+def _per_direction(kind: str):
+    """An argparse type: `X` (both directions) or `up=X,down=Y` (either may be left out: 0), as (up, down);
+    `kind` "fraction" (0..1) or "ms" (0 or more)."""
+    def check(word: str, text: str) -> float:
+        try:
+            value = float(word)
+        except ValueError:
+            value = math.nan
+        ok = math.isfinite(value) and value >= 0 and (kind == "ms" or value <= 1)
+        if not ok:
+            wanted = "a fraction from 0 to 1" if kind == "fraction" else "0 or more milliseconds"
+            raise argparse.ArgumentTypeError(f"{text!r}: {word!r} is not {wanted}")
+        return value
+
+    def parse(text: str) -> tuple[float, float]:
+        if "=" not in text:
+            value = check(text.strip(), text)
+            return value, value
+        values = {"up": 0.0, "down": 0.0}
+        for part in text.split(","):
+            direction, sep, word = part.partition("=")
+            direction = direction.strip()
+            if not sep or direction not in values:
+                raise argparse.ArgumentTypeError(f"{text!r}: expected X, or up=X,down=Y (up: GCS to vehicle)")
+            values[direction] = check(word.strip(), text)
+        return values["up"], values["down"]
+    parse.__name__ = kind  # what argparse names in its error
+    return parse
+
+
+def impairment_of(args) -> LinkImpairment:
+    """The --link-* flags as a LinkImpairment (all 0: none)."""
+    up = {field: getattr(args, dest)[0] for dest, field in IMPAIRMENT_FLAGS.items()}
+    down = {field: getattr(args, dest)[1] for dest, field in IMPAIRMENT_FLAGS.items()}
+    return LinkImpairment(ImpairmentSpec(**up), ImpairmentSpec(**down))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="slidequad-sitl", description=__doc__.split("\n\n")[0])
     timing = parser.add_argument_group("timing (default: paced lockstep at 1x; see docs/timing.md)")
@@ -128,6 +170,19 @@ def build_parser() -> argparse.ArgumentParser:
                       help="accept TCP connections on this port (e.g. 5760; repeatable)")
     link.add_argument("--no-default-links", action="store_true", help="do not open the two PX4-style UDP links")
     link.add_argument("--no-mavlink", action="store_true", help="run without any MAVLink link")
+    bad = parser.add_argument_group(
+        "bad radio (docs/bad_radio.md): impair every UDP endpoint, seeded from --seed; each value is X for both "
+        "directions or up=X,down=Y (up: GCS to vehicle). TCP endpoints are never impaired (TCP is reliable)")
+    bad.add_argument("--link-loss", type=_per_direction("fraction"), default=(0.0, 0.0), metavar="P",
+                     help="fraction of datagrams dropped (0..1)")
+    bad.add_argument("--link-delay-ms", type=_per_direction("ms"), default=(0.0, 0.0), metavar="D",
+                     help="delay every datagram by D ms of wall time (plus the jitter)")
+    bad.add_argument("--link-jitter-ms", type=_per_direction("ms"), default=(0.0, 0.0), metavar="J",
+                     help="plus a uniform 0..J ms (may reorder datagrams)")
+    bad.add_argument("--link-dup", type=_per_direction("fraction"), default=(0.0, 0.0), metavar="P",
+                     help="fraction of datagrams duplicated (0..1)")
+    bad.add_argument("--link-reorder", type=_per_direction("fraction"), default=(0.0, 0.0), metavar="P",
+                     help="fraction of datagrams held back behind the next one (0..1)")
     state = parser.add_argument_group("persistence (the vehicle's EEPROM: parameters and missions)")
     state.add_argument("--state-dir", type=Path, metavar="DIR",
                        help="where to keep them (default $XDG_STATE_HOME/slidequad/instance-I)")
@@ -191,6 +246,10 @@ def _print_summary(summary: dict, as_json: bool) -> None:
     print(f"simulated {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall: "
           f"real-time factor {summary['real_time_factor']}x" + (f" ({asked:g}x asked)" if asked else "")
           + f", {summary['skipped_releases']} releases skipped, CPU {summary['cpu_percent']} % of a core")
+    for name, directions in summary.get("link_impairment", {}).items():
+        for direction, c in directions.items():
+            print(f"link {name} {direction}: {c['seen']} datagrams, {c['dropped']} dropped, {c['duplicated']} "
+                  f"duplicated, {c['reordered']} reordered, {c['delayed']} delayed")
     print(f"{'task':18s} {'Hz':>5s} {'runs':>8s} {'overruns':>8s} {'skipped':>7s} {'mean us':>8s} "
           f"{'late p50':>8s} {'p99':>6s} {'max':>7s}")
     for t in summary["tasks"]:
@@ -209,6 +268,10 @@ def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
               f"state in {config.state_dir}", flush=True)
         for line in sitl.endpoints():
             print(f"  {line}", flush=True)
+        impairment = config.link.impairment
+        if impairment.active:
+            print(f"slidequad-sitl: bad radio on the UDP endpoints (seed {args.seed}): "
+                  f"up {impairment.up.describe()}; down {impairment.down.describe()}", flush=True)
 
 
 def _stop(sitl: Sitl) -> None:
@@ -245,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.count > 1:
         return swarm.run(args, main)
     link = None if args.no_mavlink else LinkConfig(args.instance, args.profile, not args.no_default_links,
-                                                   tuple(args.gcs), tuple(args.listen), tuple(args.tcp), tuple(args.api))
+                                                   tuple(args.gcs), tuple(args.listen), tuple(args.tcp), tuple(args.api),
+                                                   impairment_of(args))
     state_dir = args.state_dir or default_state_dir(args.instance)
     config = SitlConfig(timing=timing_of(args), speedup=args.speedup or 1.0, seed=args.seed, home=args.home,
                         params=dict(args.param), link=link, state_dir=state_dir, wipe=args.wipe,

@@ -45,7 +45,8 @@ FORWARDED = {signal.SIGINT: signal.SIGINT, signal.SIGTERM: signal.SIGTERM, signa
 # every option of sitl_cli's parser, by dest: how child_argv passes it on (a new option must be added here)
 PER_VEHICLE = {"instance", "seed", "home", "listen", "tcp", "state_dir", "log_dir"}
 PASSED_THROUGH = {"lockstep", "free_running", "speedup", "duration", "stats_after", "param", "profile", "gcs", "api",
-                  "no_default_links", "no_mavlink", "wipe", "no_log", "log_rate", "status_interval", "json_summary"}
+                  "no_default_links", "no_mavlink", "wipe", "no_log", "log_rate", "status_interval", "json_summary",
+                  "link_loss", "link_delay_ms", "link_jitter_ms", "link_dup", "link_reorder"}
 SUPERVISOR_ONLY = {"count", "spacing"}
 
 
@@ -98,6 +99,10 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
         argv += ["--state-dir", str(Path(args.state_dir) / f"instance-{instance}")]
     if args.log_dir is not None:
         argv += ["--log-dir", str(Path(args.log_dir) / f"instance-{instance}")]
+    for dest in ("link_loss", "link_delay_ms", "link_jitter_ms", "link_dup", "link_reorder"):
+        up, down = getattr(args, dest)
+        if up or down:
+            argv += ["--" + dest.replace("_", "-"), f"up={up!r},down={down!r}"]
     for flag in ("lockstep", "free_running", "no_default_links", "no_mavlink", "wipe", "no_log", "json_summary"):
         if getattr(args, flag):
             argv.append("--" + flag.replace("_", "-"))

@@ -15,6 +15,11 @@ message at once (replies); `send_batch` sends a tick's telemetry as one datagram
 wake-up of the receiver instead of one per message; QGC, MAVSDK and pymavlink parse every packet
 of a datagram). `Link.recorder`, if set, gets every packet received and, once per message whatever
 the number of peers, every packet sent (the MAVLink 2 packing when a peer got one): the telemetry log.
+
+A UDP endpoint may be impaired (`impair`, see impairment.py): datagrams received pass through its
+"up" `Impairment` after recvfrom and before parsing, datagrams sent through its "down" one before
+sendto; delayed ones are delivered by `Link.poll` and `Link.flush` (the receive and transmit ticks).
+TCP endpoints are never impaired.
 """
 
 from __future__ import annotations
@@ -22,10 +27,13 @@ from __future__ import annotations
 import errno
 import selectors
 import socket
+import time
 from dataclasses import dataclass
 from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from firmware_sim.mavlink.impairment import Impairment, LinkImpairment, endpoint_impairments
 
 PEER_TIMEOUT_US = 30_000_000
 EXPIRY_INTERVAL_US = 1_000_000
@@ -36,6 +44,11 @@ MAVLINK1_MAX_ID = 255
 _NOTHING: tuple = ()
 
 Received = list  # of (message, Peer), in arrival order
+
+
+def wall_clock_us() -> int:
+    """The wall clock, monotonic, in integer microseconds (what an impaired endpoint sends on)."""
+    return time.monotonic_ns() // 1000
 
 
 class _Sink:
@@ -110,6 +123,17 @@ class _Endpoint:
         self.peers: dict[object, Peer] = {}
         self._encoder = _Encoder(system_id, component_id)
         self.on_peers_changed: Callable[[], None] = lambda: None
+        self.clock_us: Callable[[], int] = wall_clock_us  # the link sets its own
+
+    @property
+    def impaired(self) -> bool:
+        return False
+
+    def impairment_counts(self) -> dict:
+        return {}
+
+    def flush(self, wall_us: int, received: "Received") -> None:
+        """Deliver what an impairment has held until now (nothing to do unimpaired)."""
 
     @property
     def has_targets(self) -> bool:
@@ -132,6 +156,29 @@ class UdpEndpoint(_Endpoint):
             self.sock.close()
             raise OSError(exc.errno, f"{name}: cannot bind UDP {bind[0]}:{bind[1]}: {exc.strerror}") from None
         self.local_address = self.sock.getsockname()
+        self.uplink: Impairment | None = None    # on what is received
+        self.downlink: Impairment | None = None  # on what is sent
+
+    def impair(self, up: Impairment, down: Impairment) -> None:
+        """Pass what is received through `up` and what is sent through `down` (unless they do nothing)."""
+        self.uplink = up if up.active else None
+        self.downlink = down if down.active else None
+
+    @property
+    def impaired(self) -> bool:
+        return self.uplink is not None or self.downlink is not None
+
+    def impairment_counts(self) -> dict:
+        return {direction: impairment.counts.as_dict()
+                for direction, impairment in (("up", self.uplink), ("down", self.downlink)) if impairment is not None}
+
+    def flush(self, wall_us: int, received: Received) -> None:
+        if self.uplink is not None:
+            for data, address in self.uplink.due(wall_us):
+                self._handle(data, address, wall_us, received)
+        if self.downlink is not None:
+            for datagram, address in self.downlink.due(wall_us):
+                self._sendto(datagram, address)
 
     def attach(self, selector: selectors.BaseSelector) -> None:
         selector.register(self.sock, selectors.EVENT_READ, self._read)
@@ -155,11 +202,18 @@ class UdpEndpoint(_Endpoint):
                 return
             except ConnectionRefusedError:
                 continue  # ICMP from a remote nobody listens on yet
-            peer = self.peers.get(address)
-            if peer is None:
-                peer = self.peers[address] = Peer(self, address, _parser(), wall_us)
-                self.on_peers_changed()
-            _decode(peer, data, wall_us, received)
+            if self.uplink is None:
+                self._handle(data, address, wall_us, received)
+            else:
+                for data, address in self.uplink.process(((data, address),), wall_us):
+                    self._handle(data, address, wall_us, received)
+
+    def _handle(self, data: bytes, address, wall_us: int, received: Received) -> None:
+        peer = self.peers.get(address)
+        if peer is None:
+            peer = self.peers[address] = Peer(self, address, _parser(), wall_us)
+            self.on_peers_changed()
+        _decode(peer, data, wall_us, received)
 
     def forget_silent(self, wall_us: int) -> None:
         """Drop peers not heard from for PEER_TIMEOUT_US (over UDP nothing else says they have gone)."""
@@ -200,14 +254,22 @@ class UdpEndpoint(_Endpoint):
         return [p for p in by_version.get(True, ()) if p is not None]
 
     def _send_datagrams(self, packets: list[bytes], address) -> None:
-        for datagram in (packets if len(packets) == 1 else _datagrams(packets)):
-            try:
-                self.sock.sendto(datagram, address)
-            except (BlockingIOError, ConnectionRefusedError, InterruptedError):
-                pass  # a full buffer or nobody listening: UDP telemetry is best effort
-            except OSError as exc:
-                if exc.errno not in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM):
-                    raise
+        datagrams = packets if len(packets) == 1 else _datagrams(packets)
+        if self.downlink is not None:
+            for datagram, to in self.downlink.process([(d, address) for d in datagrams], self.clock_us()):
+                self._sendto(datagram, to)
+            return
+        for datagram in datagrams:
+            self._sendto(datagram, address)
+
+    def _sendto(self, datagram: bytes, address) -> None:
+        try:
+            self.sock.sendto(datagram, address)
+        except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+            pass  # a full buffer or nobody listening: UDP telemetry is best effort
+        except OSError as exc:
+            if exc.errno not in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM):
+                raise
 
     def close(self) -> None:
         self.sock.close()
@@ -308,7 +370,8 @@ class Link:
     endpoint has gained or lost its audience without looking at every endpoint every tick.
     """
 
-    def __init__(self, endpoints=(), recorder: Callable[[bytes], None] | None = None):
+    def __init__(self, endpoints=(), recorder: Callable[[bytes], None] | None = None,
+                 clock_us: Callable[[], int] | None = None):
         self.endpoints = list(endpoints)
         self.recorder = recorder  # gets every packet in and out (see the module notes)
         self.peers_version = 0
@@ -317,6 +380,36 @@ class Link:
         for endpoint in self.endpoints:
             endpoint.attach(self._selector)
             endpoint.on_peers_changed = self._peers_changed
+        self.set_clock(clock_us or wall_clock_us)
+        self._impaired: list = [endpoint for endpoint in self.endpoints if endpoint.impaired]
+
+    def impair(self, impairment: LinkImpairment, seed: int) -> None:
+        """Impair every UDP endpoint both ways, each direction of each with its own stream of `seed`."""
+        for endpoint in self.endpoints:
+            if isinstance(endpoint, UdpEndpoint):
+                endpoint.impair(**endpoint_impairments(impairment, seed, endpoint.name))
+        self._impaired = [endpoint for endpoint in self.endpoints if endpoint.impaired]
+
+    def set_clock(self, clock_us: Callable[[], int]) -> None:
+        """The wall clock impaired endpoints time their delays on (the vehicle's housekeeping clock)."""
+        for endpoint in self.endpoints:
+            endpoint.clock_us = clock_us
+
+    @property
+    def impaired(self) -> list:
+        """The endpoints with an impairment (see impairment.py)."""
+        return self._impaired
+
+    def impairment_counts(self) -> dict:
+        """Per impaired endpoint and direction: seen, delivered, dropped, duplicated, reordered, delayed."""
+        return {endpoint.name: endpoint.impairment_counts() for endpoint in self.impaired}
+
+    def flush(self, wall_us: int) -> None:
+        """Send what an impairment has delayed until now (the transmit tick calls it)."""
+        for endpoint in self._impaired:
+            if endpoint.downlink is not None:
+                for datagram, address in endpoint.downlink.due(wall_us):
+                    endpoint._sendto(datagram, address)
 
     def _peers_changed(self) -> None:
         self.peers_version += 1
@@ -327,10 +420,13 @@ class Link:
             self._next_expiry_us = wall_us + EXPIRY_INTERVAL_US
             for endpoint in self.endpoints:
                 endpoint.forget_silent(wall_us)
-        ready = self._selector.select(0)
-        if not ready:
-            return _NOTHING
         received: Received = []
+        if self._impaired:
+            for endpoint in self._impaired:
+                endpoint.flush(wall_us, received)
+        ready = self._selector.select(0)
+        if not ready and not received:
+            return _NOTHING
         for key, _ in ready:
             key.data(wall_us, received)
         if self.recorder is not None:

@@ -71,6 +71,7 @@ class MavlinkVehicle:
         self.system_id, self.component_id = system_id, component_id
         origin: GeodeticPoint = firmware.origin
         self._clock_us = housekeeping_clock_us or monotonic_us
+        link.set_clock(self._clock_us)  # an impaired link delays on the same wall clock
         commander = firmware.commander
         self.mission_server = MissionServer(firmware.missions, system_id, component_id, self._send,
                                             item0_is_home=profile.item0_is_home,
@@ -186,6 +187,8 @@ class MavlinkVehicle:
         if current_mode is not None:
             self._send(current_mode, BROADCAST)
         self.outbound.send_due(now_us)
+        if self.link.impaired:  # delayed datagrams go out when due, traffic or not
+            self.link.flush(self._clock_us())
 
     # ------------------------------------------------------------------ for the servers
     def _send(self, message, target: Peer | None) -> None:

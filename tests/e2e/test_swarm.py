@@ -194,6 +194,13 @@ def test_without_directories_each_vehicle_keeps_its_own_defaults():
     assert (child.state_dir, child.log_dir, child.no_log, child.lockstep, child.instance) == (None, None, True, True, 1)
 
 
+def test_the_bad_radio_is_passed_on_to_every_vehicle_per_direction():
+    args = parse("--count", "2", "--link-loss", "up=0.1,down=0.3", "--link-delay-ms", "200", "--link-reorder", "0.05")
+    child = sitl_cli.build_parser().parse_args(swarm.child_argv(args, 1))
+    assert (child.link_loss, child.link_delay_ms, child.link_reorder) == ((0.1, 0.3), (200.0, 200.0), (0.05, 0.05))
+    assert (child.link_jitter_ms, child.link_dup) == ((0.0, 0.0), (0.0, 0.0))
+
+
 def test_every_option_of_the_cli_is_passed_on_or_handled():
     dests = {a.dest for a in sitl_cli.build_parser()._actions if a.option_strings and a.dest != "help"}
     assert dests == swarm.PER_VEHICLE | swarm.PASSED_THROUGH | swarm.SUPERVISOR_ONLY
