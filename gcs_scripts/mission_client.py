@@ -153,16 +153,28 @@ def _renumber_jumps(items: list[PlanItem], offset: int) -> list[PlanItem]:
             if item.command == mavlink.MAV_CMD_DO_JUMP else item for item in items]
 
 
+RETRY_S = 1.5  # QGC's PlanManager: wait this long for the vehicle's next message before re-sending
+MAX_RETRIES = 5
+
+
 def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> None:
     """MISSION_COUNT, answer each request, until MISSION_ACK; raises on a NACK or silence.
 
-    INVALID_SEQUENCE is not the end of a transfer (ArduPilot sends it for an item that crossed a
-    re-request, then asks again): the next request is answered as usual."""
-    master.mav.mission_count_send(master.target_system, master.target_component, len(items),
-                                  mavlink.MAV_MISSION_TYPE_MISSION)
+    As QGC does on a lossy link: when the vehicle says nothing for RETRY_S, the last message sent
+    (MISSION_COUNT, or the last item, whose ACK may have been lost: the vehicle ACKs a repeated last
+    item again) is sent again, up to MAX_RETRIES times in a row. INVALID_SEQUENCE is not the end of
+    a transfer (ArduPilot sends it for an item that crossed a re-request, then asks again)."""
+    last_sent = mavlink.MAVLink_mission_count_message(master.target_system, master.target_component, len(items),
+                                                      mavlink.MAV_MISSION_TYPE_MISSION)
+    master.mav.send(last_sent)
     deadline = time.monotonic() + timeout_s
+    retries = 0
     while True:
-        msg = recv(master, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], deadline - time.monotonic())
+        msg = _recv_or_resend(master, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], last_sent,
+                              deadline, retries)
+        if msg is None:
+            retries += 1
+            continue
         if msg.target_system not in (0, master.source_system):
             continue  # another GCS's transfer
         if msg.get_type() == "MISSION_ACK":
@@ -172,14 +184,33 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> No
                 raise GcsError(f"mission upload refused: {mavlink.enums['MAV_MISSION_RESULT'][msg.type].name}")
             return
         if 0 <= msg.seq < len(items):
-            master.mav.send(item_message(master, msg.seq, items[msg.seq]))
+            last_sent, retries = item_message(master, msg.seq, items[msg.seq]), 0
+            master.mav.send(last_sent)
+
+
+def _recv_or_resend(master, types, last_sent, deadline: float, retries: int):
+    """The next message of `types`, or None after re-sending `last_sent` when RETRY_S passed without
+    one; GcsError once the deadline has passed or MAX_RETRIES re-sends in a row went unanswered."""
+    try:
+        return recv(master, types, max(0.0, min(RETRY_S, deadline - time.monotonic())))
+    except GcsError:
+        if time.monotonic() >= deadline or retries >= MAX_RETRIES:
+            raise
+        master.mav.send(last_sent)
+        return None
 
 
 def download_mission(master, timeout_s: float = 10.0) -> list:
-    """MISSION_REQUEST_LIST, then each MISSION_REQUEST_INT; returns the MISSION_ITEM_INT messages."""
-    master.mav.mission_request_list_send(master.target_system, master.target_component,
-                                         mavlink.MAV_MISSION_TYPE_MISSION)
-    count = recv(master, "MISSION_COUNT", timeout_s).count
+    """MISSION_REQUEST_LIST (re-sent after RETRY_S of silence), then each MISSION_REQUEST_INT;
+    returns the MISSION_ITEM_INT messages."""
+    request = mavlink.MAVLink_mission_request_list_message(master.target_system, master.target_component,
+                                                           mavlink.MAV_MISSION_TYPE_MISSION)
+    master.mav.send(request)
+    deadline = time.monotonic() + timeout_s
+    retries = 0
+    while (count_msg := _recv_or_resend(master, "MISSION_COUNT", request, deadline, retries)) is None:
+        retries += 1
+    count = count_msg.count
     items = []
     for seq in range(count):
         for attempt in range(5):
@@ -232,11 +263,13 @@ def local_origin(master, timeout_s: float = 5.0) -> tuple[float, float, float]:
 
 
 def _requested(master, msg_id: int, name: str, timeout_s: float) -> tuple[float, float, float]:
-    for _ in range(3):
+    """REQUEST_MESSAGE, MAX_RETRIES times within `timeout_s` (on a link losing a fifth each way, three
+    tries all fail one time in twenty; five, one in two hundred)."""
+    for _ in range(MAX_RETRIES):
         master.mav.command_long_send(master.target_system, master.target_component,
                                      mavlink.MAV_CMD_REQUEST_MESSAGE, 0, msg_id, 0, 0, 0, 0, 0, 0)
         try:
-            msg = recv(master, name, timeout_s / 3)
+            msg = recv(master, name, timeout_s / MAX_RETRIES)
         except GcsError:
             continue
         return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0

@@ -12,24 +12,34 @@ ITEMS = [PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_LOCAL_NED, (0,
          for k in range(3)]
 
 
+SILENCE = None  # in a script: the vehicle says nothing for the whole wait
+
+
 class ScriptedVehicle:
-    """Plays the vehicle's side: each `recv` returns the next scripted answer; records what was sent."""
+    """Plays the vehicle's side: each `recv` returns the next scripted answer (SILENCE: a time-out);
+    records what the GCS sent."""
 
     def __init__(self, answers):
         self.answers = list(answers)
-        self.sent_seqs: list[int] = []
+        self.sent: list = []
         self.target_system, self.target_component, self.source_system = 1, 1, 255
         self.mav = self
 
-    def mission_count_send(self, *args) -> None:
-        pass
+    @property
+    def sent_seqs(self) -> list[int]:
+        return [m.seq for m in self.sent if m.get_type() == "MISSION_ITEM_INT"]
+
+    def sent_types(self) -> list[str]:
+        return [m.get_type() for m in self.sent]
 
     def send(self, message) -> None:
-        self.sent_seqs.append(message.seq)
+        self.sent.append(message)
 
-    def recv(self, _master, _types, _timeout_s):
-        if not self.answers:
-            raise GcsError("silence")
+    def recv(self, _master, types, timeout_s):
+        if not self.answers or self.answers[0] is SILENCE:
+            if self.answers:
+                self.answers.pop(0)
+            raise GcsError(f"no {types} within {timeout_s:g} s")
         return self.answers.pop(0)
 
 
@@ -62,3 +72,17 @@ def test_any_other_nack_ends_it_with_the_result_named(monkeypatch, result):
     name = mavlink.enums["MAV_MISSION_RESULT"][result].name
     with pytest.raises(GcsError, match=name):
         run(monkeypatch, [request(0), ack(result)])
+
+
+def test_a_lost_count_and_a_lost_final_ack_are_recovered_by_sending_again(monkeypatch):
+    # GIVEN a vehicle whose first MISSION_COUNT was lost, and whose final ACK was lost once
+    answers = [SILENCE, request(0), request(1), request(2), SILENCE, ack(mavlink.MAV_MISSION_ACCEPTED)]
+    vehicle = run(monkeypatch, answers)
+    # THEN the count went twice, and the last item again after the silence (the vehicle re-ACKs it)
+    assert vehicle.sent_types()[:2] == ["MISSION_COUNT", "MISSION_COUNT"]
+    assert vehicle.sent_seqs == [0, 1, 2, 2]
+
+
+def test_a_vehicle_silent_through_every_retry_is_an_error(monkeypatch):
+    with pytest.raises(GcsError, match="within"):
+        run(monkeypatch, [SILENCE] * (mission_client.MAX_RETRIES + 1))
