@@ -41,13 +41,12 @@ Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" an
   the link target the peer's latest message came from (a router may duplicate a GCS's packets
   over two paths, which must not make it a second GCS).
 - A repeated MISSION_COUNT from the uploading peer restarts the upload (ArduPilot; PX4 issue
-  #3051 shows what refusing it costs). A MISSION_COUNT or item from any other peer during an
-  upload, and a MISSION_REQUEST_LIST of the type being uploaded from anyone: MAV_MISSION_DENIED
-  (ArduPilot; the enum's meaning).
+  #3051 shows what refusing it costs). Other peers meanwhile: "Two ground stations" below.
 - The last item repeated after the commit is ACKed ACCEPTED again (PX4): the client lost our ACK.
   Any other item with no upload in progress: MAV_MISSION_ERROR (PX4).
 - MISSION_COUNT 0 clears the plan and ACKs ACCEPTED (spec). CLEAR_ALL during an upload of that
-  type: MAV_MISSION_ERROR (ArduPilot).
+  type, from anyone: MAV_MISSION_ERROR (ArduPilot; PX4 says "IGN CLEAR CMD: Busy" and sends no ACK,
+  which leaves the GCS to time out), the plan kept.
 - Unsupported mission types (geofence, rally; see SUPPORTED_MISSION_TYPES): MAV_MISSION_UNSUPPORTED
   for every request, so they must not be advertised in AUTOPILOT_VERSION either.
 - Download: MISSION_REQUEST_LIST opens a per-peer session holding a snapshot, so two GCSs can
@@ -65,6 +64,39 @@ Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" an
   of an upload, MISSION_COUNT and MISSION_CURRENT.mission_id (spec "Detecting Mission/Plan
   Changes"), as the MAVLink 2 extension fields of extensions.py; fence_id and rally_points_id
   are 0 (spec: "not supported"). Error and other ACKs carry 0.
+
+Two ground stations. An upload has one partner, the (sysid, compid) whose MISSION_COUNT opened it,
+until it commits, fails, is cancelled or times out; the other peers are refused the way the
+profile's autopilot refuses them (`busy_result`, `download_during_upload`: profiles.py), since
+that is what their ground stations are written against. Both autopilots hold one upload at a time
+per mission type for the whole vehicle (PX4's `_transfer_in_progress` spans its MAVLink instances,
+ArduPilot's MissionItemProtocol objects are shared by all links).
+- MISSION_COUNT from another peer: PX4 MAV_MISSION_ERROR ("Request from another partner while
+  receiving", and across instances "Transfer over different mavlink instance"), ArduPilot
+  MAV_MISSION_DENIED; the generic profile DENIED (the enum: "not accepting any mission commands
+  from this communication partner"). QGC ends its transaction on either ("Vehicle returned error"),
+  MAVSDK reports ProtocolError / Denied; gcs_scripts raises GcsError. A STATUSTEXT says why.
+- A mission item from another peer: the same code. (PX4 only says "REJ. MIS ITEM: partner id
+  mismatch" in a STATUSTEXT; ArduPilot checks the sequence number first and may say
+  INVALID_SEQUENCE; one answer that names the real reason serves both.)
+- A download of the type being uploaded (MISSION_REQUEST_LIST, MISSION_REQUEST(_INT)): PX4 serves
+  it from the stored plan, which its upload does not touch (it writes the other dataman buffer); a
+  GCS on another MAVLink instance gets the old plan, as here (on the uploading instance itself PX4
+  ignores the list, its one state machine being busy). ArduPilot overwrites its plan item by item
+  as it receives, so it denies downloads until the upload ends: MAV_MISSION_DENIED, as here under
+  the ardupilot profile. Our upload is staged, so serving a download cannot mix two plans either way.
+- Progress of the partner's upload, and only that, resets its timeout: a second GCS retrying its
+  refused MISSION_COUNT does not keep a dead upload alive (it does on PX4, whose timer counts any
+  message received). A partner that disappears is given up after TRANSFER_TIMEOUT_US with
+  OPERATION_CANCELLED to its address and a STATUSTEXT, the old plan untouched, and the next
+  MISSION_COUNT from anyone opens a new upload. (PX4 gives up after 5 s with "Operation timeout"
+  and no ACK, ArduPilot after 8 s with OPERATION_CANCELLED and "Mission upload timeout"; our 5 s
+  is PX4's for both profiles: a GCS never depends on the vehicle's timeout, only on being free again.)
+- Other mission types (fence, rally) are not supported, so an upload of one during a mission
+  upload is answered MAV_MISSION_UNSUPPORTED, as at any time, and the mission upload goes on.
+- Peers with the same (sysid, compid), two QGCs left at 255/190, are one partner to the vehicle
+  (as to both autopilots): a MISSION_COUNT of the second restarts the first's upload. Give each
+  GCS its own system id.
 """
 
 from __future__ import annotations
@@ -131,15 +163,20 @@ class MissionServer(ProtocolServer):
 
     def __init__(self, store: MissionStore, system_id: int, component_id: int, send: Send, *,
                  item0_is_home: bool = False, mission_status: MissionStatus | None = None,
+                 busy_result: int = mavlink.MAV_MISSION_DENIED, download_during_upload: bool = True,
                  retry_interval_us: int = RETRY_INTERVAL_US, transfer_timeout_us: int = TRANSFER_TIMEOUT_US):
         """`item0_is_home`: ArduPilot convention, item 0 of the flight plan is home (stored and
         returned as uploaded, never current, not counted in MISSION_CURRENT.total, no jump target).
-        `mission_status`: the commander's (MissionState, in MISSION mode) for MISSION_CURRENT."""
+        `mission_status`: the commander's (MissionState, in MISSION mode) for MISSION_CURRENT.
+        `busy_result`, `download_during_upload`: how other peers are answered during an upload
+        (module notes, "Two ground stations")."""
         self.store = store
         self.system_id = system_id
         self.component_id = component_id
         self._send = send
         self.item0_is_home = item0_is_home
+        self._busy = Check(busy_result, "Mission upload in progress with another GCS")
+        self.download_during_upload = download_during_upload
         self._mission_status = mission_status
         self.retry_interval_us = retry_interval_us
         self.transfer_timeout_us = transfer_timeout_us
@@ -213,7 +250,7 @@ class MissionServer(ProtocolServer):
             self._reject(partner, target, mission_type, _unsupported_type(mission_type))
             return
         if self._busy_with_other(partner, mission_type):
-            self._reject(partner, target, mission_type, _DENIED_BUSY)
+            self._reject(partner, target, mission_type, self._busy)
             return
         self._upload = None  # the same peer counting again restarts its upload
         self._last_commit = None
@@ -240,7 +277,7 @@ class MissionServer(ProtocolServer):
             self._reject(partner, target, mission_type, Check(mavlink.MAV_MISSION_ERROR, "No mission upload"))
             return
         if upload.partner != partner:
-            self._reject(partner, target, mission_type, _DENIED_BUSY)
+            self._reject(partner, target, mission_type, self._busy)
             return
         upload.target = target
         expected = len(upload.items)
@@ -292,13 +329,18 @@ class MissionServer(ProtocolServer):
 
     # --- download ------------------------------------------------------------------------------
 
+    def _download_refused(self, mission_type: int) -> bool:
+        """Downloads wait for an upload of their type under the ardupilot profile (module notes)."""
+        upload = self._upload
+        return not self.download_during_upload and upload is not None and upload.mission_type == mission_type
+
     def _on_request_list(self, msg, partner: Partner, target, now_us: int) -> None:
         mission_type = msg.mission_type
         if not self.store.supports(mission_type):
             self._reject(partner, target, mission_type, _unsupported_type(mission_type))
             return
-        if self._upload is not None and self._upload.mission_type == mission_type:
-            self._reject(partner, target, mission_type, Check(mavlink.MAV_MISSION_DENIED, "Mission upload in progress"))
+        if self._download_refused(mission_type):
+            self._reject(partner, target, mission_type, _DOWNLOAD_DENIED)
             return
         mission = self.store.mission(mission_type)
         self._downloads[(partner, mission_type)] = _Download(mission, self.store.current_seq, now_us)
@@ -309,6 +351,9 @@ class MissionServer(ProtocolServer):
         mission_type = msg.mission_type
         if not self.store.supports(mission_type):
             self._reject(partner, target, mission_type, _unsupported_type(mission_type))
+            return
+        if self._download_refused(mission_type):
+            self._reject(partner, target, mission_type, _DOWNLOAD_DENIED)
             return
         session = self._downloads.get((partner, mission_type))
         if session is not None:
@@ -379,7 +424,7 @@ class MissionServer(ProtocolServer):
     MESSAGE_TYPES = frozenset(_HANDLERS)  # what the link should route here
 
 
-_DENIED_BUSY = Check(mavlink.MAV_MISSION_DENIED, "Mission transfer in progress with another GCS")
+_DOWNLOAD_DENIED = Check(mavlink.MAV_MISSION_DENIED, "Mission upload in progress")  # ArduPilot's code for it
 
 
 def _unsupported_type(mission_type: int) -> Check:

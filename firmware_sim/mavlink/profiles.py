@@ -17,7 +17,9 @@ A mode a profile cannot display truthfully is refused rather than shown as somet
 
 How a refusal is answered differs too: PX4 answers TEMPORARILY_REJECTED, ArduPilot FAILED, ours
 DENIED; and a SET_MODE message gets a COMMAND_ACK from both autopilots (PX4 runs it as
-DO_SET_MODE, 176; ArduPilot acknowledges it as command 11), none from ours.
+DO_SET_MODE, 176; ArduPilot acknowledges it as command 11), none from ours. So does how a second
+ground station is refused while another uploads a plan: PX4 MAV_MISSION_ERROR and its download
+served, ArduPilot MAV_MISSION_DENIED for both (firmware_sim/mavlink/mission.py says why).
 """
 
 from __future__ import annotations
@@ -61,6 +63,10 @@ class Profile:
     standard_modes: bool = True  # each mode declared as its MAV_STANDARD_MODE (PX4); False: NON_STANDARD (ArduPilot)
     refused_result: int = mavlink.MAV_RESULT_DENIED  # the MAV_RESULT of a command refused for the vehicle's state
     set_mode_ack_command: int | None = None  # the COMMAND_ACK.command answering a SET_MODE message (None: no ACK)
+    # a second GCS while one uploads a plan (mission.py, "Two ground stations"): the MISSION_ACK its
+    # MISSION_COUNT or item gets, and whether its download is served (from the stored plan) or refused so
+    mission_busy_result: int = mavlink.MAV_MISSION_DENIED
+    mission_download_during_upload: bool = True
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -100,7 +106,8 @@ PROFILES = {
                    mode_names={_px4_custom(PX4_MAIN_AUTO, sub): NAV_STATE_NAMES[state]
                                for state, sub in PX4_SUB.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
-                   set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE),
+                   set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
+                   mission_busy_result=mavlink.MAV_MISSION_ERROR),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,
@@ -108,7 +115,8 @@ PROFILES = {
                          mode_names={number: ARDUCOPTER_NAMES[number]
                                      for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
-                         set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE),
+                         set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
+                         mission_download_during_upload=False),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,

@@ -75,6 +75,8 @@ class MavlinkVehicle:
         commander = firmware.commander
         self.mission_server = MissionServer(firmware.missions, system_id, component_id, self._send,
                                             item0_is_home=profile.item0_is_home,
+                                            busy_result=profile.mission_busy_result,
+                                            download_during_upload=profile.mission_download_during_upload,
                                             mission_status=commander.mission_status)
         self.param_server = ParamServer(firmware.store, system_id, component_id, self._send,
                                         on_change=on_params_changed)

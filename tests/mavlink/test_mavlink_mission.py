@@ -717,8 +717,8 @@ def test_geofence_and_rally_are_unsupported_for_every_operation(mission_type):
 
 
 def test_a_second_gcs_is_denied_while_an_upload_is_in_progress():
-    # GIVEN GCS A uploading
-    bench = Bench()
+    # GIVEN GCS A uploading, to a server that holds downloads back meanwhile (ArduPilot's way)
+    bench = Bench(download_during_upload=False)
     gcs_a, gcs_b = bench.gcs("a"), bench.gcs("b", system_id=254)
     plan = waypoints(2, z=20.0)
     gcs_a.send(count_message(2))
