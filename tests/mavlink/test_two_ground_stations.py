@@ -164,6 +164,10 @@ def test_of_two_simultaneous_uploads_the_second_is_refused_and_the_first_is_stor
     assert (refusal.type, refusal.mission_type) == (BUSY[profile], MISSION)
     assert texts(bench.b) == ["Mission upload in progress with another GCS"]
     assert transfer(bench.a) == [] and texts(bench.a) == []
+    # AND B's client giving up with OPERATION_CANCELLED (MAVSDK sends it) cancels nothing of A's
+    bench.b.send(ack_message(mavlink.MAV_MISSION_OPERATION_CANCELLED))
+    bench.tick()
+    assert transfer(bench.b) == [] and bench.vehicle.mission_server.upload_in_progress
     # WHEN A sends item 0 and, in the same tick, B sends the item A is to send next
     bench.a.send(item_int_message(plan_a[0]))
     bench.b.send(item_int_message(plan_b[1]))
