@@ -314,4 +314,5 @@ class Sitl:
                 "pace_dilations": self.runner.dilations,
                 "log_dir": str(self.log_run_dir) if self.log_run_dir else None,
                 "link_impairment": self.mavlink.link.impairment_counts() if self.mavlink else {},
+                "link_rx": self.mavlink.link.rx_counts() if self.mavlink else {},
                 "tasks": tasks}

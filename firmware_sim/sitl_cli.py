@@ -250,6 +250,11 @@ def _print_summary(summary: dict, as_json: bool) -> None:
         for direction, c in directions.items():
             print(f"link {name} {direction}: {c['seen']} datagrams, {c['dropped']} dropped, {c['duplicated']} "
                   f"duplicated, {c['reordered']} reordered, {c['delayed']} delayed")
+    for name, c in summary.get("link_rx", {}).items():
+        if c["datagrams"]:
+            print(f"link {name} in: {c['datagrams']} datagrams, {c['messages']} messages, {c['bad_data']} bad, "
+                  f"dropped {c['backlog_dropped']} (backlog full) + {c['kernel_dropped']} (socket buffer full), "
+                  f"{c['deferred_ticks']} ticks over budget, {c['peers_refused']} from refused peers")
     print(f"{'task':18s} {'Hz':>5s} {'runs':>8s} {'overruns':>8s} {'skipped':>7s} {'mean us':>8s} "
           f"{'late p50':>8s} {'p99':>6s} {'max':>7s}")
     for t in summary["tasks"]:

@@ -9,7 +9,9 @@ Endpoints:
 
 A peer that has only ever sent MAVLink 1 is answered in MAVLink 1. Everything is non-blocking and
 costs next to nothing when idle: one selector watches every socket, so `poll` is one zero-timeout
-select while nothing has arrived. The link's time is the wall clock (`poll(wall_us)`): peers silent
+select while nothing has arrived. What arrives is read, parsed and admitted on a budget
+(receive.py): `poll(wall_us, budget_us)` parses for at most `budget_us` of wall time and leaves the
+rest for the next poll (`backlogged`), so no flood delays the control loop. The link's time is the wall clock (`poll(wall_us)`): peers silent
 for PEER_TIMEOUT_US of it are forgotten, looked for once per EXPIRY_INTERVAL_US. `send` sends one
 message at once (replies); `send_batch` sends a tick's telemetry as one datagram per peer (one
 wake-up of the receiver instead of one per message; QGC, MAVSDK and pymavlink parse every packet
@@ -28,16 +30,17 @@ import errno
 import selectors
 import socket
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.impairment import Impairment, LinkImpairment, endpoint_impairments
+from firmware_sim.mavlink.receive import (BACKLOG_MAX_BYTES, MAX_CANDIDATES, MAX_PEERS, READ_BATCH, RxCounts,
+                                          enable_overflow_count, parse_backlogs, recv_datagram)
 
 PEER_TIMEOUT_US = 30_000_000
 EXPIRY_INTERVAL_US = 1_000_000
-MAX_DATAGRAMS_PER_POLL = 500
 MAX_DATAGRAM_BYTES = 1472  # a batch is split so no datagram is fragmented on a 1500-byte Ethernet MTU
 _MAGIC_V1 = 0xFE
 MAVLINK1_MAX_ID = 255
@@ -68,6 +71,8 @@ class Peer:
     last_heard_us: int = 0  # wall clock
     mavlink1_only: bool = True
     connection: socket.socket | None = None
+    admitted: bool = True  # False: heard from, but no valid message yet (receive.py)
+    backlog: bytearray = field(default_factory=bytearray)  # received, not yet parsed
 
     def __repr__(self) -> str:
         return f"Peer({self.endpoint.name}, {self.address})"
@@ -80,9 +85,15 @@ def _parser() -> mavlink.MAVLink:
 
 
 def _decode(peer: Peer, data: bytes, wall_us: int, received: Received) -> None:
+    counts = peer.endpoint.rx_counts
     for msg in peer.parser.parse_buffer(data) or _NOTHING:
         if msg.get_type() == "BAD_DATA":
+            counts.bad_data += 1
             continue
+        if not peer.admitted and not peer.endpoint.admit(peer):
+            counts.peers_refused += 1
+            continue
+        counts.messages += 1
         peer.last_heard_us = wall_us
         if msg.get_msgbuf()[0] != _MAGIC_V1:
             peer.mavlink1_only = False
@@ -124,6 +135,15 @@ class _Endpoint:
         self._encoder = _Encoder(system_id, component_id)
         self.on_peers_changed: Callable[[], None] = lambda: None
         self.clock_us: Callable[[], int] = wall_clock_us  # the link sets its own
+        self.rx_counts = RxCounts()
+
+    def waiting(self) -> list[Peer]:
+        """The peers (admitted or not) with received bytes still to parse."""
+        return [peer for peer in self.peers.values() if peer.backlog]
+
+    def admit(self, peer: Peer) -> bool:
+        """Make a provisional peer a peer (its first valid message); False while MAX_PEERS are."""
+        return True
 
     @property
     def impaired(self) -> bool:
@@ -132,7 +152,7 @@ class _Endpoint:
     def impairment_counts(self) -> dict:
         return {}
 
-    def flush(self, wall_us: int, received: "Received") -> None:
+    def flush(self, wall_us: int) -> None:
         """Deliver what an impairment has held until now (nothing to do unimpaired)."""
 
     @property
@@ -158,6 +178,8 @@ class UdpEndpoint(_Endpoint):
         self.local_address = self.sock.getsockname()
         self.uplink: Impairment | None = None    # on what is received
         self.downlink: Impairment | None = None  # on what is sent
+        self._overflow_counted = enable_overflow_count(self.sock)
+        self._candidates: dict[object, Peer] = {}  # heard from, no valid message yet
 
     def impair(self, up: Impairment, down: Impairment) -> None:
         """Pass what is received through `up` and what is sent through `down` (unless they do nothing)."""
@@ -172,10 +194,10 @@ class UdpEndpoint(_Endpoint):
         return {direction: impairment.counts.as_dict()
                 for direction, impairment in (("up", self.uplink), ("down", self.downlink)) if impairment is not None}
 
-    def flush(self, wall_us: int, received: Received) -> None:
+    def flush(self, wall_us: int) -> None:
         if self.uplink is not None:
             for data, address in self.uplink.due(wall_us):
-                self._handle(data, address, wall_us, received)
+                self._handle(data, address, wall_us)
         if self.downlink is not None:
             for datagram, address in self.downlink.due(wall_us):
                 self._sendto(datagram, address)
@@ -193,33 +215,56 @@ class UdpEndpoint(_Endpoint):
     def has_targets(self) -> bool:
         return bool(self.peers) or self.remote is not None
 
-    def _read(self, wall_us: int, received: Received) -> None:
-        """What has arrived (the selector said something has: the loop ends on the empty queue)."""
-        for _ in range(MAX_DATAGRAMS_PER_POLL):
+    def _read(self, wall_us: int) -> None:
+        """Up to READ_BATCH datagrams into their peers' backlogs (the rest wait in the kernel)."""
+        counts = self.rx_counts
+        for _ in range(READ_BATCH):
             try:
-                data, address = self.sock.recvfrom(65535)
+                data, address = recv_datagram(self.sock, counts, self._overflow_counted)
             except (BlockingIOError, InterruptedError):
                 return
             except ConnectionRefusedError:
                 continue  # ICMP from a remote nobody listens on yet
+            counts.datagrams += 1
+            counts.bytes += len(data)
             if self.uplink is None:
-                self._handle(data, address, wall_us, received)
+                self._handle(data, address, wall_us)
             else:
                 for data, address in self.uplink.process(((data, address),), wall_us):
-                    self._handle(data, address, wall_us, received)
+                    self._handle(data, address, wall_us)
 
-    def _handle(self, data: bytes, address, wall_us: int, received: Received) -> None:
-        peer = self.peers.get(address)
+    def _handle(self, data: bytes, address, wall_us: int) -> None:
+        """Into the sender's backlog; a sender never heard from waits as a candidate."""
+        peer = self.peers.get(address) or self._candidates.get(address)
         if peer is None:
-            peer = self.peers[address] = Peer(self, address, _parser(), wall_us)
-            self.on_peers_changed()
-        _decode(peer, data, wall_us, received)
+            if len(self._candidates) >= MAX_CANDIDATES:
+                del self._candidates[next(iter(self._candidates))]  # the oldest
+            peer = self._candidates[address] = Peer(self, address, _parser(), wall_us, admitted=False)
+        if len(peer.backlog) + len(data) > BACKLOG_MAX_BYTES:
+            self.rx_counts.backlog_dropped += 1
+            return
+        peer.backlog += data
+
+    def waiting(self) -> list[Peer]:
+        return [peer for peers in (self.peers, self._candidates) for peer in peers.values() if peer.backlog]
+
+    def admit(self, peer: Peer) -> bool:
+        if len(self.peers) >= MAX_PEERS:
+            return False
+        self._candidates.pop(peer.address, None)
+        peer.admitted = True
+        self.peers[peer.address] = peer
+        self.on_peers_changed()
+        return True
 
     def forget_silent(self, wall_us: int) -> None:
-        """Drop peers not heard from for PEER_TIMEOUT_US (over UDP nothing else says they have gone)."""
+        """Drop peers not heard from for PEER_TIMEOUT_US (over UDP nothing else says they have gone),
+        and candidates as silent."""
         silent = [address for address, peer in self.peers.items() if wall_us - peer.last_heard_us > PEER_TIMEOUT_US]
         for address in silent:
             del self.peers[address]
+        for address in [a for a, peer in self._candidates.items() if wall_us - peer.last_heard_us > PEER_TIMEOUT_US]:
+            del self._candidates[address]
         if silent:
             self.on_peers_changed()
 
@@ -300,7 +345,7 @@ class TcpServerEndpoint(_Endpoint):
         host, port = self.local_address
         return f"{self.name}: tcp server on {host}:{port}"
 
-    def _accept(self, wall_us: int, received: Received) -> None:
+    def _accept(self, wall_us: int) -> None:
         try:
             connection, address = self.server.accept()
         except (BlockingIOError, InterruptedError, ConnectionAbortedError):
@@ -308,18 +353,24 @@ class TcpServerEndpoint(_Endpoint):
         connection.setblocking(False)
         connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         peer = self.peers[address] = Peer(self, address, _parser(), wall_us, connection=connection)
-        self._selector.register(connection, selectors.EVENT_READ, lambda now, out: self._read(peer, now, out))
+        self._selector.register(connection, selectors.EVENT_READ, lambda now: self._read(peer, now))
         self.on_peers_changed()
 
-    def _read(self, peer: Peer, wall_us: int, received: Received) -> None:
+    def _read(self, peer: Peer, wall_us: int) -> None:
+        """Into the peer's backlog, as much as it has room for (TCP holds the rest at the sender)."""
+        room = BACKLOG_MAX_BYTES - len(peer.backlog)
+        if room <= 0:
+            return
         try:
-            data = peer.connection.recv(65536)
+            data = peer.connection.recv(room)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
             data = b""
         if data:
-            _decode(peer, data, wall_us, received)
+            self.rx_counts.datagrams += 1
+            self.rx_counts.bytes += len(data)
+            peer.backlog += data
         else:
             self._drop(peer.address)
 
@@ -382,6 +433,7 @@ class Link:
             endpoint.on_peers_changed = self._peers_changed
         self.set_clock(clock_us or wall_clock_us)
         self._impaired: list = [endpoint for endpoint in self.endpoints if endpoint.impaired]
+        self.backlogged = False  # bytes received and not yet parsed (the last poll's budget ran out)
 
     def impair(self, impairment: LinkImpairment, seed: int) -> None:
         """Impair every UDP endpoint both ways, each direction of each with its own stream of `seed`."""
@@ -391,9 +443,15 @@ class Link:
         self._impaired = [endpoint for endpoint in self.endpoints if endpoint.impaired]
 
     def set_clock(self, clock_us: Callable[[], int]) -> None:
-        """The wall clock impaired endpoints time their delays on (the vehicle's housekeeping clock)."""
+        """The wall clock impaired endpoints time their delays on and the receive budget is spent
+        on (the vehicle's housekeeping clock)."""
+        self._clock_us = clock_us
         for endpoint in self.endpoints:
             endpoint.clock_us = clock_us
+
+    def rx_counts(self) -> dict:
+        """Per endpoint: what was read, parsed, dropped and deferred (receive.RxCounts)."""
+        return {endpoint.name: endpoint.rx_counts.as_dict() for endpoint in self.endpoints}
 
     @property
     def impaired(self) -> list:
@@ -414,29 +472,49 @@ class Link:
     def _peers_changed(self) -> None:
         self.peers_version += 1
 
-    def poll(self, wall_us: int) -> Received | tuple:
-        """Everything that has arrived, as (message, peer); `wall_us` is the wall clock."""
+    def poll(self, wall_us: int, budget_us: int | None = None,
+             deliver: Callable[[object, Peer], None] | None = None) -> Received | tuple:
+        """What has arrived, as (message, peer); `wall_us` is the wall clock. With `budget_us`, the
+        parse stops once that much wall time has gone and the rest waits (`backlogged`); `deliver`,
+        if given, gets each message as soon as it is parsed, so its handling is inside the budget."""
         if wall_us >= self._next_expiry_us:
             self._next_expiry_us = wall_us + EXPIRY_INTERVAL_US
             for endpoint in self.endpoints:
                 endpoint.forget_silent(wall_us)
-        received: Received = []
-        if self._impaired:
-            for endpoint in self._impaired:
-                endpoint.flush(wall_us, received)
+        for endpoint in self._impaired:
+            endpoint.flush(wall_us)
+            self.backlogged = self.backlogged or bool(endpoint.waiting())
         ready = self._selector.select(0)
-        if not ready and not received:
+        if not ready and not self.backlogged:
             return _NOTHING
         for key, _ in ready:
-            key.data(wall_us, received)
-        if self.recorder is not None:
-            for msg, _ in received:
-                self.recorder(msg.get_msgbuf())
+            key.data(wall_us)
+        received: Received = []
+
+        def decode(peer: Peer, chunk: bytes) -> None:
+            first = len(received)
+            _decode(peer, chunk, wall_us, received)
+            for msg, sender in received[first:]:
+                if self.recorder is not None:
+                    self.recorder(msg.get_msgbuf())
+                if deliver is not None:
+                    deliver(msg, sender)
+
+        deadline_us = None if budget_us is None else wall_us + budget_us
+        self.backlogged = parse_backlogs(self._waiting, decode, deadline_us, self._clock_us)
+        if self.backlogged:
+            for endpoint in self.endpoints:
+                if endpoint.waiting():
+                    endpoint.rx_counts.deferred_ticks += 1
         return received
 
+    def _waiting(self) -> list[Peer]:
+        return [peer for endpoint in self.endpoints for peer in endpoint.waiting()]
+
     def wait_readable(self, timeout_s: float) -> bool:
-        """Block up to `timeout_s` until some endpoint has data (True) or not (False)."""
-        return bool(self._selector.select(max(0.0, timeout_s)))
+        """Block up to `timeout_s` until some endpoint has data (True) or not (False); True at
+        once while received bytes wait to be parsed."""
+        return self.backlogged or bool(self._selector.select(max(0.0, timeout_s)))
 
     def send(self, message, target: Peer | None = None) -> None:
         if target is not None:

@@ -44,6 +44,9 @@ from slidequad_fc.events import Event
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 
 LINK_RATE_HZ = 250  # both tasks: a 4 ms tick bounds the receive latency and the streams' timing
+# wall time the receive task may spend per tick parsing and handling what arrived (receive.py): some
+# 7 % of a 4 ms tick, room for a few thousand messages a second, and a flood costs no more
+RX_BUDGET_US = 300
 TRANSFER_SLICE_US = 2_000  # wall time the receive task may spend per tick answering a mission transfer
 # the sockets are polled at most this often in wall time (outside transfers): a select is a system
 # call of tens of microseconds on a virtual machine, and flat out or in a paced burst the ticks come
@@ -116,17 +119,17 @@ class MavlinkVehicle:
 
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:
-        busy = self.mission_server.transfer_in_progress or self.param_server.listing
+        busy = self.mission_server.transfer_in_progress or self.param_server.listing or self.link.backlogged
         if not busy and self._clock_us() < self._next_poll_us:
             return
         received = self._drain(now_us)
         # A mission transfer is one round trip per item: while the peer keeps answering, keep
         # answering it for a bounded slice of wall time instead of one item per tick (a slow peer
         # costs no waiting). The control tasks of this tick have run already (they come first in
-        # the table) and the next tick is 4 ms away.
+        # the table) and the next tick is 4 ms away. A backlog means the budget is spent: no more.
         if self.mission_server.transfer_in_progress:
             deadline_us = self._clock_us() + TRANSFER_SLICE_US
-            while received and (remaining_us := deadline_us - self._clock_us()) > 0 \
+            while received and not self.link.backlogged and (remaining_us := deadline_us - self._clock_us()) > 0 \
                     and self.link.wait_readable(remaining_us / 1e6):
                 received = self._drain(now_us)
             self.mission_server.update(self._clock_us())
@@ -134,18 +137,20 @@ class MavlinkVehicle:
             self.param_server.update(self._clock_us())
 
     def _drain(self, now_us: int) -> bool:
-        """Handle everything that has arrived; whether anything had."""
+        """Handle what has arrived, within RX_BUDGET_US; whether anything had."""
         wall_us = self._clock_us()
         self._next_poll_us = wall_us + RX_POLL_INTERVAL_US
-        received = self.link.poll(wall_us)
-        self.outbound.check_audience()
-        if not received:
-            return False
-        for msg, peer in received:
+
+        def handle(msg, peer: Peer) -> None:
             try:
                 self._dispatch(msg, peer, now_us, wall_us)
             except Exception as exc:  # SAFETY: a malformed request must not take the flight stack down
                 self._report_failure(msg.get_type(), exc)
+
+        received = self.link.poll(wall_us, RX_BUDGET_US, deliver=handle)
+        self.outbound.check_audience()
+        if not received:
+            return False
         generation = self.firmware.missions.generation
         if generation != self._mission_generation:
             self._mission_generation = generation
