@@ -87,7 +87,7 @@ def _parser() -> mavlink.MAVLink:
 def _decode(peer: Peer, data: bytes, wall_us: int, received: Received) -> None:
     counts = peer.endpoint.rx_counts
     for msg in peer.parser.parse_buffer(data) or _NOTHING:
-        if msg.get_type() == "BAD_DATA":
+        if msg.get_type() == "BAD_DATA" or isinstance(msg, mavlink.MAVLink_unknown):  # no CRC to trust it by
             counts.bad_data += 1
             continue
         if not peer.admitted and not peer.endpoint.admit(peer):

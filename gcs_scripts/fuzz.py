@@ -1,0 +1,210 @@
+"""Hostile MAVLink traffic, seeded: what a broken radio, a buggy ground station or an attacker sends.
+
+`HostileTraffic(seed).make(kind)` returns one `Hostile` datagram of a kind and what a correct
+vehicle answers to it (`Expect`, or None: nothing at all). Every datagram is one a vehicle must
+survive without changing its stored mission, its parameters, its mode or its flight:
+
+wire kinds (never a valid message for the vehicle):
+    garbage        random bytes, 1 to 1472 of them
+    truncated      a valid packet cut short
+    corrupted      a valid packet with one byte changed (the CRC catches it)
+    bad_crc        a valid packet with its checksum changed
+    unknown_id     a MAVLink 2 frame with a message id no dialect defines
+    wrong_target   a valid state-changing message (arm, mission count, clear, parameter set,
+                   mode) addressed to another system
+request kinds (valid messages for the vehicle, each refused):
+    unknown_command  COMMAND_LONG with an id no autopilot implements   -> ACK UNSUPPORTED
+    bad_arm          COMPONENT_ARM_DISARM, param1 neither 0 nor 1    -> ACK DENIED
+    bad_interval     SET_MESSAGE_INTERVAL with NaN or inf            -> ACK DENIED
+    absurd_count     MISSION_COUNT of 65535                          -> MISSION_ACK NO_SPACE
+    stray_item       MISSION_ITEM_INT no upload asked for            -> MISSION_ACK, not ACCEPTED
+    bad_param        PARAM_SET of an unknown name, or NaN/inf/huge   -> PARAM_ERROR, or no change
+    bad_current      MISSION_SET_CURRENT beyond any plan             -> no MISSION_CURRENT change
+    partial_upload   MISSION_COUNT and some items, never the last    -> the upload times out
+
+Messages are packed by pymavlink; the damage is done to the packed bytes afterwards.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+WIRE_KINDS = ("garbage", "truncated", "corrupted", "bad_crc", "unknown_id", "wrong_target")
+REQUEST_KINDS = ("unknown_command", "bad_arm", "bad_interval", "absurd_count", "stray_item", "bad_param",
+                 "bad_current", "partial_upload")
+KINDS = WIRE_KINDS + REQUEST_KINDS
+MAX_DATAGRAM_BYTES = 1472
+UNKNOWN_COMMAND_IDS = (1, 7, 999, 30_000, 65_000)  # in no dialect's MAV_CMD
+BAD_FLOATS = (math.nan, math.inf, -math.inf, 3.0e38, -3.0e38)
+MAVLINK2_HEADER_BYTES = 10
+
+
+@dataclass(frozen=True)
+class Expect:
+    """The reply a correct vehicle sends: a message type and the fields it must have."""
+
+    message_type: str
+    fields: tuple = ()  # (name, value) pairs
+    refused: bool = False  # MISSION_ACK: any type but ACCEPTED
+
+    def matches(self, msg) -> bool:
+        if msg.get_type() != self.message_type:
+            return False
+        if self.refused and msg.type == mavlink.MAV_MISSION_ACCEPTED:
+            return False
+        return all(getattr(msg, name) == value for name, value in self.fields)
+
+
+@dataclass(frozen=True)
+class Hostile:
+    kind: str
+    datagram: bytes
+    expect: Expect | None
+
+
+class _Sink:
+    def write(self, data: bytes) -> None:
+        raise RuntimeError("packed by hand into datagrams")
+
+
+class HostileTraffic:
+    """Hostile datagrams for the vehicle (`target_system`, `target_component`), from
+    (`source_system`, `source_component`), drawn from `seed`'s own stream."""
+
+    def __init__(self, seed: int, target_system: int = 1, target_component: int = 1,
+                 source_system: int = 66, source_component: int = mavlink.MAV_COMP_ID_MISSIONPLANNER):
+        self._rng = random.Random(seed)
+        self._mav = mavlink.MAVLink(_Sink(), source_system, source_component)
+        self.target_system, self.target_component = target_system, target_component
+
+    def stream(self, kinds=KINDS):
+        """An endless mix of `kinds`, each equally likely."""
+        while True:
+            yield self.make(self._rng.choice(kinds))
+
+    def make(self, kind: str) -> Hostile:
+        datagram, expect = getattr(self, f"_{kind}")()
+        return Hostile(kind, datagram, expect)
+
+    # ------------------------------------------------------------------ helpers
+    def _pack(self, message) -> bytes:
+        packet = message.pack(self._mav)
+        self._mav.seq = (self._mav.seq + 1) % 256
+        return packet
+
+    def _valid_packet(self) -> bytes:
+        return self._pack(self._wrong_target_message(self.target_system))
+
+    def _other_system(self) -> int:
+        return self._rng.choice([s for s in (2, 3, 42, 200, 254) if s != self.target_system])
+
+    def _wrong_target_message(self, system: int):
+        rng = self._rng
+        return rng.choice((
+            lambda: mavlink.MAVLink_command_long_message(system, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                                         1, 21196, 0, 0, 0, 0, 0),
+            lambda: mavlink.MAVLink_mission_count_message(system, 1, rng.randrange(0, 100)),
+            lambda: mavlink.MAVLink_mission_clear_all_message(system, 1),
+            lambda: mavlink.MAVLink_param_set_message(system, 1, b"MPC_XY_CRUISE", rng.uniform(1, 10),
+                                                      mavlink.MAV_PARAM_TYPE_REAL32),
+            lambda: mavlink.MAVLink_set_mode_message(system, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                                     rng.randrange(0, 1 << 24)),
+        ))()
+
+    def _command(self, command: int, *params: float):
+        values = list(params) + [0.0] * (7 - len(params))
+        return mavlink.MAVLink_command_long_message(self.target_system, self.target_component, command, 0, *values)
+
+    # ------------------------------------------------------------------ wire kinds
+    def _garbage(self):
+        size = self._rng.randint(1, MAX_DATAGRAM_BYTES)
+        return self._rng.randbytes(size), None
+
+    def _truncated(self):
+        packet = self._valid_packet()
+        return packet[:self._rng.randrange(1, len(packet))], None
+
+    def _corrupted(self):
+        packet = bytearray(self._valid_packet())
+        index = self._rng.randrange(1, len(packet))  # the magic byte left alone: a frame the parser reads
+        packet[index] ^= self._rng.randrange(1, 256)
+        return bytes(packet), None
+
+    def _bad_crc(self):
+        packet = bytearray(self._valid_packet())
+        packet[-1] ^= 0xFF
+        return bytes(packet), None
+
+    def _unknown_id(self):
+        packet = bytearray(self._valid_packet())
+        packet[7:10] = self._rng.randrange(0x800000, 0xFFFFFF).to_bytes(3, "little")  # msgid, MAVLink 2
+        return bytes(packet), None
+
+    def _wrong_target(self):
+        return self._pack(self._wrong_target_message(self._other_system())), None
+
+    # ------------------------------------------------------------------ request kinds
+    def _unknown_command(self):
+        command = self._rng.choice(UNKNOWN_COMMAND_IDS)
+        return (self._pack(self._command(command, *self._rng.choices(BAD_FLOATS + (0.0, 1.0), k=7))),
+                Expect("COMMAND_ACK", (("command", command), ("result", mavlink.MAV_RESULT_UNSUPPORTED))))
+
+    def _bad_arm(self):
+        value = self._rng.choice((math.nan, math.inf, -1.0, 0.5, 2.0))
+        return (self._pack(self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, value, 21196)),
+                Expect("COMMAND_ACK", (("command", mavlink.MAV_CMD_COMPONENT_ARM_DISARM),
+                                       ("result", mavlink.MAV_RESULT_DENIED))))
+
+    def _bad_interval(self):
+        message_id = self._rng.choice((mavlink.MAVLINK_MSG_ID_ATTITUDE, math.nan, math.inf))
+        interval = self._rng.choice((math.nan, math.inf, -math.inf))
+        return (self._pack(self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, interval)),
+                Expect("COMMAND_ACK", (("command", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL),
+                                       ("result", mavlink.MAV_RESULT_DENIED))))
+
+    def _absurd_count(self):
+        return (self._pack(mavlink.MAVLink_mission_count_message(self.target_system, self.target_component, 65535)),
+                Expect("MISSION_ACK", (("type", mavlink.MAV_MISSION_NO_SPACE),)))
+
+    def _item(self, seq: int):
+        rng = self._rng
+        return mavlink.MAVLink_mission_item_int_message(
+            self.target_system, self.target_component, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, rng.choice(BAD_FLOATS + (0.0,)), 0.5, 0, math.nan,
+            rng.randrange(-900_000_000, 900_000_000), rng.randrange(-1_800_000_000, 1_800_000_000),
+            rng.choice(BAD_FLOATS + (10.0,)))
+
+    def _stray_item(self):
+        return self._pack(self._item(self._rng.randrange(0, 65535))), Expect("MISSION_ACK", refused=True)
+
+    def _bad_param(self):
+        rng = self._rng
+        if rng.random() < 0.5:
+            name = "ZZ_" + "".join(rng.choices("ABCDEFGHIJKLMNOPQRSTUVWXYZ_", k=rng.randint(1, 13)))
+            value = rng.uniform(-1e6, 1e6)
+        else:
+            name, value = rng.choice(("MPC_XY_CRUISE", "MIS_TAKEOFF_ALT", "SQ_CTRL_MODE")), rng.choice(BAD_FLOATS)
+        message = mavlink.MAVLink_param_set_message(self.target_system, self.target_component, name.encode(), value,
+                                                    mavlink.MAV_PARAM_TYPE_REAL32)
+        return self._pack(message), Expect("PARAM_ERROR", (("param_id", name),))
+
+    def _bad_current(self):
+        message = mavlink.MAVLink_mission_set_current_message(self.target_system, self.target_component,
+                                                              self._rng.randrange(1000, 65535))
+        return self._pack(message), None
+
+    def _partial_upload(self):
+        count = self._rng.randint(2, 40)
+        sent = self._rng.randrange(0, count - 1)  # never the last item: the upload never completes
+        packets = [self._pack(mavlink.MAVLink_mission_count_message(self.target_system, self.target_component,
+                                                                    count))]
+        packets += [self._pack(self._item(seq)) for seq in range(sent)]
+        datagram = b"".join(packets)
+        while len(datagram) > MAX_DATAGRAM_BYTES:
+            packets.pop()
+            datagram = b"".join(packets)
+        return datagram, None
