@@ -215,10 +215,13 @@ class UdpEndpoint(_Endpoint):
     def has_targets(self) -> bool:
         return bool(self.peers) or self.remote is not None
 
-    def _read(self, wall_us: int) -> None:
-        """Up to READ_BATCH datagrams into their peers' backlogs (the rest wait in the kernel)."""
+    def _read(self, wall_us: int, deadline_us: int | None) -> None:
+        """Up to READ_BATCH datagrams into their peers' backlogs, until `deadline_us` (the rest wait
+        in the kernel)."""
         counts = self.rx_counts
         for _ in range(READ_BATCH):
+            if deadline_us is not None and self.clock_us() >= deadline_us:
+                return
             try:
                 data, address = recv_datagram(self.sock, counts, self._overflow_counted)
             except (BlockingIOError, InterruptedError):
@@ -345,7 +348,7 @@ class TcpServerEndpoint(_Endpoint):
         host, port = self.local_address
         return f"{self.name}: tcp server on {host}:{port}"
 
-    def _accept(self, wall_us: int) -> None:
+    def _accept(self, wall_us: int, deadline_us: int | None) -> None:
         try:
             connection, address = self.server.accept()
         except (BlockingIOError, InterruptedError, ConnectionAbortedError):
@@ -353,7 +356,7 @@ class TcpServerEndpoint(_Endpoint):
         connection.setblocking(False)
         connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         peer = self.peers[address] = Peer(self, address, _parser(), wall_us, connection=connection)
-        self._selector.register(connection, selectors.EVENT_READ, lambda now: self._read(peer, now))
+        self._selector.register(connection, selectors.EVENT_READ, lambda now, deadline: self._read(peer, now))
         self.on_peers_changed()
 
     def _read(self, peer: Peer, wall_us: int) -> None:
@@ -487,8 +490,9 @@ class Link:
         ready = self._selector.select(0)
         if not ready and not self.backlogged:
             return _NOTHING
-        for key, _ in ready:
-            key.data(wall_us)
+        deadline_us = None if budget_us is None else wall_us + budget_us
+        for key, _ in ready:  # reading counts against the budget too
+            key.data(wall_us, deadline_us)
         received: Received = []
 
         def decode(peer: Peer, chunk: bytes) -> None:
@@ -500,7 +504,6 @@ class Link:
                 if deliver is not None:
                     deliver(msg, sender)
 
-        deadline_us = None if budget_us is None else wall_us + budget_us
         self.backlogged = parse_backlogs(self._waiting, decode, deadline_us, self._clock_us)
         if self.backlogged:
             for endpoint in self.endpoints:

@@ -6,9 +6,11 @@ GCS receive time per cycle. Two things are expensive and both are bounded here:
   datagram of garbage ~1.3 ms). Received bytes wait in their peer's backlog and are parsed in
   PARSE_CHUNK_BYTES pieces, one peer after another (a flood from one address cannot starve
   another), until the tick's budget of wall time is spent; the rest waits for the next tick.
-- Reading. At most READ_BATCH datagrams per endpoint per tick leave the socket; the others wait in
-  the kernel's buffer, which drops what overflows it (Linux counts those for us: SO_RXQ_OVFL). A
-  datagram for a peer whose backlog is full (BACKLOG_MAX_BYTES, some 7 ms of parsing) is dropped.
+- Reading. At most READ_BATCH datagrams per endpoint per tick leave the socket, and none once the
+  budget is spent; the others wait in the kernel's buffer, which drops what overflows it (Linux
+  counts those for us: SO_RXQ_OVFL). A datagram for a peer whose backlog is full
+  (BACKLOG_MAX_BYTES, some 7 ms of parsing) is dropped.
+Each poll parses at least one chunk, so a backlog always drains, however small the budget.
 
 Peers are admitted only by a valid MAVLink message: bytes from an address nobody has heard from wait
 under a provisional `Peer` (at most MAX_CANDIDATES, the oldest evicted), so a spray of garbage from

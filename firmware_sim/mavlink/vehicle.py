@@ -122,22 +122,28 @@ class MavlinkVehicle:
         busy = self.mission_server.transfer_in_progress or self.param_server.listing or self.link.backlogged
         if not busy and self._clock_us() < self._next_poll_us:
             return
-        received = self._drain(now_us)
+        started_us = self._clock_us()
+        received = self._drain(now_us, RX_BUDGET_US)
         # A mission transfer is one round trip per item: while the peer keeps answering, keep
-        # answering it for a bounded slice of wall time instead of one item per tick (a slow peer
-        # costs no waiting). The control tasks of this tick have run already (they come first in
-        # the table) and the next tick is 4 ms away. A backlog means the budget is spent: no more.
+        # answering it for a bounded slice of wall time instead of one item per tick (waiting for
+        # a slow peer costs no CPU). The control tasks of this tick have run already (they come
+        # first in the table) and the next tick is 4 ms away. The work done, not the waiting,
+        # stays within the tick's RX_BUDGET_US, so a flood during a transfer costs no more.
         if self.mission_server.transfer_in_progress:
-            deadline_us = self._clock_us() + TRANSFER_SLICE_US
-            while received and not self.link.backlogged and (remaining_us := deadline_us - self._clock_us()) > 0 \
+            spent_us = self._clock_us() - started_us
+            deadline_us = started_us + TRANSFER_SLICE_US
+            while received and not self.link.backlogged and spent_us < RX_BUDGET_US \
+                    and (remaining_us := deadline_us - self._clock_us()) > 0 \
                     and self.link.wait_readable(remaining_us / 1e6):
-                received = self._drain(now_us)
+                drain_start_us = self._clock_us()
+                received = self._drain(now_us, RX_BUDGET_US - spent_us)
+                spent_us += self._clock_us() - drain_start_us
             self.mission_server.update(self._clock_us())
         if self.param_server.listing:
             self.param_server.update(self._clock_us())
 
-    def _drain(self, now_us: int) -> bool:
-        """Handle what has arrived, within RX_BUDGET_US; whether anything had."""
+    def _drain(self, now_us: int, budget_us: int) -> bool:
+        """Handle what has arrived, within `budget_us` of wall time; whether anything had."""
         wall_us = self._clock_us()
         self._next_poll_us = wall_us + RX_POLL_INTERVAL_US
 
@@ -147,7 +153,7 @@ class MavlinkVehicle:
             except Exception as exc:  # SAFETY: a malformed request must not take the flight stack down
                 self._report_failure(msg.get_type(), exc)
 
-        received = self.link.poll(wall_us, RX_BUDGET_US, deliver=handle)
+        received = self.link.poll(wall_us, budget_us, deliver=handle)
         self.outbound.check_audience()
         if not received:
             return False

@@ -39,10 +39,11 @@ def test_a_budget_spreads_the_parse_over_polls_in_order_and_loses_nothing(udp):
         got += [msg.value for msg, _ in link.poll(clock(), budget_us=300)]
         if len(got) == 30 and not link.backlogged:
             break
-    # THEN it took as many polls as three chunks a poll needs, and every message came, in order
+    # THEN it took at least as many polls as three chunks a poll allow (reading costs a look at the
+    # clock too), and every message came, in order
     assert got == [float(k) for k in range(30)]
     chunks = math.ceil(len(datagram) / receive.PARSE_CHUNK_BYTES)
-    assert polls == math.ceil(chunks / 3) > 1
+    assert chunks >= polls >= math.ceil(chunks / 3) > 1
     counts = endpoint.rx_counts
     assert counts.deferred_ticks == polls - 1
     assert counts.messages == 30 and counts.bad_data == 0
@@ -107,11 +108,10 @@ def test_a_full_backlog_drops_and_counts_the_datagram(udp):
     link.poll(WALL_US)
     peer = endpoint.peers[client.address]
     peer.backlog += b"\x00" * (receive.BACKLOG_MAX_BYTES - 10)
-    # WHEN another datagram comes from it (it is read, not parsed: the poll's clock is past the deadline)
-    link.set_clock(lambda: WALL_US + 10**9)
+    # WHEN another datagram comes from it (a poll reads before it parses)
     client.send_to(endpoint, named_value(2))
     for _ in range(20):
-        link.poll(WALL_US, budget_us=0)
+        link.poll(WALL_US)
         if endpoint.rx_counts.backlog_dropped:
             break
     # THEN it is dropped and counted
