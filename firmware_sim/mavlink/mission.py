@@ -183,6 +183,9 @@ class MissionServer(ProtocolServer):
         self._upload: _Upload | None = None
         self._downloads: dict[tuple[Partner, int], _Download] = {}
         self._last_commit: _Commit | None = None
+        # items accepted in uploads and sent in downloads: the link keeps answering a transfer
+        # within one tick while this moves (traffic that moves nothing gets no more of its time)
+        self.items_moved = 0
 
     @property
     def first_item_seq(self) -> int:
@@ -294,6 +297,7 @@ class MissionServer(ProtocolServer):
             return
         upload.items.append(item)
         upload.last_progress_us = now_us
+        self.items_moved += 1
         if len(upload.items) < upload.count:
             self._request_item(upload, now_us)
         else:
@@ -369,6 +373,7 @@ class MissionServer(ProtocolServer):
         current = int(mission_type == _MISSION and item.seq == current_seq)
         build = _legacy_item_message if msg.get_type() == "MISSION_REQUEST" else _item_int_message
         self._send(build(item, partner, current), target)
+        self.items_moved += 1
 
     # --- acks, clear, set current ----------------------------------------------------------------
 

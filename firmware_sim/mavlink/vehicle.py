@@ -125,27 +125,29 @@ class MavlinkVehicle:
         if not busy and self._clock_us() < self._next_poll_us:
             return
         started_us = self._clock_us()
-        received = self._drain(now_us, RX_BUDGET_US)
+        moved = self.mission_server.items_moved
+        self._drain(now_us, RX_BUDGET_US)
         # A mission transfer is one round trip per item: while the peer keeps answering, keep
-        # answering it for a bounded slice of wall time instead of one item per tick (waiting for
-        # a slow peer costs no CPU). The control tasks of this tick have run already (they come
-        # first in the table) and the next tick is 4 ms away. The work done, not the waiting,
-        # stays within the tick's RX_BUDGET_US, so a flood during a transfer costs no more.
+        # answering it for a bounded slice of wall time instead of one item per tick. The control
+        # tasks of this tick have run already (they come first in the table) and the next tick is
+        # 4 ms away. Only a transfer that moves keeps the slice going, and the work done stays
+        # within the tick's RX_BUDGET_US: a flood, during a transfer or not, gets no more time.
         if self.mission_server.transfer_in_progress:
             spent_us = self._clock_us() - started_us
             deadline_us = started_us + TRANSFER_SLICE_US
-            while received and not self.link.backlogged and spent_us < RX_BUDGET_US \
-                    and (remaining_us := deadline_us - self._clock_us()) > 0 \
+            while self.mission_server.items_moved != moved and not self.link.backlogged \
+                    and spent_us < RX_BUDGET_US and (remaining_us := deadline_us - self._clock_us()) > 0 \
                     and self.link.wait_readable(remaining_us / 1e6):
+                moved = self.mission_server.items_moved
                 drain_start_us = self._clock_us()
-                received = self._drain(now_us, RX_BUDGET_US - spent_us)
+                self._drain(now_us, RX_BUDGET_US - spent_us)
                 spent_us += self._clock_us() - drain_start_us
             self.mission_server.update(self._clock_us())
         if self.param_server.listing:
             self.param_server.update(self._clock_us())
 
-    def _drain(self, now_us: int, budget_us: int) -> bool:
-        """Handle what has arrived, within `budget_us` of wall time; whether anything had."""
+    def _drain(self, now_us: int, budget_us: int) -> None:
+        """Handle what has arrived, within `budget_us` of wall time."""
         wall_us = self._clock_us()
         self._next_poll_us = wall_us + RX_POLL_INTERVAL_US
 
@@ -157,14 +159,10 @@ class MavlinkVehicle:
 
         received = self.link.poll(wall_us, budget_us, deliver=handle)
         self.outbound.check_audience()
-        if not received:
-            return False
-        generation = self.firmware.missions.generation
-        if generation != self._mission_generation:
-            self._mission_generation = generation
+        if received and self.firmware.missions.generation != self._mission_generation:
+            self._mission_generation = self.firmware.missions.generation
             if self._on_mission_changed is not None:
                 self._on_mission_changed()
-        return True
 
     def _dispatch(self, msg, peer: Peer, now_us: int, wall_us: int) -> None:
         kind = msg.get_type()
