@@ -19,7 +19,7 @@ from __future__ import annotations
 from types import ModuleType
 
 from firmware_sim.sim import battery, plant, sensors, truth_feed
-from slidequad_fc import (attitude_control, cascade, commander, estimator, land_detector, navigation,
+from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, land_detector, navigation,
                           position_control)
 from slidequad_fc.params import ParamDef, ParamStore
 
@@ -29,6 +29,7 @@ INDEX_ROWS = (
     (plant, 10), (sensors, 14), (truth_feed, 2), (battery, 5),
     # new rows here, at the end
     (sensors, 9),
+    (failsafe, 10),
 )
 
 

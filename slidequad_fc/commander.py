@@ -39,6 +39,13 @@ Home: taken from the estimate when it first becomes valid (`note_estimate`) and 
 arming (PX4), unless set by `set_home` (DO_SET_HOME), which sticks. Speeds set by
 `change_speed` (or a mission's DO_CHANGE_SPEED) hold until changed again or the vehicle disarms.
 
+Failsafes (slidequad_fc.failsafe, PX4's framework and parameters): `check_failsafes`, once per
+commander cycle, judges the data link (`note_data_link`, told by the link), the battery
+(`note_battery`), the position estimate (`note_estimate`) and the altitude above home, and flies
+the action it selects in the mode for it (Hold, Return, Land; Terminate disarms) without changing
+the mode the user chose. When the failsafe ends by itself (an estimate back) the vehicle returns to
+that mode; a mode the user selects meanwhile takes over (PX4's user takeover).
+
 Events (slidequad_fc.events), drained with `pop_events()` in the order they happened:
     MissionCurrentChanged(seq)       the current mission item changed
     MissionItemReached(seq)          the mission reached an item
@@ -56,6 +63,8 @@ from enum import IntEnum
 from typing import NamedTuple
 
 from slidequad_fc.events import Disarmed, Event, HomeChanged, Landed, Severity, StatusText
+from slidequad_fc.failsafe import (GCS_LOST_TEXT, GCS_REGAINED_TEXT, Action, Conditions, Failsafe, ModeNeeds,
+                                   PositionCheck)
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.land_detector import FlightPhase, LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, TrajectorySetpoint, VehicleState
@@ -96,6 +105,10 @@ NO_MISSION = "no mission"
 NO_HOME = "no home position"
 
 
+# the mode a failsafe action is flown in (TERMINATE disarms)
+FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.LAND: NavState.LAND}
+
+
 class CommandResult(NamedTuple):
     accepted: bool
     reason: str = ""
@@ -119,6 +132,7 @@ class Commander:
         self._default_speeds = SpeedLimits.from_params(params)
         self._follower = PathFollower(MotionLimits.from_params(params), self._default_speeds, (0.0, 0.0, 0.0), 0.0)
         self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq)
+        self._failsafe = Failsafe(params)
         self.set_params(params)
         self._armed = False
         self._position_valid = False
@@ -132,6 +146,15 @@ class Commander:
         self._rtl_phase = _RtlPhase.CLIMB
         self._state: VehicleState | None = None
         self._events: list[Event] = []
+        # failsafe inputs, and what it flies: `_imposed` the action in force (NONE: the user's mode
+        # is flown), `_user_mode` the mode the user had when it took over
+        self._position_check = PositionCheck()
+        self._estimate: VehicleState | None = None
+        self._gcs_lost = False
+        self._battery_remaining = math.nan
+        self._user_mode_updated = False
+        self._imposed = Action.NONE
+        self._user_mode = NavState.HOLD
 
     def set_params(self, v: dict[str, float]) -> None:
         """Re-read the tunables; a cruise speed not overridden by a speed change follows its parameter."""
@@ -150,6 +173,8 @@ class Commander:
             self._follower.set_speeds(defaults)
         self._default_speeds = defaults
         self._executor.set_params(v)
+        self._position_fs_eph_m = v["COM_POS_FS_EPH"]
+        self._failsafe.set_params(v)
 
     # ------------------------------------------------------------------ state
     @property
@@ -187,6 +212,11 @@ class Commander:
     def landed_state(self) -> LandedState:
         """Where the vehicle is with respect to the ground (EXTENDED_SYS_STATE on the link)."""
         return landed_state_of(self._landed, self._flight_phase())
+
+    @property
+    def failsafe_active(self) -> bool:
+        """A failsafe action (more than a warning) is in force."""
+        return self._failsafe.active
 
     def mission_status(self) -> tuple[MissionState, bool]:
         """How far the plan has been flown, and whether the vehicle is in MISSION (else it is suspended)."""
@@ -251,6 +281,9 @@ class Commander:
         self._armed = False
         self._climbing_in_hold = False
         self._leave_mission()
+        if self._imposed is not Action.NONE:  # the user's mode is what stays selected
+            self._imposed = Action.NONE
+            self._nav_state = self._user_mode
         if self._nav_state not in HOLDS:
             self._nav_state = NavState.HOLD
         self._follower.set_speeds(self._default_speeds)
@@ -267,13 +300,24 @@ class Commander:
         refusal = self._refusal(mode)
         if refusal:
             return CommandResult(False, refusal)
+        self._user_selected()
         if mode is self._nav_state and mode not in HOLDS:
             return ACCEPTED
+        self._enter(mode)
+        return ACCEPTED
+
+    def _user_selected(self) -> None:
+        """The user chose a mode: it is flown from now on, and the failsafe hears of it (takeover)."""
+        self._user_mode_updated = True
+        self._imposed = Action.NONE
+
+    def _enter(self, mode: NavState) -> None:
+        """Fly `mode` from here (armed) or select it (disarmed)."""
         self._leave_mission()
         self._nav_state = mode
         self._climbing_in_hold = False
         if not self._armed:
-            return ACCEPTED
+            return
         if mode is NavState.MISSION:
             self._start_mission()
         elif mode in HOLDS:
@@ -282,7 +326,6 @@ class Commander:
             self._follower.descend(self._land_speed_mps)
         elif mode is NavState.RTL:
             self._start_rtl()
-        return ACCEPTED
 
     def takeoff(self, now_us: int, altitude_m: float = math.nan, in_hold: bool = False) -> CommandResult:
         """TAKEOFF: climb vertically to `altitude_m` above home (NaN: MIS_TAKEOFF_ALT above where
@@ -300,6 +343,7 @@ class Commander:
             return CommandResult(False, "not armed in LOITER or POSHOLD")
         reference_down_m = self._home.position_ned_m[2] if self._home is not None else 0.0
         self._takeoff_down_m = math.nan if math.isnan(altitude_m) else reference_down_m - altitude_m
+        self._user_selected()
         self._climbing_in_hold = in_hold
         if not in_hold:
             self._leave_mission()
@@ -338,6 +382,7 @@ class Commander:
         refusal = self._refusal(NavState.HOLD)
         if refusal:
             return CommandResult(False, refusal)
+        self._user_selected()
         self._leave_mission()
         self._nav_state = NavState.HOLD
         self._climbing_in_hold = False
@@ -420,8 +465,12 @@ class Commander:
     def note_estimate(self, now_us: int, state: VehicleState, estimator_status: EstimatorStatus) -> None:
         """Take a first home as soon as the position estimate is valid on the ground (PX4 does):
         ground stations (MAVSDK's health check, QGC's takeoff) want one before arming. The estimate's
-        validity is kept for the armed mode checks."""
-        self._position_valid = estimator_status.position_valid
+        validity, with the horizontal error check of COM_POS_FS_EPH, is kept for the armed mode
+        checks and the failsafes."""
+        self._estimate = state
+        self._position_valid = self._position_check.update(estimator_status.position_valid,
+                                                           estimator_status.pos_horiz_accuracy_m,
+                                                           self._position_fs_eph_m)
         if self._home is None and not self._armed and estimator_status.position_valid:
             self._set_home(now_us, state.position_ned_m, state.yaw_rad, manual=False)
 
@@ -433,6 +482,51 @@ class Commander:
     def _publish_home(self, home: HomePosition) -> None:
         self._home = home
         self._events.append(HomeChanged(home))
+
+    # ------------------------------------------------------------------ failsafes
+    def note_data_link(self, lost: bool) -> None:
+        """The link's verdict on the ground station (no GCS heartbeat for COM_DL_LOSS_T: lost)."""
+        if lost != self._gcs_lost:
+            self._gcs_lost = lost
+            self._status(Severity.INFO, GCS_LOST_TEXT if lost else GCS_REGAINED_TEXT)
+
+    def note_battery(self, remaining_fraction: float) -> None:
+        """The power module's remaining charge, 0..1 (NaN: unknown)."""
+        self._battery_remaining = remaining_fraction
+
+    def check_failsafes(self, now_us: int) -> None:
+        """One failsafe cycle: judge the conditions, fly the action selected (PX4's commander rate)."""
+        mode = self._user_mode if self._imposed is not Action.NONE else self._nav_state
+        home, estimate = self._home, self._estimate
+        altitude_m = math.nan if home is None or estimate is None \
+            else home.position_ned_m[2] - estimate.position_ned_m[2]
+        conditions = Conditions(
+            armed=self._armed,
+            mode=ModeNeeds(position=mode is not NavState.LAND, home=mode in (NavState.RTL, NavState.MISSION),
+                           landing=mode is NavState.LAND, returning=mode is NavState.RTL),
+            gcs_lost=self._gcs_lost, battery_remaining=self._battery_remaining,
+            position_ok=self._position_valid, home_ok=home is not None, altitude_above_home_m=altitude_m)
+        action = self._failsafe.update(now_us, conditions, self._user_mode_updated)
+        self._user_mode_updated = False
+        self._events.extend(self._failsafe.pop_texts())
+        self._fly_failsafe(action)
+
+    def _fly_failsafe(self, action: Action) -> None:
+        if action is Action.TERMINATE:
+            if self._armed:
+                self._disarm("failsafe: flight termination")
+            return
+        mode = FAILSAFE_MODES.get(action)
+        if mode is None:
+            if self._imposed is not Action.NONE:  # over by itself: back to the user's mode
+                self._imposed = Action.NONE
+                self._enter(self._user_mode)
+            return
+        if self._imposed is Action.NONE:
+            self._user_mode = self._nav_state
+        if self._imposed is not action or self._nav_state is not mode:
+            self._imposed = action
+            self._enter(mode)
 
     # ------------------------------------------------------------------ the cycle
     def update(self, now_us: int, state: VehicleState, landed: bool) -> TrajectorySetpoint | None:

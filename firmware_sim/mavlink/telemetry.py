@@ -145,6 +145,8 @@ class TelemetryBuilder:
     def heartbeat(self, now_us: int):
         commander = self.firmware.commander
         system_status = mavlink.MAV_STATE_ACTIVE if commander.armed else mavlink.MAV_STATE_STANDBY
+        if commander.failsafe_active:  # PX4: CRITICAL while a failsafe flies the vehicle
+            system_status = mavlink.MAV_STATE_CRITICAL
         return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, self.profile.autopilot, self.base_mode(),
                                                  self.profile.custom_mode(commander.nav_state), system_status, 3)
 

@@ -30,6 +30,7 @@ from firmware_sim.mavlink.commands import CommandHandler
 from firmware_sim.mavlink.event_messages import EventMessages
 from firmware_sim.mavlink.component_metadata import MAVLINK_MSG_ID_COMPONENT_METADATA, ComponentMetadata
 from firmware_sim.mavlink.ftp import FtpServer
+from firmware_sim.mavlink.gcs_presence import GcsPresence
 from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
 from firmware_sim.mavlink.link import Link, Peer
 from firmware_sim.mavlink.mission import MissionServer
@@ -98,7 +99,9 @@ class MavlinkVehicle:
         self._event_messages = EventMessages(self.mission_server.current_message, self.telemetry.home_position)
         self._next_poll_us = 0  # wall time of the next poll of the sockets
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)
-        for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True)):
+        self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
+        for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
+                                      (self.gcs_presence, True)):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation
@@ -121,6 +124,7 @@ class MavlinkVehicle:
 
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:
+        self.gcs_presence.update(self._clock_us())
         busy = self.mission_server.transfer_in_progress or self.param_server.listing or self.link.backlogged
         if not busy and self._clock_us() < self._next_poll_us:
             return

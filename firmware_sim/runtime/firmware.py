@@ -6,6 +6,7 @@ the typed `Bus`; the flight algorithms (slidequad_fc) get plain values and retur
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 from firmware_sim.sim.battery import BatteryModel
@@ -250,6 +251,9 @@ class Firmware:
             self.truth_feed.set_params(values)
             self.commander.set_params(values)
             self.land_detector.set_params(values)
+        battery = self.bus.latest("battery")
+        self.commander.note_battery(math.nan if battery is None else battery.remaining_fraction)
+        self.commander.check_failsafes(now_us)
         for event in self.commander.pop_events():
             self._emit(event)
         self._note_arming(now_us)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from slidequad_fc import commander, land_detector, navigation, position_control
+from slidequad_fc import commander, failsafe, land_detector, navigation, position_control
 from slidequad_fc.commander import Commander
 from slidequad_fc.events import Event, MissionItemReached
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
@@ -29,7 +29,8 @@ NAN = math.nan
 
 
 def params(**overrides) -> dict[str, float]:
-    store = ParamStore(navigation.PARAMS + commander.PARAMS + land_detector.PARAMS + position_control.PARAMS)
+    store = ParamStore(navigation.PARAMS + commander.PARAMS + failsafe.PARAMS + land_detector.PARAMS
+                       + position_control.PARAMS)
     for name, value in overrides.items():
         store.set(name, value)
     return store.values()
