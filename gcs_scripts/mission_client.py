@@ -163,12 +163,15 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> No
     As QGC does on a lossy link: when the vehicle says nothing for RETRY_S, the last message sent
     (MISSION_COUNT, or the last item, whose ACK may have been lost: the vehicle ACKs a repeated last
     item again) is sent again, up to MAX_RETRIES times in a row. INVALID_SEQUENCE is not the end of
-    a transfer (ArduPilot sends it for an item that crossed a re-request, then asks again)."""
+    a transfer (ArduPilot sends it for an item that crossed a re-request, then asks again).
+    `timeout_s` bounds the wait for progress, not the transfer: it restarts whenever the vehicle
+    asks for an item it has not asked for before (QGC has no overall limit either; a 150-item
+    mission through a link losing a fifth each way takes about 25 s)."""
     last_sent = mavlink.MAVLink_mission_count_message(master.target_system, master.target_component, len(items),
                                                       mavlink.MAV_MISSION_TYPE_MISSION)
     master.mav.send(last_sent)
     deadline = time.monotonic() + timeout_s
-    retries = 0
+    retries, next_new_seq = 0, 0
     while True:
         msg = _recv_or_resend(master, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], last_sent,
                               deadline, retries)
@@ -184,6 +187,8 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> No
                 raise GcsError(f"mission upload refused: {mavlink.enums['MAV_MISSION_RESULT'][msg.type].name}")
             return
         if 0 <= msg.seq < len(items):
+            if msg.seq >= next_new_seq:
+                next_new_seq, deadline = msg.seq + 1, time.monotonic() + timeout_s
             last_sent, retries = item_message(master, msg.seq, items[msg.seq]), 0
             master.mav.send(last_sent)
 

@@ -86,3 +86,50 @@ def test_a_lost_count_and_a_lost_final_ack_are_recovered_by_sending_again(monkey
 def test_a_vehicle_silent_through_every_retry_is_an_error(monkeypatch):
     with pytest.raises(GcsError, match="within"):
         run(monkeypatch, [SILENCE] * (mission_client.MAX_RETRIES + 1))
+
+
+class SlowClock:
+    """mission_client's `time`, advanced `step_s` by every answer of the scripted vehicle."""
+
+    def __init__(self, step_s: float):
+        self.now_s, self.step_s = 0.0, step_s
+
+    def monotonic(self) -> float:
+        return self.now_s
+
+
+def test_the_timeout_bounds_the_wait_for_progress_not_the_whole_upload(monkeypatch):
+    # GIVEN a vehicle that takes 0.4 s per answer and goes silent once, 1.2 s into a 1 s-timeout upload
+    clock = SlowClock(0.4)
+    vehicle = ScriptedVehicle([request(0), request(1), SILENCE, request(2), ack(mavlink.MAV_MISSION_ACCEPTED)])
+    scripted_recv = vehicle.recv
+
+    def slow_recv(master, types, timeout_s):
+        clock.now_s += clock.step_s
+        return scripted_recv(master, types, timeout_s)
+
+    monkeypatch.setattr(mission_client, "recv", slow_recv)
+    monkeypatch.setattr(mission_client, "time", clock)
+    # WHEN it uploads (longer in total than the timeout, never longer than it without a new request)
+    upload_mission(vehicle, ITEMS, timeout_s=1.0)
+    # THEN the silence cost one re-send of item 1, not the transfer
+    assert vehicle.sent_seqs == [0, 1, 1, 2]
+    assert clock.now_s > 1.0
+
+
+def test_repeated_requests_for_the_same_item_do_not_hold_the_deadline_off(monkeypatch):
+    # GIVEN a vehicle that asks for item 0 over and over, 0.4 s apart, then goes silent
+    clock = SlowClock(0.4)
+    vehicle = ScriptedVehicle([request(0)] * 4 + [SILENCE])
+    scripted_recv = vehicle.recv
+
+    def slow_recv(master, types, timeout_s):
+        clock.now_s += clock.step_s
+        return scripted_recv(master, types, timeout_s)
+
+    monkeypatch.setattr(mission_client, "recv", slow_recv)
+    monkeypatch.setattr(mission_client, "time", clock)
+    # THEN it gives up 1 s after the first request for item 0 (no progress since)
+    with pytest.raises(GcsError, match="within"):
+        upload_mission(vehicle, ITEMS, timeout_s=1.0)
+    assert clock.now_s == pytest.approx(2.0)
