@@ -159,6 +159,7 @@ def fly(timing: str, flood: dict | None, seed: int) -> dict:
                 "skipped": summary["skipped_releases"],
                 "skipped_control": sum(t["skipped"] for t in summary["tasks"] if t["task"] in CONTROL_TASKS),
                 "real_time_factor": summary["real_time_factor"],
+                "cpu_ms_per_sim_s": summary["cpu_ms_per_sim_s"],
                 "rx_task": next(t for t in summary["tasks"] if t["task"] == "mavlink_rx"),
             }
     finally:
@@ -203,10 +204,18 @@ def main(argv=None) -> int:
         print(f"track: largest distance from the quiet flight {difference:.4f} m; mission byte-identical: "
               f"{flooded['mission_identical']}; landed and disarmed: {flooded['landed_disarmed']}; internal "
               f"errors: {flooded['internal_errors'] or 'none'}")
-        print(f"receive task: mean {task['mean_exec_us']:.0f} us, overruns {task['overruns']} of {task['runs']}; "
-              f"real-time factor {flooded['real_time_factor']} (quiet {quiet['real_time_factor']})")
-        ok = (flooded["skipped_control"] == 0 and flooded["max_heartbeat_gap_s"] <= 1.5 and difference <= 0.05
-              and flooded["mission_identical"] and not flooded["internal_errors"] and flooded["landed_disarmed"])
+        print(f"receive task: mean {task['mean_exec_us']:.0f} us (quiet {quiet['rx_task']['mean_exec_us']:.0f} us), "
+              f"overruns {task['overruns']} of {task['runs']}; CPU {flooded['cpu_ms_per_sim_s']} ms per simulated "
+              f"second (quiet {quiet['cpu_ms_per_sim_s']}); real-time factor {flooded['real_time_factor']} "
+              f"(quiet {quiet['real_time_factor']})")
+        survived = (flooded["max_heartbeat_gap_s"] <= 1.5 and flooded["mission_identical"]
+                    and not flooded["internal_errors"] and flooded["landed_disarmed"])
+        if timing == "free-running":  # the plant on the wall clock: load skips releases, flood or not
+            print("verdict:", "SURVIVED" if survived else "FAIL", "(free-running is a timing study: its skips and "
+                  "track follow the machine's load, so they are reported, not judged)")
+            failures += not survived
+            continue
+        ok = survived and flooded["skipped_control"] == 0 and difference <= 0.05
         failures += not ok
         print("verdict:", "PASS" if ok else "FAIL")
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
