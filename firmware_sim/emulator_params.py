@@ -19,8 +19,8 @@ from __future__ import annotations
 from types import ModuleType
 
 from firmware_sim.sim import battery, plant, sensors, truth_feed
-from slidequad_fc import (attitude_control, cascade, commander, estimator, land_detector, navigation,
-                          position_control)
+from slidequad_fc import (attitude_control, cascade, commander, estimator, failure_detector, land_detector,
+                          navigation, position_control)
 from slidequad_fc.params import ParamDef, ParamStore
 
 INDEX_ROWS = (
@@ -29,6 +29,7 @@ INDEX_ROWS = (
     (plant, 10), (sensors, 14), (truth_feed, 2), (battery, 5),
     # new rows here, at the end
     (sensors, 9),
+    (plant, 3), (failure_detector, 3),
 )
 
 

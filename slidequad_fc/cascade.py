@@ -34,6 +34,10 @@ class Cascade:
     numba when installed. With numba the loop objects still hold the gains, limits and the mode
     (`attitude.mode`), but the integrators run in the kernel's buffer.
     `attitude_setpoint`, `command` and `mass` are the latest outputs (read-only).
+
+    `fall_back_to_conventional` (a failed arm servo) flies on the rotors alone whatever
+    SQ_CTRL_MODE says, until `clear_fallback` (on disarming); the mass properties still come from
+    the measured arm positions, so a stuck arm's CoG offset is in the inertia and lever arms.
     """
 
     def __init__(self, params: dict[str, float], airframe: Airframe, backend: str = "auto"):
@@ -42,8 +46,9 @@ class Cascade:
         self._mass_kg = self._mass_model.mass_kg
         self._arm_mass_fraction = self._mass_model.arm_mass_fraction
         self.position = PositionControl(PositionGains.from_params(params), params["CA_KF"])
-        self.attitude = AttitudeControl(AttitudeGains.from_params(params),
-                                        ControlMode(int(params["SQ_CTRL_MODE"])))
+        self._requested_mode = ControlMode(int(params["SQ_CTRL_MODE"]))
+        self.fallback = False  # conventional control forced by a failed arm servo
+        self.attitude = AttitudeControl(AttitudeGains.from_params(params), self._requested_mode)
         self.mixer = _mixer(params, airframe)
         self._mass = airframe.mass_properties(0.0, 0.0)
         self._attitude_setpoint = AttitudeSetpoint(0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -76,14 +81,30 @@ class Cascade:
 
     def set_params(self, params: dict[str, float]) -> None:
         """Re-read gains, allocation constants and limits, and the control mode (in flight)."""
-        mode_before = self.attitude.mode
         self.position.kf = params["CA_KF"]
         self.mixer = _mixer(params, self.airframe)
         self.position.set_gains(PositionGains.from_params(params))
         self.attitude.set_gains(AttitudeGains.from_params(params))
-        self.attitude.set_mode(ControlMode(int(params["SQ_CTRL_MODE"])))
+        self._requested_mode = ControlMode(int(params["SQ_CTRL_MODE"]))
+        self._apply_mode()
+
+    def fall_back_to_conventional(self) -> None:
+        """Rotors only from now on (an arm servo failed), whatever SQ_CTRL_MODE asks."""
+        self.fallback = True
+        self._apply_mode()
+
+    def clear_fallback(self) -> None:
+        """Back to the mode SQ_CTRL_MODE asks (on disarming)."""
+        self.fallback = False
+        self._apply_mode()
+
+    def _apply_mode(self) -> None:
+        """The mode in force (conventional under a fallback) to the loops, and with the gains and
+        limits to the kernel's buffer; a channel that comes on starts with an empty integrator."""
+        mode_before = self.attitude.mode
+        self.attitude.set_mode(ControlMode.CONVENTIONAL if self.fallback else self._requested_mode)
         if self._buf is not None:
-            self._load_buffer()
+            self._load_buffer()  # the mode, and whether the mixer balances the arms' offset
             if self.attitude.mode != mode_before:  # as AttitudeControl.set_mode does to its PIDs
                 k = self._kernel
                 k.reset_integrals(self._buf, (k.ROLL, k.PITCH, k.ARM_ROLL, k.ARM_PITCH))
@@ -96,7 +117,7 @@ class Cascade:
             self._kernel.reset_integrals(self._buf)
 
     def _load_buffer(self) -> None:
-        self._kernel.load(self._buf, self.position, self.attitude, self.mixer, self._mass_model)
+        self._kernel.load(self._buf, self.position, self.attitude, self.mixer, self._mass_model, self.fallback)
 
     def update_mass_properties(self, arm: ArmState) -> MassProperties:
         """The paper's parameter-estimation module: CoG and J from the measured arm positions."""
@@ -128,7 +149,7 @@ class Cascade:
             alpha = attitude.update_rotor(sp, state.roll_rad, state.pitch_rad, state.yaw_rad,
                                           state.rate_frd_radps, dt_s)
             speeds, deltas = self.mixer.rotor_speeds(sp.hover_speed_radps, alpha, self._mass,
-                                                     attitude.rotors_steer_roll_pitch)
+                                                     attitude.rotors_steer_roll_pitch, self.fallback)
         else:
             speeds, deltas = self._k_attitude(self._buf, state.roll_rad, state.pitch_rad, state.yaw_rad,
                                               state.rate_frd_radps, dt_s)

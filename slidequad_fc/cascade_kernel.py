@@ -56,7 +56,9 @@ SPEEDS = 143                            # latest rotor speed command
 SETPOINT = 147                          # latest attitude setpoint: roll, pitch, yaw [rad], w_h [rad/s]
 ACC_Z_MAX, TAN_TILT_MAX, POS_KF4, GRAVITY = 151, 152, 153, 154  # position loop constants
 ARMS = 155                              # latest arm displacement command dX, dY [m]
-SIZE = 157
+BALANCE = 157                           # 1.0: the mixer balances the arms' CoG offset (Mixer.rotor_speeds)
+LEVER_SUM = 158                         # latest sums of the rotor lever arms' x and y [m]
+SIZE = 160
 
 CONVENTIONAL, ARM_ONLY = 0.0, 1.0       # ControlMode values as stored at MODE
 DBL_MIN = 2.2250738585072014e-308       # the smallest normal float
@@ -72,9 +74,10 @@ def new_buffer() -> np.ndarray:
     return np.zeros(SIZE)
 
 
-def load(buf: np.ndarray, position, attitude, mixer, mass_model) -> None:
-    """Copy the constants of the reference objects (gains, limits, mode, mass model) into `buf`;
-    the integrals and what the loops pass on are left as they are."""
+def load(buf: np.ndarray, position, attitude, mixer, mass_model, balance_arm_offset: bool) -> None:
+    """Copy the constants of the reference objects (gains, limits, mode, mass model) and the
+    mixer's `balance_arm_offset` into `buf`; the integrals and what the loops pass on are left as
+    they are."""
     pids = position.pids + attitude.pids
     for offset, pid in zip(PIDS, pids):
         buf[offset:offset + PID_INTEGRAL] = (pid.kp, pid.ki, pid.kd, pid.integral_limit, pid.output_limit,
@@ -82,6 +85,7 @@ def load(buf: np.ndarray, position, attitude, mixer, mass_model) -> None:
     buf[ACC_Z_MAX], buf[TAN_TILT_MAX] = position.gains.acc_z_max_mps2, math.tan(position.gains.tilt_max_rad)
     buf[POS_KF4], buf[GRAVITY] = 4.0 * position.kf, GRAVITY_MPS2
     buf[MODE] = int(attitude.mode)
+    buf[BALANCE] = 1.0 if balance_arm_offset else 0.0
     buf[ACC_MAX] = attitude.gains.acc_max_radps2
     lim = mixer.limits
     buf[W_MIN:STROKE + 1] = (lim.rotor_speed_min_radps, lim.rotor_speed_max_radps, lim.arm_stroke_m)
@@ -143,7 +147,7 @@ def _lever_arm(buf, i, dx_m, dy_m, cx, cy, cz):
 @_jit
 def mass_properties(buf, displacement_m):
     """`QuadraticMassModel.mass_properties` at the arm displacements (dX, dY): (cog, inertia, rotor
-    lever arms); keeps the inertia."""
+    lever arms); keeps the inertia and the lever arms' sums."""
     dx_m, dy_m = displacement_m
     dxx, dyy, dxy = dx_m * dx_m, dy_m * dy_m, dx_m * dy_m
     cx = _poly(buf, 0, dx_m, dy_m, dxx, dyy, dxy)
@@ -152,9 +156,13 @@ def mass_properties(buf, displacement_m):
     for k in range(6):
         buf[INERTIA + k] = _poly(buf, 3 + k, dx_m, dy_m, dxx, dyy, dxy)
     j = INERTIA
-    return ((cx, cy, cz), (buf[j], buf[j + 1], buf[j + 2], buf[j + 3], buf[j + 4], buf[j + 5]),
-            (_lever_arm(buf, 0, dx_m, dy_m, cx, cy, cz), _lever_arm(buf, 1, dx_m, dy_m, cx, cy, cz),
-             _lever_arm(buf, 2, dx_m, dy_m, cx, cy, cz), _lever_arm(buf, 3, dx_m, dy_m, cx, cy, cz)))
+    r1 = _lever_arm(buf, 0, dx_m, dy_m, cx, cy, cz)
+    r2 = _lever_arm(buf, 1, dx_m, dy_m, cx, cy, cz)
+    r3 = _lever_arm(buf, 2, dx_m, dy_m, cx, cy, cz)
+    r4 = _lever_arm(buf, 3, dx_m, dy_m, cx, cy, cz)
+    buf[LEVER_SUM] = r1[0] + r2[0] + r3[0] + r4[0]
+    buf[LEVER_SUM + 1] = r1[1] + r2[1] + r3[1] + r4[1]
+    return ((cx, cy, cz), (buf[j], buf[j + 1], buf[j + 2], buf[j + 3], buf[j + 4], buf[j + 5]), (r1, r2, r3, r4))
 
 
 @_jit
@@ -273,9 +281,14 @@ def attitude(buf, roll, pitch, yaw, rate_frd_radps, dt_s):
     up, down = w_max - w_h, w_h - w_min
     headroom = down if down < up else up
     if steer_roll_pitch:
+        offset_x = offset_y = 0.0
+        if buf[BALANCE] != 0.0:
+            share = buf[KF] * w_h * w_h
+            offset_x = -share * buf[LEVER_SUM + 1]
+            offset_y = share * buf[LEVER_SUM]
         scale = buf[KF4] * w_ref * buf[ARM_LENGTH]
-        d_roll = _clamp((jxx * ar + jxy * ap + jxz * ay) / scale, headroom)
-        d_pitch = _clamp((jxy * ar + jyy * ap + jyz * ay) / scale, headroom)
+        d_roll = _clamp((jxx * ar + jxy * ap + jxz * ay - offset_x) / scale, headroom)
+        d_pitch = _clamp((jxy * ar + jyy * ap + jyz * ay - offset_y) / scale, headroom)
     else:
         d_roll = d_pitch = 0.0
     roll_used, pitch_used = abs(d_roll), abs(d_pitch)

@@ -18,6 +18,9 @@ The rules, as PX4 applies them:
   sensors deliver before the filter uses them, and "ready to arm" must mean the estimate is aided.
   An invalid attitude or position makes its component fail (SYS_STATUS) without a text of its own:
   the commander refuses arming on those with its own reason.
+- the arm servos are always present; they fail while the failure detector holds one failed
+  (slidequad_fc/failure_detector.py, latched until disarming). Not an arming check: the detector
+  judges only in flight, and disarming clears it.
 """
 
 from __future__ import annotations
@@ -57,10 +60,12 @@ def bit(component: HealthComponent) -> int:
 
 
 def assess(now_us: int, data_us: Mapping[HealthComponent, int | None], gps_fix_type: int | None,
-           estimator: EstimatorStatus | None, armed: bool) -> HealthReport:
+           estimator: EstimatorStatus | None, armed: bool, arm_servo_failed: bool = False) -> HealthReport:
     """The report at `now_us`. `data_us`: when each sensor's driver last got a sample (None:
-    never), GPS included (any message, fix or not); `gps_fix_type`: of the latest GPS message."""
-    present = failing = 0
+    never), GPS included (any message, fix or not); `gps_fix_type`: of the latest GPS message;
+    `arm_servo_failed`: the failure detector holds an arm servo failed."""
+    present = bit(HealthComponent.ARM_SERVOS)
+    failing = bit(HealthComponent.ARM_SERVOS) if arm_servo_failed else 0
     failures: list[str] = []
     for component, (missing, no_data) in SENSOR_TEXTS.items():
         last = data_us.get(component)

@@ -216,6 +216,7 @@ class HealthComponent(IntEnum):
     ARM_ENCODERS = 5
     ATTITUDE_ESTIMATE = 6
     POSITION_ESTIMATE = 7  # the local (horizontal) position estimate
+    ARM_SERVOS = 8  # the sliding-arm servos follow their commands (the failure detector's verdict)
 
 
 @message

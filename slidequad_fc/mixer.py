@@ -8,6 +8,13 @@ Linearised about w_h, d_roll gives tau_x = 2 k_f w_h (rho_y2 - rho_y4) d_roll = 
 (the spacing 2 l of a rotor pair does not change when its arm slides), likewise pitch, and
 tau_z = 8 k_m w_h d_yaw. The torque demand is J alpha with J the full tensor about the current CoG.
 
+Balancing a stuck arm (`balance_arm_offset`, conventional control after an arm servo failed): an
+arm held off centre puts the CoG off the rotors' centre, so equal rotor thrusts F = k_f w_h^2 make
+a torque tau = F (-sum rho_iy, sum rho_ix, 0), rho_i the rotor lever arms from the measured arm
+positions' mass model. The roll and pitch deltas then carry J alpha - tau: the rotors cancel the
+offset at once instead of waiting for the attitude integrators (which saturate at MC_I_MAX below
+what an arm stuck at full stroke needs).
+
 Arm allocation (derived from tau = sum rho_i x F_i with rho from the current CoG): sliding arm X by dX
 moves rotors 1 and 3 by dX but the CoG by only k_x dX (k_x = mass fraction on arm X), so
     tau_y = [(F1 + F3) - k_x T] dX,      tau_x = -[(F2 + F4) - k_y T] dY.
@@ -41,11 +48,12 @@ class Mixer:
         self.limits = limits
 
     def rotor_speeds(self, hover_speed_radps: float, alpha_radps2: tuple[float, float, float],
-                     mass: MassProperties, steer_roll_pitch: bool):
+                     mass: MassProperties, steer_roll_pitch: bool, balance_arm_offset: bool = False):
         """Rotor speeds [rad/s] and the applied (roll, pitch, yaw) deltas.
 
         In arm_only mode (`steer_roll_pitch` false) the roll and pitch deltas are exactly zero. When
-        the rotors run out of headroom, roll and pitch keep priority over yaw.
+        the rotors run out of headroom, roll and pitch keep priority over yaw. `balance_arm_offset`:
+        the deltas also cancel the torque of the arms' CoG offset (see the module's docstring).
         """
         lim = self.limits
         w_min, w_max = lim.rotor_speed_min_radps, lim.rotor_speed_max_radps
@@ -58,9 +66,15 @@ class Mixer:
         up, down = w_max - w_h, w_h - w_min
         headroom = down if down < up else up
         if steer_roll_pitch:
+            offset_x = offset_y = 0.0
+            if balance_arm_offset:
+                share = self.kf * w_h * w_h  # each rotor's thrust at w_h
+                r1, r2, r3, r4 = mass.rotor_arm_m
+                offset_x = -share * (r1[1] + r2[1] + r3[1] + r4[1])
+                offset_y = share * (r1[0] + r2[0] + r3[0] + r4[0])
             scale = 4.0 * self.kf * w_ref * self.arm_length_m
-            d_roll = _clamp((jxx * ar + jxy * ap + jxz * ay) / scale, headroom)
-            d_pitch = _clamp((jxy * ar + jyy * ap + jyz * ay) / scale, headroom)
+            d_roll = _clamp((jxx * ar + jxy * ap + jxz * ay - offset_x) / scale, headroom)
+            d_pitch = _clamp((jxy * ar + jyy * ap + jyz * ay - offset_y) / scale, headroom)
         else:
             d_roll = d_pitch = 0.0
         roll_used, pitch_used = abs(d_roll), abs(d_pitch)

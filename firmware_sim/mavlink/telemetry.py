@@ -151,8 +151,8 @@ class TelemetryBuilder:
     def sys_status(self, now_us: int):
         """Present / enabled / health from the health report as PX4 fills them (enabled = present
         or failing: a required sensor that is missing shows enabled and unhealthy); the loops that
-        fly only armed are enabled while armed, healthy when their sensor and estimate are;
-        PREARM_CHECK in the health field only, when arming would pass (PX4)."""
+        fly only armed are enabled while armed, healthy when their sensor and estimate are (motor
+        outputs: unless an arm servo has failed); PREARM_CHECK in the health field only, when arming would pass (PX4)."""
         bus = self.firmware.bus
         report, status = bus.latest("health_report"), bus.latest("estimator_status")
         present = failing = 0
@@ -166,7 +166,9 @@ class TelemetryBuilder:
         healthy = enabled & ~failing
         present |= ARMED_LOOPS | BATTERY
         enabled |= BATTERY | (ARMED_LOOPS if self.firmware.commander.armed else 0)
-        healthy |= BATTERY | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        healthy |= BATTERY
+        if report is None or not report.failing >> HealthComponent.ARM_SERVOS & 1:  # a failed arm servo: unhealthy
+            healthy |= mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
         if report is not None and not report.failing >> HealthComponent.GYRO & 1:
             healthy |= mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
         if status is not None and status.attitude_valid:

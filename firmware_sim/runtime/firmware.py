@@ -20,6 +20,7 @@ from slidequad_fc.cascade import Cascade
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.estimator import Estimator
 from slidequad_fc.events import Event, Severity, StatusText
+from slidequad_fc.failure_detector import ArmFailureDetector, ArmFault
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.health import assess as assess_health
@@ -64,6 +65,8 @@ class Firmware:
         self.missions = missions if missions is not None else MissionStore()
         self.commander = Commander(values, home, self.missions, first_item_seq)
         self.land_detector = LandDetector(values)
+        self.arm_failure_detector = ArmFailureDetector(values)
+        hal.set_faults(values)  # the plant's actuator faults (SIM_ARM_STUCK, SIM_MOT_*) as the store says
         self.battery = BatteryModel(values, values["SIM_KM"])
         self._weight_n = airframe.mass_kg * GRAVITY_MPS2
         self._max_thrust_n = 4.0 * values["CA_KF"] * values["CA_W_MAX"] ** 2
@@ -145,6 +148,10 @@ class Firmware:
         armed = self.commander.armed
         if armed and not self._was_armed:
             self.cascade.reset()  # integrators start empty on every arming
+        if not armed and self._was_armed:  # an actuator failure is latched until disarming
+            self.arm_failure_detector.reset()
+            if self.cascade.fallback:
+                self.cascade.clear_fallback()
         self._was_armed = armed
         self._publish_status(now_us)
 
@@ -152,7 +159,8 @@ class Firmware:
         """The health checks on the drivers' data and the estimator as they are at `now_us`."""
         gps = self.bus.latest("sensor_gps")
         return assess_health(now_us, self._data_us, None if gps is None else gps.fix_type,
-                             self.estimator.status(now_us), self.commander.armed)
+                             self.estimator.status(now_us), self.commander.armed,
+                             bool(self.arm_failure_detector.failed))
 
     def _emit(self, event: Event) -> None:
         for listener in self.event_listeners:
@@ -232,9 +240,27 @@ class Firmware:
         self.bus.publish("control_state", feed.apply(self._truth.state) if feed.enabled else estimate)
 
     def _mass_properties(self, now_us: int) -> None:
-        if self.bus.latest("arm_state") is None:  # the encoders have never delivered
+        arm = self.bus.latest("arm_state")
+        if arm is None:  # the encoders have never delivered
             return
-        self.bus.publish("mass_properties", self.cascade.update_mass_properties(self.bus.latest("arm_state")))
+        if self.commander.armed:
+            self._detect_arm_failure(now_us, arm)
+        self.bus.publish("mass_properties", self.cascade.update_mass_properties(arm))
+
+    def _detect_arm_failure(self, now_us: int, arm) -> None:
+        """The failure detector on the arm command last sent and the encoders; a failed servo
+        latches conventional control (the rotors alone), told to the operator once."""
+        command = self.bus.latest("actuator_command")
+        if command is None:
+            return
+        failed = self.arm_failure_detector.update(now_us, command.arm_displacement_m, arm)
+        if failed:
+            plural = "s" if self.arm_failure_detector.failed == ArmFault.X | ArmFault.Y else ""
+            self._emit(StatusText(Severity.CRITICAL, f"Arm servo{plural} {self.arm_failure_detector.failed.label()} "
+                                                     "stuck: conventional control"))
+            if not self.cascade.fallback:
+                self.cascade.fall_back_to_conventional()
+                self._publish_status(now_us)
 
     def _commander(self, now_us: int) -> None:
         status = self.estimator.status(now_us)
@@ -246,6 +272,8 @@ class Firmware:
             self._param_generation = self.store.generation
             values = self.store.values()
             self.sensors.set_params(values)
+            self.hal.set_faults(values)
+            self.arm_failure_detector.set_params(values)
             self.cascade.set_params(values)
             self.truth_feed.set_params(values)
             self.commander.set_params(values)

@@ -41,6 +41,11 @@ class Hal:
             now_us, state, force, arm, rotors, on_ground, _ = self.plant.truth()
         return TruthSample(now_us, state, force, arm, rotors, on_ground)
 
+    def set_faults(self, values: dict[str, float]) -> None:
+        """The actuator faults of the SIM_ parameters `values` (`Plant.set_faults`), between two steps."""
+        with self.lock:
+            self.plant.set_faults(values)
+
     def write_actuators(self, command: ActuatorCommand) -> None:
         self._command = command  # a reference swap is atomic; the plant latches it before its next step
 

@@ -18,6 +18,16 @@ Servos: G(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2) with a slew-rate limit and a ha
 Ground: a flat plane at NED down = 0 under O; contact is inelastic, and while thrust is below the
 weight the vehicle rests level (no sinking, no bouncing).
 
+Actuator faults (`set_faults`, from SIM_ARM_STUCK, SIM_MOT_FAIL, SIM_MOT_LOSS; changeable between
+steps, so PARAM_SET injects and clears them in flight; docs/actuator_faults.md):
+- a stuck arm servo freezes where the arm is when the fault is set: its rate is zeroed and its
+  acceleration held at zero, whatever it is commanded (a jammed lead screw). The sliding mass
+  stops at once; with the moving-mass terms on, that stop is an impulse the model does not apply.
+- a rotor losing a fraction f (a damaged propeller, ArduPilot SITL's SIM_ENGINE_MUL = 1 - f):
+  F_i = (1 - f) k_f w_i^2 and its drag torque (1 - f) k_m w_i^2; the motor still turns at the
+  commanded speed. With no fault every gain is exactly 1.0, so a healthy flight is bit for bit
+  the flight without fault code.
+
 Integration is fixed-step RK4 on 17 scalar states (`STATE_SIZE`), written as plain float code: this
 runs at 1 kHz and small numpy arrays cost ten times more here than float arithmetic.
 That code is the reference. `PlantConfig.backend` may instead select `firmware_sim.sim.plant_kernel`,
@@ -51,7 +61,12 @@ PARAMS = (
     ParamDef("SIM_ARM_STROKE", 0.06, 0.0, 0.2, "m", "Arm travel either side of centre (prop clearance)"),
     ParamDef("SIM_ARM_VMAX", 0.5, 0.01, 5.0, "m/s", "Arm servo slew-rate limit"),
     ParamDef("SIM_MOVING_MASS", 0.0, 0.0, 1.0, "bool", "1: add -J'w and the sliding-mass momentum terms"),
+    ParamDef("SIM_ARM_STUCK", 0.0, 0.0, 3.0, "enum", "Arm servo stuck where it is: 0 none, 1 arm X, 2 arm Y, 3 both"),
+    ParamDef("SIM_MOT_FAIL", 0.0, 0.0, 4.0, "enum", "Rotor that loses thrust: 0 none, 1-4"),
+    ParamDef("SIM_MOT_LOSS", 0.0, 0.0, 1.0, "", "Fraction of that rotor's thrust and drag torque lost"),
 )
+
+ARM_STUCK_X, ARM_STUCK_Y = 1, 2  # SIM_ARM_STUCK bits
 
 STATE_SIZE = 17
 
@@ -122,6 +137,9 @@ class Plant:
         self._motor_decay = (math.exp(-0.5 * self._step_s / config.motor_tau_s),
                              math.exp(-self._step_s / config.motor_tau_s))
         self._arm_cmd_cell = [0.0, 0.0]  # read by the derivative closure
+        # actuator faults (`set_faults`): which arm servos are stuck, each rotor's thrust/drag gain
+        self._arm_stuck = (False, False)
+        self._rotor_gain = (1.0, 1.0, 1.0, 1.0)
         self._derivative = self._make_derivative()
         self._kernel = kernel = load_kernel("PlantConfig", config.backend, "firmware_sim.sim.plant_kernel")
         if kernel is not None:
@@ -204,6 +222,31 @@ class Plant:
         if self._contact_dv is not None:
             self._k_pack_contact_dv(*self._contact_dv)
 
+    def set_faults(self, values: dict[str, float]) -> None:
+        """Inject or clear the actuator faults the SIM_ARM_STUCK, SIM_MOT_FAIL and SIM_MOT_LOSS values
+        say (between steps). A servo that becomes stuck stops where its arm is now."""
+        stuck_bits = int(values["SIM_ARM_STUCK"])
+        stuck = (bool(stuck_bits & ARM_STUCK_X), bool(stuck_bits & ARM_STUCK_Y))
+        rotor, loss = int(values["SIM_MOT_FAIL"]), values["SIM_MOT_LOSS"]
+        gains = tuple(1.0 - loss if rotor == i else 1.0 for i in (1, 2, 3, 4))
+        if stuck == self._arm_stuck and gains == self._rotor_gain:
+            return
+        s = self.state  # the newest copy, written back to the kernel's buffer on its next step
+        for rate_index, now_stuck, was_stuck in zip((14, 16), stuck, self._arm_stuck):
+            if now_stuck and not was_stuck:
+                s[rate_index] = 0.0
+        self._arm_stuck, self._rotor_gain = stuck, gains
+        self._derivative = self._make_derivative()
+        if self._kernel is not None:
+            kernel = self._kernel
+            self._k_buf[kernel.P_ARM_STUCK:kernel.P_ARM_STUCK + 2] = [1.0 if v else 0.0 for v in stuck]
+            self._k_buf[kernel.P_ROTOR_GAIN:kernel.P_ROTOR_GAIN + 4] = gains
+
+    @property
+    def faults(self) -> tuple[tuple[bool, bool], tuple[float, float, float, float]]:
+        """(arm X stuck, arm Y stuck), and each rotor's thrust and drag gain (1.0 healthy)."""
+        return self._arm_stuck, self._rotor_gain
+
     def set_actuators(self, rotor_speed_radps, arm_displacement_m) -> None:
         """Latch the commands applied over the following steps (clamped to what the hardware does)."""
         lo, hi = self.config.rotor_speed_min_radps, self.config.rotor_speed_max_radps
@@ -268,10 +311,13 @@ class Plant:
         mxa, mya = self._arm_mass
         gx, gy = self._group_mean
         arm_cmd = self._arm_cmd_cell
+        stuck_x, stuck_y = self._arm_stuck
+        g1, g2, g3, g4 = self._rotor_gain
+        kf1, kf2, kf3, kf4 = kf * g1, kf * g2, kf * g3, kf * g4
 
         def derivative(s, r1, r2, r3, r4):
             (_pn, _pe, _pd, vn, ve, vd, qw, qx, qy, qz, wx, wy, wz, ax, avx, ay, avy) = s
-            f1, f2, f3, f4 = kf * r1 * r1, kf * r2 * r2, kf * r3 * r3, kf * r4 * r4
+            f1, f2, f3, f4 = kf1 * r1 * r1, kf2 * r2 * r2, kf3 * r3 * r3, kf4 * r4 * r4
             cx = cx0 + cxx * ax + cxy * ay
             cy = cy0 + cyx * ax + cyy * ay
             cz = cz0 + czx * ax + czy * ay
@@ -279,7 +325,7 @@ class Plant:
             # tau = sum rho_i x (0, 0, -F_i) = (-rho_y F, rho_x F, 0), rho = r_i(dX, dY) - CoG
             bx = cy * thrust - (p1y * f1 + p2y * f2 + p3y * f3 + p4y * f4) - ay * (f2 + f4)
             by = (p1x * f1 + p2x * f2 + p3x * f3 + p4x * f4) + ax * (f1 + f3) - cx * thrust
-            bz = km * (-r1 * r1 + r2 * r2 - r3 * r3 + r4 * r4)
+            bz = km * (-g1 * r1 * r1 + g2 * r2 * r2 - g3 * r3 * r3 + g4 * r4 * r4)
             axx, ayy, axy = ax * ax, ay * ay, ax * ay
             c = jc[0]
             jxx = c[0] + c[1] * ax + c[2] * ay + c[3] * axx + c[4] * ayy + c[5] * axy
@@ -302,6 +348,10 @@ class Plant:
             if (avx >= vmax and aax > 0.0) or (avx <= -vmax and aax < 0.0):
                 aax = 0.0
             if (avy >= vmax and aay > 0.0) or (avy <= -vmax and aay < 0.0):
+                aay = 0.0
+            if stuck_x:  # its rate was zeroed when it stuck: the arm stays where it is
+                aax = 0.0
+            if stuck_y:
                 aay = 0.0
 
             if moving_mass:
@@ -442,7 +492,9 @@ class Plant:
             s[5] = 0.0
         qx, qy = s[7], s[8]
         r1, r2, r3, r4 = self.rotors
-        thrust_up = self.config.kf * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * (1.0 - 2.0 * (qx * qx + qy * qy))
+        g1, g2, g3, g4 = self._rotor_gain
+        thrust_up = self.config.kf * (g1 * r1 * r1 + g2 * r2 * r2 + g3 * r3 * r3 + g4 * r4 * r4) \
+            * (1.0 - 2.0 * (qx * qx + qy * qy))
         if thrust_up < self._mass * self.config.gravity_mps2:
             self._settle_on_ground()
         else:
@@ -511,8 +563,10 @@ class Plant:
                                         wx * cy - wy * cx + (czx * avx + czy * avy))
         roll, pitch, yaw = euler_from_quat(qw, qx, qy, qz)
         r1, r2, r3, r4 = self.rotors
+        g1, g2, g3, g4 = self._rotor_gain
         # thrust / m (no drag in this model); the ground's part comes as impulses, see `truth`
-        specific_force_z = -self.config.kf * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * self._inv_mass
+        specific_force_z = -self.config.kf * (g1 * r1 * r1 + g2 * r2 * r2 + g3 * r3 * r3 + g4 * r4 * r4) \
+            * self._inv_mass
         dvn, dve, dvd = self.contact_dv_total_ned
         return (pn - on, pe - oe, pd - od, vn - rn, ve - re, vd - rd, qw, qx, qy, qz, wx, wy, wz,
                 roll, pitch, yaw, specific_force_z, ax, avx, ay, avy, r1, r2, r3, r4, dvn, dve, dvd)

@@ -18,7 +18,8 @@ the ground inside, and `outputs` reads everything a truth sample needs in one ca
     buf[21:25]    rotor speed command (already clamped)
     buf[25:27]    arm displacement command (clamped)
     buf[27:30]    velocity change imposed by the ground, summed since boot (NED)
-    buf[P_*]      the plant's constants (indices below), including the moving-mass and ground flags
+    buf[P_*]      the plant's constants (indices below), including the moving-mass and ground flags,
+                  and the actuator faults (`Plant.set_faults` writes them between calls)
     buf[P_WORK:]  scratch: k1..k4 and the stage state
 Mass-model coefficients: buf[P_COG + 3 i + j] for cog_x, cog_y, cog_z (i) and (c_1, c_dx, c_dy) (j);
 buf[P_J + 6 i + j] for j_xx, j_yy, j_zz, j_xy, j_xz, j_yz (i) and (c_1, c_dx, c_dy, c_dx2, c_dy2,
@@ -54,7 +55,9 @@ P_COG = 58    # 9 values
 P_J = 67      # 36 values
 P_MASS = 103
 P_GROUND = 104  # 1.0: the ground plane is on
-P_WORK = 105  # 5 x 17 values: k1, k2, k3, k4, the stage state
+P_ARM_STUCK = 105  # 2 values: 1.0 when the arm X, arm Y servo is stuck
+P_ROTOR_GAIN = 107  # 4 values: each rotor's thrust and drag gain (1 - SIM_MOT_LOSS on the failed one)
+P_WORK = 111  # 5 x 17 values: k1, k2, k3, k4, the stage state
 BUF_SIZE = P_WORK + 5 * STATE_SIZE
 # `outputs` returns this many floats (the layout of `Plant._outputs_reference`)
 OUTPUT_SIZE = 28
@@ -121,10 +124,14 @@ def derivative(s, r1, r2, r3, r4, arm_cmd_x, arm_cmd_y, buf, moving_mass, out):
     ay = s[15]
     avy = s[16]
 
-    f1 = kf * r1 * r1
-    f2 = kf * r2 * r2
-    f3 = kf * r3 * r3
-    f4 = kf * r4 * r4
+    g1 = buf[P_ROTOR_GAIN]
+    g2 = buf[P_ROTOR_GAIN + 1]
+    g3 = buf[P_ROTOR_GAIN + 2]
+    g4 = buf[P_ROTOR_GAIN + 3]
+    f1 = kf * g1 * r1 * r1
+    f2 = kf * g2 * r2 * r2
+    f3 = kf * g3 * r3 * r3
+    f4 = kf * g4 * r4 * r4
     cx = _affine(buf, P_COG, ax, ay)
     cy = _affine(buf, P_COG + 3, ax, ay)
     cz = _affine(buf, P_COG + 6, ax, ay)
@@ -132,7 +139,7 @@ def derivative(s, r1, r2, r3, r4, arm_cmd_x, arm_cmd_y, buf, moving_mass, out):
     # tau = sum rho_i x (0, 0, -F_i) = (-rho_y F, rho_x F, 0), rho = r_i(dX, dY) - CoG
     bx = cy * thrust - (p1y * f1 + p2y * f2 + p3y * f3 + p4y * f4) - ay * (f2 + f4)
     by = (p1x * f1 + p2x * f2 + p3x * f3 + p4x * f4) + ax * (f1 + f3) - cx * thrust
-    bz = km * (-r1 * r1 + r2 * r2 - r3 * r3 + r4 * r4)
+    bz = km * (-g1 * r1 * r1 + g2 * r2 * r2 - g3 * r3 * r3 + g4 * r4 * r4)
     axx = ax * ax
     ayy = ay * ay
     axy = ax * ay
@@ -151,6 +158,10 @@ def derivative(s, r1, r2, r3, r4, arm_cmd_x, arm_cmd_y, buf, moving_mass, out):
     if (avx >= vmax and aax > 0.0) or (avx <= -vmax and aax < 0.0):
         aax = 0.0
     if (avy >= vmax and aay > 0.0) or (avy <= -vmax and aay < 0.0):
+        aay = 0.0
+    if buf[P_ARM_STUCK] != 0.0:  # its rate was zeroed when it stuck: the arm stays where it is
+        aax = 0.0
+    if buf[P_ARM_STUCK + 1] != 0.0:
         aay = 0.0
 
     if moving_mass:
@@ -376,7 +387,9 @@ def ground_contact(buf):
     r2 = buf[IO_ROTORS + 1]
     r3 = buf[IO_ROTORS + 2]
     r4 = buf[IO_ROTORS + 3]
-    thrust_up = buf[P_KF] * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * (1.0 - 2.0 * (qx * qx + qy * qy))
+    g = P_ROTOR_GAIN
+    thrust_up = buf[P_KF] * (buf[g] * r1 * r1 + buf[g + 1] * r2 * r2 + buf[g + 2] * r3 * r3 + buf[g + 3] * r4 * r4) \
+        * (1.0 - 2.0 * (qx * qx + qy * qy))
     if thrust_up < buf[P_MASS] * buf[P_G]:
         settle_on_ground(buf)
         on_ground = True
@@ -440,7 +453,9 @@ def outputs(buf):
     r2 = buf[IO_ROTORS + 1]
     r3 = buf[IO_ROTORS + 2]
     r4 = buf[IO_ROTORS + 3]
-    specific_force_z = -buf[P_KF] * (r1 * r1 + r2 * r2 + r3 * r3 + r4 * r4) * buf[P_INV_MASS]
+    g = P_ROTOR_GAIN
+    specific_force_z = -buf[P_KF] * (buf[g] * r1 * r1 + buf[g + 1] * r2 * r2 + buf[g + 2] * r3 * r3
+                                     + buf[g + 3] * r4 * r4) * buf[P_INV_MASS]
     return (pn - on, pe - oe, pd - od, vn - rn, ve - re, vd - rd, qw, qx, qy, qz, wx, wy, wz,
             roll, pitch, yaw, specific_force_z, ax, avx, ay, avy, r1, r2, r3, r4,
             buf[IO_CONTACT_DV], buf[IO_CONTACT_DV + 1], buf[IO_CONTACT_DV + 2])
@@ -465,6 +480,7 @@ def make_buffer(kf, km, gravity, mass, inv_mass, servo_wn, servo_zeta, arm_rate_
     buf[P_DECAY_HALF], buf[P_DECAY_FULL] = motor_decay
     buf[P_MOVING_MASS] = 1.0 if moving_mass else 0.0
     buf[P_GROUND] = 1.0 if ground_enabled else 0.0
+    buf[P_ROTOR_GAIN:P_ROTOR_GAIN + 4] = 1.0  # healthy rotors, no stuck servo
     buf[P_MXA], buf[P_MYA] = arm_mass
     buf[P_GX:P_GX + 3] = group_mean[0]
     buf[P_GY:P_GY + 3] = group_mean[1]
