@@ -18,6 +18,7 @@ COLUMNS = (
     "arm_x_m", "arm_y_m",
     "delta_roll_radps", "delta_pitch_radps", "delta_yaw_radps",
     "on_ground",
+    "arm_cmd_x_m", "arm_cmd_y_m", "arm_vx_mps", "arm_vy_mps",
 )
 
 
@@ -34,7 +35,8 @@ class FlightRecord:
         state = truth.state
         self.rows.append(((truth.timestamp_us - t0_us) * 1e-6, *state.position_ned_m, *setpoint.position_ned_m,
                           state.roll_rad, state.pitch_rad, state.yaw_rad, *truth.rotor_speed_radps,
-                          *truth.arm.displacement_m, *command.rotor_delta_radps, float(truth.on_ground)))
+                          *truth.arm.displacement_m, *command.rotor_delta_radps, float(truth.on_ground),
+                          *command.arm_displacement_m, *truth.arm.velocity_mps))
         self._arrays = None
 
     def array(self, name: str) -> np.ndarray:

@@ -128,3 +128,29 @@ def figure_eight_metrics(run: FigureEightRun, transient_s: float = 5.0) -> dict:
         "cross_track_max_m": round(float(cross.max()), 4),
         **_common(record, run.hover_speed_radps),
     }
+
+
+# what surviving an actuator fault injected mid-flight means (bench/bench_rotor_loss.py, docs/actuator_faults.md)
+SURVIVE_MIN_HEIGHT_M = 0.5
+SURVIVE_MAX_TILT_DEG = 60.0
+SURVIVE_MAX_TRACK_ERROR_M = 1.0
+
+
+def fault_survival(run: WaypointRun, fault_at_s: float) -> dict:
+    """Did the waypoint run survive a fault injected `fault_at_s` after arming? It must reach and
+    settle on every waypoint, and from the fault on never come below SURVIVE_MIN_HEIGHT_M nor tilt
+    SURVIVE_MAX_TILT_DEG or more, with the whole flight within SURVIVE_MAX_TRACK_ERROR_M of the
+    straight legs between the waypoints."""
+    metrics = waypoint_metrics(run)
+    record = run.record
+    after = record.array("time_s") >= fault_at_s
+    tilt = np.degrees(np.arccos(np.clip(np.cos(record.array("roll_rad")) * np.cos(record.array("pitch_rad")),
+                                        -1.0, 1.0)))
+    max_tilt_deg = float(tilt[after].max())
+    min_height_m = float(-record.array("down_m")[after].max())
+    survived = bool(metrics["all_reached"] and metrics["settled_at_last"] and min_height_m >= SURVIVE_MIN_HEIGHT_M
+                    and max_tilt_deg < SURVIVE_MAX_TILT_DEG
+                    and metrics["tracking_error_max_m"] < SURVIVE_MAX_TRACK_ERROR_M)
+    return {"survived": survived, "all_reached": metrics["all_reached"], "settled_at_last": metrics["settled_at_last"],
+            "min_height_after_m": round(min_height_m, 4), "max_tilt_after_deg": round(max_tilt_deg, 2),
+            "tracking_error_max_m": metrics["tracking_error_max_m"]}

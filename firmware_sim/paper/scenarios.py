@@ -9,15 +9,19 @@ Both start with the vehicle at rest on the ground at the origin, disarmed. After
   for `laps` periods (trajectory time 0 when tracking starts).
 `feed` picks what the controller flies on: "truth" (the paper's setting, with `noise_deg` of
 uniform roll/pitch noise) or "ekf" (the estimator on the simulated sensors).
+`param_changes` sets parameters at given times after arming, as a PARAM_SET in flight would:
+how the actuator faults (SIM_ARM_STUCK, SIM_MOT_FAIL, SIM_MOT_LOSS) are injected mid-flight.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from firmware_sim.paper.flight_record import FlightRecord
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
+from slidequad_fc.events import StatusText
 from slidequad_fc.messages import ControlMode, TrajectorySetpoint
 from slidequad_fc.trajectories import PAPER_WAYPOINTS_M, FigureEight, WaypointSequencer, paper_to_ned
 
@@ -43,6 +47,7 @@ class WaypointRun:
     reached_at_s: list[float]
     record: FlightRecord
     hover_speed_radps: float
+    status_texts: list[tuple[float, str]]  # (seconds after arming, text) of the flight code's status texts
 
 
 @dataclass
@@ -74,6 +79,20 @@ class _Recorder:
         self.record.sample(truth, setpoint, bus.latest("actuator_command"), self.t0_us)
 
 
+class _ParamChanges:
+    """A 100 Hz task setting parameters at (seconds after `t0_us`, {name: value}) times."""
+
+    def __init__(self, sitl: Sitl, changes: Sequence[tuple[float, dict[str, float]]]):
+        self.sitl = sitl
+        self.pending = sorted(((int(round(t_s * 1e6)), values) for t_s, values in changes), key=lambda c: c[0])
+        self.t0_us: int | None = None
+
+    def __call__(self, now_us: int) -> None:
+        while self.t0_us is not None and self.pending and now_us - self.t0_us >= self.pending[0][0]:
+            for name, value in self.pending.pop(0)[1].items():
+                self.sitl.store.set(name, value)
+
+
 def _arm_after(sitl: Sitl, wait_s: float) -> int:
     sitl.run_for(wait_s)
     now_us = sitl.now_us()
@@ -83,19 +102,30 @@ def _arm_after(sitl: Sitl, wait_s: float) -> int:
 
 def fly_waypoints(mode: ControlMode, overrides: dict[str, float] | None = None, feed: str = "truth",
                   seed: int = 1, ground_wait_s: float = 5.0, waypoint_timeout_s: float = 30.0,
-                  hold_after_s: float = 5.0) -> WaypointRun:
+                  hold_after_s: float = 5.0,
+                  param_changes: Sequence[tuple[float, dict[str, float]]] = ()) -> WaypointRun:
     waypoints = tuple(paper_to_ned(w) for w in PAPER_WAYPOINTS_M)
     sequencer = WaypointSequencer(waypoints)
     with _sitl(mode, feed, 0.0, seed, overrides) as sitl:
         recorder = _Recorder(sitl)
         judge = _WaypointJudge(sitl, sequencer, waypoint_timeout_s, hold_after_s)
+        changes = _ParamChanges(sitl, param_changes)
         sitl.add_task(Task("paper_judge", judge, RECORD_RATE_HZ, 200, 20))
         sitl.add_task(Task("paper_record", recorder, RECORD_RATE_HZ, 200, 21))
+        if param_changes:
+            sitl.add_task(Task("paper_params", changes, RECORD_RATE_HZ, 200, 22))
+        texts: list[tuple[float, str]] = []
+
+        def note(event) -> None:
+            if isinstance(event, StatusText) and judge.t0_us is not None:
+                texts.append(((sitl.now_us() - judge.t0_us) * 1e-6, event.text))
+
+        sitl.firmware.event_listeners.append(note)
         sitl.firmware.setpoint_source = lambda now_us, state: sequencer.setpoint(now_us)
-        recorder.t0_us = judge.t0_us = _arm_after(sitl, ground_wait_s)
+        recorder.t0_us = judge.t0_us = changes.t0_us = _arm_after(sitl, ground_wait_s)
         sitl.run_until(None)  # the judge stops the run
         return WaypointRun(mode, feed, waypoints, sequencer.reached_at_s, recorder.record,
-                           sitl.plant.hover_speed_radps())
+                           sitl.plant.hover_speed_radps(), texts)
 
 
 class _WaypointJudge:
