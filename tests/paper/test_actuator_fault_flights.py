@@ -36,7 +36,8 @@ def test_an_arm_servo_stuck_mid_mission_falls_back_to_conventional_and_completes
 
 def test_the_combined_mode_survives_a_rotor_losing_a_tenth_of_its_thrust():
     # GIVEN the combined-control waypoint mission on the estimator, WHEN rotor 1 (front) loses 10 %
-    #       of its thrust and drag 5 s after arming (bench/bench_rotor_loss.py finds the largest)
+    #       of its thrust and drag 5 s after arming (bench/bench_rotor_loss.py: rotor 1 survives up to
+    #       0.266 in this mode, the worst rotor, 3, up to 0.062)
     fault_at_s = 5.0
     run = fly_waypoints(ControlMode.COMBINED, feed="ekf",
                         param_changes=[(fault_at_s, {"SIM_MOT_FAIL": 1.0, "SIM_MOT_LOSS": 0.1})])
