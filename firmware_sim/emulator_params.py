@@ -19,8 +19,8 @@ from __future__ import annotations
 from types import ModuleType
 
 from firmware_sim.sim import battery, plant, sensors, truth_feed
-from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, land_detector, navigation,
-                          position_control)
+from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
+                          land_detector, navigation, position_control)
 from slidequad_fc.params import ParamDef, ParamStore
 
 INDEX_ROWS = (
@@ -30,6 +30,7 @@ INDEX_ROWS = (
     # new rows here, at the end
     (sensors, 9),
     (failsafe, 10),
+    (plant, 3), (failure_detector, 3),
 )
 
 
