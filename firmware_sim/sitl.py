@@ -25,6 +25,7 @@ from firmware_sim.sim.hal import Hal
 from firmware_sim.mavlink.impairment import LinkImpairment
 from firmware_sim.mavlink.link import Link, TcpServerEndpoint, UdpEndpoint
 from firmware_sim.mavlink.profiles import PROFILES
+from firmware_sim.mavlink.signing import Signing, SigningConfig
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.emulator_params import default_store
 from firmware_sim.runtime.pacing import LOCKSTEP, PACED, TIMINGS, SlowPaceWarning
@@ -60,6 +61,7 @@ class LinkConfig:
     tcp: tuple[int, ...] = ()                  # TCP server ports (ArduPilot style)
     api: tuple[tuple[str, int], ...] = ()     # extra send-first UDP remotes at the API link's (onboard) rates
     impairment: LinkImpairment = LinkImpairment()  # a bad radio on every UDP endpoint (docs/bad_radio.md)
+    signing: SigningConfig = SigningConfig()   # MAVLink 2 signing (docs/signing.md)
 
     @property
     def system_id(self) -> int:
@@ -166,7 +168,8 @@ class Sitl:
         if config.link is not None:
             link, kinds = build_link(config.link, config.seed)
             self.mavlink = MavlinkVehicle(self.firmware, link, kinds, profile, config.link.system_id,
-                                          on_params_changed=self._save_params, on_mission_changed=self._save_mission)
+                                          on_params_changed=self._save_params, on_mission_changed=self._save_mission,
+                                          signing=self._signing(config.link.signing))
             self._tasks.extend(self.mavlink.tasks())
         self.log_run_dir: Path | None = None
         self._logs: list[TlogWriter | TruthLog] = []
@@ -197,6 +200,15 @@ class Sitl:
             tlog = TlogWriter(self.log_run_dir / TLOG_NAME, self.runner.clock.now_us, self.boot_unix_us)
             self._logs.append(tlog)
             self.mavlink.link.recorder = tlog.record
+
+    def _signing(self, config: SigningConfig) -> Signing:
+        """The signing state: the key from `config`, else from the state file, where changes are kept."""
+        if self.state_file is None:
+            return Signing(config)
+        stored, problem = self.state_file.load_signing()
+        if problem is not None:
+            print(f"slidequad: {problem}", file=sys.stderr)
+        return Signing(config, stored, save=self.state_file.save_signing)
 
     def _save_params(self, *_changed) -> None:
         if self.state_file is not None:
@@ -286,6 +298,7 @@ class Sitl:
         if self.scheduler is not None:  # started (a Ctrl-C during boot closes an unstarted vehicle)
             self.runner.stop()
         if self.mavlink is not None:
+            self.mavlink.signing.save_timestamp()
             self.mavlink.close()
         for log in self._logs:
             log.close()
@@ -314,4 +327,5 @@ class Sitl:
                 "pace_dilations": self.runner.dilations,
                 "log_dir": str(self.log_run_dir) if self.log_run_dir else None,
                 "link_impairment": self.mavlink.link.impairment_counts() if self.mavlink else {},
+                "signing": self.mavlink.signing.summary() if self.mavlink else None,
                 "tasks": tasks}

@@ -6,6 +6,7 @@
     slidequad-sitl --gcs 192.168.1.20:14550 --tcp 5760 --profile ardupilot
     slidequad-sitl --lockstep --duration 60 --seed 3 --param SQ_CTRL_MODE=1
     slidequad-sitl --count 3 --gcs 127.0.0.1:14550   # three vehicles, system ids 1-3, 3 m apart
+    slidequad-sitl --signing-passphrase "correct horse"  # MAVLink 2 signing, MAVProxy's key for it
 
 Every run writes flight.tlog and truth.csv to a new directory under --log-dir (docs/flight_logs.md).
 """
@@ -27,6 +28,7 @@ from firmware_sim.cli_args import param_assignment
 from firmware_sim.compile_notice import compile_notice
 from firmware_sim.mavlink.impairment import ImpairmentSpec, LinkImpairment
 from firmware_sim.mavlink.profiles import PROFILES
+from firmware_sim.mavlink.signing import UNSIGNED_POLICIES, SigningConfig, key_from_hex, key_from_passphrase
 from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import DEFAULT_HOME, LinkConfig, Sitl, SitlConfig
@@ -134,6 +136,24 @@ def impairment_of(args) -> LinkImpairment:
     return LinkImpairment(ImpairmentSpec(**up), ImpairmentSpec(**down))
 
 
+def _signing_key(text: str) -> bytes:
+    try:
+        return key_from_hex(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _signing_key_file(text: str) -> bytes:
+    try:
+        return key_from_hex(Path(text).read_text(encoding="ascii"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
+
+
+def signing_of(args) -> SigningConfig:
+    return SigningConfig(args.signing_key, args.signing_unsigned, not args.no_signing_setup)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="slidequad-sitl", description=__doc__.split("\n\n")[0])
     timing = parser.add_argument_group("timing (default: paced lockstep at 1x; see docs/timing.md)")
@@ -183,6 +203,20 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fraction of datagrams duplicated (0..1)")
     bad.add_argument("--link-reorder", type=_per_direction("fraction"), default=(0.0, 0.0), metavar="P",
                      help="fraction of datagrams held back behind the next one (0..1)")
+    signing = parser.add_argument_group(
+        "MAVLink 2 signing (docs/signing.md): a key given here is stored in the state dir, as SETUP_SIGNING's is; "
+        "64 zeros turn signing off")
+    key = signing.add_mutually_exclusive_group()
+    key.add_argument("--signing-key", type=_signing_key, metavar="HEX64", help="the 32-byte key as 64 hex digits")
+    key.add_argument("--signing-passphrase", dest="signing_key", type=key_from_passphrase, metavar="TEXT",
+                     help="the key MAVProxy's `signing setup TEXT` makes (SHA-256 of TEXT)")
+    key.add_argument("--signing-key-file", dest="signing_key", type=_signing_key_file, metavar="FILE",
+                     help="the key's 64 hex digits from FILE (kept out of the process list)")
+    signing.add_argument("--signing-unsigned", choices=UNSIGNED_POLICIES, default="none",
+                         help="what an unsigned (or wrongly signed) peer may do while signing is on: none "
+                         "(ArduPilot's rule: nothing), read (heartbeats, downloads, read requests; no writes)")
+    signing.add_argument("--no-signing-setup", action="store_true",
+                         help="refuse SETUP_SIGNING: only the command line or the state file set the key")
     state = parser.add_argument_group("persistence (the vehicle's EEPROM: parameters and missions)")
     state.add_argument("--state-dir", type=Path, metavar="DIR",
                        help="where to keep them (default $XDG_STATE_HOME/slidequad/instance-I)")
@@ -246,6 +280,13 @@ def _print_summary(summary: dict, as_json: bool) -> None:
     print(f"simulated {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall: "
           f"real-time factor {summary['real_time_factor']}x" + (f" ({asked:g}x asked)" if asked else "")
           + f", {summary['skipped_releases']} releases skipped, CPU {summary['cpu_percent']} % of a core")
+    signing = summary.get("signing")
+    if signing and (signing["enabled"] or signing["key_changes"]):
+        print(f"signing {'on' if signing['enabled'] else 'off'} (unsigned: {signing['unsigned']}): "
+              f"{signing['signed']} signed, {signing['unsigned_read']} unsigned reads; refused "
+              f"{signing['refused_unsigned']} unsigned, {signing['refused_bad_signature']} wrongly signed, "
+              f"{signing['refused_replay']} replayed; {signing['key_changes']} key changes, "
+              f"{signing['setup_refused']} SETUP_SIGNING refused")
     for name, directions in summary.get("link_impairment", {}).items():
         for direction, c in directions.items():
             print(f"link {name} {direction}: {c['seen']} datagrams, {c['dropped']} dropped, {c['duplicated']} "
@@ -268,6 +309,9 @@ def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
               f"state in {config.state_dir}", flush=True)
         for line in sitl.endpoints():
             print(f"  {line}", flush=True)
+        if sitl.mavlink.signing.enabled:
+            print(f"slidequad-sitl: MAVLink 2 signing on; unsigned peers: {config.link.signing.unsigned}"
+                  + ("; SETUP_SIGNING refused" if not config.link.signing.setup else ""), flush=True)
         impairment = config.link.impairment
         if impairment.active:
             print(f"slidequad-sitl: bad radio on the UDP endpoints (seed {args.seed}): "
@@ -309,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
         return swarm.run(args, main)
     link = None if args.no_mavlink else LinkConfig(args.instance, args.profile, not args.no_default_links,
                                                    tuple(args.gcs), tuple(args.listen), tuple(args.tcp), tuple(args.api),
-                                                   impairment_of(args))
+                                                   impairment_of(args), signing_of(args))
     state_dir = args.state_dir or default_state_dir(args.instance)
     config = SitlConfig(timing=timing_of(args), speedup=args.speedup or 1.0, seed=args.seed, home=args.home,
                         params=dict(args.param), link=link, state_dir=state_dir, wipe=args.wipe,

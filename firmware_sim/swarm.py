@@ -46,7 +46,8 @@ FORWARDED = {signal.SIGINT: signal.SIGINT, signal.SIGTERM: signal.SIGTERM, signa
 PER_VEHICLE = {"instance", "seed", "home", "listen", "tcp", "state_dir", "log_dir"}
 PASSED_THROUGH = {"lockstep", "free_running", "speedup", "duration", "stats_after", "param", "profile", "gcs", "api",
                   "no_default_links", "no_mavlink", "wipe", "no_log", "log_rate", "status_interval", "json_summary",
-                  "link_loss", "link_delay_ms", "link_jitter_ms", "link_dup", "link_reorder"}
+                  "link_loss", "link_delay_ms", "link_jitter_ms", "link_dup", "link_reorder",
+                  "signing_key", "signing_unsigned", "no_signing_setup"}
 SUPERVISOR_ONLY = {"count", "spacing"}
 
 
@@ -80,7 +81,7 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
     argv = ["--instance", str(instance), "--seed", str(args.seed + k),
             f"--home={home.lat_deg!r},{home.lon_deg!r},{home.alt_m!r}", "--profile", args.profile,
             "--log-rate", str(args.log_rate), "--status-interval", repr(args.status_interval),
-            "--stats-after", repr(args.stats_after)]
+            "--stats-after", repr(args.stats_after), "--signing-unsigned", args.signing_unsigned]
     if args.speedup is not None:
         argv += ["--speedup", repr(args.speedup)]
     if args.duration:
@@ -103,7 +104,10 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
         up, down = getattr(args, dest)
         if up or down:
             argv += ["--" + dest.replace("_", "-"), f"up={up!r},down={down!r}"]
-    for flag in ("lockstep", "free_running", "no_default_links", "no_mavlink", "wipe", "no_log", "json_summary"):
+    if args.signing_key is not None:
+        argv += ["--signing-key", args.signing_key.hex()]
+    for flag in ("lockstep", "free_running", "no_default_links", "no_mavlink", "wipe", "no_log", "json_summary",
+                 "no_signing_setup"):
         if getattr(args, flag):
             argv.append("--" + flag.replace("_", "-"))
     return argv

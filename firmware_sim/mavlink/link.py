@@ -20,6 +20,11 @@ A UDP endpoint may be impaired (`impair`, see impairment.py): datagrams received
 "up" `Impairment` after recvfrom and before parsing, datagrams sent through its "down" one before
 sendto; delayed ones are delivered by `Link.poll` and `Link.flush` (the receive and transmit ticks).
 TCP endpoints are never impaired.
+
+With `Link.sign_with(signing)` (signing.py) every parser checks signatures against the vehicle's
+signing state, each endpoint's encoder signs with its own link id, and `_decode` passes on only
+what the signing policy admits. A peer created while the policy admits nothing unsigned starts
+`muted`: it gets no telemetry until a message of its own has been admitted.
 """
 
 from __future__ import annotations
@@ -68,21 +73,28 @@ class Peer:
     last_heard_us: int = 0  # wall clock
     mavlink1_only: bool = True
     connection: socket.socket | None = None
+    muted: bool = False  # nothing of its own admitted yet under a strict signing policy: no telemetry
 
     def __repr__(self) -> str:
         return f"Peer({self.endpoint.name}, {self.address})"
 
 
-def _parser() -> mavlink.MAVLink:
-    parser = mavlink.MAVLink(_Sink())
+def _parser(signing=None) -> mavlink.MAVLink:
+    parser = mavlink.MAVLink(_Sink()) if signing is None else signing.parser(_Sink())
     parser.robust_parsing = True
     return parser
 
 
 def _decode(peer: Peer, data: bytes, wall_us: int, received: Received) -> None:
+    signing = peer.endpoint.signing
     for msg in peer.parser.parse_buffer(data) or _NOTHING:
         if msg.get_type() == "BAD_DATA":
             continue
+        if signing is not None and not signing.admit(msg, peer):
+            continue
+        if peer.muted:
+            peer.muted = False
+            peer.endpoint.on_peers_changed()
         peer.last_heard_us = wall_us
         if msg.get_msgbuf()[0] != _MAGIC_V1:
             peer.mavlink1_only = False
@@ -108,8 +120,16 @@ class _Encoder:
 
     def __init__(self, system_id: int, component_id: int):
         self._mav = mavlink.MAVLink(_Sink(), system_id, component_id)
+        self._stamp = None
+
+    def sign_with(self, signing, link_id: int) -> None:
+        """Sign MAVLink 2 packets while `signing` has a key, as link `link_id`."""
+        self._mav.signing = signing.outgoing(link_id)
+        self._stamp = signing.stamp
 
     def pack(self, message, mavlink1: bool) -> bytes:
+        if self._stamp is not None:
+            self._stamp(self._mav.signing)
         buf = message.pack(self._mav, force_mavlink1=mavlink1)
         self._mav.seq = (self._mav.seq + 1) % 256
         return buf
@@ -122,12 +142,24 @@ class _Endpoint:
         self.name = name
         self.peers: dict[object, Peer] = {}
         self._encoder = _Encoder(system_id, component_id)
+        self.signing = None  # the vehicle's signing state (signing.py), once the link signs
         self.on_peers_changed: Callable[[], None] = lambda: None
         self.clock_us: Callable[[], int] = wall_clock_us  # the link sets its own
 
     @property
     def impaired(self) -> bool:
         return False
+
+    def sign_with(self, signing, link_id: int) -> None:
+        self.signing = signing
+        self._encoder.sign_with(signing, link_id)
+
+    def _new_peer(self, address, wall_us: int, connection: socket.socket | None = None) -> Peer:
+        muted = self.signing is not None and self.signing.mutes_new_peers
+        return Peer(self, address, _parser(self.signing), wall_us, connection=connection, muted=muted)
+
+    def _audience(self) -> list[Peer]:
+        return [peer for peer in self.peers.values() if not peer.muted]
 
     def impairment_counts(self) -> dict:
         return {}
@@ -211,7 +243,7 @@ class UdpEndpoint(_Endpoint):
     def _handle(self, data: bytes, address, wall_us: int, received: Received) -> None:
         peer = self.peers.get(address)
         if peer is None:
-            peer = self.peers[address] = Peer(self, address, _parser(), wall_us)
+            peer = self.peers[address] = self._new_peer(address, wall_us)
             self.on_peers_changed()
         _decode(peer, data, wall_us, received)
 
@@ -235,7 +267,7 @@ class UdpEndpoint(_Endpoint):
 
     def _send_packed(self, messages: list, targets: list[Peer] | None) -> list[bytes]:
         if targets is None:
-            targets = list(self.peers.values())
+            targets = self._audience()
             if not targets:
                 if self.remote is None:
                     return []
@@ -307,7 +339,7 @@ class TcpServerEndpoint(_Endpoint):
             return
         connection.setblocking(False)
         connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        peer = self.peers[address] = Peer(self, address, _parser(), wall_us, connection=connection)
+        peer = self.peers[address] = self._new_peer(address, wall_us, connection)
         self._selector.register(connection, selectors.EVENT_READ, lambda now, out: self._read(peer, now, out))
         self.on_peers_changed()
 
@@ -328,11 +360,11 @@ class TcpServerEndpoint(_Endpoint):
 
     def send(self, message, peer: Peer | None = None) -> bytes | None:
         """Returns a packet that went out (MAVLink 2 if any peer got that), None if none did."""
-        sent = self._send_packed([message], [peer] if peer is not None else list(self.peers.values()))
+        sent = self._send_packed([message], [peer] if peer is not None else self._audience())
         return sent[0] if sent else None
 
     def send_batch(self, messages: list) -> list[bytes]:
-        return self._send_packed(messages, list(self.peers.values()))
+        return self._send_packed(messages, self._audience())
 
     def _send_packed(self, messages: list, targets: list[Peer]) -> list[bytes]:
         sent: list[bytes | None] = [None] * len(messages)
@@ -389,6 +421,11 @@ class Link:
             if isinstance(endpoint, UdpEndpoint):
                 endpoint.impair(**endpoint_impairments(impairment, seed, endpoint.name))
         self._impaired = [endpoint for endpoint in self.endpoints if endpoint.impaired]
+
+    def sign_with(self, signing) -> None:
+        """Check, sign and admit through `signing` (signing.py); each endpoint's link id is its index."""
+        for link_id, endpoint in enumerate(self.endpoints):
+            endpoint.sign_with(signing, link_id)
 
     def set_clock(self, clock_us: Callable[[], int]) -> None:
         """The wall clock impaired endpoints time their delays on (the vehicle's housekeeping clock)."""

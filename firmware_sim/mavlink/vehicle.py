@@ -1,7 +1,7 @@
 """The vehicle's MAVLink side: the link, the protocol servers and the telemetry, as two scheduled tasks.
 
 MavlinkVehicle assembles the pieces and routes what arrives. `mavlink_rx` drains every endpoint
-and routes each message to its server (commands, missions, parameters) or answers it itself
+and routes each message to its server (commands, missions, parameters, SETUP_SIGNING) or answers it itself
 (TIMESYNC, PING, FTP), and runs the servers' timers; `mavlink_tx` sends the messages the
 flight code's events call for (event_messages), CURRENT_MODE when the mode has changed
 (standard_modes), and whatever each endpoint's stream table says is due (outbound). Neither
@@ -37,6 +37,7 @@ from firmware_sim.mavlink.outbound import OutboundStreams
 from firmware_sim.mavlink.params import ParamServer
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import BROADCAST, statustext_messages
+from firmware_sim.mavlink.signing import Signing
 from firmware_sim.mavlink.standard_modes import AVAILABLE_MODES_ID, CURRENT_MODE_ID, StandardModes
 from firmware_sim.mavlink.telemetry import TelemetryBuilder
 from firmware_sim.runtime.scheduler import Task
@@ -59,12 +60,13 @@ def monotonic_us() -> int:
 class MavlinkVehicle:
     """Everything a ground station talks to. `endpoint_kinds` maps each endpoint to "gcs" or "api"
     (which default stream rates it gets: PX4's NORMAL and ONBOARD link modes);
-    `housekeeping_clock_us` is the wall clock the protocol timers run on (tests inject a fake)."""
+    `housekeeping_clock_us` is the wall clock the protocol timers run on (tests inject a fake);
+    `signing` the MAVLink 2 signing state (default: off until a SETUP_SIGNING turns it on)."""
 
     def __init__(self, firmware, link: Link, endpoint_kinds: dict, profile: Profile, system_id: int,
                  component_id: int = mavlink.MAV_COMP_ID_AUTOPILOT1, on_params_changed: Callable | None = None,
                  on_mission_changed: Callable | None = None,
-                 housekeeping_clock_us: Callable[[], int] | None = None):
+                 housekeeping_clock_us: Callable[[], int] | None = None, signing: Signing | None = None):
         self.firmware = firmware
         self.link = link
         self.profile = profile
@@ -72,6 +74,10 @@ class MavlinkVehicle:
         origin: GeodeticPoint = firmware.origin
         self._clock_us = housekeeping_clock_us or monotonic_us
         link.set_clock(self._clock_us)  # an impaired link delays on the same wall clock
+        self.signing = signing or Signing()
+        self.signing.system_id, self.signing.component_id = system_id, component_id
+        self.signing.status_text, self.signing.armed = self.status_text, lambda: firmware.armed
+        link.sign_with(self.signing)
         commander = firmware.commander
         self.mission_server = MissionServer(firmware.missions, system_id, component_id, self._send,
                                             item0_is_home=profile.item0_is_home,
@@ -93,7 +99,8 @@ class MavlinkVehicle:
         self._event_messages = EventMessages(self.mission_server.current_message, self.telemetry.home_position)
         self._next_poll_us = 0  # wall time of the next poll of the sockets
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)
-        for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True)):
+        for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
+                                      (self.signing, False)):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation

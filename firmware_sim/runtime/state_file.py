@@ -2,7 +2,9 @@
 
 What is kept: parameters whose value differs from the table default, by name (so a new default
 in a new version reaches every vehicle that never changed it, and a renamed parameter cannot
-land on another's index), and every mission type's plan item by item with its current item.
+land on another's index), every mission type's plan item by item with its current item, and the
+MAVLink signing key with the last signing timestamp (as ArduPilot keeps them; docs/signing.md).
+The file is readable by its owner only, since it may hold the key.
 
 What loading promises: the vehicle always boots. A missing file is a fresh vehicle; an
 unreadable or corrupt file, or one of another format version, is reported and ignored (defaults
@@ -10,12 +12,13 @@ stay); inside a readable file each parameter and each plan is judged alone, by t
 GCS write meets (`ParamStore.set`, `check_item`), so a value now out of range, an unknown name or
 a damaged plan is reported and skipped while the rest is restored. A plan is restored whole or
 not at all. DO_JUMP targets are checked as if item 0 were flyable: the file does not know
-whether item 0 is home, the mission server does.
+whether item 0 is home, the mission server does. A damaged signing section is reported and
+leaves signing as the command line says.
 
 Writing is atomic: the whole file goes to slidequad-state.json.tmp, is fsynced and replaces the
 old one with os.replace, so a crash or a failed write leaves the previous file intact, never
-half of one. A save rewrites both sections; the section not being saved is copied from the file
-as it is (dropped if the file is unreadable, since it could not be restored anyway).
+half of one. A save rewrites every section; the sections not being saved are copied from the file
+as they are (dropped if the file is unreadable, since they could not be restored anyway).
 
 Float convention: JSON has no NaN or infinity, and mission params use NaN ("use the default")
 whose sign and payload travel on the wire and enter the plan id. A finite float is a JSON number
@@ -57,6 +60,14 @@ class Rejected:
 
     what: str
     reason: str
+
+
+@dataclass(frozen=True)
+class SigningKeyRecord:
+    """The stored signing key (32 bytes, never all zeros) and the last timestamp (10 us ticks since 2015)."""
+
+    secret_key: bytes
+    timestamp: int
 
 
 @dataclass(frozen=True)
@@ -107,6 +118,25 @@ class VehicleStateFile:
                                         "items": [_encode_item(item) for item in missions.mission(mission_type).items]}
         self._write(missions=plans)
 
+    def load_signing(self) -> tuple[SigningKeyRecord | None, str | None]:
+        """The stored signing key, or None (no file, no key, or a damaged section: then also why)."""
+        document, file_error = self._read()
+        if document is None or "signing" not in document:
+            return None, None
+        saved = document["signing"]
+        try:
+            key = bytes.fromhex(saved["secret_key"])
+            timestamp = _checked_int(saved["timestamp"], 0, (1 << 48) - 1, "timestamp")
+            if len(key) != 32 or not any(key):
+                raise ValueError("secret_key is not 32 bytes, not all zero")
+        except (TypeError, KeyError, ValueError) as error:
+            return None, f"signing section of {self.path} ignored: {error!r}"
+        return SigningKeyRecord(key, timestamp), None
+
+    def save_signing(self, secret_key: bytes | None, timestamp: int) -> None:
+        """Keep the signing key and timestamp (None: forget the key; raises OSError if the file cannot be written)."""
+        self._write(signing=None if secret_key is None else {"secret_key": secret_key.hex(), "timestamp": timestamp})
+
     def wipe(self) -> None:
         """Forget everything: the next boot gets defaults and no plan."""
         self.path.unlink(missing_ok=True)
@@ -136,15 +166,18 @@ class VehicleStateFile:
     def _write(self, **sections) -> None:
         """Replace the given sections, keep the others as the file has them, write atomically."""
         document, _ = self._read()
-        content = {"params": {}, "missions": {}}
+        content = {"params": {}, "missions": {}, "signing": None}
         if document is not None:
             content.update({key: document[key] for key in content if key in document})
         content.update(sections)
+        if content["signing"] is None:
+            del content["signing"]
         text = json.dumps({"format": FORMAT_NAME, "version": FORMAT_VERSION, **content},
                           indent=1, sort_keys=True, allow_nan=False)
         self.directory.mkdir(parents=True, exist_ok=True)
         try:
-            with open(self._temp_path, "w", encoding="utf-8") as temp:
+            with open(os.open(self._temp_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600), "w",
+                      encoding="utf-8") as temp:
                 temp.write(text)
                 temp.flush()
                 os.fsync(temp.fileno())  # the data is on disk before the name points at it
