@@ -8,6 +8,7 @@
     slidequad-gcs params save vehicle.params
     slidequad-gcs test examples/scenarios/paper_waypoints_combined.toml --out results/
     slidequad-gcs plot ~/.local/state/slidequad/instance-0/logs/<run>/truth.csv
+    slidequad-gcs --signing-passphrase "correct horse" params set MPC_XY_VEL_MAX 3   # a signed vehicle
 
 Exit status: 0 success, 1 the vehicle refused or a test failed, 2 bad input (nothing was sent).
 """
@@ -36,7 +37,7 @@ class UsageError(Exception):
 
 
 def _connect(args):
-    master = mc.connect(args.connect, timeout_s=args.connect_timeout, sysid=args.sysid)
+    master = mc.connect(args.connect, timeout_s=args.connect_timeout, sysid=args.sysid, key=args.signing_key)
     if args.tlog:
         master.setup_logfile(str(args.tlog), mode="wb")
     return master
@@ -267,6 +268,16 @@ def _positive(text: str) -> float:
     return value
 
 
+def _signing_key_hex(text: str) -> bytes:
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(key) != 32:
+        raise argparse.ArgumentTypeError(f"a signing key is 64 hex digits, not {text!r}")
+    return key
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="slidequad-gcs", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -278,6 +289,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--connect-timeout", type=_positive, default=15.0, metavar="S",
                         help="wait this long for a heartbeat")
     parser.add_argument("--tlog", type=Path, metavar="FILE", help="log what the vehicle sends here (.tlog)")
+    signing = parser.add_mutually_exclusive_group()
+    signing.add_argument("--signing-passphrase", dest="signing_key", type=mc.signing_key, metavar="TEXT",
+                         help="sign with MAVProxy's key for TEXT, and accept only what the vehicle signs with it")
+    signing.add_argument("--signing-key", dest="signing_key", type=_signing_key_hex, metavar="HEX64",
+                         help="the same with the key as 64 hex digits")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     upload = sub.add_parser("upload", help="upload a .plan or .waypoints mission")

@@ -12,6 +12,7 @@ the vehicle for a block.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import os
 import time
@@ -42,11 +43,19 @@ class GcsError(RuntimeError):
     """A request the vehicle did not answer as the protocol says it must."""
 
 
+def signing_key(passphrase: str) -> bytes:
+    """The MAVLink 2 signing key of a passphrase, as MAVProxy's `signing setup` derives it (SHA-256)."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
 def connect(url: str, timeout_s: float = 15.0, sysid: int | None = None, source_system: int = 255,
-            source_component: int = 190):
+            source_component: int = 190, key: bytes | None = None):
     """Open `url` (any pymavlink connection string) and wait for an autopilot's heartbeat
-    (from `sysid` if given); the connection then targets that vehicle."""
+    (from `sysid` if given); the connection then targets that vehicle. With `key` (32 bytes)
+    everything sent is signed and only correctly signed messages are accepted (MAVLink 2 signing)."""
     master = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component)
+    if key is not None:
+        master.setup_signing(key, sign_outgoing=True)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         master.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -57,7 +66,8 @@ def connect(url: str, timeout_s: float = 15.0, sysid: int | None = None, source_
             return master
     master.close()
     which = f"vehicle {sysid}" if sysid is not None else "vehicle"
-    raise GcsError(f"no {which} heartbeat on {url} within {timeout_s:g} s")
+    signed = " signed with this key" if key is not None else ""
+    raise GcsError(f"no {which} heartbeat{signed} on {url} within {timeout_s:g} s")
 
 
 def wait_vehicles(master, count: int, timeout_s: float = 15.0) -> list[int]:

@@ -238,23 +238,23 @@ class Signing:
     def handle(self, msg, peer, now_us: int) -> None:
         if msg.target_system not in (0, self.system_id) or msg.target_component not in (0, self.component_id):
             return
-        refusal = ("key is fixed at start-up" if not self.config.setup
-                   else "disarm first" if self.armed() else None)
+        refusal = "key fixed" if not self.config.setup else "disarm first" if self.armed() else None
         if refusal is not None:
             self.counts["setup_refused"] += 1
             print(f"slidequad: SETUP_SIGNING refused: {refusal}", file=sys.stderr, flush=True)
             if self.status_text is not None:
                 self.status_text(mavlink.MAV_SEVERITY_WARNING, f"Signing: SETUP_SIGNING refused, {refusal}", peer)
             return
-        self._rx.timestamp = max(self._rx.timestamp, msg.initial_timestamp)
-        self._install(bytes(msg.secret_key))
-        self.counts["key_changes"] += 1
-        self._store()
-        text = "Signing: on, new key" if self.enabled else "Signing: off"
+        key = bytes(msg.secret_key)
+        text = "Signing: off" if not any(key) else "Signing: new key" if self.enabled else "Signing: on"
         print(f"slidequad: {text} (SETUP_SIGNING from {msg.get_srcSystem()}/{msg.get_srcComponent()})",
               file=sys.stderr, flush=True)
-        if self.status_text is not None:
+        if self.status_text is not None:  # before the change: signed as the peers allowed so far can check
             self.status_text(mavlink.MAV_SEVERITY_NOTICE, text, None)
+        self._rx.timestamp = max(self._rx.timestamp, msg.initial_timestamp)
+        self._install(key)
+        self.counts["key_changes"] += 1
+        self._store()
 
     def summary(self) -> dict:
         """For the exit summary: whether signing is on, the policy, and every count."""
