@@ -45,6 +45,9 @@ from slidequad_fc.events import Event
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 
 LINK_RATE_HZ = 250  # both tasks: a 4 ms tick bounds the receive latency and the streams' timing
+# wall time the receive task may spend per tick parsing and handling what arrived (receive.py): some
+# 7 % of a 4 ms tick, room for a few thousand messages a second, and a flood costs no more
+RX_BUDGET_US = 300
 TRANSFER_SLICE_US = 2_000  # wall time the receive task may spend per tick answering a mission transfer
 # the sockets are polled at most this often in wall time (outside transfers): a select is a system
 # call of tens of microseconds on a virtual machine, and flat out or in a paced burst the ticks come
@@ -81,6 +84,8 @@ class MavlinkVehicle:
         commander = firmware.commander
         self.mission_server = MissionServer(firmware.missions, system_id, component_id, self._send,
                                             item0_is_home=profile.item0_is_home,
+                                            busy_result=profile.mission_busy_result,
+                                            download_during_upload=profile.mission_download_during_upload,
                                             mission_status=commander.mission_status)
         self.param_server = ParamServer(firmware.store, system_id, component_id, self._send,
                                         on_change=on_params_changed)
@@ -123,36 +128,44 @@ class MavlinkVehicle:
 
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:
-        busy = self.mission_server.transfer_in_progress or self.param_server.listing
+        busy = self.mission_server.transfer_in_progress or self.param_server.listing or self.link.backlogged
         if not busy and self._clock_us() < self._next_poll_us:
             return
-        received = self._drain(now_us)
+        started_us = self._clock_us()
+        received = self._drain(now_us, RX_BUDGET_US)
         # A mission transfer is one round trip per item: while the peer keeps answering, keep
-        # answering it for a bounded slice of wall time instead of one item per tick (a slow peer
-        # costs no waiting). The control tasks of this tick have run already (they come first in
-        # the table) and the next tick is 4 ms away.
+        # answering it for a bounded slice of wall time instead of one item per tick (waiting for
+        # a slow peer costs no CPU). The control tasks of this tick have run already (they come
+        # first in the table) and the next tick is 4 ms away. The work done, not the waiting,
+        # stays within the tick's RX_BUDGET_US, so a flood during a transfer costs no more.
         if self.mission_server.transfer_in_progress:
-            deadline_us = self._clock_us() + TRANSFER_SLICE_US
-            while received and (remaining_us := deadline_us - self._clock_us()) > 0 \
+            spent_us = self._clock_us() - started_us
+            deadline_us = started_us + TRANSFER_SLICE_US
+            while received and not self.link.backlogged and spent_us < RX_BUDGET_US \
+                    and (remaining_us := deadline_us - self._clock_us()) > 0 \
                     and self.link.wait_readable(remaining_us / 1e6):
-                received = self._drain(now_us)
+                drain_start_us = self._clock_us()
+                received = self._drain(now_us, RX_BUDGET_US - spent_us)
+                spent_us += self._clock_us() - drain_start_us
             self.mission_server.update(self._clock_us())
         if self.param_server.listing:
             self.param_server.update(self._clock_us())
 
-    def _drain(self, now_us: int) -> bool:
-        """Handle everything that has arrived; whether anything had."""
+    def _drain(self, now_us: int, budget_us: int) -> bool:
+        """Handle what has arrived, within `budget_us` of wall time; whether anything had."""
         wall_us = self._clock_us()
         self._next_poll_us = wall_us + RX_POLL_INTERVAL_US
-        received = self.link.poll(wall_us)
-        self.outbound.check_audience()
-        if not received:
-            return False
-        for msg, peer in received:
+
+        def handle(msg, peer: Peer) -> None:
             try:
                 self._dispatch(msg, peer, now_us, wall_us)
             except Exception as exc:  # SAFETY: a malformed request must not take the flight stack down
                 self._report_failure(msg.get_type(), exc)
+
+        received = self.link.poll(wall_us, budget_us, deliver=handle)
+        self.outbound.check_audience()
+        if not received:
+            return False
         generation = self.firmware.missions.generation
         if generation != self._mission_generation:
             self._mission_generation = generation
