@@ -5,7 +5,11 @@ the signing policy (a peer's parser and `Signing.admit`), unsigned versus signed
 
 Prints the median microseconds per packet of each (and min, max over the repeats), the signed to
 unsigned ratio, and the load average before and after. A vehicle at PX4's default rates sends a
-few hundred packets a second on each link, so a few microseconds a packet is well under 1 % of a core.
+few hundred packets a second on each link.
+
+Measured on the shared 2-core machine (load average 4.8-4.9, 5 x 5000 packets): pack 24.0 -> 51.4 us
+a packet (x2.14), parse and admit 56.1 -> 104.2 us (x1.86): signing adds about 27 us to each packet
+sent, about 1.4 % of a core at 500 packets a second.
 """
 
 from __future__ import annotations
