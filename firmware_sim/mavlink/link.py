@@ -22,6 +22,12 @@ A UDP endpoint may be impaired (`impair`, see impairment.py): datagrams received
 "up" `Impairment` after recvfrom and before parsing, datagrams sent through its "down" one before
 sendto; delayed ones are delivered by `Link.poll` and `Link.flush` (the receive and transmit ticks).
 TCP endpoints are never impaired.
+
+With `Link.sign_with(signing)` (signing.py) every parser checks signatures against the vehicle's
+signing state, each endpoint's encoder signs with its own link id, and `_decode` passes on only
+what the signing policy admits: a UDP sender whose messages are all refused stays a candidate,
+and a TCP connection accepted while the policy admits nothing unsigned starts `muted` (no
+telemetry) until a message of its own has been admitted.
 """
 
 from __future__ import annotations
@@ -73,27 +79,34 @@ class Peer:
     connection: socket.socket | None = None
     admitted: bool = True  # False: heard from, but no valid message yet (receive.py)
     backlog: bytearray = field(default_factory=bytearray)  # received, not yet parsed
+    muted: bool = False  # nothing of its own admitted yet under a strict signing policy: no telemetry
 
     def __repr__(self) -> str:
         return f"Peer({self.endpoint.name}, {self.address})"
 
 
-def _parser() -> mavlink.MAVLink:
-    parser = mavlink.MAVLink(_Sink())
+def _parser(signing=None) -> mavlink.MAVLink:
+    parser = mavlink.MAVLink(_Sink()) if signing is None else signing.parser(_Sink())
     parser.robust_parsing = True
     return parser
 
 
 def _decode(peer: Peer, data: bytes, wall_us: int, received: Received) -> None:
     counts = peer.endpoint.rx_counts
+    signing = peer.endpoint.signing
     for msg in peer.parser.parse_buffer(data) or _NOTHING:
         if msg.get_type() == "BAD_DATA" or isinstance(msg, mavlink.MAVLink_unknown):  # no CRC to trust it by
             counts.bad_data += 1
             continue
+        if signing is not None and not signing.admit(msg, peer):
+            continue  # counted by the signing state; a candidate stays one
         if not peer.admitted and not peer.endpoint.admit(peer):
             counts.peers_refused += 1
             continue
         counts.messages += 1
+        if peer.muted:
+            peer.muted = False
+            peer.endpoint.on_peers_changed()
         peer.last_heard_us = wall_us
         if msg.get_msgbuf()[0] != _MAGIC_V1:
             peer.mavlink1_only = False
@@ -119,8 +132,16 @@ class _Encoder:
 
     def __init__(self, system_id: int, component_id: int):
         self._mav = mavlink.MAVLink(_Sink(), system_id, component_id)
+        self._stamp = None
+
+    def sign_with(self, signing, link_id: int) -> None:
+        """Sign MAVLink 2 packets while `signing` has a key, as link `link_id`."""
+        self._mav.signing = signing.outgoing(link_id)
+        self._stamp = signing.stamp
 
     def pack(self, message, mavlink1: bool) -> bytes:
+        if self._stamp is not None:
+            self._stamp(self._mav.signing)
         buf = message.pack(self._mav, force_mavlink1=mavlink1)
         self._mav.seq = (self._mav.seq + 1) % 256
         return buf
@@ -133,6 +154,7 @@ class _Endpoint:
         self.name = name
         self.peers: dict[object, Peer] = {}
         self._encoder = _Encoder(system_id, component_id)
+        self.signing = None  # the vehicle's signing state (signing.py), once the link signs
         self.on_peers_changed: Callable[[], None] = lambda: None
         self.clock_us: Callable[[], int] = wall_clock_us  # the link sets its own
         self.rx_counts = RxCounts()
@@ -148,6 +170,18 @@ class _Endpoint:
     @property
     def impaired(self) -> bool:
         return False
+
+    def sign_with(self, signing, link_id: int) -> None:
+        self.signing = signing
+        self._encoder.sign_with(signing, link_id)
+
+    def _new_peer(self, address, wall_us: int, connection: socket.socket | None = None, admitted: bool = True) -> Peer:
+        muted = self.signing is not None and self.signing.mutes_new_peers
+        return Peer(self, address, _parser(self.signing), wall_us, connection=connection, admitted=admitted,
+                    muted=muted)
+
+    def _audience(self) -> list[Peer]:
+        return [peer for peer in self.peers.values() if not peer.muted]
 
     def impairment_counts(self) -> dict:
         return {}
@@ -242,7 +276,7 @@ class UdpEndpoint(_Endpoint):
         if peer is None:
             if len(self._candidates) >= MAX_CANDIDATES:
                 del self._candidates[next(iter(self._candidates))]  # the oldest
-            peer = self._candidates[address] = Peer(self, address, _parser(), wall_us, admitted=False)
+            peer = self._candidates[address] = self._new_peer(address, wall_us, admitted=False)
         if len(peer.backlog) + len(data) > BACKLOG_MAX_BYTES:
             self.rx_counts.backlog_dropped += 1
             return
@@ -283,7 +317,7 @@ class UdpEndpoint(_Endpoint):
 
     def _send_packed(self, messages: list, targets: list[Peer] | None) -> list[bytes]:
         if targets is None:
-            targets = list(self.peers.values())
+            targets = self._audience()
             if not targets:
                 if self.remote is None:
                     return []
@@ -355,7 +389,7 @@ class TcpServerEndpoint(_Endpoint):
             return
         connection.setblocking(False)
         connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        peer = self.peers[address] = Peer(self, address, _parser(), wall_us, connection=connection)
+        peer = self.peers[address] = self._new_peer(address, wall_us, connection)
         self._selector.register(connection, selectors.EVENT_READ, lambda now, deadline: self._read(peer, now))
         self.on_peers_changed()
 
@@ -382,11 +416,11 @@ class TcpServerEndpoint(_Endpoint):
 
     def send(self, message, peer: Peer | None = None) -> bytes | None:
         """Returns a packet that went out (MAVLink 2 if any peer got that), None if none did."""
-        sent = self._send_packed([message], [peer] if peer is not None else list(self.peers.values()))
+        sent = self._send_packed([message], [peer] if peer is not None else self._audience())
         return sent[0] if sent else None
 
     def send_batch(self, messages: list) -> list[bytes]:
-        return self._send_packed(messages, list(self.peers.values()))
+        return self._send_packed(messages, self._audience())
 
     def _send_packed(self, messages: list, targets: list[Peer]) -> list[bytes]:
         sent: list[bytes | None] = [None] * len(messages)
@@ -444,6 +478,11 @@ class Link:
             if isinstance(endpoint, UdpEndpoint):
                 endpoint.impair(**endpoint_impairments(impairment, seed, endpoint.name))
         self._impaired = [endpoint for endpoint in self.endpoints if endpoint.impaired]
+
+    def sign_with(self, signing) -> None:
+        """Check, sign and admit through `signing` (signing.py); each endpoint's link id is its index."""
+        for link_id, endpoint in enumerate(self.endpoints):
+            endpoint.sign_with(signing, link_id)
 
     def set_clock(self, clock_us: Callable[[], int]) -> None:
         """The wall clock impaired endpoints time their delays on and the receive budget is spent
