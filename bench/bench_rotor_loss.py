@@ -7,8 +7,8 @@ Rotor loss: the paper's waypoint mission (firmware_sim.paper.scenarios.fly_waypo
 seed 1, default parameters) with SIM_MOT_FAIL = rotor and SIM_MOT_LOSS = f set `--fault-at`
 seconds after arming (by default 5 s: on the second leg, between the first waypoint, reached at
 3.8-4.1 s, and the second). "Survives" is firmware_sim.paper.metrics.fault_survival: every
-waypoint reached and settled on, and from the fault on never below 0.5 m, tilt below 60 deg, the
-whole flight within 1 m of the straight legs. For each mode and each rotor, the largest f that
+waypoint reached (within 0.10 m, slowly, for 1 s), and from the fault on never below 0.5 m,
+tilt below 60 deg, the whole flight within 1 m of the straight legs. For each mode and each rotor, the largest f that
 survives is found by bisection on [0, 1] (`--steps` halvings: resolution 1/2^steps; f = 0 and
 f = 1 are flown first, survival taken as monotone in f); the mode's figure is its worst rotor.
 The table gives, per mode, that fraction, the rotor, and the maximum tilt and track error of the

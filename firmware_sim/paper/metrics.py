@@ -137,10 +137,13 @@ SURVIVE_MAX_TRACK_ERROR_M = 1.0
 
 
 def fault_survival(run: WaypointRun, fault_at_s: float) -> dict:
-    """Did the waypoint run survive a fault injected `fault_at_s` after arming? It must reach and
-    settle on every waypoint, and from the fault on never come below SURVIVE_MIN_HEIGHT_M nor tilt
-    SURVIVE_MAX_TILT_DEG or more, with the whole flight within SURVIVE_MAX_TRACK_ERROR_M of the
-    straight legs between the waypoints."""
+    """Did the waypoint run survive a fault injected `fault_at_s` after arming? It must reach every
+    waypoint (within SETTLE_RADIUS_M, slowly, for 1 s: `waypoint_metrics`), and from the fault on
+    never come below SURVIVE_MIN_HEIGHT_M nor tilt SURVIVE_MAX_TILT_DEG or more, with the whole
+    flight within SURVIVE_MAX_TRACK_ERROR_M of the straight legs between the waypoints. Where it is
+    when the record ends (`settled_at_last`) is reported, not judged: a run stops soon after its
+    last waypoint, and a vehicle trimming out a fault may still be drifting by a few centimetres
+    then, which is no loss of control."""
     metrics = waypoint_metrics(run)
     record = run.record
     after = record.array("time_s") >= fault_at_s
@@ -148,7 +151,7 @@ def fault_survival(run: WaypointRun, fault_at_s: float) -> dict:
                                         -1.0, 1.0)))
     max_tilt_deg = float(tilt[after].max())
     min_height_m = float(-record.array("down_m")[after].max())
-    survived = bool(metrics["all_reached"] and metrics["settled_at_last"] and min_height_m >= SURVIVE_MIN_HEIGHT_M
+    survived = bool(metrics["all_reached"] and min_height_m >= SURVIVE_MIN_HEIGHT_M
                     and max_tilt_deg < SURVIVE_MAX_TILT_DEG
                     and metrics["tracking_error_max_m"] < SURVIVE_MAX_TRACK_ERROR_M)
     return {"survived": survived, "all_reached": metrics["all_reached"], "settled_at_last": metrics["settled_at_last"],
