@@ -21,11 +21,13 @@ What it prints, and how the measurements are kept apart:
 - Per task, the median and p99 execution time (the scheduler's own measurement of each run, on the
   wall clock) in the first and the last `--window-min` of simulated time, and their ratio; runs,
   skipped releases (0 in lockstep) and budget overruns over the whole run.
-- Memory of the vehicle process: RSS (/proc/self/status) after the first mission, at the end of the
-  first window, and at the end, its slope over the second half, and the peak (VmHWM). tracemalloc
-  slows Python down, so it runs only *between* the two timing windows: started when the first
-  window ends, snapshot A half a window later, snapshot B one window before the end (then
-  stopped); it prints the traced current / peak and the top growth sites from A to B.
+- Memory of the vehicle process: RSS (/proc/self/status) at boot, after the first mission, at the
+  end of the first window and at the end, its slope from the end of the first window to where
+  tracemalloc starts (tracemalloc's own tables raise it for good), and the peak (VmHWM).
+  tracemalloc slows Python down about four times, so it runs only *between* the two timing
+  windows, for `--trace-min` simulated minutes ending where the last window starts: snapshot A
+  two minutes in, snapshot B at the end (then stopped); it prints the traced current / peak and
+  the top growth sites from A to B.
 - Missions flown and failed (with the reason), upload/download mismatches, the GCS's view of the
   link: vehicle heartbeat gaps (max, wall seconds; gaps during the vehicle's own snapshot pauses
   counted apart), messages received, packets lost by sequence number.
@@ -35,6 +37,7 @@ What it prints, and how the measurements are kept apart:
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import multiprocessing
 import os
@@ -426,12 +429,16 @@ def _print_memory(report: dict) -> None:
         f"{a} -> {b} x{(sb - sa) / (wb - wa):.1f}" for (a, (sa, _, wa)), (b, (sb, _, wb)) in zip(ordered, ordered[1:])
         if wb > wa))
     print(f"vehicle RSS: {text}, at the end {_mb(report['end_rss_kb'])}; peak (VmHWM) {_mb(report['hwm_kb'])}")
-    half = [(t, kb) for t, kb in samples if t >= samples[-1][0] / 2]
-    if len(half) >= 3:
-        t, kb = np.array(half, dtype=float).T
+    # tracemalloc's own tables raise the RSS for good: the slope is fitted before it starts
+    start_s = marks["first window"][0] if "first window" in marks else 0.0
+    end_s = marks["tracing"][0] if "tracing" in marks else math.inf
+    span = [(t, kb) for t, kb in samples if start_s <= t <= end_s]
+    if len(span) >= 3:
+        t, kb = np.array(span, dtype=float).T
         slope = np.polyfit(t / 3600, kb / 1024, 1)[0]
-        print(f"vehicle RSS over the second half ({len(half)} samples, one per simulated minute): "
-              f"{_mb(int(kb.min()))} - {_mb(int(kb.max()))}, slope {slope:+.2f} MB per simulated hour")
+        print(f"vehicle RSS from {t[0] / 60:.0f} to {t[-1] / 60:.0f} min, untraced ({len(span)} samples, one per "
+              f"simulated minute): {_mb(int(kb.min()))} - {_mb(int(kb.max()))}, slope {slope:+.2f} MB per "
+              f"simulated hour")
     traced = report["traced"]
     if not report["tracemalloc"]:
         print("tracemalloc: off")
@@ -469,9 +476,13 @@ def main() -> int:
     parser.add_argument("--no-tracemalloc", action="store_true")
     parser.add_argument("--no-log", action="store_true", help="without the vehicle's flight logs")
     parser.add_argument("--quiet", action="store_true", help="no progress line every 10 missions")
+    parser.add_argument("--json", type=Path, help="also write every figure measured to this file")
     args = parser.parse_args()
     print(f"load average at the start: {loadavg()}")
     report, rounds, watch, wall_s = soak(args)
+    if args.json is not None:
+        args.json.write_text(json.dumps({"args": vars(args) | {"json": str(args.json)}, "vehicle": report,
+                                         "rounds": rounds, "gcs": vars(watch), "wall_s": wall_s}) + "\n")
     print_report(args, report, rounds, watch, wall_s)
     print(f"\nload average at the end: {loadavg()}")
     return 1 if rounds["failed"] or report["summary"]["skipped_releases"] else 0
