@@ -73,14 +73,18 @@ def test_a_20_item_mission_survives_20_percent_loss_both_ways(sitl_process):
     # AND the banner and the summary said what the radio did
     assert "bad radio on the UDP endpoints (seed 11): up loss 0.2" in output
     assert "link listen1 up:" in output and "link listen1 down:" in output
-    dropped = [line for line in output.splitlines() if line.startswith("link listen1")]
+    dropped = _impairment_lines(output)
     assert all(int(line.split(", ")[1].split()[0]) > 0 for line in dropped), dropped
+
+
+def _impairment_lines(output: str) -> list[str]:
+    """The exit summary's bad-radio lines ("link listen1 up: ..." and "... down: ...")."""
+    return [line for line in output.splitlines() if line.startswith(("link listen1 up:", "link listen1 down:"))]
 
 
 def _reordered(output: str) -> int:
     """Datagrams the radio reordered, both directions, from the exit summary."""
-    lines = [line for line in output.splitlines() if line.startswith("link listen1")]
-    return sum(int(line.split(", ")[3].split()[0]) for line in lines)
+    return sum(int(line.split(", ")[3].split()[0]) for line in _impairment_lines(output))
 
 
 def test_pymavlink_round_trips_a_50_item_mission_through_delay_and_reordering(sitl_process):
