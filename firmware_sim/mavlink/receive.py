@@ -27,7 +27,7 @@ import sys
 from dataclasses import asdict, dataclass
 from typing import Callable
 
-PARSE_CHUNK_BYTES = 128    # the unit of parsing between two looks at the clock (~130 us of garbage at most)
+PARSE_CHUNK_BYTES = 64     # the unit of parsing between two looks at the clock (~70 us of garbage at most)
 READ_BATCH = 32            # datagrams read from one socket per tick (a few microseconds each)
 BACKLOG_MAX_BYTES = 8192   # bytes waiting to be parsed per peer
 MAX_CANDIDATES = 64        # addresses heard from but not yet admitted, per endpoint

@@ -46,9 +46,10 @@ from slidequad_fc.events import Event
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 
 LINK_RATE_HZ = 250  # both tasks: a 4 ms tick bounds the receive latency and the streams' timing
-# wall time the receive task may spend per tick parsing and handling what arrived (receive.py): some
-# 7 % of a 4 ms tick, room for a few thousand messages a second, and a flood costs no more
-RX_BUDGET_US = 300
+# wall time the receive task may spend per tick reading, parsing and handling what arrived
+# (receive.py): 5 % of a 4 ms tick, room for over a thousand messages a second, and a flood costs
+# no more (bench/bench_fuzz.py: about 400 us a tick, the last chunk and its messages included)
+RX_BUDGET_US = 200
 TRANSFER_SLICE_US = 2_000  # wall time the receive task may spend per tick answering a mission transfer
 # the sockets are polled at most this often in wall time (outside transfers): a select is a system
 # call of tens of microseconds on a virtual machine, and flat out or in a paced burst the ticks come
