@@ -111,10 +111,10 @@ def build_link(config: LinkConfig, seed: int = 0) -> tuple[Link, dict]:
         endpoints.append(endpoint)
         kinds[endpoint] = kind
     try:
-        if config.default_links:
-            add(UdpEndpoint("gcs", ("0.0.0.0", GCS_LOCAL_PORT + i), sysid, compid,
+        if config.default_links:  # loopback only: another host is reached by asking (--gcs, --listen, ...)
+            add(UdpEndpoint("gcs", ("127.0.0.1", GCS_LOCAL_PORT + i), sysid, compid,
                             remote=("127.0.0.1", GCS_REMOTE_PORT)), "gcs")
-            add(UdpEndpoint("api", ("0.0.0.0", API_LOCAL_PORT + i), sysid, compid,
+            add(UdpEndpoint("api", ("127.0.0.1", API_LOCAL_PORT + i), sysid, compid,
                             remote=("127.0.0.1", API_REMOTE_PORT + i)), "api")
         for n, remote in enumerate(config.gcs):
             add(UdpEndpoint(f"gcs{n + 1}", ("0.0.0.0", 0), sysid, compid, remote=remote), "gcs")
