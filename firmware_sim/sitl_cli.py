@@ -143,6 +143,13 @@ def _signing_key(text: str) -> bytes:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _signing_passphrase(text: str) -> bytes:
+    try:
+        return key_from_passphrase(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _signing_key_file(text: str) -> bytes:
     try:
         return key_from_hex(Path(text).read_text(encoding="ascii"))
@@ -208,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
         "64 zeros turn signing off")
     key = signing.add_mutually_exclusive_group()
     key.add_argument("--signing-key", type=_signing_key, metavar="HEX64", help="the 32-byte key as 64 hex digits")
-    key.add_argument("--signing-passphrase", dest="signing_key", type=key_from_passphrase, metavar="TEXT",
+    key.add_argument("--signing-passphrase", dest="signing_key", type=_signing_passphrase, metavar="TEXT",
                      help="the key MAVProxy's `signing setup TEXT` makes (SHA-256 of TEXT)")
     key.add_argument("--signing-key-file", dest="signing_key", type=_signing_key_file, metavar="FILE",
                      help="the key's 64 hex digits from FILE (kept out of the process list)")
@@ -316,7 +323,10 @@ def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
             print(f"  {line}", flush=True)
         if sitl.mavlink.signing.enabled:
             print(f"slidequad-sitl: MAVLink 2 signing on; unsigned peers: {config.link.signing.unsigned}"
-                  + ("; SETUP_SIGNING refused" if not config.link.signing.setup else ""), flush=True)
+                  + ("; SETUP_SIGNING refused" if not config.link.signing.setup else "")
+                  + ("" if config.link.signing.key is not None else
+                     " (the key stored in the state file; --signing-key with 64 zeros or --wipe turns it off)"),
+                  flush=True)
         impairment = config.link.impairment
         if impairment.active:
             print(f"slidequad-sitl: bad radio on the UDP endpoints (seed {args.seed}): "

@@ -290,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="wait this long for a heartbeat")
     parser.add_argument("--tlog", type=Path, metavar="FILE", help="log what the vehicle sends here (.tlog)")
     signing = parser.add_mutually_exclusive_group()
-    signing.add_argument("--signing-passphrase", dest="signing_key", type=mc.signing_key, metavar="TEXT",
+    signing.add_argument("--signing-passphrase", dest="signing_key", type=_signing_key, metavar="TEXT",
                          help="sign with MAVProxy's key for TEXT, and accept only what the vehicle signs with it")
     signing.add_argument("--signing-key", dest="signing_key", type=_signing_key_hex, metavar="HEX64",
                          help="the same with the key as 64 hex digits")
@@ -348,6 +348,13 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--out", type=Path, metavar="DIR", help="where the PNGs go (default: beside the log)")
     plot.set_defaults(handler=cmd_plot)
     return parser
+
+
+def _signing_key(passphrase: str) -> bytes:
+    try:
+        return mc.signing_key(passphrase)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,7 +44,10 @@ class GcsError(RuntimeError):
 
 
 def signing_key(passphrase: str) -> bytes:
-    """The MAVLink 2 signing key of a passphrase, as MAVProxy's `signing setup` derives it (SHA-256)."""
+    """The MAVLink 2 signing key of a passphrase, as MAVProxy's `signing setup` derives it (SHA-256).
+    ValueError for an empty one (most likely an unset shell variable)."""
+    if not passphrase.strip():
+        raise ValueError("a signing passphrase may not be empty")
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 

@@ -60,7 +60,10 @@ REFUSAL_REASONS = ("unsigned", "bad_signature", "replay")
 
 
 def key_from_passphrase(passphrase: str) -> bytes:
-    """The key MAVProxy's `signing setup PASSPHRASE` derives: SHA-256 of the passphrase."""
+    """The key MAVProxy's `signing setup PASSPHRASE` derives: SHA-256 of the passphrase.
+    ValueError for an empty one (most likely an unset shell variable, and it is stored)."""
+    if not passphrase.strip():
+        raise ValueError("a signing passphrase may not be empty")
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 

@@ -386,8 +386,10 @@ def test_the_command_line_gives_one_key_from_a_passphrase_hex_or_a_file_and_refu
     args = parse(["--signing-key-file", str(key_file), "--signing-unsigned", "read", "--no-signing-setup"])
     assert sitl_cli.signing_of(args) == SigningConfig(KEY, "read", False)
     assert parse([]).signing_key is None
-    for bad in (["--signing-key", "12"], ["--signing-key", KEY.hex(), "--signing-passphrase", "x"]):
+    for bad in (["--signing-key", "12"], ["--signing-key", KEY.hex(), "--signing-passphrase", "x"],
+                ["--signing-passphrase", ""]):
         with pytest.raises(SystemExit) as exit_info:
             parse(bad)
         assert exit_info.value.code == 2
+    assert "a signing passphrase may not be empty" in capsys.readouterr().err
 
