@@ -302,7 +302,8 @@ def _print_summary(summary: dict, as_json: bool) -> None:
         if c["datagrams"]:
             print(f"link {name} in: {c['datagrams']} datagrams, {c['messages']} messages, {c['bad_data']} bad, "
                   f"dropped {c['backlog_dropped']} (backlog full) + {c['kernel_dropped']} (socket buffer full), "
-                  f"{c['deferred_ticks']} ticks over budget, {c['peers_refused']} from refused peers")
+                  f"{c['deferred_ticks']} ticks over budget, {c['peers_refused']} from refused peers, "
+                  f"{c['peers_replaced']} stale peers replaced")
     print(f"{'task':18s} {'Hz':>5s} {'runs':>8s} {'overruns':>8s} {'skipped':>7s} {'mean us':>8s} "
           f"{'late p50':>8s} {'p99':>6s} {'max':>7s}")
     for t in summary["tasks"]:

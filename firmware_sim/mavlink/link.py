@@ -46,6 +46,7 @@ from firmware_sim.mavlink.receive import (BACKLOG_MAX_BYTES, MAX_CANDIDATES, MAX
                                           enable_overflow_count, parse_backlogs, recv_datagram)
 
 PEER_TIMEOUT_US = 30_000_000
+PEER_STALE_US = 3_000_000  # a peer silent this long may give its place to a newcomer (MAX_PEERS)
 EXPIRY_INTERVAL_US = 1_000_000
 MAX_DATAGRAM_BYTES = 1472  # a batch is split so no datagram is fragmented on a 1500-byte Ethernet MTU
 _MAGIC_V1 = 0xFE
@@ -100,7 +101,7 @@ def _decode(peer: Peer, data: bytes, wall_us: int, received: Received) -> None:
             continue
         if signing is not None and not signing.admit(msg, peer):
             continue  # counted by the signing state; a candidate stays one
-        if not peer.admitted and not peer.endpoint.admit(peer):
+        if not peer.admitted and not peer.endpoint.admit(peer, wall_us):
             counts.peers_refused += 1
             continue
         counts.messages += 1
@@ -163,8 +164,9 @@ class _Endpoint:
         """The peers (admitted or not) with received bytes still to parse."""
         return [peer for peer in self.peers.values() if peer.backlog]
 
-    def admit(self, peer: Peer) -> bool:
-        """Make a provisional peer a peer (its first valid message); False while MAX_PEERS are."""
+    def admit(self, peer: Peer, wall_us: int) -> bool:
+        """Make a provisional peer a peer (its first valid message); False if there is no room
+        (MAX_PEERS, none of them stale)."""
         return True
 
     @property
@@ -285,9 +287,16 @@ class UdpEndpoint(_Endpoint):
     def waiting(self) -> list[Peer]:
         return [peer for peers in (self.peers, self._candidates) for peer in peers.values() if peer.backlog]
 
-    def admit(self, peer: Peer) -> bool:
+    def admit(self, peer: Peer, wall_us: int) -> bool:
         if len(self.peers) >= MAX_PEERS:
-            return False
+            # a newcomer takes the place of the peer silent longest, if that one has missed a few
+            # heartbeats (a GCS that has gone: a script run again and again comes from a new port
+            # each time); peers that are talking are never pushed out by newcomers
+            address, stalest = min(self.peers.items(), key=lambda entry: entry[1].last_heard_us)
+            if wall_us - stalest.last_heard_us < PEER_STALE_US:
+                return False
+            del self.peers[address]
+            self.rx_counts.peers_replaced += 1
         self._candidates.pop(peer.address, None)
         peer.admitted = True
         self.peers[peer.address] = peer

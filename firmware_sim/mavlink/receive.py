@@ -14,7 +14,8 @@ Each poll parses at least one chunk, so a backlog always drains, however small t
 
 Peers are admitted only by a valid MAVLink message: bytes from an address nobody has heard from wait
 under a provisional `Peer` (at most MAX_CANDIDATES, the oldest evicted), so a spray of garbage from
-many ports never becomes thousands of telemetry targets; an endpoint admits at most MAX_PEERS.
+many ports never becomes thousands of telemetry targets; an endpoint admits at most MAX_PEERS
+(a newcomer replaces the peer silent longest if that one has been silent for 3 s).
 
 Everything dropped or deferred is counted in `RxCounts` (the exit summary's `link_rx`).
 """
@@ -51,7 +52,8 @@ class RxCounts:
     backlog_dropped: int = 0    # datagrams dropped because their peer's backlog was full
     kernel_dropped: int = 0     # datagrams the kernel dropped on a full socket buffer (Linux)
     deferred_ticks: int = 0     # ticks whose budget ran out with bytes still waiting
-    peers_refused: int = 0      # valid messages from a new address while MAX_PEERS were admitted
+    peers_refused: int = 0      # valid messages from a new address while MAX_PEERS talking peers were admitted
+    peers_replaced: int = 0     # peers silent for PEER_STALE_US that gave their place to a new address
 
     def as_dict(self) -> dict:
         return asdict(self)

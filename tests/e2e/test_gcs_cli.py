@@ -61,10 +61,13 @@ def test_plan_to_vehicle_to_waypoints_and_back_preserves_every_item(vehicle, tmp
         assert result.returncode == 0, result.stderr
         assert as_wpl.read_text().startswith("QGC WPL 110")
         # AND that file goes up again and comes back as a .plan
-        assert gcs("--connect", vehicle.url, "clear").returncode == 0
-        assert gcs("--connect", vehicle.url, "upload", str(as_wpl)).returncode == 0
+        result = gcs("--connect", vehicle.url, "clear")
+        assert result.returncode == 0, result.stderr
+        result = gcs("--connect", vehicle.url, "upload", str(as_wpl))
+        assert result.returncode == 0, result.stderr
         as_plan = tmp_path / f"{example}.again.plan"
-        assert gcs("--connect", vehicle.url, "download", str(as_plan)).returncode == 0
+        result = gcs("--connect", vehicle.url, "download", str(as_plan))
+        assert result.returncode == 0, result.stderr
         # THEN every item survived both trips, and the files carry the vehicle's home (where its
         # estimate put it at boot, not the planned one), as QGC writes it
         home = _vehicle_home(vehicle)

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from firmware_sim.mavlink import receive
-from firmware_sim.mavlink.link import Link, UdpEndpoint
+from firmware_sim.mavlink.link import PEER_STALE_US, Link, UdpEndpoint
 from test_mavlink_link import WALL_US, Client, named_value, udp  # noqa: F401  (udp: a fixture)
 
 
@@ -98,6 +98,38 @@ def test_peers_beyond_the_maximum_are_refused_and_counted(udp):
         assert endpoint.rx_counts.peers_refused == 2
     finally:
         for other in clients:
+            other.sock.close()
+
+
+def test_a_newcomer_replaces_the_peer_silent_longest_once_it_is_stale(udp):
+    link, endpoint, client = udp
+    clients = [Client() for _ in range(receive.MAX_PEERS)]
+    newcomer = Client()
+    try:
+        # GIVEN a full table of peers, the first of them silent since WALL_US
+        for other in clients:
+            other.send_to(endpoint, named_value(7))
+        for _ in range(20):
+            link.poll(WALL_US)
+        later_us = WALL_US + PEER_STALE_US
+        for other in clients[1:]:
+            other.send_to(endpoint, named_value(8))
+        for _ in range(20):
+            link.poll(later_us - 1)
+        # WHEN a new address speaks just before and just after the first one has become stale
+        newcomer.send_to(endpoint, named_value(9))
+        for _ in range(20):
+            link.poll(later_us - 1)
+        refused_early = newcomer.address not in endpoint.peers
+        newcomer.send_to(endpoint, named_value(9))
+        for _ in range(20):
+            link.poll(later_us)
+        # THEN it was refused while every peer was talking, and then took the stale one's place
+        assert refused_early and endpoint.rx_counts.peers_refused == 1
+        assert newcomer.address in endpoint.peers and clients[0].address not in endpoint.peers
+        assert len(endpoint.peers) == receive.MAX_PEERS and endpoint.rx_counts.peers_replaced == 1
+    finally:
+        for other in clients + [newcomer]:
             other.sock.close()
 
 
