@@ -1,0 +1,116 @@
+"""Where a campaign's runs execute: in this process, on every local core, or on a Ray cluster.
+
+Each executor calls `runner.execute` once per run and hands every row to `record` as soon as it
+is done, in completion order. None of them schedules anything itself beyond keeping a bounded
+window of runs submitted: the local one is the standard library's process pool, the cluster one
+is Ray's scheduler, and the same runs give the same rows on either (the flights are lockstep and
+seeded; only `wall_s` and `host` differ).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+
+from firmware_sim.campaign.runner import FAILED, execute
+from firmware_sim.campaign.spec import Run
+
+Record = Callable[[dict], None]
+WORKER_DIED = ("the worker process died during this run (killed, out of memory, or a crash in native "
+               "code); flown alone again, it died again")
+
+
+def failed_row(run: Run, error: str) -> dict:
+    row = run.describe()
+    row.update(status=FAILED, error=error, command=None)
+    return row
+
+
+def run_serial(runs: Iterable[Run], record: Record) -> None:
+    for run in runs:
+        record(execute(run))
+
+
+def _ignore_interrupts() -> None:
+    """Workers leave Ctrl-C to the campaign, which lets the runs in flight finish and be recorded."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    # spawn, not fork: the campaign process may hold threads (the progress bar's) and Ray or numba state
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_interrupts)
+
+
+def _drain(pool: ProcessPoolExecutor, runs: list[Run], workers: int, record: Record) -> tuple[list[Run], list[Run]]:
+    """Run `runs` with at most `workers` in flight. When the pool breaks (a worker died): (the runs
+    that were in flight, one of which killed it; those never started). ([], []) when all ran."""
+    queue = list(reversed(runs))
+    in_flight = {}
+    try:
+        while queue or in_flight:
+            while queue and len(in_flight) < workers:
+                run = queue.pop()
+                in_flight[pool.submit(execute, run)] = run
+            done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+            for future in done:
+                del in_flight[future]
+                record(future.result())
+    except BrokenProcessPool:
+        return list(in_flight.values()), list(reversed(queue))
+    except KeyboardInterrupt:
+        for future in in_flight:  # let the runs in flight finish and be recorded; start no more
+            try:
+                record(future.result())
+            except BrokenProcessPool:
+                pass
+        raise
+    return [], []
+
+
+def run_processes(runs: Iterable[Run], workers: int, record: Record) -> None:
+    """On `workers` local processes. A run whose worker dies is flown again alone in a fresh
+    worker, so that the innocent runs that shared the broken pool lose nothing; if it kills that
+    one too, it is recorded as failed and the campaign goes on."""
+    pending = list(runs)
+    while pending:
+        with _pool(workers) as pool:
+            suspects, pending = _drain(pool, pending, workers, record)
+        for suspect in suspects:
+            with _pool(1) as alone:
+                if _drain(alone, [suspect], 1, record)[0]:
+                    record(failed_row(suspect, WORKER_DIED))
+
+
+def run_ray(runs: Iterable[Run], address: str, workers: int | None, record: Record) -> None:
+    """On a Ray cluster (`address`), or a Ray instance of `workers` CPUs started here ("local").
+    Every node needs slidequad installed in the same version (docs/campaigns.md)."""
+    try:
+        import ray
+        from ray.exceptions import RayError
+    except ImportError:
+        raise SystemExit("slidequad-campaign: --ray needs Ray: pip install 'slidequad[ray]'") from None
+    local = address == "local"
+    ray.init(address=None if local else address, num_cpus=workers if local else None,
+             include_dashboard=False, log_to_driver=False, logging_level="ERROR", configure_logging=False)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(execute)
+        window = 2 * max(1, int(ray.cluster_resources().get("CPU", 1)))
+        queue = list(reversed(list(runs)))
+        in_flight = {}
+        while queue or in_flight:
+            while queue and len(in_flight) < window:
+                run = queue.pop()
+                in_flight[remote.remote(run)] = run
+            done, _ = ray.wait(list(in_flight), num_returns=1)
+            for ref in done:
+                run = in_flight.pop(ref)
+                try:
+                    record(ray.get(ref))
+                except RayError as exc:
+                    record(failed_row(run, f"Ray: {type(exc).__name__}: {exc}".splitlines()[0]))
+    finally:
+        ray.shutdown()
