@@ -34,7 +34,14 @@ class Journal:
 
     def append(self, row: dict) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with self.path.open("a") as journal:
-            journal.write(json.dumps(row) + "\n")
+        with self.path.open("a+b") as journal:
+            if journal.tell() and not self._ends_a_line(journal):
+                journal.write(b"\n")  # end a torn line, so that it is the only one lost
+            journal.write((json.dumps(row) + "\n").encode())
             journal.flush()
             os.fsync(journal.fileno())
+
+    @staticmethod
+    def _ends_a_line(journal) -> bool:
+        journal.seek(-1, os.SEEK_END)
+        return journal.read(1) == b"\n"
