@@ -74,12 +74,12 @@ def run_scenario(path: Path, seed: int, params: dict[str, float], speedup: float
     finally:
         _stop(sitl)
     report = json.loads(report_file.read_text()) if report_file.exists() else None
-    if report is None or status not in (0, 1):
-        raise ScenarioRunError(f"slidequad-gcs test {path.name} exited with status {status} and no report:\n"
+    if report is None:
+        raise ScenarioRunError(f"slidequad-gcs test {path.name} exited with status {status} without a report:\n"
                                f"{output[-_OUTPUT_TAIL_CHARS:]}")
     if report.get("flight") is None:
         raise ScenarioRunError(f"{path.name}: no flight: {report.get('error') or 'the report has none'}")
-    return metrics_of(report), command
+    return _metrics_of(report), command
 
 
 def _sitl_args(seed: int, params: dict[str, float], speedup: float, port: int, work_dir: Path) -> list[str]:
@@ -146,7 +146,7 @@ def _stop(sitl: subprocess.Popen) -> None:
         sitl.wait()
 
 
-def metrics_of(report: dict) -> dict:
+def _metrics_of(report: dict) -> dict:
     """The flat scalar metrics of a `slidequad-gcs test` report that has a flight. Distances the flight
     could not measure (the first item never reached) are NaN."""
     flight, checks = report["flight"], report["checks"]

@@ -112,6 +112,13 @@ def test_a_ground_station_over_its_time_is_killed_and_the_run_raises(tmp_path, s
     assert all(p.poll() is not None for p in started)
 
 
+def test_a_scenario_the_ground_station_rejects_raises_with_its_message(tmp_path, started):
+    path = write_scenario(tmp_path, extra="speed = 3")
+    with pytest.raises(ScenarioRunError, match=r"(?s)status 2 without a report.*unknown key\(s\) speed"):
+        run_scenario(path, 1, {}, SPEEDUP, 120.0, tmp_path / "run")
+    assert all(p.poll() is not None for p in started)
+
+
 @pytest.mark.parametrize("where, params, extra", [
     ("[params]", "SQ_CTRL_MODE = 2", ""),
     ("[[change]] 0", "", "[[change]]\nat_item = 1\nparams = { SQ_CTRL_MODE = 1 }\n"),
