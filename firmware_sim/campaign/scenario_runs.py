@@ -26,6 +26,7 @@ from gcs_scripts.scenario import ScenarioError, load_scenario
 MODE_PARAM = "SQ_CTRL_MODE"
 SERVE_TIMEOUT_S = 120.0  # a loaded machine boots the emulator slowly; it never takes this long
 STOP_TIMEOUT_S = 15.0
+REPRODUCE_DIR = "scenario-run"
 CONNECT_TIMEOUT_S = 60.0  # the pasted command starts both at once: the GCS waits for the booting vehicle
 _OUTPUT_TAIL_CHARS = 2000
 
@@ -56,11 +57,11 @@ def run_scenario(path: Path, seed: int, params: dict[str, float], speedup: float
     path, work_dir = Path(path).resolve(), Path(work_dir).resolve()
     work_dir.mkdir(parents=True, exist_ok=True)
     port = _free_udp_port()
-    sitl_args = _sitl_args(seed, params, speedup, port, work_dir)
+    sitl_args, gcs_args = _arguments(path, seed, params, speedup, port, work_dir)
+    # the command a user pastes writes into ./scenario-run instead of this run's temporary directory
+    sitl_shown, gcs_shown = _arguments(path, seed, params, speedup, port, Path(REPRODUCE_DIR))
+    command = f"{shlex.join(['slidequad-sitl', *sitl_shown])} & {shlex.join(['slidequad-gcs', *gcs_shown])}; kill %1"
     out_dir = work_dir / "gcs"
-    gcs_args = ["--connect", f"udpout:127.0.0.1:{port}", "--connect-timeout", f"{CONNECT_TIMEOUT_S:g}",
-                "test", str(path), "--out", str(out_dir), "--no-plots", "--no-progress"]
-    command = f"{shlex.join(['slidequad-sitl', *sitl_args])} & {shlex.join(['slidequad-gcs', *gcs_args])}; kill %1"
     report_file = out_dir / "report.json"
     report_file.unlink(missing_ok=True)  # an earlier run's report must not be taken for this one's
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -80,6 +81,14 @@ def run_scenario(path: Path, seed: int, params: dict[str, float], speedup: float
     if report.get("flight") is None:
         raise ScenarioRunError(f"{path.name}: no flight: {report.get('error') or 'the report has none'}")
     return _metrics_of(report), command
+
+
+def _arguments(path: Path, seed: int, params: dict[str, float], speedup: float, port: int,
+               work_dir: Path) -> tuple[list[str], list[str]]:
+    """(slidequad-sitl's, slidequad-gcs's) arguments for a run writing into `work_dir`."""
+    gcs_args = ["--connect", f"udpout:127.0.0.1:{port}", "--connect-timeout", f"{CONNECT_TIMEOUT_S:g}",
+                "test", str(path), "--out", str(work_dir / "gcs"), "--no-plots", "--no-progress"]
+    return _sitl_args(seed, params, speedup, port, work_dir), gcs_args
 
 
 def _sitl_args(seed: int, params: dict[str, float], speedup: float, port: int, work_dir: Path) -> list[str]:

@@ -154,3 +154,26 @@ def test_a_worker_killed_mid_run_loses_no_run(tmp_path):
     assert killed
     assert sorted(r["run_id"] for r in rows) == sorted(r.run_id for r in runs)
     assert {r["status"] for r in rows} == {"ok"}
+
+
+def test_a_failing_run_is_recorded_with_its_error_and_the_others_go_on(tmp_path):
+    """A scenario-file campaign whose first cell gives the ground station 1 s: those runs cannot
+    finish (the vehicle alone takes longer to boot), the rest fly and pass."""
+    from tests.campaign.test_scenario_runs import write_scenario
+    write_scenario(tmp_path)
+    spec = _spec(tmp_path, """
+scenario = "scenario.toml"
+modes = ["combined"]
+seeds = [1]
+[options]
+timeout_s = [1.0, 120.0]
+""", name="flaky.toml")
+    out = tmp_path / "out"
+    assert cli.main([str(spec), "--out", str(out), "--workers", "2", "--no-progress"]) == 1
+    rows = pd.read_parquet(out / "results.parquet").set_index("option.timeout_s")
+    assert rows.loc[1.0, "status"] == "failed"
+    assert "did not finish within 1 s" in rows.loc[1.0, "error"]
+    assert pd.isna(rows.loc[1.0, "m.completed"])
+    assert rows.loc[120.0, "status"] == "ok" and rows.loc[120.0, "m.completed"]
+    assert rows.loc[120.0, "command"].startswith("slidequad-sitl ")
+    assert len(Journal(out / "runs.jsonl").rows()) == 2

@@ -86,8 +86,11 @@ def test_a_run_flies_the_scenario_as_its_command_says_and_the_campaign_s_mode_re
     assert modules_run(started) == ["firmware_sim.sitl_cli", "gcs_scripts.cli"] * 2
     sitl_part, rest = command.split(" & ")
     gcs_part, kill = rest.split("; ")
-    assert shlex.split(sitl_part) == ["slidequad-sitl", *started[0].args[3:]]
-    assert shlex.split(gcs_part) == ["slidequad-gcs", *started[1].args[3:]]
+    here = str(tmp_path / "arm_only")  # the command writes into ./scenario-run instead of the run's directory
+    assert shlex.split(sitl_part) == ["slidequad-sitl",
+                                      *(a.replace(here, "scenario-run") for a in started[0].args[3:])]
+    assert shlex.split(gcs_part) == ["slidequad-gcs", *(a.replace(here, "scenario-run") for a in started[1].args[3:])]
+    assert here not in command
     assert kill == "kill %1"
     assert started[0].args[0] == started[1].args[0] == sys.executable
     assert {"--seed", "7", "--param", "SQ_CTRL_MODE=1", "--speedup", "4", "--wipe"} <= set(shlex.split(sitl_part))
