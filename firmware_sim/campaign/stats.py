@@ -72,9 +72,12 @@ def _t_test_p(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _wilcoxon_p(d: np.ndarray) -> float:
+    """Exact for up to 50 distinct non-zero differences; else the normal approximation with its tie correction
+    (scipy's own choice there, a permutation test, takes seconds and draws random numbers)."""
     if d.size < 2 or np.all(d == 0):
         return NAN
-    return float(stats.wilcoxon(d).pvalue)
+    exact = d.size <= 50 and np.all(d != 0) and np.unique(np.abs(d)).size == d.size
+    return float(stats.wilcoxon(d, method="exact" if exact else "approx").pvalue)
 
 
 def paired_comparison(a, b, level: float = 0.95, higher_is_better: bool = False) -> PairedComparison:
