@@ -40,9 +40,9 @@ def load_results(path) -> pd.DataFrame:
 def _with_booleans(table: pd.DataFrame) -> pd.DataFrame:
     """A bool column with gaps (failed runs) comes back from CSV or Parquet as objects: make it nullable boolean."""
     table = table.copy()
-    for column in table.columns:
+    for column in table.columns[table.dtypes == object]:
         present = table[column].dropna()
-        if table[column].dtype == object and len(present) and all(_is_bool(v) for v in present):
+        if len(present) and all(_is_bool(v) for v in present):
             table[column] = table[column].map(_BOOL_TEXT, na_action="ignore").astype("boolean")
     return table
 
@@ -56,10 +56,8 @@ def short_name(metric: str) -> str:
 
 
 def unit(metric: str) -> str:
-    """The unit the name ends with; `completed` is a rate (share of runs)."""
-    if metric == COMPLETED:
-        return "rate"
-    return {"_m": "m", "_deg": "deg", "_s": "s"}.get("_" + metric.rsplit("_", 1)[-1], "")
+    """The unit the name ends with (`_m`, `_deg`); `completed` is a rate (share of runs)."""
+    return "rate" if metric == COMPLETED else metric.rsplit("_", 1)[-1]
 
 
 def centre(metric: str) -> str:
@@ -161,7 +159,7 @@ def build_report(table: pd.DataFrame, baseline: str = "conventional") -> Report:
         raise ValueError(f"no key metric in the results table (expected some of {(*KEY_METRICS, COMPLETED)})")
     keys = ["scenario", "mode", *swept]
     runs = table[[*keys, "seed", "status"]].copy()
-    runs["error"] = table["error"] if "error" in table.columns else None
+    runs["error"] = table["error"]
     failed = runs["status"] != "ok"
     for metric in metrics:
         runs[metric] = table[metric].astype(float).mask(failed)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pandas as pd
@@ -221,3 +222,11 @@ def test_write_report_without_a_sweep_draws_each_cell_and_its_runs(tmp_path):
     paths = write_report(tmp_path, out)
     _assert_pngs(paths, out)
     assert len(pd.read_csv(out / "cells.csv")) == 2
+
+
+def test_without_matplotlib_the_tables_are_written_and_the_figures_refused_clearly(tmp_path, monkeypatch):
+    _sweep_table().to_csv(tmp_path / "results.csv", index=False)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now raises ImportError
+    with pytest.raises(SystemExit, match=r"need matplotlib: pip install 'slidequad\[campaign\]'"):
+        write_report(tmp_path)
+    assert {p.name for p in (tmp_path / "report").iterdir()} == {"summary.md", "cells.csv", "paired.csv"}
