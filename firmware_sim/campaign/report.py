@@ -18,6 +18,9 @@ from firmware_sim.campaign.stats import mean_interval, paired_comparison, propor
 KEY_METRICS = ("m.tracking_error_rms_m", "m.transient_peak_error_m", "m.cross_track_max_m",
                "m.peak_arm_displacement_m")
 COMPLETED = "m.completed"
+# how far the arms moved is neither good nor bad: its paired verdict says "higher" or "lower"
+NEUTRAL = ("m.peak_arm_displacement_m",)
+_NEUTRAL_VERDICT = {"better": "lower", "worse": "higher"}
 LEVEL = 0.95
 _BOOL_TEXT = {True: True, False: False, "True": True, "False": False}
 
@@ -218,10 +221,13 @@ def _paired(pairs: pd.DataFrame, keys: list[str], metrics) -> pd.DataFrame:
             group = cell[cell["metric"] == metric]
             result = paired_comparison(group["value"], group["baseline_value"], LEVEL,
                                        higher_is_better=metric == COMPLETED)
+            neutral = metric in NEUTRAL
             rows.append(dict(zip(keys, key), metric=short_name(metric), pairs=result.n,
                              mean_difference=result.mean_difference, ci_low=result.ci_low, ci_high=result.ci_high,
-                             t_p=result.t_p, wilcoxon_p=result.wilcoxon_p, share_better=result.share_a_better,
-                             verdict=result.verdict))
+                             t_p=result.t_p, wilcoxon_p=result.wilcoxon_p,
+                             share_better=float("nan") if neutral else result.share_a_better,
+                             verdict=_NEUTRAL_VERDICT.get(result.verdict, result.verdict) if neutral
+                             else result.verdict))
     return pd.DataFrame(rows, columns=[*keys, "metric", "pairs", "mean_difference", "ci_low", "ci_high", "t_p",
                                        "wilcoxon_p", "share_better", "verdict"])
 
