@@ -53,12 +53,13 @@ def _drain(pool: ProcessPoolExecutor, runs: list[Run], workers: int, record: Rec
     try:
         while queue or in_flight:
             while queue and len(in_flight) < workers:
-                run = queue.pop()
-                in_flight[pool.submit(execute, run)] = run
+                in_flight[pool.submit(execute, queue[-1])] = queue[-1]  # a broken pool refuses: the run stays queued
+                queue.pop()
             done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
             for future in done:
+                row = future.result()  # raises BrokenProcessPool with the run still counted in flight
                 del in_flight[future]
-                record(future.result())
+                record(row)
     except BrokenProcessPool:
         return list(in_flight.values()), list(reversed(queue))
     except KeyboardInterrupt:
@@ -94,7 +95,7 @@ def run_ray(runs: Iterable[Run], address: str, workers: int | None, record: Reco
     except ImportError:
         raise SystemExit("slidequad-campaign: --ray needs Ray: pip install 'slidequad[ray]'") from None
     local = address == "local"
-    ray.init(address=None if local else address, num_cpus=workers if local else None,
+    ray.init(address=address, num_cpus=workers if local else None,  # "local": a new instance, always
              include_dashboard=False, log_to_driver=False, logging_level="ERROR", configure_logging=False)
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(execute)

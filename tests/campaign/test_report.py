@@ -88,7 +88,7 @@ def test_the_better_mode_is_found_better_seed_by_seed():
         assert row["mean_difference"] == pytest.approx((mode - base).mean())
         assert row["ci_high"] < 0
     arms = paired[paired["metric"] == "peak_arm_displacement_m"]
-    assert list(arms["verdict"]) == ["worse"] * 3  # the arms move, the baseline's do not
+    assert list(arms["verdict"]) == ["higher"] * 3  # the arms move, the baseline's do not: neither good nor bad
     completed = paired[paired["metric"] == "completed"]
     assert list(completed["verdict"]) == ["better"] * 3  # higher is better: 10/10 against 5/10
     assert list(completed["share_better"]) == [0.5] * 3
