@@ -8,9 +8,11 @@ import multiprocessing
 import os
 import shlex
 import signal
+import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -177,3 +179,32 @@ timeout_s = [1.0, 120.0]
     assert rows.loc[120.0, "status"] == "ok" and rows.loc[120.0, "m.completed"]
     assert rows.loc[120.0, "command"].startswith("slidequad-sitl ")
     assert len(Journal(out / "runs.jsonl").rows()) == 2
+
+
+def test_a_ray_cluster_joined_by_its_address_gives_the_same_rows(tmp_path, serial_results):
+    """`--ray HOST:PORT` against a head started here as a user starts one (`ray start --head`)."""
+    from tests.e2e.conftest import free_port
+    port = free_port(socket.SOCK_STREAM)
+    ray_cli = Path(sys.executable).with_name("ray")
+    head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
+                             "--include-dashboard=false", "--disable-usage-stats"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        out = tmp_path / "out"
+        status = None
+        deadline = time.monotonic() + 120
+        while status != 0 and time.monotonic() < deadline:  # until the head accepts drivers
+            assert head.poll() is None, "ray start --head exited"
+            status = subprocess.run([str(ray_cli), "status", f"--address=127.0.0.1:{port}"],
+                                    capture_output=True, timeout=60).returncode
+        assert cli.main([str(_spec(tmp_path)), "--out", str(out), "--no-progress",
+                         "--ray", f"127.0.0.1:{port}"]) == 0
+        pd.testing.assert_frame_equal(_metrics(pd.read_parquet(out / "results.parquet")),
+                                      _metrics(pd.read_parquet(serial_results / "results.parquet")))
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)  # --block: the head takes its raylet and GCS down with it
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
