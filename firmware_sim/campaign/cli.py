@@ -48,6 +48,10 @@ def report_parser() -> argparse.ArgumentParser:
                                      description="Per-cell statistics, paired comparisons of the modes, plots.")
     parser.add_argument("results", type=Path, help="a results directory, or its results.parquet / .csv")
     parser.add_argument("--out", type=Path, metavar="DIR", help="where the report goes (default RESULTS/report)")
+    parser.add_argument("--baseline", default="conventional", choices=("conventional", "arm_only", "combined"),
+                        help="the mode every other mode is compared with, seed by seed")
+    parser.add_argument("--x", metavar="COLUMN", help="the swept column on the figures' x axis, e.g. param.SIM_ARM_WN "
+                                                      "(default: the first swept column)")
     return parser
 
 
@@ -133,13 +137,12 @@ def run_campaign(args) -> int:
 
 
 def report(args) -> int:
-    from firmware_sim.campaign.report import load_results, write_report
+    from firmware_sim.campaign.report import write_report
     try:
-        load_results(args.results)
-    except (OSError, ValueError) as exc:
+        paths = write_report(args.results, args.out, args.baseline, args.x)
+    except (OSError, ValueError, KeyError) as exc:
         print(f"slidequad-campaign report: {exc}", file=sys.stderr)
         return 2
-    paths = write_report(args.results, args.out)
     for path in paths:
         if path.suffix == ".md":
             print(path.read_text())

@@ -28,6 +28,8 @@ _BOOL_TEXT = {True: True, False: False, "True": True, "False": False}
 def load_results(path) -> pd.DataFrame:
     """The results table from a campaign directory (results.parquet, else results.csv) or from one such file."""
     path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such results directory or file")
     if path.is_dir():
         parquet = path / "results.parquet"
         path = parquet if parquet.exists() else path / "results.csv"
@@ -154,9 +156,14 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines + ["| " + " | ".join(row) + " |" for row in rows] if rows else lines + ["| (none) |"]
 
 
-def build_report(table: pd.DataFrame, baseline: str = "conventional") -> Report:
+def build_report(table: pd.DataFrame, baseline: str = "conventional", x: str | None = None) -> Report:
+    """`x`: the swept column the figures put on their x axis (default: the first swept column)."""
     swept = tuple(c for c in table.columns
                   if c.startswith(("param.", "option.")) and table[c].nunique(dropna=False) > 1)
+    if x is not None:
+        if x not in swept:
+            raise ValueError(f"--x {x}: not a swept column (swept: {', '.join(swept) or 'none'})")
+        swept = (x, *(c for c in swept if c != x))
     metrics = tuple(m for m in (*KEY_METRICS, COMPLETED) if m in table.columns)
     if not metrics:
         raise ValueError(f"no key metric in the results table (expected some of {(*KEY_METRICS, COMPLETED)})")
@@ -232,10 +239,10 @@ def _paired(pairs: pd.DataFrame, keys: list[str], metrics) -> pd.DataFrame:
                                        "wilcoxon_p", "share_better", "verdict"])
 
 
-def write_report(results_path, out_dir=None, baseline: str = "conventional") -> list[Path]:
+def write_report(results_path, out_dir=None, baseline: str = "conventional", x: str | None = None) -> list[Path]:
     """summary.md, cells.csv, paired.csv and the figures, in `out_dir` (default: `report/` beside the results)."""
     results_path = Path(results_path)
-    report = build_report(load_results(results_path), baseline)
+    report = build_report(load_results(results_path), baseline, x)
     home = results_path if results_path.is_dir() else results_path.parent
     out = Path(out_dir) if out_dir is not None else home / "report"
     out.mkdir(parents=True, exist_ok=True)
