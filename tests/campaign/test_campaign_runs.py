@@ -208,3 +208,16 @@ def test_a_ray_cluster_joined_by_its_address_gives_the_same_rows(tmp_path, seria
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
             head.wait()
+
+
+def test_the_report_command_summarises_the_campaign_and_refuses_a_bad_path(serial_results, tmp_path, capsys):
+    assert cli.main(["report", str(serial_results), "--out", str(tmp_path / "report")]) == 0
+    printed = capsys.readouterr().out
+    assert "4 runs in 2 cells" in printed and "Paired with `conventional`" in printed
+    assert (tmp_path / "report" / "summary.md").read_text() in printed
+    assert {p.name for p in (tmp_path / "report").glob("*.png")} >= {"tracking_error_rms_m.png",
+                                                                      "paired_cross_track_max_m.png"}
+    assert cli.main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "no such results directory or file" in capsys.readouterr().err
+    assert cli.main(["report", str(serial_results), "--x", "param.SIM_ARM_WN"]) == 2
+    assert "not a swept column" in capsys.readouterr().err
