@@ -45,7 +45,7 @@ def _fly(run: Run) -> tuple[dict, str]:
     if run.mode != SCENARIO_OWN_MODE:
         params["SQ_CTRL_MODE"] = float(ControlMode.from_name(run.mode))
     with tempfile.TemporaryDirectory(prefix="slidequad-campaign-") as work_dir:
-        return run_scenario(Path(run.scenario), run.seed, params, options["speedup"], options["timeout_s"],
+        return run_scenario(Path(run.scenario_file), run.seed, params, options["speedup"], options["timeout_s"],
                             Path(work_dir))
 
 

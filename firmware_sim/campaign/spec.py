@@ -59,7 +59,8 @@ class CampaignError(ValueError):
 class Run:
     """One flight of a campaign: everything that decides it, and nothing else (so its id is stable)."""
 
-    scenario: str                                  # PAPER_FIGURE8, PAPER_WAYPOINTS or a scenario file's path
+    scenario: str                                  # PAPER_FIGURE8, PAPER_WAYPOINTS or a scenario file's path as
+                                                   # the campaign file gives it (relative to that file)
     mode: str
     seed: int
     params: tuple[tuple[str, float], ...]          # set before the flight, sorted by name
@@ -67,6 +68,7 @@ class Run:
     fault_at_s: float | None = None
     fault_params: tuple[tuple[str, float], ...] = ()
     scenario_digest: str = ""                      # a scenario file's content hash: an edit makes new runs
+    scenario_file: str = ""                        # where that file is on this machine (not part of the id)
 
     @property
     def run_id(self) -> str:
@@ -210,7 +212,7 @@ def _scenario(path: Path, data: dict) -> tuple[str, str, str, bool]:
     except ScenarioError as exc:
         raise CampaignError(f"{path}: scenario: {exc}") from None
     sets_mode = "SQ_CTRL_MODE" in test.params or any("SQ_CTRL_MODE" in c.params for c in test.changes)
-    return str(file), "file", hashlib.sha256(file.read_bytes()).hexdigest()[:16], sets_mode
+    return scenario, "file", hashlib.sha256(file.read_bytes()).hexdigest()[:16], sets_mode
 
 
 def _fault(where: str, kind: str, table) -> tuple[list[float | None], dict[str, list[float]]]:
@@ -260,12 +262,13 @@ def load_campaign(path) -> Campaign:
         len(v) for v in (*params.values(), *options.values(), *fault_params.values()))
     if count > MAX_RUNS:
         raise CampaignError(f"{path}: {count} runs is more than {MAX_RUNS}: split the campaign")
+    scenario_file = str((path.parent / scenario).resolve()) if kind == "file" else ""
     runs = []
     for mode in modes:
         for param_set, option_set, fault_at_s, fault_set in itertools.product(
                 _product(params), _product(options), fault_times, _product(fault_params)):
             for seed in seeds:
                 runs.append(Run(scenario, mode, seed, param_set, option_set, fault_at_s,
-                                fault_set if fault_at_s is not None else (), digest))
+                                fault_set if fault_at_s is not None else (), digest, scenario_file))
     return Campaign(name=str(data.get("name", path.stem)), path=path, scenario=scenario, runs=runs,
                     description=str(data.get("description", "")))

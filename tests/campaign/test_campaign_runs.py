@@ -178,6 +178,7 @@ timeout_s = [1.0, 120.0]
     assert pd.isna(rows.loc[1.0, "m.completed"])
     assert rows.loc[120.0, "status"] == "ok" and rows.loc[120.0, "m.completed"]
     assert rows.loc[120.0, "command"].startswith("slidequad-sitl ")
+    assert set(rows["scenario"]) == {"scenario.toml"}  # as the campaign names it: the ids survive moving the tree
     assert len(Journal(out / "runs.jsonl").rows()) == 2
 
 
