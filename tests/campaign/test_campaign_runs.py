@@ -184,8 +184,9 @@ timeout_s = [1.0, 120.0]
 
 def test_a_ray_cluster_joined_by_its_address_gives_the_same_rows(tmp_path, serial_results):
     """`--ray HOST:PORT` against a head started here as a user starts one (`ray start --head`)."""
-    from tests.e2e.conftest import free_port
-    port = free_port(socket.SOCK_STREAM)
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
     ray_cli = Path(sys.executable).with_name("ray")
     head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
                              "--include-dashboard=false", "--disable-usage-stats"],
