@@ -95,8 +95,10 @@ def run_ray(runs: Iterable[Run], address: str, workers: int | None, record: Reco
     except ImportError:
         raise SystemExit("slidequad-campaign: --ray needs Ray: pip install 'slidequad[ray]'") from None
     local = address == "local"
-    ray.init(address=address, num_cpus=workers if local else None,  # "local": a new instance, always
-             include_dashboard=False, log_to_driver=False, logging_level="ERROR", configure_logging=False)
+    # "local": always a new instance, on loopback (nothing outside this machine needs to reach it)
+    where = {"num_cpus": workers, "_node_ip_address": "127.0.0.1"} if local else {}
+    ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="ERROR",
+             configure_logging=False, **where)
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(execute)
         window = 2 * max(1, int(ray.cluster_resources().get("CPU", 1)))

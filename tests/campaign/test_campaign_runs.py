@@ -188,7 +188,7 @@ def test_a_ray_cluster_joined_by_its_address_gives_the_same_rows(tmp_path, seria
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     ray_cli = Path(sys.executable).with_name("ray")
-    head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
+    head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", f"--port={port}", "--num-cpus=2", "--node-ip-address=127.0.0.1",
                              "--include-dashboard=false", "--disable-usage-stats"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
