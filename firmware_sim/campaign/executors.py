@@ -10,6 +10,7 @@ seeded; only `wall_s` and `host` differ).
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -95,6 +96,8 @@ def run_ray(runs: Iterable[Run], address: str, workers: int | None, record: Reco
     except ImportError:
         raise SystemExit("slidequad-campaign: --ray needs Ray: pip install 'slidequad[ray]'") from None
     local = address == "local"
+    if local:
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # a local instance reports to nobody
     # "local": always a new instance, on loopback (nothing outside this machine needs to reach it)
     where = {"num_cpus": workers, "_node_ip_address": "127.0.0.1"} if local else {}
     ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="ERROR",
