@@ -10,7 +10,7 @@
 Results go to `campaign-results/<file name>/` unless --out says otherwise: the journal
 (runs.jsonl), results.parquet and results.csv. Running the same file again resumes: finished runs
 (failed ones included, unless --retry-failed) are not flown again. Exit status: 0 every run ok,
-1 some run failed, 2 bad input, 130 interrupted (run it again to resume).
+1 some run failed, 2 bad input, 130 interrupted by Ctrl-C or SIGTERM (run it again to resume).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import sys
 import time
 from pathlib import Path
@@ -74,6 +75,10 @@ def _execute(args, todo: list, record) -> None:
     executors.run_processes(todo, workers, record)
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def run_campaign(args) -> int:
     try:
         campaign = load_campaign(args.spec)
@@ -112,6 +117,7 @@ def run_campaign(args) -> int:
         bar.set_postfix(failed=failed, refresh=False)
         bar.update(1)
 
+    signal.signal(signal.SIGTERM, _interrupt)  # a cancelled CI job stops the campaign as Ctrl-C does
     started = time.monotonic()
     interrupted = False
     try:

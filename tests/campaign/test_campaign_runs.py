@@ -104,7 +104,7 @@ def test_an_interrupted_campaign_resumes_without_flying_a_finished_run_again(tmp
         while len(_journal_lines(out / "runs.jsonl")) < 2 and time.monotonic() < deadline:
             assert campaign.poll() is None, campaign.stdout.read()
             time.sleep(0.1)
-        campaign.send_signal(signal.SIGINT)
+        campaign.send_signal(signal.SIGTERM)  # as a cancelled CI job; Ctrl-C takes the same path
         output, _ = campaign.communicate(timeout=120)
     finally:
         if campaign.poll() is None:
