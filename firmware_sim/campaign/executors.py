@@ -12,6 +12,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import socket
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -87,6 +88,21 @@ def run_processes(runs: Iterable[Run], workers: int, record: Record) -> None:
                     record(failed_row(suspect, WORKER_DIED))
 
 
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def _check_reachable(address: str) -> None:
+    """Refuse at once a HOST:PORT nothing listens on (Ray itself would retry for minutes)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", or a form Ray resolves itself
+    try:
+        socket.create_connection((host, int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise SystemExit(f"slidequad-campaign: no Ray cluster answers at {address} ({exc.strerror or exc}); start "
+                         "one with `ray start --head`, or use --ray local") from None
+
+
 def run_ray(runs: Iterable[Run], address: str, workers: int | None, record: Record) -> None:
     """On a Ray cluster (`address`), or a Ray instance of `workers` CPUs started here ("local").
     Every node needs slidequad installed in the same version (docs/campaigns.md)."""
@@ -98,6 +114,8 @@ def run_ray(runs: Iterable[Run], address: str, workers: int | None, record: Reco
     local = address == "local"
     if local:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # a local instance reports to nobody
+    else:
+        _check_reachable(address)
     # "local": always a new instance, on loopback (nothing outside this machine needs to reach it)
     where = {"num_cpus": workers, "_node_ip_address": "127.0.0.1"} if local else {}
     ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="ERROR",

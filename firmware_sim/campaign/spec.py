@@ -12,9 +12,10 @@
     SIM_ARM_ZETA = 0.7
     SIM_ARM_WN = [5.0, 15.0, 45.0]      # ... a list is a sweep: one run per value
 
-    [fault]                             # paper:waypoints only: set these this long after arming
-    at_s = 5.0
-    params = { SIM_MOT_FAIL = 2, SIM_MOT_LOSS = [0.0, 0.1, 0.2] }
+    # and, in a paper:waypoints campaign only, a fault: parameters set this long after arming
+    # [fault]
+    # at_s = 5.0
+    # params = { SIM_MOT_FAIL = 2, SIM_MOT_LOSS = [0.0, 0.1, 0.2] }
 
 Every list (in [params], [options] and [fault].params) is a swept dimension; the campaign is the
 cross product of the modes, every swept dimension and the seeds. Parameter names and values are

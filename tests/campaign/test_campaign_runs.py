@@ -223,3 +223,11 @@ def test_the_report_command_summarises_the_campaign_and_refuses_a_bad_path(seria
     assert "no such results directory or file" in capsys.readouterr().err
     assert cli.main(["report", str(serial_results), "--x", "param.SIM_ARM_WN"]) == 2
     assert "not a swept column" in capsys.readouterr().err
+
+
+def test_a_ray_address_nothing_answers_on_is_refused_at_once(tmp_path):
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]  # closed again: nothing listens there
+    with pytest.raises(SystemExit, match=f"no Ray cluster answers at 127.0.0.1:{port}"):
+        cli.main([str(_spec(tmp_path)), "--out", str(tmp_path / "out"), "--ray", f"127.0.0.1:{port}", "--no-progress"])
