@@ -40,7 +40,7 @@ def run_parser() -> argparse.ArgumentParser:
                         help="run on the Ray cluster at ADDRESS, or on a local Ray instance: --ray local")
     parser.add_argument("--retry-failed", action="store_true", help="fly the runs that failed last time again")
     parser.add_argument("--list", action="store_true", help="print each run's command and stop")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (there is none when stderr is no terminal)")
     return parser
 
 
@@ -105,7 +105,8 @@ def run_campaign(args) -> int:
           + (f" ({journal.torn_lines} torn journal line(s) skipped)" if journal.torn_lines else "")
           + f", {len(todo)} to fly -> {out_dir}", file=sys.stderr)
     from tqdm import tqdm
-    bar = tqdm(total=len(todo), unit="run", disable=args.no_progress, dynamic_ncols=True, file=sys.stderr)
+    bar = tqdm(total=len(todo), unit="run", dynamic_ncols=True, file=sys.stderr,
+               disable=True if args.no_progress else None)  # None: off when stderr is no terminal
     flown = failed = 0
 
     def record(row: dict) -> None:
