@@ -1,7 +1,7 @@
 """Campaign throughput: runs per minute serially, on every local core, and on a local Ray instance
 with two workers; and whether every run's metrics are identical across the three.
 
-    python bench/bench_campaign.py [--scenario paper:figure8] [--seeds 4] [--modes conventional,arm_only,combined]
+    python bench/bench_campaign.py [--scenario paper:figure8] [--seeds 10] [--modes conventional,arm_only,combined]
 
 Each executor flies the same small campaign (the scenario in each mode on seeds 1..N, from a
 fresh results directory) through `slidequad-campaign` as a user runs it, in a process of its
@@ -57,7 +57,7 @@ def _metrics(out: Path) -> pd.DataFrame:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="paper:figure8", choices=("paper:figure8", "paper:waypoints"))
-    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--modes", default="conventional,arm_only,combined")
     args = parser.parse_args()
     modes = args.modes.split(",")
@@ -68,8 +68,8 @@ def main() -> None:
         print(f"{runs} runs of {args.scenario} ({', '.join(modes)}; seeds 1-{args.seeds})")
         print(f"{'executor':32s} {'wall [s]':>9s} {'runs/min':>9s} {'x serial':>9s} {'metrics differing':>18s}")
         reference, serial_wall = None, None
-        for name, extra in EXECUTORS:
-            out = Path(tmp) / name.split()[0]
+        for index, (name, extra) in enumerate(EXECUTORS):
+            out = Path(tmp) / f"executor-{index}"  # each from an empty results directory
             wall = _fly(spec, out, extra)
             metrics = _metrics(out)
             if reference is None:

@@ -94,11 +94,25 @@ def _against_sweep(ax, frame: pd.DataFrame, x: str, keys: list[str], y: str, low
                     yerr=_error_bars(ys, rows[low], rows[high]), marker="o", capsize=3, label=label)
     if log:
         ax.set_xscale("log")
+    _symlog_when_spread(ax, frame[[y, low, high]].to_numpy(float))
     if not numeric:
         ax.set_xticks(range(len(categories)), [str(c) for c in categories])
     ax.set_xlabel(x)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
+
+
+SPREAD_FOR_SYMLOG = 100.0
+
+
+def _symlog_when_spread(ax, values: np.ndarray) -> None:
+    """A few cells far off the others (a configuration that diverged) would flatten every other line
+    to zero on a linear axis: past a spread of SPREAD_FOR_SYMLOG, the y axis is linear near 0 and
+    logarithmic beyond, so both stay readable."""
+    magnitudes = np.abs(values[np.isfinite(values)])
+    magnitudes = magnitudes[magnitudes > 0]
+    if magnitudes.size and magnitudes.max() > SPREAD_FOR_SYMLOG * np.median(magnitudes):
+        ax.set_yscale("symlog", linthresh=float(np.median(magnitudes)))
 
 
 def _dodge(xs: np.ndarray, values: np.ndarray, log: bool, line: int, lines: int) -> np.ndarray:

@@ -230,3 +230,15 @@ def test_without_matplotlib_the_tables_are_written_and_the_figures_refused_clear
     with pytest.raises(SystemExit, match=r"need matplotlib: pip install 'slidequad\[campaign\]'"):
         write_report(tmp_path)
     assert {p.name for p in (tmp_path / "report").iterdir()} == {"summary.md", "cells.csv", "paired.csv"}
+
+
+def test_a_diverged_cell_puts_the_y_axis_on_symlog_so_the_others_stay_readable():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from firmware_sim.campaign.report_plots import _symlog_when_spread
+    fig, (near, spread) = plt.subplots(1, 2)
+    _symlog_when_spread(near, np.array([[0.004, 0.003, 0.005], [0.05, 0.04, 0.06]]))
+    _symlog_when_spread(spread, np.array([[0.004, 0.003, 0.005], [0.005, 0.004, 0.006], [14.0, 10.0, 18.0]]))
+    assert near.get_yscale() == "linear" and spread.get_yscale() == "symlog"
+    plt.close(fig)
