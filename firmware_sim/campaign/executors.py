@@ -110,7 +110,7 @@ def run_ray(runs: Iterable[Run], address: str, workers: int | None, record: Reco
         import ray
         from ray.exceptions import RayError
     except ImportError:
-        raise SystemExit("slidequad-campaign: --ray needs Ray: pip install 'slidequad[ray]'") from None
+        raise SystemExit("slidequad-campaign: --ray needs Ray: pip install -e '.[ray]' in the slidequad checkout") from None
     local = address == "local"
     if local:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # a local instance reports to nobody

@@ -180,8 +180,11 @@ def test_a_directory_prefers_parquet_and_falls_back_to_csv(tmp_path):
     assert len(load_results(tmp_path)) == 60
     table.head(6).to_parquet(tmp_path / "results.parquet")
     assert len(load_results(tmp_path)) == 6
+    (tmp_path / "results.json").write_text(table.to_json())
     with pytest.raises(ValueError, match="parquet or .csv"):
         load_results(tmp_path / "results.json")
+    with pytest.raises(ValueError, match="no such results directory or file"):
+        load_results(tmp_path / "elsewhere")
 
 
 def _assert_pngs(paths, out_dir) -> None:
