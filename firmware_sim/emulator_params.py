@@ -21,11 +21,12 @@ from types import ModuleType
 from firmware_sim.sim import battery, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
                           land_detector, navigation, position_control)
+from slidequad_fc.modes import rtl, takeoff
 from slidequad_fc.params import ParamDef, ParamStore
 
 INDEX_ROWS = (
     (attitude_control, 19), (position_control, 11), (cascade, 5), (estimator, 18), (navigation, 13),
-    (commander, 4), (land_detector, 4),
+    (takeoff, 1), (rtl, 1), (commander, 2), (land_detector, 4),
     (plant, 10), (sensors, 14), (truth_feed, 2), (battery, 5),
     # new rows here, at the end
     (sensors, 9),

@@ -1,17 +1,9 @@
-"""Commander: arming, home, and the navigation mode state machine (PX4-like).
+"""Commander: arming, home, mode selection and failsafe arbitration (PX4's commander).
 
-Navigation states (NavState; PX4's AUTO sub-modes, so a profile table can map them to custom_mode):
-- HOLD: hold a point (PX4 LOITER). Entered in flight, the setpoint brakes and holds where it
-  stops. DO_REPOSITION is HOLD with a point to fly to first, as in PX4 ("Go to" shows as Hold).
-- TAKEOFF: climb vertically at the current position to an altitude above home (none given:
-  MIS_TAKEOFF_ALT above where the climb starts; never down), then HOLD.
-- MISSION: the MissionExecutor flies the stored plan.
-- LAND: descend at MPC_LAND_SPEED at the current horizontal position (after braking) until the
-  land detector reports touchdown.
-- RTL: climb to RTL_RETURN_ALT above home if lower, fly home at that altitude, land.
-- LOITER, POSHOLD: ArduCopter's pilot position holds; with no pilot (no RC) both hold where they
-  stop, like HOLD, and a takeoff there climbs without leaving them (`takeoff(in_hold=True)`).
-  BRAKE: ArduCopter's Brake, stopping at BRAKE_DECEL_MPS2, then holding.
+The modes themselves are objects in `slidequad_fc.modes`, one module each (hold, takeoff,
+mission, land, rtl, ...): the commander selects one, starts it, runs it every position cycle
+and lets it hand over (a finished takeoff to HOLD, a mission to RTL), and asks it what it needs
+(position, home, a plan) and whether one may arm in it.
 
 Any mode may be selected while disarmed (PX4 and ArduCopter both skip their checks then): the
 mode is taken and acts on arming, nothing moves before. So QGC's PX4 takeoff (NAV_TAKEOFF, then
@@ -26,8 +18,9 @@ refusals a sentence for STATUSTEXT; the link sends them, so they are not also qu
 - Armed, every mode but LAND needs a valid position estimate ("requires position"), MISSION a
   plan, RTL and MISSION a home.
 - Arming needs a valid attitude, velocity and position estimate (position: also for home), the
-  vehicle landed, a plan when MISSION is selected, and a mode one may arm in (not LAND, RTL,
-  BRAKE: PX4's and ArduCopter's "prevent arming" modes); `force` skips those checks (21196).
+  vehicle landed, and a mode that allows it (`FlightMode.arming_refusal`: not LAND, RTL, BRAKE,
+  PX4's and ArduCopter's "prevent arming" modes; not MISSION without a plan); `force` skips those
+  checks (21196).
 - Disarming in the air needs `force`.
 
 Landed, as the land detector reports it, drives three things: a landed vehicle whose mode does not
@@ -57,53 +50,32 @@ Events (slidequad_fc.events), drained with `pop_events()` in the order they happ
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from enum import IntEnum
 from typing import NamedTuple
 
 from slidequad_fc.events import Disarmed, Event, HomeChanged, Landed, Severity, StatusText
 from slidequad_fc.failsafe import (GCS_LOST_TEXT, GCS_REGAINED_TEXT, Action, Conditions, Failsafe, ModeNeeds,
                                    PositionCheck)
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
-from slidequad_fc.land_detector import FlightPhase, LandedState, landed_state_of
-from slidequad_fc.messages import EstimatorStatus, HomePosition, TrajectorySetpoint, VehicleState
-from slidequad_fc.mission_executor import MissionExecutor, MissionRequest, MissionState
+from slidequad_fc.land_detector import LandedState, landed_state_of
+from slidequad_fc.messages import EstimatorStatus, HomePosition, VehicleState
+from slidequad_fc.mission_executor import MissionExecutor, MissionState
 from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.mission_protocol import SpeedType
-from slidequad_fc.navigation import (MotionLimits, PathFollower, SpeedLimits, apply_speed_change,
-                                     within)
+from slidequad_fc.modes import FlightMode, Navigation, NavState, NO_HOME, REQUIRES_POSITION
+from slidequad_fc.modes.base import ModeSetpoint
+from slidequad_fc.modes.hold import Brake, Hold, PilotHold
+from slidequad_fc.modes.land import Land
+from slidequad_fc.modes.mission import Mission
+from slidequad_fc.modes.rtl import Rtl
+from slidequad_fc.modes.takeoff import Takeoff
+from slidequad_fc.navigation import MotionLimits, PathFollower, SpeedLimits, apply_speed_change
 from slidequad_fc.params import ParamDef
 
 PARAMS = (
-    ParamDef("MIS_TAKEOFF_ALT", 2.5, 0.1, 100.0, "m", "Takeoff altitude above home when none is given"),
-    ParamDef("RTL_RETURN_ALT", 10.0, 0.0, 150.0, "m", "RTL climbs to at least this height above home"),
     ParamDef("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "Disarm this long after landing (<= 0: never)"),
     ParamDef("COM_DISARM_PRFLT", 10.0, -1.0, 60.0, "s", "Disarm if no takeoff this long after arming (<= 0: never)"),
 )
-
-
-class NavState(IntEnum):
-    HOLD = 0
-    TAKEOFF = 1
-    MISSION = 2
-    LAND = 3
-    RTL = 4
-    LOITER = 5
-    POSHOLD = 6
-    BRAKE = 7
-
-
-HOLDS = frozenset({NavState.HOLD, NavState.LOITER, NavState.POSHOLD, NavState.BRAKE})
-NO_ARMING = frozenset({NavState.LAND, NavState.RTL, NavState.BRAKE})
-# ArduCopter's Brake deceleration (BRAKE_MODE_DECEL_RATE, 750 cm/s^2: a constant, not a parameter)
-BRAKE_DECEL_MPS2 = 7.5
-
-# refusal reasons (the link words them as its autopilot does)
-REQUIRES_POSITION = "requires position"
-NO_MISSION = "no mission"
-NO_HOME = "no home position"
-
 
 # the mode a failsafe action is flown in (TERMINATE disarms)
 FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.LAND: NavState.LAND}
@@ -117,35 +89,31 @@ class CommandResult(NamedTuple):
 ACCEPTED = CommandResult(True)
 
 
-class _RtlPhase(IntEnum):
-    CLIMB = 0
-    RETURN = 1
-    LAND = 2
-
-
 class Commander:
     """The vehicle's modes and arming. `origin`: the estimator's local-frame origin (NED <-> geodetic)."""
 
     def __init__(self, params: dict[str, float], origin: GeodeticPoint, store: MissionStore,
                  first_item_seq: int = 0):
         self._projection = LocalProjection(origin)
-        self._default_speeds = SpeedLimits.from_params(params)
-        self._follower = PathFollower(MotionLimits.from_params(params), self._default_speeds, (0.0, 0.0, 0.0), 0.0)
+        self._events: list[Event] = []
+        speeds = SpeedLimits.from_params(params)
+        self._follower = PathFollower(MotionLimits.from_params(params), speeds, (0.0, 0.0, 0.0), 0.0)
         self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq)
+        self._nav = Navigation(self._follower, self._executor, self._events, params)
+        nav = self._nav
+        self._takeoff = Takeoff(nav)
+        self._hold = Hold(nav)
+        self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
+            self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
+            PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav))}
+        self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
         self.set_params(params)
         self._armed = False
         self._position_valid = False
-        self._takeoff_down_m = math.nan  # the stored takeoff target (local down), NaN: MIS_TAKEOFF_ALT up
-        self._climbing_in_hold = False  # a takeoff flown without leaving LOITER / POSHOLD
-        self._nav_state = NavState.HOLD
-        self._landed = True
         self._airborne_since_arming = False
         self._landed_since_us = 0
-        self._home: HomePosition | None = None
-        self._rtl_phase = _RtlPhase.CLIMB
         self._state: VehicleState | None = None
-        self._events: list[Event] = []
         # failsafe inputs, and what it flies: `_imposed` the action in force (NONE: the user's mode
         # is flown), `_user_mode` the mode the user had when it took over
         self._position_check = PositionCheck()
@@ -158,20 +126,17 @@ class Commander:
 
     def set_params(self, v: dict[str, float]) -> None:
         """Re-read the tunables; a cruise speed not overridden by a speed change follows its parameter."""
-        self._takeoff_alt_m = v["MIS_TAKEOFF_ALT"]
-        self._rtl_alt_m = v["RTL_RETURN_ALT"]
         self._disarm_land_s = v["COM_DISARM_LAND"]
         self._disarm_preflight_s = v["COM_DISARM_PRFLT"]
-        self._takeoff_speed_mps = v["MPC_TKO_SPEED"]
-        self._land_speed_mps = v["MPC_LAND_SPEED"]
         self._horizontal_max_mps = v["MPC_XY_VEL_MAX"]
-        self._acceptance_m = v["NAV_ACC_RAD"]
-        self._altitude_acceptance_m = v["NAV_MC_ALT_RAD"]
         self._follower.limits = MotionLimits.from_params(v)
         defaults = SpeedLimits.from_params(v)
-        if self._follower.speeds == self._default_speeds:
+        if self._follower.speeds == self._nav.default_speeds:
             self._follower.set_speeds(defaults)
-        self._default_speeds = defaults
+        self._nav.default_speeds = defaults
+        self._nav.set_params(v)
+        for mode in self._modes.values():
+            mode.set_params(v)
         self._executor.set_params(v)
         self._position_fs_eph_m = v["COM_POS_FS_EPH"]
         self._failsafe.set_params(v)
@@ -183,25 +148,26 @@ class Commander:
 
     @property
     def nav_state(self) -> NavState:
-        return self._nav_state
+        return self._mode.state
 
     @property
     def landed(self) -> bool:
         """The land detector's verdict, as last given to `update`."""
-        return self._landed
+        return self._nav.landed
 
     @property
     def home(self) -> HomePosition | None:
-        return self._home
+        return self._nav.home
 
     @property
     def home_geodetic(self) -> GeodeticPoint | None:
-        home = self._home
+        home = self._nav.home
         return None if home is None else GeodeticPoint(home.lat_deg, home.lon_deg, home.alt_amsl_m)
 
     @property
     def home_ned_m(self) -> tuple[float, float, float] | None:
-        return None if self._home is None else self._home.position_ned_m
+        home = self._nav.home
+        return None if home is None else home.position_ned_m
 
     @property
     def speeds(self) -> SpeedLimits:
@@ -211,7 +177,7 @@ class Commander:
     @property
     def landed_state(self) -> LandedState:
         """Where the vehicle is with respect to the ground (EXTENDED_SYS_STATE on the link)."""
-        return landed_state_of(self._landed, self._flight_phase())
+        return landed_state_of(self._nav.landed, self._mode.flight_phase())
 
     @property
     def failsafe_active(self) -> bool:
@@ -220,11 +186,11 @@ class Commander:
 
     def mission_status(self) -> tuple[MissionState, bool]:
         """How far the plan has been flown, and whether the vehicle is in MISSION (else it is suspended)."""
-        return self._executor.mission_state, self._nav_state is NavState.MISSION
+        return self._executor.mission_state, self._mode.state is NavState.MISSION
 
     def pop_events(self) -> list[Event]:
         self._drain_executor()
-        events, self._events = self._events, []
+        events, self._events[:] = list(self._events), []
         return events
 
     # ------------------------------------------------------------------ arming
@@ -242,24 +208,21 @@ class Commander:
         self._landed_since_us = now_us
         self._state = state
         self._follower.reset(state.position_ned_m, state.yaw_rad)
-        if estimator_status.position_valid and not (self._home is not None and self._home.manual):
+        home = self._nav.home
+        if estimator_status.position_valid and not (home is not None and home.manual):
             self._set_home(now_us, state.position_ned_m, state.yaw_rad, manual=False)
-        if self._nav_state is NavState.MISSION:
-            if self._home is None:  # forced without a position: nothing to measure altitudes from
-                self._nav_state = NavState.HOLD
-                self._status(Severity.WARNING, "Mission not started: no home position")
-            else:
-                self._start_mission()
-        elif self._nav_state is NavState.TAKEOFF:
-            self._start_takeoff()
+        handover = self._mode.on_arming(now_us)
+        self._drain_executor()
+        if handover is not None:
+            self._select(handover)
         return ACCEPTED
 
     def disarm(self, now_us: int, force: bool = False) -> CommandResult:
         if not self._armed:
             return CommandResult(False, "Disarm denied: already disarmed")
-        if not self._landed and not force:
+        if not self._nav.landed and not force:
             return CommandResult(False, "Disarm denied: vehicle in air")
-        self._disarm("commanded" if self._landed else "forced in air")
+        self._disarm("commanded" if self._nav.landed else "forced in air")
         return ACCEPTED
 
     def _prearm_failure(self, status: EstimatorStatus) -> str:
@@ -269,24 +232,19 @@ class Commander:
             return "Arming denied: velocity estimate not valid"
         if not status.position_valid:
             return "Arming denied: position estimate not valid, no home"
-        if not self._landed:
+        if not self._nav.landed:
             return "Arming denied: vehicle not landed"
-        if self._nav_state is NavState.MISSION and not self._executor.has_mission:
-            return "Arming denied: MISSION selected without a mission"
-        if self._nav_state in NO_ARMING:
-            return "Arming denied: mode not suitable for arming"
-        return ""
+        return self._mode.arming_refusal()
 
     def _disarm(self, reason: str) -> None:
         self._armed = False
-        self._climbing_in_hold = False
-        self._leave_mission()
+        self._mode.deactivate()
         if self._imposed is not Action.NONE:  # the user's mode is what stays selected
             self._imposed = Action.NONE
-            self._nav_state = self._user_mode
-        if self._nav_state not in HOLDS:
-            self._nav_state = NavState.HOLD
-        self._follower.set_speeds(self._default_speeds)
+            self._mode = self._modes[self._user_mode]
+        if not self._mode.is_hold:
+            self._mode = self._hold
+        self._follower.set_speeds(self._nav.default_speeds)
         self._events.append(Disarmed(reason))
 
     # ------------------------------------------------------------------ modes and commands
@@ -301,9 +259,9 @@ class Commander:
         if refusal:
             return CommandResult(False, refusal)
         self._user_selected()
-        if mode is self._nav_state and mode not in HOLDS:
+        if mode is self._mode.state and not self._mode.is_hold:
             return ACCEPTED
-        self._enter(mode)
+        self._enter(mode, now_us)
         return ACCEPTED
 
     def _user_selected(self) -> None:
@@ -311,58 +269,39 @@ class Commander:
         self._user_mode_updated = True
         self._imposed = Action.NONE
 
-    def _enter(self, mode: NavState) -> None:
+    def _select(self, mode: NavState) -> FlightMode:
+        """Make `mode` the current one without starting it (the previous one is left)."""
+        self._mode.deactivate()
+        self._mode = self._modes[mode]
+        return self._mode
+
+    def _enter(self, mode: NavState, now_us: int) -> None:
         """Fly `mode` from here (armed) or select it (disarmed)."""
-        self._leave_mission()
-        self._nav_state = mode
-        self._climbing_in_hold = False
-        if not self._armed:
-            return
-        if mode is NavState.MISSION:
-            self._start_mission()
-        elif mode in HOLDS:
-            self._follower.brake(BRAKE_DECEL_MPS2 if mode is NavState.BRAKE else None)
-        elif mode is NavState.LAND:
-            self._follower.descend(self._land_speed_mps)
-        elif mode is NavState.RTL:
-            self._start_rtl()
+        selected = self._select(mode)
+        if self._armed:
+            selected.activate(now_us)
+            self._drain_executor()
 
     def takeoff(self, now_us: int, altitude_m: float = math.nan, in_hold: bool = False) -> CommandResult:
         """TAKEOFF: climb vertically to `altitude_m` above home (NaN: MIS_TAKEOFF_ALT above where
-        the climb starts), then HOLD.
-
-        Disarmed, the mode and the altitude are stored and the climb starts on arming (PX4's
-        navigator runs no mode while disarmed). A target below the vehicle is not flown down to
-        (PX4: "Already higher than takeoff altitude"), so in the air this just holds. `in_hold`:
-        climb without leaving LOITER or POSHOLD (ArduCopter's user takeoff there; armed only).
+        the climb starts), then HOLD (slidequad_fc.modes.takeoff). `in_hold`: climb without leaving
+        LOITER or POSHOLD (ArduCopter's user takeoff there; armed only).
         """
         refusal = self._refusal(NavState.TAKEOFF)
         if refusal:
             return CommandResult(False, refusal)
-        if in_hold and not (self._armed and self._nav_state in (NavState.LOITER, NavState.POSHOLD)):
+        pilot_hold = self._mode if isinstance(self._mode, PilotHold) else None
+        if in_hold and not (self._armed and pilot_hold is not None):
             return CommandResult(False, "not armed in LOITER or POSHOLD")
-        reference_down_m = self._home.position_ned_m[2] if self._home is not None else 0.0
-        self._takeoff_down_m = math.nan if math.isnan(altitude_m) else reference_down_m - altitude_m
+        home = self._nav.home
+        reference_down_m = home.position_ned_m[2] if home is not None else 0.0
+        self._takeoff.target_down_m = math.nan if math.isnan(altitude_m) else reference_down_m - altitude_m
         self._user_selected()
-        self._climbing_in_hold = in_hold
-        if not in_hold:
-            self._leave_mission()
-            self._nav_state = NavState.TAKEOFF
-        if self._armed:
-            self._start_takeoff()
+        if in_hold:
+            pilot_hold.climb(self._takeoff)
+        else:
+            self._enter(NavState.TAKEOFF, now_us)
         return ACCEPTED
-
-    def _start_takeoff(self) -> None:
-        here = self._follower.stopping_point_ned_m
-        target_down_m = self._takeoff_down_m
-        if math.isnan(target_down_m):
-            target_down_m = here[2] - self._takeoff_alt_m
-            self._status(Severity.INFO, f"Using default takeoff altitude: {self._takeoff_alt_m:.1f} m")
-        if target_down_m > here[2]:
-            target_down_m = here[2]
-            self._status(Severity.CRITICAL, "Already higher than takeoff altitude")
-        self._follower.go_to((here[0], here[1], target_down_m),
-                             dataclasses.replace(self._follower.speeds, up_mps=self._takeoff_speed_mps))
 
     def land(self, now_us: int) -> CommandResult:
         return self.set_nav_mode(NavState.LAND, now_us)
@@ -383,23 +322,16 @@ class Commander:
         if refusal:
             return CommandResult(False, refusal)
         self._user_selected()
-        self._leave_mission()
-        self._nav_state = NavState.HOLD
-        self._climbing_in_hold = False
-        if not self._armed or self._landed:
-            return ACCEPTED
-        stop = self._follower.stopping_point_ned_m
-        wanted = target_ned_m if target_ned_m is not None else (math.nan,) * 3
-        target = tuple(s if math.isnan(t) else float(t) for s, t in zip(stop, wanted))
-        self._follower.go_to(target)
-        self._follower.set_yaw(yaw_rad)
+        self._select(NavState.HOLD)
+        if self._armed and not self._nav.landed:
+            self._hold.reposition(target_ned_m, yaw_rad)
         return ACCEPTED
 
     def change_speed(self, now_us: int, speed_mps: float,
                      speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
         """DO_CHANGE_SPEED: ground/air speed sets the cruise, climb/descent the vertical speeds."""
         try:
-            speeds = apply_speed_change(self._follower.speeds, self._default_speeds, speed_type, speed_mps,
+            speeds = apply_speed_change(self._follower.speeds, self._nav.default_speeds, speed_type, speed_mps,
                                         self._horizontal_max_mps)
         except ValueError as error:
             return CommandResult(False, f"Speed change denied: {error}")
@@ -408,9 +340,7 @@ class Commander:
 
     def mission_start(self, now_us: int, first_seq: int | None = None) -> CommandResult:
         """MISSION_START: fly the plan from `first_seq` (None: its first item), jump counters reset."""
-        if not self._executor.has_mission:
-            return CommandResult(False, NO_MISSION)
-        refusal = self._refusal(NavState.MISSION)
+        refusal = self._modes[NavState.MISSION].refusal() or self._refusal(NavState.MISSION)
         if refusal:
             return CommandResult(False, refusal)
         seq = self._executor.first_item_seq if first_seq is None else first_seq
@@ -433,34 +363,29 @@ class Commander:
                 return CommandResult(False, "Set home denied: no position yet")
             self._set_home(now_us, self._state.position_ned_m, self._state.yaw_rad, manual=True)
         else:
-            yaw = 0.0 if self._home is None else self._home.yaw_rad
+            home = self._nav.home
+            yaw = 0.0 if home is None else home.yaw_rad
             ned = self._projection.to_ned(point.lat_deg, point.lon_deg, point.alt_m)
             self._publish_home(HomePosition(now_us, point.lat_deg, point.lon_deg, point.alt_m, ned, yaw, True))
         return ACCEPTED
 
-    def _refusal(self, mode: NavState) -> str:
-        """Why `mode` cannot be entered now ("" if it can); disarmed, every mode can."""
+    def _refusal(self, state: NavState) -> str:
+        """Why `state` cannot be entered now ("" if it can); disarmed, every mode can."""
         if not self._armed:
             return ""
-        if mode is not NavState.LAND and not self._position_valid:
+        mode = self._modes[state]
+        if mode.needs_position and not self._position_valid:
             return REQUIRES_POSITION
-        if mode is NavState.MISSION and not self._executor.has_mission:
-            return NO_MISSION
-        if mode in (NavState.RTL, NavState.MISSION) and self._home is None:
+        refusal = mode.refusal()
+        if refusal:
+            return refusal
+        if mode.needs_home and self._nav.home is None:
             return NO_HOME
         return ""
-
-    def _start_mission(self) -> None:
-        self._executor.start(self._landed)
-        self._drain_executor()
 
     def _drain_executor(self) -> None:
         """Take the executor's events now, so the queue keeps the order things happened in."""
         self._events.extend(self._executor.pop_events())
-
-    def _leave_mission(self) -> None:
-        if self._nav_state is NavState.MISSION:
-            self._executor.stop()
 
     def note_estimate(self, now_us: int, state: VehicleState, estimator_status: EstimatorStatus) -> None:
         """Take a first home as soon as the position estimate is valid on the ground (PX4 does):
@@ -471,7 +396,7 @@ class Commander:
         self._position_valid = self._position_check.update(estimator_status.position_valid,
                                                            estimator_status.pos_horiz_accuracy_m,
                                                            self._position_fs_eph_m)
-        if self._home is None and not self._armed and estimator_status.position_valid:
+        if self._nav.home is None and not self._armed and estimator_status.position_valid:
             self._set_home(now_us, state.position_ned_m, state.yaw_rad, manual=False)
 
     def _set_home(self, now_us: int, ned: tuple[float, float, float], yaw_rad: float, manual: bool) -> None:
@@ -480,7 +405,7 @@ class Commander:
                                         manual))
 
     def _publish_home(self, home: HomePosition) -> None:
-        self._home = home
+        self._nav.home = home
         self._events.append(HomeChanged(home))
 
     # ------------------------------------------------------------------ failsafes
@@ -496,22 +421,22 @@ class Commander:
 
     def check_failsafes(self, now_us: int) -> None:
         """One failsafe cycle: judge the conditions, fly the action selected (PX4's commander rate)."""
-        mode = self._user_mode if self._imposed is not Action.NONE else self._nav_state
-        home, estimate = self._home, self._estimate
+        mode = self._modes[self._user_mode] if self._imposed is not Action.NONE else self._mode
+        home, estimate = self._nav.home, self._estimate
         altitude_m = math.nan if home is None or estimate is None \
             else home.position_ned_m[2] - estimate.position_ned_m[2]
         conditions = Conditions(
             armed=self._armed,
-            mode=ModeNeeds(position=mode is not NavState.LAND, home=mode in (NavState.RTL, NavState.MISSION),
-                           landing=mode is NavState.LAND, returning=mode is NavState.RTL),
+            mode=ModeNeeds(position=mode.needs_position, home=mode.needs_home,
+                           landing=mode.is_landing, returning=mode.is_returning),
             gcs_lost=self._gcs_lost, battery_remaining=self._battery_remaining,
             position_ok=self._position_valid, home_ok=home is not None, altitude_above_home_m=altitude_m)
         action = self._failsafe.update(now_us, conditions, self._user_mode_updated)
         self._user_mode_updated = False
         self._events.extend(self._failsafe.pop_texts())
-        self._fly_failsafe(action)
+        self._fly_failsafe(action, now_us)
 
-    def _fly_failsafe(self, action: Action) -> None:
+    def _fly_failsafe(self, action: Action, now_us: int) -> None:
         if action is Action.TERMINATE:
             if self._armed:
                 self._disarm("failsafe: flight termination")
@@ -520,16 +445,16 @@ class Commander:
         if mode is None:
             if self._imposed is not Action.NONE:  # over by itself: back to the user's mode
                 self._imposed = Action.NONE
-                self._enter(self._user_mode)
+                self._enter(self._user_mode, now_us)
             return
         if self._imposed is Action.NONE:
-            self._user_mode = self._nav_state
-        if self._imposed is not action or self._nav_state is not mode:
+            self._user_mode = self._mode.state
+        if self._imposed is not action or self._mode.state is not mode:
             self._imposed = action
-            self._enter(mode)
+            self._enter(mode, now_us)
 
     # ------------------------------------------------------------------ the cycle
-    def update(self, now_us: int, state: VehicleState, landed: bool) -> TrajectorySetpoint | None:
+    def update(self, now_us: int, state: VehicleState, landed: bool) -> ModeSetpoint | None:
         """One cycle: landing bookkeeping, the mode's progress, and the setpoint (None: disarmed).
 
         Cheap and rate-agnostic: call it at the position-loop rate for a smooth setpoint.
@@ -538,14 +463,16 @@ class Commander:
         self._note_landing(now_us, landed)
         if not self._armed:
             return None
-        self._progress(now_us, state)
-        if self._landed and not self._wants_flight():
-            return self._follower.rest_on_ground(now_us, state)
-        return self._follower.update(now_us, state)
+        handover = self._mode.update(now_us, state)
+        self._drain_executor()
+        if handover is not None:
+            self._enter(handover, now_us)
+        return self._mode.setpoint(now_us, state)
 
     def _note_landing(self, now_us: int, landed: bool) -> None:
-        if landed != self._landed:
-            self._landed = landed
+        nav = self._nav
+        if landed != nav.landed:
+            nav.landed = landed
             if self._armed and landed:
                 self._landed_since_us = now_us
                 if self._airborne_since_arming:
@@ -554,7 +481,7 @@ class Commander:
             elif self._armed:
                 self._airborne_since_arming = True
                 self._status(Severity.INFO, "Takeoff detected")
-        if self._armed and self._landed:
+        if self._armed and nav.landed:
             timeout_s = self._disarm_land_s if self._airborne_since_arming else self._disarm_preflight_s
             if timeout_s > 0.0 and now_us - self._landed_since_us >= timeout_s * 1e6:
                 # PX4's words: "Disarmed by " and the arm_disarm_reason
@@ -564,65 +491,6 @@ class Commander:
                     reason, text = "auto: no takeoff", "Disarmed by auto preflight disarming"
                 self._status(Severity.INFO, text)
                 self._disarm(reason)
-
-    def _progress(self, now_us: int, state: VehicleState) -> None:
-        nav = self._nav_state
-        if self._climbing_in_hold:
-            self._climbing_in_hold = not self._follower.arrived
-        elif nav is NavState.TAKEOFF:
-            if self._follower.arrived and self._at(self._follower.position_ned_m, state, math.inf):
-                self._nav_state = NavState.HOLD
-                self._status(Severity.INFO, "Takeoff complete, holding")
-        elif nav is NavState.RTL and not self._landed:  # landed: nothing to return from, it rests
-            self._progress_rtl(state)
-        elif nav is NavState.MISSION:
-            request = self._executor.update(now_us, state, self._landed, self._home.position_ned_m)
-            self._drain_executor()
-            if request is MissionRequest.RTL:
-                self._nav_state = NavState.RTL
-                self._executor.stop()
-                self._start_rtl()
-            elif request is MissionRequest.NO_MISSION:
-                self._nav_state = NavState.HOLD
-                self._follower.brake()
-
-    def _start_rtl(self) -> None:
-        here = self._follower.stopping_point_ned_m
-        self._rtl_phase = _RtlPhase.CLIMB
-        self._follower.go_to((here[0], here[1], min(here[2], self._home.position_ned_m[2] - self._rtl_alt_m)))
-
-    def _progress_rtl(self, state: VehicleState) -> None:
-        follower = self._follower
-        if self._rtl_phase is _RtlPhase.LAND or not follower.arrived:
-            return
-        if not self._at(follower.position_ned_m, state, self._acceptance_m):
-            return
-        if self._rtl_phase is _RtlPhase.CLIMB:
-            self._rtl_phase = _RtlPhase.RETURN
-            north, east, _ = self._home.position_ned_m
-            follower.go_to((north, east, follower.position_ned_m[2]))
-        else:
-            self._rtl_phase = _RtlPhase.LAND
-            follower.descend(self._land_speed_mps)
-            self._status(Severity.INFO, "RTL: landing")
-
-    def _wants_flight(self) -> bool:
-        if self._nav_state is NavState.TAKEOFF or self._climbing_in_hold:
-            return True
-        return self._nav_state is NavState.MISSION and self._executor.wants_flight
-
-    def _flight_phase(self) -> FlightPhase:
-        nav = self._nav_state
-        if nav is NavState.TAKEOFF or self._climbing_in_hold:
-            return FlightPhase.TAKEOFF
-        if nav is NavState.LAND or (nav is NavState.RTL and self._rtl_phase is _RtlPhase.LAND):
-            return FlightPhase.LANDING
-        if nav is NavState.MISSION:
-            return self._executor.flight_phase
-        return FlightPhase.CRUISE
-
-    def _at(self, point, state: VehicleState, horizontal_m: float) -> bool:
-        return within(point, state.position_ned_m, horizontal_m, self._altitude_acceptance_m)
 
     def _status(self, severity: Severity, text: str) -> None:
         self._events.append(StatusText(severity, text))

@@ -30,7 +30,8 @@ from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import Send
 from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
-from slidequad_fc.commander import NO_MISSION, REQUIRES_POSITION, Commander, CommandResult, NavState
+from slidequad_fc.commander import Commander, CommandResult
+from slidequad_fc.modes import NO_MISSION, REQUIRES_POSITION, NavState
 from slidequad_fc.geodesy import GeodeticPoint
 
 # common.xml MAV_RESULT 9 (2023); pymavlink 2.4.50's dialect predates it, the number is the spec's

@@ -31,7 +31,7 @@ from typing import Callable, Mapping
 from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
-from slidequad_fc.commander import NavState
+from slidequad_fc.modes import NavState
 
 PX4_MAIN_AUTO = 4
 PX4_SUB = {NavState.TAKEOFF: 2, NavState.HOLD: 3, NavState.MISSION: 4, NavState.RTL: 5, NavState.LAND: 6}

@@ -42,7 +42,7 @@ from typing import Callable
 from pymavlink.dialects.v20 import development
 
 from firmware_sim.mavlink.profiles import Profile
-from slidequad_fc.commander import NavState
+from slidequad_fc.modes import NavState
 
 STANDARD_MODE = {NavState.TAKEOFF: development.MAV_STANDARD_MODE_TAKEOFF,
                  NavState.MISSION: development.MAV_STANDARD_MODE_MISSION,

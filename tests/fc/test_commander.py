@@ -11,7 +11,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from slidequad_fc.commander import REQUIRES_POSITION, Commander, NavState
+from slidequad_fc.commander import Commander
+from slidequad_fc.modes import REQUIRES_POSITION, NavState
 from slidequad_fc.events import Disarmed, HomeChanged, Landed, MissionItemReached, Severity, StatusText
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.land_detector import FlightPhase, LandDetector, LandedState, landed_state_of

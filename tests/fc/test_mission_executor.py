@@ -10,7 +10,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from slidequad_fc.commander import NavState
+from slidequad_fc.modes import NavState
 from slidequad_fc.events import Disarmed, MissionCurrentChanged, MissionItemReached, Severity, StatusText
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import LandedState

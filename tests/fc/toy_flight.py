@@ -13,6 +13,7 @@ import math
 
 from slidequad_fc import commander, failsafe, land_detector, navigation, position_control
 from slidequad_fc.commander import Commander
+from slidequad_fc.modes import rtl, takeoff
 from slidequad_fc.events import Event, MissionItemReached
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.land_detector import LandDetector
@@ -29,7 +30,7 @@ NAN = math.nan
 
 
 def params(**overrides) -> dict[str, float]:
-    store = ParamStore(navigation.PARAMS + commander.PARAMS + failsafe.PARAMS + land_detector.PARAMS
+    store = ParamStore(navigation.PARAMS + takeoff.PARAMS + rtl.PARAMS + commander.PARAMS + failsafe.PARAMS + land_detector.PARAMS
                        + position_control.PARAMS)
     for name, value in overrides.items():
         store.set(name, value)

@@ -19,7 +19,7 @@ from firmware_sim.runtime.pacing import LOCKSTEP
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from gcs_scripts.status_text import StatusTextJoiner
-from slidequad_fc.commander import NavState
+from slidequad_fc.modes import NavState
 from slidequad_fc.events import StatusText
 
 GCS_SYSID, GCS_COMPID = 255, 190

@@ -14,7 +14,7 @@ import math
 
 import pytest
 
-from slidequad_fc.commander import NavState
+from slidequad_fc.modes import NavState
 from slidequad_fc.mission_items import MissionItem
 from test_mavlink_vehicle import Gcs, acks, connected_gcs, mavlink, of_type
 

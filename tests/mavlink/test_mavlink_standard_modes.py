@@ -23,7 +23,7 @@ from firmware_sim.mavlink.standard_modes import StandardModes
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.runtime.clock import FakeClock
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
-from slidequad_fc.commander import NavState
+from slidequad_fc.modes import NavState
 
 STEP_S = 0.02
 NOT_SELECTABLE = development.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE

@@ -14,7 +14,7 @@ from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.telemetry import TelemetryBuilder
 from firmware_sim.runtime.pacing import LOCKSTEP
 from firmware_sim.sitl import Sitl, SitlConfig
-from slidequad_fc.commander import NavState
+from slidequad_fc.modes import NavState
 from slidequad_fc.events import Disarmed, Landed, StatusText
 from slidequad_fc.geodesy import LocalProjection
 

@@ -1,0 +1,23 @@
+"""The navigation states a mode can be, and the short refusal reasons a link words as its autopilot does."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class NavState(IntEnum):
+    """PX4's navigation states (and ArduCopter's holds); a profile maps each to its custom_mode."""
+
+    HOLD = 0
+    TAKEOFF = 1
+    MISSION = 2
+    LAND = 3
+    RTL = 4
+    LOITER = 5
+    POSHOLD = 6
+    BRAKE = 7
+
+
+REQUIRES_POSITION = "requires position"
+NO_MISSION = "no mission"
+NO_HOME = "no home position"
