@@ -142,6 +142,20 @@ class Cascade:
         self._attitude_setpoint = sp
         return sp
 
+    def fly_attitude(self, setpoint: AttitudeSetpoint) -> AttitudeSetpoint:
+        """Take an attitude setpoint from outside the position loop (an attitude target, a pilot's
+        stabilized sticks): the attitude and arm loops fly it from their next cycle, and the
+        position loop's integrators empty, so position control starts afresh when it comes back."""
+        self.position.reset()
+        if self._buf is not None:
+            k, buf = self._kernel, self._buf
+            k.reset_integrals(buf, (k.POS_N, k.POS_E, k.POS_D))
+            sp = k.SETPOINT
+            buf[sp], buf[sp + 1], buf[sp + 2], buf[sp + 3] = (setpoint.roll_rad, setpoint.pitch_rad, setpoint.yaw_rad,
+                                                              setpoint.hover_speed_radps)
+        self._attitude_setpoint = setpoint
+        return setpoint
+
     def update_attitude(self, state: VehicleState, dt_s: float) -> ActuatorCommand:
         """Rotor loop and mixer; the arm command is the latest from `update_arms`."""
         if self._buf is None:

@@ -67,10 +67,13 @@ from slidequad_fc.modes.base import ModeSetpoint
 from slidequad_fc.modes.hold import Brake, Hold, PilotHold
 from slidequad_fc.modes.land import Land
 from slidequad_fc.modes.mission import Mission
+from slidequad_fc.modes.offboard import Offboard
+from slidequad_fc.modes.targets import TargetFlyer
 from slidequad_fc.modes.rtl import Rtl
 from slidequad_fc.modes.takeoff import Takeoff
 from slidequad_fc.navigation import MotionLimits, PathFollower, SpeedLimits, apply_speed_change
 from slidequad_fc.params import ParamDef
+from slidequad_fc.setpoints import AttitudeTarget, PositionTarget
 
 PARAMS = (
     ParamDef("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "Disarm this long after landing (<= 0: never)"),
@@ -103,9 +106,10 @@ class Commander:
         nav = self._nav
         self._takeoff = Takeoff(nav)
         self._hold = Hold(nav)
+        self._offboard = Offboard(nav, TargetFlyer(params))
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
-            PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav))}
+            PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard)}
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
         self.set_params(params)
@@ -113,7 +117,6 @@ class Commander:
         self._position_valid = False
         self._airborne_since_arming = False
         self._landed_since_us = 0
-        self._state: VehicleState | None = None
         # failsafe inputs, and what it flies: `_imposed` the action in force (NONE: the user's mode
         # is flown), `_user_mode` the mode the user had when it took over
         self._position_check = PositionCheck()
@@ -188,6 +191,11 @@ class Commander:
         """How far the plan has been flown, and whether the vehicle is in MISSION (else it is suspended)."""
         return self._executor.mission_state, self._mode.state is NavState.MISSION
 
+    @property
+    def target(self) -> PositionTarget | AttitudeTarget | None:
+        """The external target the vehicle flies now (None: it flies a mode of its own)."""
+        return self._offboard.flyer.target if self._mode is self._offboard else None
+
     def pop_events(self) -> list[Event]:
         self._drain_executor()
         events, self._events[:] = list(self._events), []
@@ -199,14 +207,14 @@ class Commander:
         if self._armed:
             return CommandResult(False, "Arming denied: already armed")
         if not force:
-            reason = self._prearm_failure(estimator_status)
+            reason = self._prearm_failure(now_us, estimator_status)
             if reason:
                 return CommandResult(False, reason)
         self._armed = True
         self._position_valid = estimator_status.position_valid
         self._airborne_since_arming = False
         self._landed_since_us = now_us
-        self._state = state
+        self._nav.state = state
         self._follower.reset(state.position_ned_m, state.yaw_rad)
         home = self._nav.home
         if estimator_status.position_valid and not (home is not None and home.manual):
@@ -225,7 +233,7 @@ class Commander:
         self._disarm("commanded" if self._nav.landed else "forced in air")
         return ACCEPTED
 
-    def _prearm_failure(self, status: EstimatorStatus) -> str:
+    def _prearm_failure(self, now_us: int, status: EstimatorStatus) -> str:
         if not status.attitude_valid:
             return "Arming denied: attitude estimate not valid"
         if not status.velocity_valid:
@@ -234,7 +242,7 @@ class Commander:
             return "Arming denied: position estimate not valid, no home"
         if not self._nav.landed:
             return "Arming denied: vehicle not landed"
-        return self._mode.arming_refusal()
+        return self._mode.arming_refusal(now_us)
 
     def _disarm(self, reason: str) -> None:
         self._armed = False
@@ -255,7 +263,7 @@ class Commander:
         """
         if mode is NavState.TAKEOFF:
             return self.takeoff(now_us)
-        refusal = self._refusal(mode)
+        refusal = self._refusal(mode, now_us)
         if refusal:
             return CommandResult(False, refusal)
         self._user_selected()
@@ -287,7 +295,7 @@ class Commander:
         the climb starts), then HOLD (slidequad_fc.modes.takeoff). `in_hold`: climb without leaving
         LOITER or POSHOLD (ArduCopter's user takeoff there; armed only).
         """
-        refusal = self._refusal(NavState.TAKEOFF)
+        refusal = self._refusal(NavState.TAKEOFF, now_us)
         if refusal:
             return CommandResult(False, refusal)
         pilot_hold = self._mode if isinstance(self._mode, PilotHold) else None
@@ -318,7 +326,7 @@ class Commander:
         changes mode (PX4's navigator keeps no reposition point while disarmed, and ArduCopter's
         GUIDED does not take off for one).
         """
-        refusal = self._refusal(NavState.HOLD)
+        refusal = self._refusal(NavState.HOLD, now_us)
         if refusal:
             return CommandResult(False, refusal)
         self._user_selected()
@@ -326,6 +334,15 @@ class Commander:
         if self._armed and not self._nav.landed:
             self._hold.reposition(target_ned_m, yaw_rad)
         return ACCEPTED
+
+    def position_target(self, now_us: int, target: PositionTarget) -> None:
+        """A trajectory target from outside (SET_POSITION_TARGET_*), flown in OFFBOARD and kept
+        for the switch to it in any other mode (PX4)."""
+        self._offboard.take(now_us, target, active=self._mode is self._offboard)
+
+    def attitude_target(self, now_us: int, target: AttitudeTarget) -> None:
+        """An attitude target from outside (SET_ATTITUDE_TARGET), as `position_target`."""
+        self._offboard.take(now_us, target, active=self._mode is self._offboard)
 
     def change_speed(self, now_us: int, speed_mps: float,
                      speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
@@ -340,7 +357,7 @@ class Commander:
 
     def mission_start(self, now_us: int, first_seq: int | None = None) -> CommandResult:
         """MISSION_START: fly the plan from `first_seq` (None: its first item), jump counters reset."""
-        refusal = self._modes[NavState.MISSION].refusal() or self._refusal(NavState.MISSION)
+        refusal = self._modes[NavState.MISSION].refusal(now_us) or self._refusal(NavState.MISSION, now_us)
         if refusal:
             return CommandResult(False, refusal)
         seq = self._executor.first_item_seq if first_seq is None else first_seq
@@ -359,9 +376,9 @@ class Commander:
     def set_home(self, now_us: int, point: GeodeticPoint | None = None) -> CommandResult:
         """DO_SET_HOME: home at `point`, or (None) where the estimate says the vehicle is; it sticks."""
         if point is None:
-            if self._state is None:
+            if self._nav.state is None:
                 return CommandResult(False, "Set home denied: no position yet")
-            self._set_home(now_us, self._state.position_ned_m, self._state.yaw_rad, manual=True)
+            self._set_home(now_us, self._nav.state.position_ned_m, self._nav.state.yaw_rad, manual=True)
         else:
             home = self._nav.home
             yaw = 0.0 if home is None else home.yaw_rad
@@ -369,14 +386,14 @@ class Commander:
             self._publish_home(HomePosition(now_us, point.lat_deg, point.lon_deg, point.alt_m, ned, yaw, True))
         return ACCEPTED
 
-    def _refusal(self, state: NavState) -> str:
+    def _refusal(self, state: NavState, now_us: int) -> str:
         """Why `state` cannot be entered now ("" if it can); disarmed, every mode can."""
         if not self._armed:
             return ""
         mode = self._modes[state]
         if mode.needs_position and not self._position_valid:
             return REQUIRES_POSITION
-        refusal = mode.refusal()
+        refusal = mode.refusal(now_us)
         if refusal:
             return refusal
         if mode.needs_home and self._nav.home is None:
@@ -428,18 +445,20 @@ class Commander:
         conditions = Conditions(
             armed=self._armed,
             mode=ModeNeeds(position=mode.needs_position, home=mode.needs_home,
-                           landing=mode.is_landing, returning=mode.is_returning),
+                           landing=mode.is_landing, returning=mode.is_returning,
+                           offboard_signal=mode.needs_offboard_signal),
             gcs_lost=self._gcs_lost, battery_remaining=self._battery_remaining,
-            position_ok=self._position_valid, home_ok=home is not None, altitude_above_home_m=altitude_m)
+            position_ok=self._position_valid, home_ok=home is not None, altitude_above_home_m=altitude_m,
+            offboard_ok=self._offboard.signal_ok(now_us))
         action = self._failsafe.update(now_us, conditions, self._user_mode_updated)
         self._user_mode_updated = False
         self._events.extend(self._failsafe.pop_texts())
         self._fly_failsafe(action, now_us)
 
     def _fly_failsafe(self, action: Action, now_us: int) -> None:
-        if action is Action.TERMINATE:
+        if action in (Action.TERMINATE, Action.DISARM):
             if self._armed:
-                self._disarm("failsafe: flight termination")
+                self._disarm("failsafe: flight termination" if action is Action.TERMINATE else "failsafe: disarm")
             return
         mode = FAILSAFE_MODES.get(action)
         if mode is None:
@@ -459,7 +478,7 @@ class Commander:
 
         Cheap and rate-agnostic: call it at the position-loop rate for a smooth setpoint.
         """
-        self._state = state
+        self._nav.state = state
         self._note_landing(now_us, landed)
         if not self._armed:
             return None

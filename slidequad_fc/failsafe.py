@@ -61,6 +61,9 @@ PARAMS = (
     ParamDef("GF_ACTION", 2.0, 0.0, 5.0, "",
              "Geofence action: 0 none, 1 warn, 2 Hold, 3 Return, 4 Terminate, 5 Land"),
     ParamDef("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "Maximum altitude above home (0: no limit)"),
+    ParamDef("COM_OBL_RC_ACT", 0.0, 0.0, 7.0, "",
+             "Offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, "
+             "6 Terminate, 7 Disarm"),
 )
 
 INVALIDATION_FACTOR = 2.5  # PX4: a valid position becomes invalid past 2.5x COM_POS_FS_EPH
@@ -77,10 +80,16 @@ class Action(IntEnum):
     HOLD = 2
     RTL = 3
     LAND = 4
-    TERMINATE = 5
+    DISARM = 5
+    TERMINATE = 6
 
 
-ACTION_NAMES = {Action.HOLD: "Hold", Action.RTL: "Return", Action.LAND: "Land", Action.TERMINATE: "Terminate"}
+ACTION_NAMES = {Action.HOLD: "Hold", Action.RTL: "Return", Action.LAND: "Land", Action.DISARM: "Disarm",
+                Action.TERMINATE: "Terminate"}
+# COM_OBL_RC_ACT's actions; Position, Altitude and Stabilized need a pilot's sticks, which this
+# vehicle has not, so (PX4's last mode check) they cannot run and Return is flown instead
+_OFFBOARD_LOSS_ACTIONS = {0: Action.RTL, 1: Action.RTL, 2: Action.RTL, 3: Action.RTL, 4: Action.LAND,
+                          5: Action.HOLD, 6: Action.TERMINATE, 7: Action.DISARM}
 
 
 class Cause(Enum):
@@ -134,6 +143,7 @@ class ModeNeeds(NamedTuple):
     home: bool
     landing: bool = False
     returning: bool = False
+    offboard_signal: bool = False  # the mode flies an offboard stream (PX4's mode_req_offboard_signal)
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,6 +158,7 @@ class Conditions:
     position_ok: bool = True
     home_ok: bool = True
     altitude_above_home_m: float = math.nan
+    offboard_ok: bool = True  # an offboard target arrived within COM_OF_LOSS_T
 
 
 def battery_warning(remaining: float, low: float, critical: float, emergency: float) -> BatteryWarning:
@@ -235,6 +246,7 @@ class Failsafe:
         self._start_delay_us = self._fail_delay_us
         self._geofence_action = int(v["GF_ACTION"])
         self._max_altitude_m = v["GF_MAX_VER_DIST"]
+        self._offboard_loss_action = _OFFBOARD_LOSS_ACTIONS.get(int(v["COM_OBL_RC_ACT"]), Action.RTL)
 
     @property
     def action(self) -> Action:
@@ -345,9 +357,12 @@ class Failsafe:
         return True
 
     def _mode_fallback(self, c: Conditions, mode: ModeNeeds) -> Action:
-        """PX4: a mode that cannot run (its estimate or home missing) is replaced by Return."""
+        """PX4: a mode that cannot run (its estimate or home missing) is replaced by Return, and
+        Offboard without its stream by COM_OBL_RC_ACT's action."""
         if not c.armed:
             return Action.NONE
+        if mode.offboard_signal and not c.offboard_ok:
+            return self._offboard_loss_action
         if (mode.position and not c.position_ok) or (mode.home and not c.home_ok):
             return Action.RTL
         return Action.NONE

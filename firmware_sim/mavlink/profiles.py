@@ -34,7 +34,10 @@ from pymavlink.dialects.v20 import common as mavlink
 from slidequad_fc.modes import NavState
 
 PX4_MAIN_AUTO = 4
-PX4_SUB = {NavState.TAKEOFF: 2, NavState.HOLD: 3, NavState.MISSION: 4, NavState.RTL: 5, NavState.LAND: 6}
+# PX4's (main mode, sub mode) of each state shown (px4_custom_mode.h); sub modes only under AUTO
+PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
+             NavState.MISSION: (PX4_MAIN_AUTO, 4), NavState.RTL: (PX4_MAIN_AUTO, 5), NavState.LAND: (PX4_MAIN_AUTO, 6),
+             NavState.OFFBOARD: (6, 0)}
 ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9,
               NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17}
 ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND,
@@ -45,7 +48,7 @@ ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot
 # others after the state
 NAV_STATE_NAMES = {NavState.HOLD: "Hold", NavState.TAKEOFF: "Takeoff", NavState.MISSION: "Mission",
                    NavState.RTL: "Return", NavState.LAND: "Land", NavState.LOITER: "Loiter",
-                   NavState.POSHOLD: "Position Hold", NavState.BRAKE: "Brake"}
+                   NavState.POSHOLD: "Position Hold", NavState.BRAKE: "Brake", NavState.OFFBOARD: "Offboard"}
 
 
 @dataclass(frozen=True)
@@ -84,9 +87,9 @@ def _px4_custom(main: int, sub: int) -> int:
 def _px4_requested(custom_mode: int) -> NavState | None:
     main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
     if main != PX4_MAIN_AUTO:
-        return None
-    for state, code in PX4_SUB.items():
-        if code == sub:
+        sub = 0  # PX4 reads a sub mode only under AUTO
+    for state, code in PX4_MODES.items():
+        if code == (main, sub):
             return state
     return None
 
@@ -100,11 +103,11 @@ def _generic_requested(custom_mode: int) -> NavState | None:
 
 PROFILES = {
     "px4": Profile("px4", mavlink.MAV_AUTOPILOT_PX4,
-                   lambda state: _px4_custom(PX4_MAIN_AUTO, PX4_SUB[state]), _px4_requested,
+                   lambda state: _px4_custom(*PX4_MODES[state]), _px4_requested,
                    takeoff_altitude_is_amsl=True, item0_is_home=False,
                    param_encoding_capability=mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
-                   mode_names={_px4_custom(PX4_MAIN_AUTO, sub): NAV_STATE_NAMES[state]
-                               for state, sub in PX4_SUB.items()},
+                   mode_names={_px4_custom(main, sub): NAV_STATE_NAMES[state]
+                               for state, (main, sub) in PX4_MODES.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                    set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
                    mission_busy_result=mavlink.MAV_MISSION_ERROR),

@@ -26,7 +26,7 @@ from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.health import assess as assess_health
 from slidequad_fc.land_detector import LandDetector
-from slidequad_fc.messages import (ActuatorCommand, HealthComponent, HealthReport, TrajectorySetpoint, VehicleState,
+from slidequad_fc.messages import (ActuatorCommand, AttitudeSetpoint, HealthComponent, HealthReport, TrajectorySetpoint, VehicleState,
                                    VehicleStatus)
 from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.params import ParamStore
@@ -298,6 +298,9 @@ class Firmware:
             return
         if self.setpoint_source is not None:
             setpoint = self.setpoint_source(now_us, state)
+        if isinstance(setpoint, AttitudeSetpoint):  # an attitude target: the position loop stands aside
+            self.bus.publish("attitude_setpoint", self.cascade.fly_attitude(setpoint))
+            return
         self.bus.publish("trajectory_setpoint", setpoint)
         self.bus.publish("attitude_setpoint", self.cascade.update_position(setpoint, state, 1.0 / POSITION_RATE_HZ))
 

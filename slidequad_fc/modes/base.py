@@ -23,6 +23,7 @@ class Navigation:
         self.executor = executor
         self.home: HomePosition | None = None
         self.landed = True
+        self.state: VehicleState | None = None  # the estimate of the last position cycle
         self.default_speeds = SpeedLimits.from_params(params)
         self._events = events
         self.set_params(params)
@@ -55,6 +56,7 @@ class FlightMode:
     is_hold = False           # selected again, a hold brakes again (stops a reposition)
     is_landing = False        # for the failsafe: the mode already lands
     is_returning = False      # ... or already returns
+    needs_offboard_signal = False  # the failsafe watches the offboard stream while it flies
 
     def __init__(self, nav: Navigation):
         self.nav = nav
@@ -62,11 +64,11 @@ class FlightMode:
     def set_params(self, v: dict[str, float]) -> None:
         """Re-read this mode's parameters (in flight)."""
 
-    def refusal(self) -> str:
+    def refusal(self, now_us: int) -> str:
         """Why the mode cannot be entered armed, beyond its declared needs ("" if it can)."""
         return ""
 
-    def arming_refusal(self) -> str:
+    def arming_refusal(self, now_us: int) -> str:
         """Why the vehicle may not arm with this mode selected ("" if it may)."""
         return "Arming denied: mode not suitable for arming" if self.prevents_arming else ""
 

@@ -14,10 +14,10 @@ class Mission(FlightMode):
     state = NavState.MISSION
     needs_home = True
 
-    def refusal(self) -> str:
+    def refusal(self, now_us: int) -> str:
         return "" if self.nav.executor.has_mission else NO_MISSION
 
-    def arming_refusal(self) -> str:
+    def arming_refusal(self, now_us: int) -> str:
         if not self.nav.executor.has_mission:
             return "Arming denied: MISSION selected without a mission"
         return ""

@@ -16,6 +16,7 @@ class NavState(IntEnum):
     LOITER = 5
     POSHOLD = 6
     BRAKE = 7
+    OFFBOARD = 8
 
 
 REQUIRES_POSITION = "requires position"

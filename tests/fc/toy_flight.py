@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import math
 
-from slidequad_fc import commander, failsafe, land_detector, navigation, position_control
+from slidequad_fc import cascade, commander, failsafe, land_detector, navigation, position_control
 from slidequad_fc.commander import Commander
-from slidequad_fc.modes import rtl, takeoff
+from slidequad_fc.modes import offboard, rtl, takeoff
 from slidequad_fc.events import Event, MissionItemReached
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.land_detector import LandDetector
@@ -30,7 +30,8 @@ NAN = math.nan
 
 
 def params(**overrides) -> dict[str, float]:
-    store = ParamStore(navigation.PARAMS + takeoff.PARAMS + rtl.PARAMS + commander.PARAMS + failsafe.PARAMS + land_detector.PARAMS
+    store = ParamStore(navigation.PARAMS + takeoff.PARAMS + rtl.PARAMS + offboard.PARAMS + commander.PARAMS
+                       + failsafe.PARAMS + cascade.PARAMS + land_detector.PARAMS
                        + position_control.PARAMS)
     for name, value in overrides.items():
         store.set(name, value)

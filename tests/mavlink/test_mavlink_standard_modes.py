@@ -29,6 +29,7 @@ STEP_S = 0.02
 NOT_SELECTABLE = development.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
 PX4_HOLD, PX4_MISSION, PX4_RTL, PX4_LAND, PX4_TAKEOFF = (
     (sub << 24) | (4 << 16) for sub in (3, 4, 5, 6, 2))
+PX4_OFFBOARD = 6 << 16
 
 
 def px4_modes(state: NavState = NavState.HOLD, profile=PROFILES["px4"]) -> StandardModes:
@@ -48,12 +49,12 @@ def test_px4_modes_carry_px4s_standard_mapping_and_a_name_only_when_not_standard
     assert {custom: m.standard_mode for custom, m in modes.items()} == {
         PX4_TAKEOFF: development.MAV_STANDARD_MODE_TAKEOFF, PX4_HOLD: development.MAV_STANDARD_MODE_NON_STANDARD,
         PX4_MISSION: development.MAV_STANDARD_MODE_MISSION, PX4_RTL: development.MAV_STANDARD_MODE_SAFE_RECOVERY,
-        PX4_LAND: development.MAV_STANDARD_MODE_LAND}
+        PX4_LAND: development.MAV_STANDARD_MODE_LAND, PX4_OFFBOARD: development.MAV_STANDARD_MODE_NON_STANDARD}
     assert {custom: m.mode_name for custom, m in modes.items()} == {
-        PX4_TAKEOFF: "", PX4_HOLD: "Hold", PX4_MISSION: "", PX4_RTL: "", PX4_LAND: ""}
+        PX4_TAKEOFF: "", PX4_HOLD: "Hold", PX4_MISSION: "", PX4_RTL: "", PX4_LAND: "", PX4_OFFBOARD: "Offboard"}
     # every one can be asked for; numbered 1..n, each saying how many there are
     assert all(m.properties == 0 for m in listed)
-    assert [m.mode_index for m in listed] == list(range(1, 6)) and {m.number_modes for m in listed} == {5}
+    assert [m.mode_index for m in listed] == list(range(1, 7)) and {m.number_modes for m in listed} == {6}
 
 
 def test_ardupilot_modes_are_all_non_standard_under_arducopters_own_names_and_numbers():
