@@ -21,7 +21,7 @@ from types import ModuleType
 from firmware_sim.sim import battery, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
                           land_detector, navigation, position_control)
-from slidequad_fc.modes import offboard, rtl, takeoff
+from slidequad_fc.modes import guided, offboard, rtl, takeoff
 from slidequad_fc.params import ParamDef, ParamStore
 
 INDEX_ROWS = (
@@ -32,7 +32,7 @@ INDEX_ROWS = (
     (sensors, 9),
     (failsafe, 10),
     (plant, 3), (failure_detector, 3),
-    (failsafe, 1), (offboard, 1),
+    (failsafe, 1), (offboard, 1), (guided, 1),
 )
 
 

@@ -162,7 +162,8 @@ class Sitl:
         self.runner = make_plant_runner(self.hal, config.timing, config.speedup)
         self.boot_unix_us = time.time_ns() // 1000  # simulated time 0, for the tlog's timestamps
         self.firmware = Firmware(self.store, self.hal, config.home, config.seed, airframe, missions,
-                                 first_item_seq=1 if profile.item0_is_home else 0)
+                                 first_item_seq=1 if profile.item0_is_home else 0,
+                                 guided=profile.targets_in_hold)
         self._tasks: list[Task] = list(self.firmware.tasks())
         self.mavlink: MavlinkVehicle | None = None
         if config.link is not None:

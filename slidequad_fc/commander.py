@@ -64,6 +64,7 @@ from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.mission_protocol import SpeedType
 from slidequad_fc.modes import FlightMode, Navigation, NavState, NO_HOME, REQUIRES_POSITION
 from slidequad_fc.modes.base import ModeSetpoint
+from slidequad_fc.modes.guided import Guided
 from slidequad_fc.modes.hold import Brake, Hold, PilotHold
 from slidequad_fc.modes.land import Land
 from slidequad_fc.modes.mission import Mission
@@ -93,10 +94,12 @@ ACCEPTED = CommandResult(True)
 
 
 class Commander:
-    """The vehicle's modes and arming. `origin`: the estimator's local-frame origin (NED <-> geodetic)."""
+    """The vehicle's modes and arming. `origin`: the estimator's local-frame origin (NED <-> geodetic);
+    `guided`: the hold is ArduCopter's Guided, which flies external targets (else they are PX4's,
+    flown in Offboard)."""
 
     def __init__(self, params: dict[str, float], origin: GeodeticPoint, store: MissionStore,
-                 first_item_seq: int = 0):
+                 first_item_seq: int = 0, guided: bool = False):
         self._projection = LocalProjection(origin)
         self._events: list[Event] = []
         speeds = SpeedLimits.from_params(params)
@@ -105,7 +108,7 @@ class Commander:
         self._nav = Navigation(self._follower, self._executor, self._events, params)
         nav = self._nav
         self._takeoff = Takeoff(nav)
-        self._hold = Hold(nav)
+        self._hold = Guided(nav, TargetFlyer(params)) if guided else Hold(nav)
         self._offboard = Offboard(nav, TargetFlyer(params))
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
@@ -194,7 +197,14 @@ class Commander:
     @property
     def target(self) -> PositionTarget | AttitudeTarget | None:
         """The external target the vehicle flies now (None: it flies a mode of its own)."""
-        return self._offboard.flyer.target if self._mode is self._offboard else None
+        mode = self._mode
+        return mode.flyer.target if mode is self._offboard or isinstance(mode, Guided) else None
+
+    @property
+    def accepts_targets(self) -> bool:
+        """Whether an external target is taken now: always for PX4 (kept for Offboard), only in
+        Guided for ArduCopter (its targets outside a guided mode are dropped)."""
+        return not isinstance(self._hold, Guided) or self._mode is self._hold
 
     def pop_events(self) -> list[Event]:
         self._drain_executor()
@@ -336,13 +346,20 @@ class Commander:
         return ACCEPTED
 
     def position_target(self, now_us: int, target: PositionTarget) -> None:
-        """A trajectory target from outside (SET_POSITION_TARGET_*), flown in OFFBOARD and kept
-        for the switch to it in any other mode (PX4)."""
-        self._offboard.take(now_us, target, active=self._mode is self._offboard)
+        """A trajectory target from outside (SET_POSITION_TARGET_*): PX4 flies it in OFFBOARD and
+        keeps it for the switch to it in any other mode; ArduCopter flies it in GUIDED only."""
+        self._take_target(now_us, target)
 
     def attitude_target(self, now_us: int, target: AttitudeTarget) -> None:
         """An attitude target from outside (SET_ATTITUDE_TARGET), as `position_target`."""
-        self._offboard.take(now_us, target, active=self._mode is self._offboard)
+        self._take_target(now_us, target)
+
+    def _take_target(self, now_us: int, target: PositionTarget | AttitudeTarget) -> None:
+        if isinstance(self._hold, Guided):
+            if self._mode is self._hold:
+                self._hold.take(now_us, target)
+        else:
+            self._offboard.take(now_us, target, active=self._mode is self._offboard)
 
     def change_speed(self, now_us: int, speed_mps: float,
                      speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
