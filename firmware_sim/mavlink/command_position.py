@@ -29,6 +29,12 @@ class CommandPositions:
         self._home = home
         self._projection = LocalProjection(origin)
 
+    @property
+    def has_home(self) -> bool:
+        """Whether there is a home yet (until then relative altitudes are measured from the origin);
+        setpoints in a relative frame wait for one, as both autopilots make them wait."""
+        return self._home() is not None
+
     def home_alt_m(self) -> float:
         """AMSL altitude that altitudes relative to home are measured from."""
         return (self._home() or self._origin).alt_m
