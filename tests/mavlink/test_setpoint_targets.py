@@ -159,6 +159,13 @@ def test_px4_body_ned_rotates_velocity_and_acceleration_by_the_heading_and_drops
     assert target.yaw_rad == 0.5                  # the yaw stays absolute
 
 
+def test_px4_mavsdk_velocity_body_with_yaw_rate():
+    """MAVSDK's Offboard.set_velocity_body: BODY_NED, type_mask 1479 (velocity and yaw rate used)."""
+    target = Rig("px4").one(local(1479, BODY, v=(1.0, 0.0, -0.5), yaw_rate=0.25))
+    same(target.velocity_ned_mps, (0.0, 1.0, -0.5))
+    same((target.yaw_rad, target.yaw_rate_radps), (NAN, 0.25))
+
+
 def test_px4_body_ned_counts_an_ignored_component_of_a_used_vector_as_zero():
     rig = Rig("px4")
     target = rig.one(local(POS | VY | ACC, BODY, v=(2.0, 9.0, 1.0)))
