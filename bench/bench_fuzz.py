@@ -109,7 +109,7 @@ def fly(timing: str, flood: dict | None, seed: int) -> dict:
 
     from firmware_sim.runtime.scheduler import Task
     from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
-    from slidequad_fc.commander import NavState
+    from slidequad_fc.modes import NavState
 
     context = multiprocessing.get_context("spawn")
     port = _free_port()

@@ -200,7 +200,6 @@ class Commander:
         mode = self._mode
         return mode.flyer.target if mode is self._offboard or isinstance(mode, Guided) else None
 
-    @property
     def accepts_targets(self) -> bool:
         """Whether an external target is taken now: always for PX4 (kept for Offboard), only in
         Guided for ArduCopter (its targets outside a guided mode are dropped)."""

@@ -48,6 +48,9 @@ _COMMON_GCS = {
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 2.0,
     NAMED_VALUES_ID: 1.0,
     CURRENT_MODE_ID: 0.5,  # the spec's nominal rate; also sent at every mode change
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.5,  # PX4's NORMAL link
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: 1.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 2.0,
 }
 
 _COMMON_API = {
@@ -69,6 +72,9 @@ _COMMON_API = {
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0,
     NAMED_VALUES_ID: 5.0,
     CURRENT_MODE_ID: 0.5,
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,  # PX4's ONBOARD link
+    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: 10.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
 }
 
 DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}
@@ -78,7 +84,8 @@ DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}
 # would flood it)
 DATA_STREAM_GROUPS = {
     mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
-                                              mavlink.MAVLINK_MSG_ID_MISSION_CURRENT),
+                                              mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+                                              mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT),
     mavlink.MAV_DATA_STREAM_POSITION: (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     mavlink.MAV_DATA_STREAM_EXTRA1: (mavlink.MAVLINK_MSG_ID_ATTITUDE,),

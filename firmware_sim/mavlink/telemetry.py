@@ -11,10 +11,12 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_sim.mavlink.setpoint_targets import attitude_target, position_target_global_int, position_target_local_ned
 from firmware_sim.mavlink.streams import NAMED_VALUES_ID
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import LandedState
 from slidequad_fc.messages import HealthComponent, VehicleState
+from slidequad_fc.setpoints import AttitudeTarget, PositionTarget
 
 UINT16_MAX = 0xFFFF
 # SYS_STATUS bits of each health component, as PX4 maps its health report (the arm encoders have none)
@@ -116,6 +118,9 @@ class TelemetryBuilder:
             mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
             mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self.actuator_output_status,
             NAMED_VALUES_ID: self.named_value,
+            mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
+            mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: self.position_target_global_int,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: self.attitude_target,
         }
 
     def build(self, msg_id: int, now_us: int):
@@ -309,3 +314,27 @@ class TelemetryBuilder:
         boot_ms = time_boot_ms(now_us)
         message = mavlink.MAVLink_named_value_float_message
         return [message(boot_ms, name, value) for name, value in zip(_NAMED_VALUE_IDS, values)]
+
+    # ------------------------------------------------------------------ what the vehicle flies
+    def _position_target(self) -> PositionTarget | None:
+        """The external target flown now, else the mode's own trajectory setpoint (PX4 reports its
+        position setpoint whatever the mode)."""
+        commander = self.firmware.commander
+        target = commander.target
+        if isinstance(target, PositionTarget) or not commander.armed:
+            return target if commander.armed else None
+        setpoint = self.firmware.bus.latest("trajectory_setpoint")
+        if setpoint is None or isinstance(target, AttitudeTarget):
+            return None
+        return PositionTarget(setpoint.timestamp_us, setpoint.position_ned_m, setpoint.velocity_ned_mps,
+                              setpoint.acceleration_ned_mps2, setpoint.yaw_rad)
+
+    def position_target_local_ned(self, now_us: int):
+        return position_target_local_ned(self._position_target(), now_us, self.profile)
+
+    def position_target_global_int(self, now_us: int):
+        return position_target_global_int(self._position_target(), self.projection, now_us, self.profile)
+
+    def attitude_target(self, now_us: int):
+        target = self.firmware.commander.target
+        return attitude_target(target if isinstance(target, AttitudeTarget) else None, now_us, self.profile)

@@ -38,6 +38,7 @@ from firmware_sim.mavlink.outbound import OutboundStreams
 from firmware_sim.mavlink.params import ParamServer
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import BROADCAST, statustext_messages
+from firmware_sim.mavlink.setpoint_targets import SetpointTargets
 from firmware_sim.mavlink.signing import Signing
 from firmware_sim.mavlink.standard_modes import AVAILABLE_MODES_ID, CURRENT_MODE_ID, StandardModes
 from firmware_sim.mavlink.telemetry import TelemetryBuilder
@@ -96,9 +97,13 @@ class MavlinkVehicle:
         self.ftp = FtpServer(self.component_metadata.files)
         self.telemetry = TelemetryBuilder(firmware, self.mission_server, profile, LocalProjection(origin))
         self.outbound = OutboundStreams(link, endpoint_kinds, self._build, self._clock_us)
+        positions = CommandPositions(origin, lambda: commander.home_geodetic)
+        self.setpoints = SetpointTargets(system_id, component_id, profile=profile, sink=commander,
+                                         estimate=lambda: firmware.bus.latest("vehicle_state"), positions=positions,
+                                         status_text=self.status_text)
         self.commands = CommandHandler(
             system_id, component_id, self._send, commander=commander, arm=firmware.arm, disarm=firmware.disarm,
-            profile=profile, positions=CommandPositions(origin, lambda: commander.home_geodetic),
+            profile=profile, positions=positions,
             streams_for=self.outbound.table, message_for_request=self._message_for_request,
             status_text=self.status_text, set_current_item=self.mission_server.set_current,
             standard_mode_state=self.standard_modes.standard_mode_state,
@@ -108,7 +113,7 @@ class MavlinkVehicle:
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)
         self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
         for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
-                                      (self.gcs_presence, True), (self.signing, False)):
+                                      (self.gcs_presence, True), (self.signing, False), (self.setpoints, False)):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation
