@@ -18,9 +18,10 @@ from __future__ import annotations
 
 from types import ModuleType
 
+from firmware_sim.mavlink import manual_control
 from firmware_sim.sim import battery, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
-                          land_detector, navigation, position_control)
+                          land_detector, manual_input, navigation, position_control, stick_shaping)
 from slidequad_fc.modes import offboard, rtl, takeoff
 from slidequad_fc.params import ParamDef, ParamStore
 
@@ -33,6 +34,7 @@ INDEX_ROWS = (
     (failsafe, 10),
     (plant, 3), (failure_detector, 3),
     (failsafe, 1), (offboard, 1),
+    (manual_input, 6), (stick_shaping, 28), (manual_control, 13),
 )
 
 
