@@ -24,9 +24,10 @@ PX4 (`ManualInputMonitor`; commander's ManualControl selector and rcAndDataLinkC
 
 ArduCopter (`RadioFailsafe`; Copter::read_radio, set_throttle_and_failsafe): with FS_THR_ENABLE
 (default 1) on, the radio fails when no new frame has arrived for RC_FS_TIMEOUT (1 s) once one
-was seen (ArduCopter also fails an armed vehicle that never had a radio; its SITL always has a
-simulated receiver, this vehicle has none, so a vehicle flown without sticks keeps flying), or when the throttle PWM is below FS_THR_VALUE (975) for 3 frames in a
-row; a good throttle counts back down and clears it. "Radio Failsafe" / "Radio Failsafe Cleared".
+was seen, or when the throttle PWM is below FS_THR_VALUE (975) for 3 frames in a row; a good
+throttle counts back down and clears it. ArduCopter also fails an armed vehicle that never had a
+radio; its SITL always has a simulated receiver, this vehicle has none, so a vehicle flown
+without sticks (GUIDED, AUTO over MAVLink) keeps flying. "Radio Failsafe" / "Radio Failsafe Cleared".
 """
 
 from __future__ import annotations

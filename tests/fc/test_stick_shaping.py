@@ -89,8 +89,9 @@ def test_stabilized_full_roll_is_tilt_max_about_x_and_the_diagonal_is_limited_to
     assert x == pytest.approx(-y) and x > 0.0                      # right roll, nose down
     w, x, y, z = stabilized(sticks(pitch=1.0), math.pi / 2, P).attitude_wxyz
     # about the yaw setpoint: q_yaw * q_tilt, the tilt nose down (negative about body y)
-    assert (w, x, y, z) == pytest.approx((math.cos(math.pi / 4) * math.cos(half), math.sin(math.pi / 4) * math.sin(half),
-                                          -math.cos(math.pi / 4) * math.sin(half), math.sin(math.pi / 4) * math.cos(half)))
+    c = math.cos(math.pi / 4)  # = sin(pi / 4)
+    assert (w, x, y, z) == pytest.approx((c * math.cos(half), c * math.sin(half), -c * math.sin(half),
+                                          c * math.cos(half)))
 
 
 def test_acro_full_stick_is_the_max_rates_and_thrust_the_throttle():
