@@ -18,7 +18,8 @@ PX4 (`ManualInputMonitor`; commander's ManualControl selector and rcAndDataLinkC
   lost. "Manual control lost" (critical) when a once-valid input times out, "Manual control
   regained after N.N s" (info) when it returns; nothing before the first valid sample.
 - Arming: "No manual control input" blocks only a mode that needs the sticks (PX4's mode
-  requirements: Position, Altitude, Stabilized, Acro, Manual); `arming_failure` says it.
+  requirements: Position, Altitude, Stabilized, Acro, Manual), which can then neither arm nor be
+  selected (PX4 clears their arming and can-run bits); `arming_failure` says it.
 - COM_RCL_EXCEPT (INT32 bitmask, default 0): where a loss is no failsafe: bit 0 Mission, bit 1
   the other auto modes (Hold, Takeoff, Land, Return...), bit 2 Offboard (`loss_excepted`).
 
@@ -228,6 +229,11 @@ class RadioFailsafe:
     def valid(self) -> bool:
         """ArduCopter's has_valid_input: no failsafe and no low-throttle count under way."""
         return not self.failsafe and self._counter == 0
+
+    @property
+    def present(self) -> bool:
+        """The pilot's sticks count: a frame was seen and the input is valid (as of `update`)."""
+        return self._last_frame_us is not None and self.valid
 
     def _set(self, failsafe: bool) -> None:
         self.failsafe = failsafe

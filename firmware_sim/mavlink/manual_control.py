@@ -1,7 +1,7 @@
 """The pilot's sticks on MAVLink: MANUAL_CONTROL (#69) and RC_CHANNELS_OVERRIDE (#70), read as the
 profile's autopilot reads them, handed to the flight code as `ManualInput`; and RC_CHANNELS (#65).
 
-PX4 (mavlink_receiver): MANUAL_CONTROL addressed to us (target 0 or our system id) is a joystick
+PX4 (mavlink_receiver; the generic profile reads as PX4): MANUAL_CONTROL addressed to us (target 0 or our system id) is a joystick
 sample of its MAVLink instance: x pitch (forward positive), y roll, r yaw over +-1000, z thrust
 0..1000 (QGroundControl's range, which PX4 maps onto its -1..1 throttle; here 0..1); buttons are
 not sticks. Values beyond the range are clamped, as PX4's stick consumers clamp them.

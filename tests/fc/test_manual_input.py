@@ -122,14 +122,18 @@ def test_params_change_at_run_time():
 def test_radio_failsafe_on_silence_after_rc_fs_timeout_and_cleared_by_the_next_good_frame():
     radio = RadioFailsafe(params())
     radio.update(5_000_000)
-    assert not radio.failsafe                      # never a frame: no radio to lose
+    assert not radio.failsafe and not radio.present  # never a frame: no radio to lose, no sticks
     radio.note_frame(5_000_000, 1500)
     radio.update(5_999_999)
-    assert not radio.failsafe
+    assert not radio.failsafe and radio.present
     radio.update(6_000_000)                        # RC_FS_TIMEOUT 1 s
-    assert radio.failsafe and [t.text for t in radio.pop_texts()] == [RADIO_FAILSAFE_TEXT]
+    assert radio.failsafe and not radio.present
+    assert [(t.severity, t.text) for t in radio.pop_texts()] == [(Severity.WARNING, RADIO_FAILSAFE_TEXT)]
     radio.note_frame(6_100_000, 1500)
     assert not radio.failsafe and [t.text for t in radio.pop_texts()] == [RADIO_FAILSAFE_CLEARED_TEXT]
+    radio.set_params(params(RC_FS_TIMEOUT=3.0))
+    radio.update(7_100_000)
+    assert not radio.failsafe
 
 
 def test_radio_failsafe_on_three_low_throttle_frames_below_fs_thr_value():
