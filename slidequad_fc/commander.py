@@ -67,6 +67,7 @@ from slidequad_fc.modes.base import ModeSetpoint
 from slidequad_fc.modes.guided import Guided
 from slidequad_fc.modes.hold import Brake, Hold, PilotHold
 from slidequad_fc.modes.land import Land
+from slidequad_fc.modes.manual import Altitude, Position, Stabilized
 from slidequad_fc.modes.mission import Mission
 from slidequad_fc.modes.offboard import Offboard
 from slidequad_fc.modes.targets import TargetFlyer
@@ -74,7 +75,8 @@ from slidequad_fc.modes.rtl import Rtl
 from slidequad_fc.modes.takeoff import Takeoff
 from slidequad_fc.navigation import MotionLimits, PathFollower, SpeedLimits, apply_speed_change
 from slidequad_fc.params import ParamDef
-from slidequad_fc.setpoints import AttitudeTarget, PositionTarget
+from slidequad_fc.manual_input import InputSource, ManualInputMonitor
+from slidequad_fc.setpoints import AttitudeTarget, ManualInput, PositionTarget
 
 PARAMS = (
     ParamDef("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "Disarm this long after landing (<= 0: never)"),
@@ -112,7 +114,9 @@ class Commander:
         self._offboard = Offboard(nav, TargetFlyer(params))
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
-            PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard)}
+            PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard,
+            Position(nav), Altitude(nav), Stabilized(nav))}
+        self._manual = ManualInputMonitor(params)
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
         self.set_params(params)
@@ -146,6 +150,7 @@ class Commander:
         self._executor.set_params(v)
         self._position_fs_eph_m = v["COM_POS_FS_EPH"]
         self._failsafe.set_params(v)
+        self._manual.set_params(v)
 
     # ------------------------------------------------------------------ state
     @property
@@ -360,6 +365,17 @@ class Commander:
         else:
             self._offboard.take(now_us, target, active=self._mode is self._offboard)
 
+    def manual_input(self, now_us: int, sample: ManualInput, source: InputSource) -> None:
+        """A pilot's sticks (MANUAL_CONTROL, RC): the monitor picks the source COM_RC_IN_MODE allows,
+        and the pilot modes fly the chosen one."""
+        if self._manual.note_input(now_us, source, sample):
+            self._note_sticks(now_us)
+
+    def _note_sticks(self, now_us: int) -> None:
+        nav = self._nav
+        nav.sticks_present = self._manual.present(now_us)
+        nav.sticks = self._manual.latest if nav.sticks_present else None
+
     def change_speed(self, now_us: int, speed_mps: float,
                      speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
         """DO_CHANGE_SPEED: ground/air speed sets the cruise, climb/descent the vertical speeds."""
@@ -454,6 +470,9 @@ class Commander:
 
     def check_failsafes(self, now_us: int) -> None:
         """One failsafe cycle: judge the conditions, fly the action selected (PX4's commander rate)."""
+        self._manual.update(now_us)
+        self._events.extend(self._manual.pop_texts())
+        self._note_sticks(now_us)
         mode = self._modes[self._user_mode] if self._imposed is not Action.NONE else self._mode
         home, estimate = self._nav.home, self._estimate
         altitude_m = math.nan if home is None or estimate is None \

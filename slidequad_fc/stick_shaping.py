@@ -63,7 +63,7 @@ PARAMS = (
     ParamDef("MPC_MAN_TILT_MAX", 35.0, 1.0, 90.0, "deg", "Tilt at full stick (Altitude, Stabilized)"),
     ParamDef("MPC_MAN_Y_MAX", 150.0, 0.0, 400.0, "deg/s", "Yaw rate at full stick"),
     ParamDef("MPC_MANTHR_MIN", 0.08, 0.0, 1.0, "", "Stabilized: thrust at zero throttle"),
-    ParamDef("MPC_THR_HOVER", 0.5, 0.1, 0.8, "", "Stabilized: thrust at mid throttle (MPC_THR_CURVE 0)"),
+    ParamDef("MPC_THR_HOVER", 0.25, 0.1, 0.8, "", "Stabilized: thrust at mid throttle (MPC_THR_CURVE 0); this airframe hovers at 0.25"),
     ParamDef("MPC_THR_MAX", 1.0, 0.0, 1.0, "", "Stabilized: thrust at full throttle"),
     ParamDef("MPC_THR_CURVE", 0.0, 0.0, 1.0, "enum", "Stabilized throttle: 0 mid stick is hover, 1 linear"),
     ParamDef("MC_ACRO_R_MAX", 720.0, 0.0, 1800.0, "deg/s", "Acro: roll rate at full stick"),

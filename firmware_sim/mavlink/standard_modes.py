@@ -48,7 +48,9 @@ STANDARD_MODE = {NavState.TAKEOFF: development.MAV_STANDARD_MODE_TAKEOFF,
                  NavState.MISSION: development.MAV_STANDARD_MODE_MISSION,
                  NavState.RTL: development.MAV_STANDARD_MODE_SAFE_RECOVERY,
                  NavState.LAND: development.MAV_STANDARD_MODE_LAND,
-                 NavState.POSHOLD: development.MAV_STANDARD_MODE_POSITION_HOLD}
+                 NavState.POSHOLD: development.MAV_STANDARD_MODE_POSITION_HOLD,
+                 NavState.POSCTL: development.MAV_STANDARD_MODE_POSITION_HOLD,
+                 NavState.ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD}
 NON_STANDARD = development.MAV_STANDARD_MODE_NON_STANDARD
 CURRENT_MODE_ID = development.MAVLINK_MSG_ID_CURRENT_MODE
 AVAILABLE_MODES_ID = development.MAVLINK_MSG_ID_AVAILABLE_MODES

@@ -8,6 +8,7 @@ from slidequad_fc.messages import AttitudeSetpoint, HomePosition, TrajectorySetp
 from slidequad_fc.mission_executor import MissionExecutor
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.navigation import PathFollower, SpeedLimits, Vector, within
+from slidequad_fc.setpoints import ManualInput
 
 ModeSetpoint = TrajectorySetpoint | AttitudeSetpoint
 
@@ -24,6 +25,8 @@ class Navigation:
         self.home: HomePosition | None = None
         self.landed = True
         self.state: VehicleState | None = None  # the estimate of the last position cycle
+        self.sticks: ManualInput | None = None  # the pilot's input in use (None: none, or lost)
+        self.sticks_present = False
         self.default_speeds = SpeedLimits.from_params(params)
         self._events = events
         self.set_params(params)

@@ -17,6 +17,9 @@ class NavState(IntEnum):
     POSHOLD = 6
     BRAKE = 7
     OFFBOARD = 8
+    POSCTL = 9
+    ALTCTL = 10
+    STABILIZED = 11
 
 
 REQUIRES_POSITION = "requires position"

@@ -72,9 +72,9 @@ def test_altctl_tilts_for_g_tan_tilt_max_in_the_heading_frame():
 
 def test_stabilized_thrust_curve_goes_through_min_hover_and_max():
     assert throttle_curve(sticks(throttle=0.0), P) == pytest.approx(0.08)
-    assert throttle_curve(sticks(throttle=0.5), P) == pytest.approx(0.5)
+    assert throttle_curve(sticks(throttle=0.5), P) == pytest.approx(0.25)  # this airframe's hover thrust
     assert throttle_curve(sticks(throttle=1.0), P) == pytest.approx(1.0)
-    assert throttle_curve(sticks(throttle=0.25), P) == pytest.approx(0.08 + 0.42 * 0.5)
+    assert throttle_curve(sticks(throttle=0.25), P) == pytest.approx(0.08 + 0.17 * 0.5)
     assert throttle_curve(sticks(throttle=0.5), params(MPC_THR_HOVER=0.3)) == pytest.approx(0.3)
     assert throttle_curve(sticks(throttle=0.5), params(MPC_THR_CURVE=1)) == pytest.approx(0.54)
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 
-from slidequad_fc import cascade, commander, failsafe, land_detector, navigation, position_control
+from slidequad_fc import (cascade, commander, failsafe, land_detector, manual_input, navigation, position_control,
+                          stick_shaping)
 from slidequad_fc.commander import Commander
 from slidequad_fc.modes import offboard, rtl, takeoff
 from slidequad_fc.events import Event, MissionItemReached
@@ -31,7 +32,7 @@ NAN = math.nan
 
 def params(**overrides) -> dict[str, float]:
     store = ParamStore(navigation.PARAMS + takeoff.PARAMS + rtl.PARAMS + offboard.PARAMS + commander.PARAMS
-                       + failsafe.PARAMS + cascade.PARAMS + land_detector.PARAMS
+                       + failsafe.PARAMS + cascade.PARAMS + manual_input.PARAMS + stick_shaping.PARAMS + land_detector.PARAMS
                        + position_control.PARAMS)
     for name, value in overrides.items():
         store.set(name, value)

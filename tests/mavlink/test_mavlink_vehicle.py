@@ -238,8 +238,8 @@ def test_set_mode_message_and_do_set_mode_show_in_the_next_heartbeat(gcs):
     replies = gcs.run(1.2)
     assert [a.result for a in acks(replies, mavlink.MAV_CMD_DO_SET_MODE)] == [mavlink.MAV_RESULT_ACCEPTED]
     assert of_type(replies, "HEARTBEAT")[-1].custom_mode == (3 << 24) | (4 << 16)
-    # a PX4 mode we do not have (POSCTL) is UNSUPPORTED; the heartbeat stays AUTO.LOITER
-    replies = gcs.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3, 0, seconds=1.2)
+    # a PX4 mode we do not have (MANUAL) is UNSUPPORTED; the heartbeat stays AUTO.LOITER
+    replies = gcs.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1, 0, seconds=1.2)
     assert acks(replies, mavlink.MAV_CMD_DO_SET_MODE)[0].result == mavlink.MAV_RESULT_UNSUPPORTED
     assert of_type(replies, "HEARTBEAT")[-1].custom_mode == (3 << 24) | (4 << 16)
 
