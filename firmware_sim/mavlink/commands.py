@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim.mavlink.command_position import GLOBAL_INT_FRAMES, RELATIVE_INT_FRAMES, CommandPositions
 from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.profiles import Profile
-from firmware_sim.mavlink.service import Send
+from firmware_sim.mavlink.service import BROADCAST, Send
 from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.modes import NO_MISSION, REQUIRES_POSITION, NavState
@@ -218,6 +218,15 @@ class CommandHandler:
         if profile.set_mode_ack_command is not None:
             self._send(mavlink.MAVLink_command_ack_message(profile.set_mode_ack_command, result, 0, 0,
                                                            msg.get_srcSystem(), msg.get_srcComponent()), target)
+        if follow_up is not None:
+            follow_up()
+
+    def select_custom_mode(self, now_us: int, custom_mode: int) -> None:
+        """A mode asked for by the pilot's mode switch (ArduPilot's FLTMODE channel): as SET_MODE,
+        with no ACK, the refusal's text to every peer."""
+        state = self._profile.requested_state(custom_mode)
+        _, follow_up = (self._unknown_mode(custom_mode, BROADCAST) if state is None
+                        else self._select(state, BROADCAST, now_us))
         if follow_up is not None:
             follow_up()
 

@@ -33,6 +33,7 @@ from firmware_sim.mavlink.ftp import FtpServer
 from firmware_sim.mavlink.gcs_presence import GcsPresence
 from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
 from firmware_sim.mavlink.link import Link, Peer
+from firmware_sim.mavlink.manual_control import ManualControlServer
 from firmware_sim.mavlink.mission import MissionServer
 from firmware_sim.mavlink.outbound import OutboundStreams
 from firmware_sim.mavlink.params import ParamServer
@@ -108,12 +109,17 @@ class MavlinkVehicle:
             status_text=self.status_text, set_current_item=self.mission_server.set_current,
             standard_mode_state=self.standard_modes.standard_mode_state,
             preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures)
+        self.manual_control = ManualControlServer(
+            system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,
+            status_text=self.status_text, on_radio_failsafe=lambda _failing: None)
+        self.telemetry.builders[mavlink.MAVLINK_MSG_ID_RC_CHANNELS] = self.manual_control.rc_channels
         self._event_messages = EventMessages(self.mission_server.current_message, self.telemetry.home_position)
         self._next_poll_us = 0  # wall time of the next poll of the sockets
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)
         self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
         for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
-                                      (self.gcs_presence, True), (self.signing, False), (self.setpoints, False)):
+                                      (self.gcs_presence, True), (self.signing, False), (self.setpoints, False),
+                                      (self.manual_control, False)):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation
@@ -137,6 +143,7 @@ class MavlinkVehicle:
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:
         self.gcs_presence.update(self._clock_us())
+        self.manual_control.update(now_us)
         busy = self.mission_server.transfer_in_progress or self.param_server.listing or self.link.backlogged
         if not busy and self._clock_us() < self._next_poll_us:
             return
@@ -216,6 +223,13 @@ class MavlinkVehicle:
         self.outbound.send_due(now_us)
         if self.link.impaired:  # delayed datagrams go out when due, traffic or not
             self.link.flush(self._clock_us())
+
+    # ------------------------------------------------------------------ the pilot's input
+    def manual_input(self, now_us: int, sample, source) -> None:
+        self.firmware.commander.manual_input(now_us, sample, source)
+
+    def select_mode(self, now_us: int, custom_mode: int) -> None:
+        self.commands.select_custom_mode(now_us, custom_mode)
 
     # ------------------------------------------------------------------ for the servers
     def _send(self, message, target: Peer | None) -> None:
