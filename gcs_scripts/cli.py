@@ -207,7 +207,7 @@ def _params_action(master, args, values: dict[str, float] | None) -> int:
     elif args.action == "set":
         try:
             held = param_client.set(master, args.name.upper(), args.value)
-        except param_client.ParamRefused as exc:
+        except (param_client.ParamRefused, ValueError) as exc:  # ValueError: not of the parameter's type
             print(f"slidequad-gcs: {exc}", file=sys.stderr)
             return 1
         print(f"{args.name.upper():16s} {held:.9g}")
@@ -221,7 +221,7 @@ def _params_action(master, args, values: dict[str, float] | None) -> int:
         for name, value in values.items():
             try:
                 param_client.set(master, name, value)
-            except (param_client.ParamRefused, mc.GcsError) as exc:
+            except (param_client.ParamRefused, mc.GcsError, ValueError) as exc:
                 refused.append(f"{name}: {exc}")
         print(f"loaded {len(values) - len(refused)} of {len(values)} parameters from {args.file}")
         for line in refused:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcs_scripts import mission_client as mc
+from gcs_scripts import param_client
 from gcs_scripts.plan_files import PlanItem
 from gcs_scripts.plan_geometry import item_ned_m
 from gcs_scripts.track_plots import cross_track_m
@@ -59,8 +60,11 @@ class MissionTracker:
 
     def __init__(self, master, sysid: int, items: list[PlanItem], origin: tuple[float, float, float],
                  home_alt_m: float, first_seq: int = 0, land_at_end: bool = True,
-                 changes: list[ParamChange] | None = None):
+                 changes: list[ParamChange] | None = None, param_types: dict[str, int] | None = None):
+        """`param_types`: the MAV_PARAM_TYPE the vehicle reports for each parameter a change sets
+        (read before the flight; REAL32 when missing), which its PARAM_SET must carry."""
         self.master, self.sysid, self.items, self.first_seq = master, sysid, items, first_seq
+        self.param_types = dict(param_types or {})
         self.planned = [item_ned_m(item, origin, home_alt_m) for item in items]
         self.positional = [i for i, p in enumerate(self.planned) if p is not None]
         if not self.positional:
@@ -162,9 +166,16 @@ class MissionTracker:
 
     def _apply(self, change: ParamChange) -> None:
         change.applied_s = self.mission_s
+        encoding = param_client.param_encoding(self.master, self.sysid)
         for name, value in change.params.items():
+            param_type = self.param_types.get(name, mavlink.MAV_PARAM_TYPE_REAL32)
+            try:
+                wire = param_client.encode_value(value, param_type, encoding)
+            except ValueError as error:
+                self.errors.append(f"vehicle {self.sysid}: cannot set {name}: {error}")
+                continue
             message = self.master.mav.param_set_encode(self.sysid, mc.AUTOPILOT_COMPONENT, name.encode(),
-                                                       float(value), mavlink.MAV_PARAM_TYPE_REAL32)
+                                                       wire, param_type)
             self._requests.append(_Request(message, lambda m, name=name: m.get_type() == "PARAM_VALUE"
                                            and m.param_id == name, change, name))
 
@@ -193,7 +204,8 @@ class MissionTracker:
         if answer.get_type() == "COMMAND_ACK" and answer.result != mavlink.MAV_RESULT_ACCEPTED:
             self.errors.append(f"vehicle {self.sysid}: land refused ({mc.result_name(answer.result)})")
         elif answer.get_type() == "PARAM_VALUE":
-            request.change.results[request.name] = answer.param_value
+            request.change.results[request.name] = param_client.decode_value(
+                answer.param_value, answer.param_type, param_client.param_encoding(self.master, self.sysid))
 
     # ---- results --------------------------------------------------------------------------------
     def trace(self) -> dict[str, np.ndarray]:

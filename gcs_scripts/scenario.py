@@ -203,20 +203,23 @@ def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots:
     report = {"scenario": scenario.name, "file": str(scenario.path), "vehicle": master.target_system,
               "passed": False, "checks": [], "error": None}
     restore: dict[str, float] = {}
+    types: dict[str, int] = {}  # MAV_PARAM_TYPE of each parameter the scenario sets
     tracker = None
     try:
         mc.wait_armable(master, timeout_s=60.0)
         origin, home = mc.local_origin(master), mc.home_position(master)
         plan = relocated(scenario.plan, home) if scenario.relocate else scenario.plan
         names = set(scenario.params) | {n for c in scenario.changes for n in c.params}
-        restore = {name: param_client.get(master, name).value for name in sorted(names)}
+        before = {name: param_client.get(master, name) for name in sorted(names)}
+        types = {name: param.type for name, param in before.items()}
+        restore = {name: param.value for name, param in before.items()}
         for name, value in scenario.params.items():
-            param_client.set(master, name, value)
+            param_client.set(master, name, value, param_type=types[name])
         mc.upload_plan(master, plan)
         first_seq = 1 if mc.item_zero_is_home(master) else 0
         mc.set_message_rates(master, TRACK_RATES_HZ)
         tracker = MissionTracker(master, master.target_system, list(plan.items), origin, home[2], first_seq,
-                                 scenario.land, scenario.changes)
+                                 scenario.land, scenario.changes, types)
         with tracking(master, [tracker]):
             arm_and_start(master, [tracker])
             try:
@@ -232,7 +235,7 @@ def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots:
     finally:
         for name, value in restore.items():
             try:
-                param_client.set(master, name, value)
+                param_client.set(master, name, value, param_type=types[name])
             except mc.GcsError as exc:
                 report.setdefault("warnings", []).append(f"could not restore {name}: {exc}")
     if plots and tracker is not None and tracker.samples:

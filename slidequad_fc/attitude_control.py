@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from slidequad_fc.frames import wrap_pi
 from slidequad_fc.messages import AttitudeSetpoint, ControlMode
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 from slidequad_fc.pid import Pid
 
 PARAMS = (
@@ -39,7 +39,7 @@ PARAMS = (
     ParamDef("ARM_Y_I", 2.0, 0.0, 500.0, "1/s^3", "Arm Y (roll) integral gain"),
     ParamDef("ARM_Y_D", 7.0, 0.0, 100.0, "1/s", "Arm Y (roll): rad/s^2 per rad/s of rate error"),
     ParamDef("ARM_I_MAX", 3.0, 0.0, 100.0, "rad/s^2", "Arm loop integral limit"),
-    ParamDef("SQ_CTRL_MODE", 2.0, 0.0, 2.0, "enum", "0 conventional, 1 arm_only, 2 combined"),
+    ParamDef("SQ_CTRL_MODE", 2, 0, 2, "enum", "0 conventional, 1 arm_only, 2 combined", kind=ParamKind.INT32),
 )
 
 

@@ -45,21 +45,24 @@ from enum import Enum, IntEnum
 from typing import NamedTuple
 
 from slidequad_fc.events import Severity, StatusText
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
-    ParamDef("NAV_DLL_ACT", 0.0, 0.0, 3.0, "", "GCS connection loss action: 0 off, 1 Hold, 2 Return, 3 Land"),
-    ParamDef("COM_DL_LOSS_T", 10.0, 5.0, 300.0, "s", "No GCS heartbeat this long: the GCS connection is lost"),
-    ParamDef("COM_LOW_BAT_ACT", 0.0, 0.0, 3.0, "",
-             "Battery action: 0 warn, 1 Return, 2 Land, 3 Return at critical and Land at emergency"),
+    ParamDef("NAV_DLL_ACT", 0, 0, 3, "", "GCS connection loss action: 0 off, 1 Hold, 2 Return, 3 Land",
+             kind=ParamKind.INT32),
+    ParamDef("COM_DL_LOSS_T", 10, 5, 300, "s", "No GCS heartbeat this long: the GCS connection is lost",
+             kind=ParamKind.INT32),
+    ParamDef("COM_LOW_BAT_ACT", 0, 0, 3, "",
+             "Battery action: 0 warn, 1 Return, 2 Land, 3 Return at critical and Land at emergency",
+             kind=ParamKind.INT32),
     ParamDef("BAT_LOW_THR", 0.15, 0.12, 0.5, "", "Low battery: remaining charge below this fraction"),
     ParamDef("BAT_CRIT_THR", 0.07, 0.05, 0.25, "", "Critical battery: remaining charge below this fraction"),
     ParamDef("BAT_EMERGEN_THR", 0.05, 0.03, 0.1, "", "Emergency battery: remaining charge below this fraction"),
     ParamDef("COM_FAIL_ACT_T", 5.0, 0.0, 25.0, "s", "Hold this long before a failsafe's Return or Land (0: act at once)"),
     ParamDef("COM_POS_FS_EPH", 5.0, -1.0, 400.0, "m",
              "Position estimate invalid past 2.5x this horizontal error, valid again below it (-1: off)"),
-    ParamDef("GF_ACTION", 2.0, 0.0, 5.0, "",
-             "Geofence action: 0 none, 1 warn, 2 Hold, 3 Return, 4 Terminate, 5 Land"),
+    ParamDef("GF_ACTION", 2, 0, 5, "",
+             "Geofence action: 0 none, 1 warn, 2 Hold, 3 Return, 4 Terminate, 5 Land", kind=ParamKind.INT32),
     ParamDef("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "Maximum altitude above home (0: no limit)"),
 )
 

@@ -12,8 +12,9 @@ Enabled. MAVProxy and MAVSDK do not read it, and lose nothing.
 
 The files are built once from the parameter table (they cannot change while the vehicle runs),
 as compact JSON in the schema QGC reads (PX4 generates the same for its parameters): version 1,
-"parameters": [{name, type "Float" (every parameter is REAL32 on the wire), shortDesc, units,
-default, min, max, values}]. The CRCs are zlib's CRC-32, PX4's too; QGC caches a file under it.
+"parameters": [{name, type, shortDesc, units, default, min, max, values}], the type "Float" or
+"Int32" as the parameter goes on the wire (REAL32, INT32; QGC's FactMetaData type names), an
+Int32's numbers as integers. The CRCs are zlib's CRC-32, PX4's too; QGC caches a file under it.
 COMPONENT_METADATA itself is not in pymavlink 2.4.50's dialects (extensions.py has it).
 """
 
@@ -25,7 +26,7 @@ from enum import IntEnum
 
 from firmware_sim.mavlink import extensions
 from slidequad_fc.messages import ControlMode
-from slidequad_fc.params import ParamDef, ParamStore
+from slidequad_fc.params import ParamDef, ParamKind, ParamStore
 
 MAVLINK_MSG_ID_COMPONENT_METADATA = extensions.ComponentMetadata.id
 COMP_METADATA_TYPE_PARAMETER = 1  # common.xml COMP_METADATA_TYPE
@@ -34,6 +35,7 @@ PARAMETERS_PATH = "metadata/parameters.json"
 # parameters whose values name a choice (unit "enum"), and the flight code's enum naming them
 ENUM_PARAMETERS: dict[str, type[IntEnum]] = {"SQ_CTRL_MODE": ControlMode}
 _NOT_UNITS = {"enum", "bool", ""}
+_TYPE_NAMES = {ParamKind.FLOAT: "Float", ParamKind.INT32: "Int32"}
 
 
 def _mftp(path: str) -> str:
@@ -41,8 +43,10 @@ def _mftp(path: str) -> str:
 
 
 def _parameter(definition: ParamDef) -> dict:
-    entry = {"name": definition.name, "type": "Float", "shortDesc": definition.description,
-             "default": definition.default, "min": definition.min_value, "max": definition.max_value}
+    number = int if definition.kind is ParamKind.INT32 else float
+    entry = {"name": definition.name, "type": _TYPE_NAMES[definition.kind], "shortDesc": definition.description,
+             "default": number(definition.default), "min": number(definition.min_value),
+             "max": number(definition.max_value)}
     if definition.unit not in _NOT_UNITS:
         entry["units"] = definition.unit
     if definition.unit == "bool":

@@ -8,14 +8,26 @@ the GCS's link, which runs on wall time. The requester's ids are read from the m
 services/parameter.md. QGC and MAVProxy re-send a PARAM_SET until the echoed PARAM_VALUE matches, and
 read `param_count`/`param_index` once per session, so both stay fixed for the store's life.
 
-Encoding. Every parameter is sent as MAV_PARAM_TYPE_REAL32, the one type that reads the same under
-PARAM_ENCODE_BYTEWISE (PX4) and PARAM_ENCODE_C_CAST (ArduPilot). `param_count` is the table's
-length and `param_index` the table order, both fixed for the life of the store (the protocol
-requires an invariant table). PARAM_SET's `param_type` is ignored and `param_value` is read as the
-number it is (ArduPilot does the same: the vehicle's own type decides); the echo is REAL32, so a
-GCS that guessed another type learns ours.
+Types and encoding. A parameter goes out with the type it is declared with (`ParamDef.kind`):
+MAV_PARAM_TYPE_REAL32 or MAV_PARAM_TYPE_INT32, the two types PX4 declares. How an INT32 sits in
+the float param_value follows the profile's AUTOPILOT_VERSION capability (`encoding`):
+- PARAM_ENCODE_BYTEWISE (px4, generic): the int32's four bytes in the float's place (PX4 copies
+  the memory; pymavlink, MAVSDK, MAVProxy and QGC decode by the type). A PARAM_SET is read the
+  same way, and only with the parameter's own type: any other param_type changes nothing and gets
+  no PARAM_VALUE (PX4's handler logs the mismatch and answers nothing); we add the STATUSTEXT
+  every refusal carries, but no PARAM_ERROR: pymavlink 2.4.50's common.xml has no TYPE_MISMATCH.
+- PARAM_ENCODE_C_CAST (ardupilot): the value cast to float, and PARAM_SET's param_type ignored,
+  its value cast back the way AP_Param::set_float does (nudged 0.01 away from zero, truncated
+  toward zero, clamped to int32), so 2.999999 is 3 and 2.5 is 2. ArduPilot reports
+  INT8/INT16/INT32 after its AP_Int8/16/32; ours are all INT32 (MAVProxy and QGC read every
+  C-cast integer type alike).
+The float32 in between carries every int32 bytewise except the signalling-NaN patterns, which
+pymavlink's float field quiets (-8388607..-4194305 and 2139095041..2143289343): no parameter's
+range may reach them (tests/mavlink/test_mavlink_params.py checks the table). `param_count` is the
+table's length and `param_index` the table order, both fixed for the life of the store (the
+protocol requires an invariant table).
 
-float32 on the wire, float64 in the store. A value off the wire is taken as the float64 the GCS
+float32 on the wire, float64 in the store (REAL32). A value off the wire is taken as the float64 the GCS
 meant (`value_from_wire`): the current value or a bound if it has the same float32 (so writing
 back what was read is no change, and writing the maximum is not refused because float32(pi) >
 pi), else the shortest decimal with that float32 (a user typing 0.1 gets 0.1, not 0.100000001).
@@ -31,11 +43,12 @@ MAVProxy connecting together both get complete lists.
 Decisions:
 - List and read answers go to the requester's link only (PX4 and ArduPilot answer on the
   requesting channel; the devguide's "broadcast" would multiply a 200-message list by the peers).
-- PARAM_SET, accepted or refused, is answered by a broadcast PARAM_VALUE with the value now held
-  (devguide "Write Parameters": broadcast, and "even if the write operation fails ... the
-  current/unchanged parameter value"; ArduPilot broadcasts too). GCSs retry until the echo matches.
-- Every refusal also gets PARAM_ERROR to the requester when pymavlink's dialect has the message
-  (common.xml: "for example failing to set a parameter because it does not exist"; the draft
+- PARAM_SET, accepted or refused (but for a bytewise type mismatch, above), is answered by a
+  broadcast PARAM_VALUE with the value now held (devguide "Write Parameters": broadcast, and
+  "even if the write operation fails ... the current/unchanged parameter value"; ArduPilot
+  broadcasts too). GCSs retry until the echo matches.
+- Every other refusal also gets PARAM_ERROR to the requester when pymavlink's dialect has the
+  message (common.xml: "for example failing to set a parameter because it does not exist"; the draft
   of mavlink-devguide PR #644: sent for any error, alongside PARAM_VALUE when the value is
   known), identifying the parameter the way the request did; and a STATUSTEXT with the reason
   for the user (PX4's "unknown param" practice; PARAM_ERROR carries no text). An unknown name
@@ -55,12 +68,15 @@ from typing import Callable, Hashable
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_messages
-from slidequad_fc.params import ParamError, ParamStore
+from slidequad_fc.params import INT32_MAX, INT32_MIN, ParamDef, ParamError, ParamKind, ParamStore
 
 PARAM_INTERVAL_US = 2_000
 PARAM_BURST = 10
 HAS_PARAM_ERROR = hasattr(mavlink, "MAVLink_param_error_message")  # new in common.xml (mavlink PR #2344)
-_REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+BYTEWISE = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+C_CAST = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+WIRE_TYPES = {ParamKind.FLOAT: mavlink.MAV_PARAM_TYPE_REAL32, ParamKind.INT32: mavlink.MAV_PARAM_TYPE_INT32}
+_C_CAST_NUDGE = 0.01  # AP_Param::set_float's rounding_addition
 _FLOAT32_DIGITS = 9  # enough significant digits to name any float32 exactly
 
 OnChange = Callable[[str, float], None]
@@ -77,16 +93,20 @@ class ParamServer(ProtocolServer):
     """PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET for one component (see the module notes)."""
 
     def __init__(self, store: ParamStore, system_id: int, component_id: int, send: Send, *,
-                 on_change: OnChange | None = None, interval_us: int = PARAM_INTERVAL_US,
-                 burst: int = PARAM_BURST):
+                 encoding: int = BYTEWISE, on_change: OnChange | None = None,
+                 interval_us: int = PARAM_INTERVAL_US, burst: int = PARAM_BURST):
+        if encoding not in (BYTEWISE, C_CAST):
+            raise ValueError(f"encoding {encoding!r} is neither PARAM_ENCODE_BYTEWISE nor PARAM_ENCODE_C_CAST")
         self.store = store
+        self.encoding = encoding
         self.system_id = system_id
         self.component_id = component_id
         self._send = send
         self._on_change = on_change
         self.interval_us = interval_us
         self.burst = burst
-        self._names = tuple(definition.name for definition in store)  # param_index -> name
+        self._definitions = tuple(store)  # param_index -> definition
+        self._names = tuple(definition.name for definition in self._definitions)
         self._streams: dict[Partner, _ListStream] = {}
 
     # --- entry points --------------------------------------------------------------------------
@@ -133,9 +153,16 @@ class ParamServer(ProtocolServer):
             self._refuse(partner, target, name, -1, mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST, f"Unknown parameter {name}")
             return
         index = self.store.index(name)
+        definition = self._definitions[index]
+        wire_type = WIRE_TYPES[definition.kind]
+        if self.encoding == BYTEWISE and msg.param_type != wire_type:
+            reason = f"{name}: PARAM_SET type {_type_name(msg.param_type)}, not {_type_name(wire_type)}"
+            for message in statustext_messages(mavlink.MAV_SEVERITY_WARNING, reason):  # one: <= 50 chars
+                self._send(message, target)
+            return
         generation = self.store.generation
         try:
-            value = self.store.set(name, value_from_wire(msg.param_value, self.store, name))
+            value = self.store.set(name, self._value_from_set(msg.param_value, definition))
         except ParamError as refusal:
             self._send(self._value_message(index), BROADCAST)  # the unchanged value
             self._refuse(partner, target, name, -1, mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE, str(refusal))
@@ -144,12 +171,23 @@ class ParamServer(ProtocolServer):
         if self._on_change is not None and self.store.generation != generation:
             self._on_change(name, value)
 
+    def _value_from_set(self, wire: float, definition: ParamDef) -> float:
+        """The number a PARAM_SET's param_value (of the parameter's type) stands for."""
+        if definition.kind is ParamKind.FLOAT:
+            return value_from_wire(wire, self.store, definition.name)
+        if self.encoding == BYTEWISE:
+            return float(int32_from_float_bytes(wire))
+        return c_cast_to_int32(wire)
+
     # --- sending -------------------------------------------------------------------------------
 
     def _value_message(self, index: int) -> mavlink.MAVLink_param_value_message:
-        name = self._names[index]
-        return mavlink.MAVLink_param_value_message(name.encode("ascii"), self.store.get(name), _REAL32,
-                                                   len(self._names), index)
+        definition = self._definitions[index]
+        value = self.store.get(definition.name)
+        if definition.kind is ParamKind.INT32 and self.encoding == BYTEWISE:
+            value = int32_as_float_bytes(int(value))
+        return mavlink.MAVLink_param_value_message(definition.name.encode("ascii"), value,
+                                                   WIRE_TYPES[definition.kind], len(self._names), index)
 
     def _refuse(self, partner: Partner, target, name: str, index: int, error: int, reason: str) -> None:
         """Tell the requester a request failed: PARAM_ERROR for its software, STATUSTEXT for its user."""
@@ -188,6 +226,30 @@ def value_from_wire(value: float, store: ParamStore, name: str) -> float:
         if _float32_bits(candidate) == wire:
             return candidate
     return value
+
+
+def int32_as_float_bytes(value: int) -> float:
+    """PARAM_ENCODE_BYTEWISE: the float whose four bytes are the int32 `value` (often a NaN)."""
+    return struct.unpack("<f", struct.pack("<i", value))[0]
+
+
+def int32_from_float_bytes(value: float) -> int:
+    """PARAM_ENCODE_BYTEWISE: the int32 whose four bytes a received param_value holds."""
+    return struct.unpack("<i", struct.pack("<f", value))[0]
+
+
+def c_cast_to_int32(value: float) -> float:
+    """PARAM_ENCODE_C_CAST: the whole number ArduPilot makes of `value` (module notes); non-finite
+    values pass through for the store to refuse (ArduPilot ignores them)."""
+    if not math.isfinite(value):
+        return value
+    nudged = value + (_C_CAST_NUDGE if value >= 0 else -_C_CAST_NUDGE)
+    return float(math.trunc(min(max(nudged, INT32_MIN), INT32_MAX)))
+
+
+def _type_name(param_type: int) -> str:
+    entry = mavlink.enums["MAV_PARAM_TYPE"].get(param_type)
+    return entry.name.removeprefix("MAV_PARAM_TYPE_") if entry is not None else str(param_type)
 
 
 def _float32_bits(value: float) -> bytes | None:

@@ -90,7 +90,7 @@ class MavlinkVehicle:
                                             download_during_upload=profile.mission_download_during_upload,
                                             mission_status=commander.mission_status)
         self.param_server = ParamServer(firmware.store, system_id, component_id, self._send,
-                                        on_change=on_params_changed)
+                                        encoding=profile.param_encoding_capability, on_change=on_params_changed)
         self.standard_modes = StandardModes(profile, lambda: commander.nav_state)
         self.component_metadata = ComponentMetadata(firmware.store, FIRMWARE_VERSION)
         self.ftp = FtpServer(self.component_metadata.files)

@@ -20,6 +20,9 @@ old one with os.replace, so a crash or a failed write leaves the previous file i
 half of one. A save rewrites every section; the sections not being saved are copied from the file
 as they are (dropped if the file is unreadable, since they could not be restored anyway).
 
+An INT32 parameter's value is written as a JSON integer (it is a whole number); reading, any
+number is offered to the store, which refuses a fraction for it.
+
 Float convention: JSON has no NaN or infinity, and mission params use NaN ("use the default")
 whose sign and payload travel on the wire and enter the plan id. A finite float is a JSON number
 (Python writes the shortest repr that reads back to the same double, -0.0 included); a
@@ -38,7 +41,7 @@ from pathlib import Path
 
 from slidequad_fc.mission_items import MissionItem, MissionStore, check_item
 from slidequad_fc.mission_protocol import MissionType
-from slidequad_fc.params import ParamError, ParamStore
+from slidequad_fc.params import ParamDef, ParamError, ParamKind, ParamStore
 
 FILE_NAME = "slidequad-state.json"
 FORMAT_NAME = "slidequad-state"
@@ -105,7 +108,7 @@ class VehicleStateFile:
 
     def save_params(self, store: ParamStore) -> None:
         """Keep every value that differs from its default (raises OSError if the file cannot be written)."""
-        params = {d.name: _encode_float(store.get(d.name)) for d in store if store.get(d.name) != d.default}
+        params = {d.name: _encode_param(store.get(d.name), d) for d in store if store.get(d.name) != d.default}
         self._write(params=params)
 
     def save_mission(self, missions: MissionStore) -> None:
@@ -269,6 +272,10 @@ def _checked_float32(value: float, name: str) -> float:
 
 
 # --- the float convention (module notes) ---------------------------------------------------------
+
+def _encode_param(value: float, definition: ParamDef) -> int | float | str:
+    return int(value) if definition.kind is ParamKind.INT32 else _encode_float(value)
+
 
 def _encode_float(value: float) -> float | str:
     if math.isfinite(value):

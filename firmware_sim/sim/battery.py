@@ -11,10 +11,10 @@ from __future__ import annotations
 import bisect
 
 from slidequad_fc.messages import BatteryState
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
-    ParamDef("SIM_BAT_CELLS", 4.0, 1.0, 14.0, "cells", "LiPo cells in series"),
+    ParamDef("SIM_BAT_CELLS", 4, 1, 14, "cells", "LiPo cells in series", kind=ParamKind.INT32),
     ParamDef("SIM_BAT_CAP_MAH", 5000.0, 100.0, 100000.0, "mAh", "Pack capacity"),
     ParamDef("SIM_BAT_R_OHM", 0.02, 0.0, 1.0, "ohm", "Pack internal resistance"),
     ParamDef("SIM_BAT_EFF", 0.7, 0.1, 1.0, "", "Motor and ESC efficiency, shaft power / battery power"),

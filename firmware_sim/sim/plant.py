@@ -48,7 +48,7 @@ from slidequad_fc.airframe import Airframe, Carrier, QuadraticMassModel
 from slidequad_fc.backends import BACKENDS, load_kernel
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_body_to_ned
 from slidequad_fc.messages import ArmState, VehicleState
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
     ParamDef("SIM_KF", 2.2e-4, 1e-6, 1e-2, "N/(rad/s)^2", "Rotor thrust coefficient: F = k_f w^2"),
@@ -60,9 +60,11 @@ PARAMS = (
     ParamDef("SIM_ARM_ZETA", 0.7, 0.05, 2.0, "", "Arm servo damping ratio"),
     ParamDef("SIM_ARM_STROKE", 0.06, 0.0, 0.2, "m", "Arm travel either side of centre (prop clearance)"),
     ParamDef("SIM_ARM_VMAX", 0.5, 0.01, 5.0, "m/s", "Arm servo slew-rate limit"),
-    ParamDef("SIM_MOVING_MASS", 0.0, 0.0, 1.0, "bool", "1: add -J'w and the sliding-mass momentum terms"),
-    ParamDef("SIM_ARM_STUCK", 0.0, 0.0, 3.0, "enum", "Arm servo stuck where it is: 0 none, 1 arm X, 2 arm Y, 3 both"),
-    ParamDef("SIM_MOT_FAIL", 0.0, 0.0, 4.0, "enum", "Rotor that loses thrust: 0 none, 1-4"),
+    ParamDef("SIM_MOVING_MASS", 0, 0, 1, "bool", "1: add -J'w and the sliding-mass momentum terms",
+             kind=ParamKind.INT32),
+    ParamDef("SIM_ARM_STUCK", 0, 0, 3, "enum", "Arm servo stuck where it is: 0 none, 1 arm X, 2 arm Y, 3 both",
+             kind=ParamKind.INT32),
+    ParamDef("SIM_MOT_FAIL", 0, 0, 4, "enum", "Rotor that loses thrust: 0 none, 1-4", kind=ParamKind.INT32),
     ParamDef("SIM_MOT_LOSS", 0.0, 0.0, 1.0, "", "Fraction of that rotor's thrust and drag torque lost"),
 )
 

@@ -43,7 +43,7 @@ from slidequad_fc.atmosphere import pressure_from_altitude_pa, temperature_at_al
 from slidequad_fc.frames import rotate_ned_to_body
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.messages import ArmState, SensorBaro, SensorGps, SensorImu, SensorMag, VehicleState
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
     ParamDef("SIM_GYRO_NOISE", 0.003, 0.0, 1.0, "rad/s", "Gyro white noise, 1-sigma per sample"),
@@ -60,12 +60,12 @@ PARAMS = (
     ParamDef("SIM_MAG_NOISE", 0.003, 0.0, 1.0, "gauss", "Magnetometer noise, 1-sigma per axis"),
     ParamDef("SIM_ENC_NOISE", 2e-4, 0.0, 0.01, "m", "Arm encoder displacement noise, 1-sigma"),
     ParamDef("SIM_ENC_V_NOISE", 2e-3, 0.0, 1.0, "m/s", "Arm encoder velocity noise, 1-sigma"),
-    ParamDef("SIM_GYRO_FAIL", 0.0, 0.0, 1.0, "bool", "1: the gyro delivers no data"),
-    ParamDef("SIM_ACC_FAIL", 0.0, 0.0, 1.0, "bool", "1: the accelerometer delivers no data"),
-    ParamDef("SIM_GPS_FAIL", 0.0, 0.0, 1.0, "bool", "1: the GPS receiver reports no fix"),
-    ParamDef("SIM_BARO_FAIL", 0.0, 0.0, 1.0, "bool", "1: the barometer delivers no data"),
-    ParamDef("SIM_MAG_FAIL", 0.0, 0.0, 1.0, "bool", "1: the magnetometer delivers no data"),
-    ParamDef("SIM_ENC_FAIL", 0.0, 0.0, 1.0, "bool", "1: the arm encoders deliver no data"),
+    ParamDef("SIM_GYRO_FAIL", 0, 0, 1, "bool", "1: the gyro delivers no data", kind=ParamKind.INT32),
+    ParamDef("SIM_ACC_FAIL", 0, 0, 1, "bool", "1: the accelerometer delivers no data", kind=ParamKind.INT32),
+    ParamDef("SIM_GPS_FAIL", 0, 0, 1, "bool", "1: the GPS receiver reports no fix", kind=ParamKind.INT32),
+    ParamDef("SIM_BARO_FAIL", 0, 0, 1, "bool", "1: the barometer delivers no data", kind=ParamKind.INT32),
+    ParamDef("SIM_MAG_FAIL", 0, 0, 1, "bool", "1: the magnetometer delivers no data", kind=ParamKind.INT32),
+    ParamDef("SIM_ENC_FAIL", 0, 0, 1, "bool", "1: the arm encoders deliver no data", kind=ParamKind.INT32),
     ParamDef("SIM_GPS_GLITCH_N", 0.0, -1000.0, 1000.0, "m", "GPS position error north (a glitch)"),
     ParamDef("SIM_GPS_GLITCH_E", 0.0, -1000.0, 1000.0, "m", "GPS position error east (a glitch)"),
     ParamDef("SIM_BARO_GLITCH", 0.0, -1000.0, 1000.0, "m", "Baro altitude error (a drift)"),

@@ -12,10 +12,11 @@ import random
 from dataclasses import replace
 
 from slidequad_fc.messages import VehicleState
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
-    ParamDef("SIM_TRUTH_EST", 0.0, 0.0, 1.0, "bool", "1: the controller flies on ground truth, not the EKF"),
+    ParamDef("SIM_TRUTH_EST", 0, 0, 1, "bool", "1: the controller flies on ground truth, not the EKF",
+             kind=ParamKind.INT32),
     ParamDef("SIM_TRUTH_NOISE", 0.0, 0.0, 20.0, "deg", "Uniform roll/pitch noise on truth (paper: 2)"),
 )
 

@@ -15,15 +15,16 @@ from fake_gcs import FakeGcs
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink import params as mavlink_params
-from firmware_sim.mavlink.params import (BROADCAST, PARAM_BURST, PARAM_INTERVAL_US, ParamServer, param_name,
+from firmware_sim.mavlink.params import (BROADCAST, BYTEWISE, C_CAST, PARAM_BURST, PARAM_INTERVAL_US, ParamServer,
+                                         c_cast_to_int32, int32_as_float_bytes, int32_from_float_bytes, param_name,
                                          value_from_wire)
 from firmware_sim.emulator_params import default_store
-from slidequad_fc.params import ParamDef, ParamStore
+from slidequad_fc.params import INT32_MAX, INT32_MIN, ParamDef, ParamKind, ParamStore
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
 GCS_SYSID, GCS_COMPID = 255, mavlink.MAV_COMP_ID_MISSIONPLANNER
 TICK_US = 10_000  # update at 100 Hz here (the vehicle calls it on every receive tick, 250 Hz)
-REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+REAL32, INT32 = mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
 NAN, INF = float("nan"), float("inf")
 LONG_NAME = "SIXTEEN_CHARS_XY"  # exactly 16: sent without a NUL
 
@@ -33,7 +34,14 @@ SMALL_TABLE = (
     ParamDef("ANGLE_LIM", 1.0, -math.pi, math.pi, "rad", "bounds of pi"),
     ParamDef(LONG_NAME, 3.0, 0.0, 10.0, "", "a name of the maximum length"),
     ParamDef("TRIM", 0.123456789, 0.0, 1.0, "", "a default with more digits than float32 holds"),
+    ParamDef("MODE", 1, 0, 3, "enum", "an integer choice", kind=ParamKind.INT32),
+    ParamDef("OFFSET", 0, INT32_MIN, INT32_MAX, "", "an integer of the whole int32 range", kind=ParamKind.INT32),
 )
+# int32s whose bytes are unusual floats: -1 and INT32_MAX are NaNs, INT32_MIN is -0.0, 0x7F800000
+# infinity, 2**24 + 1 has no float32 (a C-cast cannot carry it, bytewise can)
+EDGE_INTS = (-1, INT32_MIN, INT32_MAX, 0x7F800000, -2, 2**24 + 1, 3)
+# what pymavlink's float field cannot carry bytewise: the signalling-NaN patterns, quieted on decoding
+SNAN_BANDS = ((-8388607, -4194305), (2139095041, 2143289343))
 
 
 def f32(value: float) -> bytes:
@@ -92,12 +100,21 @@ def only(messages: list, type_name: str):
     return matching[0]
 
 
-def assert_value(msg, store: ParamStore, name: str) -> None:
-    """A PARAM_VALUE that reports `name` exactly as the store holds it, as REAL32, with table index/count."""
+def assert_value(msg, store: ParamStore, name: str, encoding: int = BYTEWISE) -> None:
+    """A PARAM_VALUE that reports `name` exactly as the store holds it, with its declared type (an
+    INT32 in `encoding`), table index and count."""
     assert msg.get_type() == "PARAM_VALUE"
     assert msg.param_id == name
-    assert f32(msg.param_value) == f32(store.get(name))
-    assert (msg.param_type, msg.param_count, msg.param_index) == (REAL32, len(store), store.index(name))
+    if store.definition(name).kind is ParamKind.INT32:
+        assert msg.param_type == INT32
+        if encoding == BYTEWISE:
+            assert int32_from_float_bytes(msg.param_value) == store.get(name)
+        else:
+            assert msg.param_value == store.get(name)
+    else:
+        assert msg.param_type == REAL32
+        assert f32(msg.param_value) == f32(store.get(name))
+    assert (msg.param_count, msg.param_index) == (len(store), store.index(name))
 
 
 def run_until_quiet(bench: Bench, ticks: int = 500) -> None:
@@ -107,9 +124,10 @@ def run_until_quiet(bench: Bench, ticks: int = 500) -> None:
 
 # --- read all ------------------------------------------------------------------------------------
 
-def test_request_list_streams_every_parameter_once_in_table_order_as_real32():
-    # GIVEN the emulator's full parameter table
-    bench = Bench(default_store())
+@pytest.mark.parametrize("encoding", [BYTEWISE, C_CAST])
+def test_request_list_streams_every_parameter_once_in_table_order_with_its_type(encoding):
+    # GIVEN the emulator's full parameter table, on a PX4-like (bytewise) or ArduPilot-like (C-cast) vehicle
+    bench = Bench(default_store(), encoding=encoding)
     gcs = bench.gcs()
     # WHEN a GCS requests the list (QGC addresses MAV_COMP_ID_ALL) and the loop runs
     gcs.request_list()
@@ -120,7 +138,12 @@ def test_request_list_streams_every_parameter_once_in_table_order_as_real32():
     assert [v.param_index for v in values] == list(range(len(names)))
     assert {v.param_count for v in values} == {len(names)}
     for msg in values:
-        assert_value(msg, bench.store, names[msg.param_index])
+        assert_value(msg, bench.store, names[msg.param_index], encoding)
+    # AND the integers are the ones PX4 declares INT32 (and our own enums and switches)
+    integers = {v.param_id for v in values if v.param_type == INT32}
+    assert {"NAV_DLL_ACT", "COM_LOW_BAT_ACT", "GF_ACTION", "SQ_CTRL_MODE", "SIM_GPS_FAIL"} <= integers
+    assert {"COM_DISARM_LAND", "MPC_XY_P", "BAT_LOW_THR"}.isdisjoint(integers)
+    assert len(integers) == sum(d.kind is ParamKind.INT32 for d in bench.store)
 
 
 def test_list_is_sent_to_the_requester_only():
@@ -343,13 +366,109 @@ def test_set_of_an_unknown_name_changes_nothing_and_says_it_does_not_exist():
     assert only(answer, "PARAM_ERROR").error == mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST
 
 
-def test_set_with_an_integer_type_reads_the_number_and_echoes_real32():
-    # GIVEN a script that sends the value C-cast as INT32 (ArduPilot convention)
-    bench = Bench()
-    answer = bench.gcs().set(LONG_NAME, 7.0, mavlink.MAV_PARAM_TYPE_INT32)
-    # THEN the number is taken as is and the echo tells the GCS our type
+# --- types ---------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("value", EDGE_INTS)
+def test_bytewise_int32_round_trips_exactly_in_the_float_field(value):
+    # GIVEN a PX4-like vehicle (PARAM_ENCODE_BYTEWISE)
+    bench = Bench(encoding=BYTEWISE)
+    gcs = bench.gcs()
+    # WHEN a GCS sets the integer parameter with the int32's bytes in param_value, typed INT32
+    answer = gcs.set("OFFSET", int32_as_float_bytes(value), INT32)
+    # THEN the store holds exactly that integer, and the echo carries it the same way
+    assert bench.store.get("OFFSET") == value
     echo = only(answer, "PARAM_VALUE")
-    assert bench.store.get(LONG_NAME) == 7.0 and echo.param_type == REAL32 and echo.param_value == 7.0
+    assert echo.param_type == INT32 and int32_from_float_bytes(echo.param_value) == value
+    # AND a read by name reports it again
+    assert int32_from_float_bytes(only(gcs.read("OFFSET"), "PARAM_VALUE").param_value) == value
+
+
+def test_bytewise_int32_out_of_range_is_refused_with_the_old_value_echoed():
+    bench = Bench(encoding=BYTEWISE)
+    gcs = bench.gcs()
+    answer = gcs.set("MODE", int32_as_float_bytes(-1), INT32)
+    assert bench.store.get("MODE") == 1 and bench.changes == []
+    assert int32_from_float_bytes(only(answer, "PARAM_VALUE").param_value) == 1
+    assert only(answer, "PARAM_ERROR").error == mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+    assert "MODE" in only(answer, "STATUSTEXT").text
+
+
+@pytest.mark.parametrize("name, wire, param_type", [
+    ("MODE", 2.0, REAL32),                             # MAVSDK's set_param_float on an integer
+    ("MODE", int32_as_float_bytes(2), mavlink.MAV_PARAM_TYPE_INT16),
+    ("GAIN_P", int32_as_float_bytes(0), INT32),        # set_param_int on a float
+    ("GAIN_P", 0.5, 200),                              # no MAV_PARAM_TYPE at all
+])
+def test_bytewise_set_of_another_type_changes_nothing_and_gets_no_param_value(name, wire, param_type):
+    # GIVEN a PX4-like vehicle and two GCSs
+    bench = Bench(encoding=BYTEWISE)
+    setter, watcher = bench.gcs("gcs-a"), bench.gcs("gcs-b", system_id=254)
+    before, generation = bench.store.values(), bench.store.generation
+    # WHEN a PARAM_SET's param_type is not the parameter's
+    answer = setter.set(name, wire, param_type)
+    # THEN nothing changes and, as PX4, no PARAM_VALUE (nor PARAM_ERROR: the dialect has no type mismatch)
+    assert bench.store.values() == before and bench.store.generation == generation and bench.changes == []
+    assert [m.get_type() for m in answer] == ["STATUSTEXT"]
+    declared = "INT32" if name == "MODE" else "REAL32"
+    assert answer[0].text.startswith(f"{name}: PARAM_SET type ") and answer[0].text.endswith(f", not {declared}")
+    assert watcher.take() == []
+
+
+@pytest.mark.parametrize("param_type", [REAL32, INT32, mavlink.MAV_PARAM_TYPE_INT8])
+@pytest.mark.parametrize("wire, held", [(2.0, 2), (2.999, 3), (2.5, 2), (0.995, 1), (0.98, 0)])
+def test_c_cast_reads_any_type_as_a_number_and_truncates_as_ardupilot(param_type, wire, held):
+    # GIVEN an ArduPilot-like vehicle (PARAM_ENCODE_C_CAST): AP_Param::set_float adds 0.01 and truncates
+    bench = Bench(encoding=C_CAST)
+    # WHEN a GCS sets the integer parameter, whatever type it names
+    answer = bench.gcs().set("MODE", wire, param_type)
+    # THEN the store holds ArduPilot's integer, echoed as INT32 cast to float
+    assert bench.store.get("MODE") == held
+    echo = only(answer, "PARAM_VALUE")
+    assert (echo.param_type, echo.param_value) == (INT32, held)
+
+
+@pytest.mark.parametrize("wire", [-1.5, 3.995, NAN, INF])
+def test_c_cast_out_of_range_or_not_finite_is_refused_with_the_old_value_echoed(wire):
+    bench = Bench(encoding=C_CAST)
+    answer = bench.gcs().set("MODE", wire, INT32)
+    assert bench.store.get("MODE") == 1 and bench.changes == []
+    echo = only(answer, "PARAM_VALUE")
+    assert (echo.param_type, echo.param_value) == (INT32, 1.0)
+    assert only(answer, "PARAM_ERROR").error == mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+
+
+def test_c_cast_floats_are_read_as_the_number_whatever_the_type_named():
+    # GIVEN an ArduPilot-like vehicle: MAVProxy without a type sends REAL32, a script may name INT32
+    bench = Bench(encoding=C_CAST)
+    gcs = bench.gcs()
+    gcs.set("GAIN_P", 0.35, INT32)
+    assert bench.store.get("GAIN_P") == 0.35
+    assert_value(only(gcs.read("GAIN_P"), "PARAM_VALUE"), bench.store, "GAIN_P", C_CAST)
+
+
+@pytest.mark.parametrize("wire, whole", [(-1.5, -1.0), (-2.995, -3.0), (1e12, float(INT32_MAX)),
+                                         (-1e12, float(INT32_MIN)), (0.0, 0.0)])
+def test_c_cast_to_int32_nudges_away_from_zero_truncates_and_clamps(wire, whole):
+    assert c_cast_to_int32(wire) == whole
+
+
+def test_every_integer_parameter_of_the_emulator_fits_the_bytewise_float_field():
+    # GIVEN the integers pymavlink cannot carry bytewise (their floats are signalling NaNs, quieted)
+    for low, high in SNAN_BANDS:
+        assert int32_from_float_bytes(int32_as_float_bytes(low)) != low
+        assert int32_from_float_bytes(int32_as_float_bytes(high)) != high
+        assert int32_from_float_bytes(int32_as_float_bytes(low - 1)) == low - 1
+        assert int32_from_float_bytes(int32_as_float_bytes(high + 1)) == high + 1
+    # THEN no integer parameter's range reaches them
+    for definition in default_store():
+        if definition.kind is ParamKind.INT32:
+            assert all(definition.max_value < low or definition.min_value > high for low, high in SNAN_BANDS), \
+                definition.name
+
+
+def test_an_encoding_that_is_not_a_parameter_encoding_is_refused():
+    with pytest.raises(ValueError, match="neither"):
+        Bench(encoding=mavlink.MAV_PROTOCOL_CAPABILITY_FTP)
 
 
 # --- addressing ----------------------------------------------------------------------------------
