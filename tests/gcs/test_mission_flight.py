@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import struct
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -16,12 +18,14 @@ ORIGIN = (47.397742, 8.545594, 488.0)
 
 
 class FakeMaster:
-    """What the tracker uses of a pymavlink connection: an encoder and `send`."""
+    """What the tracker uses of a pymavlink connection: an encoder, `send`, and the autopilot type
+    its HEARTBEATs told (`sysid_state`)."""
 
-    def __init__(self):
+    def __init__(self, autopilot: int = mavlink.MAV_AUTOPILOT_PX4):
         self.mav = mavlink.MAVLink(None, 255, 190)
         self.sent = []
         self.mav.send = self.sent.append
+        self.sysid_state = {1: SimpleNamespace(mav_autopilot=autopilot)}
 
 
 def from_vehicle(message, sysid: int = 1, compid: int = 1):
@@ -45,9 +49,10 @@ def waypoints(*points_ned):
             for p in points_ned]
 
 
-def started_tracker(items, first_seq=0, land=True, changes=None, boot_ms=10_000):
-    master = FakeMaster()
-    tracker = MissionTracker(master, 1, items, ORIGIN, ORIGIN[2], first_seq, land, changes)
+def started_tracker(items, first_seq=0, land=True, changes=None, boot_ms=10_000, param_types=None,
+                    autopilot=mavlink.MAV_AUTOPILOT_PX4):
+    master = FakeMaster(autopilot)
+    tracker = MissionTracker(master, 1, items, ORIGIN, ORIGIN[2], first_seq, land, changes, param_types)
     tracker.handle(local(boot_ms, 0.0, 0.0, 0.0))  # before the start: time only
     tracker.mark_started()
     return master, tracker
@@ -114,6 +119,40 @@ def test_an_in_flight_change_is_sent_when_its_item_becomes_current_and_the_held_
     assert change.results == {"SQ_CTRL_MODE": 1.0}
     assert tracker.report()["param_changes"] == [{"at_s": 3.0, "set": {"SQ_CTRL_MODE": 1.0},
                                                   "holds": {"SQ_CTRL_MODE": 1.0}}]
+
+
+INT32 = mavlink.MAV_PARAM_TYPE_INT32
+
+
+def int32_bytes(value: int) -> float:
+    return struct.unpack("<f", struct.pack("<i", value))[0]
+
+
+@pytest.mark.parametrize("autopilot, wire", [(mavlink.MAV_AUTOPILOT_PX4, int32_bytes(1)),
+                                             (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 1.0)])
+def test_an_in_flight_change_of_an_integer_carries_its_type_in_the_autopilots_encoding(autopilot, wire):
+    # GIVEN SQ_CTRL_MODE read as INT32 before the flight, on a PX4 (bytewise) or ArduPilot (C-cast) vehicle
+    change = ParamChange({"SQ_CTRL_MODE": 1.0}, after_s=0.0)
+    master, tracker = started_tracker(waypoints((0.0, 0.0, -1.0)), changes=[change],
+                                      param_types={"SQ_CTRL_MODE": INT32}, autopilot=autopilot)
+    # WHEN the change is due THEN the PARAM_SET is INT32, the integer encoded as that autopilot does
+    tracker.service(now_wall=0.0)
+    (param_set,) = master.sent
+    assert param_set.param_type == INT32 and struct.pack("<f", param_set.param_value) == struct.pack("<f", wire)
+    # AND the echo, in the same encoding, is recorded as the integer
+    tracker.handle(from_vehicle(mavlink.MAVLink_param_value_message(b"SQ_CTRL_MODE", wire, INT32, 105, 7)))
+    tracker.service(now_wall=0.1)
+    assert change.results == {"SQ_CTRL_MODE": 1}
+
+
+def test_an_in_flight_change_the_type_cannot_hold_is_an_error_and_not_sent():
+    change = ParamChange({"SQ_CTRL_MODE": 1.5}, after_s=0.0)
+    master, tracker = started_tracker(waypoints((0.0, 0.0, -1.0)), changes=[change],
+                                      param_types={"SQ_CTRL_MODE": INT32})
+    tracker.service(now_wall=0.0)
+    assert master.sent == [] and change.results == {}
+    assert tracker.errors == ["vehicle 1: cannot set SQ_CTRL_MODE: 1.5 is not a whole number, as a "
+                              "MAV_PARAM_TYPE_INT32 parameter needs"]
 
 
 def test_messages_of_other_components_do_not_count_as_the_autopilot():

@@ -20,6 +20,7 @@ from pymavlink import mavutil  # noqa: E402
 from firmware_sim import sitl as sitl_module  # noqa: E402
 from firmware_sim.runtime.clock import FakeClock  # noqa: E402
 from firmware_sim.mavlink.commands import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME  # noqa: E402
+from firmware_sim.mavlink.params import WIRE_TYPES, int32_as_float_bytes, int32_from_float_bytes  # noqa: E402
 from firmware_sim.mavlink.vehicle import MavlinkVehicle  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
 
@@ -138,12 +139,12 @@ def test_qgc_connect_sequence_is_answered_completely(gcs):
     for msg_id in (435, 397):
         replies = gcs.command(mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id, 1)
         assert [a.result for a in acks(replies, mavlink.MAV_CMD_REQUEST_MESSAGE)] == [mavlink.MAV_RESULT_ACCEPTED]
-    # the whole parameter set, indices 0..count-1, REAL32
+    # the whole parameter set, indices 0..count-1, each with its declared type
     gcs.conn.mav.param_request_list_send(1, 0)
     values = of_type(gcs.run(1.0), "PARAM_VALUE")
     count = values[0].param_count
     assert sorted(v.param_index for v in values) == list(range(count))
-    assert all(v.param_type == mavlink.MAV_PARAM_TYPE_REAL32 for v in values)
+    assert {v.param_id: v.param_type for v in values} == {d.name: WIRE_TYPES[d.kind] for d in gcs.sitl.store}
     # the mission (empty) and the home/origin on request
     gcs.conn.mav.mission_request_list_send(1, 0, mavlink.MAV_MISSION_TYPE_MISSION)
     assert of_type(gcs.run(0.2), "MISSION_COUNT")[0].count == 0
@@ -245,15 +246,16 @@ def test_set_mode_message_and_do_set_mode_show_in_the_next_heartbeat(gcs):
 
 
 def test_in_flight_control_mode_switch_through_param_set(gcs):
-    gcs.conn.mav.param_set_send(1, 1, b"SQ_CTRL_MODE", 1.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    # SQ_CTRL_MODE is an INT32: on the px4 profile its bytes travel in param_value
+    gcs.conn.mav.param_set_send(1, 1, b"SQ_CTRL_MODE", int32_as_float_bytes(1), mavlink.MAV_PARAM_TYPE_INT32)
     replies = gcs.run(0.2)
     echo = [m for m in of_type(replies, "PARAM_VALUE") if m.param_id == "SQ_CTRL_MODE"]
-    assert echo and echo[-1].param_value == 1.0
+    assert echo and int32_from_float_bytes(echo[-1].param_value) == 1
     assert gcs.sitl.firmware.cascade.attitude.mode.name == "ARM_ONLY"
     # out of range: refused, the old value echoed
-    gcs.conn.mav.param_set_send(1, 1, b"SQ_CTRL_MODE", 7.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    gcs.conn.mav.param_set_send(1, 1, b"SQ_CTRL_MODE", int32_as_float_bytes(7), mavlink.MAV_PARAM_TYPE_INT32)
     echo = [m for m in of_type(gcs.run(0.2), "PARAM_VALUE") if m.param_id == "SQ_CTRL_MODE"]
-    assert echo and echo[-1].param_value == 1.0
+    assert echo and int32_from_float_bytes(echo[-1].param_value) == 1
 
 
 def test_garbage_and_malformed_requests_do_not_disturb_the_vehicle(gcs):

@@ -24,11 +24,13 @@ from test_mavlink_mission import (ACCEPTED, MISSION, ack_message, count_message,
 from firmware_sim.mavlink import outbound
 from firmware_sim.mavlink.link import Link, UdpEndpoint
 from firmware_sim.mavlink.mission import TRANSFER_TIMEOUT_US
-from firmware_sim.mavlink.params import HAS_PARAM_ERROR, PARAM_INTERVAL_US
+from firmware_sim.mavlink.params import (HAS_PARAM_ERROR, PARAM_INTERVAL_US, int32_as_float_bytes,
+                                         int32_from_float_bytes)
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.runtime.clock import FakeClock
 from firmware_sim.sitl import Sitl, SitlConfig
+from slidequad_fc.params import ParamKind
 
 TICK_US = 4_000  # the MAVLink tasks' period
 QGC_IDS, MAVSDK_IDS = (255, 190), (245, 190)
@@ -333,12 +335,16 @@ class ParamView:
 
     def update(self) -> None:
         for msg in self.gcs.take("PARAM_VALUE"):
-            self.values[msg.param_id] = msg.param_value
-            self.seen.append((msg.param_id, msg.param_value))
+            value = msg.param_value
+            if msg.param_type == mavlink.MAV_PARAM_TYPE_INT32:  # the px4 profile: bytewise
+                value = int32_from_float_bytes(value)
+            self.values[msg.param_id] = value
+            self.seen.append((msg.param_id, value))
 
-    def set(self, name: str, value: float) -> None:
-        self.gcs.send(mavlink.MAVLink_param_set_message(1, 1, name.encode("ascii"), value,
-                                                        mavlink.MAV_PARAM_TYPE_REAL32))
+    def set(self, name: str, value: float, integer: bool = False) -> None:
+        wire, param_type = ((int32_as_float_bytes(value), mavlink.MAV_PARAM_TYPE_INT32) if integer
+                            else (value, mavlink.MAV_PARAM_TYPE_REAL32))
+        self.gcs.send(mavlink.MAVLink_param_set_message(1, 1, name.encode("ascii"), wire, param_type))
 
 
 def vehicle_values(bench: Bench) -> dict[str, bytes]:
@@ -399,7 +405,9 @@ def test_a_list_by_one_gcs_while_the_other_sets_leaves_both_with_the_vehicle_val
         if tick_us in set_at:
             definition = bench.params.definition(rng.choice(names))
             value = definition.min_value + (definition.max_value - definition.min_value) * rng.randint(1, 7) / 8
-            view_a.set(definition.name, value)
+            integer = definition.kind is ParamKind.INT32
+            value = round(value) if integer else value
+            view_a.set(definition.name, value, integer)
             written[definition.name] = value
         if tick_us <= list_us // 2 < tick_us + TICK_US:
             bench.a.send(mavlink.MAVLink_param_request_list_message(1, 0))
