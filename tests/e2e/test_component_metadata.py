@@ -1,6 +1,7 @@
 """pymavlink's own MAVLink FTP client (MAVFTP, MAVProxy's ftp module made a library) downloads the
 component metadata from `slidequad-sitl` in its own process, as QGC does on connect: the general
-file, then the parameter file it names, each matching its CRC; SQ_CTRL_MODE's modes are named."""
+file, then the parameter file it names, each matching its CRC; SQ_CTRL_MODE's modes are named, and
+it is an Int32 as on the wire."""
 
 from __future__ import annotations
 
@@ -34,4 +35,6 @@ def test_pymavlinks_ftp_client_downloads_the_metadata_files_the_crcs_name(sitl_p
     assert parameters_bytes is not None and zlib.crc32(parameters_bytes) == parameter_type["fileCrc"]
     parameters = {p["name"]: p for p in json.loads(parameters_bytes)["parameters"]}
     assert [v["description"] for v in parameters["SQ_CTRL_MODE"]["values"]] == ["Conventional", "Arm only", "Combined"]
+    assert (parameters["SQ_CTRL_MODE"]["type"], parameters["SQ_CTRL_MODE"]["default"]) == ("Int32", 2)
+    assert parameters["MPC_XY_P"]["type"] == "Float"
     sitl.stop()

@@ -1,4 +1,5 @@
-"""gcs_scripts.param_client against `slidequad-sitl` in its own process, over UDP."""
+"""gcs_scripts.param_client against `slidequad-sitl` in its own process, over UDP: floats, and
+integers in each profile's encoding (px4 bytewise, ardupilot C-cast)."""
 
 from __future__ import annotations
 
@@ -19,13 +20,25 @@ def float32(value: float) -> bytes:
 
 
 @pytest.fixture
-def vehicle(sitl_process):
-    """A pymavlink connection to a freshly started vehicle with its default parameters."""
-    port = free_port()
-    sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}"])
-    master = mc.connect(f"udpout:127.0.0.1:{port}")
-    yield master
-    master.close()
+def start_vehicle(sitl_process):
+    """Start a vehicle of a profile with its default parameters; a pymavlink connection to it."""
+    masters = []
+
+    def start(profile: str = "px4"):
+        port = free_port()
+        sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}",
+                      "--profile", profile])
+        masters.append(mc.connect(f"udpout:127.0.0.1:{port}"))
+        return masters[-1]
+
+    yield start
+    for master in masters:
+        master.close()
+
+
+@pytest.fixture
+def vehicle(start_vehicle):
+    return start_vehicle("px4")
 
 
 def test_fetch_all_gets_the_whole_table_which_a_params_file_keeps_exactly(vehicle, tmp_path):
@@ -45,6 +58,11 @@ def test_fetch_all_gets_the_whole_table_which_a_params_file_keeps_exactly(vehicl
         read_back = read_params(path)
         assert list(read_back) == sorted(values)
         assert all(float32(read_back[name]) == float32(value) for name, value in values.items())
+    # AND the integers are INT32, decoded from their bytes: the QGC file says type 6 and a whole number
+    assert (fetched["SQ_CTRL_MODE"].type, fetched["SQ_CTRL_MODE"].value) == (mc.mavlink.MAV_PARAM_TYPE_INT32, 2)
+    rows = {line.split("\t")[2]: line.split("\t")[3:] for line in (tmp_path / "vehicle.params").read_text().splitlines()
+            if not line.startswith("#")}
+    assert rows["SQ_CTRL_MODE"] == ["2", "6"] and rows["MPC_XY_P"] == ["2.0", "9"]
 
 
 def test_get_set_and_refusal_of_an_out_of_range_value(vehicle):
@@ -64,5 +82,24 @@ def test_get_set_and_refusal_of_an_out_of_range_value(vehicle):
     with pytest.raises(mc.GcsError, match="cannot read NO_SUCH_PARAM: .*DOES_NOT_EXIST") as unknown_read:
         param_client.get(vehicle, "NO_SUCH_PARAM", timeout_s=3)
     with pytest.raises(mc.GcsError, match="has no parameter NO_SUCH_PARAM") as unknown_write:
-        param_client.set(vehicle, "NO_SUCH_PARAM", 1.0, timeout_s=3)
+        param_client.set(vehicle, "NO_SUCH_PARAM", 1.0, timeout_s=3, param_type=mc.mavlink.MAV_PARAM_TYPE_REAL32)
     assert not isinstance(unknown_read.value, ParamRefused) and not isinstance(unknown_write.value, ParamRefused)
+
+
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_an_integer_parameter_is_read_and_written_in_the_profiles_encoding(start_vehicle, profile):
+    # GIVEN a vehicle of each profile: PX4 puts an INT32's bytes in param_value, ArduPilot the number
+    master = start_vehicle(profile)
+    before = param_client.get(master, "NAV_DLL_ACT")
+    assert (before.type, before.value) == (mc.mavlink.MAV_PARAM_TYPE_INT32, 0)
+    # WHEN the GCS sets it (reading the type first) THEN the vehicle holds the integer
+    assert param_client.set(master, "NAV_DLL_ACT", 2) == 2
+    assert param_client.get(master, "NAV_DLL_ACT").value == 2
+    # AND out of range is refused with the old value echoed, a fraction refused before sending
+    with pytest.raises(ParamRefused) as refused:
+        param_client.set(master, "NAV_DLL_ACT", 7)
+    assert refused.value.held == 2
+    with pytest.raises(ValueError, match="not a whole number"):
+        param_client.set(master, "NAV_DLL_ACT", 2.5)
+    # AND the floats are as they were
+    assert param_client.set(master, "COM_DISARM_LAND", 3.5) == 3.5

@@ -14,6 +14,7 @@ import zlib
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.emulator_params import default_store
+from slidequad_fc.params import ParamKind
 from firmware_sim.mavlink.component_metadata import (GENERAL_PATH, MAVLINK_MSG_ID_COMPONENT_METADATA,
                                                      PARAMETERS_PATH, ComponentMetadata)
 from firmware_sim.mavlink.ftp import (ERR_EOF, ERR_FILE_NOT_FOUND, ERR_INVALID_SESSION, ERR_NO_SESSIONS_AVAILABLE,
@@ -133,8 +134,15 @@ def test_every_parameter_is_described_and_the_control_modes_are_named():
     assert list(described) == [d.name for d in store]
     for definition in store:
         entry = described[definition.name]
-        assert (entry["type"], entry["default"], entry["min"], entry["max"], entry["shortDesc"]) == (
-            "Float", definition.default, definition.min_value, definition.max_value, definition.description)
+        assert (entry["default"], entry["min"], entry["max"], entry["shortDesc"]) == (
+            definition.default, definition.min_value, definition.max_value, definition.description)
+        # the type QGC's FactMetaData knows, as the parameter goes on the wire; an Int32's numbers integers
+        if definition.kind is ParamKind.INT32:
+            assert entry["type"] == "Int32" and all(type(entry[k]) is int for k in ("default", "min", "max"))
+        else:
+            assert entry["type"] == "Float" and all(type(entry[k]) is float for k in ("default", "min", "max"))
+    assert described["SQ_CTRL_MODE"]["type"] == described["NAV_DLL_ACT"]["type"] == "Int32"
+    assert described["COM_DISARM_LAND"]["type"] == "Float"
     assert described["SQ_CTRL_MODE"]["values"] == [{"value": 0, "description": "Conventional"},
                                                    {"value": 1, "description": "Arm only"},
                                                    {"value": 2, "description": "Combined"}]

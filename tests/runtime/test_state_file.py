@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim.emulator_params import default_store
 from firmware_sim.runtime.state_file import FILE_NAME, LoadReport, VehicleStateFile
 from slidequad_fc.mission_items import MissionItem, MissionStore
-from slidequad_fc.params import ParamDef, ParamStore
+from slidequad_fc.params import ParamDef, ParamKind, ParamStore
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 REL_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -26,6 +26,7 @@ TABLE = (
     ParamDef("GAIN_P", 0.2, 0.0, 1.0, "", "a gain"),
     ParamDef("OFFSET", 1.0, -1.0, 1.0, "", "may be set to -0.0"),
     ParamDef("LIMIT", 5.0, 0.0, 10.0, "", "an untouched one"),
+    ParamDef("ACTION", 0, -3, 3, "enum", "an integer", kind=ParamKind.INT32),
 )
 
 
@@ -98,6 +99,27 @@ def test_the_full_emulator_table_round_trips(state):
     report = state.load(booted, MissionStore())
     # THEN every value is identical
     assert booted.values() == store.values() and report.clean
+
+
+def test_an_integer_parameter_is_stored_as_a_json_integer_and_restored(state):
+    store, missions = vehicle()
+    store.set("ACTION", -2)
+    state.save_params(store)
+    saved = saved_document(state)["params"]["ACTION"]
+    assert saved == -2 and type(saved) is int
+    booted, booted_missions = vehicle()
+    assert state.load(booted, booted_missions).clean and booted.get("ACTION") == -2
+
+
+@pytest.mark.parametrize("saved, reason", [(2.5, "2.5 is not a whole number"), ("0x7ff8000000000000", "not finite")])
+def test_a_fraction_saved_for_an_integer_parameter_is_rejected(state, saved, reason):
+    # GIVEN a file from a build where ACTION was a float, or edited by hand
+    write_document(state, {"format": "slidequad-state", "version": 1, "params": {"ACTION": saved, "GAIN_P": 0.5}})
+    store, missions = vehicle()
+    report = state.load(store, missions)
+    # THEN it is rejected as the store refuses it, and the rest restored
+    assert [r.what for r in report.rejected] == ["ACTION"] and store.get("ACTION") == 0
+    assert reason in report.rejected[0].reason and report.params_restored == ("GAIN_P",)
 
 
 def test_mission_round_trips_bit_exact_with_nan_payloads_negative_zero_and_current_item(state):
