@@ -187,7 +187,8 @@ class HostileTraffic:
             name = "ZZ_" + "".join(rng.choices("ABCDEFGHIJKLMNOPQRSTUVWXYZ_", k=rng.randint(1, 13)))
             value = rng.uniform(-1e6, 1e6)
         else:
-            name, value = rng.choice(("MPC_XY_CRUISE", "MIS_TAKEOFF_ALT", "SQ_CTRL_MODE")), rng.choice(BAD_FLOATS)
+            # REAL32 parameters: an integer one would be a type mismatch to PX4, answered by no PARAM_ERROR
+            name, value = rng.choice(("MPC_XY_CRUISE", "MIS_TAKEOFF_ALT", "COM_DISARM_LAND")), rng.choice(BAD_FLOATS)
         message = mavlink.MAVLink_param_set_message(self.target_system, self.target_component, name.encode(), value,
                                                     mavlink.MAV_PARAM_TYPE_REAL32)
         return self._pack(message), Expect("PARAM_ERROR", (("param_id", name),))

@@ -106,6 +106,10 @@ def test_params_get_set_save_and_load(vehicle, tmp_path):
     assert result.returncode == 0 and result.stdout.split() == ["SQ_CTRL_MODE", "1"]
     refused = gcs("--connect", url, "params", "set", "SQ_CTRL_MODE", "7")
     assert refused.returncode == 1 and "SQ_CTRL_MODE" in refused.stderr
+    # an INT32 parameter: saved as type 6, and a fraction refused before it is sent
+    assert "\tSQ_CTRL_MODE\t2\t6" in saved.read_text()
+    fraction = gcs("--connect", url, "params", "set", "SQ_CTRL_MODE", "1.5")
+    assert fraction.returncode == 1 and "not a whole number" in fraction.stderr
     assert gcs("--connect", url, "params", "get", "SQ_CTRL_MODE").stdout.split() == ["SQ_CTRL_MODE", "1"]
     # loading the saved file puts every value back
     loaded = gcs("--connect", url, "params", "load", str(saved))

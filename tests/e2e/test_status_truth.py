@@ -9,6 +9,7 @@ import time
 from conftest import E2E_SPEEDUP, free_port
 
 from gcs_scripts import mission_client as mc
+from gcs_scripts import param_client
 from gcs_scripts.status_text import StatusTextJoiner
 
 mavlink = mc.mavlink
@@ -17,9 +18,8 @@ PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 def _set(master, name: str, value: float) -> None:
-    master.mav.param_set_send(master.target_system, master.target_component, name.encode(), value,
-                              mavlink.MAV_PARAM_TYPE_REAL32)
-    mc.recv(master, "PARAM_VALUE", 5.0, lambda m: m.param_id == name and m.param_value == value)
+    """PARAM_SET in the parameter's own type (the SIM_*_FAIL switches are INT32), until echoed."""
+    assert param_client.set(master, name, value, timeout_s=5.0) == value
 
 
 def _arm_replies(master, seconds: float = 1.5) -> tuple[int, list[str]]:
