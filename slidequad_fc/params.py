@@ -110,8 +110,10 @@ class ParamStore:
         value = float(value)
         if not math.isfinite(value):
             raise ParamError(f"{name}: value {value} is not finite")
-        if definition.kind is ParamKind.INT32 and not is_whole(value):
-            raise ParamError(f"{name}: {value:g} is not a whole number (an INT32 parameter)")
+        if definition.kind is ParamKind.INT32:
+            if not is_whole(value):
+                raise ParamError(f"{name}: {value:g} is not a whole number (an INT32 parameter)")
+            value = float(int(value))  # -0.0 is 0
         if not definition.min_value <= value <= definition.max_value:
             raise ParamError(f"{name}: {value:g} outside [{definition.min_value:g}, "
                              f"{definition.max_value:g}] {definition.unit}")

@@ -23,7 +23,8 @@ def test_a_declaration_is_a_float_unless_it_says_int32():
 def test_an_integer_parameter_takes_whole_numbers_and_holds_them_as_floats(value):
     params = store()
     assert params.set("ACTION", value) == value
-    assert params.get("ACTION") == value and type(params.get("ACTION")) is float
+    held = params.get("ACTION")
+    assert held == value and type(held) is float and math.copysign(1.0, held) == 1.0  # -0.0 held as 0
 
 
 @pytest.mark.parametrize("value, reason", [(2.5, "ACTION: 2.5 is not a whole number"), (1e-9, "not a whole number"),
