@@ -18,19 +18,23 @@ from __future__ import annotations
 
 from types import ModuleType
 
+from firmware_sim.mavlink import manual_control
 from firmware_sim.sim import battery, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
-                          land_detector, navigation, position_control)
+                          land_detector, manual_input, navigation, position_control, stick_shaping)
+from slidequad_fc.modes import guided, offboard, rtl, takeoff
 from slidequad_fc.params import ParamDef, ParamStore
 
 INDEX_ROWS = (
     (attitude_control, 19), (position_control, 11), (cascade, 5), (estimator, 18), (navigation, 13),
-    (commander, 4), (land_detector, 4),
+    (takeoff, 1), (rtl, 1), (commander, 2), (land_detector, 4),
     (plant, 10), (sensors, 14), (truth_feed, 2), (battery, 5),
     # new rows here, at the end
     (sensors, 9),
     (failsafe, 10),
     (plant, 3), (failure_detector, 3),
+    (failsafe, 1), (offboard, 1), (guided, 1),
+    (manual_input, 6), (stick_shaping, 28), (manual_control, 13),
 )
 
 

@@ -26,7 +26,7 @@ from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.health import assess as assess_health
 from slidequad_fc.land_detector import LandDetector
-from slidequad_fc.messages import (ActuatorCommand, HealthComponent, HealthReport, TrajectorySetpoint, VehicleState,
+from slidequad_fc.messages import (ActuatorCommand, AttitudeSetpoint, HealthComponent, HealthReport, TrajectorySetpoint, VehicleState,
                                    VehicleStatus)
 from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.params import ParamStore
@@ -52,7 +52,7 @@ class Firmware:
     """Owns the bus and the flight code; its task methods are what the scheduler runs."""
 
     def __init__(self, store: ParamStore, hal: Hal, home: GeodeticPoint, seed: int, airframe: Airframe,
-                 missions: MissionStore | None = None, first_item_seq: int = 0):
+                 missions: MissionStore | None = None, first_item_seq: int = 0, guided: bool = False):
         self.store = store
         values = store.values()
         self.hal = hal
@@ -64,7 +64,7 @@ class Firmware:
         self.truth_feed = TruthFeed(values, seed)
         self.cascade = Cascade(values, airframe)
         self.missions = missions if missions is not None else MissionStore()
-        self.commander = Commander(values, home, self.missions, first_item_seq)
+        self.commander = Commander(values, home, self.missions, first_item_seq, guided)
         self.land_detector = LandDetector(values)
         self.arm_failure_detector = ArmFailureDetector(values)
         hal.set_faults(values)  # the plant's actuator faults (SIM_ARM_STUCK, SIM_MOT_*) as the store says
@@ -298,6 +298,9 @@ class Firmware:
             return
         if self.setpoint_source is not None:
             setpoint = self.setpoint_source(now_us, state)
+        if isinstance(setpoint, AttitudeSetpoint):  # an attitude target: the position loop stands aside
+            self.bus.publish("attitude_setpoint", self.cascade.fly_attitude(setpoint))
+            return
         self.bus.publish("trajectory_setpoint", setpoint)
         self.bus.publish("attitude_setpoint", self.cascade.update_position(setpoint, state, 1.0 / POSITION_RATE_HZ))
 
