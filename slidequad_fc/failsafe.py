@@ -64,9 +64,9 @@ PARAMS = (
     ParamDef("GF_ACTION", 2, 0, 5, "",
              "Geofence action: 0 none, 1 warn, 2 Hold, 3 Return, 4 Terminate, 5 Land", kind=ParamKind.INT32),
     ParamDef("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "Maximum altitude above home (0: no limit)"),
-    ParamDef("COM_OBL_RC_ACT", 0.0, 0.0, 7.0, "",
+    ParamDef("COM_OBL_RC_ACT", 0, 0, 7, "",
              "Offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, "
-             "6 Terminate, 7 Disarm"),
+             "6 Terminate, 7 Disarm", kind=ParamKind.INT32),
 )
 
 INVALIDATION_FACTOR = 2.5  # PX4: a valid position becomes invalid past 2.5x COM_POS_FS_EPH

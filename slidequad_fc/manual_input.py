@@ -37,17 +37,21 @@ from enum import IntEnum
 from typing import NamedTuple
 
 from slidequad_fc.events import Severity, StatusText
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 from slidequad_fc.setpoints import ManualInput
 
 PARAMS = (
     ParamDef("COM_RC_LOSS_T", 0.5, 0.0, 35.0, "s", "Manual control is lost after this long without input"),
-    ParamDef("COM_RC_IN_MODE", 3.0, 0.0, 8.0, "enum",
-             "Manual input source: 0 RC, 1 MAVLink, 2 either (fallback), 3 first kept, 4 none, 5-8 priorities"),
-    ParamDef("COM_RCL_EXCEPT", 0.0, 0.0, 7.0, "bitmask",
-             "No manual control loss failsafe in: bit 0 Mission, bit 1 other auto modes, bit 2 Offboard"),
-    ParamDef("FS_THR_ENABLE", 1.0, 0.0, 7.0, "enum", "ArduCopter radio failsafe: 0 disabled, else its action"),
-    ParamDef("FS_THR_VALUE", 975.0, 910.0, 1100.0, "PWM", "ArduCopter: throttle PWM below this is a radio failsafe"),
+    ParamDef("COM_RC_IN_MODE", 3, 0, 8, "enum",
+             "Manual input source: 0 RC, 1 MAVLink, 2 either (fallback), 3 first kept, 4 none, 5-8 priorities",
+             kind=ParamKind.INT32),
+    ParamDef("COM_RCL_EXCEPT", 0, 0, 7, "bitmask",
+             "No manual control loss failsafe in: bit 0 Mission, bit 1 other auto modes, bit 2 Offboard",
+             kind=ParamKind.INT32),
+    ParamDef("FS_THR_ENABLE", 1, 0, 7, "enum", "ArduCopter radio failsafe: 0 disabled, else its action",
+             kind=ParamKind.INT32),
+    ParamDef("FS_THR_VALUE", 975, 910, 1100, "PWM", "ArduCopter: throttle PWM below this is a radio failsafe",
+             kind=ParamKind.INT32),
     ParamDef("RC_FS_TIMEOUT", 1.0, 0.5, 10.0, "s", "ArduCopter: radio failsafe after this long without a frame"),
 )
 # PX4's INT32 parameters among these (declared as floats until the store has integer types)

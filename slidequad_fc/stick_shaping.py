@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 from slidequad_fc.setpoints import ManualInput
 
 G_MPS2 = 9.80665
@@ -65,7 +65,8 @@ PARAMS = (
     ParamDef("MPC_MANTHR_MIN", 0.08, 0.0, 1.0, "", "Stabilized: thrust at zero throttle"),
     ParamDef("MPC_THR_HOVER", 0.5, 0.1, 0.8, "", "Stabilized: thrust at mid throttle (MPC_THR_CURVE 0)"),
     ParamDef("MPC_THR_MAX", 1.0, 0.0, 1.0, "", "Stabilized: thrust at full throttle"),
-    ParamDef("MPC_THR_CURVE", 0.0, 0.0, 1.0, "enum", "Stabilized throttle: 0 mid stick is hover, 1 linear"),
+    ParamDef("MPC_THR_CURVE", 0, 0, 1, "enum", "Stabilized throttle: 0 mid stick is hover, 1 linear",
+             kind=ParamKind.INT32),
     ParamDef("MC_ACRO_R_MAX", 720.0, 0.0, 1800.0, "deg/s", "Acro: roll rate at full stick"),
     ParamDef("MC_ACRO_P_MAX", 720.0, 0.0, 1800.0, "deg/s", "Acro: pitch rate at full stick"),
     ParamDef("MC_ACRO_Y_MAX", 540.0, 0.0, 1800.0, "deg/s", "Acro: yaw rate at full stick"),
@@ -73,12 +74,14 @@ PARAMS = (
     ParamDef("MC_ACRO_EXPO_Y", 0.69, 0.0, 1.0, "", "Acro: yaw expo"),
     ParamDef("MC_ACRO_SUPEXPO", 0.7, 0.0, 0.95, "", "Acro: roll and pitch super-expo"),
     ParamDef("MC_ACRO_SUPEXPOY", 0.7, 0.0, 0.95, "", "Acro: yaw super-expo"),
-    ParamDef("ANGLE_MAX", 3000.0, 1000.0, 8000.0, "cdeg", "ArduCopter: lean angle at full stick"),
-    ParamDef("PILOT_SPEED_UP", 250.0, 50.0, 500.0, "cm/s", "ArduCopter: climb rate at full throttle"),
-    ParamDef("PILOT_SPEED_DN", 0.0, 0.0, 500.0, "cm/s", "ArduCopter: descent rate at zero throttle (0: SPEED_UP)"),
+    ParamDef("ANGLE_MAX", 3000, 1000, 8000, "cdeg", "ArduCopter: lean angle at full stick", kind=ParamKind.INT32),
+    ParamDef("PILOT_SPEED_UP", 250, 50, 500, "cm/s", "ArduCopter: climb rate at full throttle", kind=ParamKind.INT32),
+    ParamDef("PILOT_SPEED_DN", 0, 0, 500, "cm/s", "ArduCopter: descent rate at zero throttle (0: SPEED_UP)",
+             kind=ParamKind.INT32),
     ParamDef("PILOT_Y_RATE", 202.5, 1.0, 500.0, "deg/s", "ArduCopter: yaw rate at full stick"),
     ParamDef("PILOT_Y_EXPO", 0.0, -0.5, 1.0, "", "ArduCopter: yaw stick expo"),
-    ParamDef("THR_DZ", 100.0, 0.0, 300.0, "", "ArduCopter: throttle dead band about mid stick (of 0-1000)"),
+    ParamDef("THR_DZ", 100, 0, 300, "", "ArduCopter: throttle dead band about mid stick (of 0-1000)",
+             kind=ParamKind.INT32),
     ParamDef("MOT_THST_HOVER", 0.35, 0.125, 0.6875, "", "ArduCopter: hover throttle (STABILIZE mid stick)"),
     ParamDef("LOIT_SPEED", 1250.0, 20.0, 3500.0, "cm/s", "ArduCopter: largest horizontal speed in LOITER"),
     ParamDef("LOIT_ANG_MAX", 0.0, 0.0, 45.0, "deg", "ArduCopter: LOITER lean angle (0: 2/3 of ANGLE_MAX)"),

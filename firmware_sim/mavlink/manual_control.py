@@ -38,25 +38,26 @@ from typing import Callable, Hashable, Protocol
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.manual_input import InputSource, RadioFailsafe, SourceKind
-from slidequad_fc.params import ParamDef, ParamStore
+from slidequad_fc.params import ParamDef, ParamKind, ParamStore
 from slidequad_fc.setpoints import ManualInput
 from slidequad_fc.stick_shaping import (AC_DZ_ROLL_PITCH_PWM, AC_DZ_THROTTLE_PWM, AC_DZ_YAW_PWM, AC_RC_MAX_PWM,
                                         AC_RC_MIN_PWM, AC_RC_TRIM_PWM)
 
 PARAMS = (
-    ParamDef("SYSID_MYGCS", 255.0, 1.0, 255.0, "", "ArduPilot: the ground station whose sticks are taken"),
+    ParamDef("SYSID_MYGCS", 255, 1, 255, "", "ArduPilot: the ground station whose sticks are taken",
+             kind=ParamKind.INT32),
     ParamDef("RC_OVERRIDE_TIME", 3.0, -1.0, 120.0, "s", "ArduPilot: an RC override lasts this long (0 off, <0 ever)"),
-    ParamDef("FLTMODE_CH", 5.0, 0.0, 16.0, "", "ArduPilot: flight-mode channel (0: none)"),
-    ParamDef("FLTMODE1", 0.0, 0.0, 30.0, "", "ArduCopter mode of switch position 1 (PWM below 1231)"),
-    ParamDef("FLTMODE2", 0.0, 0.0, 30.0, "", "ArduCopter mode of switch position 2 (1231-1360)"),
-    ParamDef("FLTMODE3", 0.0, 0.0, 30.0, "", "ArduCopter mode of switch position 3 (1361-1490)"),
-    ParamDef("FLTMODE4", 0.0, 0.0, 30.0, "", "ArduCopter mode of switch position 4 (1491-1620)"),
-    ParamDef("FLTMODE5", 0.0, 0.0, 30.0, "", "ArduCopter mode of switch position 5 (1621-1749)"),
-    ParamDef("FLTMODE6", 0.0, 0.0, 30.0, "", "ArduCopter mode of switch position 6 (1750 and above)"),
-    ParamDef("RCMAP_ROLL", 1.0, 1.0, 16.0, "", "ArduPilot: roll channel"),
-    ParamDef("RCMAP_PITCH", 2.0, 1.0, 16.0, "", "ArduPilot: pitch channel"),
-    ParamDef("RCMAP_THROTTLE", 3.0, 1.0, 16.0, "", "ArduPilot: throttle channel"),
-    ParamDef("RCMAP_YAW", 4.0, 1.0, 16.0, "", "ArduPilot: yaw channel"),
+    ParamDef("FLTMODE_CH", 5, 0, 16, "", "ArduPilot: flight-mode channel (0: none)", kind=ParamKind.INT32),
+    ParamDef("FLTMODE1", 0, 0, 30, "", "ArduCopter mode of switch position 1 (PWM below 1231)", kind=ParamKind.INT32),
+    ParamDef("FLTMODE2", 0, 0, 30, "", "ArduCopter mode of switch position 2 (1231-1360)", kind=ParamKind.INT32),
+    ParamDef("FLTMODE3", 0, 0, 30, "", "ArduCopter mode of switch position 3 (1361-1490)", kind=ParamKind.INT32),
+    ParamDef("FLTMODE4", 0, 0, 30, "", "ArduCopter mode of switch position 4 (1491-1620)", kind=ParamKind.INT32),
+    ParamDef("FLTMODE5", 0, 0, 30, "", "ArduCopter mode of switch position 5 (1621-1749)", kind=ParamKind.INT32),
+    ParamDef("FLTMODE6", 0, 0, 30, "", "ArduCopter mode of switch position 6 (1750 and above)", kind=ParamKind.INT32),
+    ParamDef("RCMAP_ROLL", 1, 1, 16, "", "ArduPilot: roll channel", kind=ParamKind.INT32),
+    ParamDef("RCMAP_PITCH", 2, 1, 16, "", "ArduPilot: pitch channel", kind=ParamKind.INT32),
+    ParamDef("RCMAP_THROTTLE", 3, 1, 16, "", "ArduPilot: throttle channel", kind=ParamKind.INT32),
+    ParamDef("RCMAP_YAW", 4, 1, 16, "", "ArduPilot: yaw channel", kind=ParamKind.INT32),
 )
 # ArduPilot's integer types: SYSID_MYGCS INT16; FLTMODE_CH, FLTMODE1-6, RCMAP_* INT8
 
