@@ -49,16 +49,24 @@ def test_a_parameter_appended_to_a_module_in_the_middle_of_the_rows_takes_the_la
         index_order(((a, 2), (b, 1), (a, 2)))
 
 
-# Of the names we share with PX4, these it declares PARAM_DEFINE_INT32, the rest PARAM_DEFINE_FLOAT
-PX4_INT32 = {"NAV_DLL_ACT", "COM_DL_LOSS_T", "COM_LOW_BAT_ACT", "GF_ACTION"}
+# Of the names we share with PX4, these it declares PARAM_DEFINE_INT32, those PARAM_DEFINE_FLOAT; of
+# ArduPilot's, these are AP_Int8 / AP_Int16 (INT32 here), those AP_Float
+PX4_INT32 = {"NAV_DLL_ACT", "COM_DL_LOSS_T", "COM_LOW_BAT_ACT", "GF_ACTION", "COM_OBL_RC_ACT", "COM_RC_IN_MODE",
+             "COM_RCL_EXCEPT", "MPC_THR_CURVE"}
 PX4_FLOAT = {"MC_ROLL_P", "MPC_XY_P", "MPC_XY_CRUISE", "MPC_TKO_SPEED", "NAV_ACC_RAD", "MIS_TAKEOFF_ALT",
              "RTL_RETURN_ALT", "COM_DISARM_LAND", "COM_DISARM_PRFLT", "COM_FAIL_ACT_T", "COM_POS_FS_EPH",
-             "LNDMC_TRIG_TIME", "BAT_LOW_THR", "BAT_CRIT_THR", "BAT_EMERGEN_THR", "GF_MAX_VER_DIST"}
+             "LNDMC_TRIG_TIME", "BAT_LOW_THR", "BAT_CRIT_THR", "BAT_EMERGEN_THR", "GF_MAX_VER_DIST",
+             "COM_OF_LOSS_T", "COM_RC_LOSS_T", "MPC_MAN_TILT_MAX", "MC_ACRO_R_MAX"}
+ARDUPILOT_INTEGER = {"FS_THR_ENABLE", "FS_THR_VALUE", "ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN", "THR_DZ",
+                     "SYSID_MYGCS", "FLTMODE_CH", "FLTMODE1", "FLTMODE6", "RCMAP_ROLL", "RCMAP_YAW"}
+ARDUPILOT_FLOAT = {"GUID_TIMEOUT", "RC_FS_TIMEOUT", "PILOT_Y_RATE", "LOIT_SPEED", "MOT_THST_HOVER",
+                   "RC_OVERRIDE_TIME"}
 
 
-def test_each_parameter_has_the_type_px4_gives_it_and_choices_switches_and_counts_are_integers():
+def test_each_parameter_has_the_type_its_autopilot_gives_it_and_choices_switches_and_counts_are_integers():
     kinds = {p.name: p.kind for p in ALL_PARAMS}
-    assert {name: kinds[name] for name in PX4_INT32} == dict.fromkeys(PX4_INT32, ParamKind.INT32)
-    assert {name: kinds[name] for name in PX4_FLOAT} == dict.fromkeys(PX4_FLOAT, ParamKind.FLOAT)
+    for integers, floats in ((PX4_INT32, PX4_FLOAT), (ARDUPILOT_INTEGER, ARDUPILOT_FLOAT)):
+        assert {name: kinds[name] for name in integers} == dict.fromkeys(integers, ParamKind.INT32)
+        assert {name: kinds[name] for name in floats} == dict.fromkeys(floats, ParamKind.FLOAT)
     # our own: an enum or a switch is a whole number, as PX4 declares its own (and a cell count)
-    assert all(p.kind is ParamKind.INT32 for p in ALL_PARAMS if p.unit in ("enum", "bool", "cells"))
+    assert all(p.kind is ParamKind.INT32 for p in ALL_PARAMS if p.unit in ("enum", "bool", "bitmask", "cells"))
