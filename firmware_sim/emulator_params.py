@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from firmware_sim.sim import battery, plant, sensors, truth_feed
+from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
                           land_detector, navigation, position_control)
 from slidequad_fc.params import ParamDef, ParamStore
@@ -31,6 +31,7 @@ INDEX_ROWS = (
     (sensors, 9),
     (failsafe, 10),
     (plant, 3), (failure_detector, 3),
+    (fault_injection, 1),
 )
 
 

@@ -157,6 +157,7 @@ class SensorGps:
     eph_m: float           # horizontal accuracy (1 sigma)
     epv_m: float           # vertical accuracy (1 sigma)
     satellites_visible: int
+    speed_accuracy_mps: float  # velocity accuracy (1 sigma per axis)
 
 
 @message

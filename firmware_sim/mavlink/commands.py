@@ -30,6 +30,8 @@ from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import Send
 from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
+from firmware_sim.sim.fault_injection import Outcome, Unit
+from firmware_sim.sim.sensors import Injected
 from slidequad_fc.commander import NO_MISSION, REQUIRES_POSITION, Commander, CommandResult, NavState
 from slidequad_fc.geodesy import GeodeticPoint
 
@@ -44,6 +46,15 @@ ARDUCOPTER_USER_TAKEOFF_HOLDS = frozenset({NavState.LOITER, NavState.POSHOLD})
 # the modes whose allows_arming is false (AUTO: AUTO_OPTIONS' allow-arming bit is off by default)
 ARDUCOPTER_NOT_ARMABLE = frozenset({NavState.MISSION, NavState.LAND, NavState.RTL, NavState.BRAKE})
 
+# MAV_CMD_INJECT_FAILURE's FAILURE_UNIT and FAILURE_TYPE numbers this board has a name for
+FAILURE_UNITS = {mavlink.FAILURE_UNIT_SENSOR_GYRO: Unit.GYRO, mavlink.FAILURE_UNIT_SENSOR_ACCEL: Unit.ACCEL,
+                 mavlink.FAILURE_UNIT_SENSOR_MAG: Unit.MAG, mavlink.FAILURE_UNIT_SENSOR_BARO: Unit.BARO,
+                 mavlink.FAILURE_UNIT_SENSOR_GPS: Unit.GPS, mavlink.FAILURE_UNIT_SYSTEM_MOTOR: Unit.MOTOR}
+FAILURE_TYPES = {mavlink.FAILURE_TYPE_OK: Injected.OK, mavlink.FAILURE_TYPE_OFF: Injected.OFF,
+                 mavlink.FAILURE_TYPE_STUCK: Injected.STUCK, mavlink.FAILURE_TYPE_WRONG: Injected.WRONG}
+INJECTION_RESULTS = {Outcome.ACCEPTED: mavlink.MAV_RESULT_ACCEPTED, Outcome.DISABLED: mavlink.MAV_RESULT_DENIED,
+                     Outcome.UNSUPPORTED: mavlink.MAV_RESULT_UNSUPPORTED}
+
 Arming = Callable[..., CommandResult]  # (now_us, force=False): the firmware's arm or disarm
 StatusTextSender = Callable[[int, str, Hashable], None]  # (MAV_SEVERITY, text, target)
 
@@ -56,7 +67,9 @@ class CommandHandler:
     now_us, params)`: what REQUEST_MESSAGE sends (params: its param2 on; None: unsupported);
     `set_current_item(seq)`: the mission server's set-current (False: no such item);
     `standard_mode_state(standard_mode)`: the state DO_SET_STANDARD_MODE enters (None: no such mode);
-    `preflight_failures(now_us)`: what would block arming now, in the texts arming refuses with.
+    `preflight_failures(now_us)`: what would block arming now, in the texts arming refuses with;
+    `inject_failure(unit, failure, instance)`: the firmware's failure injection (unit or failure
+    None: one the board has no name for), answering a `fault_injection.Outcome`.
     """
 
     MESSAGE_TYPES = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "REQUEST_DATA_STREAM")
@@ -66,7 +79,8 @@ class CommandHandler:
                  streams_for: Callable[[Hashable], StreamTable], message_for_request: Callable[..., object],
                  status_text: StatusTextSender, set_current_item: Callable[[int], bool],
                  standard_mode_state: Callable[[int], NavState | None],
-                 preflight_failures: Callable[[int], tuple[str, ...]]):
+                 preflight_failures: Callable[[int], tuple[str, ...]],
+                 inject_failure: Callable[[Unit | None, Injected | None, int], Outcome]):
         self.system_id, self.component_id = system_id, component_id
         self._send = send
         self._commander = commander
@@ -79,6 +93,7 @@ class CommandHandler:
         self._set_current_item = set_current_item
         self._standard_mode_state = standard_mode_state
         self._preflight_failures = preflight_failures
+        self._inject_failure = inject_failure
 
     # ------------------------------------------------------------------ entry
     def handle(self, msg, target, now_us: int) -> None:
@@ -362,6 +377,18 @@ class CommandHandler:
             return mavlink.MAV_RESULT_DENIED, None
         return self._result(commander.set_home(now_us, GeodeticPoint(lat, lon, p[6])), target)
 
+    def _failure_injection(self, p, frame, is_int, target, now_us):
+        """PX4's MAV_CMD_INJECT_FAILURE: its link refuses it with DENIED while SYS_FAILURE_EN is 0,
+        whatever it asks; then the simulated hardware answers ACCEPTED, or UNSUPPORTED for what it
+        cannot fail that way (params rounded as PX4 rounds them). No STATUSTEXT: PX4 logs the
+        injection on its console only. ArduPilot has no such command (its SITL fails through SIM_ parameters)."""
+        if self._profile.autopilot != PX4:
+            return mavlink.MAV_RESULT_UNSUPPORTED, None
+        unit, failure, instance = (int(math.floor(v + 0.5)) if math.isfinite(v) else None for v in p[:3])
+        outcome = self._inject_failure(FAILURE_UNITS.get(unit), FAILURE_TYPES.get(failure),
+                                       -1 if instance is None else instance)
+        return INJECTION_RESULTS[outcome], None
+
     _HANDLERS = {
         mavlink.MAV_CMD_REQUEST_MESSAGE: _request_message,
         mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _request_autopilot_capabilities,
@@ -381,6 +408,7 @@ class CommandHandler:
         mavlink.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
         mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
         mavlink.MAV_CMD_DO_SET_HOME: _set_home,
+        mavlink.MAV_CMD_INJECT_FAILURE: _failure_injection,
     }
 
     # ------------------------------------------------------------------ streams

@@ -1,8 +1,10 @@
 """Which telemetry message goes out how often, per endpoint (PX4's per-link stream table).
 
 Defaults follow PX4 SITL: the GCS link in its NORMAL mode and the API link in its ONBOARD mode
-(src/modules/mavlink/mavlink_main.cpp, configure_streams_to_default), plus this airframe's own
-messages. SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
+(its configure_streams_to_default), plus this airframe's own messages. A rate of 0 is a stream
+the link can carry but does not send until asked (PX4's streams outside the mode's list: HIL_STATE_QUATERNION,
+the ground truth MAVSDK's `set_rate_ground_truth` asks for; SCALED_IMU, which PX4 streams on its USB
+CONFIG link only). SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
 
 Intervals run on simulated time (a stream at 10 Hz is 10 per simulated second, like the data it
 carries), except that HEARTBEAT's also holds on the wall clock, capped at HEARTBEAT_WALL_MAX_US:
@@ -48,6 +50,9 @@ _COMMON_GCS = {
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 2.0,
     NAMED_VALUES_ID: 1.0,
     CURRENT_MODE_ID: 0.5,  # the spec's nominal rate; also sent at every mode change
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 0.0,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.0,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0,
 }
 
 _COMMON_API = {
@@ -69,6 +74,9 @@ _COMMON_API = {
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10.0,
     NAMED_VALUES_ID: 5.0,
     CURRENT_MODE_ID: 0.5,
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 0.0,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.0,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
 }
 
 DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}
@@ -97,8 +105,9 @@ class StreamTable:
     """
 
     def __init__(self, defaults_hz: dict[int, float]):
-        self._defaults_us = {msg_id: round(US_PER_S / hz) for msg_id, hz in defaults_hz.items()}
-        self._interval_us = dict(self._defaults_us)
+        # None: a stream that is off until asked for (a default rate of 0)
+        self._defaults_us = {msg_id: round(US_PER_S / hz) if hz > 0 else None for msg_id, hz in defaults_hz.items()}
+        self._interval_us = {msg_id: us for msg_id, us in self._defaults_us.items() if us is not None}
         self._heap = [(_AT_ONCE_US, msg_id) for msg_id in sorted(self._interval_us)]
         self._heartbeat_wall_due_us = _AT_ONCE_US
         self._update_next()
@@ -111,10 +120,11 @@ class StreamTable:
         return self._interval_us.get(msg_id, -1)
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
-        """SET_MESSAGE_INTERVAL semantics: 0 restores the default, -1 stops it; False if unknown."""
+        """SET_MESSAGE_INTERVAL semantics: 0 restores the default (off for a stream sent only on
+        request), -1 stops it; False if unknown."""
         if not self.supports(msg_id):
             return False
-        if interval_us < 0:
+        if interval_us < 0 or (interval_us == 0 and self._defaults_us[msg_id] is None):
             self._interval_us.pop(msg_id, None)
             self._reschedule(msg_id, None)
         else:

@@ -12,11 +12,18 @@ import time
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.streams import NAMED_VALUES_ID
+from slidequad_fc.atmosphere import altitude_from_pressure_m
+from slidequad_fc.frames import GRAVITY_MPS2, rotate_body_to_ned
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import LandedState
 from slidequad_fc.messages import HealthComponent, VehicleState
 
 UINT16_MAX = 0xFFFF
+UINT32_MAX = 0xFFFFFFFF
+MILLI_G_PER_MPS2 = 1000.0 / GRAVITY_MPS2
+# HIGHRES_IMU.fields_updated: accelerometer and gyro (bits 0-5), magnetometer (6-8), baro absolute
+# pressure, pressure altitude and temperature (9, 11, 12); no differential pressure (10)
+HIGHRES_IMU_ACCEL_GYRO, HIGHRES_IMU_MAG, HIGHRES_IMU_BARO = 0x3F, 0x1C0, 0x1A00
 # SYS_STATUS bits of each health component, as PX4 maps its health report (the arm encoders have none)
 HEALTH_BITS = {
     HealthComponent.GYRO: mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO,
@@ -58,6 +65,15 @@ def cdeg_heading(yaw_rad: float) -> int:
 
 def _clamp_int16(value: float) -> int:
     return max(-32768, min(32767, int(round(value))))
+
+
+def _int16(value: float) -> int:
+    """A float as PX4 stores it into an int16 field (truncated towards zero), kept in range."""
+    return max(-32768, min(32767, int(value)))
+
+
+def _uint32_mm(value_m: float) -> int:
+    return max(0, min(UINT32_MAX, int(round(value_m * 1000.0))))
 
 
 def estimator_flags(status) -> int:
@@ -116,7 +132,12 @@ class TelemetryBuilder:
             mavlink.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
             mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self.actuator_output_status,
             NAMED_VALUES_ID: self.named_value,
+            mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: self.hil_state_quaternion,
+            mavlink.MAVLINK_MSG_ID_SCALED_IMU: self.scaled_imu,
+            mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
         }
+        # the magnetometer and barometer samples the last HIGHRES_IMU carried (its fields_updated)
+        self._highres_mag_us = self._highres_baro_us = None
 
     def build(self, msg_id: int, now_us: int):
         """The message (or list of messages) for `msg_id`, or None."""
@@ -227,10 +248,16 @@ class TelemetryBuilder:
         vn, ve, _ = gps.velocity_ned_mps
         ground_speed = math.hypot(vn, ve)
         cog = cdeg_heading(math.atan2(ve, vn)) if ground_speed > 0.2 else UINT16_MAX
+        alt_mm = int(round(gps.alt_amsl_m * 1000))
+        # the extensions as PX4 fills them from its sensor_gps: the ellipsoid altitude is the AMSL one
+        # (no geoid model, as in PX4 SITL), the accuracies in mm and mm/s; no heading from this
+        # receiver, so yaw 0 ("not provided") and hdg_acc 0
         return mavlink.MAVLink_gps_raw_int_message(
-            gps.timestamp_us, gps.fix_type, deg_e7(gps.lat_deg), deg_e7(gps.lon_deg), int(round(gps.alt_amsl_m * 1000)),
+            gps.timestamp_us, gps.fix_type, deg_e7(gps.lat_deg), deg_e7(gps.lon_deg), alt_mm,
             min(UINT16_MAX - 1, int(gps.eph_m * 100)), min(UINT16_MAX - 1, int(gps.epv_m * 100)),
-            int(round(ground_speed * 100)), cog, gps.satellites_visible)
+            int(round(ground_speed * 100)), cog, gps.satellites_visible, alt_ellipsoid=alt_mm,
+            h_acc=_uint32_mm(gps.eph_m), v_acc=_uint32_mm(gps.epv_m), vel_acc=_uint32_mm(gps.speed_accuracy_mps),
+            hdg_acc=0, yaw=0)
 
     def gps_global_origin(self, now_us: int):
         origin = self.projection.origin
@@ -298,6 +325,66 @@ class TelemetryBuilder:
         active = (1 << len(values)) - 1
         values += [0.0] * (ACTUATOR_SLOTS - len(values))
         return mavlink.MAVLink_actuator_output_status_message(now_us, active, values)
+
+    def hil_state_quaternion(self, now_us: int):
+        """The plant's ground truth (`vehicle_state_groundtruth`), as PX4 SITL streams it for
+        MAVSDK's `ground_truth()`: attitude, body rates, position (degE7, mm AMSL from the
+        firmware's origin), velocity NED [cm/s]; the airspeeds are the ground speed (the simulated
+        air is still); the acceleration is the NED one [mG], from the accelerometer's view of the
+        same sample (PX4 puts its estimate's m/s^2 there unconverted; the spec's unit is mG)."""
+        s = self.firmware.bus.latest("vehicle_state_groundtruth")
+        truth = self.firmware.latest_truth
+        if s is None or truth is None:
+            return None
+        point = self.projection.to_geodetic(*s.position_ned_m)
+        vn, ve, vd = s.velocity_ned_mps
+        speed_cm = min(UINT16_MAX, int(round(math.sqrt(vn * vn + ve * ve + vd * vd) * 100)))
+        an, ae, ad = rotate_body_to_ned(*s.q, *truth.specific_force_frd_mps2)
+        ad += GRAVITY_MPS2
+        return mavlink.MAVLink_hil_state_quaternion_message(
+            s.timestamp_us, list(s.q), *s.rate_frd_radps, deg_e7(point.lat_deg), deg_e7(point.lon_deg),
+            int(round(point.alt_m * 1000)), _clamp_int16(vn * 100), _clamp_int16(ve * 100), _clamp_int16(vd * 100),
+            speed_cm, speed_cm, _clamp_int16(an * MILLI_G_PER_MPS2), _clamp_int16(ae * MILLI_G_PER_MPS2),
+            _clamp_int16(ad * MILLI_G_PER_MPS2))
+
+    def scaled_imu(self, now_us: int):
+        """The IMU driver's last sample (`sensor_imu`, not truth) in mG and mrad/s and the
+        magnetometer's in mGauss, truncated as PX4 stores them; the IMU has no temperature sensor
+        (0, the spec's "not provided")."""
+        bus = self.firmware.bus
+        imu, mag = bus.latest("sensor_imu"), bus.latest("sensor_mag")
+        if imu is None and mag is None:
+            return None
+        acc = [_int16(a * MILLI_G_PER_MPS2) for a in imu.accel_frd_mps2] if imu else [0, 0, 0]
+        gyro = [_int16(w * 1000.0) for w in imu.gyro_frd_radps] if imu else [0, 0, 0]
+        field = [_int16(b * 1000.0) for b in mag.field_frd_gauss] if mag else [0, 0, 0]
+        boot_ms = time_boot_ms(imu.timestamp_us if imu else mag.timestamp_us)
+        return mavlink.MAVLink_scaled_imu_message(boot_ms, *acc, *gyro, *field, 0)
+
+    def highres_imu(self, now_us: int):
+        """The IMU, magnetometer and barometer drivers' last samples in SI units (pressure in hPa,
+        the barometric altitude from the ISA); fields_updated marks the magnetometer and the
+        barometer when they have a sample the previous HIGHRES_IMU did not carry. PX4 takes the
+        estimator's bias estimates off the IMU; this one sends the driver's data as measured."""
+        bus = self.firmware.bus
+        imu = bus.latest("sensor_imu")
+        if imu is None:
+            return None
+        mag, baro = bus.latest("sensor_mag"), bus.latest("sensor_baro")
+        updated = HIGHRES_IMU_ACCEL_GYRO
+        field = mag.field_frd_gauss if mag else (0.0, 0.0, 0.0)
+        if mag is not None and mag.timestamp_us != self._highres_mag_us:
+            updated |= HIGHRES_IMU_MAG
+            self._highres_mag_us = mag.timestamp_us
+        pressure_hpa = pressure_alt_m = temperature = 0.0
+        if baro is not None:
+            pressure_hpa, temperature = baro.pressure_pa * 0.01, baro.temperature_degc
+            pressure_alt_m = altitude_from_pressure_m(baro.pressure_pa)
+            if baro.timestamp_us != self._highres_baro_us:
+                updated |= HIGHRES_IMU_BARO
+                self._highres_baro_us = baro.timestamp_us
+        return mavlink.MAVLink_highres_imu_message(imu.timestamp_us, *imu.accel_frd_mps2, *imu.gyro_frd_radps,
+                                                   *field, pressure_hpa, 0.0, pressure_alt_m, temperature, updated)
 
     def named_value(self, now_us: int):
         """All of NAMED_VALUES at once: the arm encoders and the live mass properties."""

@@ -102,7 +102,8 @@ class MavlinkVehicle:
             streams_for=self.outbound.table, message_for_request=self._message_for_request,
             status_text=self.status_text, set_current_item=self.mission_server.set_current,
             standard_mode_state=self.standard_modes.standard_mode_state,
-            preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures)
+            preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures,
+            inject_failure=firmware.inject_failure)
         self._event_messages = EventMessages(self.mission_server.current_message, self.telemetry.home_position)
         self._next_poll_us = 0  # wall time of the next poll of the sockets
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+from firmware_sim.sim import fault_injection
 from firmware_sim.sim.battery import BatteryModel
 from firmware_sim.runtime.bus import Bus
 from firmware_sim.sim.hal import Hal
@@ -68,6 +69,7 @@ class Firmware:
         self.land_detector = LandDetector(values)
         self.arm_failure_detector = ArmFailureDetector(values)
         hal.set_faults(values)  # the plant's actuator faults (SIM_ARM_STUCK, SIM_MOT_*) as the store says
+        self.fault_injector = fault_injection.FaultInjector(self.sensors, hal)
         self.battery = BatteryModel(values, values["SIM_KM"])
         self._weight_n = airframe.mass_kg * GRAVITY_MPS2
         self._max_thrust_n = 4.0 * values["CA_KF"] * values["CA_W_MAX"] ** 2
@@ -162,6 +164,17 @@ class Firmware:
         return assess_health(now_us, self._data_us, None if gps is None else gps.fix_type,
                              self.estimator.status(now_us), self.commander.armed,
                              bool(self.arm_failure_detector.failed))
+
+    def inject_failure(self, unit: fault_injection.Unit | None, failure: fault_injection.Injected | None,
+                       instance: int) -> fault_injection.Outcome:
+        """An injected failure (MAV_CMD_INJECT_FAILURE), refused unless SYS_FAILURE_EN is set now
+        (read at the request, as PX4's link reads it), whatever it asks; unit or failure None (one
+        the board has no name for) is unsupported. It acts from the next sensor sample or plant step."""
+        if not fault_injection.enabled(self.store.get("SYS_FAILURE_EN")):
+            return fault_injection.Outcome.DISABLED
+        if unit is not None and failure is not None and self.fault_injector.inject(unit, failure, instance):
+            return fault_injection.Outcome.ACCEPTED
+        return fault_injection.Outcome.UNSUPPORTED
 
     def _emit(self, event: Event) -> None:
         for listener in self.event_listeners:

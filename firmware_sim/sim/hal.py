@@ -46,6 +46,11 @@ class Hal:
         with self.lock:
             self.plant.set_faults(values)
 
+    def set_motors_off(self, off: tuple[bool, bool, bool, bool]) -> None:
+        """Stop or release each motor (`Plant.set_motors_off`: an injected failure), between two steps."""
+        with self.lock:
+            self.plant.set_motors_off(off)
+
     def write_actuators(self, command: ActuatorCommand) -> None:
         self._command = command  # a reference swap is atomic; the plant latches it before its next step
 

@@ -27,6 +27,8 @@ steps, so PARAM_SET injects and clears them in flight; docs/actuator_faults.md):
   F_i = (1 - f) k_f w_i^2 and its drag torque (1 - f) k_m w_i^2; the motor still turns at the
   commanded speed. With no fault every gain is exactly 1.0, so a healthy flight is bit for bit
   the flight without fault code.
+- a stopped motor (`set_motors_off`, an injected failure: PX4's "motor off"): its ESC ignores the
+  command and the rotor spins down with the motor's lag to standstill.
 
 Integration is fixed-step RK4 on 17 scalar states (`STATE_SIZE`), written as plain float code: this
 runs at 1 kHz and small numpy arrays cost ten times more here than float arithmetic.
@@ -140,6 +142,8 @@ class Plant:
         # actuator faults (`set_faults`): which arm servos are stuck, each rotor's thrust/drag gain
         self._arm_stuck = (False, False)
         self._rotor_gain = (1.0, 1.0, 1.0, 1.0)
+        self._motors_off = (False, False, False, False)
+        self._motor_off_any = False
         self._derivative = self._make_derivative()
         self._kernel = kernel = load_kernel("PlantConfig", config.backend, "firmware_sim.sim.plant_kernel")
         if kernel is not None:
@@ -169,7 +173,7 @@ class Plant:
         # instantaneous inelastic stop that no single instant shows, but an accelerometer integrating
         # over its sample interval does see it (imu_truth.ImuReader turns it into specific force)
         self._contact_dv = [0.0, 0.0, 0.0]
-        self._rotor_cmd = (0.0, 0.0, 0.0, 0.0)
+        self._rotor_cmd = self._rotor_cmd_asked = (0.0, 0.0, 0.0, 0.0)  # applied; as commanded
         self.on_ground = config.ground_enabled
         self._settle_on_ground()
 
@@ -242,6 +246,17 @@ class Plant:
             self._k_buf[kernel.P_ARM_STUCK:kernel.P_ARM_STUCK + 2] = [1.0 if v else 0.0 for v in stuck]
             self._k_buf[kernel.P_ROTOR_GAIN:kernel.P_ROTOR_GAIN + 4] = gains
 
+    def set_motors_off(self, off: tuple[bool, bool, bool, bool]) -> None:
+        """Stop (True) or release each motor, between steps: a stopped one is commanded to standstill
+        from now on, whatever the actuator command says."""
+        self._motors_off = tuple(bool(v) for v in off)
+        self._motor_off_any = any(self._motors_off)
+        self._latch_rotor_command(self._rotor_cmd_asked)
+
+    @property
+    def motors_off(self) -> tuple[bool, bool, bool, bool]:
+        return self._motors_off
+
     @property
     def faults(self) -> tuple[tuple[bool, bool], tuple[float, float, float, float]]:
         """(arm X stuck, arm Y stuck), and each rotor's thrust and drag gain (1.0 healthy)."""
@@ -251,17 +266,25 @@ class Plant:
         """Latch the commands applied over the following steps (clamped to what the hardware does)."""
         lo, hi = self.config.rotor_speed_min_radps, self.config.rotor_speed_max_radps
         w1, w2, w3, w4 = rotor_speed_radps
-        self._rotor_cmd = rotor_cmd = (lo if w1 < lo else hi if w1 > hi else w1,
-                                       lo if w2 < lo else hi if w2 > hi else w2,
-                                       lo if w3 < lo else hi if w3 > hi else w3,
-                                       lo if w4 < lo else hi if w4 > hi else w4)
+        rotor_cmd = (lo if w1 < lo else hi if w1 > hi else w1,
+                     lo if w2 < lo else hi if w2 > hi else w2,
+                     lo if w3 < lo else hi if w3 > hi else w3,
+                     lo if w4 < lo else hi if w4 > hi else w4)
         stroke = self.config.arm_stroke_m
         dx, dy = arm_displacement_m
         arm_cmd = self._arm_cmd_cell
         arm_cmd[0] = -stroke if dx < -stroke else stroke if dx > stroke else dx
         arm_cmd[1] = -stroke if dy < -stroke else stroke if dy > stroke else dy
+        self._latch_rotor_command(rotor_cmd)
+
+    def _latch_rotor_command(self, rotor_cmd) -> None:
+        """The clamped rotor command, with any stopped motor's at standstill, for the next steps."""
+        self._rotor_cmd_asked = rotor_cmd
+        if self._motor_off_any:
+            rotor_cmd = tuple(0.0 if off else w for w, off in zip(rotor_cmd, self._motors_off))
+        self._rotor_cmd = rotor_cmd
         if self._kernel is not None:
-            self._k_pack_command(*rotor_cmd, *arm_cmd)
+            self._k_pack_command(*rotor_cmd, *self._arm_cmd_cell)
 
     def reset(self, position_ned_m=(0.0, 0.0, 0.0), roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0,
               velocity_ned_mps=(0.0, 0.0, 0.0), rate_frd_radps=(0.0, 0.0, 0.0), rotor_speed_radps=None,

@@ -28,6 +28,16 @@ it breaks on a real board:
 While a sensor is failed its noise stream still advances, so a seed's noise does not depend on
 when a fault was injected.
 
+Injected failures (`SensorSuite.inject`, MAV_CMD_INJECT_FAILURE through
+`firmware_sim.sim.fault_injection`) are a second, separate state of each model, as PX4 keeps its
+injected failures apart from its SIM_ parameters: a parameter read back says what the parameter
+is, and clearing an injection (OK) leaves a parameter's fault in place. What each does, as PX4
+SITL's simulated sensors do it:
+- OFF: the device delivers nothing (for the GPS too: no message at all, not a fix-less one).
+- STUCK: the device keeps delivering its last reading, newly stamped.
+- WRONG (GPS only): plausible but false fixes, 1 deg north and east, 100 m higher, and a
+  velocity off by (5, -8, 2) m/s NED.
+
 Known simplifications: the accelerometer reads the specific force at the current CoG (what the
 plant gives), not at a fixed point of the frame; GPS noise is white, where a real receiver's
 position error wanders slowly; the barometer has no offset or drift.
@@ -35,7 +45,9 @@ position error wanders slowly; the barometer has no offset or drift.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from enum import Enum
 
 import numpy as np
 
@@ -76,7 +88,21 @@ EARTH_FIELD_NED_GAUSS = (0.21, 0.0, 0.42)
 GPS_SATELLITES = 12
 GPS_NO_FIX = 1             # MAVLink GPS_FIX_TYPE_NO_FIX: the receiver is there, without a solution
 NO_FIX_ACCURACY_M = 999.0  # eph and epv of a receiver without a fix
+NO_FIX_SPEED_ACCURACY_MPS = 999.0
+# a GPS injected WRONG: its fixes moved by this much (PX4 SITL's simulated receiver's offsets)
+WRONG_GPS_OFFSET_DEG = 1.0
+WRONG_GPS_OFFSET_ALT_M = 100.0
+WRONG_GPS_OFFSET_VEL_NED_MPS = (5.0, -8.0, 2.0)
 _BLOCK_ROWS = 1024
+
+
+class Injected(Enum):
+    """What an injected failure makes a sensor do (OK: nothing injected)."""
+
+    OK = "ok"
+    OFF = "off"
+    STUCK = "stuck"
+    WRONG = "wrong"
 
 
 class NormalStream:
@@ -116,6 +142,8 @@ class ImuModel:
         self._dt_us = 0
         self._gyro_step = self._acc_step = 0.0
         self.gyro_failed = self.accel_failed = False
+        self.gyro_injected = self.accel_injected = Injected.OK
+        self._last_gyro = self._last_accel = None  # the last reading each device delivered
         # when each device last delivered a reading (None: never), for the driver's health checks
         self.gyro_data_us: int | None = None
         self.accel_data_us: int | None = None
@@ -139,18 +167,25 @@ class ImuModel:
             ba[1] += as_ * n10
             ba[2] += as_ * n11
         self._last_us = timestamp_us
-        if not self.gyro_failed:
+        gyro_off = self.gyro_failed or self.gyro_injected is Injected.OFF
+        accel_off = self.accel_failed or self.accel_injected is Injected.OFF
+        if not gyro_off:
             self.gyro_data_us = timestamp_us
-        if not self.accel_failed:
+        if not accel_off:
             self.accel_data_us = timestamp_us
-        if self.gyro_failed or self.accel_failed:
+        if gyro_off or accel_off:
             return None
         wx, wy, wz = truth.rate_frd_radps
         fx, fy, fz = specific_force_frd_mps2
         sg, sa = self._gyro_sd, self._acc_sd
-        return SensorImu(timestamp_us,
-                         (wx + bg[0] + sg * n0, wy + bg[1] + sg * n1, wz + bg[2] + sg * n2),
-                         (fx + ba[0] + sa * n3, fy + ba[1] + sa * n4, fz + ba[2] + sa * n5))
+        gyro = (wx + bg[0] + sg * n0, wy + bg[1] + sg * n1, wz + bg[2] + sg * n2)
+        accel = (fx + ba[0] + sa * n3, fy + ba[1] + sa * n4, fz + ba[2] + sa * n5)
+        if self.gyro_injected is Injected.STUCK and self._last_gyro is not None:
+            gyro = self._last_gyro
+        if self.accel_injected is Injected.STUCK and self._last_accel is not None:
+            accel = self._last_accel
+        self._last_gyro, self._last_accel = gyro, accel
+        return SensorImu(timestamp_us, gyro, accel)
 
 
 class GpsModel:
@@ -170,6 +205,8 @@ class GpsModel:
         self._sd_h, self._sd_v, self._sd_vel = horizontal_noise_m, vertical_noise_m, velocity_noise_mps
         self._pending: list[tuple[int, VehicleState]] = []  # (sample time, truth), oldest first
         self.failed = False
+        self.injected = Injected.OK
+        self._last_fix: SensorGps | None = None  # the last fix delivered
         self.glitch_ne_m = (0.0, 0.0)
 
     def sample(self, truth: VehicleState, timestamp_us: int) -> SensorGps | None:
@@ -184,18 +221,29 @@ class GpsModel:
         fix_us, fix = pending[ready - 1]
         del pending[:ready]
         n = self._noise.row()
+        injected = self.injected
+        if injected is Injected.OFF:
+            return None
+        if injected is Injected.STUCK and self._last_fix is not None:
+            self._last_fix = dataclasses.replace(self._last_fix, timestamp_us=fix_us)
+            return self._last_fix
         if self.failed:
-            return SensorGps(fix_us, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), GPS_NO_FIX, NO_FIX_ACCURACY_M,
-                             NO_FIX_ACCURACY_M, 0)
+            self._last_fix = SensorGps(fix_us, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), GPS_NO_FIX, NO_FIX_ACCURACY_M,
+                                       NO_FIX_ACCURACY_M, 0, NO_FIX_SPEED_ACCURACY_MPS)
+            return self._last_fix
         north, east, down = fix.position_ned_m
         glitch_n, glitch_e = self.glitch_ne_m
         point = self._projection.to_geodetic(north + glitch_n + self._sd_h * n[0], east + glitch_e + self._sd_h * n[1],
                                              down + self._sd_v * n[2])
         vn, ve, vd = fix.velocity_ned_mps
         sv = self._sd_vel
-        return SensorGps(fix_us, point.lat_deg, point.lon_deg, point.alt_m,
-                         (vn + sv * n[3], ve + sv * n[4], vd + sv * n[5]),
-                         3, self._sd_h, self._sd_v, GPS_SATELLITES)
+        lat, lon, alt = point.lat_deg, point.lon_deg, point.alt_m
+        velocity = (vn + sv * n[3], ve + sv * n[4], vd + sv * n[5])
+        if injected is Injected.WRONG:
+            lat, lon, alt = lat + WRONG_GPS_OFFSET_DEG, lon + WRONG_GPS_OFFSET_DEG, alt + WRONG_GPS_OFFSET_ALT_M
+            velocity = tuple(v + dv for v, dv in zip(velocity, WRONG_GPS_OFFSET_VEL_NED_MPS))
+        self._last_fix = SensorGps(fix_us, lat, lon, alt, velocity, 3, self._sd_h, self._sd_v, GPS_SATELLITES, sv)
+        return self._last_fix
 
 
 class BaroModel:
@@ -211,15 +259,21 @@ class BaroModel:
         slope_pa_per_m = pressure_from_altitude_pa(home.alt_m - 0.5) - pressure_from_altitude_pa(home.alt_m + 0.5)
         self.noise_pa = noise_m * slope_pa_per_m
         self.failed = False
+        self.injected = Injected.OK
+        self._last: SensorBaro | None = None  # the last reading delivered
         self.glitch_m = 0.0
 
     def sample(self, truth: VehicleState, timestamp_us: int) -> SensorBaro | None:
         noise = self._noise.row()[0]
-        if self.failed:
+        if self.failed or self.injected is Injected.OFF:
             return None
+        if self.injected is Injected.STUCK and self._last is not None:
+            self._last = SensorBaro(timestamp_us, self._last.pressure_pa, self._last.temperature_degc)
+            return self._last
         alt_m = self._home_alt_m - truth.position_ned_m[2]
-        return SensorBaro(timestamp_us, pressure_from_altitude_pa(alt_m + self.glitch_m) + self.noise_pa * noise,
-                          temperature_at_altitude_degc(alt_m))
+        self._last = SensorBaro(timestamp_us, pressure_from_altitude_pa(alt_m + self.glitch_m) + self.noise_pa * noise,
+                                temperature_at_altitude_degc(alt_m))
+        return self._last
 
 
 class MagModel:
@@ -230,13 +284,19 @@ class MagModel:
         self._sd = noise_gauss
         self.field_ned_gauss = tuple(field_ned_gauss)
         self.failed = False
+        self.injected = Injected.OK
+        self._last: SensorMag | None = None  # the last reading delivered
 
     def sample(self, truth: VehicleState, timestamp_us: int) -> SensorMag | None:
         n, sd = self._noise.row(), self._sd
-        if self.failed:
+        if self.failed or self.injected is Injected.OFF:
             return None
+        if self.injected is Injected.STUCK and self._last is not None:
+            self._last = SensorMag(timestamp_us, self._last.field_frd_gauss)
+            return self._last
         bx, by, bz = rotate_ned_to_body(*truth.q, *self.field_ned_gauss)
-        return SensorMag(timestamp_us, (bx + sd * n[0], by + sd * n[1], bz + sd * n[2]))
+        self._last = SensorMag(timestamp_us, (bx + sd * n[0], by + sd * n[1], bz + sd * n[2]))
+        return self._last
 
 
 class ArmEncoderModel:

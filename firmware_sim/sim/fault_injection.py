@@ -1,0 +1,100 @@
+"""Failures injected into the simulated hardware at run time: PX4's failure injection, in the sim's terms.
+
+Why its own module: MAV_CMD_INJECT_FAILURE (through the MAVLink side) and a test both need one
+place that says which unit can fail in which way on this board, and that changes the sensor and
+plant models' injected state, kept apart from their SIM_ parameter faults (a parameter read back
+does not lie, and clearing an injection leaves a parameter's fault alone; PX4 SITL keeps the two
+apart the same way). `SYS_FAILURE_EN` gates it, as in PX4 (an INT32 there, 0 or 1, default 0).
+
+What each unit takes (everything else is unsupported), as PX4 SITL's simulated sensors and its
+commander's motor failure injector do it:
+- gyro, accelerometer, magnetometer, barometer: OK, OFF, STUCK (`sensors.Injected`);
+- GPS: OK, OFF, STUCK, WRONG;
+- motor (instance 1-4, 0 all): OK, OFF: the motor stops (`Plant.set_motors_off`). PX4 also takes
+  STUCK and WRONG, which act on its ESC telemetry; this vehicle has none, so they are unsupported.
+OK clears what was injected into that unit. Instance 0 is every instance of the unit; an instance
+the board does not have is unsupported (PX4's motor injector answers so past its ESC count).
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+from firmware_sim.sim.hal import Hal
+from firmware_sim.sim.sensors import Injected, SensorSuite
+from slidequad_fc.params import ParamDef
+
+PARAMS = (
+    ParamDef("SYS_FAILURE_EN", 0.0, 0.0, 1.0, "bool",
+             "1: failures may be injected at run time (MAV_CMD_INJECT_FAILURE); PX4's, an INT32 there"),
+)
+
+MOTOR_COUNT = 4
+
+
+class Unit(Enum):
+    """The parts of the board a failure can be injected into."""
+
+    GYRO = "gyro"
+    ACCEL = "accel"
+    MAG = "mag"
+    BARO = "baro"
+    GPS = "gps"
+    MOTOR = "motor"
+
+
+SENSOR_FAILURES = frozenset({Injected.OK, Injected.OFF, Injected.STUCK})
+SUPPORTED = {
+    Unit.GYRO: SENSOR_FAILURES,
+    Unit.ACCEL: SENSOR_FAILURES,
+    Unit.MAG: SENSOR_FAILURES,
+    Unit.BARO: SENSOR_FAILURES,
+    Unit.GPS: SENSOR_FAILURES | {Injected.WRONG},
+    Unit.MOTOR: frozenset({Injected.OK, Injected.OFF}),
+}
+INSTANCES = {Unit.GYRO: 1, Unit.ACCEL: 1, Unit.MAG: 1, Unit.BARO: 1, Unit.GPS: 1, Unit.MOTOR: MOTOR_COUNT}
+
+
+class Outcome(Enum):
+    """What became of an injection request."""
+
+    ACCEPTED = "accepted"
+    DISABLED = "disabled"        # SYS_FAILURE_EN is 0
+    UNSUPPORTED = "unsupported"  # this board cannot fail that way, or has no such instance
+
+
+def enabled(sys_failure_en: float) -> bool:
+    """Whether a SYS_FAILURE_EN value allows injecting."""
+    return sys_failure_en >= 0.5
+
+
+class FaultInjector:
+    """Applies injected failures to the sensor suite and, through the HAL, to the plant."""
+
+    def __init__(self, sensors: SensorSuite, hal: Hal):
+        self._sensors = sensors
+        self._hal = hal
+        self._motors_off = [False] * MOTOR_COUNT
+
+    def inject(self, unit: Unit, failure: Injected, instance: int) -> bool:
+        """Inject `failure` (OK: clear) into `instance` of `unit` (0: all of them); False, and
+        nothing changed, when this board cannot fail that way or has no such instance."""
+        if failure not in SUPPORTED[unit] or not 0 <= instance <= INSTANCES[unit]:
+            return False
+        sensors = self._sensors
+        if unit is Unit.GYRO:
+            sensors.imu.gyro_injected = failure
+        elif unit is Unit.ACCEL:
+            sensors.imu.accel_injected = failure
+        elif unit is Unit.MAG:
+            sensors.mag.injected = failure
+        elif unit is Unit.BARO:
+            sensors.baro.injected = failure
+        elif unit is Unit.GPS:
+            sensors.gps.injected = failure
+        else:
+            for i in range(MOTOR_COUNT):
+                if instance in (0, i + 1):
+                    self._motors_off[i] = failure is Injected.OFF
+            self._hal.set_motors_off(tuple(self._motors_off))
+        return True
