@@ -20,6 +20,8 @@ from slidequad_fc.messages import HealthComponent, VehicleState
 
 UINT16_MAX = 0xFFFF
 UINT32_MAX = 0xFFFFFFFF
+UINT8_MAX = 0xFF
+GPS_SILENT_US = 1_000_000  # PX4: GPS_RAW_INT says "no GPS" once no fix has come for a second
 MILLI_G_PER_MPS2 = 1000.0 / GRAVITY_MPS2
 # HIGHRES_IMU.fields_updated: accelerometer and gyro (bits 0-5), magnetometer (6-8), baro absolute
 # pressure, pressure altitude and temperature (9, 11, 12); no differential pressure (10)
@@ -242,9 +244,14 @@ class TelemetryBuilder:
             cdeg_heading(s.yaw_rad))
 
     def gps_raw_int(self, now_us: int):
+        """The GPS driver's last fix; once the receiver has been silent for GPS_SILENT_US, PX4's
+        "no GPS" report instead (fix type NO_GPS, accuracies, speed and course unknown)."""
         gps = self.firmware.bus.latest("sensor_gps")
         if gps is None:
             return None
+        if now_us - gps.timestamp_us > GPS_SILENT_US:
+            return mavlink.MAVLink_gps_raw_int_message(0, mavlink.GPS_FIX_TYPE_NO_GPS, 0, 0, 0, UINT16_MAX, UINT16_MAX,
+                                                       UINT16_MAX, UINT16_MAX, UINT8_MAX)
         vn, ve, _ = gps.velocity_ned_mps
         ground_speed = math.hypot(vn, ve)
         cog = cdeg_heading(math.atan2(ve, vn)) if ground_speed > 0.2 else UINT16_MAX
