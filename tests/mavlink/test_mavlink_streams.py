@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from firmware_sim.mavlink.streams import HEARTBEAT_WALL_MAX_US, NEVER_US, StreamTable
+from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ, HEARTBEAT_WALL_MAX_US, NEVER_US, StreamTable
 
 HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
@@ -29,6 +29,26 @@ def test_every_stream_is_due_at_once_then_at_its_rate_with_its_phase_kept():
     assert sent[HEARTBEAT] == [0, 1_000_000, 2_000_000]
     assert len(sent[ATTITUDE]) == 45 and len(sent[VFR_HUD]) == 12
     assert sent[VFR_HUD][:3] == [0, 252_000, 500_000]  # 250 ms on a 4 ms tick, phase kept
+
+
+def test_a_stream_with_rate_zero_is_off_until_asked_and_zero_puts_it_back_off():
+    table = StreamTable({ATTITUDE: 15.0, VFR_HUD: 0.0})
+    assert table.supports(VFR_HUD) and table.interval_us(VFR_HUD) == -1
+    assert VFR_HUD not in run(table, range(0, 1_000_000, TICK_US))
+    assert table.set_interval(VFR_HUD, 100_000)
+    assert len(run(table, range(1_000_000, 2_000_000, TICK_US))[VFR_HUD]) == 10
+    assert table.set_interval(VFR_HUD, 0) and table.interval_us(VFR_HUD) == -1  # its default: off
+    assert VFR_HUD not in run(table, range(2_000_000, 3_000_000, TICK_US))
+
+
+def test_px4s_link_modes_stream_ground_truth_and_scaled_imu_only_on_request_and_highres_imu_onboard():
+    hil, scaled, highres = (mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, mavlink.MAVLINK_MSG_ID_SCALED_IMU,
+                            mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
+    gcs, api = StreamTable(DEFAULT_RATES_HZ["gcs"]), StreamTable(DEFAULT_RATES_HZ["api"])
+    for table in (gcs, api):
+        assert table.supports(hil) and table.interval_us(hil) == -1
+        assert table.supports(scaled) and table.interval_us(scaled) == -1
+    assert gcs.interval_us(highres) == -1 and api.interval_us(highres) == 20_000  # NORMAL: none; ONBOARD: 50 Hz
 
 
 def test_nothing_is_due_before_next_due_and_something_is_at_it():

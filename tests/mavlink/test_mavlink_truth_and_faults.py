@@ -240,6 +240,25 @@ def test_gps_off_silences_the_driver_health_says_so_and_ok_restores_it(vehicle):
 
 
 @_px4(SYS_FAILURE_EN=1.0)
+def test_gps_off_in_flight_loses_the_position_and_the_failsafe_lands_and_disarms(vehicle):
+    # GIVEN a vehicle holding 5 m up (what PX4's failure-injection tests expect: no GPS, no position,
+    # the failsafe takes over and lands where it is)
+    _take_off(vehicle, 5.0)
+    vehicle.run(8.0)
+    # WHEN the GPS is injected off
+    replies = vehicle.command(INJECT, GPS, OFF, 0, seconds=25.0)
+    assert _result(replies) == mavlink.MAV_RESULT_ACCEPTED
+    # THEN the estimator failsafe lands it (no position: Land at once, no hold first) and it disarms
+    texts = [m.text for m in of_type(replies, "STATUSTEXT")]
+    assert texts[:2] == ["Failsafe activated: switching to Land", "Failsafe activated"], texts
+    assert "Disarmed by landing" in texts
+    assert of_type(replies, "EXTENDED_SYS_STATE")[-1].landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+    # landing blind, near where it was
+    north, east, down = vehicle.sitl.firmware.latest_truth.state.position_ned_m
+    assert math.hypot(north, east) < 3.0 and down == pytest.approx(0.0, abs=0.05)
+
+
+@_px4(SYS_FAILURE_EN=1.0)
 def test_motor_off_stops_that_rotor_in_the_plant_and_ok_releases_it(vehicle):
     # GIVEN a vehicle hovering 3 m up, asking for the rotor speeds at 50 Hz
     _take_off(vehicle)
