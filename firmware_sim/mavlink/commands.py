@@ -49,7 +49,8 @@ ARDUCOPTER_NOT_ARMABLE = frozenset({NavState.MISSION, NavState.LAND, NavState.RT
 # MAV_CMD_INJECT_FAILURE's FAILURE_UNIT and FAILURE_TYPE numbers this board has a name for
 FAILURE_UNITS = {mavlink.FAILURE_UNIT_SENSOR_GYRO: Unit.GYRO, mavlink.FAILURE_UNIT_SENSOR_ACCEL: Unit.ACCEL,
                  mavlink.FAILURE_UNIT_SENSOR_MAG: Unit.MAG, mavlink.FAILURE_UNIT_SENSOR_BARO: Unit.BARO,
-                 mavlink.FAILURE_UNIT_SENSOR_GPS: Unit.GPS, mavlink.FAILURE_UNIT_SYSTEM_MOTOR: Unit.MOTOR}
+                 mavlink.FAILURE_UNIT_SENSOR_GPS: Unit.GPS, mavlink.FAILURE_UNIT_SYSTEM_MOTOR: Unit.MOTOR,
+                 mavlink.FAILURE_UNIT_SYSTEM_SERVO: Unit.ARM_SERVO}
 FAILURE_TYPES = {mavlink.FAILURE_TYPE_OK: Injected.OK, mavlink.FAILURE_TYPE_OFF: Injected.OFF,
                  mavlink.FAILURE_TYPE_STUCK: Injected.STUCK, mavlink.FAILURE_TYPE_WRONG: Injected.WRONG}
 INJECTION_RESULTS = {Outcome.ACCEPTED: mavlink.MAV_RESULT_ACCEPTED, Outcome.DISABLED: mavlink.MAV_RESULT_DENIED,

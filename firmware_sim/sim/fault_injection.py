@@ -12,6 +12,9 @@ commander's motor failure injector do it:
 - GPS: OK, OFF, STUCK, WRONG;
 - motor (instance 1-4, 0 all): OK, OFF: the motor stops (`Plant.set_motors_off`). PX4 also takes
   STUCK and WRONG, which act on its ESC telemetry; this vehicle has none, so they are unsupported.
+- arm servo (instance 1 arm X, 2 arm Y, 0 both): OK, STUCK: the servo jams where its arm is
+  (`Plant.set_arms_stuck`, SIM_ARM_STUCK's fault). This one is the airframe's own: PX4 has no
+  servo failure to inject and answers UNSUPPORTED for its servos.
 OK clears what was injected into that unit. Instance 0 is every instance of the unit; an instance
 the board does not have is unsupported (PX4's motor injector answers so past its ESC count).
 """
@@ -30,6 +33,7 @@ PARAMS = (
 )
 
 MOTOR_COUNT = 4
+ARM_COUNT = 2  # arm X, arm Y
 
 
 class Unit(Enum):
@@ -41,6 +45,7 @@ class Unit(Enum):
     BARO = "baro"
     GPS = "gps"
     MOTOR = "motor"
+    ARM_SERVO = "arm servo"
 
 
 SENSOR_FAILURES = frozenset({Injected.OK, Injected.OFF, Injected.STUCK})
@@ -51,8 +56,10 @@ SUPPORTED = {
     Unit.BARO: SENSOR_FAILURES,
     Unit.GPS: SENSOR_FAILURES | {Injected.WRONG},
     Unit.MOTOR: frozenset({Injected.OK, Injected.OFF}),
+    Unit.ARM_SERVO: frozenset({Injected.OK, Injected.STUCK}),
 }
-INSTANCES = {Unit.GYRO: 1, Unit.ACCEL: 1, Unit.MAG: 1, Unit.BARO: 1, Unit.GPS: 1, Unit.MOTOR: MOTOR_COUNT}
+INSTANCES = {Unit.GYRO: 1, Unit.ACCEL: 1, Unit.MAG: 1, Unit.BARO: 1, Unit.GPS: 1, Unit.MOTOR: MOTOR_COUNT,
+             Unit.ARM_SERVO: ARM_COUNT}
 
 
 class Outcome(Enum):
@@ -75,6 +82,7 @@ class FaultInjector:
         self._sensors = sensors
         self._hal = hal
         self._motors_off = [False] * MOTOR_COUNT
+        self._arms_stuck = [False] * ARM_COUNT
 
     def inject(self, unit: Unit, failure: Injected, instance: int) -> bool:
         """Inject `failure` (OK: clear) into `instance` of `unit` (0: all of them); False, and
@@ -92,9 +100,14 @@ class FaultInjector:
             sensors.baro.injected = failure
         elif unit is Unit.GPS:
             sensors.gps.injected = failure
-        else:
+        elif unit is Unit.MOTOR:
             for i in range(MOTOR_COUNT):
                 if instance in (0, i + 1):
                     self._motors_off[i] = failure is Injected.OFF
             self._hal.set_motors_off(tuple(self._motors_off))
+        else:
+            for i in range(ARM_COUNT):
+                if instance in (0, i + 1):
+                    self._arms_stuck[i] = failure is Injected.STUCK
+            self._hal.set_arms_stuck(tuple(self._arms_stuck))
         return True

@@ -51,6 +51,11 @@ class Hal:
         with self.lock:
             self.plant.set_motors_off(off)
 
+    def set_arms_stuck(self, stuck: tuple[bool, bool]) -> None:
+        """Stick or release each arm servo (`Plant.set_arms_stuck`: an injected failure), between two steps."""
+        with self.lock:
+            self.plant.set_arms_stuck(stuck)
+
     def write_actuators(self, command: ActuatorCommand) -> None:
         self._command = command  # a reference swap is atomic; the plant latches it before its next step
 

@@ -28,7 +28,8 @@ steps, so PARAM_SET injects and clears them in flight; docs/actuator_faults.md):
   commanded speed. With no fault every gain is exactly 1.0, so a healthy flight is bit for bit
   the flight without fault code.
 - a stopped motor (`set_motors_off`, an injected failure: PX4's "motor off"): its ESC ignores the
-  command and the rotor spins down with the motor's lag to standstill.
+  command and the rotor spins down with the motor's lag to standstill. An injected stuck servo
+  (`set_arms_stuck`) is the SIM_ARM_STUCK fault from a second source: stuck if either says so.
 
 Integration is fixed-step RK4 on 17 scalar states (`STATE_SIZE`), written as plain float code: this
 runs at 1 kHz and small numpy arrays cost ten times more here than float arithmetic.
@@ -141,6 +142,7 @@ class Plant:
         self._arm_cmd_cell = [0.0, 0.0]  # read by the derivative closure
         # actuator faults (`set_faults`): which arm servos are stuck, each rotor's thrust/drag gain
         self._arm_stuck = (False, False)
+        self._param_arm_stuck = self._injected_arm_stuck = (False, False)  # the two sources of _arm_stuck
         self._rotor_gain = (1.0, 1.0, 1.0, 1.0)
         self._motors_off = (False, False, False, False)
         self._motor_off_any = False
@@ -230,9 +232,19 @@ class Plant:
         """Inject or clear the actuator faults the SIM_ARM_STUCK, SIM_MOT_FAIL and SIM_MOT_LOSS values
         say (between steps). A servo that becomes stuck stops where its arm is now."""
         stuck_bits = int(values["SIM_ARM_STUCK"])
-        stuck = (bool(stuck_bits & ARM_STUCK_X), bool(stuck_bits & ARM_STUCK_Y))
+        self._param_arm_stuck = (bool(stuck_bits & ARM_STUCK_X), bool(stuck_bits & ARM_STUCK_Y))
         rotor, loss = int(values["SIM_MOT_FAIL"]), values["SIM_MOT_LOSS"]
-        gains = tuple(1.0 - loss if rotor == i else 1.0 for i in (1, 2, 3, 4))
+        self._apply_faults(tuple(1.0 - loss if rotor == i else 1.0 for i in (1, 2, 3, 4)))
+
+    def set_arms_stuck(self, stuck: tuple[bool, bool]) -> None:
+        """Stick (True) or release each arm servo by an injected failure, between steps; a servo
+        stuck by SIM_ARM_STUCK stays stuck whatever this says (the two are separate states)."""
+        self._injected_arm_stuck = (bool(stuck[0]), bool(stuck[1]))
+        self._apply_faults(self._rotor_gain)
+
+    def _apply_faults(self, gains) -> None:
+        """The servos stuck by the parameter or an injection, and the rotor gains, into the model."""
+        stuck = tuple(a or b for a, b in zip(self._param_arm_stuck, self._injected_arm_stuck))
         if stuck == self._arm_stuck and gains == self._rotor_gain:
             return
         s = self.state  # the newest copy, written back to the kernel's buffer on its next step

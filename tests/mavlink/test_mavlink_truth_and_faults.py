@@ -4,8 +4,10 @@ HIL_STATE_QUATERNION against the plant's truth, SCALED_IMU / HIGHRES_IMU against
 samples and GPS_RAW_INT's extension fields against the receiver's, each message matched by its
 timestamp to what a probe task (after the link's tasks, same tick) saw on the bus. Then
 MAV_CMD_INJECT_FAILURE as PX4 answers it: DENIED while SYS_FAILURE_EN is 0, ACCEPTED with the
-failure taking effect (the GPS driver silent, SYS_STATUS and GPS_RAW_INT saying so; a rotor
-stopped in the plant), OK restoring, UNSUPPORTED for what this board cannot fail, one ACK each.
+failure taking effect (the GPS driver silent, SYS_STATUS and GPS_RAW_INT saying so, the
+estimator failsafe landing a vehicle that loses it in flight; a rotor stopped in the plant; an
+arm servo jammed, told by the failure detector), OK restoring, UNSUPPORTED for what this board
+cannot fail, one ACK each.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ HOME_AMSL_M = 488.0
 ALIGN_S = 8.0
 NAN = math.nan
 INJECT = mavlink.MAV_CMD_INJECT_FAILURE
-GPS, GYRO, MOTOR = (mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_UNIT_SENSOR_GYRO,
-                    mavlink.FAILURE_UNIT_SYSTEM_MOTOR)
+GPS, GYRO, MOTOR, SERVO = (mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_UNIT_SENSOR_GYRO,
+                           mavlink.FAILURE_UNIT_SYSTEM_MOTOR, mavlink.FAILURE_UNIT_SYSTEM_SERVO)
 OK, OFF, STUCK, GARBAGE, WRONG = (mavlink.FAILURE_TYPE_OK, mavlink.FAILURE_TYPE_OFF, mavlink.FAILURE_TYPE_STUCK,
                                   mavlink.FAILURE_TYPE_GARBAGE, mavlink.FAILURE_TYPE_WRONG)
 GPS_BIT = mavlink.MAV_SYS_STATUS_SENSOR_GPS
@@ -278,15 +280,40 @@ def test_motor_off_stops_that_rotor_in_the_plant_and_ok_releases_it(vehicle):
     assert of_type(replies, "ACTUATOR_OUTPUT_STATUS")[-1].actuator[0] > 50.0
 
 
+@_px4(SYS_FAILURE_EN=1.0, SQ_CTRL_MODE=1.0)
+def test_an_arm_servo_stuck_in_flight_is_detected_and_flown_conventionally_to_its_goal(vehicle):
+    # GIVEN a vehicle hovering 3 m up on its arms alone (arm_only control)
+    _take_off(vehicle)
+    vehicle.run(6.0)
+    # WHEN arm X's servo is injected stuck (this airframe's servo failure; instance 1 = arm X)
+    replies = vehicle.command(INJECT, SERVO, STUCK, 1)
+    assert _result(replies) == mavlink.MAV_RESULT_ACCEPTED
+    assert vehicle.sitl.plant.faults[0] == (True, False)
+    # AND it is sent 5 m north
+    lat = int(round((47.397742 + 5.0 / 111_195.0) * 1e7))
+    vehicle.conn.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_DO_REPOSITION,
+                                      0, 0, -1, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, NAN, lat,
+                                      int(8.545594 * 1e7), 3.0)
+    replies = vehicle.run(10.0)
+    # THEN the arm servo failure detector tells it and falls back to the rotors, which fly it there
+    assert "Arm servo X stuck: conventional control" in [m.text for m in of_type(replies, "STATUSTEXT")]
+    north, east, down = vehicle.sitl.firmware.latest_truth.state.position_ned_m
+    assert abs(north - 5.0) < 0.3 and abs(east) < 0.3 and abs(down + 3.0) < 0.3
+    # AND OK releases the servo
+    assert _result(vehicle.command(INJECT, SERVO, OK, 0)) == mavlink.MAV_RESULT_ACCEPTED
+    assert vehicle.sitl.plant.faults[0] == (False, False)
+
+
 @_px4(SYS_FAILURE_EN=1.0)
 @pytest.mark.parametrize("params", [
     (GPS, GARBAGE, 0), (GYRO, WRONG, 0), (MOTOR, STUCK, 1), (MOTOR, WRONG, 1), (MOTOR, OFF, 5),
     (mavlink.FAILURE_UNIT_SENSOR_OPTICAL_FLOW, OFF, 0), (mavlink.FAILURE_UNIT_SYSTEM_BATTERY, OFF, 0),
-    (mavlink.FAILURE_UNIT_SENSOR_BARO, mavlink.FAILURE_TYPE_SLOW, 0), (NAN, OFF, 0), (GPS, OFF, NAN)])
+    (mavlink.FAILURE_UNIT_SENSOR_BARO, mavlink.FAILURE_TYPE_SLOW, 0), (SERVO, OFF, 1), (SERVO, STUCK, 3),
+    (NAN, OFF, 0), (GPS, OFF, NAN)])
 def test_what_this_board_cannot_fail_is_unsupported_with_one_ack(vehicle, params):
     replies = vehicle.command(INJECT, *params)
     assert [a.result for a in acks(replies, INJECT)] == [mavlink.MAV_RESULT_UNSUPPORTED]
-    assert vehicle.sitl.plant.motors_off == (False,) * 4
+    assert vehicle.sitl.plant.motors_off == (False,) * 4 and vehicle.sitl.plant.faults[0] == (False, False)
     assert vehicle.sitl.firmware.sensors.gps.injected.value == "ok"
 
 

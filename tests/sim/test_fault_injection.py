@@ -1,7 +1,7 @@
 """Injected failures (firmware_sim.sim.fault_injection) against what each one means on real hardware:
 off delivers nothing, stuck repeats the last reading, a wrong GPS is offset by PX4 SITL's amounts,
-a stopped motor spins down with its first-order lag (w0 exp(-t / tau), exact), and none of them
-touches a noise stream or a SIM_ parameter's fault."""
+a stopped motor spins down with its first-order lag (w0 exp(-t / tau), exact), a stuck arm servo
+jams where it is, and none of them touches a noise stream or a SIM_ parameter's fault."""
 
 from __future__ import annotations
 
@@ -133,12 +133,14 @@ def test_injections_and_sim_parameter_faults_are_separate_states():
     (Unit.MOTOR, Injected.WRONG, 1),
     (Unit.MOTOR, Injected.OFF, 5),     # four motors
     (Unit.BARO, Injected.OFF, -1),
+    (Unit.ARM_SERVO, Injected.OFF, 1),  # a servo jams; it cannot be switched off
+    (Unit.ARM_SERVO, Injected.STUCK, 3),
 ])
 def test_what_the_board_cannot_do_is_refused_and_changes_nothing(unit, failure, instance):
     suite, injector = _injector()
     assert not injector.inject(unit, failure, instance)
     assert (suite.imu.gyro_injected, suite.gps.injected, suite.baro.injected) == (Injected.OK,) * 3
-    assert injector._hal.plant.motors_off == (False,) * 4
+    assert injector._hal.plant.motors_off == (False,) * 4 and injector._hal.plant.faults[0] == (False, False)
 
 
 def test_sys_failure_en_defaults_off_and_is_a_boolean():
@@ -178,3 +180,34 @@ def test_a_motor_off_spins_down_with_its_lag_whatever_it_is_commanded_and_ok_rel
     injector.inject(Unit.MOTOR, Injected.OFF, 0)
     plant.advance(1000)
     assert max(plant.rotor_speeds()) < 1e-6 * W
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_arm_servo_injected_stuck_jams_where_it_is_and_the_parameter_fault_is_a_separate_source(backend):
+    _need(backend)
+    # GIVEN arm Y sliding towards -0.03 m
+    plant = Plant(PlantConfig(ground_enabled=False, backend=backend))
+    plant.reset((0.0, 0.0, -50.0), rotor_speed_radps=(W,) * 4)
+    plant.set_actuators((W,) * 4, (0.0, -0.03))
+    plant.advance(60)
+    assert plant.arm_state().velocity_mps[1] < -0.05
+    injector = FaultInjector(SensorSuite(DEFAULTS, HOME, 1), Hal(plant))
+    # WHEN arm Y's servo is injected stuck (instance 2) and commanded elsewhere
+    assert injector.inject(Unit.ARM_SERVO, Injected.STUCK, 2)
+    stuck_at = plant.arm_state().displacement_m[1]
+    plant.set_actuators((W,) * 4, (0.02, 0.03))
+    plant.advance(1000)
+    # THEN it stays where it jammed, at rest, while arm X follows
+    arms = plant.arm_state()
+    assert (arms.displacement_m[1], arms.velocity_mps[1]) == (stuck_at, 0.0)
+    assert arms.displacement_m[0] == pytest.approx(0.02, abs=1e-4)
+    assert plant.faults[0] == (False, True)
+    # WHEN SIM_ARM_STUCK also sticks it and the injection is cleared, THEN the parameter's fault holds it
+    plant.set_faults({"SIM_ARM_STUCK": 2.0, "SIM_MOT_FAIL": 0.0, "SIM_MOT_LOSS": 0.0})
+    assert injector.inject(Unit.ARM_SERVO, Injected.OK, 0)
+    plant.advance(500)
+    assert plant.arm_state().displacement_m[1] == stuck_at
+    # AND with both cleared it follows its command again
+    plant.set_faults({"SIM_ARM_STUCK": 0.0, "SIM_MOT_FAIL": 0.0, "SIM_MOT_LOSS": 0.0})
+    plant.advance(1500)
+    assert plant.arm_state().displacement_m[1] == pytest.approx(0.03, abs=1e-4)
