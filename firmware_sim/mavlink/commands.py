@@ -32,7 +32,8 @@ from firmware_sim.mavlink.service import Send
 from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
 from firmware_sim.sim.fault_injection import Outcome, Unit
 from firmware_sim.sim.sensors import Injected
-from slidequad_fc.commander import NO_MISSION, REQUIRES_POSITION, Commander, CommandResult, NavState
+from slidequad_fc.commander import Commander, CommandResult
+from slidequad_fc.modes import NO_MISSION, REQUIRES_POSITION, NavState
 from slidequad_fc.geodesy import GeodeticPoint
 
 # common.xml MAV_RESULT 9 (2023); pymavlink 2.4.50's dialect predates it, the number is the spec's
