@@ -9,6 +9,7 @@ own GPS telemetry, and be refused while SYS_FAILURE_EN is 0.
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 
 import pytest
@@ -57,7 +58,8 @@ async def _session(url: str, body):
 async def _ground_truth_and_gps_off_on(telemetry, failure):
     # ground truth at 10 Hz: the vehicle resting at home
     await telemetry.set_rate_ground_truth(10.0)
-    truth = await _until(telemetry.ground_truth, lambda t: t.latitude_deg != 0.0, "a ground truth")
+    # (MAVSDK's ground truth is NaN until the first HIL_STATE_QUATERNION)
+    truth = await _until(telemetry.ground_truth, lambda t: math.isfinite(t.latitude_deg), "a ground truth")
     # the GPS has a fix; off: after a second MAVSDK sees no GPS; OK: the fix is back
     await _until(telemetry.gps_info, lambda g: g.fix_type == FixType.FIX_3D, "a 3-D fix")
     await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
