@@ -384,9 +384,10 @@ class CommandHandler:
         whatever it asks; then the simulated hardware answers ACCEPTED, or UNSUPPORTED for what it
         cannot fail that way (params rounded as PX4 rounds them). No STATUSTEXT: PX4 logs the
         injection on its console only. ArduPilot has no such command (its SITL fails through SIM_ parameters)."""
-        if self._profile.autopilot != PX4:
+        if self._profile.autopilot == ARDUPILOT:
             return mavlink.MAV_RESULT_UNSUPPORTED, None
-        unit, failure, instance = (int(math.floor(v + 0.5)) if math.isfinite(v) else None for v in p[:3])
+        # rounded as PX4's (int)(p + 0.5f): towards zero after the half
+        unit, failure, instance = (int(v + 0.5) if math.isfinite(v) else None for v in p[:3])
         outcome = self._inject_failure(FAILURE_UNITS.get(unit), FAILURE_TYPES.get(failure),
                                        -1 if instance is None else instance)
         return INJECTION_RESULTS[outcome], None
