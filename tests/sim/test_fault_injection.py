@@ -85,10 +85,11 @@ def test_a_sensor_injected_stuck_repeats_its_last_reading_newly_stamped(unit, in
             continue
         reading = got[index]
         assert reading.timestamp_us == expected[index].timestamp_us  # now (the GPS: its fix time, a lag ago)
-        if unit is Unit.GYRO:
-            assert reading.gyro_frd_radps == last.gyro_frd_radps and reading.accel_frd_mps2 == expected[0].accel_frd_mps2
+        live = expected[0]
+        if unit is Unit.GYRO:  # the gyro repeats itself, the accelerometer lives on
+            assert reading.gyro_frd_radps == last.gyro_frd_radps and reading.accel_frd_mps2 == live.accel_frd_mps2
         elif unit is Unit.ACCEL:
-            assert reading.accel_frd_mps2 == last.accel_frd_mps2 and reading.gyro_frd_radps == expected[0].gyro_frd_radps
+            assert reading.accel_frd_mps2 == last.accel_frd_mps2 and reading.gyro_frd_radps == live.gyro_frd_radps
         else:
             assert dataclasses.replace(reading, timestamp_us=last.timestamp_us) == last
         assert all(g == e for n, (g, e) in enumerate(zip(got, expected)) if n != index)
