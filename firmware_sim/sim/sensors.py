@@ -28,11 +28,11 @@ it breaks on a real board:
 While a sensor is failed its noise stream still advances, so a seed's noise does not depend on
 when a fault was injected.
 
-Injected failures (`SensorSuite.inject`, MAV_CMD_INJECT_FAILURE through
-`firmware_sim.sim.fault_injection`) are a second, separate state of each model, as PX4 keeps its
-injected failures apart from its SIM_ parameters: a parameter read back says what the parameter
-is, and clearing an injection (OK) leaves a parameter's fault in place. What each does, as PX4
-SITL's simulated sensors do it:
+Injected failures (each model's `injected`; the IMU's `gyro_injected`, `accel_injected`), set by
+`firmware_sim.sim.fault_injection` for MAV_CMD_INJECT_FAILURE, are a second, separate state of
+each model, as PX4 keeps its injected failures apart from its SIM_ parameters: a parameter read
+back says what the parameter is, and clearing an injection (OK) leaves a parameter's fault in
+place. What each does, as PX4 SITL's simulated sensors do it:
 - OFF: the device delivers nothing (for the GPS too: no message at all, not a fix-less one).
 - STUCK: the device keeps delivering its last reading, newly stamped.
 - WRONG (GPS only): plausible but false fixes, 1 deg north and east, 100 m higher, and a
