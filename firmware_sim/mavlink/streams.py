@@ -1,10 +1,10 @@
 """Which telemetry message goes out how often, per endpoint (PX4's per-link stream table).
 
 Defaults follow PX4 SITL: the GCS link in its NORMAL mode and the API link in its ONBOARD mode
-(its configure_streams_to_default), plus this airframe's own messages. A rate of 0 is a stream
-the link can carry but does not send until asked (PX4's streams outside the mode's list: HIL_STATE_QUATERNION,
-the ground truth MAVSDK's `set_rate_ground_truth` asks for; SCALED_IMU, which PX4 streams on its USB
-CONFIG link only). SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
+(PX4's configure_streams_to_default), plus this airframe's own messages. A rate of 0 is a stream
+the link carries but does not send until asked (PX4's streams outside the mode's list:
+HIL_STATE_QUATERNION, the ground truth MAVSDK's `set_rate_ground_truth` asks for; SCALED_IMU,
+which PX4 streams on its USB CONFIG link only). SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
 
 Intervals run on simulated time (a stream at 10 Hz is 10 per simulated second, like the data it
 carries), except that HEARTBEAT's also holds on the wall clock, capped at HEARTBEAT_WALL_MAX_US:

@@ -178,6 +178,13 @@ def test_scaled_imu_and_highres_imu_carry_the_drivers_samples(vehicle):
     assert highres.pressure_alt == pytest.approx(HOME_AMSL_M, abs=0.5)  # the ISA at home
     assert highres.temperature == pytest.approx(baro.temperature_degc, rel=1e-6)
     assert highres.fields_updated & 0x3F == 0x3F  # accelerometer and gyro, always new
+    # AND two asked in one tick: the second carries no magnetometer or barometer sample it has not sent
+    for _ in range(2):
+        vehicle.conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_HIGHRES_IMU,
+                                           0, 0, 0, 0, 0, 0)
+    first, second = of_type(vehicle.run(0.02), "HIGHRES_IMU")
+    assert first.time_usec == second.time_usec
+    assert first.fields_updated == 0x3F | 0x1C0 | 0x1A00 and second.fields_updated == 0x3F
 
 
 def test_gps_raw_int_extension_fields_are_the_receivers_accuracies(vehicle):
