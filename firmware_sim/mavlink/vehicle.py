@@ -108,7 +108,8 @@ class MavlinkVehicle:
             streams_for=self.outbound.table, message_for_request=self._message_for_request,
             status_text=self.status_text, set_current_item=self.mission_server.set_current,
             standard_mode_state=self.standard_modes.standard_mode_state,
-            preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures)
+            preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures,
+            inject_failure=firmware.inject_failure)
         self.manual_control = ManualControlServer(
             system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,
             status_text=self.status_text, on_radio_failsafe=lambda _failing: None)
