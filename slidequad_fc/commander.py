@@ -84,7 +84,9 @@ PARAMS = (
 )
 
 # the mode a failsafe action is flown in (TERMINATE disarms)
-FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.LAND: NavState.LAND}
+FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.LAND: NavState.LAND,
+                  Action.FALLBACK_POSCTL: NavState.POSCTL, Action.FALLBACK_ALTCTL: NavState.ALTCTL,
+                  Action.FALLBACK_STABILIZED: NavState.STABILIZED}
 
 
 class CommandResult(NamedTuple):
@@ -484,7 +486,10 @@ class Commander:
                            offboard_signal=mode.needs_offboard_signal),
             gcs_lost=self._gcs_lost, battery_remaining=self._battery_remaining,
             position_ok=self._position_valid, home_ok=home is not None, altitude_above_home_m=altitude_m,
-            offboard_ok=self._offboard.signal_ok(now_us))
+            offboard_ok=self._offboard.signal_ok(now_us), manual_ok=self._nav.sticks_present,
+            manual_lost=self._manual.lost,
+            manual_loss_excepted=mode.rc_loss_exception is not None and self._manual.loss_excepted(
+                mode.rc_loss_exception))
         action = self._failsafe.update(now_us, conditions, self._user_mode_updated)
         self._user_mode_updated = False
         self._events.extend(self._failsafe.pop_texts())

@@ -67,6 +67,9 @@ PARAMS = (
     ParamDef("COM_OBL_RC_ACT", 0, 0, 7, "",
              "Offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, "
              "6 Terminate, 7 Disarm", kind=ParamKind.INT32),
+    ParamDef("NAV_RCL_ACT", 2, 0, 6, "enum",
+             "Manual control loss action: 0 off, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm",
+             kind=ParamKind.INT32),
 )
 
 INVALIDATION_FACTOR = 2.5  # PX4: a valid position becomes invalid past 2.5x COM_POS_FS_EPH
@@ -76,23 +79,28 @@ GCS_REGAINED_TEXT = "GCS connection regained"
 
 
 class Action(IntEnum):
-    """What a failsafe does, in PX4's order of severity."""
+    """What a failsafe does, in PX4's order of severity (the fallbacks: a pilot mode flown instead)."""
 
     NONE = 0
     WARN = 1
-    HOLD = 2
-    RTL = 3
-    LAND = 4
-    DISARM = 5
-    TERMINATE = 6
+    FALLBACK_POSCTL = 2
+    FALLBACK_ALTCTL = 3
+    FALLBACK_STABILIZED = 4
+    HOLD = 5
+    RTL = 6
+    LAND = 7
+    DISARM = 8
+    TERMINATE = 9
 
 
-ACTION_NAMES = {Action.HOLD: "Hold", Action.RTL: "Return", Action.LAND: "Land", Action.DISARM: "Disarm",
-                Action.TERMINATE: "Terminate"}
-# COM_OBL_RC_ACT's actions; Position, Altitude and Stabilized need a pilot's sticks, which this
-# vehicle has not, so (PX4's last mode check) they cannot run and Return is flown instead
-_OFFBOARD_LOSS_ACTIONS = {0: Action.RTL, 1: Action.RTL, 2: Action.RTL, 3: Action.RTL, 4: Action.LAND,
-                          5: Action.HOLD, 6: Action.TERMINATE, 7: Action.DISARM}
+ACTION_NAMES = {Action.FALLBACK_POSCTL: "Position", Action.FALLBACK_ALTCTL: "Altitude",
+                Action.FALLBACK_STABILIZED: "Stabilized", Action.HOLD: "Hold", Action.RTL: "Return",
+                Action.LAND: "Land", Action.DISARM: "Disarm", Action.TERMINATE: "Terminate"}
+FALLBACKS = (Action.FALLBACK_POSCTL, Action.FALLBACK_ALTCTL, Action.FALLBACK_STABILIZED)
+# COM_OBL_RC_ACT's actions; a pilot mode without sticks cannot run, and Return is flown instead
+# (PX4's last mode check)
+_OFFBOARD_LOSS_ACTIONS = {0: Action.FALLBACK_POSCTL, 1: Action.FALLBACK_ALTCTL, 2: Action.FALLBACK_STABILIZED,
+                          3: Action.RTL, 4: Action.LAND, 5: Action.HOLD, 6: Action.TERMINATE, 7: Action.DISARM}
 
 
 class Cause(Enum):
@@ -100,6 +108,7 @@ class Cause(Enum):
 
     GENERIC = ""
     GCS_LOSS = "GCS connection loss"
+    MANUAL_CONTROL_LOSS = "manual control loss"
     BATTERY_LOW = "low battery level"
     BATTERY_CRITICAL = "critical battery level"
     BATTERY_EMERGENCY = "emergency battery level"
@@ -162,6 +171,9 @@ class Conditions:
     home_ok: bool = True
     altitude_above_home_m: float = math.nan
     offboard_ok: bool = True  # an offboard target arrived within COM_OF_LOSS_T
+    manual_ok: bool = False  # a pilot's sticks are present (COM_RC_LOSS_T)
+    manual_lost: bool = False  # PX4's manual control loss flag (never set with COM_RC_IN_MODE 4)
+    manual_loss_excepted: bool = False  # COM_RCL_EXCEPT exempts the mode flown
 
 
 def battery_warning(remaining: float, low: float, critical: float, emergency: float) -> BatteryWarning:
@@ -187,11 +199,15 @@ class PositionCheck:
         return self.ok
 
 
-def _gcs_loss_option(value: int) -> _Entry | None:
+def _link_loss_option(value: int, cause: Cause) -> _Entry | None:
+    """NAV_DLL_ACT's and NAV_RCL_ACT's actions: 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm."""
+    if value in (5, 6):
+        return _Entry(Action.TERMINATE if value == 5 else Action.DISARM, _Clear.NEVER, cause,
+                      takeover=_Takeover.NEVER)
     action = {1: Action.HOLD, 2: Action.RTL, 3: Action.LAND}.get(value)
     if action is None:
         return None
-    return _Entry(action, _Clear.ON_MODE_CHANGE_OR_DISARM, Cause.GCS_LOSS)
+    return _Entry(action, _Clear.ON_MODE_CHANGE_OR_DISARM, cause)
 
 
 def _geofence_option(value: int) -> _Entry:
@@ -237,12 +253,14 @@ class Failsafe:
         self._pending_cause: Cause | None = None
         self._battery_at_arming = BatteryWarning.NONE
         self._geofence_breached = False
+        self._manual_lost_at_arming = False
         self._texts: list[StatusText] = []
         self.set_params(params)
         self._start_delay_us = self._fail_delay_us
 
     def set_params(self, v: dict[str, float]) -> None:
         self._dll_action = int(v["NAV_DLL_ACT"])
+        self._rcl_action = int(v["NAV_RCL_ACT"])
         self._battery_action = int(v["COM_LOW_BAT_ACT"])
         self._thresholds = (v["BAT_LOW_THR"], v["BAT_CRIT_THR"], v["BAT_EMERGEN_THR"])
         self._fail_delay_us = int(round(v["COM_FAIL_ACT_T"] * 1e6))
@@ -298,9 +316,17 @@ class Failsafe:
         return action
 
     def _check_conditions(self, c: Conditions) -> None:
-        dll = _gcs_loss_option(self._dll_action)
+        dll = _link_loss_option(self._dll_action, Cause.GCS_LOSS)
         if dll is not None and c.armed and not c.mode.landing:
             self._check("gcs", c.gcs_lost, dll)
+        # sticks missing when arming stay optional until they are back (PX4's updateArmingState)
+        if not c.armed or not self._last_armed:
+            self._manual_lost_at_arming = c.manual_lost
+        if not c.manual_lost:
+            self._manual_lost_at_arming = False
+        rcl = _link_loss_option(self._rcl_action, Cause.MANUAL_CONTROL_LOSS)
+        if rcl is not None and c.armed and not c.manual_loss_excepted and not self._manual_lost_at_arming:
+            self._check("manual", c.manual_lost, rcl)
         breached = (self._geofence_action != 0 and self._max_altitude_m > 0.0 and c.home_ok
                     and c.altitude_above_home_m >= self._max_altitude_m)
         if breached and not self._geofence_breached and c.armed:
@@ -353,6 +379,8 @@ class Failsafe:
 
     @staticmethod
     def _can_run(c: Conditions, action: Action) -> bool:
+        if action in FALLBACKS:
+            return c.manual_ok and (c.position_ok or action is not Action.FALLBACK_POSCTL)
         if action is Action.HOLD:
             return c.position_ok
         if action is Action.RTL:
@@ -392,6 +420,8 @@ class Failsafe:
                 and (self._takeover_active or wants)):
             action, delayed, takeover = Action.WARN, Action.NONE, True
             action = max(action, self._mode_fallback(c, c.mode))
+        if action in FALLBACKS and not self._can_run(c, action):
+            action, cause = Action.RTL, Cause.GENERIC
         if action is Action.HOLD and not self._can_run(c, Action.HOLD):
             action, cause = Action.RTL, Cause.GENERIC
         if action is Action.RTL and not self._can_run(c, Action.RTL):

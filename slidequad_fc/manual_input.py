@@ -54,8 +54,6 @@ PARAMS = (
              kind=ParamKind.INT32),
     ParamDef("RC_FS_TIMEOUT", 1.0, 0.5, 10.0, "s", "ArduCopter: radio failsafe after this long without a frame"),
 )
-# PX4's INT32 parameters among these (declared as floats until the store has integer types)
-INT32_PARAMS = ("COM_RC_IN_MODE", "COM_RCL_EXCEPT")
 
 LOST_TEXT = "Manual control lost"
 NO_INPUT_TEXT = "No manual control input"

@@ -86,9 +86,6 @@ PARAMS = (
     ParamDef("LOIT_SPEED", 1250.0, 20.0, 3500.0, "cm/s", "ArduCopter: largest horizontal speed in LOITER"),
     ParamDef("LOIT_ANG_MAX", 0.0, 0.0, 45.0, "deg", "ArduCopter: LOITER lean angle (0: 2/3 of ANGLE_MAX)"),
 )
-# PX4's INT32 parameters among these; ArduPilot's integer ones (INT16)
-INT32_PARAMS = ("MPC_THR_CURVE",)
-ARDUPILOT_INT_PARAMS = ("ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN", "THR_DZ")
 
 # ArduCopter's RC channel calibration defaults (RCn_MIN, RCn_MAX, RCn_TRIM) and the dead zones
 # Copter::default_dead_zones gives roll, pitch, throttle, yaw

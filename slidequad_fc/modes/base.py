@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from slidequad_fc.events import Event, Severity, StatusText
 from slidequad_fc.land_detector import FlightPhase
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.messages import AttitudeSetpoint, HomePosition, TrajectorySetpoint, VehicleState
 from slidequad_fc.mission_executor import MissionExecutor
 from slidequad_fc.modes.nav_state import NavState
@@ -60,6 +61,7 @@ class FlightMode:
     is_landing = False        # for the failsafe: the mode already lands
     is_returning = False      # ... or already returns
     needs_offboard_signal = False  # the failsafe watches the offboard stream while it flies
+    rc_loss_exception: RcLossException | None = None  # the COM_RCL_EXCEPT bit that exempts it
 
     def __init__(self, nav: Navigation):
         self.nav = nav

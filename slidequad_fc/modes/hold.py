@@ -12,6 +12,7 @@ import math
 
 from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.modes.base import FlightMode
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.modes.takeoff import Takeoff
@@ -23,6 +24,7 @@ BRAKE_DECEL_MPS2 = 7.5
 
 class Hold(FlightMode):
     """PX4 Hold: stop and hold; `reposition` flies to a point first (DO_REPOSITION)."""
+    rc_loss_exception = RcLossException.AUTO
 
     state = NavState.HOLD
     is_hold = True

@@ -6,11 +6,13 @@ from slidequad_fc.events import Severity
 from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_executor import MissionRequest
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.modes.base import FlightMode
 from slidequad_fc.modes.nav_state import NO_MISSION, NavState
 
 
 class Mission(FlightMode):
+    rc_loss_exception = RcLossException.MISSION
     state = NavState.MISSION
     needs_home = True
 

@@ -11,6 +11,7 @@ is the same.
 from __future__ import annotations
 
 from slidequad_fc.messages import VehicleState
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.modes.base import FlightMode, ModeSetpoint
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.modes.targets import TargetFlyer
@@ -25,6 +26,7 @@ NO_OFFBOARD_SIGNAL = "no offboard signal"
 
 
 class Offboard(FlightMode):
+    rc_loss_exception = RcLossException.OFFBOARD
     state = NavState.OFFBOARD
     needs_offboard_signal = True
 

@@ -13,6 +13,7 @@ import math
 from slidequad_fc.events import Severity
 from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.modes.base import FlightMode
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.params import ParamDef
@@ -23,6 +24,7 @@ PARAMS = (
 
 
 class Takeoff(FlightMode):
+    rc_loss_exception = RcLossException.AUTO
     state = NavState.TAKEOFF
 
     def __init__(self, nav):

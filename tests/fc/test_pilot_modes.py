@@ -6,10 +6,11 @@ import math
 
 import pytest
 
+from slidequad_fc.events import StatusText
 from slidequad_fc.manual_input import InputSource, SourceKind
 from slidequad_fc.modes import NavState
 from slidequad_fc.modes.manual import NO_MANUAL_INPUT
-from slidequad_fc.setpoints import ManualInput
+from slidequad_fc.setpoints import ManualInput, PositionTarget
 from toy_flight import Flight
 
 JOYSTICK = InputSource(SourceKind.MAVLINK, 1)
@@ -74,3 +75,42 @@ def test_entering_a_pilot_mode_in_flight_needs_sticks():
     assert not refused.accepted and refused.reason == NO_MANUAL_INPUT
     fly(flight, 0.2)
     assert flight.commander.set_nav_mode(NavState.POSCTL, flight.now_us).accepted
+
+
+def test_sticks_that_stop_give_nav_rcl_act_after_com_rc_loss_t():
+    flight = airborne(NavState.POSCTL)
+    fly(flight, 1.0)
+    last_stick_s = flight.t_s - STICK_PERIOD_US * 1e-6
+    assert flight.run(3.0, until=lambda f: (f.commander.check_failsafes(f.now_us)
+                                            or f.commander.nav_state is not NavState.POSCTL))
+    # NAV_RCL_ACT 2 (PX4's default, Return), after PX4's COM_FAIL_ACT_T hold
+    assert flight.commander.nav_state is NavState.HOLD
+    assert 0.5 <= flight.t_s - last_stick_s <= 0.5 + 2 * STICK_PERIOD_US * 1e-6  # COM_RC_LOSS_T
+    texts = [e.text for e in flight.kinds(StatusText)]
+    assert "Manual control lost" in texts and "manual control loss: switching to Return in 5 seconds" in texts
+    assert flight.run(6.0, until=lambda f: (f.commander.check_failsafes(f.now_us)
+                                            or f.commander.nav_state is NavState.RTL))
+
+
+def test_a_vehicle_armed_without_sticks_has_no_manual_control_loss_failsafe():
+    flight = Flight(COM_RC_IN_MODE=1)
+    flight.run(0.2)
+    assert flight.arm().accepted
+    assert flight.commander.takeoff(flight.now_us, 3.0).accepted
+    assert flight.run(30.0, until=lambda f: f.commander.nav_state is NavState.HOLD)
+    for _ in range(50):
+        flight.commander.check_failsafes(flight.now_us)
+        flight.run(0.04)
+    assert flight.commander.nav_state is NavState.HOLD and not flight.commander.failsafe_active
+
+
+def test_offboard_loss_with_sticks_falls_back_to_position_mode():
+    flight = airborne(NavState.POSCTL)
+    here = flight.state.position_ned_m
+    end_us = flight.now_us + 500_000
+    while flight.now_us < end_us:
+        flight.commander.position_target(flight.now_us, PositionTarget(flight.now_us, here))
+        fly(flight, 0.04)
+    assert flight.commander.set_nav_mode(NavState.OFFBOARD, flight.now_us).accepted
+    fly(flight, 2.0)  # sticks keep coming, targets do not: COM_OBL_RC_ACT 0, Position
+    assert flight.commander.nav_state is NavState.POSCTL and flight.commander.failsafe_active
