@@ -67,7 +67,8 @@ from slidequad_fc.modes.base import ModeSetpoint
 from slidequad_fc.modes.guided import Guided
 from slidequad_fc.modes.hold import Brake, Hold, PilotHold
 from slidequad_fc.modes.land import Land
-from slidequad_fc.modes.manual import Altitude, Position, Stabilized
+from slidequad_fc.modes.arducopter_pilot import AcAltHold, AcStabilize
+from slidequad_fc.modes.manual import Acro, Altitude, Position, Stabilized
 from slidequad_fc.modes.mission import Mission
 from slidequad_fc.modes.offboard import Offboard
 from slidequad_fc.modes.targets import TargetFlyer
@@ -117,7 +118,7 @@ class Commander:
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
             PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard,
-            Position(nav), Altitude(nav), Stabilized(nav))}
+            Position(nav), Altitude(nav), Stabilized(nav), Acro(nav), AcStabilize(nav), AcAltHold(nav))}
         self._manual = ManualInputMonitor(params)
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)

@@ -235,6 +235,11 @@ class PathFollower:
         return self._position
 
     @property
+    def setpoint_yaw_rad(self) -> float:
+        """The yaw the setpoint holds now (turning towards its target)."""
+        return self._yaw_rad
+
+    @property
     def arrived(self) -> bool:
         """The setpoint stands still on its last target (or where it was told to stop)."""
         return self._leg is None and self._pending is None

@@ -82,7 +82,8 @@ PARAMS = (
     ParamDef("PILOT_Y_EXPO", 0.0, -0.5, 1.0, "", "ArduCopter: yaw stick expo"),
     ParamDef("THR_DZ", 100, 0, 300, "", "ArduCopter: throttle dead band about mid stick (of 0-1000)",
              kind=ParamKind.INT32),
-    ParamDef("MOT_THST_HOVER", 0.35, 0.125, 0.6875, "", "ArduCopter: hover throttle (STABILIZE mid stick)"),
+    ParamDef("MOT_THST_HOVER", 0.25, 0.125, 0.6875, "",
+             "ArduCopter: hover throttle (STABILIZE mid stick); this airframe hovers at 0.25 of full thrust"),
     ParamDef("LOIT_SPEED", 1250.0, 20.0, 3500.0, "cm/s", "ArduCopter: largest horizontal speed in LOITER"),
     ParamDef("LOIT_ANG_MAX", 0.0, 0.0, 45.0, "deg", "ArduCopter: LOITER lean angle (0: 2/3 of ANGLE_MAX)"),
 )

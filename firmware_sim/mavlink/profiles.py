@@ -38,11 +38,13 @@ PX4_MAIN_AUTO = 4
 PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
              NavState.MISSION: (PX4_MAIN_AUTO, 4), NavState.RTL: (PX4_MAIN_AUTO, 5), NavState.LAND: (PX4_MAIN_AUTO, 6),
              NavState.OFFBOARD: (6, 0), NavState.POSCTL: (3, 0), NavState.ALTCTL: (2, 0),
-             NavState.STABILIZED: (7, 0)}
+             NavState.STABILIZED: (7, 0), NavState.ACRO: (5, 0)}
 ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9,
-              NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17}
+              NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17, NavState.STABILIZE: 0,
+              NavState.ALT_HOLD: 2}
 ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND,
-                       5: NavState.LOITER, 16: NavState.POSHOLD, 17: NavState.BRAKE}
+                       5: NavState.LOITER, 16: NavState.POSHOLD, 17: NavState.BRAKE, 0: NavState.STABILIZE,
+                       2: NavState.ALT_HOLD}
 ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot's COPTER_MODE enum
                     for number, entry in ardupilotmega.enums["COPTER_MODE"].items()}
 # PX4's names of these navigation states (QGC shows the same); the generic numbering names the
@@ -50,7 +52,8 @@ ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot
 NAV_STATE_NAMES = {NavState.HOLD: "Hold", NavState.TAKEOFF: "Takeoff", NavState.MISSION: "Mission",
                    NavState.RTL: "Return", NavState.LAND: "Land", NavState.LOITER: "Loiter",
                    NavState.POSHOLD: "Position Hold", NavState.BRAKE: "Brake", NavState.OFFBOARD: "Offboard",
-                   NavState.POSCTL: "Position", NavState.ALTCTL: "Altitude", NavState.STABILIZED: "Stabilized"}
+                   NavState.POSCTL: "Position", NavState.ALTCTL: "Altitude", NavState.STABILIZED: "Stabilized",
+                   NavState.ACRO: "Acro", NavState.STABILIZE: "Stabilize", NavState.ALT_HOLD: "Altitude Hold"}
 
 
 @dataclass(frozen=True)

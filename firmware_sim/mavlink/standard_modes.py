@@ -50,7 +50,8 @@ STANDARD_MODE = {NavState.TAKEOFF: development.MAV_STANDARD_MODE_TAKEOFF,
                  NavState.LAND: development.MAV_STANDARD_MODE_LAND,
                  NavState.POSHOLD: development.MAV_STANDARD_MODE_POSITION_HOLD,
                  NavState.POSCTL: development.MAV_STANDARD_MODE_POSITION_HOLD,
-                 NavState.ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD}
+                 NavState.ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD,
+                 NavState.ALT_HOLD: development.MAV_STANDARD_MODE_ALTITUDE_HOLD}
 NON_STANDARD = development.MAV_STANDARD_MODE_NON_STANDARD
 CURRENT_MODE_ID = development.MAVLINK_MSG_ID_CURRENT_MODE
 AVAILABLE_MODES_ID = development.MAVLINK_MSG_ID_AVAILABLE_MODES

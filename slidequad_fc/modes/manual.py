@@ -1,4 +1,4 @@
-"""PX4's pilot modes: Position, Altitude and Stabilized, flown on the sticks (MANUAL_CONTROL or RC).
+"""PX4's pilot modes: Position, Altitude, Stabilized and Acro, flown on the sticks (MANUAL_CONTROL or RC).
 
 What the sticks mean is `slidequad_fc.stick_shaping` (PX4's curves and parameters); here each
 mode turns them into what the position loop or the attitude loop flies:
@@ -9,6 +9,8 @@ mode turns them into what the position loop or the attitude loop flies:
   horizontal acceleration of that tilt; vertical and yaw as in Position.
 - Stabilized: roll and pitch from the sticks, yaw rate, and the collective straight from the
   throttle (MPC_THR_HOVER at mid stick), past the position loop.
+- Acro: body rates from the sticks (MC_ACRO_*), integrated onto the attitude setpoint (the
+  attitude loop tracks the rates), and the throttle as the collective.
 Without sticks (none yet, or lost) the sticks read centred, the throttle at mid stick: the
 vehicle holds (Position, Altitude) or levels (Stabilized) while the failsafe decides. Entering
 one needs sticks (PX4: "No manual control input").
@@ -24,7 +26,7 @@ from slidequad_fc.messages import AttitudeSetpoint, TrajectorySetpoint, VehicleS
 from slidequad_fc.modes.base import FlightMode, ModeSetpoint
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.setpoints import ManualInput
-from slidequad_fc.stick_shaping import (StickAccelerationXY, altctl_acceleration_ne, stabilized,
+from slidequad_fc.stick_shaping import (StickAccelerationXY, acro, altctl_acceleration_ne, stabilized,
                                         vertical_velocity_demand, yaw_rate_demand)
 
 NO_MANUAL_INPUT = "no manual control input"
@@ -156,9 +158,30 @@ class Stabilized(_PilotMode):
         return self._sticks().throttle > 0.05
 
     def _fly(self, now_us: int, state: VehicleState, dt_s: float) -> AttitudeSetpoint:
-        p = self._params
-        demand = stabilized(self._sticks(), self._yaw_rad, p)
+        demand = stabilized(self._sticks(), self._yaw_rad, self._params)
         roll, pitch, yaw = euler_from_quat(*demand.attitude_wxyz)
-        kf = p["CA_KF"]
-        thrust_n = demand.thrust * 4.0 * kf * p["CA_W_MAX"] ** 2
-        return AttitudeSetpoint(now_us, roll, pitch, yaw, thrust_n, math.sqrt(thrust_n / (4.0 * kf)))
+        return attitude_setpoint(now_us, roll, pitch, yaw, demand.thrust, self._params)
+
+
+class Acro(Stabilized):
+    state = NavState.ACRO
+
+    def _start(self, state: VehicleState) -> None:
+        super()._start(state)
+        self._attitude = (state.roll_rad, state.pitch_rad, state.yaw_rad)
+
+    def _fly(self, now_us: int, state: VehicleState, dt_s: float) -> AttitudeSetpoint:
+        demand = acro(self._sticks(), self._params)
+        p, q, r = demand.body_rates_frd_radps
+        roll, pitch, yaw = self._attitude
+        self._attitude = roll, pitch, yaw = (wrap_pi(roll + p * dt_s), max(-1.5, min(1.5, pitch + q * dt_s)),
+                                             wrap_pi(yaw + r * dt_s))
+        return attitude_setpoint(now_us, roll, pitch, yaw, demand.thrust, self._params)
+
+
+def attitude_setpoint(now_us: int, roll_rad: float, pitch_rad: float, yaw_rad: float, thrust: float,
+                      p: dict[str, float]) -> AttitudeSetpoint:
+    """An attitude with a collective given as a fraction of the rotors' full thrust."""
+    kf = p["CA_KF"]
+    thrust_n = thrust * 4.0 * kf * p["CA_W_MAX"] ** 2
+    return AttitudeSetpoint(now_us, roll_rad, pitch_rad, yaw_rad, thrust_n, math.sqrt(thrust_n / (4.0 * kf)))

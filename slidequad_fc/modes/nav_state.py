@@ -20,6 +20,9 @@ class NavState(IntEnum):
     POSCTL = 9
     ALTCTL = 10
     STABILIZED = 11
+    ACRO = 12
+    STABILIZE = 13  # ArduCopter's
+    ALT_HOLD = 14
 
 
 REQUIRES_POSITION = "requires position"

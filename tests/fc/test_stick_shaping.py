@@ -145,7 +145,7 @@ def test_arducopter_climb_rate_has_thr_dz_about_mid_and_pilot_speeds_at_the_ends
 
 
 def test_arducopter_stabilize_throttle_puts_mid_stick_at_hover():
-    assert ac_pilot_throttle(sticks(throttle=0.48), P) == pytest.approx(0.35)
+    assert ac_pilot_throttle(sticks(throttle=0.48), P) == pytest.approx(0.25)  # this airframe's hover
     assert ac_pilot_throttle(sticks(throttle=1.0), P) == pytest.approx(1.0)
     assert ac_pilot_throttle(sticks(throttle=0.0), P) == 0.0
     assert ac_pilot_throttle(sticks(throttle=0.48), params(MOT_THST_HOVER=0.5)) == pytest.approx(0.5)

@@ -273,10 +273,10 @@ def test_ardupilot_does_not_arm_in_auto_land_or_rtl_and_arms_in_guided(vehicle):
 
 
 @ardupilot()
-def test_ardupilot_answers_the_pilot_modes_as_a_build_without_them_and_acks_set_mode_as_command_11(vehicle):
-    replies = set_mode(vehicle, 2)  # ALT_HOLD
+def test_ardupilot_answers_a_mode_it_lacks_as_a_build_without_it_and_acks_set_mode_as_command_11(vehicle):
+    replies = set_mode(vehicle, 1)  # ACRO
     assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_FAILED
-    assert "No such mode 2" in texts(replies)
+    assert "No such mode 1" in texts(replies)
     # DO_SET_MODE without the custom-mode flag is not a mode ArduPilot sets
     replies = vehicle.command(mavlink.MAV_CMD_DO_SET_MODE, 0, LOITER)
     assert result(replies, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_UNSUPPORTED

@@ -29,7 +29,7 @@ STEP_S = 0.02
 NOT_SELECTABLE = development.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
 PX4_HOLD, PX4_MISSION, PX4_RTL, PX4_LAND, PX4_TAKEOFF = (
     (sub << 24) | (4 << 16) for sub in (3, 4, 5, 6, 2))
-PX4_OFFBOARD, PX4_POSCTL, PX4_ALTCTL, PX4_STABILIZED = (main << 16 for main in (6, 3, 2, 7))
+PX4_OFFBOARD, PX4_POSCTL, PX4_ALTCTL, PX4_STABILIZED, PX4_ACRO = (main << 16 for main in (6, 3, 2, 7, 5))
 
 
 def px4_modes(state: NavState = NavState.HOLD, profile=PROFILES["px4"]) -> StandardModes:
@@ -51,13 +51,13 @@ def test_px4_modes_carry_px4s_standard_mapping_and_a_name_only_when_not_standard
         PX4_MISSION: development.MAV_STANDARD_MODE_MISSION, PX4_RTL: development.MAV_STANDARD_MODE_SAFE_RECOVERY,
         PX4_LAND: development.MAV_STANDARD_MODE_LAND, PX4_OFFBOARD: development.MAV_STANDARD_MODE_NON_STANDARD,
         PX4_POSCTL: development.MAV_STANDARD_MODE_POSITION_HOLD, PX4_ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD,
-        PX4_STABILIZED: development.MAV_STANDARD_MODE_NON_STANDARD}
+        PX4_STABILIZED: development.MAV_STANDARD_MODE_NON_STANDARD, PX4_ACRO: development.MAV_STANDARD_MODE_NON_STANDARD}
     assert {custom: m.mode_name for custom, m in modes.items()} == {
         PX4_TAKEOFF: "", PX4_HOLD: "Hold", PX4_MISSION: "", PX4_RTL: "", PX4_LAND: "", PX4_OFFBOARD: "Offboard",
-        PX4_POSCTL: "", PX4_ALTCTL: "", PX4_STABILIZED: "Stabilized"}
+        PX4_POSCTL: "", PX4_ALTCTL: "", PX4_STABILIZED: "Stabilized", PX4_ACRO: "Acro"}
     # every one can be asked for; numbered 1..n, each saying how many there are
     assert all(m.properties == 0 for m in listed)
-    assert [m.mode_index for m in listed] == list(range(1, 10)) and {m.number_modes for m in listed} == {9}
+    assert [m.mode_index for m in listed] == list(range(1, 11)) and {m.number_modes for m in listed} == {10}
 
 
 def test_ardupilot_modes_are_all_non_standard_under_arducopters_own_names_and_numbers():
