@@ -48,6 +48,11 @@ def tilt_setpoint(now_us: int, state: VehicleState, roll_rad: float, pitch_rad: 
     return TrajectorySetpoint(now_us, p, (v[0], v[1], -climb_rate_mps), (a_n, a_e, 0.0), yaw_rad)
 
 
+def _left_out(target: PositionTarget, axis: int) -> bool:
+    return all(math.isnan(v[axis]) for v in (target.position_ned_m, target.velocity_ned_mps,
+                                              target.acceleration_ned_mps2))
+
+
 class TargetFlyer:
     """Holds the target in force and makes a setpoint of it every position cycle."""
 
@@ -76,8 +81,14 @@ class TargetFlyer:
     def set_target(self, target: PositionTarget | AttitudeTarget, state: VehicleState | None) -> None:
         previous = self.target
         self.target = target
-        if state is not None and (self._hold_position is None or type(previous) is not type(target)):
+        if state is None:
+            return
+        if self._hold_position is None or type(previous) is not type(target):
             self.start(state)
+        elif isinstance(target, PositionTarget):  # an axis this target newly leaves out holds here
+            self._hold_position = tuple(
+                here if _left_out(target, axis) and not _left_out(previous, axis) else held
+                for axis, (here, held) in enumerate(zip(state.position_ned_m, self._hold_position)))
 
     def setpoint(self, now_us: int, state: VehicleState) -> TrajectorySetpoint | AttitudeSetpoint:
         if self._hold_position is None:

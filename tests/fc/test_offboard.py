@@ -129,3 +129,15 @@ def test_offboard_loss_set_to_disarm_disarms():
     stream(flight, position(0.0, 0.0, -3.0), 0.5)
     assert flight.commander.set_nav_mode(NavState.OFFBOARD, flight.now_us).accepted
     assert stream(flight, None, 2.0, until=lambda f: not f.commander.armed)
+
+
+def test_an_axis_a_later_target_leaves_out_holds_where_the_vehicle_was_not_where_offboard_began():
+    # GIVEN Offboard entered at the takeoff point and flown 4 m north
+    flight = airborne_in_hold()
+    stream(flight, position(4.0, -2.0, -5.0), 0.5)
+    assert flight.commander.set_nav_mode(NavState.OFFBOARD, flight.now_us).accepted
+    stream(flight, position(4.0, -2.0, -5.0), 10.0)
+    # WHEN the targets leave north out (PX4: a NaN position field is not controlled)
+    stream(flight, position(math.nan, -2.0, -5.0), 5.0)
+    # THEN north holds where the vehicle was when that target came, not at the entry point
+    assert math.dist(flight.state.position_ned_m, (4.0, -2.0, -5.0)) < 0.05

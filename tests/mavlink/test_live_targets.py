@@ -12,6 +12,7 @@ are the figures measured at seed 1 with a margin, each said where it is asserted
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import socket
 
@@ -315,3 +316,63 @@ def test_px4_a_stream_that_stops_gives_the_failsafe_com_of_loss_t_after_the_last
     assert f.commander.nav_state is NavState.RTL
     f.run(0.2)
     assert "Failsafe activated" in f.texts_since(last_us)
+
+
+# ------------------------------------------------------------------------------ bad input
+
+NAN = math.nan
+EVERY_BIT = 0xFFFF  # every ignore bit and the four no message defines: nothing is controlled
+ATTITUDE_RATES_IGNORED = (T.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                          | T.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                          | T.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+# each bad input as a function of the position held; "invalid": PX4 says so (CRITICAL) and drops it;
+# "stop": ArduCopter's "input is not valid so stop", "ignored": neither looks at it
+BAD_INPUTS = {
+    "NaN position": (lambda here: local(POSITION_ONLY, (NAN, NAN, NAN)), "invalid", "stop"),
+    "NaN north": (lambda here: local(POSITION_ONLY, (NAN, here[1], here[2])), "ignored", "stop"),
+    "zero quaternion": (lambda here: mavlink.MAVLink_set_attitude_target_message(
+        0, 1, 1, ATTITUDE_RATES_IGNORED, (0.0, 0.0, 0.0, 0.0), 0, 0, 0, 0.5), "ignored", "stop"),
+    "type_mask 0xFFFF": (lambda here: local(EVERY_BIT, here), "invalid", "stop"),
+    "another system": (lambda here: local(POSITION_ONLY, (here[0] + 20.0, here[1], here[2] - 5.0), target=(2, 1)),
+                       "ignored", "ignored"),
+}
+
+
+@pytest.mark.parametrize("kind", BAD_INPUTS)
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_bad_input_leaves_the_vehicle_holding_its_target_without_an_internal_error(flight, profile, kind):
+    make_bad, px4_answer, ardupilot_answer = BAD_INPUTS[kind]
+    f = flight(profile)
+    f.take_off()
+    # GIVEN the vehicle holding a target away from the origin (a NaN read as 0 would show)
+    held = (3.0, -2.0, f.state.position_ned_m[2])
+    good = local(POSITION_ONLY, held)
+    if profile == "px4":  # in Offboard on a stream of it
+        f.stream = lambda: good
+        f.run(0.5)
+        assert offboard(f) == T.MAV_RESULT_ACCEPTED
+    else:  # in GUIDED, one message
+        f.send(good)
+    f.run(6.0)
+    assert f.worst_error_m(f.now_us - 500_000, held) < 0.15
+    # WHEN the bad input streams at 20 Hz (PX4: every other message, the good stream goes on)
+    bad = make_bad(held)
+    messages = itertools.cycle((bad, good) if profile == "px4" else (bad,))
+    f.stream = lambda: next(messages)
+    started_us = f.now_us
+    f.run(3.0)
+    # THEN the vehicle holds where it was (measured: within 0.05 m), in its mode, armed, and no
+    # handler failed
+    assert f.worst_error_m(started_us, held) < 0.15
+    assert f.commander.nav_state is (NavState.OFFBOARD if profile == "px4" else NavState.HOLD)
+    assert f.commander.armed
+    assert_no_internal_error(f)
+    said = f.texts_since(started_us)
+    if profile == "px4":
+        assert ("SET_POSITION_TARGET_LOCAL_NED invalid" in said) == (px4_answer == "invalid"), said
+    else:
+        flown = f.commander.target
+        if ardupilot_answer == "stop":  # braked to zero velocity, holding where it stopped
+            assert flown.velocity_ned_mps == (0.0, 0.0, 0.0) and all(map(math.isnan, flown.position_ned_m))
+        else:
+            assert flown.position_ned_m == pytest.approx(held, abs=1e-5)  # the good target, float32
