@@ -380,7 +380,7 @@ class RawGcs:
 def test_once_the_stream_stopped_offboard_is_refused_as_px4_refuses_it(ready):
     v = ready
     offboard = OffboardAsync(v.system)
-    gcs = RawGcs(v.port)
+    gcs = None
     try:
         async def fly_and_stop():
             start = _ned(await v.telemetry.position_velocity_ned())
@@ -389,7 +389,9 @@ def test_once_the_stream_stopped_offboard_is_refused_as_px4_refuses_it(ready):
             await _until(v.telemetry.flight_mode, lambda m: m == FlightMode.OFFBOARD, "flight mode OFFBOARD")
             await _stop_in_hold(v, offboard)  # the stream ends with stop()
         v.run(fly_and_stop())
-        # WHEN COM_OF_LOSS_T (PX4's 1 s) of vehicle time has passed since
+        # WHEN COM_OF_LOSS_T (PX4's 1 s) of vehicle time has passed since (a ground station that starts
+        # listening now: what it hears is from after the stop)
+        gcs = RawGcs(v.port)
         stopped_ms = gcs.vehicle_ms()
         while gcs.vehicle_ms() < stopped_ms + 1500:
             pass
@@ -402,7 +404,8 @@ def test_once_the_stream_stopped_offboard_is_refused_as_px4_refuses_it(ready):
         assert isinstance(refused, OffboardError) and refused.result == OffboardResult.NO_SETPOINT_SET, refused
         assert v.run(v.telemetry.flight_mode()) == FlightMode.HOLD
     finally:
-        gcs.close()
+        if gcs is not None:
+            gcs.close()
         offboard.destroy()
 
 

@@ -361,7 +361,7 @@ def test_bad_input_leaves_the_vehicle_holding_its_target_without_an_internal_err
     f.stream = lambda: next(messages)
     started_us = f.now_us
     f.run(3.0)
-    # THEN the vehicle holds where it was (measured: within 0.05 m), in its mode, armed, and no
+    # THEN the vehicle holds where it was (measured: within 0.07 m), in its mode, armed, and no
     # handler failed
     assert f.worst_error_m(started_us, held) < 0.15
     assert f.commander.nav_state is (NavState.OFFBOARD if profile == "px4" else NavState.HOLD)
