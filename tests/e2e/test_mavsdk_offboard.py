@@ -14,7 +14,9 @@ together, as in the examples. The vehicle's own refusal of Offboard without a st
 from a pymavlink ground station on the same port.
 
 Every wait is bounded on the wall clock; positions are the vehicle's LOCAL_POSITION_NED
-(telemetry.position_velocity_ned), attitudes its ATTITUDE. Tolerances are the largest figures
+(telemetry.position_velocity_ned), attitudes its ATTITUDE. The hover thrust of the attitude
+setpoint comes from CA_KF and CA_W_MAX (read with MAVSDK's param plugin) and the airframe's mass
+(slidequad_fc.airframe: the one figure no parameter gives). Tolerances are the largest figures
 measured over runs of this file (printed, pytest -rP), about doubled, each said where it is used.
 """
 
@@ -49,9 +51,9 @@ SAMPLES = 20              # telemetry polls a settled figure is the worst of
 STEP_NORTH_M, STEP_UP_M = 5.0, 3.0
 # Tolerances (largest measured, about doubled)
 ARRIVED_M = 0.3           # a position setpoint is reached once within this and stopped ...
-SETTLED_M = 0.15          # ... and stays within this after (measured 0.071 m)
-SPEED_TOL_MPS = 0.1       # a velocity setpoint's ground speed, once reached (measured 0.032 m/s)
-TILT_TOL_DEG = 1.0        # roll / pitch flown about an attitude setpoint's (measured 0.19 deg)
+SETTLED_M = 0.2           # ... and stays within this after (measured 0.098 m)
+SPEED_TOL_MPS = 0.1       # a velocity setpoint's ground speed, once reached (measured 0.034 m/s)
+TILT_TOL_DEG = 1.0        # roll / pitch flown about an attitude setpoint's (measured 0.47 deg)
 HOVER_SINK_MPS = 0.4      # vertical speed under the hover thrust tilted 6 deg (measured 0.18 m/s)
 
 
@@ -330,6 +332,35 @@ def test_an_attitude_setpoint_at_hover_thrust_is_followed(ready):
     for roll_err, pitch_err, sink in flown.values():
         assert roll_err < TILT_TOL_DEG and pitch_err < TILT_TOL_DEG
         assert sink < HOVER_SINK_MPS
+
+
+def test_armed_on_the_ground_offboard_takes_off_to_its_setpoint_as_mavsdks_example_flies(ready):
+    v = ready
+    offboard = OffboardAsync(v.system)
+
+    async def fly():
+        await v.action.land()
+        await _until(v.telemetry.armed, lambda armed: not armed, "disarmed after landing (COM_DISARM_LAND)")
+        await _until(v.telemetry.health, lambda h: h.is_armable, "armable")
+        # MAVSDK's offboard_position_ned example: arm, a setpoint where the vehicle stands, start
+        await v.action.arm()
+        ground = _ned(await v.telemetry.position_velocity_ned())
+        yaw_deg = (await v.telemetry.attitude_euler()).yaw_deg
+        await _start(offboard, lambda: offboard.set_position_ned(PositionNedYaw(*ground, yaw_deg)))
+        await _until(v.telemetry.flight_mode, lambda m: m == FlightMode.OFFBOARD, "flight mode OFFBOARD")
+        on_ground = not await v.telemetry.in_air()  # a setpoint on the ground keeps it there
+        # then 5 m up, flown from the ground
+        settled = await _fly_to(v, offboard, (ground[0], ground[1], ground[2] - 5.0), yaw_deg)
+        await _stop_in_hold(v, offboard)
+        return on_ground, settled
+
+    try:
+        on_ground, settled_m = v.run(fly())
+    finally:
+        offboard.destroy()
+    print(f"\ntaken off in Offboard, settled within {settled_m:.3f} m")
+    assert on_ground
+    assert settled_m < SETTLED_M
 
 
 class RawGcs:

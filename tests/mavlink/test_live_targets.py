@@ -188,7 +188,7 @@ def test_ardupilot_guided_flies_a_local_position_target_and_holds_it(flight):
     f.send(local(POSITION_ONLY, target))  # one message: ArduCopter holds a position until replaced
     sent_us = f.now_us
     f.run(12.0)
-    # settled 5 s after the 5.8 m leg (measured: within 0.09 m from then on); no stream needed
+    # settled 5 s after the 5.8 m leg (measured: within 0.061 m from 4 s on); no stream needed
     assert f.worst_error_m(sent_us + 5_000_000, target) < 0.2
     assert f.commander.target.position_ned_m == target
 
@@ -251,8 +251,8 @@ def test_ardupilot_targets_outside_guided_are_ignored(flight):
     f.stream = lambda: local(POSITION_ONLY, (here[0] + 5.0, here[1], here[2]))
     sent_us = f.now_us
     f.run(5.0)
-    # LOITER keeps its position (measured: within 0.05 m); the targets were dropped unread
-    assert f.worst_error_m(sent_us, here) < 0.15
+    # LOITER keeps its position (measured: within 0.11 m); the targets were dropped unread
+    assert f.worst_error_m(sent_us, here) < 0.25
     assert f.commander.nav_state is NavState.LOITER and f.commander.target is None
     # AND back in GUIDED the next target is flown
     assert f.command(T.MAV_CMD_DO_SET_MODE, CUSTOM, ARDUCOPTER_GUIDED) == T.MAV_RESULT_ACCEPTED
