@@ -19,7 +19,7 @@ from __future__ import annotations
 from types import ModuleType
 
 from firmware_sim.mavlink import manual_control
-from firmware_sim.sim import battery, plant, sensors, truth_feed
+from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
                           land_detector, manual_input, navigation, position_control, stick_shaping)
 from slidequad_fc.modes import guided, offboard, rtl, takeoff
@@ -35,6 +35,8 @@ INDEX_ROWS = (
     (plant, 3), (failure_detector, 3),
     (failsafe, 1), (offboard, 1), (guided, 1),
     (manual_input, 6), (stick_shaping, 28), (manual_control, 13),
+    (fault_injection, 1),
+    (failsafe, 1),
 )
 
 

@@ -1,8 +1,10 @@
 """Which telemetry message goes out how often, per endpoint (PX4's per-link stream table).
 
 Defaults follow PX4 SITL: the GCS link in its NORMAL mode and the API link in its ONBOARD mode
-(src/modules/mavlink/mavlink_main.cpp, configure_streams_to_default), plus this airframe's own
-messages. SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
+(PX4's configure_streams_to_default), plus this airframe's own messages. A rate of 0 is a stream
+the link carries but does not send until asked (PX4's streams outside the mode's list:
+HIL_STATE_QUATERNION, the ground truth MAVSDK's `set_rate_ground_truth` asks for; SCALED_IMU,
+which PX4 streams on its USB CONFIG link only). SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
 
 Intervals run on simulated time (a stream at 10 Hz is 10 per simulated second, like the data it
 carries), except that HEARTBEAT's also holds on the wall clock, capped at HEARTBEAT_WALL_MAX_US:
@@ -51,6 +53,9 @@ _COMMON_GCS = {
     mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 1.5,  # PX4's NORMAL link
     mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: 1.0,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 2.0,
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 0.0,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.0,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0,
 }
 
 _COMMON_API = {
@@ -75,6 +80,9 @@ _COMMON_API = {
     mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,  # PX4's ONBOARD link
     mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: 10.0,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 0.0,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.0,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
 }
 
 DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}
@@ -89,6 +97,7 @@ DATA_STREAM_GROUPS = {
     mavlink.MAV_DATA_STREAM_POSITION: (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     mavlink.MAV_DATA_STREAM_EXTRA1: (mavlink.MAVLINK_MSG_ID_ATTITUDE,),
+    mavlink.MAV_DATA_STREAM_RC_CHANNELS: (mavlink.MAVLINK_MSG_ID_RC_CHANNELS,),
     mavlink.MAV_DATA_STREAM_EXTRA2: (mavlink.MAVLINK_MSG_ID_VFR_HUD,),
     mavlink.MAV_DATA_STREAM_EXTRA3: (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS),
 }
@@ -104,8 +113,9 @@ class StreamTable:
     """
 
     def __init__(self, defaults_hz: dict[int, float]):
-        self._defaults_us = {msg_id: round(US_PER_S / hz) for msg_id, hz in defaults_hz.items()}
-        self._interval_us = dict(self._defaults_us)
+        # None: a stream that is off until asked for (a default rate of 0)
+        self._defaults_us = {msg_id: round(US_PER_S / hz) if hz > 0 else None for msg_id, hz in defaults_hz.items()}
+        self._interval_us = {msg_id: us for msg_id, us in self._defaults_us.items() if us is not None}
         self._heap = [(_AT_ONCE_US, msg_id) for msg_id in sorted(self._interval_us)]
         self._heartbeat_wall_due_us = _AT_ONCE_US
         self._update_next()
@@ -118,10 +128,11 @@ class StreamTable:
         return self._interval_us.get(msg_id, -1)
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
-        """SET_MESSAGE_INTERVAL semantics: 0 restores the default, -1 stops it; False if unknown."""
+        """SET_MESSAGE_INTERVAL semantics: 0 restores the default (off for a stream sent only on
+        request), -1 stops it; False if unknown."""
         if not self.supports(msg_id):
             return False
-        if interval_us < 0:
+        if interval_us < 0 or (interval_us == 0 and self._defaults_us[msg_id] is None):
             self._interval_us.pop(msg_id, None)
             self._reschedule(msg_id, None)
         else:

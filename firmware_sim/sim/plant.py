@@ -27,6 +27,9 @@ steps, so PARAM_SET injects and clears them in flight; docs/actuator_faults.md):
   F_i = (1 - f) k_f w_i^2 and its drag torque (1 - f) k_m w_i^2; the motor still turns at the
   commanded speed. With no fault every gain is exactly 1.0, so a healthy flight is bit for bit
   the flight without fault code.
+- a stopped motor (`set_motors_off`, an injected failure: PX4's "motor off"): its ESC ignores the
+  command and the rotor spins down with the motor's lag to standstill. An injected stuck servo
+  (`set_arms_stuck`) is the SIM_ARM_STUCK fault from a second source: stuck if either says so.
 
 Integration is fixed-step RK4 on 17 scalar states (`STATE_SIZE`), written as plain float code: this
 runs at 1 kHz and small numpy arrays cost ten times more here than float arithmetic.
@@ -48,7 +51,7 @@ from slidequad_fc.airframe import Airframe, Carrier, QuadraticMassModel
 from slidequad_fc.backends import BACKENDS, load_kernel
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_body_to_ned
 from slidequad_fc.messages import ArmState, VehicleState
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
     ParamDef("SIM_KF", 2.2e-4, 1e-6, 1e-2, "N/(rad/s)^2", "Rotor thrust coefficient: F = k_f w^2"),
@@ -60,9 +63,11 @@ PARAMS = (
     ParamDef("SIM_ARM_ZETA", 0.7, 0.05, 2.0, "", "Arm servo damping ratio"),
     ParamDef("SIM_ARM_STROKE", 0.06, 0.0, 0.2, "m", "Arm travel either side of centre (prop clearance)"),
     ParamDef("SIM_ARM_VMAX", 0.5, 0.01, 5.0, "m/s", "Arm servo slew-rate limit"),
-    ParamDef("SIM_MOVING_MASS", 0.0, 0.0, 1.0, "bool", "1: add -J'w and the sliding-mass momentum terms"),
-    ParamDef("SIM_ARM_STUCK", 0.0, 0.0, 3.0, "enum", "Arm servo stuck where it is: 0 none, 1 arm X, 2 arm Y, 3 both"),
-    ParamDef("SIM_MOT_FAIL", 0.0, 0.0, 4.0, "enum", "Rotor that loses thrust: 0 none, 1-4"),
+    ParamDef("SIM_MOVING_MASS", 0, 0, 1, "bool", "1: add -J'w and the sliding-mass momentum terms",
+             kind=ParamKind.INT32),
+    ParamDef("SIM_ARM_STUCK", 0, 0, 3, "enum", "Arm servo stuck where it is: 0 none, 1 arm X, 2 arm Y, 3 both",
+             kind=ParamKind.INT32),
+    ParamDef("SIM_MOT_FAIL", 0, 0, 4, "enum", "Rotor that loses thrust: 0 none, 1-4", kind=ParamKind.INT32),
     ParamDef("SIM_MOT_LOSS", 0.0, 0.0, 1.0, "", "Fraction of that rotor's thrust and drag torque lost"),
 )
 
@@ -139,7 +144,10 @@ class Plant:
         self._arm_cmd_cell = [0.0, 0.0]  # read by the derivative closure
         # actuator faults (`set_faults`): which arm servos are stuck, each rotor's thrust/drag gain
         self._arm_stuck = (False, False)
+        self._param_arm_stuck = self._injected_arm_stuck = (False, False)  # the two sources of _arm_stuck
         self._rotor_gain = (1.0, 1.0, 1.0, 1.0)
+        self._motors_off = (False, False, False, False)
+        self._motor_off_any = False
         self._derivative = self._make_derivative()
         self._kernel = kernel = load_kernel("PlantConfig", config.backend, "firmware_sim.sim.plant_kernel")
         if kernel is not None:
@@ -169,7 +177,7 @@ class Plant:
         # instantaneous inelastic stop that no single instant shows, but an accelerometer integrating
         # over its sample interval does see it (imu_truth.ImuReader turns it into specific force)
         self._contact_dv = [0.0, 0.0, 0.0]
-        self._rotor_cmd = (0.0, 0.0, 0.0, 0.0)
+        self._rotor_cmd = self._rotor_cmd_asked = (0.0, 0.0, 0.0, 0.0)  # applied; as commanded
         self.on_ground = config.ground_enabled
         self._settle_on_ground()
 
@@ -226,9 +234,19 @@ class Plant:
         """Inject or clear the actuator faults the SIM_ARM_STUCK, SIM_MOT_FAIL and SIM_MOT_LOSS values
         say (between steps). A servo that becomes stuck stops where its arm is now."""
         stuck_bits = int(values["SIM_ARM_STUCK"])
-        stuck = (bool(stuck_bits & ARM_STUCK_X), bool(stuck_bits & ARM_STUCK_Y))
+        self._param_arm_stuck = (bool(stuck_bits & ARM_STUCK_X), bool(stuck_bits & ARM_STUCK_Y))
         rotor, loss = int(values["SIM_MOT_FAIL"]), values["SIM_MOT_LOSS"]
-        gains = tuple(1.0 - loss if rotor == i else 1.0 for i in (1, 2, 3, 4))
+        self._apply_faults(tuple(1.0 - loss if rotor == i else 1.0 for i in (1, 2, 3, 4)))
+
+    def set_arms_stuck(self, stuck: tuple[bool, bool]) -> None:
+        """Stick (True) or release each arm servo by an injected failure, between steps; a servo
+        stuck by SIM_ARM_STUCK stays stuck whatever this says (the two are separate states)."""
+        self._injected_arm_stuck = (bool(stuck[0]), bool(stuck[1]))
+        self._apply_faults(self._rotor_gain)
+
+    def _apply_faults(self, gains) -> None:
+        """The servos stuck by the parameter or an injection, and the rotor gains, into the model."""
+        stuck = tuple(a or b for a, b in zip(self._param_arm_stuck, self._injected_arm_stuck))
         if stuck == self._arm_stuck and gains == self._rotor_gain:
             return
         s = self.state  # the newest copy, written back to the kernel's buffer on its next step
@@ -242,6 +260,17 @@ class Plant:
             self._k_buf[kernel.P_ARM_STUCK:kernel.P_ARM_STUCK + 2] = [1.0 if v else 0.0 for v in stuck]
             self._k_buf[kernel.P_ROTOR_GAIN:kernel.P_ROTOR_GAIN + 4] = gains
 
+    def set_motors_off(self, off: tuple[bool, bool, bool, bool]) -> None:
+        """Stop (True) or release each motor, between steps: a stopped one is commanded to standstill
+        from now on, whatever the actuator command says."""
+        self._motors_off = tuple(bool(v) for v in off)
+        self._motor_off_any = any(self._motors_off)
+        self._latch_rotor_command(self._rotor_cmd_asked)
+
+    @property
+    def motors_off(self) -> tuple[bool, bool, bool, bool]:
+        return self._motors_off
+
     @property
     def faults(self) -> tuple[tuple[bool, bool], tuple[float, float, float, float]]:
         """(arm X stuck, arm Y stuck), and each rotor's thrust and drag gain (1.0 healthy)."""
@@ -251,17 +280,25 @@ class Plant:
         """Latch the commands applied over the following steps (clamped to what the hardware does)."""
         lo, hi = self.config.rotor_speed_min_radps, self.config.rotor_speed_max_radps
         w1, w2, w3, w4 = rotor_speed_radps
-        self._rotor_cmd = rotor_cmd = (lo if w1 < lo else hi if w1 > hi else w1,
-                                       lo if w2 < lo else hi if w2 > hi else w2,
-                                       lo if w3 < lo else hi if w3 > hi else w3,
-                                       lo if w4 < lo else hi if w4 > hi else w4)
+        rotor_cmd = (lo if w1 < lo else hi if w1 > hi else w1,
+                     lo if w2 < lo else hi if w2 > hi else w2,
+                     lo if w3 < lo else hi if w3 > hi else w3,
+                     lo if w4 < lo else hi if w4 > hi else w4)
         stroke = self.config.arm_stroke_m
         dx, dy = arm_displacement_m
         arm_cmd = self._arm_cmd_cell
         arm_cmd[0] = -stroke if dx < -stroke else stroke if dx > stroke else dx
         arm_cmd[1] = -stroke if dy < -stroke else stroke if dy > stroke else dy
+        self._latch_rotor_command(rotor_cmd)
+
+    def _latch_rotor_command(self, rotor_cmd) -> None:
+        """The clamped rotor command, with any stopped motor's at standstill, for the next steps."""
+        self._rotor_cmd_asked = rotor_cmd
+        if self._motor_off_any:
+            rotor_cmd = tuple(0.0 if off else w for w, off in zip(rotor_cmd, self._motors_off))
+        self._rotor_cmd = rotor_cmd
         if self._kernel is not None:
-            self._k_pack_command(*rotor_cmd, *arm_cmd)
+            self._k_pack_command(*rotor_cmd, *self._arm_cmd_cell)
 
     def reset(self, position_ned_m=(0.0, 0.0, 0.0), roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0,
               velocity_ned_mps=(0.0, 0.0, 0.0), rate_frd_radps=(0.0, 0.0, 0.0), rotor_speed_radps=None,

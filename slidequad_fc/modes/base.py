@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from slidequad_fc.events import Event, Severity, StatusText
 from slidequad_fc.land_detector import FlightPhase
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.messages import AttitudeSetpoint, HomePosition, TrajectorySetpoint, VehicleState
 from slidequad_fc.mission_executor import MissionExecutor
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.navigation import PathFollower, SpeedLimits, Vector, within
+from slidequad_fc.setpoints import ManualInput
 
 ModeSetpoint = TrajectorySetpoint | AttitudeSetpoint
 
@@ -24,6 +26,8 @@ class Navigation:
         self.home: HomePosition | None = None
         self.landed = True
         self.state: VehicleState | None = None  # the estimate of the last position cycle
+        self.sticks: ManualInput | None = None  # the pilot's input in use (None: none, or lost)
+        self.sticks_present = False
         self.default_speeds = SpeedLimits.from_params(params)
         self._events = events
         self.set_params(params)
@@ -57,6 +61,7 @@ class FlightMode:
     is_landing = False        # for the failsafe: the mode already lands
     is_returning = False      # ... or already returns
     needs_offboard_signal = False  # the failsafe watches the offboard stream while it flies
+    rc_loss_exception: RcLossException | None = None  # the COM_RCL_EXCEPT bit that exempts it
 
     def __init__(self, nav: Navigation):
         self.nav = nav
