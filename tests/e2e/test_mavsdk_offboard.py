@@ -241,7 +241,7 @@ def test_a_position_step_5_m_north_3_m_up_is_flown_to_and_stop_holds(ready, ctrl
     offboard = OffboardAsync(v.system)
 
     async def fly() -> tuple[float, float]:
-        await v.param.set_param_float("SQ_CTRL_MODE", float(ctrl_mode))
+        await v.param.set_param_int("SQ_CTRL_MODE", ctrl_mode)  # an INT32, as PX4 types its enums
         start = _ned(await v.telemetry.position_velocity_ned())
         yaw_deg = (await v.telemetry.attitude_euler()).yaw_deg
         target = (start[0] + STEP_NORTH_M, start[1], start[2] - STEP_UP_M)
@@ -255,7 +255,7 @@ def test_a_position_step_5_m_north_3_m_up_is_flown_to_and_stop_holds(ready, ctrl
     try:
         settled_m, back_m = v.run(fly())
     finally:
-        v.run(v.param.set_param_float("SQ_CTRL_MODE", 2.0))
+        v.run(v.param.set_param_int("SQ_CTRL_MODE", 2))
         offboard.destroy()
     print(f"\nSQ_CTRL_MODE {ctrl_mode}: step settled within {settled_m:.3f} m, back within {back_m:.3f} m")
     assert settled_m < SETTLED_M
