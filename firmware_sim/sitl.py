@@ -163,7 +163,7 @@ class Sitl:
         self.boot_unix_us = time.time_ns() // 1000  # simulated time 0, for the tlog's timestamps
         self.firmware = Firmware(self.store, self.hal, config.home, config.seed, airframe, missions,
                                  first_item_seq=1 if profile.item0_is_home else 0,
-                                 guided=profile.targets_in_hold)
+                                 arducopter=profile.arducopter_modes)
         self._tasks: list[Task] = list(self.firmware.tasks())
         self.mavlink: MavlinkVehicle | None = None
         if config.link is not None:

@@ -100,11 +100,12 @@ ACCEPTED = CommandResult(True)
 
 class Commander:
     """The vehicle's modes and arming. `origin`: the estimator's local-frame origin (NED <-> geodetic);
-    `guided`: the hold is ArduCopter's Guided, which flies external targets (else they are PX4's,
-    flown in Offboard)."""
+    `arducopter`: ArduCopter's rules: the hold is its Guided, which flies external targets (else they
+    are PX4's, flown in Offboard), and a lost radio is its radio failsafe (`note_radio_failsafe`,
+    FS_THR_ENABLE) instead of PX4's manual control loss (NAV_RCL_ACT)."""
 
     def __init__(self, params: dict[str, float], origin: GeodeticPoint, store: MissionStore,
-                 first_item_seq: int = 0, guided: bool = False):
+                 first_item_seq: int = 0, arducopter: bool = False):
         self._projection = LocalProjection(origin)
         self._events: list[Event] = []
         speeds = SpeedLimits.from_params(params)
@@ -113,7 +114,8 @@ class Commander:
         self._nav = Navigation(self._follower, self._executor, self._events, params)
         nav = self._nav
         self._takeoff = Takeoff(nav)
-        self._hold = Guided(nav, TargetFlyer(params)) if guided else Hold(nav)
+        self._arducopter = arducopter
+        self._hold = Guided(nav, TargetFlyer(params)) if arducopter else Hold(nav)
         self._offboard = Offboard(nav, TargetFlyer(params))
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
@@ -141,6 +143,7 @@ class Commander:
         """Re-read the tunables; a cruise speed not overridden by a speed change follows its parameter."""
         self._disarm_land_s = v["COM_DISARM_LAND"]
         self._disarm_preflight_s = v["COM_DISARM_PRFLT"]
+        self._radio_failsafe_action = int(v["FS_THR_ENABLE"])
         self._horizontal_max_mps = v["MPC_XY_VEL_MAX"]
         self._follower.limits = MotionLimits.from_params(v)
         defaults = SpeedLimits.from_params(v)
@@ -379,6 +382,26 @@ class Commander:
         nav.sticks_present = self._manual.present(now_us)
         nav.sticks = self._manual.latest if nav.sticks_present else None
 
+    def note_radio_failsafe(self, now_us: int, failing: bool) -> None:
+        """ArduCopter's radio failsafe began (or ended: nothing to do, the pilot takes over by
+        selecting a mode). Landed, it disarms; in the air FS_THR_ENABLE says what it flies: 1 RTL,
+        2 RTL unless in AUTO, 3 LAND, 4-6 RTL (this vehicle has no SmartRTL or landing sequence),
+        7 BRAKE; RTL without a home lands (Copter::set_mode_RTL_or_land_with_pause)."""
+        if not failing or not self._armed:
+            return
+        if self._nav.landed:
+            self._disarm("radio failsafe")
+            return
+        action = self._radio_failsafe_action
+        if action == 2 and self._mode.state is NavState.MISSION:
+            return
+        state = {3: NavState.LAND, 7: NavState.BRAKE}.get(action, NavState.RTL)
+        if self._refusal(state, now_us):
+            state = NavState.LAND
+        if self._mode.state is not state:
+            self._user_selected()
+            self._enter(state, now_us)
+
     def change_speed(self, now_us: int, speed_mps: float,
                      speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
         """DO_CHANGE_SPEED: ground/air speed sets the cruise, climb/descent the vertical speeds."""
@@ -488,7 +511,7 @@ class Commander:
             gcs_lost=self._gcs_lost, battery_remaining=self._battery_remaining,
             position_ok=self._position_valid, home_ok=home is not None, altitude_above_home_m=altitude_m,
             offboard_ok=self._offboard.signal_ok(now_us), manual_ok=self._nav.sticks_present,
-            manual_lost=self._manual.lost,
+            manual_lost=self._manual.lost and not self._arducopter,
             manual_loss_excepted=mode.rc_loss_exception is not None and self._manual.loss_excepted(
                 mode.rc_loss_exception))
         action = self._failsafe.update(now_us, conditions, self._user_mode_updated)

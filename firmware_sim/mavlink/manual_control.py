@@ -26,7 +26,7 @@ ArduPilot (GCS_MAVLINK::handle_rc_channels_override, handle_manual_control, RC_C
   Read only while the radio is valid.
 - The radio failsafe (slidequad_fc.manual_input.RadioFailsafe: FS_THR_ENABLE, FS_THR_VALUE,
   RC_FS_TIMEOUT) on every frame (a message that changed channels) with a throttle value, and
-  timed in `update`; each change goes to `on_radio_failsafe(failsafe)` with ArduCopter's text.
+  timed in `update`; each change goes to `on_radio_failsafe(now_us, failsafe)` with ArduCopter's text.
 - RC_CHANNELS: the channels' PWM (0: no value), chancount up to the last channel with a value,
   rssi 255 (unknown: no receiver).
 """
@@ -136,13 +136,13 @@ class ManualControlServer:
 
     `instance_of(peer)`: the MAVLink instance a peer talks through (PX4's joystick sources);
     `status_text(severity, text, target)`: the vehicle's STATUSTEXT sender;
-    `on_radio_failsafe(failsafe)`: ArduCopter's radio failsafe changed (the failsafe's action)."""
+    `on_radio_failsafe(now_us, failsafe)`: ArduCopter's radio failsafe changed (the failsafe's action)."""
 
     MESSAGE_TYPES = ("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE")
 
     def __init__(self, system_id: int, component_id: int, autopilot: int, store: ParamStore,
                  sink: ManualInputSink, instance_of: Callable[[Hashable], int],
-                 status_text: StatusTextSender, on_radio_failsafe: Callable[[bool], None]):
+                 status_text: StatusTextSender, on_radio_failsafe: Callable[[int, bool], None]):
         self.system_id, self.component_id = system_id, component_id
         self._autopilot = autopilot
         self._store = store
@@ -226,7 +226,7 @@ class ManualControlServer:
         if throttle_pwm:
             was = self.radio.failsafe
             self.radio.note_frame(now_us, throttle_pwm)
-            self._report_radio(was)
+            self._report_radio(now_us, was)
         self._sink.manual_input(now_us, self._ardupilot_sticks(now_us, pwm), InputSource(SourceKind.RC))
 
     def _ardupilot_sticks(self, now_us: int, pwm: list[int]) -> ManualInput:
@@ -249,7 +249,7 @@ class ManualControlServer:
         self._refresh_params()
         was = self.radio.failsafe
         self.radio.update(now_us)
-        self._report_radio(was)
+        self._report_radio(now_us, was)
         channel = int(self._param("FLTMODE_CH"))
         if channel == 0 or not self.radio.valid:
             return
@@ -263,11 +263,11 @@ class ManualControlServer:
             self._switch_position = position
             self._sink.select_mode(now_us, int(self._param(f"FLTMODE{position + 1}")))
 
-    def _report_radio(self, was: bool) -> None:
+    def _report_radio(self, now_us: int, was: bool) -> None:
         for text in self.radio.pop_texts():
             self._status_text(mavlink.MAV_SEVERITY_WARNING, text.text, None)
         if self.radio.failsafe != was:
-            self._on_radio_failsafe(self.radio.failsafe)
+            self._on_radio_failsafe(now_us, self.radio.failsafe)
 
     # ------------------------------------------------------------------ RC_CHANNELS
     def rc_channels(self, now_us: int):

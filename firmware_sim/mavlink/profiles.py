@@ -75,9 +75,10 @@ class Profile:
     # MISSION_COUNT or item gets, and whether its download is served (from the stored plan) or refused so
     mission_busy_result: int = mavlink.MAV_MISSION_DENIED
     mission_download_during_upload: bool = True
-    # external targets (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET) are flown in the hold, which the
-    # profile shows as GUIDED (ArduCopter), rather than kept for Offboard (PX4)
-    targets_in_hold: bool = False
+    # ArduCopter's mode rules in the flight code: external targets (SET_POSITION_TARGET_*,
+    # SET_ATTITUDE_TARGET) are flown in the hold, shown as GUIDED, rather than kept for Offboard (PX4),
+    # and a lost radio is its radio failsafe (FS_THR_ENABLE), not PX4's manual control loss
+    arducopter_modes: bool = False
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -127,7 +128,7 @@ PROFILES = {
                                      for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
-                         mission_download_during_upload=False, targets_in_hold=True),
+                         mission_download_during_upload=False, arducopter_modes=True),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,

@@ -112,7 +112,7 @@ class MavlinkVehicle:
             inject_failure=firmware.inject_failure)
         self.manual_control = ManualControlServer(
             system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,
-            status_text=self.status_text, on_radio_failsafe=lambda _failing: None)
+            status_text=self.status_text, on_radio_failsafe=self._radio_failsafe)
         self.telemetry.builders[mavlink.MAVLINK_MSG_ID_RC_CHANNELS] = self.manual_control.rc_channels
         self._event_messages = EventMessages(self.mission_server.current_message, self.telemetry.home_position)
         self._next_poll_us = 0  # wall time of the next poll of the sockets
@@ -231,6 +231,9 @@ class MavlinkVehicle:
 
     def select_mode(self, now_us: int, custom_mode: int) -> None:
         self.commands.select_custom_mode(now_us, custom_mode)
+
+    def _radio_failsafe(self, now_us: int, failing: bool) -> None:
+        self.firmware.commander.note_radio_failsafe(now_us, failing)
 
     # ------------------------------------------------------------------ for the servers
     def _send(self, message, target: Peer | None) -> None:

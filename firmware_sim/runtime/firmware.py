@@ -53,7 +53,7 @@ class Firmware:
     """Owns the bus and the flight code; its task methods are what the scheduler runs."""
 
     def __init__(self, store: ParamStore, hal: Hal, home: GeodeticPoint, seed: int, airframe: Airframe,
-                 missions: MissionStore | None = None, first_item_seq: int = 0, guided: bool = False):
+                 missions: MissionStore | None = None, first_item_seq: int = 0, arducopter: bool = False):
         self.store = store
         values = store.values()
         self.hal = hal
@@ -65,7 +65,7 @@ class Firmware:
         self.truth_feed = TruthFeed(values, seed)
         self.cascade = Cascade(values, airframe)
         self.missions = missions if missions is not None else MissionStore()
-        self.commander = Commander(values, home, self.missions, first_item_seq, guided)
+        self.commander = Commander(values, home, self.missions, first_item_seq, arducopter)
         self.land_detector = LandDetector(values)
         self.arm_failure_detector = ArmFailureDetector(values)
         hal.set_faults(values)  # the plant's actuator faults (SIM_ARM_STUCK, SIM_MOT_*) as the store says

@@ -117,3 +117,18 @@ def test_ardupilot_mode_switch_selects_fltmode_n(flight):
     f.take_off()
     f.stream = rc(ch5=1900)  # switch position 6
     assert f.run(1.0, until=lambda g: g.commander.nav_state is NavState.LOITER)
+
+
+@pytest.mark.parametrize("action, fallback", [(1, NavState.RTL), (3, NavState.LAND), (7, NavState.BRAKE)])
+def test_ardupilot_radio_that_stops_gives_fs_thr_enable_after_rc_fs_timeout(flight, action, fallback):
+    f = flight("ardupilot", FS_THR_ENABLE=action)
+    f.take_off()
+    f.stream = rc()
+    f.run(0.5)
+    assert f.command(T.MAV_CMD_DO_SET_MODE, CUSTOM, ARDUCOPTER_LOITER) == T.MAV_RESULT_ACCEPTED
+    f.run(1.0)
+    f.stream = None
+    stopped_us = f.last_sent_us
+    assert f.run(3.0, until=lambda g: g.commander.nav_state is fallback)
+    assert 1.0 <= (f.now_us - stopped_us) * 1e-6 <= 1.0 + 0.02  # RC_FS_TIMEOUT, seen at the next receive tick
+    assert "Radio Failsafe" in f.texts_since(stopped_us)

@@ -39,7 +39,7 @@ class Bench:
         self.texts, self.failsafes = [], []
         self.server = ManualControlServer(SYSID, COMPID, autopilot, self.store, self.sink, lambda peer: 1,
                                           lambda severity, text, target: self.texts.append((severity, text)),
-                                          self.failsafes.append)
+                                          lambda now_us, failing: self.failsafes.append(failing))
 
     def send(self, message, now_us: int = 0, src: int = 255):
         encoder = mavlink.MAVLink(None, srcSystem=src, srcComponent=mavlink.MAV_COMP_ID_MISSIONPLANNER)
