@@ -8,6 +8,7 @@ hover at 1 m) is logged, then both files are read back the way a user would.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import os
 import socket
@@ -22,7 +23,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from firmware_sim import sitl as sitl_module  # noqa: E402
 from firmware_sim import sitl_cli  # noqa: E402
+from firmware_sim.mavlink.vehicle import MavlinkVehicle  # noqa: E402
 from firmware_sim.runtime.scheduler import Task  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig, new_log_run_dir  # noqa: E402
 from firmware_sim.logs.truth_log import COLUMNS  # noqa: E402
@@ -72,8 +75,16 @@ def flight(tmp_path_factory):
     plant_rows = []
     clients = [mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=s, source_component=c)
                for s, c in GCS_IDS]
+    clock = []
     try:
-        with Sitl(config) as sitl:
+        # the link's housekeeping on simulated time: on a machine too busy for the lockstep flight to
+        # outrun the wall clock, its at-least-once-a-wall-second heartbeat would add beats to the log
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(sitl_module, "MavlinkVehicle",
+                          functools.partial(MavlinkVehicle, housekeeping_clock_us=lambda: clock[0]()))
+            sitl = Sitl(config)
+        clock.append(sitl.now_us)
+        with sitl:
             # what the plant itself reports, read in the same ticks as the log's rows, just after them
             sitl.add_task(Task("plant_probe", lambda now: plant_rows.append(
                 (now, sitl.plant.vehicle_state(), sitl.plant.rotor_speeds(), sitl.plant.arm_state())),
