@@ -7,12 +7,13 @@ the modes are called in AVAILABLE_MODES (firmware_sim/mavlink/standard_modes.py)
 A mode a profile cannot display truthfully is refused rather than shown as something else.
 
 - px4 (default): QGC's full PX4 fly view and MAVSDK's native path. custom_mode =
-  (sub_mode << 24) | (main_mode << 16) with main AUTO (4) and the AUTO sub-modes (pymavlink px4_map).
-- ardupilot: ArduCopter mode numbers (GUIDED 4 holds and takes off, AUTO 3, RTL 6, LAND 9, and the
-  holds a copter keeps without a pilot: LOITER 5, POSHOLD 16, BRAKE 17), takeoff altitude relative
-  to home, mission item 0 is home (MAVProxy / Mission Planner habits). The modes that need a pilot's
-  sticks (STABILIZE, ALT_HOLD, ...) are not built in, answered as ArduCopter answers a mode its
-  build lacks.
+  (sub_mode << 24) | (main_mode << 16): main AUTO (4) with its sub-modes (pymavlink px4_map),
+  OFFBOARD 6, and the pilot modes POSCTL 3, ALTCTL 2, STABILIZED 7, ACRO 5.
+- ardupilot: ArduCopter mode numbers (GUIDED 4 holds, takes off and flies external targets, AUTO 3,
+  RTL 6, LAND 9, LOITER 5, POSHOLD 16, BRAKE 17, and the pilot modes STABILIZE 0 and ALT_HOLD 2),
+  takeoff altitude relative to home, mission item 0 is home (MAVProxy / Mission Planner habits).
+  Its other modes (ACRO, ...) are not built in, answered as ArduCopter answers a mode its build
+  lacks.
 - generic: MAV_AUTOPILOT_GENERIC with our own numbering (custom_mode = NavState + 1).
 
 How a refusal is answered differs too: PX4 answers TEMPORARILY_REJECTED, ArduPilot FAILED, ours
