@@ -22,7 +22,7 @@ from firmware_sim.mavlink import manual_control
 from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
                           land_detector, manual_input, navigation, position_control, stick_shaping)
-from slidequad_fc.modes import guided, offboard, rtl, takeoff
+from slidequad_fc.modes import follow, guided, offboard, orbit, rtl, takeoff
 from slidequad_fc.params import ParamDef, ParamStore
 
 INDEX_ROWS = (
@@ -36,6 +36,7 @@ INDEX_ROWS = (
     (failsafe, 1), (offboard, 1), (guided, 1),
     (manual_input, 6), (stick_shaping, 28), (manual_control, 13),
     (fault_injection, 1),
+    (follow, 6), (orbit, 2),
 )
 
 

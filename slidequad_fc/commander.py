@@ -64,19 +64,22 @@ from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.mission_protocol import SpeedType
 from slidequad_fc.modes import FlightMode, Navigation, NavState, NO_HOME, REQUIRES_POSITION
 from slidequad_fc.modes.base import ModeSetpoint
+from slidequad_fc.modes.follow import FollowTarget
 from slidequad_fc.modes.guided import Guided
 from slidequad_fc.modes.hold import Brake, Hold, PilotHold
 from slidequad_fc.modes.land import Land
 from slidequad_fc.modes.manual import Altitude, Position, Stabilized
 from slidequad_fc.modes.mission import Mission
 from slidequad_fc.modes.offboard import Offboard
+from slidequad_fc.modes.orbit import Orbit, OrbitStatus
+from slidequad_fc.modes.roi import YAWS_TO_ROI, aim_at_roi
 from slidequad_fc.modes.targets import TargetFlyer
 from slidequad_fc.modes.rtl import Rtl
 from slidequad_fc.modes.takeoff import Takeoff
 from slidequad_fc.navigation import MotionLimits, PathFollower, SpeedLimits, apply_speed_change
 from slidequad_fc.params import ParamDef
 from slidequad_fc.manual_input import InputSource, ManualInputMonitor
-from slidequad_fc.setpoints import AttitudeTarget, ManualInput, PositionTarget
+from slidequad_fc.setpoints import AttitudeTarget, ManualInput, PositionTarget, TargetReport
 
 PARAMS = (
     ParamDef("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "Disarm this long after landing (<= 0: never)"),
@@ -112,10 +115,12 @@ class Commander:
         self._takeoff = Takeoff(nav)
         self._hold = Guided(nav, TargetFlyer(params)) if guided else Hold(nav)
         self._offboard = Offboard(nav, TargetFlyer(params))
+        self._follow, self._orbit = FollowTarget(nav, params), Orbit(nav, params)
+        self._roi_ned_m: tuple[float, float, float] | None = None
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
             PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard,
-            Position(nav), Altitude(nav), Stabilized(nav))}
+            Position(nav), Altitude(nav), Stabilized(nav), self._follow, self._orbit)}
         self._manual = ManualInputMonitor(params)
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
@@ -457,6 +462,36 @@ class Commander:
         self._nav.home = home
         self._events.append(HomeChanged(home))
 
+    # ------------------------------------------------------------------ follow me, orbit, ROI
+    def follow_target(self, now_us: int, report: TargetReport) -> None:
+        """FOLLOW_TARGET: where the followed target is; heard only while FOLLOW_TARGET flies (modes/follow.py)."""
+        self._follow.take(now_us, report)
+
+    def orbit(self, now_us: int, radius_m: float, speed_mps: float, yaw_behaviour: float,
+              center_ned_m: tuple[float, float, float]) -> CommandResult:
+        """DO_ORBIT: enter ORBIT as any mode change, then circle as asked (NaN: keep; modes/orbit.py). A
+        radius out of range is said and held in, not refused (PX4's flight task, after the mode change)."""
+        outcome = self.set_nav_mode(NavState.ORBIT, now_us)
+        if outcome.accepted and self._armed:
+            refusal = self._orbit.command(radius_m, speed_mps, yaw_behaviour, center_ned_m)
+            if refusal:
+                self._status(Severity.CRITICAL, refusal)
+        return outcome
+
+    @property
+    def orbit_status(self) -> OrbitStatus | None:
+        """The circle flown while armed in ORBIT, else None."""
+        return self._orbit.status if self._armed and self._mode is self._orbit else None
+
+    def set_roi(self, now_us: int, roi_ned_m: tuple[float, float, float] | None) -> CommandResult:
+        """DO_SET_ROI_LOCATION (a point) and DO_SET_ROI_NONE (None) (modes/roi.py)."""
+        self._roi_ned_m = roi_ned_m
+        return ACCEPTED
+
+    @property
+    def roi_ned_m(self) -> tuple[float, float, float] | None:
+        return self._roi_ned_m
+
     # ------------------------------------------------------------------ failsafes
     def note_data_link(self, lost: bool) -> None:
         """The link's verdict on the ground station (no GCS heartbeat for COM_DL_LOSS_T: lost)."""
@@ -521,6 +556,8 @@ class Commander:
         self._drain_executor()
         if handover is not None:
             self._enter(handover, now_us)
+        if self._mode.state in YAWS_TO_ROI:
+            aim_at_roi(self._nav, self._roi_ned_m, state)
         return self._mode.setpoint(now_us, state)
 
     def _note_landing(self, now_us: int, landed: bool) -> None:

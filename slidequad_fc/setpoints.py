@@ -14,6 +14,7 @@ only ever sees one shape per kind of target.
 - `ManualInput`: a pilot's sticks, from MANUAL_CONTROL or RC channels: roll, pitch, yaw in -1..1
   (right, nose down / forward, nose right positive) and throttle 0..1, plus the flight-mode switch
   position when the input has one.
+- `TargetReport`: a followed target's position and velocity (FOLLOW_TARGET after decoding).
 """
 
 from __future__ import annotations
@@ -71,3 +72,14 @@ class ManualInput:
     yaw: float
     throttle: float
     mode_slot: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TargetReport:
+    """Where a target the vehicle follows says it is (FOLLOW_TARGET, decoded): position in local NED
+    about the vehicle's origin and velocity NED, NaN components unknown (a report of velocity only
+    has a NaN position)."""
+
+    timestamp_us: int
+    position_ned_m: tuple[float, float, float] = NAN3
+    velocity_ned_mps: tuple[float, float, float] = NAN3

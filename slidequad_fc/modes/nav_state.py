@@ -20,6 +20,8 @@ class NavState(IntEnum):
     POSCTL = 9
     ALTCTL = 10
     STABILIZED = 11
+    FOLLOW_TARGET = 12
+    ORBIT = 13
 
 
 REQUIRES_POSITION = "requires position"
