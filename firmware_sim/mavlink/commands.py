@@ -347,6 +347,34 @@ class CommandHandler:
                 commander.change_speed(now_us, -2.0, mavlink.SPEED_TYPE_GROUNDSPEED)
         return self._mode_result(NavState.HOLD, outcome, target)
 
+    def _orbit(self, p, frame, is_int, target, now_us):
+        """PX4's DO_ORBIT (QGC's fly-view Orbit, COMMAND_INT in MAV_FRAME_GLOBAL): the mode change
+        answers (ACCEPTED, or refused as any mode change); the circle's own refusal (radius out of
+        range) comes as a STATUSTEXT after an ACCEPTED, as PX4's flight task says it. ArduCopter
+        has no DO_ORBIT (its Circle mode is not built in)."""
+        if self._profile.autopilot == ARDUPILOT:
+            return mavlink.MAV_RESULT_UNSUPPORTED, None
+        if is_int and frame not in GLOBAL_INT_FRAMES | RELATIVE_INT_FRAMES:
+            return MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, None
+        center = self._positions.ned_of(p[4], p[5], p[6], is_int, frame)
+        if center is None:
+            return mavlink.MAV_RESULT_DENIED, None
+        outcome = self._commander.orbit(now_us, p[0], p[1], p[2], center)
+        return self._mode_result(NavState.ORBIT, outcome, target)
+
+    def _set_roi_location(self, p, frame, is_int, target, now_us):
+        """DO_SET_ROI_LOCATION: the vehicle's nose on the point in its auto modes until cleared
+        (slidequad_fc/modes/roi.py); a point without latitude and longitude is DENIED."""
+        if is_int and frame not in GLOBAL_INT_FRAMES | RELATIVE_INT_FRAMES:
+            return MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, None
+        roi = self._positions.ned_of(p[4], p[5], p[6], is_int, frame)
+        if roi is None or math.isnan(roi[0]):
+            return mavlink.MAV_RESULT_DENIED, None
+        return self._result(self._commander.set_roi(now_us, roi), target)
+
+    def _set_roi_none(self, p, frame, is_int, target, now_us):
+        return self._result(self._commander.set_roi(now_us, None), target)
+
     def _change_speed(self, p, frame, is_int, target, now_us):
         commander = self._commander
         autopilot = self._profile.autopilot
@@ -421,6 +449,9 @@ class CommandHandler:
         mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
         mavlink.MAV_CMD_DO_SET_HOME: _set_home,
         mavlink.MAV_CMD_INJECT_FAILURE: _failure_injection,
+        mavlink.MAV_CMD_DO_ORBIT: _orbit,
+        mavlink.MAV_CMD_DO_SET_ROI_LOCATION: _set_roi_location,
+        mavlink.MAV_CMD_DO_SET_ROI_NONE: _set_roi_none,
     }
 
     # ------------------------------------------------------------------ streams

@@ -34,11 +34,12 @@ from pymavlink.dialects.v20 import common as mavlink
 from slidequad_fc.modes import NavState
 
 PX4_MAIN_AUTO = 4
-# PX4's (main mode, sub mode) of each state shown (px4_custom_mode.h); sub modes only under AUTO
+PX4_MAIN_POSCTL = 3  # its sub modes: POSCTL 0, ORBIT 1
+# PX4's (main mode, sub mode) of each state shown (px4_custom_mode.h); sub modes under AUTO and POSCTL
 PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
              NavState.MISSION: (PX4_MAIN_AUTO, 4), NavState.RTL: (PX4_MAIN_AUTO, 5), NavState.LAND: (PX4_MAIN_AUTO, 6),
              NavState.OFFBOARD: (6, 0), NavState.POSCTL: (3, 0), NavState.ALTCTL: (2, 0),
-             NavState.STABILIZED: (7, 0)}
+             NavState.STABILIZED: (7, 0), NavState.FOLLOW_TARGET: (PX4_MAIN_AUTO, 8), NavState.ORBIT: (PX4_MAIN_POSCTL, 1)}
 ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9,
               NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17}
 ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND,
@@ -50,7 +51,8 @@ ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot
 NAV_STATE_NAMES = {NavState.HOLD: "Hold", NavState.TAKEOFF: "Takeoff", NavState.MISSION: "Mission",
                    NavState.RTL: "Return", NavState.LAND: "Land", NavState.LOITER: "Loiter",
                    NavState.POSHOLD: "Position Hold", NavState.BRAKE: "Brake", NavState.OFFBOARD: "Offboard",
-                   NavState.POSCTL: "Position", NavState.ALTCTL: "Altitude", NavState.STABILIZED: "Stabilized"}
+                   NavState.POSCTL: "Position", NavState.ALTCTL: "Altitude", NavState.STABILIZED: "Stabilized",
+                   NavState.FOLLOW_TARGET: "Follow Me", NavState.ORBIT: "Orbit"}
 
 
 @dataclass(frozen=True)
@@ -91,8 +93,8 @@ def _px4_custom(main: int, sub: int) -> int:
 
 def _px4_requested(custom_mode: int) -> NavState | None:
     main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-    if main != PX4_MAIN_AUTO:
-        sub = 0  # PX4 reads a sub mode only under AUTO
+    if main not in (PX4_MAIN_AUTO, PX4_MAIN_POSCTL):
+        sub = 0  # PX4 reads a sub mode only under AUTO and POSCTL
     for state, code in PX4_MODES.items():
         if code == (main, sub):
             return state

@@ -11,7 +11,8 @@ Per mode, as PX4 fills them (src/lib/modes/standard_modes.hpp, streams/AVAILABLE
   TAKEOFF, AUTO_MISSION -> MISSION, AUTO_RTL -> SAFE_RECOVERY, AUTO_LAND -> LAND, and POSCTL ->
   POSITION_HOLD for our position hold (POSHOLD, listed by the generic numbering); Hold
   (AUTO_LOITER), and so our other holds (LOITER, BRAKE), is not a standard mode, and ALTCTL ->
-  ALTITUDE_HOLD does not arise (no altitude-only mode). The ardupilot profile declares every mode
+  ALTITUDE_HOLD does not arise (no altitude-only mode), ORBIT -> ORBIT; Follow Me is not a
+  standard mode. The ardupilot profile declares every mode
   NON_STANDARD, as ArduPilot does.
 - mode_name: only for NON_STANDARD modes (a GCS names the standard ones itself), the profile's
   name (PX4's "Hold"; ArduCopter's "GUIDED", "AUTO", ...).
@@ -50,7 +51,8 @@ STANDARD_MODE = {NavState.TAKEOFF: development.MAV_STANDARD_MODE_TAKEOFF,
                  NavState.LAND: development.MAV_STANDARD_MODE_LAND,
                  NavState.POSHOLD: development.MAV_STANDARD_MODE_POSITION_HOLD,
                  NavState.POSCTL: development.MAV_STANDARD_MODE_POSITION_HOLD,
-                 NavState.ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD}
+                 NavState.ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD,
+                 NavState.ORBIT: development.MAV_STANDARD_MODE_ORBIT}
 NON_STANDARD = development.MAV_STANDARD_MODE_NON_STANDARD
 CURRENT_MODE_ID = development.MAVLINK_MSG_ID_CURRENT_MODE
 AVAILABLE_MODES_ID = development.MAVLINK_MSG_ID_AVAILABLE_MODES

@@ -142,6 +142,7 @@ class TelemetryBuilder:
             mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: self.hil_state_quaternion,
             mavlink.MAVLINK_MSG_ID_SCALED_IMU: self.scaled_imu,
             mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
+            mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: self.orbit_execution_status,
         }
         # the magnetometer and barometer samples the last HIGHRES_IMU carried (its fields_updated)
         self._highres_mag_us = self._highres_baro_us = None
@@ -432,3 +433,15 @@ class TelemetryBuilder:
     def attitude_target(self, now_us: int):
         target = self.firmware.commander.target
         return attitude_target(target if isinstance(target, AttitudeTarget) else None, now_us, self.profile)
+
+    def orbit_execution_status(self, now_us: int):
+        """While orbiting (else nothing, as PX4 publishes its orbit status only from the Orbit task):
+        the signed radius (negative counter-clockwise) and the centre in MAV_FRAME_GLOBAL, x/y degE7
+        and z the centre's altitude AMSL."""
+        status = self.firmware.commander.orbit_status
+        if status is None:
+            return None
+        center = self.projection.to_geodetic(*status.center_ned_m)
+        return mavlink.MAVLink_orbit_execution_status_message(now_us, status.radius_m, mavlink.MAV_FRAME_GLOBAL,
+                                                              deg_e7(center.lat_deg), deg_e7(center.lon_deg),
+                                                              center.alt_m)

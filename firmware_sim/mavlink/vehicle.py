@@ -29,6 +29,7 @@ from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.commands import CommandHandler
 from firmware_sim.mavlink.event_messages import EventMessages
 from firmware_sim.mavlink.component_metadata import MAVLINK_MSG_ID_COMPONENT_METADATA, ComponentMetadata
+from firmware_sim.mavlink.follow_target import FollowTargetReceiver
 from firmware_sim.mavlink.ftp import FtpServer
 from firmware_sim.mavlink.gcs_presence import GcsPresence
 from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
@@ -110,6 +111,7 @@ class MavlinkVehicle:
             standard_mode_state=self.standard_modes.standard_mode_state,
             preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures,
             inject_failure=firmware.inject_failure)
+        self.follow_target = FollowTargetReceiver(profile, origin, commander.follow_target)
         self.manual_control = ManualControlServer(
             system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,
             status_text=self.status_text, on_radio_failsafe=lambda _failing: None)
@@ -120,7 +122,7 @@ class MavlinkVehicle:
         self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
         for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
                                       (self.gcs_presence, True), (self.signing, False), (self.setpoints, False),
-                                      (self.manual_control, False)):
+                                      (self.manual_control, False), (self.follow_target, False)):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation

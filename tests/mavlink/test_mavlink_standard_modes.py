@@ -30,6 +30,7 @@ NOT_SELECTABLE = development.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
 PX4_HOLD, PX4_MISSION, PX4_RTL, PX4_LAND, PX4_TAKEOFF = (
     (sub << 24) | (4 << 16) for sub in (3, 4, 5, 6, 2))
 PX4_OFFBOARD, PX4_POSCTL, PX4_ALTCTL, PX4_STABILIZED = (main << 16 for main in (6, 3, 2, 7))
+PX4_FOLLOW_ME, PX4_ORBIT = (8 << 24) | (4 << 16), (1 << 24) | (3 << 16)
 
 
 def px4_modes(state: NavState = NavState.HOLD, profile=PROFILES["px4"]) -> StandardModes:
@@ -51,13 +52,14 @@ def test_px4_modes_carry_px4s_standard_mapping_and_a_name_only_when_not_standard
         PX4_MISSION: development.MAV_STANDARD_MODE_MISSION, PX4_RTL: development.MAV_STANDARD_MODE_SAFE_RECOVERY,
         PX4_LAND: development.MAV_STANDARD_MODE_LAND, PX4_OFFBOARD: development.MAV_STANDARD_MODE_NON_STANDARD,
         PX4_POSCTL: development.MAV_STANDARD_MODE_POSITION_HOLD, PX4_ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD,
-        PX4_STABILIZED: development.MAV_STANDARD_MODE_NON_STANDARD}
+        PX4_STABILIZED: development.MAV_STANDARD_MODE_NON_STANDARD,
+        PX4_FOLLOW_ME: development.MAV_STANDARD_MODE_NON_STANDARD, PX4_ORBIT: development.MAV_STANDARD_MODE_ORBIT}
     assert {custom: m.mode_name for custom, m in modes.items()} == {
         PX4_TAKEOFF: "", PX4_HOLD: "Hold", PX4_MISSION: "", PX4_RTL: "", PX4_LAND: "", PX4_OFFBOARD: "Offboard",
-        PX4_POSCTL: "", PX4_ALTCTL: "", PX4_STABILIZED: "Stabilized"}
+        PX4_POSCTL: "", PX4_ALTCTL: "", PX4_STABILIZED: "Stabilized", PX4_FOLLOW_ME: "Follow Me", PX4_ORBIT: ""}
     # every one can be asked for; numbered 1..n, each saying how many there are
     assert all(m.properties == 0 for m in listed)
-    assert [m.mode_index for m in listed] == list(range(1, 10)) and {m.number_modes for m in listed} == {9}
+    assert [m.mode_index for m in listed] == list(range(1, 12)) and {m.number_modes for m in listed} == {11}
 
 
 def test_ardupilot_modes_are_all_non_standard_under_arducopters_own_names_and_numbers():
@@ -245,8 +247,8 @@ def test_do_set_standard_mode_enters_the_mode_and_fails_for_one_the_vehicle_lack
     assert ack_of(replies, development.MAV_CMD_DO_SET_STANDARD_MODE) == development.MAV_RESULT_ACCEPTED
     assert of_type(replies, "HEARTBEAT")[-1].custom_mode == PX4_RTL
     assert of_type(replies, "CURRENT_MODE")[0].standard_mode == development.MAV_STANDARD_MODE_SAFE_RECOVERY
-    # NON_STANDARD names no mode (PX4: FAILED); ORBIT is a mode this vehicle lacks
-    for standard in (development.MAV_STANDARD_MODE_ORBIT, development.MAV_STANDARD_MODE_NON_STANDARD):
+    # NON_STANDARD names no mode (PX4: FAILED); CRUISE (a fixed wing's) is a mode this vehicle lacks
+    for standard in (development.MAV_STANDARD_MODE_CRUISE, development.MAV_STANDARD_MODE_NON_STANDARD):
         replies = client.command(development.MAV_CMD_DO_SET_STANDARD_MODE, standard, seconds=1.2)
         assert ack_of(replies, development.MAV_CMD_DO_SET_STANDARD_MODE) == development.MAV_RESULT_FAILED
         assert of_type(replies, "HEARTBEAT")[-1].custom_mode == PX4_RTL
