@@ -72,12 +72,13 @@ from slidequad_fc.modes.manual import Altitude, Position, Stabilized
 from slidequad_fc.modes.mission import Mission
 from slidequad_fc.modes.offboard import Offboard
 from slidequad_fc.modes.orbit import Orbit, OrbitStatus
-from slidequad_fc.modes.roi import YAWS_TO_ROI, aim_at_roi
+from slidequad_fc.modes.roi import YAWS_TO_ROI
 from slidequad_fc.modes.targets import TargetFlyer
 from slidequad_fc.modes.rtl import Rtl
 from slidequad_fc.modes.takeoff import Takeoff
 from slidequad_fc.navigation import MotionLimits, PathFollower, SpeedLimits, apply_speed_change
 from slidequad_fc.params import ParamDef
+from slidequad_fc.region_of_interest import RegionOfInterest
 from slidequad_fc.manual_input import InputSource, ManualInputMonitor
 from slidequad_fc.setpoints import AttitudeTarget, ManualInput, PositionTarget, TargetReport
 
@@ -109,14 +110,14 @@ class Commander:
         self._events: list[Event] = []
         speeds = SpeedLimits.from_params(params)
         self._follower = PathFollower(MotionLimits.from_params(params), speeds, (0.0, 0.0, 0.0), 0.0)
-        self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq)
+        self._roi = RegionOfInterest()
+        self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq, self._roi)
         self._nav = Navigation(self._follower, self._executor, self._events, params)
         nav = self._nav
         self._takeoff = Takeoff(nav)
         self._hold = Guided(nav, TargetFlyer(params)) if guided else Hold(nav)
         self._offboard = Offboard(nav, TargetFlyer(params))
         self._follow, self._orbit = FollowTarget(nav, params), Orbit(nav, params)
-        self._roi_ned_m: tuple[float, float, float] | None = None
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
             PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard,
@@ -484,13 +485,14 @@ class Commander:
         return self._orbit.status if self._armed and self._mode is self._orbit else None
 
     def set_roi(self, now_us: int, roi_ned_m: tuple[float, float, float] | None) -> CommandResult:
-        """DO_SET_ROI_LOCATION (a point) and DO_SET_ROI_NONE (None) (modes/roi.py)."""
-        self._roi_ned_m = roi_ned_m
+        """DO_SET_ROI_LOCATION (a point) and DO_SET_ROI_NONE (None) (slidequad_fc/region_of_interest.py)."""
+        self._roi.point_ned_m = roi_ned_m
         return ACCEPTED
 
     @property
     def roi_ned_m(self) -> tuple[float, float, float] | None:
-        return self._roi_ned_m
+        """The ROI in force (by command or mission item), None: none."""
+        return self._roi.point_ned_m
 
     # ------------------------------------------------------------------ failsafes
     def note_data_link(self, lost: bool) -> None:
@@ -557,7 +559,7 @@ class Commander:
         if handover is not None:
             self._enter(handover, now_us)
         if self._mode.state in YAWS_TO_ROI:
-            aim_at_roi(self._nav, self._roi_ned_m, state)
+            self._roi.aim(self._follower, self._nav.acceptance_m, state)
         return self._mode.setpoint(now_us, state)
 
     def _note_landing(self, now_us: int, landed: bool) -> None:

@@ -24,6 +24,8 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
 - DO_CHANGE_SPEED: param1 speed type, param2 m/s (-1 no change, -2 default), from the next leg
   on (or the current one, slowing at the deceleration limit). Invalid values: a StatusText, ignored.
 - Camera and gimbal items (mission_items.PAYLOAD_COMMANDS): done at once, there being neither.
+- DO_SET_ROI_LOCATION / DO_SET_ROI_NONE: set or clear the region of interest the mission points
+  its yaw at (slidequad_fc/region_of_interest.py, shared with the commands), done at once.
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
   times. Counters restart with a new plan, a mission start, a restart after completion, or a
   set-current that asks for it (DO_SET_MISSION_CURRENT param2).
@@ -67,6 +69,7 @@ from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_items import DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, PAYLOAD_COMMANDS, MissionItem, MissionStore
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame
 from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
+from slidequad_fc.region_of_interest import RegionOfInterest
 
 _RELATIVE_FRAMES = frozenset({MissionFrame.GLOBAL_RELATIVE_ALT, MissionFrame.GLOBAL_RELATIVE_ALT_INT})
 _AMSL_FRAMES = frozenset({MissionFrame.GLOBAL, MissionFrame.GLOBAL_INT})
@@ -123,8 +126,9 @@ class MissionExecutor:
     """
 
     def __init__(self, store: MissionStore, follower: PathFollower, projection: LocalProjection,
-                 params: dict[str, float], first_item_seq: int = 0):
+                 params: dict[str, float], first_item_seq: int = 0, roi: RegionOfInterest | None = None):
         self._store = store
+        self._roi = roi if roi is not None else RegionOfInterest()
         self._follower = follower
         self._projection = projection
         self.first_item_seq = first_item_seq
@@ -257,6 +261,11 @@ class MissionExecutor:
             self._reached(item)
             return item.seq + 1
         if command in PAYLOAD_COMMANDS:
+            self._reached(item)
+            return item.seq + 1
+        if command in (MissionCommand.DO_SET_ROI_LOCATION, MissionCommand.DO_SET_ROI_NONE):
+            self._roi.point_ned_m = (item_position_ned(item, self._projection, home_ned_m)
+                                     if command == MissionCommand.DO_SET_ROI_LOCATION else None)
             self._reached(item)
             return item.seq + 1
         if command == MissionCommand.DO_JUMP:

@@ -235,6 +235,9 @@ _PARAM_RULES: dict[int, tuple[_ParamRule, ...]] = {
         ("param3", _speed_or_sentinel, "throttle must be >= 0, -1 or -2")),
     MissionCommand.DO_JUMP: (("param2", lambda v: _is_integer(v) and v >= 0,
                                "repeat count must be an integer >= 0"),),
+    # param1 the gimbal device (none here: any)
+    MissionCommand.DO_SET_ROI_LOCATION: (),
+    MissionCommand.DO_SET_ROI_NONE: (),
 }
 # Camera and gimbal items (the ones MAVSDK's mission plugin and QGC's survey generate): accepted
 # with whatever settings they carry and done at once, as PX4 does them with no camera or gimbal
@@ -249,7 +252,7 @@ _PARAM_RULES.update({command: () for command in PAYLOAD_COMMANDS})
 # and emits MISSION_CURRENT (the command protocol's job); inside a plan DO_JUMP does that.
 POSITIONAL_COMMANDS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_TAKEOFF,
                                  MissionCommand.NAV_LAND, MissionCommand.NAV_LOITER_TIME,
-                                 MissionCommand.NAV_LOITER_UNLIM})
+                                 MissionCommand.NAV_LOITER_UNLIM, MissionCommand.DO_SET_ROI_LOCATION})
 SUPPORTED_COMMANDS = frozenset(_PARAM_RULES)
 
 _INVALID_PARAM = {"param1": MissionResult.INVALID_PARAM1, "param2": MissionResult.INVALID_PARAM2,

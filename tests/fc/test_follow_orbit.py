@@ -17,7 +17,9 @@ from slidequad_fc.events import StatusText
 from slidequad_fc.modes import NavState
 from slidequad_fc.modes.orbit import RADIUS_REFUSED
 from slidequad_fc.setpoints import NAN3, TargetReport
-from toy_flight import Flight, store_with, waypoint
+from slidequad_fc.mission_items import check_item
+from slidequad_fc.mission_protocol import MissionCommand, MissionResult
+from toy_flight import Flight, do_item, global_item, store_with, waypoint
 
 NAN = math.nan
 REPORT_PERIOD_US = 1_000_000  # MAVSDK's FollowMe sends the target at 1 Hz
@@ -271,3 +273,23 @@ def test_a_mission_points_at_the_roi_instead_of_the_items_yaw():
         p = flight.state.position_ned_m
         errors.append(abs(math.remainder(flight.state.yaw_rad - math.atan2(20.0 - p[1], 20.0 - p[0]), 2 * math.pi)))
     assert max(errors) < math.radians(4)
+
+
+def test_roi_mission_items_set_and_clear_the_roi_the_mission_points_at():
+    # QGC's ROI item: DO_SET_ROI_LOCATION at a place (relative altitude), later DO_SET_ROI_NONE
+    roi = global_item(0, MissionCommand.DO_SET_ROI_LOCATION, 0.0, 30.0, 0.0)
+    none = do_item(2, MissionCommand.DO_SET_ROI_NONE, 0.0, 0.0)
+    items = (roi, waypoint(1, 30.0, 0.0, 10.0, yaw_deg=0.0), none, waypoint(3, 0.0, 0.0, 10.0, yaw_deg=180.0))
+    assert all(check_item(item, len(items)).result is MissionResult.ACCEPTED for item in items)
+    flight = airborne_in_hold(store=store_with(*items))
+    assert flight.commander.mission_start(flight.now_us).accepted
+    flight.run(3.0)
+    assert flight.commander.roi_ned_m == pytest.approx((0.0, 30.0, 0.0), abs=0.01)  # on the ground, 30 m east
+    flight.run(1.0)  # half way up the leg north, the nose on the ROI to the east
+    p = flight.state.position_ned_m
+    assert 10.0 < p[0] < 25.0
+    assert math.remainder(flight.state.yaw_rad - math.atan2(30.0 - p[1], -p[0]), 2 * math.pi) == pytest.approx(
+        0.0, abs=math.radians(3))
+    assert flight.run(60.0, until=lambda f: 3 in f.reached())
+    assert flight.commander.roi_ned_m is None
+    assert abs(math.remainder(flight.state.yaw_rad - math.pi, 2 * math.pi)) < 1e-3  # the item's own yaw again
