@@ -23,7 +23,12 @@ with the mode (target_estimator.py). PX4's flight task, per position cycle:
 - No valid estimate (no report with a position yet): hold where the vehicle is. A target whose
   reports stop is stale after 3 s: its last position is kept with zero velocity, so the vehicle
   holds its place behind it (PX4 has no failsafe for a lost target).
-The pilot's stick adjustments of distance, height and angle are not modelled.
+The pilot's sticks (when present) adjust what is flown, as PX4's do, each only while the vehicle
+is within half a second of adjustment of its setpoint (so the setting never runs away from it):
+throttle the height at 1.5 m/s (1..100 m), pitch forward the distance at 2 m/s (1..100 m), roll
+right the follow angle clockwise at 1.5 rad/s or FLW_TGT_MAX_VEL / distance if lower, through
+PX4's stick shaping (MPC_HOLD_DZ, MPC_XY_MAN_EXPO, MPC_Z_MAN_EXPO). A change of FLW_TGT_HT,
+FLW_TGT_DST or FLW_TGT_FA sets that setting again; entering the mode starts from the parameters.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.modes.target_estimator import TargetEstimator
 from slidequad_fc.params import ParamDef, ParamKind
 from slidequad_fc.setpoints import TargetReport
+from slidequad_fc.stick_shaping import px4_shaped
 
 PARAMS = (
     ParamDef("FLW_TGT_RS", 0.1, 0.0, 1.0, "", "Follow target estimator responsiveness (lower: smoother, slower)"),
@@ -58,6 +64,9 @@ ALT_ACCEPTANCE_M = 3.0
 YAW_MIN_DISTANCE_M = 1.0
 SAFETY_ALTITUDE_M = 1.0
 EMERGENCY_ASCENT_MPS = 0.5
+HEIGHT_ADJUST_MPS, DISTANCE_ADJUST_MPS, ANGLE_ADJUST_RADPS = 1.5, 2.0, 1.5  # at full stick
+ADJUST_WINDOW_S = 0.5
+ADJUST_LIMITS_M = (1.0, 100.0)
 
 Vector = tuple[float, float, float]
 
@@ -89,15 +98,23 @@ class FollowTarget(FlightMode):
         self.estimator = TargetEstimator(params["FLW_TGT_RS"])
         self._filter = _ReferenceModel()
         self._active = False
+        self._settings = (None, None, None)
         self.set_params(params)
         self._reset()
 
     def set_params(self, v: dict[str, float]) -> None:
         self.estimator.set_responsiveness(v["FLW_TGT_RS"])
-        self.height_m, self.distance_m = v["FLW_TGT_HT"], v["FLW_TGT_DST"]
-        self.follow_angle_rad = wrap_pi(math.radians(v["FLW_TGT_FA"]))
+        settings = (v["FLW_TGT_HT"], v["FLW_TGT_DST"], v["FLW_TGT_FA"])
+        previous, self._settings = self._settings, settings
+        if settings[0] != previous[0]:
+            self.height_m = settings[0]
+        if settings[1] != previous[1]:
+            self.distance_m = settings[1]
+        if settings[2] != previous[2]:
+            self.follow_angle_rad = wrap_pi(math.radians(settings[2]))
         self.track_target_altitude = int(v["FLW_TGT_ALT_M"]) == TRACK_TARGET_ALTITUDE
         self.max_tangential_mps = v["FLW_TGT_MAX_VEL"]
+        self._stick_params = v
 
     def _reset(self) -> None:
         self.estimator.reset()
@@ -109,6 +126,7 @@ class FollowTarget(FlightMode):
         self._hold: Vector | None = None
         self._yaw_rad = math.nan
         self._last_us: int | None = None
+        self._setpoint_down_m = math.nan
 
     def take(self, now_us: int, report: TargetReport) -> None:
         """A report of the target; heard only while the mode flies."""
@@ -118,6 +136,8 @@ class FollowTarget(FlightMode):
 
     def activate(self, now_us: int) -> None:
         self._reset()
+        self.height_m, self.distance_m = self._settings[0], self._settings[1]
+        self.follow_angle_rad = wrap_pi(math.radians(self._settings[2]))
         self._active = True
         state = self.nav.state
         self._yaw_rad = state.yaw_rad if state is not None else 0.0
@@ -157,6 +177,8 @@ class FollowTarget(FlightMode):
         else:
             model.update(dt_s, estimator.position_ned_m, estimator.velocity_ned_mps)
         target_p, target_v = model.position, model.velocity
+        if self.nav.sticks is not None:
+            self._adjust_by_sticks(state, target_p, dt_s)
         if (math.hypot(target_v[0], target_v[1]) >= COURSE_SPEED_MPS
                 and math.hypot(*estimator.velocity_ned_mps[:2]) >= COURSE_SPEED_MPS):
             self.course_rad = math.atan2(target_v[1], target_v[0])
@@ -181,7 +203,23 @@ class FollowTarget(FlightMode):
             self._yaw_rad = math.atan2(to_target[1], to_target[0])
         if home_down - p[2] < SAFETY_ALTITUDE_M:
             position, velocity, acceleration = (p[0], p[1], p[2]), (0.0, 0.0, -EMERGENCY_ASCENT_MPS), (0.0, 0.0, 0.0)
+        self._setpoint_down_m = position[2]
         return TrajectorySetpoint(now_us, position, velocity, acceleration, self._yaw_rad)
+
+    def _adjust_by_sticks(self, state: VehicleState, target_p: Vector, dt_s: float) -> None:
+        """PX4's stick adjustments of height, distance and follow angle (module notes)."""
+        shaped = px4_shaped(self.nav.sticks, self._stick_params)
+        p = state.position_ned_m
+        low, high = ADJUST_LIMITS_M
+        if abs(self._setpoint_down_m - p[2]) < HEIGHT_ADJUST_MPS * ADJUST_WINDOW_S:
+            self.height_m = min(high, max(low, self.height_m - HEIGHT_ADJUST_MPS * shaped.down * dt_s))
+        to_target = (target_p[0] - p[0], target_p[1] - p[1])
+        if abs(math.hypot(*to_target) - self.distance_m) < DISTANCE_ADJUST_MPS * ADJUST_WINDOW_S:
+            self.distance_m = min(high, max(low, self.distance_m + DISTANCE_ADJUST_MPS * shaped.forward * dt_s))
+        measured = math.atan2(-to_target[1], -to_target[0])  # from the target to the vehicle
+        if abs(wrap_pi(measured - self.orbit_angle_rad)) < ANGLE_ADJUST_RADPS * ADJUST_WINDOW_S:
+            rate = min(ANGLE_ADJUST_RADPS, self.max_tangential_mps / self.distance_m)
+            self.follow_angle_rad = wrap_pi(self.follow_angle_rad + rate * shaped.right * dt_s)
 
     def _advance_orbit(self, dt_s: float) -> float:
         """Move the orbit angle towards course + follow angle; returns its angular acceleration."""

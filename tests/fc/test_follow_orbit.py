@@ -14,9 +14,10 @@ import math
 import pytest
 
 from slidequad_fc.events import StatusText
+from slidequad_fc.manual_input import InputSource, SourceKind
 from slidequad_fc.modes import NavState
 from slidequad_fc.modes.orbit import RADIUS_REFUSED
-from slidequad_fc.setpoints import NAN3, TargetReport
+from slidequad_fc.setpoints import NAN3, ManualInput, TargetReport
 from slidequad_fc.mission_items import check_item
 from slidequad_fc.mission_protocol import MissionCommand, MissionResult
 from toy_flight import Flight, do_item, global_item, store_with, waypoint
@@ -162,6 +163,48 @@ def test_follow_me_cannot_be_armed_in_and_needs_home_in_flight():
     assert flight.commander.set_nav_mode(NavState.FOLLOW_TARGET, flight.now_us).accepted  # disarmed: selected
     refused = flight.arm()
     assert not refused.accepted and refused.reason == "Arming denied: mode not suitable for arming"
+
+
+def test_sticks_adjust_height_distance_and_angle_as_px4s_rc_adjustment_test_checks():
+    # PX4's test_follow_target_rc_adjustment: a still target where the vehicle is, FLW_TGT_FA 0,
+    # then 3 s of full throttle, of full pitch forward and of full roll right, each against at
+    # least half (a quarter for the distance) of the adjustment speed
+    flight = airborne_in_hold(FLW_TGT_HT=10.0, FLW_TGT_DST=10.0, FLW_TGT_FA=0.0, FLW_TGT_MAX_VEL=8.0,
+                              COM_RC_IN_MODE=1)
+    joystick = InputSource(SourceKind.MAVLINK, 1)
+    sticks = {"roll": 0.0, "pitch": 0.0, "throttle": 0.5}
+
+    def send_sticks(f, t):
+        if f.now_us % 40_000 == 0:  # QGC's joystick at 25 Hz
+            f.commander.manual_input(f.now_us, ManualInput(f.now_us, sticks["roll"], sticks["pitch"], 0.0,
+                                                           sticks["throttle"]), joystick)
+            f.commander.check_failsafes(f.now_us)
+
+    target = Target(flight, (0.0, 0.0, 0.0))
+    assert flight.commander.set_nav_mode(NavState.FOLLOW_TARGET, flight.now_us).accepted
+    follow(flight, target, 15.0, on_step=send_sticks)
+
+    def phase(name: str, value: float) -> None:
+        sticks[name] = value
+        follow(flight, target, 3.0, on_step=send_sticks)
+        sticks[name] = 0.5 if name == "throttle" else 0.0
+        follow(flight, target, 2.0, on_step=send_sticks)
+
+    height_m = -flight.state.position_ned_m[2]
+    phase("throttle", 1.0)
+    assert -flight.state.position_ned_m[2] - height_m > 1.5 * 3.0 * 0.5
+    distance_m = math.hypot(*offset(flight, target))
+    phase("pitch", 1.0)
+    assert math.hypot(*offset(flight, target)) - distance_m > 2.0 * 3.0 * 0.25
+    distance_m = math.hypot(*offset(flight, target))
+    angle_rad = math.atan2(offset(flight, target)[1], offset(flight, target)[0])
+    phase("roll", 1.0)
+    turned = math.remainder(math.atan2(offset(flight, target)[1], offset(flight, target)[0]) - angle_rad, 2 * math.pi)
+    assert turned > min(1.5, 8.0 / distance_m) * 3.0 * 0.5
+    # and a parameter change sets the setting again
+    flight.commander.set_params(dict(flight.values, FLW_TGT_HT=9.0))
+    follow(flight, target, 10.0, on_step=send_sticks)
+    assert -flight.state.position_ned_m[2] == pytest.approx(9.0, abs=0.1)
 
 
 # ---------------------------------------------------------------------- Orbit
