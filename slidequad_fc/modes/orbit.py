@@ -6,10 +6,10 @@ PX4's flight task (FlightTaskOrbit):
   the yaw behaviour is MC_ORBIT_YAW_MOD's.
 - A command (`command`): the radius's sign is the direction (positive clockwise seen from above),
   its magnitude the radius, which must be 1 m .. MC_ORBIT_RAD_MAX (else "Orbit radius limit
-  exceeded" and PX4's failsafe task holds the vehicle where it stops); NaN keeps the radius and
-  direction. The speed (NaN: keep) is limited to MPC_XY_VEL_MAX and then to what 2 m/s^2 of
-  centripetal acceleration allows, v^2 < a r (the speed gives way, a small radius is the safer
-  one). The yaw behaviour (ORBIT_YAW_BEHAVIOUR, NaN: keep), the centre's latitude/longitude and
+  exceeded" and PX4's failsafe task holds the vehicle where it stops, until a command it can
+  fly); NaN keeps the radius and direction. The speed (NaN: keep) is limited to MPC_XY_VEL_MAX and
+  then to what 2 m/s^2 of centripetal acceleration allows, v^2 < a r (the speed gives way, a
+  small radius is the safer one). The yaw behaviour (ORBIT_YAW_BEHAVIOUR, NaN: keep), the centre's latitude/longitude and
   altitude (NaN: keep) follow. The heading at the command is kept for HOLD_INITIAL_HEADING.
 - Off the circle (more than 2 m from the radius, or off the centre's altitude by NAV_MC_ALT_RAD),
   the vehicle first flies straight to the nearest point of the circle at the centre's altitude,
@@ -88,7 +88,8 @@ class Orbit(FlightMode):
         self._approaching, self._approach_point, self._failed = True, None, False
 
     def command(self, radius_m: float, speed_mps: float, yaw_behaviour: float, center_ned_m: Vector) -> str:
-        """DO_ORBIT's parameters (NaN: keep); a refusal ("" if taken), after which the vehicle holds."""
+        """DO_ORBIT's parameters (NaN: keep), flying armed; a refusal ("" if taken), after which the
+        vehicle holds."""
         clockwise, radius, speed = self._velocity_mps > 0.0, self._radius_m, abs(self._velocity_mps)
         if math.isfinite(radius_m):
             clockwise, radius = radius_m > 0.0, abs(radius_m)
@@ -102,14 +103,15 @@ class Orbit(FlightMode):
         if math.isfinite(yaw_behaviour):
             self._yaw_behaviour = int(yaw_behaviour)
         state = self.nav.state
-        if state is not None:
-            self._initial_heading_rad = state.yaw_rad
+        self._initial_heading_rad = state.yaw_rad
         self._center = tuple(c if math.isnan(n) else n for c, n in zip(self._center, center_ned_m))
         if refusal:
             self._failed = True
             self.nav.follower.reset(state.position_ned_m, state.yaw_rad)
             self.nav.follower.brake()
-        elif state is not None and not self._on_circle(state):
+            return refusal
+        if self._failed or not self._on_circle(state):  # a good command after a refused one flies again
+            self._failed = False
             self._approaching, self._approach_point = True, None
         return refusal
 

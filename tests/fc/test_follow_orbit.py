@@ -272,6 +272,11 @@ def test_a_radius_beyond_mc_orbit_rad_max_is_said_and_the_vehicle_holds():
     flight.run(5.0)
     assert math.dist(flight.state.position_ned_m, start) < 0.05
     assert flight.commander.nav_state is NavState.ORBIT
+    # a radius it can fly: it goes on orbiting
+    assert flight.commander.orbit(flight.now_us, 20.0, NAN, NAN, NAN3).accepted
+    flight.run(20.0)
+    samples = orbit_samples(flight, (30.0, 0.0), 5.0)
+    assert all(abs(r - 20.0) < 0.1 for r, *_ in samples)
 
 
 def test_orbit_without_a_centre_circles_where_the_vehicle_is():
