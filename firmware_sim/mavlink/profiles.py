@@ -39,7 +39,8 @@ PX4_MAIN_POSCTL = 3  # its sub modes: POSCTL 0, ORBIT 1
 PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
              NavState.MISSION: (PX4_MAIN_AUTO, 4), NavState.RTL: (PX4_MAIN_AUTO, 5), NavState.LAND: (PX4_MAIN_AUTO, 6),
              NavState.OFFBOARD: (6, 0), NavState.POSCTL: (3, 0), NavState.ALTCTL: (2, 0),
-             NavState.STABILIZED: (7, 0), NavState.FOLLOW_TARGET: (PX4_MAIN_AUTO, 8), NavState.ORBIT: (PX4_MAIN_POSCTL, 1)}
+             NavState.STABILIZED: (7, 0), NavState.FOLLOW_TARGET: (PX4_MAIN_AUTO, 8),
+             NavState.ORBIT: (PX4_MAIN_POSCTL, 1)}
 ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9,
               NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17}
 ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND,
