@@ -39,12 +39,14 @@ PX4_MAIN_POSCTL = 3  # its sub modes: POSCTL 0, ORBIT 1
 PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
              NavState.MISSION: (PX4_MAIN_AUTO, 4), NavState.RTL: (PX4_MAIN_AUTO, 5), NavState.LAND: (PX4_MAIN_AUTO, 6),
              NavState.OFFBOARD: (6, 0), NavState.POSCTL: (3, 0), NavState.ALTCTL: (2, 0),
-             NavState.STABILIZED: (7, 0), NavState.FOLLOW_TARGET: (PX4_MAIN_AUTO, 8),
+             NavState.STABILIZED: (7, 0), NavState.ACRO: (5, 0), NavState.FOLLOW_TARGET: (PX4_MAIN_AUTO, 8),
              NavState.ORBIT: (PX4_MAIN_POSCTL, 1)}
 ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9,
-              NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17}
+              NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17, NavState.STABILIZE: 0,
+              NavState.ALT_HOLD: 2}
 ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND,
-                       5: NavState.LOITER, 16: NavState.POSHOLD, 17: NavState.BRAKE}
+                       5: NavState.LOITER, 16: NavState.POSHOLD, 17: NavState.BRAKE, 0: NavState.STABILIZE,
+                       2: NavState.ALT_HOLD}
 ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot's COPTER_MODE enum
                     for number, entry in ardupilotmega.enums["COPTER_MODE"].items()}
 # PX4's names of these navigation states (QGC shows the same); the generic numbering names the
@@ -53,6 +55,7 @@ NAV_STATE_NAMES = {NavState.HOLD: "Hold", NavState.TAKEOFF: "Takeoff", NavState.
                    NavState.RTL: "Return", NavState.LAND: "Land", NavState.LOITER: "Loiter",
                    NavState.POSHOLD: "Position Hold", NavState.BRAKE: "Brake", NavState.OFFBOARD: "Offboard",
                    NavState.POSCTL: "Position", NavState.ALTCTL: "Altitude", NavState.STABILIZED: "Stabilized",
+                   NavState.ACRO: "Acro", NavState.STABILIZE: "Stabilize", NavState.ALT_HOLD: "Altitude Hold",
                    NavState.FOLLOW_TARGET: "Follow Me", NavState.ORBIT: "Orbit"}
 
 
@@ -75,9 +78,10 @@ class Profile:
     # MISSION_COUNT or item gets, and whether its download is served (from the stored plan) or refused so
     mission_busy_result: int = mavlink.MAV_MISSION_DENIED
     mission_download_during_upload: bool = True
-    # external targets (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET) are flown in the hold, which the
-    # profile shows as GUIDED (ArduCopter), rather than kept for Offboard (PX4)
-    targets_in_hold: bool = False
+    # ArduCopter's mode rules in the flight code: external targets (SET_POSITION_TARGET_*,
+    # SET_ATTITUDE_TARGET) are flown in the hold, shown as GUIDED, rather than kept for Offboard (PX4),
+    # and a lost radio is its radio failsafe (FS_THR_ENABLE), not PX4's manual control loss
+    arducopter_modes: bool = False
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -127,7 +131,7 @@ PROFILES = {
                                      for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
-                         mission_download_during_upload=False, targets_in_hold=True),
+                         mission_download_during_upload=False, arducopter_modes=True),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,

@@ -52,6 +52,7 @@ STANDARD_MODE = {NavState.TAKEOFF: development.MAV_STANDARD_MODE_TAKEOFF,
                  NavState.POSHOLD: development.MAV_STANDARD_MODE_POSITION_HOLD,
                  NavState.POSCTL: development.MAV_STANDARD_MODE_POSITION_HOLD,
                  NavState.ALTCTL: development.MAV_STANDARD_MODE_ALTITUDE_HOLD,
+                 NavState.ALT_HOLD: development.MAV_STANDARD_MODE_ALTITUDE_HOLD,
                  NavState.ORBIT: development.MAV_STANDARD_MODE_ORBIT}
 NON_STANDARD = development.MAV_STANDARD_MODE_NON_STANDARD
 CURRENT_MODE_ID = development.MAVLINK_MSG_ID_CURRENT_MODE
