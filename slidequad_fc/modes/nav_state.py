@@ -23,6 +23,8 @@ class NavState(IntEnum):
     ACRO = 12
     STABILIZE = 13  # ArduCopter's
     ALT_HOLD = 14
+    FOLLOW_TARGET = 15
+    ORBIT = 16
 
 
 REQUIRES_POSITION = "requires position"
