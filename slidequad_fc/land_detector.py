@@ -98,3 +98,31 @@ class LandDetector:
         if now_us - self._resting_since_us >= self.trigger_us:
             self._landed = True
         return self._landed
+
+
+class GroundContact:
+    """PX4's ground-contact stage, for the modes that fly a descent they are given (an offboard or
+    guided velocity down, a pilot's throttle down): the descent asked for, the vehicle not
+    descending and still horizontally, for a third of LNDMC_TRIG_TIME. Then the mode stops
+    pushing (rests on the ground), the thrust drops, and the land detector can see the landing;
+    without it a velocity loop holding "1 m/s down" against the ground keeps near-hover thrust
+    and the vehicle never counts as landed (PX4 cuts the thrust on ground contact the same way)."""
+
+    def __init__(self, params: dict[str, float]):
+        self.set_params(params)
+        self._since_us: int | None = None
+
+    def set_params(self, v: dict[str, float]) -> None:
+        self._z_vel_max_mps = v["LNDMC_Z_VEL_MAX"]
+        self._xy_vel_max_mps = v["LNDMC_XY_VEL_MAX"]
+        self._trigger_us = int(round(v["LNDMC_TRIG_TIME"] * 1e6 / 3.0))
+
+    def update(self, now_us: int, state: VehicleState, descent_asked: bool) -> bool:
+        vn, ve, vd = state.velocity_ned_mps
+        if not (descent_asked and abs(vd) < self._z_vel_max_mps and math.hypot(vn, ve) < self._xy_vel_max_mps):
+            self._since_us = None
+            return False
+        if self._since_us is None:
+            self._since_us = now_us
+        return now_us - self._since_us >= self._trigger_us
+

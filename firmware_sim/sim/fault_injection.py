@@ -4,7 +4,7 @@ Why its own module: MAV_CMD_INJECT_FAILURE (through the MAVLink side) and a test
 place that says which unit can fail in which way on this board, and that changes the sensor and
 plant models' injected state, kept apart from their SIM_ parameter faults (a parameter read back
 does not lie, and clearing an injection leaves a parameter's fault alone; PX4 SITL keeps the two
-apart the same way). `SYS_FAILURE_EN` gates it, as in PX4 (an INT32 there, 0 or 1, default 0).
+apart the same way). `SYS_FAILURE_EN` gates it, as in PX4 (INT32, 0 or 1; default 1, as PX4 SITL sets it at boot).
 
 What each unit takes (everything else is unsupported), as PX4 SITL's simulated sensors and its
 commander's motor failure injector do it:
@@ -28,7 +28,7 @@ from firmware_sim.sim.sensors import Injected, SensorSuite
 from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
-    ParamDef("SYS_FAILURE_EN", 0, 0, 1, "bool",
+    ParamDef("SYS_FAILURE_EN", 1, 0, 1, "bool",
              "1: failures may be injected at run time (MAV_CMD_INJECT_FAILURE)", kind=ParamKind.INT32),
 )
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from slidequad_fc.events import Event, Severity, StatusText
-from slidequad_fc.land_detector import FlightPhase
+from slidequad_fc.land_detector import FlightPhase, GroundContact
 from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.messages import AttitudeSetpoint, HomePosition, TrajectorySetpoint, VehicleState
 from slidequad_fc.mission_executor import MissionExecutor
@@ -29,12 +29,21 @@ class Navigation:
         self.sticks: ManualInput | None = None  # the pilot's input in use (None: none, or lost)
         self.sticks_present = False
         self.default_speeds = SpeedLimits.from_params(params)
+        self.ground_contact = GroundContact(params)
         self._events = events
         self.set_params(params)
 
     def set_params(self, v: dict[str, float]) -> None:
         self.acceptance_m = v["NAV_ACC_RAD"]
         self.altitude_acceptance_m = v["NAV_MC_ALT_RAD"]
+        self.ground_contact.set_params(v)
+
+    def pressing_on_ground(self, now_us: int, state: VehicleState, setpoint: ModeSetpoint) -> bool:
+        """A descent asked for that the ground stops (GroundContact): the mode should rest instead."""
+        if isinstance(setpoint, AttitudeSetpoint):
+            return False
+        asked = setpoint.velocity_ned_mps[2] > 0.1 or setpoint.position_ned_m[2] > state.position_ned_m[2] + 0.3
+        return self.ground_contact.update(now_us, state, asked)
 
     def status(self, severity: Severity, text: str) -> None:
         self._events.append(StatusText(severity, text))

@@ -99,7 +99,11 @@ class _PilotMode(FlightMode):
             self._last_us = now_us
             return self.nav.follower.rest_on_ground(now_us, state)
         self.nav.follower.reset(state.position_ned_m, state.yaw_rad)  # a later mode starts from here
-        return self._fly(now_us, state, self._step(now_us))
+        setpoint = self._fly(now_us, state, self._step(now_us))
+        if self.nav.pressing_on_ground(now_us, state, setpoint):
+            self._start(state)
+            return self.nav.follower.rest_on_ground(now_us, state)
+        return setpoint
 
     def _fly(self, now_us: int, state: VehicleState, dt_s: float) -> ModeSetpoint:
         raise NotImplementedError

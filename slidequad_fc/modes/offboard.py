@@ -70,4 +70,7 @@ class Offboard(FlightMode):
         if self.nav.landed and not self.wants_flight():
             return self.nav.follower.rest_on_ground(now_us, state)
         self.nav.follower.reset(state.position_ned_m, state.yaw_rad)  # a later mode starts from here
-        return self.flyer.setpoint(now_us, state)
+        setpoint = self.flyer.setpoint(now_us, state)
+        if self.nav.pressing_on_ground(now_us, state, setpoint):
+            return self.nav.follower.rest_on_ground(now_us, state)
+        return setpoint

@@ -3,7 +3,7 @@
 `telemetry.set_rate_ground_truth` (SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION) then
 `telemetry.ground_truth()` (its lat, lon and alt) must give the vehicle's position; `failure.inject`
 (MAV_CMD_INJECT_FAILURE) must turn the GPS off and back on as PX4 SITL does, seen through MAVSDK's
-own GPS telemetry, and be refused while SYS_FAILURE_EN is 0.
+own GPS telemetry (SYS_FAILURE_EN defaults to 1, as PX4 SITL), and be refused while it is 0.
 """
 
 from __future__ import annotations
@@ -78,8 +78,7 @@ async def _ground_truth_and_gps_off_on(telemetry, failure):
 @pytest.mark.timeout(180)
 def test_mavsdk_ground_truth_is_the_vehicles_position_and_failure_inject_turns_the_gps_off_and_on(sitl_process):
     port = free_port()
-    sitl = sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}",
-                         "--param", "SYS_FAILURE_EN=1"])
+    sitl = sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}"])
     try:
         truth, off, back, unsupported = asyncio.run(_session(f"udpout://127.0.0.1:{port}",
                                                              _ground_truth_and_gps_off_on))
@@ -108,11 +107,12 @@ async def _inject_refused(telemetry, failure):
 @pytest.mark.timeout(120)
 def test_mavsdk_failure_inject_is_refused_while_sys_failure_en_is_0(sitl_process):
     port = free_port()
-    sitl = sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}"])
+    sitl = sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}",
+                         "--param", "SYS_FAILURE_EN=0"])
     try:
         result = asyncio.run(_session(f"udpout://127.0.0.1:{port}", _inject_refused))
     finally:
         sitl.stop()
-    # MAVSDK reads SYS_FAILURE_EN as an INT32 first: served so, it answers DISABLED without sending;
-    # served as a REAL32 it cannot read it, sends, and the vehicle's DENIED comes back (PX4's link)
-    assert result in (FailureResult.DISABLED, FailureResult.DENIED)
+    # MAVSDK reads SYS_FAILURE_EN (an INT32) when its Failure plugin starts, and answers DISABLED
+    # without sending
+    assert result is FailureResult.DISABLED

@@ -141,3 +141,4 @@ def test_an_axis_a_later_target_leaves_out_holds_where_the_vehicle_was_not_where
     stream(flight, position(math.nan, -2.0, -5.0), 5.0)
     # THEN north holds where the vehicle was when that target came, not at the entry point
     assert math.dist(flight.state.position_ned_m, (4.0, -2.0, -5.0)) < 0.05
+

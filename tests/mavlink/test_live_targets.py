@@ -245,3 +245,15 @@ def test_bad_input_leaves_the_vehicle_holding_its_target_without_an_internal_err
             assert flown.velocity_ned_mps == (0.0, 0.0, 0.0) and all(map(math.isnan, flown.position_ned_m))
         else:
             assert flown.position_ned_m == pytest.approx(held, abs=1e-5)  # the good target, float32
+
+
+def test_px4_offboard_velocity_descent_lands_and_disarms(flight):
+    # PX4's MAVSDK offboard tests land with 1 m/s down until disarmed: the ground stops the descent,
+    # ground contact stops the mode pushing, the land detector sees it, COM_DISARM_LAND disarms
+    f = flight("px4")
+    f.take_off()
+    f.stream = lambda: local(POS | ACC | YAW_IGN | RATE_IGN, v=(0.0, 0.0, 1.0))
+    f.run(0.5)
+    assert offboard(f) == T.MAV_RESULT_ACCEPTED
+    assert f.run(20.0, until=lambda g: not g.commander.armed)
+    assert "Landing detected" in f.texts_since(0)

@@ -210,6 +210,7 @@ def test_a_receiver_without_a_fix_reports_its_no_fix_accuracies(vehicle):
 # ---------------------------------------------------------------------------------- failure injection
 
 
+@_px4(SYS_FAILURE_EN=0)
 def test_injection_is_denied_while_sys_failure_en_is_0_whatever_it_asks(vehicle):
     vehicle.run(2.0)
     for params in ((GPS, OFF, 0), (MOTOR, OFF, 1), (GPS, GARBAGE, 0), (99, OFF, 0)):

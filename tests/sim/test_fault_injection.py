@@ -144,10 +144,10 @@ def test_what_the_board_cannot_do_is_refused_and_changes_nothing(unit, failure, 
     assert injector._hal.plant.motors_off == (False,) * 4 and injector._hal.plant.faults[0] == (False, False)
 
 
-def test_sys_failure_en_defaults_off_and_is_a_boolean():
+def test_sys_failure_en_defaults_on_as_px4_sitl_and_is_a_boolean():
     (definition,) = fault_injection.PARAMS
     assert (definition.name, definition.default, definition.min_value, definition.max_value) == \
-        ("SYS_FAILURE_EN", 0.0, 0.0, 1.0)
+        ("SYS_FAILURE_EN", 1, 0, 1)
     assert not fault_injection.enabled(0.0) and fault_injection.enabled(1.0)
 
 
