@@ -15,28 +15,19 @@ from slidequad_fc.messages import AttitudeSetpoint, TrajectorySetpoint, VehicleS
 from slidequad_fc.modes.manual import Stabilized, _PilotMode, attitude_setpoint
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.modes.targets import tilt_acceleration_ned
+from slidequad_fc.setpoints import ManualInput
 from slidequad_fc.stick_shaping import ac_climb_rate, ac_pilot_throttle, ac_stick_lean_angles, ac_yaw_rate
-from slidequad_fc.frames import wrap_pi
 
 
 class _ArduCopterPilot(_PilotMode):
     def wants_flight(self) -> bool:
         return ac_climb_rate(self._sticks(), self._params) > 0.0
 
-    def _step(self, now_us: int) -> float:
-        dt_s = 0.0 if self._last_us is None else max(0.0, (now_us - self._last_us) * 1e-6)
-        self._last_us = now_us
-        self._yaw_rad = wrap_pi(self._yaw_rad + ac_yaw_rate(self._sticks(), self._params) * dt_s)
-        return dt_s
+    def _yaw_rate_radps(self, sticks: ManualInput) -> float:
+        return ac_yaw_rate(sticks, self._params)
 
-    def _vertical(self, state: VehicleState) -> tuple[float, float]:
-        climb = ac_climb_rate(self._sticks(), self._params)
-        if climb != 0.0:
-            self._locked_down_m = None
-            return state.position_ned_m[2], -climb
-        if self._locked_down_m is None:
-            self._locked_down_m = state.position_ned_m[2]
-        return self._locked_down_m, 0.0
+    def _down_speed_mps(self, sticks: ManualInput) -> float:
+        return -ac_climb_rate(sticks, self._params)
 
 
 class AcStabilize(_ArduCopterPilot):

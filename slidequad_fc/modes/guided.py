@@ -62,10 +62,4 @@ class Guided(Hold):
             self.nav.follower.reset(state.position_ned_m, state.yaw_rad)
             self.nav.follower.brake()
             return super().setpoint(now_us, state)
-        if self.nav.landed and not self.wants_flight():
-            return self.nav.follower.rest_on_ground(now_us, state)
-        self.nav.follower.reset(state.position_ned_m, state.yaw_rad)  # what comes after starts from here
-        setpoint = self.flyer.setpoint(now_us, state)
-        if self.nav.pressing_on_ground(now_us, state, setpoint):
-            return self.nav.follower.rest_on_ground(now_us, state)
-        return setpoint
+        return self.flyer.fly(self.nav, now_us, state, self.wants_flight())

@@ -77,15 +77,23 @@ class _PilotMode(FlightMode):
     def flight_phase(self) -> FlightPhase:
         return FlightPhase.CRUISE
 
+    def _yaw_rate_radps(self, sticks: ManualInput) -> float:
+        """The yaw stick's rate (PX4's curve; ArduCopter's modes have their own)."""
+        return yaw_rate_demand(sticks, self._params)
+
+    def _down_speed_mps(self, sticks: ManualInput) -> float:
+        """The throttle's vertical speed, down positive, 0 inside the dead band."""
+        return vertical_velocity_demand(sticks, self._params)
+
     def _step(self, now_us: int) -> float:
         dt_s = 0.0 if self._last_us is None else max(0.0, (now_us - self._last_us) * 1e-6)
         self._last_us = now_us
-        self._yaw_rad = wrap_pi(self._yaw_rad + yaw_rate_demand(self._sticks(), self._params) * dt_s)
+        self._yaw_rad = wrap_pi(self._yaw_rad + self._yaw_rate_radps(self._sticks()) * dt_s)
         return dt_s
 
     def _vertical(self, state: VehicleState) -> tuple[float, float]:
         """(down position, down velocity) of the throttle: mid stick locks the altitude."""
-        speed = vertical_velocity_demand(self._sticks(), self._params)
+        speed = self._down_speed_mps(self._sticks())
         if speed != 0.0:
             self._locked_down_m = None
             return state.position_ned_m[2], speed

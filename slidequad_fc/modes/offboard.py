@@ -67,10 +67,4 @@ class Offboard(FlightMode):
         return state is not None and self.flyer.asks_to_climb(state)
 
     def setpoint(self, now_us: int, state: VehicleState) -> ModeSetpoint:
-        if self.nav.landed and not self.wants_flight():
-            return self.nav.follower.rest_on_ground(now_us, state)
-        self.nav.follower.reset(state.position_ned_m, state.yaw_rad)  # a later mode starts from here
-        setpoint = self.flyer.setpoint(now_us, state)
-        if self.nav.pressing_on_ground(now_us, state, setpoint):
-            return self.nav.follower.rest_on_ground(now_us, state)
-        return setpoint
+        return self.flyer.fly(self.nav, now_us, state, self.wants_flight())

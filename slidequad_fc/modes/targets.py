@@ -90,6 +90,18 @@ class TargetFlyer:
                 here if _left_out(target, axis) and not _left_out(previous, axis) else held
                 for axis, (here, held) in enumerate(zip(state.position_ned_m, self._hold_position)))
 
+    def fly(self, nav, now_us: int, state: VehicleState, wants_flight: bool) -> TrajectorySetpoint | AttitudeSetpoint:
+        """What a mode flying the target flies now: rest on the ground while the target does not lift
+        the vehicle or presses it onto the ground (ground contact), else the target; the shared
+        follower stands where the vehicle is, so a mode after this one starts from here."""
+        if nav.landed and not wants_flight:
+            return nav.follower.rest_on_ground(now_us, state)
+        nav.follower.reset(state.position_ned_m, state.yaw_rad)
+        setpoint = self.setpoint(now_us, state)
+        if nav.pressing_on_ground(now_us, state, setpoint):
+            return nav.follower.rest_on_ground(now_us, state)
+        return setpoint
+
     def setpoint(self, now_us: int, state: VehicleState) -> TrajectorySetpoint | AttitudeSetpoint:
         if self._hold_position is None:
             self.start(state)
