@@ -57,9 +57,9 @@ def test_ardupilot_profile_shows_arducopter_modes_and_keeps_item_zero_as_home(si
         # MISSION_CURRENT counts the flyable items only: home is not one
         current = mc.recv(master, "MISSION_CURRENT", 5.0)
         assert current.seq == 1 and current.total == 1
-        # ArduCopter's ALT_HOLD (2) needs a pilot's sticks, which this vehicle has not: answered as
-        # ArduCopter answers a mode its build lacks (FAILED, "No such mode 2")
-        result = mc.command(master, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 2)
+        # ArduCopter's ACRO (1) is not built in: answered as ArduCopter answers a mode its build
+        # lacks (FAILED, "No such mode 1")
+        result = mc.command(master, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1)
         assert result == mavlink.MAV_RESULT_FAILED
     finally:
         master.close()
