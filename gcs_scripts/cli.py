@@ -5,6 +5,7 @@
     slidequad-gcs fly examples/paper_waypoints.plan --report flight.json
     slidequad-gcs fly --vehicle 1=a.plan --vehicle 2=b.plan --vehicle 3=c.plan --relocate
     slidequad-gcs monitor
+    slidequad-gcs joystick                      # fly on the keyboard (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
     slidequad-gcs params save vehicle.params
     slidequad-gcs test examples/scenarios/paper_waypoints_combined.toml --out results/
     slidequad-gcs plot ~/.local/state/slidequad/instance-0/logs/<run>/truth.csv
@@ -182,6 +183,28 @@ def cmd_monitor(args) -> int:
     return 0
 
 
+def cmd_joystick(args) -> int:
+    from gcs_scripts import joystick
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        raise UsageError("joystick needs a terminal (keys in, the status panel out)")
+    master = _connect(args)
+    session = None
+    try:
+        autopilot = mc.autopilot_type(master)
+        channels = (joystick.stick_channels(master) if autopilot == mc.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+                    else joystick.DEFAULT_CHANNELS)
+        panel = joystick.StickPanel(spring_s=args.spring)
+        session = joystick.JoystickSession(master, autopilot, panel, args.rate, channels)
+        joystick.run_terminal(session)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        master.close()
+    if session is not None:
+        print(f"joystick: {session.sent} stick messages sent; last seen {session.status_line()}")
+    return 0
+
+
 def cmd_params(args) -> int:
     if args.action == "load":
         try:
@@ -268,6 +291,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not value >= 0 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} must be zero or a positive number")
+    return value
+
+
 def _signing_key_hex(text: str) -> bytes:
     try:
         key = bytes.fromhex(text)
@@ -323,6 +353,12 @@ def build_parser() -> argparse.ArgumentParser:
     mon.add_argument("--interval", type=_positive, default=0.5, metavar="S", help="redraw interval")
     mon.add_argument("--no-redraw", action="store_true", help="print frames one after another")
     mon.set_defaults(handler=cmd_monitor)
+
+    stick = sub.add_parser("joystick", help="fly with the keyboard as a joystick (a terminal panel)")
+    stick.add_argument("--rate", type=_positive, default=25.0, metavar="HZ", help="stick messages per second")
+    stick.add_argument("--spring", type=_non_negative, default=0.7, metavar="S",
+                       help="roll, pitch and yaw centre after S seconds without a press (0: never)")
+    stick.set_defaults(handler=cmd_joystick)
 
     params = sub.add_parser("params", help="list, get, set, save or load parameters (.params files)")
     actions = params.add_subparsers(dest="action", required=True, metavar="ACTION")
