@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import curses
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -288,11 +290,11 @@ class JoystickSession:
         if sys_status is not None and self.armed is False:
             ready = sys_status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
             line += " ready" if ready else " not-ready"
-        if (local := self.latest.get("LOCAL_POSITION_NED")) is not None:
-            line += (f"  NED {local.x:6.2f} {local.y:6.2f} {local.z:6.2f} m"
-                     f"  speed {math.hypot(local.vx, local.vy):4.2f} m/s  climb {-local.vz:5.2f} m/s")
         if (position := self.latest.get("GLOBAL_POSITION_INT")) is not None:
             line += f"  alt {position.relative_alt / 1000:6.2f} m"
+        if (local := self.latest.get("LOCAL_POSITION_NED")) is not None:
+            line += (f"  speed {math.hypot(local.vx, local.vy):4.2f} m/s  climb {-local.vz:5.2f} m/s"
+                     f"  NED {local.x:6.2f} {local.y:6.2f} {local.z:6.2f} m")
         return line
 
     def lines(self, now_s: float) -> list[str]:
@@ -359,6 +361,7 @@ def _screen(stdscr, session: JoystickSession, redraw_s: float) -> None:
 
 
 def _draw(stdscr, lines: list[str]) -> None:
+    _follow_terminal_size(stdscr)
     height, width = stdscr.getmaxyx()
     stdscr.erase()
     for row, text in enumerate(lines[:height]):
@@ -367,3 +370,14 @@ def _draw(stdscr, lines: list[str]) -> None:
         except curses.error:  # the bottom-right cell of a tiny terminal
             pass
     stdscr.refresh()
+
+
+def _follow_terminal_size(stdscr) -> None:
+    """Resize the screen to the terminal's size, even if the terminal changed size before curses
+    could hear of it (a terminal multiplexer sizing its window as the program starts)."""
+    try:
+        columns, rows = os.get_terminal_size(sys.__stdout__.fileno())
+    except OSError:
+        return
+    if (rows, columns) != stdscr.getmaxyx():
+        curses.resizeterm(rows, columns)
