@@ -23,6 +23,10 @@
     landed = true
     disarmed = true
 
+Instead of a mission, a scenario may fly live control: `[[step]]` tables that stream offboard or
+guided setpoints or the pilot's sticks for a while, each with its own `expect` (gcs_scripts/live_steps.py
+says how); `name`, `description`, `timeout_s` and `[params]` mean the same there.
+
 Unknown keys are errors (a typo must not silently drop an expectation). The report lists every
 check with its expected and measured value; the test passes only if every check holds.
 """
@@ -31,17 +35,20 @@ from __future__ import annotations
 
 import json
 import math
+import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gcs_scripts import live_steps
 from gcs_scripts import mission_client as mc
 from gcs_scripts import param_client
 from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, ParamChange, arm_and_start, fly, tracking
 from gcs_scripts.plan_files import Plan, read_plan
 from gcs_scripts.plan_geometry import POSITIONAL_COMMANDS, relocated
 
-_TOP_KEYS = {"name", "description", "mission", "relocate", "land", "timeout_s", "params", "change", "expect"}
+_TOP_KEYS = {"name", "description", "mission", "relocate", "land", "timeout_s", "params", "change", "expect", "step"}
+_LIVE_KEYS = {"name", "description", "timeout_s", "params", "step"}
 _EXPECT_KEYS = {"reached", "in_order", "closest_approach_m", "max_cross_track_m", "max_mission_time_s",
                 "max_arm_displacement_m", "landed", "disarmed"}
 _CHANGE_KEYS = {"at_item", "after_s", "params"}
@@ -55,13 +62,14 @@ class ScenarioError(ValueError):
 class Scenario:
     name: str
     path: Path
-    plan: Plan
+    plan: Plan | None  # None: a live-control scenario (`steps`)
     relocate: bool = False
     land: bool = True
     timeout_s: float = 180.0
     params: dict[str, float] = field(default_factory=dict)
     changes: list[ParamChange] = field(default_factory=list)
     expect: dict = field(default_factory=dict)
+    steps: list[live_steps.Step] = field(default_factory=list)
 
 
 def _number(where: str, value, positive: bool = False) -> float:
@@ -105,6 +113,8 @@ def load_scenario(path) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     _unknown(str(path), data, _TOP_KEYS)
+    if "step" in data:
+        return _live_scenario(path, data)
     if "mission" not in data or not isinstance(data["mission"], str):
         raise ScenarioError(f"{path}: 'mission' (the path of a .plan or .waypoints file) is required")
     try:
@@ -138,6 +148,19 @@ def load_scenario(path) -> Scenario:
                     land=_flag(f"{path}: land", data.get("land", True)),
                     timeout_s=_number(f"{path}: timeout_s", data.get("timeout_s", 180.0), positive=True),
                     params=_params(f"{path}: params", data.get("params", {})), changes=changes, expect=checked)
+
+
+def _live_scenario(path: Path, data: dict) -> Scenario:
+    if "mission" in data:
+        raise ScenarioError(f"{path}: give a mission or [[step]] tables, not both")
+    _unknown(f"{path} (a [[step]] scenario)", data, _LIVE_KEYS)
+    try:
+        steps = live_steps.parse_steps(str(path), data["step"])
+    except live_steps.StepError as exc:
+        raise ScenarioError(str(exc)) from None
+    return Scenario(name=str(data.get("name", path.stem)), path=path, plan=None, steps=steps,
+                    timeout_s=_number(f"{path}: timeout_s", data.get("timeout_s", 180.0), positive=True),
+                    params=_params(f"{path}: params", data.get("params", {})))
 
 
 def _expectations(where: str, expect: dict, positional: list[int]) -> dict:
@@ -207,41 +230,72 @@ def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots:
     tracker = None
     try:
         mc.wait_armable(master, timeout_s=60.0)
-        origin, home = mc.local_origin(master), mc.home_position(master)
-        plan = relocated(scenario.plan, home) if scenario.relocate else scenario.plan
-        names = set(scenario.params) | {n for c in scenario.changes for n in c.params}
-        before = {name: param_client.get(master, name) for name in sorted(names)}
-        types = {name: param.type for name, param in before.items()}
-        restore = {name: param.value for name, param in before.items()}
-        for name, value in scenario.params.items():
-            param_client.set(master, name, value, param_type=types[name])
-        mc.upload_plan(master, plan)
-        first_seq = 1 if mc.item_zero_is_home(master) else 0
-        mc.set_message_rates(master, TRACK_RATES_HZ)
-        tracker = MissionTracker(master, master.target_system, list(plan.items), origin, home[2], first_seq,
-                                 scenario.land, scenario.changes, types)
-        with tracking(master, [tracker]):
-            arm_and_start(master, [tracker])
-            try:
-                fly(master, [tracker], scenario.timeout_s, progress)
-            except mc.GcsError as exc:
-                report["error"] = str(exc)
-        flight = tracker.report()
-        report["flight"] = flight
-        report["checks"] = evaluate(scenario.expect, flight, tracker)
-        report["passed"] = report["error"] is None and all(c["passed"] for c in report["checks"])
+        if scenario.steps:
+            _set_params(master, scenario.params, restore, types)
+            _run_steps(master, scenario, report)
+        else:
+            origin, home = mc.local_origin(master), mc.home_position(master)
+            plan = relocated(scenario.plan, home) if scenario.relocate else scenario.plan
+            names = set(scenario.params) | {n for c in scenario.changes for n in c.params}
+            before = {name: param_client.get(master, name) for name in sorted(names)}
+            types = {name: param.type for name, param in before.items()}
+            restore = {name: param.value for name, param in before.items()}
+            for name, value in scenario.params.items():
+                param_client.set(master, name, value, param_type=types[name])
+            mc.upload_plan(master, plan)
+            first_seq = 1 if mc.item_zero_is_home(master) else 0
+            mc.set_message_rates(master, TRACK_RATES_HZ)
+            tracker = MissionTracker(master, master.target_system, list(plan.items), origin, home[2], first_seq,
+                                     scenario.land, scenario.changes, types)
+            with tracking(master, [tracker]):
+                arm_and_start(master, [tracker])
+                try:
+                    fly(master, [tracker], scenario.timeout_s, progress)
+                except mc.GcsError as exc:
+                    report["error"] = str(exc)
+            flight = tracker.report()
+            report["flight"] = flight
+            report["checks"] = evaluate(scenario.expect, flight, tracker)
+            report["passed"] = report["error"] is None and all(c["passed"] for c in report["checks"])
     except (mc.GcsError, ValueError) as exc:
         report["error"] = str(exc)
     finally:
-        for name, value in restore.items():
-            try:
-                param_client.set(master, name, value, param_type=types[name])
-            except mc.GcsError as exc:
-                report.setdefault("warnings", []).append(f"could not restore {name}: {exc}")
+        _restore(master, restore, types, report)
     if plots and tracker is not None and tracker.samples:
         report["plots"] = [str(p) for p in _plots(out_dir, scenario, tracker)]
     (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
+
+
+def _set_params(master, params: dict[str, float], restore: dict[str, float], types: dict[str, int]) -> None:
+    """Note each parameter's value (in `restore`) and type (in `types`), then set them all."""
+    for name in sorted(params):
+        param = param_client.get(master, name)
+        restore[name], types[name] = param.value, param.type
+    for name, value in params.items():
+        param_client.set(master, name, value, param_type=types[name])
+
+
+def _run_steps(master, scenario: Scenario, report: dict) -> None:
+    """Fly the live-control steps and judge them into `report`."""
+    home = mc.home_position(master)
+    mc.set_message_rates(master, live_steps.TELEMETRY_RATES_HZ)
+    runner = live_steps.StepRunner(master, mc.autopilot_type(master), home[2], time.monotonic() + scenario.timeout_s)
+    records = runner.run(scenario.steps)
+    report["steps"] = records
+    report["setpoints_sent"] = runner.sent
+    errors = [f"step {r['step']} ({r['type']}): {r['error']}" for r in records if r["error"]]
+    report["error"] = errors[0] if errors else None
+    report["checks"] = live_steps.step_checks(scenario.steps, records)
+    report["passed"] = report["error"] is None and all(c["passed"] for c in report["checks"])
+
+
+def _restore(master, restore: dict[str, float], types: dict[str, int], report: dict) -> None:
+    for name, value in restore.items():
+        try:
+            param_client.set(master, name, value, param_type=types[name])
+        except mc.GcsError as exc:
+            report.setdefault("warnings", []).append(f"could not restore {name}: {exc}")
 
 
 def _plots(out_dir: Path, scenario: Scenario, tracker: MissionTracker) -> list[Path]:
