@@ -13,9 +13,12 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 @pytest.mark.parametrize("path", sorted((EXAMPLES / "scenarios").glob("*.toml")), ids=lambda p: p.stem)
-def test_every_example_scenario_loads_with_its_mission(path):
+def test_every_example_scenario_loads_with_its_mission_or_its_live_control_steps(path):
     loaded = scenario.load_scenario(path)
-    assert loaded.plan.items and loaded.expect
+    if loaded.plan is None:
+        assert loaded.steps and all(step.expect for step in loaded.steps)
+    else:
+        assert loaded.plan.items and loaded.expect
 
 
 def write(tmp_path, text: str) -> Path:
