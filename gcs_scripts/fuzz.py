@@ -21,6 +21,19 @@ request kinds (valid messages for the vehicle, each refused):
     bad_param        PARAM_SET of an unknown name, or NaN/inf/huge   -> PARAM_ERROR, or no change
     bad_current      MISSION_SET_CURRENT beyond any plan             -> no MISSION_CURRENT change
     partial_upload   MISSION_COUNT and some items, never the last    -> the upload times out
+live-control kinds (among the request kinds: valid messages whose live control no vehicle may fly
+as sent; the answers are PX4's, and a vehicle neither in OFFBOARD nor GUIDED flies none of them):
+    bad_setpoint        SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT with NaN or inf in a used field,
+                        undefined type_mask bits, an unsupported frame, a latitude beyond 90 deg, or
+                        nothing controlled   -> ignored (undefined bits: read as the defined ones say);
+                                                the last: "SET_POSITION_TARGET_LOCAL_NED invalid"
+    bad_attitude_target SET_ATTITUDE_TARGET with a zero, tiny, non-unit or non-finite quaternion,
+                        non-finite or out-of-range thrust, undefined type_mask bits  -> dropped or clamped
+    foreign_setpoint    a well-formed setpoint or stick message for another system or component
+                                                                     -> ignored
+    idle_setpoint       a well-formed setpoint outside OFFBOARD / GUIDED  -> kept (PX4) or dropped, not flown
+    bad_sticks          MANUAL_CONTROL beyond +-1000 (thrust below 0 or beyond 1000, INT16 extremes),
+                        RC_CHANNELS_OVERRIDE with any PWM            -> clamped, or not a stick PX4 maps
 
 Messages are packed by pymavlink; the damage is done to the packed bytes afterwards.
 """
@@ -34,13 +47,32 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 WIRE_KINDS = ("garbage", "truncated", "corrupted", "bad_crc", "unknown_id", "wrong_target")
+LIVE_KINDS = ("bad_setpoint", "bad_attitude_target", "foreign_setpoint", "idle_setpoint", "bad_sticks")
 REQUEST_KINDS = ("unknown_command", "bad_arm", "bad_interval", "absurd_count", "stray_item", "bad_param",
-                 "bad_current", "partial_upload")
+                 "bad_current", "partial_upload") + LIVE_KINDS
 KINDS = WIRE_KINDS + REQUEST_KINDS
 MAX_DATAGRAM_BYTES = 1472
 UNKNOWN_COMMAND_IDS = (1, 7, 999, 30_000, 65_000)  # in no dialect's MAV_CMD
 BAD_FLOATS = (math.nan, math.inf, -math.inf, 3.0e38, -3.0e38)
 MAVLINK2_HEADER_BYTES = 10
+T = mavlink
+POSITION_IGNORE = T.POSITION_TARGET_TYPEMASK_X_IGNORE | T.POSITION_TARGET_TYPEMASK_Y_IGNORE | \
+    T.POSITION_TARGET_TYPEMASK_Z_IGNORE
+VELOCITY_IGNORE = T.POSITION_TARGET_TYPEMASK_VX_IGNORE | T.POSITION_TARGET_TYPEMASK_VY_IGNORE | \
+    T.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+ACCELERATION_IGNORE = T.POSITION_TARGET_TYPEMASK_AX_IGNORE | T.POSITION_TARGET_TYPEMASK_AY_IGNORE | \
+    T.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+YAW_IGNORES = T.POSITION_TARGET_TYPEMASK_YAW_IGNORE | T.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+POSITION_ONLY = VELOCITY_IGNORE | ACCELERATION_IGNORE | YAW_IGNORES
+VELOCITY_ONLY = POSITION_IGNORE | ACCELERATION_IGNORE | YAW_IGNORES
+POSITION_MASK_UNDEFINED = 0xF000  # POSITION_TARGET_TYPEMASK ends at bit 11 (YAW_RATE_IGNORE)
+ATTITUDE_MASK_UNDEFINED = 0x18  # bits 3 and 4 of ATTITUDE_TARGET_TYPEMASK are not defined
+BODY_RATES_IGNORE = (T.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE | T.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                     | T.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+BAD_QUATERNIONS = ((0.0, 0.0, 0.0, 0.0), (1e-4, 0.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0), (0.5, 0.5, 0.5, 0.6),
+                   (math.nan, 0.0, 0.0, 0.0), (1.0, math.inf, 0.0, 0.0))
+NOTHING_CONTROLLED_TEXT = "SET_POSITION_TARGET_LOCAL_NED invalid"  # PX4's critical STATUSTEXT
+INT16_MIN, INT16_MAX = -32768, 32767
 
 
 @dataclass(frozen=True)
@@ -209,3 +241,90 @@ class HostileTraffic:
             packets.pop()
             datagram = b"".join(packets)
         return datagram, None
+
+    # ------------------------------------------------------------------ live-control kinds
+    def _local_target(self, system: int, component: int, mask: int, frame: int = mavlink.MAV_FRAME_LOCAL_NED,
+                      values=None):
+        rng = self._rng
+        values = values if values is not None else [rng.uniform(-5.0, 5.0) for _ in range(9)]
+        return mavlink.MAVLink_set_position_target_local_ned_message(
+            rng.randrange(0, 2**32), system, component, frame, mask, *values, rng.uniform(-3.0, 3.0), 0.0)
+
+    def _bad_setpoint(self):
+        rng = self._rng
+        ours = (self.target_system, self.target_component)
+        choice = rng.randrange(5)
+        if choice == 0:  # NaN or inf in a used position or velocity field
+            mask, used = rng.choice(((POSITION_ONLY, range(0, 3)), (VELOCITY_ONLY, range(3, 6))))
+            values = [rng.uniform(-5.0, 5.0) for _ in range(9)]
+            for index in rng.sample(used, rng.randint(1, 3)):
+                values[index] = rng.choice(BAD_FLOATS)
+            return self._pack(self._local_target(*ours, mask, values=values)), None
+        if choice == 1:  # bits the type mask does not define
+            mask = POSITION_MASK_UNDEFINED & rng.randrange(1, 16) << 12 | rng.randrange(0, 0x1000)
+            return self._pack(self._local_target(*ours, mask)), None
+        if choice == 2:  # a frame PX4 does not take (anything but LOCAL_NED and BODY_NED)
+            frame = rng.choice((mavlink.MAV_FRAME_LOCAL_OFFSET_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED,
+                                mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_LOCAL_ENU, rng.randrange(22, 256)))
+            return self._pack(self._local_target(*ours, POSITION_ONLY, frame=frame)), None
+        if choice == 3:  # no place on Earth, or no altitude
+            lat = rng.choice((rng.randrange(900_000_001, 2**31), rng.randrange(-2**31, -900_000_000)))
+            message = mavlink.MAVLink_set_position_target_global_int_message(
+                0, *ours, mavlink.MAV_FRAME_GLOBAL_INT, POSITION_ONLY, lat, rng.randrange(-2**31, 2**31),
+                rng.choice(BAD_FLOATS + (500.0,)), 0, 0, 0, 0, 0, 0, 0, 0)
+            return self._pack(message), None
+        nothing = POSITION_IGNORE | VELOCITY_IGNORE | ACCELERATION_IGNORE | rng.choice((0, YAW_IGNORES))
+        return (self._pack(self._local_target(*ours, nothing)),
+                Expect("STATUSTEXT", (("severity", mavlink.MAV_SEVERITY_CRITICAL), ("text", NOTHING_CONTROLLED_TEXT))))
+
+    def _bad_attitude_target(self):
+        rng = self._rng
+        q, thrust = rng.choice(BAD_QUATERNIONS), rng.choice((0.5, 0.3))
+        mask = BODY_RATES_IGNORE
+        choice = rng.randrange(3)
+        if choice == 1:
+            q, thrust = (1.0, 0.0, 0.0, 0.0), rng.choice(BAD_FLOATS + (-1.0, 5.0))
+        elif choice == 2:
+            q, mask = (1.0, 0.0, 0.0, 0.0), BODY_RATES_IGNORE | ATTITUDE_MASK_UNDEFINED & rng.randrange(8, 32)
+        message = mavlink.MAVLink_set_attitude_target_message(
+            0, self.target_system, self.target_component, mask, q, rng.choice(BAD_FLOATS + (0.0,)),
+            rng.choice(BAD_FLOATS + (0.0,)), rng.choice(BAD_FLOATS + (0.0,)), thrust)
+        return self._pack(message), None
+
+    def _foreign_setpoint(self):
+        rng = self._rng
+        system, component = rng.choice(((self._other_system(), self.target_component),
+                                         (self.target_system, rng.choice((2, 100, 154, 200)))))
+        message = rng.choice((
+            lambda: self._local_target(system, component, POSITION_ONLY),
+            lambda: mavlink.MAVLink_set_attitude_target_message(0, system, component, BODY_RATES_IGNORE,
+                                                                (1.0, 0.0, 0.0, 0.0), 0, 0, 0, 0.6),
+            lambda: mavlink.MAVLink_manual_control_message(self._other_system(), 1000, 0, 1000, 0, 0),
+        ))()
+        return self._pack(message), None
+
+    def _idle_setpoint(self):
+        rng = self._rng
+        ours = (self.target_system, self.target_component)
+        message = rng.choice((
+            lambda: self._local_target(*ours, POSITION_ONLY, values=[rng.uniform(-5, 5), rng.uniform(-5, 5),
+                                                                     -rng.uniform(1, 10), 0, 0, 0, 0, 0, 0]),
+            lambda: self._local_target(*ours, VELOCITY_ONLY, values=[0, 0, 0, rng.uniform(-2, 2),
+                                                                     rng.uniform(-2, 2), -1.0, 0, 0, 0]),
+            lambda: mavlink.MAVLink_set_attitude_target_message(0, *ours, BODY_RATES_IGNORE, (1.0, 0.0, 0.0, 0.0),
+                                                                0, 0, 0, rng.uniform(0.3, 1.0)),
+        ))()
+        return self._pack(message), None
+
+    def _bad_sticks(self):
+        rng = self._rng
+        if rng.random() < 0.6:
+            def axis() -> int:
+                return rng.choice((INT16_MIN, INT16_MAX, rng.randint(-32768, -1001), rng.randint(1001, 32767)))
+            message = mavlink.MAVLink_manual_control_message(self.target_system, axis(), axis(),
+                                                             rng.choice((axis(), -1, -500)), axis(),
+                                                             rng.randrange(0, 65536))
+        else:
+            message = mavlink.MAVLink_rc_channels_override_message(
+                self.target_system, self.target_component, *(rng.randrange(1, 65535) for _ in range(18)))
+        return self._pack(message), None
