@@ -24,7 +24,6 @@ Step response, from the run stepped first, on the plant's truth: rise time (10 %
 from __future__ import annotations
 
 import argparse
-import math
 import socket
 import statistics
 

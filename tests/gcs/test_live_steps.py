@@ -74,7 +74,8 @@ def test_position_and_velocity_steps_send_local_ned_targets_with_only_their_fiel
     velocity = _decoded(ls.setpoint_message(mav, ls.Step("velocity", 1, values={"vx": 0.5, "vy": 0.0, "vz": -0.25,
                                                                                  "yaw_rate_dps": 10.0}), 1, 1))
     assert (velocity.vx, velocity.vy, velocity.vz) == (0.5, 0.0, -0.25)
-    assert velocity.type_mask == 0x05C7  # position (1|2|4), acceleration and yaw (1024) ignored and velocity.yaw_rate == pytest.approx(math.radians(10.0))
+    # position (1|2|4), acceleration and yaw (1024) ignored: velocity and yaw rate used
+    assert velocity.type_mask == 0x05C7 and velocity.yaw_rate == pytest.approx(math.radians(10.0))
     no_yaw = _decoded(ls.setpoint_message(mav, ls.Step("velocity", 1, values={"vx": 0.0, "vy": 0.0, "vz": 0.0}), 1, 1))
     assert no_yaw.type_mask == 0x0DC7
 
