@@ -7,12 +7,13 @@ the modes are called in AVAILABLE_MODES (firmware_sim/mavlink/standard_modes.py)
 A mode a profile cannot display truthfully is refused rather than shown as something else.
 
 - px4 (default): QGC's full PX4 fly view and MAVSDK's native path. custom_mode =
-  (sub_mode << 24) | (main_mode << 16) with main AUTO (4) and the AUTO sub-modes (pymavlink px4_map).
-- ardupilot: ArduCopter mode numbers (GUIDED 4 holds and takes off, AUTO 3, RTL 6, LAND 9, and the
-  holds a copter keeps without a pilot: LOITER 5, POSHOLD 16, BRAKE 17), takeoff altitude relative
-  to home, mission item 0 is home (MAVProxy / Mission Planner habits). The modes that need a pilot's
-  sticks (STABILIZE, ALT_HOLD, ...) are not built in, answered as ArduCopter answers a mode its
-  build lacks.
+  (sub_mode << 24) | (main_mode << 16): main AUTO (4) with its sub-modes (pymavlink px4_map),
+  OFFBOARD 6, and the pilot modes POSCTL 3, ALTCTL 2, STABILIZED 7, ACRO 5.
+- ardupilot: ArduCopter mode numbers (GUIDED 4 holds, takes off and flies external targets, AUTO 3,
+  RTL 6, LAND 9, LOITER 5, POSHOLD 16, BRAKE 17, and the pilot modes STABILIZE 0 and ALT_HOLD 2),
+  takeoff altitude relative to home, mission item 0 is home (MAVProxy / Mission Planner habits).
+  Its other modes (ACRO, ...) are not built in, answered as ArduCopter answers a mode its build
+  lacks.
 - generic: MAV_AUTOPILOT_GENERIC with our own numbering (custom_mode = NavState + 1).
 
 How a refusal is answered differs too: PX4 answers TEMPORARILY_REJECTED, ArduPilot FAILED, ours
@@ -34,15 +35,19 @@ from pymavlink.dialects.v20 import common as mavlink
 from slidequad_fc.modes import NavState
 
 PX4_MAIN_AUTO = 4
-# PX4's (main mode, sub mode) of each state shown (px4_custom_mode.h); sub modes only under AUTO
+PX4_MAIN_POSCTL = 3  # its sub modes: POSCTL 0, ORBIT 1
+# PX4's (main mode, sub mode) of each state shown (px4_custom_mode.h); sub modes under AUTO and POSCTL
 PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
              NavState.MISSION: (PX4_MAIN_AUTO, 4), NavState.RTL: (PX4_MAIN_AUTO, 5), NavState.LAND: (PX4_MAIN_AUTO, 6),
              NavState.OFFBOARD: (6, 0), NavState.POSCTL: (3, 0), NavState.ALTCTL: (2, 0),
-             NavState.STABILIZED: (7, 0)}
+             NavState.STABILIZED: (7, 0), NavState.ACRO: (5, 0), NavState.FOLLOW_TARGET: (PX4_MAIN_AUTO, 8),
+             NavState.ORBIT: (PX4_MAIN_POSCTL, 1)}
 ARDUCOPTER = {NavState.HOLD: 4, NavState.TAKEOFF: 4, NavState.MISSION: 3, NavState.RTL: 6, NavState.LAND: 9,
-              NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17}
+              NavState.LOITER: 5, NavState.POSHOLD: 16, NavState.BRAKE: 17, NavState.STABILIZE: 0,
+              NavState.ALT_HOLD: 2}
 ARDUCOPTER_REQUESTS = {4: NavState.HOLD, 3: NavState.MISSION, 6: NavState.RTL, 9: NavState.LAND,
-                       5: NavState.LOITER, 16: NavState.POSHOLD, 17: NavState.BRAKE}
+                       5: NavState.LOITER, 16: NavState.POSHOLD, 17: NavState.BRAKE, 0: NavState.STABILIZE,
+                       2: NavState.ALT_HOLD}
 ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot's COPTER_MODE enum
                     for number, entry in ardupilotmega.enums["COPTER_MODE"].items()}
 # PX4's names of these navigation states (QGC shows the same); the generic numbering names the
@@ -50,7 +55,9 @@ ARDUCOPTER_NAMES = {number: entry.name.removeprefix("COPTER_MODE_")  # ArduPilot
 NAV_STATE_NAMES = {NavState.HOLD: "Hold", NavState.TAKEOFF: "Takeoff", NavState.MISSION: "Mission",
                    NavState.RTL: "Return", NavState.LAND: "Land", NavState.LOITER: "Loiter",
                    NavState.POSHOLD: "Position Hold", NavState.BRAKE: "Brake", NavState.OFFBOARD: "Offboard",
-                   NavState.POSCTL: "Position", NavState.ALTCTL: "Altitude", NavState.STABILIZED: "Stabilized"}
+                   NavState.POSCTL: "Position", NavState.ALTCTL: "Altitude", NavState.STABILIZED: "Stabilized",
+                   NavState.ACRO: "Acro", NavState.STABILIZE: "Stabilize", NavState.ALT_HOLD: "Altitude Hold",
+                   NavState.FOLLOW_TARGET: "Follow Me", NavState.ORBIT: "Orbit"}
 
 
 @dataclass(frozen=True)
@@ -72,9 +79,10 @@ class Profile:
     # MISSION_COUNT or item gets, and whether its download is served (from the stored plan) or refused so
     mission_busy_result: int = mavlink.MAV_MISSION_DENIED
     mission_download_during_upload: bool = True
-    # external targets (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET) are flown in the hold, which the
-    # profile shows as GUIDED (ArduCopter), rather than kept for Offboard (PX4)
-    targets_in_hold: bool = False
+    # ArduCopter's mode rules in the flight code: external targets (SET_POSITION_TARGET_*,
+    # SET_ATTITUDE_TARGET) are flown in the hold, shown as GUIDED, rather than kept for Offboard (PX4),
+    # and a lost radio is its radio failsafe (FS_THR_ENABLE), not PX4's manual control loss
+    arducopter_modes: bool = False
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -91,8 +99,8 @@ def _px4_custom(main: int, sub: int) -> int:
 
 def _px4_requested(custom_mode: int) -> NavState | None:
     main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-    if main != PX4_MAIN_AUTO:
-        sub = 0  # PX4 reads a sub mode only under AUTO
+    if main not in (PX4_MAIN_AUTO, PX4_MAIN_POSCTL):
+        sub = 0  # PX4 reads a sub mode only under AUTO and POSCTL
     for state, code in PX4_MODES.items():
         if code == (main, sub):
             return state
@@ -124,7 +132,7 @@ PROFILES = {
                                      for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
-                         mission_download_during_upload=False, targets_in_hold=True),
+                         mission_download_during_upload=False, arducopter_modes=True),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,

@@ -11,6 +11,7 @@ is the same.
 from __future__ import annotations
 
 from slidequad_fc.messages import VehicleState
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.modes.base import FlightMode, ModeSetpoint
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.modes.targets import TargetFlyer
@@ -25,6 +26,7 @@ NO_OFFBOARD_SIGNAL = "no offboard signal"
 
 
 class Offboard(FlightMode):
+    rc_loss_exception = RcLossException.OFFBOARD
     state = NavState.OFFBOARD
     needs_offboard_signal = True
 
@@ -68,4 +70,7 @@ class Offboard(FlightMode):
         if self.nav.landed and not self.wants_flight():
             return self.nav.follower.rest_on_ground(now_us, state)
         self.nav.follower.reset(state.position_ned_m, state.yaw_rad)  # a later mode starts from here
-        return self.flyer.setpoint(now_us, state)
+        setpoint = self.flyer.setpoint(now_us, state)
+        if self.nav.pressing_on_ground(now_us, state, setpoint):
+            return self.nav.follower.rest_on_ground(now_us, state)
+        return setpoint
