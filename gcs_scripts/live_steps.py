@@ -16,7 +16,9 @@ mission flies them in order:
                                # autopilot reads it (PX4: collective 0..1; ArduCopter: climb demand, 0.5 holds)
     type = "sticks"            # roll, pitch, yaw -1..1, throttle 0..1: MANUAL_CONTROL (PX4) or
                                # RC_CHANNELS_OVERRIDE (ArduPilot), scaled as `slidequad-gcs joystick` sends them;
-                               # mode = "position" (default), "altitude", "stabilized" (PX4), "loiter" (ArduPilot) ...
+                               # mode = "position" (PX4's default), "altitude", "stabilized"; "loiter"
+                               # (ArduPilot's default), "althold", "stabilize", ...; none after a sticks
+                               # step: the mode that step flew
     type = "takeoff"           # arm and MAV_CMD_NAV_TAKEOFF to altitude_m above home, then wait duration_s
     type = "land"              # MAV_CMD_NAV_LAND, then wait up to duration_s for the disarm
 
@@ -299,6 +301,7 @@ class StepRunner:
         self._next_beat = -math.inf
         self.channels = joystick.DEFAULT_CHANNELS
         self.sent = 0
+        self._previous_type: str | None = None
 
     # ---- the pump: read, stream, beat -----------------------------------------------------------
     def pump(self, wait_s: float = COMMAND_PUMP_S) -> None:
@@ -379,13 +382,17 @@ class StepRunner:
 
     def _fly(self, step: Step, record: dict) -> None:
         self.wait_for(lambda: "HEARTBEAT" in self.vehicle.latest, "a heartbeat", 5.0)
+        previous_type = self._previous_type
+        self._previous_type = step.type
         if step.type in _SETPOINT_TYPES or step.type == "sticks":
             previous, self._stream = self._stream, step
             if previous is None or previous.type != step.type and "sticks" in (previous.type, step.type):
                 self.wait_vehicle_s(WARM_UP_S)  # PX4 takes its OFFBOARD / pilot modes only on a live stream
         elif step.type == "takeoff":
             self._stream = None  # a land step keeps the stream until the vehicle has left its mode
-        mode = mode_of(step, self.ardupilot)
+        # a sticks step that names no mode stays in the one the sticks before it flew
+        keeps_mode = step.type == "sticks" and "mode" not in step.values and previous_type == "sticks"
+        mode = None if keeps_mode else mode_of(step, self.ardupilot)
         if mode is not None and self.vehicle.custom_mode != custom_mode_of(mode, self.ardupilot):
             self.command(f"mode {mode}", mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                          *mode)

@@ -1,6 +1,6 @@
 """Live control in scripted tests as a user runs them: `slidequad-gcs test` of the example step
 scenarios against `slidequad-sitl` processes, PX4 (OFFBOARD setpoints, then sticks in Position
-mode) and ArduPilot (GUIDED setpoints) at once."""
+mode) and ArduPilot (GUIDED setpoints; sticks in AltHold on RC_CHANNELS_OVERRIDE) at once."""
 
 from __future__ import annotations
 
@@ -9,13 +9,15 @@ from gcs_cli import run_scenarios_in_parallel, start_vehicles
 
 def test_offboard_and_guided_step_scenarios_fly_and_every_step_holds(sitl_process, tmp_path):
     px4 = start_vehicles(sitl_process, 1)
-    ardupilot = start_vehicles(sitl_process, 1, ("--profile", "ardupilot"))
-    (px4_status, px4_report, px4_output), (ap_status, ap_report, ap_output) = run_scenarios_in_parallel(
-        px4 + ardupilot, ["offboard_live_control", "guided_live_control"], tmp_path)
-    # THEN both passed with every step flown and judged
+    ardupilot = start_vehicles(sitl_process, 2, ("--profile", "ardupilot"))
+    (px4_status, px4_report, px4_output), (ap_status, ap_report, ap_output), (rc_status, rc_report, rc_output) = \
+        run_scenarios_in_parallel(px4 + ardupilot,
+                                  ["offboard_live_control", "guided_live_control", "althold_sticks_ardupilot"], tmp_path)
+    # THEN all three passed with every step flown and judged
     assert px4_status == 0, px4_output
     assert ap_status == 0, ap_output
-    for report, count in ((px4_report, 9), (ap_report, 5)):
+    assert rc_status == 0, rc_output
+    for report, count in ((px4_report, 9), (ap_report, 5), (rc_report, 4)):
         assert report["passed"] and report["error"] is None
         assert [r["step"] for r in report["steps"]] == list(range(count))
         assert all(r["error"] is None and r["end"] is not None for r in report["steps"])
@@ -36,3 +38,7 @@ def test_offboard_and_guided_step_scenarios_fly_and_every_step_holds(sitl_proces
     # AND the ArduPilot vehicle flew its setpoints in GUIDED
     assert [s["end"]["mode"] for s in ap_report["steps"][:4]] == ["GUIDED"] * 4
     assert not ap_report["steps"][4]["end"]["armed"]
+    # AND the ArduPilot pilot flew AltHold on the RC override: it climbed on the throttle
+    assert [s["end"]["mode"] for s in rc_report["steps"][:3]] == ["ALT_HOLD"] * 3
+    climb = rc_report["steps"][1]
+    assert climb["end"]["altitude_m"] - climb["start"]["altitude_m"] > 1.0
