@@ -36,6 +36,7 @@ INDEX_ROWS = (
     (failsafe, 1), (offboard, 1), (guided, 1),
     (manual_input, 6), (stick_shaping, 28), (manual_control, 13),
     (fault_injection, 1),
+    (navigation, 1),
 )
 
 

@@ -114,6 +114,7 @@ class _Phase(IntEnum):
 _NAV_POINTS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME,
                          MissionCommand.NAV_LOITER_UNLIM})
 _FOREVER_US = 1 << 62  # a dwell no clock ends (NAV_LOITER_UNLIM)
+_DONE_AT_ONCE = PAYLOAD_COMMANDS | {MissionCommand.DO_CHANGE_SPEED}
 
 
 class MissionExecutor:
@@ -137,6 +138,7 @@ class MissionExecutor:
         self._finished = False
         self._phase: _Phase | None = None  # None: the current item has not begun
         self._target: Vector = (0.0, 0.0, 0.0)
+        self._passing = False     # the current waypoint is passed without stopping
         self._dwell_until_us = 0
         self._request = MissionRequest.NONE
         self._reported_seq = self._seq
@@ -278,13 +280,16 @@ class MissionExecutor:
                 self._phase = _Phase.CLIMB_FIRST
                 follower.go_to((here[0], here[1], self._target[2]), self._takeoff_speeds())
             else:
-                self._start_leg(item)
+                self._start_leg(item, home_ned_m)
         if self._phase is _Phase.CLIMB_FIRST:
             if not (follower.arrived and self._at(follower.position_ned_m, state, math.inf)):
                 return None
-            self._start_leg(item)
+            self._start_leg(item, home_ned_m)
         if self._phase is _Phase.FLY:
-            if not (follower.arrived and self._at(self._target, state, self._radius(item))):
+            if self._passing:  # PX4: within the acceptance radius; or the setpoint has turned past it
+                if not (self._at(self._target, state, self._radius(item)) or follower.passed(self._target)):
+                    return None
+            elif not (follower.arrived and self._at(self._target, state, self._radius(item))):
                 return None
             self._reached(item)
             self._phase = _Phase.DWELL
@@ -349,10 +354,33 @@ class MissionExecutor:
             self._status(Severity.WARNING, f"Item {item.seq}: {error}, speed unchanged")
 
     # ------------------------------------------------------------------ helpers
-    def _start_leg(self, item: MissionItem) -> None:
-        self._follower.go_to(self._target)
+    def _start_leg(self, item: MissionItem, home_ned_m: Vector) -> None:
+        then = self._pass_towards(item, home_ned_m)
+        self._passing = then is not None
+        self._follower.go_to(self._target, then=then, corner_radius_m=self._radius(item))
         self._follower.set_yaw(self._yaw_rad(item))
         self._phase = _Phase.FLY
+
+    def _pass_towards(self, item: MissionItem, home_ned_m: Vector) -> Vector | None:
+        """Where the vehicle heads after passing `item` without stopping, None if it stops on it.
+
+        PX4 (navigator's next position setpoint, FlightTaskAuto): a waypoint with no hold time is
+        passed when the next item flown is a point (waypoint, loiter, a landing's approach at this
+        waypoint's altitude); items done at once in between do not stop it, anything else does
+        (a takeoff, a delay, a jump, the end of the plan).
+        """
+        if item.command != MissionCommand.NAV_WAYPOINT or (math.isfinite(item.param1) and item.param1 > 0.0):
+            return None
+        for following in self._items()[item.seq + 1:]:
+            if following.command in _DONE_AT_ONCE:
+                continue
+            if following.command in _NAV_POINTS:
+                return item_position_ned(following, self._projection, home_ned_m)
+            if following.command == MissionCommand.NAV_LAND:
+                north, east, _ = item_position_ned(following, self._projection, home_ned_m)
+                return north, east, self._target[2]
+            return None
+        return None
 
     def _reached(self, item: MissionItem) -> None:
         self._events.append(MissionItemReached(item.seq))

@@ -23,6 +23,19 @@ A new target while the setpoint moves: the setpoint first stops on its current l
 a_stop), then starts the new leg from rest, so there is no velocity step and the path stays a
 polyline. A target further along the same line (beyond the stopping point) continues the leg.
 
+Passing a point (PX4's multicopter mission waypoints without hold time; `go_to(target, then=next)`):
+the setpoint does not stop on `target` but turns onto the leg to `then` on a circular arc tangent
+to both legs at the corner radius R from `target` (the waypoint's acceptance radius), at the
+speed PX4's trajectory allows at a waypoint (TrajMath's computeMaxSpeedInWaypoint):
+    v_corner = sqrt(a_turn R tan(alpha / 2)),  a_turn = MPC_ACC_HOR * MPC_XY_TRAJ_P
+alpha the angle between the two legs at `target` (pi: straight on, no limit; 0: back, a stop),
+which is exactly the speed of that arc (radius R tan(alpha / 2)) at a centripetal acceleration of
+a_turn. It is further bounded by the cruise speed of both legs and, as PX4 plans only one point
+ahead, by stopping at `then`. The leg before is flown with a ramp that ends at v_corner where the
+arc begins; after the arc the setpoint heads for `then` and stops there unless told to pass it
+too (a `go_to(then, then=...)` before it gets there only extends the plan). Legs shorter than R
+are not passed (PX4: the waypoints overlap) and `target` is stopped on.
+
 Bounded lead: the setpoint's clock slows when the vehicle falls behind and stops at a lead of
 MPC_XY_ERR_MAX (PX4's "time stretch"; here on the 3-D error, since takeoff and landing legs are
 vertical), full speed up to half that lead, so the setpoint never runs away from a vehicle that
@@ -34,6 +47,7 @@ Yaw: a commanded yaw (rad, NaN = keep the one held) is approached at MPC_YAWRAUT
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -56,6 +70,7 @@ PARAMS = (
     ParamDef("MPC_LAND_SPEED", 0.7, 0.1, 3.0, "m/s", "Descent speed of landings"),
     ParamDef("NAV_ACC_RAD", 0.5, 0.05, 50.0, "m", "Horizontal acceptance radius of a point"),
     ParamDef("NAV_MC_ALT_RAD", 0.5, 0.05, 10.0, "m", "Vertical acceptance radius of a point"),
+    ParamDef("MPC_XY_TRAJ_P", 0.5, 0.1, 1.0, "", "Share of MPC_ACC_HOR a passed waypoint's turn may use"),
 )
 
 _EPS = 1e-9
@@ -102,11 +117,12 @@ class MotionLimits:
     acc_down_mps2: float
     max_lead_m: float
     yaw_rate_radps: float
+    turn_acc_mps2: float = 0.0  # centripetal acceleration of a passed point's arc (0: points are stopped on)
 
     @classmethod
     def from_params(cls, v: dict[str, float]) -> "MotionLimits":
         return cls(v["MPC_ACC_HOR"], v["MPC_ACC_UP_MAX"], v["MPC_ACC_DOWN_MAX"], v["MPC_XY_ERR_MAX"],
-                   math.radians(v["MPC_YAWRAUTO_MAX"]))
+                   math.radians(v["MPC_YAWRAUTO_MAX"]), v["MPC_ACC_HOR"] * v["MPC_XY_TRAJ_P"])
 
     def acceleration_along(self, direction: Vector) -> float:
         return _along(direction, self.acc_horizontal_mps2, self.acc_up_mps2, self.acc_down_mps2)
@@ -146,17 +162,17 @@ def within(point_ned_m: Vector, position_ned_m: Vector, horizontal_m: float, ver
             and abs(point_ned_m[2] - position_ned_m[2]) <= vertical_m)
 
 
-def _ramp_speed(v0_mps: float, remaining_m: float, a_stop_mps2: float, dt_s: float) -> float:
-    """The speed after a step that leaves the setpoint on the braking curve v^2 = 2 a d.
+def _ramp_speed(v0_mps: float, remaining_m: float, a_stop_mps2: float, dt_s: float, final_mps: float = 0.0) -> float:
+    """The speed after a step that leaves the setpoint on the braking curve v^2 = v_f^2 + 2 a d.
 
     Solved for the distance left *after* the step (travelled at the mean of v0 and v1), so the
-    discrete profile brakes at exactly a_stop and ends at rest on the target, instead of lagging
-    the curve by one step.
+    discrete profile brakes at exactly a_stop and ends at `final_mps` (rest, unless a point is
+    passed) on the target, instead of lagging the curve by one step.
     """
     if math.isinf(remaining_m):
         return math.inf
     a_dt = a_stop_mps2 * dt_s
-    discriminant = a_dt * a_dt + 8.0 * a_stop_mps2 * remaining_m - 4.0 * a_dt * v0_mps
+    discriminant = a_dt * a_dt + 8.0 * a_stop_mps2 * remaining_m - 4.0 * a_dt * v0_mps + 4.0 * final_mps * final_mps
     return max(0.0, 0.5 * (math.sqrt(discriminant) - a_dt)) if discriminant > 0.0 else 0.0
 
 
@@ -171,6 +187,21 @@ def _wrap_pi(angle_rad: float) -> float:
 
 
 @dataclass(frozen=True, slots=True)
+class _Corner:
+    """How a leg passes its target: the arc onto the leg to `then` (see the module notes)."""
+
+    then: Vector                 # where the leg after the corner goes
+    after: Vector | None         # the point after `then`, if `then` is to be passed too
+    radius_m: float              # the corner radius R (tangent distance from the vertex)
+    speed_mps: float             # v_corner, the speed on the arc
+    exit_direction: Vector       # the direction of the leg after the corner
+    center: Vector | None        # None: straight on (no arc)
+    arc_radius_m: float
+    normal: Vector               # from the arc's start towards its center
+    angle_rad: float             # the turn, pi - alpha
+
+
+@dataclass(frozen=True, slots=True)
 class _Leg:
     """A straight leg: to `target`, or down without end when `target` is None (a landing)."""
 
@@ -178,6 +209,17 @@ class _Leg:
     direction: Vector
     speeds: SpeedLimits | None  # None: the follower's current cruise limits
     deceleration_mps2: float | None = None  # None: the motion limits' a_stop
+    corner: _Corner | None = None  # None: the leg stops on its target
+    corner_radius_m: float = 0.0  # R of the corner requested (kept to re-plan it when the plan grows)
+
+
+@dataclass(slots=True)
+class _Arc:
+    """The setpoint on a corner's arc: the leg it left and how far round it is [rad]."""
+
+    leg: _Leg
+    start: Vector
+    angle_rad: float = 0.0
 
 
 class PathFollower:
@@ -198,13 +240,24 @@ class PathFollower:
         self._position = (float(position_ned_m[0]), float(position_ned_m[1]), float(position_ned_m[2]))
         self._speed_mps = 0.0
         self._leg: _Leg | None = None
-        self._pending: tuple[Vector | None, SpeedLimits | None] | None = None  # (target, speeds) after braking
+        self._arc: _Arc | None = None
+        self._pending: tuple | None = None  # the _request (target, speeds, then, radius) to start after braking
+        self._passed: Vector | None = None  # the last point passed without stopping
         self._yaw_rad = self._yaw_target_rad = yaw_rad
         self._last_us: int | None = None
 
-    def go_to(self, target_ned_m: Vector, speeds: SpeedLimits | None = None) -> None:
-        """Fly a straight leg to `target_ned_m` and hold there; `speeds` None: the cruise limits."""
-        self._request((float(target_ned_m[0]), float(target_ned_m[1]), float(target_ned_m[2])), speeds)
+    def go_to(self, target_ned_m: Vector, speeds: SpeedLimits | None = None, then: Vector | None = None,
+              corner_radius_m: float = 0.0) -> None:
+        """Fly a straight leg to `target_ned_m` and hold there; `speeds` None: the cruise limits.
+
+        With `then`, pass `target_ned_m` on an arc of corner radius `corner_radius_m` and head for
+        `then` instead of stopping (see the module notes on passing a point).
+        """
+        target = (float(target_ned_m[0]), float(target_ned_m[1]), float(target_ned_m[2]))
+        after = None if then is None else (float(then[0]), float(then[1]), float(then[2]))
+        if self._extends_plan(target, after, corner_radius_m):
+            return
+        self._request(target, speeds, after, corner_radius_m)
 
     def descend(self, speed_mps: float) -> None:
         """Go straight down at `speed_mps` until told otherwise: a landing, which ends on the ground."""
@@ -213,6 +266,7 @@ class PathFollower:
     def brake(self, deceleration_mps2: float | None = None) -> None:
         """Stop as soon as the acceleration limits (or `deceleration_mps2`, if given) allow and hold there."""
         self._pending = None
+        self._leave_arc()
         leg = self._leg
         if leg is None or self._speed_mps == 0.0:
             self._leg = None
@@ -237,12 +291,16 @@ class PathFollower:
     @property
     def arrived(self) -> bool:
         """The setpoint stands still on its last target (or where it was told to stop)."""
-        return self._leg is None and self._pending is None
+        return self._leg is None and self._pending is None and self._arc is None
+
+    def passed(self, point_ned_m: Vector) -> bool:
+        """Whether the setpoint has gone round `point_ned_m` without stopping (its arc is behind it)."""
+        return self._passed is not None and math.dist(self._passed, point_ned_m) < _ARRIVAL_M
 
     @property
     def stopping_point_ned_m(self) -> Vector:
         """Where the setpoint would come to rest if told to brake now."""
-        leg = self._leg
+        leg = self._straight_leg()
         if leg is None or self._speed_mps == 0.0:
             return self._position
         return self._stopping_point(leg, self._a_stop(leg))
@@ -253,9 +311,11 @@ class PathFollower:
         dt_s = 0.0 if self._last_us is None else max(0.0, (now_us - self._last_us) * 1e-6)
         self._last_us = now_us
         self._turn(dt_s)
-        if self._leg is None and self._pending is not None:
+        if self._leg is None and self._pending is not None and self._arc is None:
             pending, self._pending = self._pending, None
             self._start(*pending)
+        if self._arc is not None:
+            return self._fly_arc(now_us, dt_s * self._time_stretch(state.position_ned_m))
         leg = self._leg
         if leg is None:
             return TrajectorySetpoint(now_us, self._position, yaw_rad=self._yaw_rad)
@@ -264,13 +324,18 @@ class PathFollower:
         u = leg.direction
         a_start = self.limits.acceleration_along(u)
         a_stop = self._a_stop(leg)
+        corner = leg.corner
         remaining_m = math.inf if leg.target is None else math.dist(self._position, leg.target)
+        if corner is not None:  # the leg ends where its arc begins, at the corner's speed
+            remaining_m = max(0.0, remaining_m - corner.radius_m)
         v0 = self._speed_mps
-        v_ramp = _ramp_speed(v0, remaining_m, a_stop, dt_leg_s)
+        v_ramp = _ramp_speed(v0, remaining_m, a_stop, dt_leg_s, 0.0 if corner is None else corner.speed_mps)
         v_goal = min((leg.speeds or self.speeds).along(u), v_ramp)
         v1 = min(max(v_goal, v0 - a_stop * dt_leg_s), v0 + a_start * dt_leg_s, v_ramp)
         step_m = 0.5 * (v0 + v1) * dt_leg_s
         if step_m >= remaining_m - _ARRIVAL_M:
+            if corner is not None:  # at the arc: at the corner's speed, or slower if the leg was
+                return self._enter_corner(now_us, leg, max(v0, v1))
             self._arrive(leg.target)
             return TrajectorySetpoint(now_us, self._position, yaw_rad=self._yaw_rad)
         self._position = tuple(p + step_m * c for p, c in zip(self._position, u))
@@ -294,21 +359,142 @@ class PathFollower:
         return TrajectorySetpoint(now_us, self._position, (0.0, 0.0, 0.0), (0.0, 0.0, GRAVITY_MPS2), self._yaw_rad)
 
     # ------------------------------------------------------------------ internals
-    def _request(self, target: Vector | None, speeds: SpeedLimits | None) -> None:
+    def _request(self, target: Vector | None, speeds: SpeedLimits | None, then: Vector | None = None,
+                 corner_radius_m: float = 0.0) -> None:
         """Start the leg now if that keeps the velocity continuous, else brake first and start it after."""
+        self._leave_arc()
         current = self._leg
         if current is None or self._speed_mps == 0.0:
             self._pending = None
-            self._start(target, speeds)
+            self._start(target, speeds, then, corner_radius_m)
             return
         direction = _DOWN if target is None else _unit(tuple(t - p for t, p in zip(target, self._position)))
         same_line = direction is not None and sum(a * b for a, b in zip(direction, current.direction)) > 1.0 - 1e-9
         if same_line and (target is None or math.dist(self._position, target)
                           >= math.dist(self._position, self.stopping_point_ned_m)):
             self._leg, self._pending = _Leg(target, current.direction, speeds), None
+            if then is not None:
+                self._leg = self._with_corner(self._leg, then, corner_radius_m)
             return
         self.brake()
-        self._pending = (target, speeds)
+        self._pending = (target, speeds, then, corner_radius_m)
+
+    def _extends_plan(self, target: Vector, then: Vector | None, corner_radius_m: float) -> bool:
+        """A `go_to` of the point the setpoint is already heading for after its corner: only what
+        follows that point changes (so a mission moving on to its next item never brakes)."""
+        leg = self._arc.leg if self._arc is not None else self._leg
+        if leg is None or leg.corner is None or self._pending is not None:
+            return False
+        corner = leg.corner
+        if math.dist(corner.then, target) >= _ARRIVAL_M:
+            return False
+        if (corner.after is None) == (then is None) and (then is None or math.dist(corner.after, then) < _ARRIVAL_M):
+            return True
+        extended = dataclasses.replace(leg, corner=dataclasses.replace(corner, after=then),
+                                       corner_radius_m=leg.corner_radius_m if then is None else corner_radius_m)
+        if self._arc is not None:
+            self._arc.leg = extended
+        else:
+            self._leg = extended
+        return True
+
+    def _with_corner(self, leg: _Leg, then: Vector, radius_m: float, after: Vector | None = None) -> _Leg:
+        """`leg` passing its target towards `then` (unchanged if that cannot be flown: see the notes)."""
+        corner = self._plan_corner(self._position, leg, then, radius_m, after)
+        return leg if corner is None else dataclasses.replace(leg, corner=corner, corner_radius_m=radius_m)
+
+    def _plan_corner(self, start: Vector, leg: _Leg, then: Vector, radius_m: float,
+                     after: Vector | None) -> _Corner | None:
+        vertex = leg.target
+        exit_vector = tuple(t - v for t, v in zip(then, vertex))
+        exit_length_m = math.sqrt(sum(c * c for c in exit_vector))
+        if (radius_m <= 0.0 or self.limits.turn_acc_mps2 <= 0.0 or exit_length_m <= radius_m
+                or math.dist(start, vertex) <= radius_m):
+            return None
+        u_in = leg.direction
+        u_out = tuple(c / exit_length_m for c in exit_vector)
+        cos_turn = max(-1.0, min(1.0, sum(a * b for a, b in zip(u_in, u_out))))
+        turn_rad = math.acos(cos_turn)  # pi - alpha
+        speeds = leg.speeds or self.speeds
+        a_stop_out = self.limits.acceleration_along(tuple(-c for c in u_out))
+        speed = min(speeds.along(u_in), speeds.along(u_out), math.sqrt(2.0 * a_stop_out * (exit_length_m - radius_m)))
+        if turn_rad < 1e-6:  # straight on
+            return _Corner(then, after, 0.0, speed, u_out, None, math.inf, u_in, 0.0)
+        half_alpha = 0.5 * (math.pi - turn_rad)
+        speed = min(speed, math.sqrt(self.limits.turn_acc_mps2 * radius_m * math.tan(half_alpha)))
+        if speed <= 0.0:
+            return None
+        arc_radius_m = radius_m * math.tan(half_alpha)
+        normal = _unit(tuple(o - cos_turn * i for o, i in zip(u_out, u_in)))
+        start_point = tuple(v - radius_m * i for v, i in zip(vertex, u_in))
+        center = tuple(p + arc_radius_m * n for p, n in zip(start_point, normal))
+        return _Corner(then, after, radius_m, speed, u_out, center, arc_radius_m, normal, turn_rad)
+
+    def _enter_corner(self, now_us: int, leg: _Leg, speed_mps: float) -> TrajectorySetpoint:
+        corner = leg.corner
+        self._speed_mps = min(max(0.0, speed_mps), corner.speed_mps)
+        start = tuple(v - corner.radius_m * i for v, i in zip(leg.target, leg.direction))
+        self._position = start
+        if corner.center is None:
+            self._leave_corner(leg)
+        else:
+            self._arc = _Arc(leg, start)
+        u = leg.direction if self._arc is not None else self._leg.direction
+        speed = self._speed_mps
+        return TrajectorySetpoint(now_us, self._position, tuple(speed * c for c in u), (0.0, 0.0, 0.0), self._yaw_rad)
+
+    def _fly_arc(self, now_us: int, dt_s: float) -> TrajectorySetpoint:
+        arc = self._arc
+        corner = arc.leg.corner
+        speed = self._speed_mps
+        arc.angle_rad += speed * dt_s / corner.arc_radius_m
+        if arc.angle_rad >= corner.angle_rad:
+            self._leave_corner(arc.leg)
+            return TrajectorySetpoint(now_us, self._position, tuple(speed * c for c in corner.exit_direction),
+                                      (0.0, 0.0, 0.0), self._yaw_rad)
+        self._position, tangent = self._on_arc(arc)
+        centripetal = speed * speed / corner.arc_radius_m
+        to_center = tuple((c - p) / corner.arc_radius_m for c, p in zip(corner.center, self._position))
+        return TrajectorySetpoint(now_us, self._position, tuple(speed * c for c in tangent),
+                                  tuple(centripetal * c for c in to_center), self._yaw_rad)
+
+    @staticmethod
+    def _on_arc(arc: _Arc) -> tuple[Vector, Vector]:
+        """The point `arc.angle_rad` round the arc and the direction of travel there."""
+        corner, u_in = arc.leg.corner, arc.leg.direction
+        c, s = math.cos(arc.angle_rad), math.sin(arc.angle_rad)
+        r = corner.arc_radius_m
+        position = tuple(m - r * (n * c - i * s) for m, n, i in zip(corner.center, corner.normal, u_in))
+        tangent = tuple(n * s + i * c for n, i in zip(corner.normal, u_in))
+        return position, tangent
+
+    def _leave_corner(self, leg: _Leg) -> None:
+        """Round the corner: the setpoint is on the leg to `then`, at the corner's speed."""
+        corner = leg.corner
+        self._arc = None
+        self._passed = leg.target
+        self._position = tuple(v + corner.radius_m * o for v, o in zip(leg.target, corner.exit_direction))
+        nxt = _Leg(corner.then, corner.exit_direction, leg.speeds)
+        if corner.after is not None:
+            nxt = self._with_corner(nxt, corner.after, leg.corner_radius_m)
+        self._leg = nxt
+
+    def _leave_arc(self) -> None:
+        """Continue from where the setpoint is on its arc as a straight leg along its direction of travel."""
+        arc = self._arc
+        if arc is None:
+            return
+        self._arc = None
+        self._position, tangent = self._on_arc(arc)
+        corner = arc.leg.corner
+        self._leg = _Leg(corner.then, tangent, arc.leg.speeds)
+
+    def _straight_leg(self) -> _Leg | None:
+        """The leg being flown, as a straight one (on an arc: along the direction of travel)."""
+        if self._arc is None:
+            return self._leg
+        _, tangent = self._on_arc(self._arc)
+        return _Leg(None, tangent, self._arc.leg.speeds)
 
     def _a_stop(self, leg: _Leg) -> float:
         """The deceleration that ends `leg`: its own (a brake's), else the limit opposite to it."""
@@ -322,7 +508,8 @@ class PathFollower:
             distance = min(distance, math.dist(self._position, leg.target))
         return tuple(p + distance * u for p, u in zip(self._position, leg.direction))
 
-    def _start(self, target: Vector | None, speeds: SpeedLimits | None) -> None:
+    def _start(self, target: Vector | None, speeds: SpeedLimits | None, then: Vector | None = None,
+               corner_radius_m: float = 0.0) -> None:
         """Begin a leg from the setpoint's position, from rest (callers brake first)."""
         if target is None:
             self._leg = _Leg(None, _DOWN, speeds)
@@ -332,6 +519,8 @@ class PathFollower:
             self._arrive(target)
             return
         self._leg = _Leg(target, direction, speeds)
+        if then is not None:
+            self._leg = self._with_corner(self._leg, then, corner_radius_m)
 
     def _arrive(self, target: Vector) -> None:
         self._position = target

@@ -61,19 +61,26 @@ def test_the_papers_four_waypoints_fly_in_order_from_the_ground_and_end_holding(
     flight = mission_flight(*[waypoint(seq, n, e, -d) for seq, (n, e, d) in enumerate(ned)])
     # WHEN the mission runs from the ground
     assert flight.run(60.0, until=finished)
-    # THEN each waypoint was reached in order, with the vehicle on it, current items announced,
+    # THEN each waypoint was reached in order, with the vehicle inside its acceptance cylinder
+    # (NAV_ACC_RAD across, NAV_MC_ALT_RAD up and down: PX4's test), current items announced,
     assert flight.reached() == [0, 1, 2, 3]
     assert [e.seq for e in flight.kinds(MissionCurrentChanged)] == [1, 2, 3]
     for t_s, point in zip(flight.times(MissionItemReached), ned):
-        assert math.dist(state_at(flight, t_s).position_ned_m, point) < 0.5
+        position = state_at(flight, t_s).position_ned_m
+        assert math.dist(position[:2], point[:2]) <= 0.5 and abs(position[2] - point[2]) <= 0.5
     # the flight began with a vertical climb to the first waypoint's altitude (1 m),
     climb = [s.position_ned_m for _, s, _ in flight.trace if s.position_ned_m[2] > -0.95]
     assert max(math.hypot(p[0], p[1]) for p in climb) < 0.02
-    # the setpoint then stayed on the straight legs between the waypoints (1 cm: degE7 rounding),
+    # the setpoint then stayed on the legs between the waypoints except where it rounded the
+    # passed ones (no hold time: PX4 flies through them; the arc stays inside the 0.5 m corner
+    # radius, 0.21 m from the legs at these 90 deg corners), and on the straight parts exactly
+    # (1 cm: degE7 rounding)
     legs = list(zip([(0.0, 0.0, -1.0)] + ned[:-1], ned))
     for _, _, sp in flight.trace:
         if sp is not None and sp.position_ned_m[2] < -0.999:
-            assert min(distance_to_segment(sp.position_ned_m, a, b) for a, b in legs) < 0.01
+            off_m = min(distance_to_segment(sp.position_ned_m, a, b) for a, b in legs)
+            corner_m = min(math.dist(sp.position_ned_m, p) for p in ned[:-1])
+            assert off_m < 0.01 or (corner_m <= 0.5 and off_m < 0.22)
     # and it ends holding on the last waypoint, armed, in MISSION
     flight.run(5.0)
     assert flight.state.position_ned_m == pytest.approx(ned[-1], abs=0.02)
@@ -234,7 +241,8 @@ def test_local_ned_items_are_metres_from_the_origin():
     flight.run(60.0, until=lambda f: positions.append(f.state.position_ned_m) or finished(f))
     assert flight.reached() == [0, 1]
     assert flight.state.position_ned_m == pytest.approx((0.0, 4.0, -1.5), abs=0.02)
-    assert min(math.dist(p, (3.0, -2.0, -2.5)) for p in positions) < 0.02
+    # the first one is passed (no hold time, PX4): within its acceptance radius, not on it
+    assert min(math.dist(p, (3.0, -2.0, -2.5)) for p in positions) < 0.5
 
 
 def test_item_positions_in_each_frame():
@@ -313,3 +321,77 @@ def test_a_mission_completed_on_the_ground_flies_again_from_the_start():
     assert flight.arm().accepted
     assert flight.run(60.0, until=Flight.disarmed)
     assert flight.reached() == [0, 1, 0, 1]
+
+
+# ---------------------------------------------------------------------- passing waypoints (PX4 multicopter)
+
+
+def speed_xy(state) -> float:
+    return math.hypot(state.velocity_ned_mps[0], state.velocity_ned_mps[1])
+
+
+def test_waypoints_in_a_line_are_passed_at_cruise_speed_and_only_the_last_is_stopped_on():
+    # GIVEN five waypoints 20 m apart due north at 10 m, none with a hold time (PX4's straight
+    #       mission test: more than 4 m/s along it)
+    flight = mission_flight(takeoff_item(0, 10.0), *[waypoint(seq, 20.0 * seq, 0.0, 10.0) for seq in range(1, 6)])
+    assert flight.run(120.0, until=finished)
+    assert flight.reached() == [0, 1, 2, 3, 4, 5]
+    times = flight.times(MissionItemReached)
+    # THEN the vehicle went through every intermediate waypoint at more than 4 m/s (MPC_XY_CRUISE 5)
+    for t_s in times[1:5]:
+        assert speed_xy(state_at(flight, t_s)) > 4.0
+    # and never slowed below that between the first and the last of them,
+    assert min(speed_xy(s) for t, s, _ in flight.trace if times[1] <= t <= times[4]) > 4.0
+    # while it stopped on the last one
+    flight.run(3.0)
+    assert flight.state.position_ned_m == pytest.approx((100.0, 0.0, -10.0), abs=0.02)
+    assert speed_xy(flight.state) < 0.01
+
+
+@pytest.mark.parametrize("traj_p", [0.5, 1.0])
+def test_a_corner_is_passed_no_faster_than_the_turn_allows(traj_p):
+    # GIVEN a 90 deg corner at (30, 0) with a 2 m acceptance radius between two 30 m legs at 5 m
+    flight = mission_flight(takeoff_item(0, 5.0), waypoint(1, 30.0, 0.0, 5.0, radius_m=2.0),
+                            waypoint(2, 30.0, 30.0, 5.0), MPC_XY_TRAJ_P=traj_p)
+    assert flight.run(120.0, until=finished)
+    assert flight.reached() == [0, 1, 2]
+    # THEN the setpoint went round at PX4's corner speed sqrt(MPC_ACC_HOR * MPC_XY_TRAJ_P * R * tan(45 deg))
+    v_corner = math.sqrt(3.0 * traj_p * 2.0 * 1.0)
+    near = [sp for _, _, sp in flight.trace if sp is not None and math.dist(sp.position_ned_m[:2], (30.0, 0.0)) < 2.0]
+    assert near and max(math.hypot(*sp.velocity_ned_mps[:2]) for sp in near) == pytest.approx(v_corner, rel=1e-6)
+    assert min(math.hypot(*sp.velocity_ned_mps[:2]) for sp in near) == pytest.approx(v_corner, rel=0.02)
+    # the vehicle never stopped there and was inside the acceptance radius when it was reached,
+    reached_at = flight.times(MissionItemReached)[1]
+    vehicle = state_at(flight, reached_at)
+    assert math.dist(vehicle.position_ned_m[:2], (30.0, 0.0)) <= 2.01 and speed_xy(vehicle) > 0.8 * v_corner  # 1 cm: degE7
+    # and the setpoint's path never cut further inside than its arc (R (1 - sin 45) / cos 45 from the corner)
+    assert min(math.dist(sp.position_ned_m[:2], (30.0, 0.0)) for sp in near) == pytest.approx(
+        2.0 * (1.0 - math.sqrt(0.5)) / math.sqrt(0.5), abs=0.02)
+
+
+def test_a_hold_time_a_loiter_and_the_point_before_a_takeoff_are_stopped_on():
+    # GIVEN waypoints that say to stop (a hold time), a loiter, and one a delay follows
+    flight = mission_flight(takeoff_item(0, 5.0), waypoint(1, 10.0, 0.0, 5.0, hold_s=1.0),
+                            global_item(2, LOITER_TIME, 20.0, 0.0, 5.0, (1.0, 0.0, 0.0, math.nan)),
+                            waypoint(3, 30.0, 0.0, 5.0), do_item(4, mavlink.MAV_CMD_NAV_DELAY, 1.0, -1.0),
+                            waypoint(5, 40.0, 0.0, 5.0))
+    assert flight.run(120.0, until=finished)
+    assert flight.reached() == [0, 1, 2, 3, 4, 5]
+    # THEN the setpoint stood still on each of them when it was reached
+    for seq, point in ((1, (10.0, 0.0, -5.0)), (2, (20.0, 0.0, -5.0)), (3, (30.0, 0.0, -5.0))):
+        t_s = dict(zip(flight.reached(), flight.times(MissionItemReached)))[seq]
+        setpoint = min(flight.trace, key=lambda row: abs(row[0] - t_s))[2]
+        assert setpoint.position_ned_m == pytest.approx(point, abs=0.01)
+        assert setpoint.velocity_ned_mps == (0.0, 0.0, 0.0)
+
+
+def test_items_done_at_once_between_two_waypoints_do_not_stop_the_vehicle():
+    # GIVEN a speed change between two waypoints in a line
+    flight = mission_flight(takeoff_item(0, 5.0), waypoint(1, 30.0, 0.0, 5.0),
+                            do_item(2, mavlink.MAV_CMD_DO_CHANGE_SPEED, GROUND_SPEED, 3.0), waypoint(3, 60.0, 0.0, 5.0))
+    assert flight.run(120.0, until=finished)
+    times = dict(zip(flight.reached(), flight.times(MissionItemReached)))
+    # THEN waypoint 1 was passed at cruise speed and the vehicle then slowed to 3 m/s without stopping
+    assert speed_xy(state_at(flight, times[1])) > 4.0
+    assert min(speed_xy(s) for t, s, _ in flight.trace if times[1] <= t <= times[1] + 3.0) > 2.9
+    assert speed_xy(state_at(flight, times[1] + 4.0)) == pytest.approx(3.0, abs=0.05)
