@@ -12,7 +12,14 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
   vertically; MissionItemReached then, and the next item after param1 s of hold (NaN: 0).
   param4 yaw in degrees; NaN keeps the yaw held (not "face the direction of travel": the
   sliding-arm study compares attitudes, and a heading that follows the path would change them).
-  Legs stop on every waypoint (no corner cutting), so the path is the polyline of the plan.
+  A waypoint without hold time is passed, not stopped on, when the next item flown is a point
+  (PX4 multicopter: navigator gives the trajectory the next point, FlightTaskAuto limits the
+  speed there by the turn): the PathFollower rounds it on an arc inside its acceptance radius
+  at the corner speed (navigation's notes), and it is reached when the vehicle is within that
+  radius (PX4's test) or the setpoint has gone round it. Items done at once in between (speed
+  changes, camera, actuator) do not stop it; a hold time, a loiter, the last item, and a
+  takeoff, delay, jump or return next do: the path is the plan's polyline except inside the
+  acceptance radius of the waypoints passed.
 - NAV_LOITER_TIME: like a waypoint with param1 s of loiter at it (param4 yaw as above).
 - NAV_LOITER_UNLIM: like a waypoint, then loiter at it for good: the mission goes on only when
   the operator moves it on (set current, another mode), as in PX4.
@@ -24,6 +31,8 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
 - DO_CHANGE_SPEED: param1 speed type, param2 m/s (-1 no change, -2 default), from the next leg
   on (or the current one, slowing at the deceleration limit). Invalid values: a StatusText, ignored.
 - Camera and gimbal items (mission_items.PAYLOAD_COMMANDS): done at once, there being neither.
+- DO_SET_ACTUATOR: done at once; PX4 hands the values to the outputs whose function is
+  "Peripheral via Actuator Set n", and this airframe has none, so they go nowhere.
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
   times. Counters restart with a new plan, a mission start, a restart after completion, or a
   set-current that asks for it (DO_SET_MISSION_CURRENT param2).
@@ -114,7 +123,7 @@ class _Phase(IntEnum):
 _NAV_POINTS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME,
                          MissionCommand.NAV_LOITER_UNLIM})
 _FOREVER_US = 1 << 62  # a dwell no clock ends (NAV_LOITER_UNLIM)
-_DONE_AT_ONCE = PAYLOAD_COMMANDS | {MissionCommand.DO_CHANGE_SPEED}
+_DONE_AT_ONCE = PAYLOAD_COMMANDS | {MissionCommand.DO_CHANGE_SPEED, MissionCommand.DO_SET_ACTUATOR}
 
 
 class MissionExecutor:
@@ -258,7 +267,7 @@ class MissionExecutor:
             self._change_speed(item)
             self._reached(item)
             return item.seq + 1
-        if command in PAYLOAD_COMMANDS:
+        if command in PAYLOAD_COMMANDS or command == MissionCommand.DO_SET_ACTUATOR:
             self._reached(item)
             return item.seq + 1
         if command == MissionCommand.DO_JUMP:

@@ -244,6 +244,10 @@ PAYLOAD_COMMANDS = frozenset({
     MissionCommand.DO_GIMBAL_MANAGER_PITCHYAW, MissionCommand.IMAGE_START_CAPTURE, MissionCommand.IMAGE_STOP_CAPTURE,
     MissionCommand.VIDEO_START_CAPTURE, MissionCommand.VIDEO_STOP_CAPTURE})
 _PARAM_RULES.update({command: () for command in PAYLOAD_COMMANDS})
+# DO_SET_ACTUATOR: the values of "Peripheral via Actuator Set" outputs, taken whatever they are (PX4
+# checks none); no output of this airframe has that function, so they go nowhere, as on a PX4
+# vehicle without one
+_PARAM_RULES[MissionCommand.DO_SET_ACTUATOR] = ()
 # Commands whose x, y, z are a position in the item's frame. MAV_CMD_DO_SET_MISSION_CURRENT is
 # deliberately absent: common.xml defines it as a command that moves the vehicle's current item
 # and emits MISSION_CURRENT (the command protocol's job); inside a plan DO_JUMP does that.

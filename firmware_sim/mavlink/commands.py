@@ -27,6 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.command_position import GLOBAL_INT_FRAMES, RELATIVE_INT_FRAMES, CommandPositions
 from firmware_sim.mavlink.extensions import ProtocolVersion
+from firmware_sim.mavlink.param_support import unsupported_command_param
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import BROADCAST, Send
 from firmware_sim.mavlink.streams import DATA_STREAM_GROUPS, StreamTable
@@ -122,7 +123,10 @@ class CommandHandler:
             params += [msg.param5, msg.param6, msg.param7]
             frame = None
         handler = self._HANDLERS.get(msg.command)
-        if handler is None:
+        if self._profile.rejects_reserved_params and unsupported_command_param(msg.command, params, is_int):
+            result = mavlink.MAV_RESULT_DENIED  # PX4 at its MAVLink boundary, silently (param_support.py)
+            follow_up = None
+        elif handler is None:
             result = mavlink.MAV_RESULT_UNSUPPORTED
             follow_up = None
         else:
@@ -401,6 +405,15 @@ class CommandHandler:
                                        -1 if instance is None else instance)
         return INJECTION_RESULTS[outcome], None
 
+    def _set_actuator(self, p, frame, is_int, target, now_us):
+        """PX4: the values go to the outputs whose function is "Peripheral via Actuator Set n" (param7
+        the set's index); this airframe has none (its six outputs are four rotors and two arms), so
+        they go nowhere, and no ACTUATOR_OUTPUT_STATUS shows them, as on a PX4 vehicle with no such
+        output, which accepts the command all the same. ArduCopter: not a command it takes here."""
+        if self._profile.autopilot != PX4:
+            return mavlink.MAV_RESULT_UNSUPPORTED, None
+        return mavlink.MAV_RESULT_ACCEPTED, None
+
     _HANDLERS = {
         mavlink.MAV_CMD_REQUEST_MESSAGE: _request_message,
         mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _request_autopilot_capabilities,
@@ -421,6 +434,7 @@ class CommandHandler:
         mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
         mavlink.MAV_CMD_DO_SET_HOME: _set_home,
         mavlink.MAV_CMD_INJECT_FAILURE: _failure_injection,
+        mavlink.MAV_CMD_DO_SET_ACTUATOR: _set_actuator,
     }
 
     # ------------------------------------------------------------------ streams

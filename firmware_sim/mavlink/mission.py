@@ -107,9 +107,10 @@ from typing import Callable, Hashable
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.extensions import MissionAck, MissionCount, MissionCurrent
+from firmware_sim.mavlink.param_support import unsupported_item_param
 from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_messages
 from slidequad_fc.mission_executor import MissionState
-from slidequad_fc.mission_items import (Check, Mission, MissionItem, MissionStore, check_count,
+from slidequad_fc.mission_items import (SUPPORTED_FRAMES, Check, Mission, MissionItem, MissionStore, check_count,
                                         check_item, coordinate_to_float, coordinates_from_float, legacy_frame)
 
 RETRY_INTERVAL_US = 250_000
@@ -164,12 +165,14 @@ class MissionServer(ProtocolServer):
     def __init__(self, store: MissionStore, system_id: int, component_id: int, send: Send, *,
                  item0_is_home: bool = False, mission_status: MissionStatus | None = None,
                  busy_result: int = mavlink.MAV_MISSION_DENIED, download_during_upload: bool = True,
-                 retry_interval_us: int = RETRY_INTERVAL_US, transfer_timeout_us: int = TRANSFER_TIMEOUT_US):
+                 retry_interval_us: int = RETRY_INTERVAL_US, transfer_timeout_us: int = TRANSFER_TIMEOUT_US,
+                 rejects_reserved_params: bool = False):
         """`item0_is_home`: ArduPilot convention, item 0 of the flight plan is home (stored and
         returned as uploaded, never current, not counted in MISSION_CURRENT.total, no jump target).
         `mission_status`: the commander's (MissionState, in MISSION mode) for MISSION_CURRENT.
         `busy_result`, `download_during_upload`: how other peers are answered during an upload
-        (module notes, "Two ground stations")."""
+        (module notes, "Two ground stations"). `rejects_reserved_params`: an item setting a param the
+        autopilot does not read is refused with MAV_MISSION_INVALID_PARAMn (PX4, param_support.py)."""
         self.store = store
         self.system_id = system_id
         self.component_id = component_id
@@ -180,6 +183,7 @@ class MissionServer(ProtocolServer):
         self._mission_status = mission_status
         self.retry_interval_us = retry_interval_us
         self.transfer_timeout_us = transfer_timeout_us
+        self.rejects_reserved_params = rejects_reserved_params
         self._upload: _Upload | None = None
         self._downloads: dict[tuple[Partner, int], _Download] = {}
         self._last_commit: _Commit | None = None
@@ -290,7 +294,7 @@ class MissionServer(ProtocolServer):
                 self._request_item(upload, now_us)
             return
         item = _item_from_message(msg)
-        verdict = item if isinstance(item, Check) else check_item(item, upload.count, self.first_item_seq)
+        verdict = item if isinstance(item, Check) else self._check(msg, item, upload.count)
         if not verdict.accepted:
             self._upload = None
             self._reject(partner, target, mission_type, verdict)
@@ -302,6 +306,15 @@ class MissionServer(ProtocolServer):
             self._request_item(upload, now_us)
         else:
             self._commit(upload)
+
+    def _check(self, msg, item: MissionItem, count: int) -> Check:
+        """The item's verdict: its frame first, then (PX4) the params it may set, then its values."""
+        if self.rejects_reserved_params and item.frame in SUPPORTED_FRAMES:
+            param = unsupported_item_param(msg)
+            if param is not None:
+                return Check(mavlink.MAV_MISSION_INVALID_PARAM1 + param - 1,
+                             f"Item {item.seq}: param{param} is not used by command {item.command}, leave it unset")
+        return check_item(item, count, self.first_item_seq)
 
     def _commit(self, upload: _Upload) -> None:
         self._upload = None

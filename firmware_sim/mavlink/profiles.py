@@ -75,6 +75,9 @@ class Profile:
     # external targets (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET) are flown in the hold, which the
     # profile shows as GUIDED (ArduCopter), rather than kept for Offboard (PX4)
     targets_in_hold: bool = False
+    # a command or mission item that sets a param the autopilot does not read is refused (PX4,
+    # param_support.py); False: such params are ignored (ArduPilot)
+    rejects_reserved_params: bool = False
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -115,7 +118,7 @@ PROFILES = {
                                for state, (main, sub) in PX4_MODES.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                    set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
-                   mission_busy_result=mavlink.MAV_MISSION_ERROR),
+                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,

@@ -395,3 +395,15 @@ def test_items_done_at_once_between_two_waypoints_do_not_stop_the_vehicle():
     assert speed_xy(state_at(flight, times[1])) > 4.0
     assert min(speed_xy(s) for t, s, _ in flight.trace if times[1] <= t <= times[1] + 3.0) > 2.9
     assert speed_xy(state_at(flight, times[1] + 4.0)) == pytest.approx(3.0, abs=0.05)
+
+
+def test_an_actuator_set_is_done_at_once_between_two_passed_waypoints():
+    # GIVEN an actuator set between two waypoints in a line (PX4: the values go to "Peripheral via
+    #       Actuator Set" outputs, of which this airframe has none)
+    flight = mission_flight(takeoff_item(0, 5.0), waypoint(1, 30.0, 0.0, 5.0),
+                            do_item(2, mavlink.MAV_CMD_DO_SET_ACTUATOR, 0.5, -1.0), waypoint(3, 60.0, 0.0, 5.0))
+    assert flight.run(120.0, until=finished)
+    # THEN it was reached in the same cycle as the waypoint before it, which was passed at cruise speed
+    assert flight.reached() == [0, 1, 2, 3]
+    times = flight.times(MissionItemReached)
+    assert times[1] == times[2] and speed_xy(state_at(flight, times[1])) > 4.0

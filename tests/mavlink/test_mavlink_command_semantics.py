@@ -317,3 +317,82 @@ def test_run_prearm_checks_says_what_blocks_arming_and_nothing_when_ready(vehicl
     replies = vehicle.command(mavlink.MAV_CMD_RUN_PREARM_CHECKS, seconds=0.5)
     assert result(replies, mavlink.MAV_CMD_RUN_PREARM_CHECKS) == mavlink.MAV_RESULT_ACCEPTED
     assert texts(replies) == []
+
+
+# ---------------------------------------------------------------------- params PX4 does not read
+
+RESERVED_PARAM_CASES = {
+    # (command, params 1..7, what PX4 answers); PX4's table of the params each command reads
+    "rtl with param1": (mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, (1.0,), mavlink.MAV_RESULT_DENIED),
+    "rtl with param7": (mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, (NAN, NAN, NAN, NAN, NAN, NAN, 10.0),
+                        mavlink.MAV_RESULT_DENIED),
+    "rtl all NaN": (mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, (NAN,) * 7, mavlink.MAV_RESULT_ACCEPTED),
+    "disarm with param3": (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, 0.0, 1.0), mavlink.MAV_RESULT_DENIED),
+    "arm with -0.0 in param3": (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, 0.0, -0.0), mavlink.MAV_RESULT_ACCEPTED),
+    # a waypoint is no command this vehicle flies, but the table judges it first (PX4's boundary)
+    "waypoint with param3": (mavlink.MAV_CMD_NAV_WAYPOINT, (0.0, 2.0, 1.0, 0.0), mavlink.MAV_RESULT_DENIED),
+    "waypoint without": (mavlink.MAV_CMD_NAV_WAYPOINT, (0.0, 2.0, 0.0, 0.0), mavlink.MAV_RESULT_UNSUPPORTED),
+    # QGC's multicopter takeoff sends its pitch as -1: PX4 takes param1 on multicopters too
+    "takeoff with pitch": (mavlink.MAV_CMD_NAV_TAKEOFF, (-1.0, 0.0, 0.0, NAN, NAN, NAN, HOME_AMSL_M + 5.0),
+                           mavlink.MAV_RESULT_ACCEPTED),
+    "takeoff with param2": (mavlink.MAV_CMD_NAV_TAKEOFF, (NAN, 5.0, 0.0, NAN, NAN, NAN, HOME_AMSL_M + 5.0),
+                            mavlink.MAV_RESULT_DENIED),
+    "speed change with param4": (mavlink.MAV_CMD_DO_CHANGE_SPEED, (1.0, 3.0, -1.0, 1.0), mavlink.MAV_RESULT_DENIED),
+    # not in PX4's table: not checked
+    "message interval with param7": (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (33.0, 100_000.0, 0, 0, 0, 0, 1.0),
+                                     mavlink.MAV_RESULT_ACCEPTED),
+}
+
+
+@pytest.mark.parametrize("case", RESERVED_PARAM_CASES, ids=list(RESERVED_PARAM_CASES))
+def test_px4_denies_a_command_setting_a_param_it_does_not_read(vehicle, case):
+    command, params, expected = RESERVED_PARAM_CASES[case]
+    vehicle.run(ALIGN_S)
+    replies = vehicle.command(command, *params, seconds=0.2)
+    assert result(replies, command) == expected
+    # PX4 refuses silently: no STATUSTEXT says why
+    if expected == mavlink.MAV_RESULT_DENIED:
+        assert texts(replies) == []
+
+
+def test_px4_denies_a_command_int_setting_an_unread_x_y_and_takes_0_and_int32_max_as_unset(vehicle):
+    vehicle.run(ALIGN_S)
+    outcomes = []
+    for x, y in ((0, 0), (2**31 - 1, 2**31 - 1), (-2**31, 0), (473_977_420, 0), (0, 85_456_060)):
+        vehicle.conn.mav.command_int_send(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                                          0, 0, NAN, NAN, NAN, NAN, x, y, NAN)
+        outcomes.append(result(vehicle.run(0.2), mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH))
+    assert outcomes[3:] == [mavlink.MAV_RESULT_DENIED] * 2
+    assert mavlink.MAV_RESULT_DENIED not in outcomes[:3]
+
+
+@ardupilot()
+def test_ardupilot_ignores_params_it_does_not_read(vehicle):
+    # ArduPilot reads the params it knows and ignores the rest: an RTL with param1 set is just an RTL
+    vehicle.run(ALIGN_S)
+    replies = vehicle.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, 1.0, seconds=0.2)
+    assert result(replies, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) != mavlink.MAV_RESULT_DENIED
+
+
+def test_px4_accepts_set_actuator_whose_values_go_to_no_output_of_this_airframe(vehicle):
+    # GIVEN a vehicle whose six outputs are four rotors and two arms (no "Peripheral via Actuator Set")
+    vehicle.run(ALIGN_S)
+    before = of_type(vehicle.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                                     seconds=0.2), "ACTUATOR_OUTPUT_STATUS")[-1]
+    # WHEN an actuator set is commanded (long and int forms)
+    replies = vehicle.command(mavlink.MAV_CMD_DO_SET_ACTUATOR, 0.5, -1.0, 1.0, NAN, NAN, NAN, 0.0, seconds=0.2)
+    vehicle.conn.mav.command_int_send(1, 1, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_SET_ACTUATOR, 0, 0,
+                                      0.25, NAN, NAN, NAN, 2**31 - 1, 2**31 - 1, 0.0)
+    replies += vehicle.run(0.2)
+    # THEN PX4 accepts it (it hands the values to whatever output has that function: none here)
+    assert [a.result for a in acks(replies, mavlink.MAV_CMD_DO_SET_ACTUATOR)] == [mavlink.MAV_RESULT_ACCEPTED] * 2
+    # and the outputs the vehicle reports are still its rotors and arms, idle on the ground as before
+    after = of_type(vehicle.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                                    seconds=0.2), "ACTUATOR_OUTPUT_STATUS")[-1]
+    assert after.active == before.active and list(after.actuator) == list(before.actuator)
+
+
+@ardupilot()
+def test_ardupilot_does_not_take_set_actuator(vehicle):
+    replies = vehicle.command(mavlink.MAV_CMD_DO_SET_ACTUATOR, 0.5, NAN, NAN, NAN, NAN, NAN, 0.0, seconds=0.2)
+    assert result(replies, mavlink.MAV_CMD_DO_SET_ACTUATOR) == mavlink.MAV_RESULT_UNSUPPORTED

@@ -931,3 +931,72 @@ def test_the_server_survives_arbitrary_mission_messages():
     items = bench.store.mission().items
     assert [it.seq for it in items] == list(range(len(items)))
     assert all(check_item(it, len(items)).accepted for it in items)
+
+
+# --- params PX4 does not read --------------------------------------------------------------------
+
+INT32_MAX, INT32_MIN = 2**31 - 1, -2**31
+RTL, TAKEOFF, DELAY = (mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_DELAY)
+GLOBAL_INT = mavlink.MAV_FRAME_GLOBAL_INT
+
+RESERVED_PARAM_ITEMS = {
+    # PX4's own regression cases (its param-validation script), then ours
+    "waypoint": (item(0, WAYPOINT, GLOBAL_INT, (0.0, 2.0, NAN, NAN), z=50.0), ACCEPTED),
+    "waypoint with param3": (item(0, WAYPOINT, GLOBAL_INT, (0.0, 2.0, 1.0, NAN), z=50.0),
+                             mavlink.MAV_MISSION_INVALID_PARAM3),
+    "rtl with param1": (item(0, RTL, GLOBAL_INT, (1.0, NAN, NAN, NAN), z=50.0), mavlink.MAV_MISSION_INVALID_PARAM1),
+    # RTL reads no param, so a position in a global frame is refused too, at its first field
+    # (PX4's script expects this one accepted; PX4's table refuses it the same way as here)
+    "rtl with a position": (item(0, RTL, GLOBAL_INT, (NAN,) * 4, z=50.0), mavlink.MAV_MISSION_INVALID_PARAM5_X),
+    "rtl in the mission frame": (item(0, RTL, MISSION_FRAME, (NAN,) * 4, x=0, y=0, z=0.0), ACCEPTED),
+    "delay with x": (item(0, DELAY, MISSION_FRAME, (10.0, NAN, NAN, NAN), x=42, y=0, z=0.0),
+                     mavlink.MAV_MISSION_INVALID_PARAM5_X),
+    "delay": (item(0, DELAY, MISSION_FRAME, (10.0, NAN, NAN, NAN), x=0, y=0, z=0.0), ACCEPTED),
+    "delay with x, y not used": (item(0, DELAY, MISSION_FRAME, (10.0, NAN, NAN, NAN), x=INT32_MAX, y=INT32_MIN,
+                                      z=NAN), ACCEPTED),
+    "delay with z": (item(0, DELAY, MISSION_FRAME, (10.0, NAN, NAN, NAN), x=0, y=0, z=1.0),
+                     mavlink.MAV_MISSION_INVALID_PARAM7),
+    "takeoff with param2": (item(0, TAKEOFF, GLOBAL_INT, (NAN, 5.0, NAN, NAN), z=50.0),
+                            mavlink.MAV_MISSION_INVALID_PARAM2),
+    "takeoff with QGC's pitch": (item(0, TAKEOFF, GLOBAL_INT, (-1.0, NAN, NAN, NAN), z=50.0), ACCEPTED),
+    "disarm item with param3": (item(0, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, MISSION_FRAME, (0.0, 0.0, 1.0, NAN),
+                                     x=0, y=0, z=0.0), mavlink.MAV_MISSION_INVALID_PARAM3),
+    # not in PX4's table: not checked (and a set of actuator values is an item this vehicle flies)
+    "actuator set": (item(0, mavlink.MAV_CMD_DO_SET_ACTUATOR, MISSION_FRAME, (0.5, -1.0, NAN, NAN), x=INT32_MAX,
+                          y=INT32_MAX, z=0.0), ACCEPTED),
+    # the frame is judged first
+    "rtl with param1 in a terrain frame": (item(0, RTL, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, (1.0, NAN, NAN, NAN)),
+                                           mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
+}
+
+
+@pytest.mark.parametrize("case", RESERVED_PARAM_ITEMS, ids=list(RESERVED_PARAM_ITEMS))
+def test_px4_refuses_an_item_setting_a_param_its_command_does_not_read(case):
+    plan_item, expected = RESERVED_PARAM_ITEMS[case]
+    gcs = Bench(rejects_reserved_params=True).gcs()
+    ack = gcs.upload([plan_item])
+    assert ack.type == expected
+
+
+def test_px4_judges_a_legacy_item_s_float_x_y_nan_and_zero_as_unset():
+    bench = Bench(rejects_reserved_params=True)
+    gcs = bench.gcs()
+    for x, y, expected in ((NAN, NAN, ACCEPTED), (0.0, 0.0, ACCEPTED), (47.39, 8.54, mavlink.MAV_MISSION_INVALID_PARAM5_X)):
+        rtl = item(0, RTL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, (NAN,) * 4, x=0, y=0, z=0.0)
+        gcs.send(count_message(1))
+        gcs.take_one("MISSION_REQUEST_INT")
+        gcs.send(legacy_item_message(rtl, x, y))
+        assert gcs.take_one("MISSION_ACK").type == expected
+
+
+def test_without_that_rule_the_same_items_are_judged_on_their_values_only():
+    # ArduPilot ignores what it does not read: the RTL with param1 set and the delay with x are plans
+    for case in ("rtl with param1", "delay with x", "disarm item with param3"):
+        plan_item, _ = RESERVED_PARAM_ITEMS[case]
+        expected = mavlink.MAV_MISSION_UNSUPPORTED if plan_item.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM \
+            else ACCEPTED
+        assert Bench().gcs().upload([plan_item]).type == expected
+
+
+def test_every_item_of_the_flight_plan_sets_only_params_px4_reads():
+    assert Bench(rejects_reserved_params=True).gcs().upload(flight_plan()).type == ACCEPTED
