@@ -21,8 +21,11 @@ MEASURED_BOUNDS = {
     # closest approach 0.055-0.20 m, bound 0.25 m (+0.05 m); mission time 9.2-10.2 s, bound 8-12 s
     "paper_waypoints": (0.40, 0.25, (8.0, 12.0)),
     # cross-track 0.09-0.24 m, bound 0.30 m (+0.06 m, 25 %); closest approach 0.056-0.233 m, bound
-    # 0.30 m; mission time 18.0-19.2 s, bound 16-23 s (+3.8 s, 20 %)
-    "figure_eight": (0.30, 0.30, (16.0, 23.0)),
+    # 0.30 m. Mission time: its 25 waypoints have no hold time, so they are passed without stopping
+    # (PX4 multicopter); measured 15.7-16.3 s over seeds 1-3 and all modes (18.0-19.2 s when every
+    # waypoint was stopped on; cross-track 0.08-0.13 m, closest approach within 0.15 m), bound
+    # 13-20 s (20 %)
+    "figure_eight": (0.30, 0.30, (13.0, 20.0)),
 }
 
 
