@@ -218,3 +218,59 @@ def test_within_is_a_cylinder():
     assert within((0.0, 0.0, -2.0), (0.3, 0.4, -2.4), 0.5, 0.5)
     assert not within((0.0, 0.0, -2.0), (0.3, 0.41, -2.0), 0.5, 0.5)
     assert not within((0.0, 0.0, -2.0), (0.0, 0.0, -2.6), 0.5, 0.5)
+
+
+# ---------------------------------------------------------------------- passing a point
+
+TURNING = MotionLimits(acc_horizontal_mps2=2.0, acc_up_mps2=3.0, acc_down_mps2=1.0, max_lead_m=2.0,
+                       yaw_rate_radps=math.radians(45.0), turn_acc_mps2=1.0)
+
+
+def test_a_passed_point_is_rounded_on_an_arc_at_the_turn_speed_with_a_continuous_velocity():
+    # GIVEN a 90 deg corner at (20, 0) passed towards (20, 20) with a 2 m corner radius
+    f = follower(limits=TURNING)
+    f.go_to((20.0, 0.0, -5.0), then=(20.0, 20.0, -5.0), corner_radius_m=2.0)
+    sps = fly(f, 20.0)
+    # THEN on the arc (radius R tan 45 = 2 m, centre (18, 2)) the speed is sqrt(a_turn R tan 45),
+    v_turn = math.sqrt(1.0 * 2.0 * 1.0)
+    on_arc = [sp for sp in sps if sp.position_ned_m[0] > 18.0 + 1e-9 and sp.position_ned_m[1] < 2.0 - 1e-9]
+    assert on_arc
+    for sp in on_arc:
+        assert math.dist(sp.position_ned_m[:2], (18.0, 2.0)) == pytest.approx(2.0, abs=1e-9)
+        assert math.hypot(*sp.velocity_ned_mps[:2]) == pytest.approx(v_turn, abs=1e-9)
+        assert math.hypot(*sp.acceleration_ned_mps2[:2]) == pytest.approx(v_turn ** 2 / 2.0, abs=1e-9)
+    # the velocity never jumps by more than the turn's (or the legs') acceleration over a step,
+    for a, b in zip(sps, sps[1:]):
+        assert math.dist(a.velocity_ned_mps, b.velocity_ned_mps) <= 2.0 * DT_US * 1e-6 + 1e-6
+    # it was passed (not stopped on), and the setpoint stops on the point after it
+    assert f.passed((20.0, 0.0, -5.0)) and f.arrived and sps[-1].position_ned_m == (20.0, 20.0, -5.0)
+
+
+@pytest.mark.parametrize("told_at_s", [5.0, 7.0, 9.0])  # before the arc (which starts at 5.9 s), on it, after it
+def test_going_on_to_the_point_after_a_corner_extends_the_plan_without_braking(told_at_s):
+    # GIVEN a follower passing (20, 0) towards (20, 20)
+    f = follower(limits=TURNING)
+    f.go_to((20.0, 0.0, -5.0), then=(20.0, 20.0, -5.0), corner_radius_m=2.0)
+    sps = fly(f, told_at_s)
+    # WHEN told to go on to (20, 20) and pass it towards (40, 20)
+    f.go_to((20.0, 20.0, -5.0), then=(40.0, 20.0, -5.0), corner_radius_m=2.0)
+    after = fly(f, 30.0, start_us=int(told_at_s * 1e6))
+    # THEN it never slowed below the first corner's speed from then until the second corner (no brake),
+    v_turn = math.sqrt(1.0 * 2.0 * 1.0)
+    between = [s for sp, s in zip(after, speeds_of(after)) if sp.position_ned_m[1] < 18.0]
+    assert between and min(between) >= v_turn - 1e-9
+    sps += after
+    # and stopped on (40, 20)
+    assert sps[-1].position_ned_m == (40.0, 20.0, -5.0) and f.passed((20.0, 20.0, -5.0))
+
+
+def test_points_in_a_line_are_passed_at_cruise_and_a_leg_shorter_than_the_radius_is_stopped_on():
+    f = follower(limits=TURNING)
+    f.go_to((20.0, 0.0, -5.0), then=(40.0, 0.0, -5.0), corner_radius_m=2.0)
+    sps = fly(f, 8.0)
+    assert f.passed((20.0, 0.0, -5.0)) and max(speeds_of(sps)) == pytest.approx(4.0, abs=1e-9)
+    assert min(s for sp, s in zip(sps, speeds_of(sps)) if 10.0 < sp.position_ned_m[0]) == pytest.approx(4.0, abs=1e-9)
+    g = follower(limits=TURNING)
+    g.go_to((20.0, 0.0, -5.0), then=(21.0, 0.0, -5.0), corner_radius_m=2.0)  # 1 m on: overlapping points
+    fly(g, 12.0)
+    assert not g.passed((20.0, 0.0, -5.0)) and g.arrived and g.position_ned_m == (20.0, 0.0, -5.0)
