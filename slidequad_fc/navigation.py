@@ -210,7 +210,7 @@ class _Leg:
     speeds: SpeedLimits | None  # None: the follower's current cruise limits
     deceleration_mps2: float | None = None  # None: the motion limits' a_stop
     corner: _Corner | None = None  # None: the leg stops on its target
-    corner_radius_m: float = 0.0  # R of the corner requested (kept to re-plan it when the plan grows)
+    then_radius_m: float = 0.0  # the corner radius at the corner's `then`, once that is to be passed too
 
 
 @dataclass(slots=True)
@@ -315,7 +315,7 @@ class PathFollower:
             pending, self._pending = self._pending, None
             self._start(*pending)
         if self._arc is not None:
-            return self._fly_arc(now_us, dt_s * self._time_stretch(state.position_ned_m))
+            return self._fly_arc(now_us, dt_s, self._time_stretch(state.position_ned_m))
         leg = self._leg
         if leg is None:
             return TrajectorySetpoint(now_us, self._position, yaw_rad=self._yaw_rad)
@@ -391,20 +391,20 @@ class PathFollower:
         if (corner.after is None) == (then is None) and (then is None or math.dist(corner.after, then) < _ARRIVAL_M):
             return True
         extended = dataclasses.replace(leg, corner=dataclasses.replace(corner, after=then),
-                                       corner_radius_m=leg.corner_radius_m if then is None else corner_radius_m)
+                                       then_radius_m=0.0 if then is None else corner_radius_m)
         if self._arc is not None:
             self._arc.leg = extended
         else:
             self._leg = extended
         return True
 
-    def _with_corner(self, leg: _Leg, then: Vector, radius_m: float, after: Vector | None = None) -> _Leg:
+    def _with_corner(self, leg: _Leg, then: Vector, radius_m: float) -> _Leg:
         """`leg` passing its target towards `then` (unchanged if that cannot be flown: see the notes)."""
-        corner = self._plan_corner(self._position, leg, then, radius_m, after)
-        return leg if corner is None else dataclasses.replace(leg, corner=corner, corner_radius_m=radius_m)
+        corner = self._plan_corner(self._position, leg, then, radius_m)
+        return leg if corner is None else dataclasses.replace(leg, corner=corner)
 
-    def _plan_corner(self, start: Vector, leg: _Leg, then: Vector, radius_m: float,
-                     after: Vector | None) -> _Corner | None:
+    def _plan_corner(self, start: Vector, leg: _Leg, then: Vector, radius_m: float) -> _Corner | None:
+        """The corner of `leg` (from `start`) onto the leg to `then`; None where it is to be stopped on."""
         vertex = leg.target
         exit_vector = tuple(t - v for t, v in zip(then, vertex))
         exit_length_m = math.sqrt(sum(c * c for c in exit_vector))
@@ -419,7 +419,7 @@ class PathFollower:
         a_stop_out = self.limits.acceleration_along(tuple(-c for c in u_out))
         speed = min(speeds.along(u_in), speeds.along(u_out), math.sqrt(2.0 * a_stop_out * (exit_length_m - radius_m)))
         if turn_rad < 1e-6:  # straight on
-            return _Corner(then, after, 0.0, speed, u_out, None, math.inf, u_in, 0.0)
+            return _Corner(then, None, 0.0, speed, u_out, None, math.inf, u_in, 0.0)
         half_alpha = 0.5 * (math.pi - turn_rad)
         speed = min(speed, math.sqrt(self.limits.turn_acc_mps2 * radius_m * math.tan(half_alpha)))
         if speed <= 0.0:
@@ -428,7 +428,7 @@ class PathFollower:
         normal = _unit(tuple(o - cos_turn * i for o, i in zip(u_out, u_in)))
         start_point = tuple(v - radius_m * i for v, i in zip(vertex, u_in))
         center = tuple(p + arc_radius_m * n for p, n in zip(start_point, normal))
-        return _Corner(then, after, radius_m, speed, u_out, center, arc_radius_m, normal, turn_rad)
+        return _Corner(then, None, radius_m, speed, u_out, center, arc_radius_m, normal, turn_rad)
 
     def _enter_corner(self, now_us: int, leg: _Leg, speed_mps: float) -> TrajectorySetpoint:
         corner = leg.corner
@@ -443,11 +443,12 @@ class PathFollower:
         speed = self._speed_mps
         return TrajectorySetpoint(now_us, self._position, tuple(speed * c for c in u), (0.0, 0.0, 0.0), self._yaw_rad)
 
-    def _fly_arc(self, now_us: int, dt_s: float) -> TrajectorySetpoint:
+    def _fly_arc(self, now_us: int, dt_s: float, stretch: float) -> TrajectorySetpoint:
+        """Round the arc at the corner's speed (on the stretched clock, as a leg)."""
         arc = self._arc
         corner = arc.leg.corner
-        speed = self._speed_mps
-        arc.angle_rad += speed * dt_s / corner.arc_radius_m
+        arc.angle_rad += self._speed_mps * dt_s * stretch / corner.arc_radius_m
+        speed = self._speed_mps * stretch
         if arc.angle_rad >= corner.angle_rad:
             self._leave_corner(arc.leg)
             return TrajectorySetpoint(now_us, self._position, tuple(speed * c for c in corner.exit_direction),
@@ -476,11 +477,12 @@ class PathFollower:
         self._position = tuple(v + corner.radius_m * o for v, o in zip(leg.target, corner.exit_direction))
         nxt = _Leg(corner.then, corner.exit_direction, leg.speeds)
         if corner.after is not None:
-            nxt = self._with_corner(nxt, corner.after, leg.corner_radius_m)
+            nxt = self._with_corner(nxt, corner.after, leg.then_radius_m)
         self._leg = nxt
 
     def _leave_arc(self) -> None:
-        """Continue from where the setpoint is on its arc as a straight leg along its direction of travel."""
+        """Stop following the arc where the setpoint is: a straight leg along its direction of travel,
+        which the caller (a brake, a new leg) replaces at once."""
         arc = self._arc
         if arc is None:
             return
