@@ -18,7 +18,9 @@ MODES = ("conventional", "arm_only", "combined")
 # mission: (max cross-track [m], worst closest approach [m], mission time range [s])
 MEASURED_BOUNDS = {
     # cross-track 0.11-0.32 m (arm-only the largest, 0.29-0.32), bound 0.40 m (+0.08 m, 25 %);
-    # closest approach 0.055-0.20 m, bound 0.25 m (+0.05 m); mission time 9.2-10.2 s, bound 8-12 s
+    # closest approach 0.055-0.20 m, bound 0.25 m (+0.05 m); mission time 9.2-10.2 s, bound 8-12 s.
+    # With its waypoints passed, not stopped on (no hold time: PX4), seeds 1-3, all modes:
+    # cross-track 0.24-0.31 m, closest approach 0.16-0.19 m, mission time 10.1-10.6 s
     "paper_waypoints": (0.40, 0.25, (8.0, 12.0)),
     # cross-track 0.09-0.24 m, bound 0.30 m (+0.06 m, 25 %); closest approach 0.056-0.233 m, bound
     # 0.30 m. Mission time: its 25 waypoints have no hold time, so they are passed without stopping
