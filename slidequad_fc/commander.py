@@ -64,19 +64,24 @@ from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.mission_protocol import SpeedType
 from slidequad_fc.modes import FlightMode, Navigation, NavState, NO_HOME, REQUIRES_POSITION
 from slidequad_fc.modes.base import ModeSetpoint
+from slidequad_fc.modes.follow import FollowTarget
 from slidequad_fc.modes.guided import Guided
 from slidequad_fc.modes.hold import Brake, Hold, PilotHold
 from slidequad_fc.modes.land import Land
-from slidequad_fc.modes.manual import Altitude, Position, Stabilized
+from slidequad_fc.modes.arducopter_pilot import AcAltHold, AcStabilize
+from slidequad_fc.modes.manual import Acro, Altitude, Position, Stabilized
 from slidequad_fc.modes.mission import Mission
 from slidequad_fc.modes.offboard import Offboard
+from slidequad_fc.modes.orbit import Orbit, OrbitStatus
+from slidequad_fc.modes.roi import YAWS_TO_ROI
 from slidequad_fc.modes.targets import TargetFlyer
 from slidequad_fc.modes.rtl import Rtl
 from slidequad_fc.modes.takeoff import Takeoff
 from slidequad_fc.navigation import MotionLimits, PathFollower, SpeedLimits, apply_speed_change
 from slidequad_fc.params import ParamDef
+from slidequad_fc.region_of_interest import RegionOfInterest
 from slidequad_fc.manual_input import InputSource, ManualInputMonitor
-from slidequad_fc.setpoints import AttitudeTarget, ManualInput, PositionTarget
+from slidequad_fc.setpoints import AttitudeTarget, ManualInput, PositionTarget, TargetReport
 
 PARAMS = (
     ParamDef("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "Disarm this long after landing (<= 0: never)"),
@@ -84,7 +89,9 @@ PARAMS = (
 )
 
 # the mode a failsafe action is flown in (TERMINATE disarms)
-FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.LAND: NavState.LAND}
+FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.LAND: NavState.LAND,
+                  Action.FALLBACK_POSCTL: NavState.POSCTL, Action.FALLBACK_ALTCTL: NavState.ALTCTL,
+                  Action.FALLBACK_STABILIZED: NavState.STABILIZED}
 
 
 class CommandResult(NamedTuple):
@@ -97,25 +104,30 @@ ACCEPTED = CommandResult(True)
 
 class Commander:
     """The vehicle's modes and arming. `origin`: the estimator's local-frame origin (NED <-> geodetic);
-    `guided`: the hold is ArduCopter's Guided, which flies external targets (else they are PX4's,
-    flown in Offboard)."""
+    `arducopter`: ArduCopter's rules: the hold is its Guided, which flies external targets (else they
+    are PX4's, flown in Offboard), and a lost radio is its radio failsafe (`note_radio_failsafe`,
+    FS_THR_ENABLE) instead of PX4's manual control loss (NAV_RCL_ACT)."""
 
     def __init__(self, params: dict[str, float], origin: GeodeticPoint, store: MissionStore,
-                 first_item_seq: int = 0, guided: bool = False):
+                 first_item_seq: int = 0, arducopter: bool = False):
         self._projection = LocalProjection(origin)
         self._events: list[Event] = []
         speeds = SpeedLimits.from_params(params)
         self._follower = PathFollower(MotionLimits.from_params(params), speeds, (0.0, 0.0, 0.0), 0.0)
-        self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq)
+        self._roi = RegionOfInterest()
+        self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq, self._roi)
         self._nav = Navigation(self._follower, self._executor, self._events, params)
         nav = self._nav
         self._takeoff = Takeoff(nav)
-        self._hold = Guided(nav, TargetFlyer(params)) if guided else Hold(nav)
+        self._arducopter = arducopter
+        self._hold = Guided(nav, TargetFlyer(params)) if arducopter else Hold(nav)
         self._offboard = Offboard(nav, TargetFlyer(params))
+        self._follow, self._orbit = FollowTarget(nav, params), Orbit(nav, params)
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
             self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
             PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard,
-            Position(nav), Altitude(nav), Stabilized(nav))}
+            Position(nav), Altitude(nav), Stabilized(nav), Acro(nav), AcStabilize(nav), AcAltHold(nav),
+            self._follow, self._orbit)}
         self._manual = ManualInputMonitor(params)
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
@@ -138,6 +150,7 @@ class Commander:
         """Re-read the tunables; a cruise speed not overridden by a speed change follows its parameter."""
         self._disarm_land_s = v["COM_DISARM_LAND"]
         self._disarm_preflight_s = v["COM_DISARM_PRFLT"]
+        self._radio_failsafe_action = int(v["FS_THR_ENABLE"])
         self._horizontal_max_mps = v["MPC_XY_VEL_MAX"]
         self._follower.limits = MotionLimits.from_params(v)
         defaults = SpeedLimits.from_params(v)
@@ -376,6 +389,26 @@ class Commander:
         nav.sticks_present = self._manual.present(now_us)
         nav.sticks = self._manual.latest if nav.sticks_present else None
 
+    def note_radio_failsafe(self, now_us: int, failing: bool) -> None:
+        """ArduCopter's radio failsafe began (or ended: nothing to do, the pilot takes over by
+        selecting a mode). Landed, it disarms; in the air FS_THR_ENABLE says what it flies: 1 RTL,
+        2 RTL unless in AUTO, 3 LAND, 4-6 RTL (this vehicle has no SmartRTL or landing sequence),
+        7 BRAKE; RTL without a home lands (Copter::set_mode_RTL_or_land_with_pause)."""
+        if not failing or not self._armed:
+            return
+        if self._nav.landed:
+            self._disarm("radio failsafe")
+            return
+        action = self._radio_failsafe_action
+        if action == 2 and self._mode.state is NavState.MISSION:
+            return
+        state = {3: NavState.LAND, 7: NavState.BRAKE}.get(action, NavState.RTL)
+        if self._refusal(state, now_us):
+            state = NavState.LAND
+        if self._mode.state is not state:
+            self._user_selected()
+            self._enter(state, now_us)
+
     def change_speed(self, now_us: int, speed_mps: float,
                      speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
         """DO_CHANGE_SPEED: ground/air speed sets the cruise, climb/descent the vertical speeds."""
@@ -457,6 +490,37 @@ class Commander:
         self._nav.home = home
         self._events.append(HomeChanged(home))
 
+    # ------------------------------------------------------------------ follow me, orbit, ROI
+    def follow_target(self, now_us: int, report: TargetReport) -> None:
+        """FOLLOW_TARGET: where the followed target is; heard only while FOLLOW_TARGET flies (modes/follow.py)."""
+        self._follow.take(now_us, report)
+
+    def orbit(self, now_us: int, radius_m: float, speed_mps: float, yaw_behaviour: float,
+              center_ned_m: tuple[float, float, float]) -> CommandResult:
+        """DO_ORBIT: enter ORBIT as any mode change, then circle as asked (NaN: keep; modes/orbit.py). A
+        radius out of range is said and held in, not refused (PX4's flight task, after the mode change)."""
+        outcome = self.set_nav_mode(NavState.ORBIT, now_us)
+        if outcome.accepted and self._armed:
+            refusal = self._orbit.command(radius_m, speed_mps, yaw_behaviour, center_ned_m)
+            if refusal:
+                self._status(Severity.CRITICAL, refusal)
+        return outcome
+
+    @property
+    def orbit_status(self) -> OrbitStatus | None:
+        """The circle flown while armed in ORBIT, else None."""
+        return self._orbit.status if self._armed and self._mode is self._orbit else None
+
+    def set_roi(self, now_us: int, roi_ned_m: tuple[float, float, float] | None) -> CommandResult:
+        """DO_SET_ROI_LOCATION (a point) and DO_SET_ROI_NONE (None) (slidequad_fc/region_of_interest.py)."""
+        self._roi.point_ned_m = roi_ned_m
+        return ACCEPTED
+
+    @property
+    def roi_ned_m(self) -> tuple[float, float, float] | None:
+        """The ROI in force (by command or mission item), None: none."""
+        return self._roi.point_ned_m
+
     # ------------------------------------------------------------------ failsafes
     def note_data_link(self, lost: bool) -> None:
         """The link's verdict on the ground station (no GCS heartbeat for COM_DL_LOSS_T: lost)."""
@@ -484,7 +548,10 @@ class Commander:
                            offboard_signal=mode.needs_offboard_signal),
             gcs_lost=self._gcs_lost, battery_remaining=self._battery_remaining,
             position_ok=self._position_valid, home_ok=home is not None, altitude_above_home_m=altitude_m,
-            offboard_ok=self._offboard.signal_ok(now_us))
+            offboard_ok=self._offboard.signal_ok(now_us), manual_ok=self._nav.sticks_present,
+            manual_lost=self._manual.lost and not self._arducopter,
+            manual_loss_excepted=mode.rc_loss_exception is not None and self._manual.loss_excepted(
+                mode.rc_loss_exception))
         action = self._failsafe.update(now_us, conditions, self._user_mode_updated)
         self._user_mode_updated = False
         self._events.extend(self._failsafe.pop_texts())
@@ -521,6 +588,8 @@ class Commander:
         self._drain_executor()
         if handover is not None:
             self._enter(handover, now_us)
+        if self._mode.state in YAWS_TO_ROI:
+            self._roi.aim(self._follower, self._nav.acceptance_m, state)
         return self._mode.setpoint(now_us, state)
 
     def _note_landing(self, now_us: int, landed: bool) -> None:

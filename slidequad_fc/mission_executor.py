@@ -31,6 +31,8 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
 - DO_CHANGE_SPEED: param1 speed type, param2 m/s (-1 no change, -2 default), from the next leg
   on (or the current one, slowing at the deceleration limit). Invalid values: a StatusText, ignored.
 - Camera and gimbal items (mission_items.PAYLOAD_COMMANDS): done at once, there being neither.
+- DO_SET_ROI_LOCATION / DO_SET_ROI_NONE: set or clear the region of interest the mission points
+  its yaw at (slidequad_fc/region_of_interest.py, shared with the commands), done at once.
 - DO_SET_ACTUATOR: done at once; PX4 hands the values to the outputs whose function is
   "Peripheral via Actuator Set n", and this airframe has none, so they go nowhere.
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
@@ -76,6 +78,7 @@ from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_items import DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, PAYLOAD_COMMANDS, MissionItem, MissionStore
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame
 from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
+from slidequad_fc.region_of_interest import RegionOfInterest
 
 _RELATIVE_FRAMES = frozenset({MissionFrame.GLOBAL_RELATIVE_ALT, MissionFrame.GLOBAL_RELATIVE_ALT_INT})
 _AMSL_FRAMES = frozenset({MissionFrame.GLOBAL, MissionFrame.GLOBAL_INT})
@@ -123,7 +126,8 @@ class _Phase(IntEnum):
 _NAV_POINTS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME,
                          MissionCommand.NAV_LOITER_UNLIM})
 _FOREVER_US = 1 << 62  # a dwell no clock ends (NAV_LOITER_UNLIM)
-_DONE_AT_ONCE = PAYLOAD_COMMANDS | {MissionCommand.DO_CHANGE_SPEED, MissionCommand.DO_SET_ACTUATOR}
+_DONE_AT_ONCE = PAYLOAD_COMMANDS | {MissionCommand.DO_CHANGE_SPEED, MissionCommand.DO_SET_ACTUATOR,
+                                    MissionCommand.DO_SET_ROI_LOCATION, MissionCommand.DO_SET_ROI_NONE}
 
 
 class MissionExecutor:
@@ -133,8 +137,9 @@ class MissionExecutor:
     """
 
     def __init__(self, store: MissionStore, follower: PathFollower, projection: LocalProjection,
-                 params: dict[str, float], first_item_seq: int = 0):
+                 params: dict[str, float], first_item_seq: int = 0, roi: RegionOfInterest | None = None):
         self._store = store
+        self._roi = roi if roi is not None else RegionOfInterest()
         self._follower = follower
         self._projection = projection
         self.first_item_seq = first_item_seq
@@ -270,6 +275,11 @@ class MissionExecutor:
         if command in PAYLOAD_COMMANDS or command == MissionCommand.DO_SET_ACTUATOR:
             self._reached(item)
             return item.seq + 1
+        if command in (MissionCommand.DO_SET_ROI_LOCATION, MissionCommand.DO_SET_ROI_NONE):
+            self._roi.point_ned_m = (item_position_ned(item, self._projection, home_ned_m)
+                                     if command == MissionCommand.DO_SET_ROI_LOCATION else None)
+            self._reached(item)
+            return item.seq + 1
         if command == MissionCommand.DO_JUMP:
             done = self._jumps_done.get(item.seq, 0)
             if done < int(item.param2):
@@ -375,7 +385,8 @@ class MissionExecutor:
 
         PX4 (navigator's next position setpoint, FlightTaskAuto): a waypoint with no hold time is
         passed when the next item flown is a point (waypoint, loiter, a landing's approach at this
-        waypoint's altitude); items done at once in between do not stop it, anything else does
+        waypoint's altitude); items done at once in between (speed, camera, actuator, region of
+        interest) do not stop it, anything else does
         (a takeoff, a delay, a jump, the end of the plan).
         """
         if item.command != MissionCommand.NAV_WAYPOINT or (math.isfinite(item.param1) and item.param1 > 0.0):

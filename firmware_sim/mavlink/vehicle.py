@@ -29,6 +29,7 @@ from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.commands import CommandHandler
 from firmware_sim.mavlink.event_messages import EventMessages
 from firmware_sim.mavlink.component_metadata import MAVLINK_MSG_ID_COMPONENT_METADATA, ComponentMetadata
+from firmware_sim.mavlink.follow_target import FollowTargetReceiver
 from firmware_sim.mavlink.ftp import FtpServer
 from firmware_sim.mavlink.gcs_presence import GcsPresence
 from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
@@ -111,9 +112,10 @@ class MavlinkVehicle:
             standard_mode_state=self.standard_modes.standard_mode_state,
             preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures,
             inject_failure=firmware.inject_failure)
+        self.follow_target = FollowTargetReceiver(profile, origin, commander.follow_target)
         self.manual_control = ManualControlServer(
             system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,
-            status_text=self.status_text, on_radio_failsafe=lambda _failing: None)
+            status_text=self.status_text, on_radio_failsafe=self._radio_failsafe)
         self.telemetry.builders[mavlink.MAVLINK_MSG_ID_RC_CHANNELS] = self.manual_control.rc_channels
         self._event_messages = EventMessages(self.mission_server.current_message, self.telemetry.home_position)
         self._next_poll_us = 0  # wall time of the next poll of the sockets
@@ -121,7 +123,7 @@ class MavlinkVehicle:
         self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
         for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
                                       (self.gcs_presence, True), (self.signing, False), (self.setpoints, False),
-                                      (self.manual_control, False)):
+                                      (self.manual_control, False), (self.follow_target, False)):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation
@@ -232,6 +234,9 @@ class MavlinkVehicle:
 
     def select_mode(self, now_us: int, custom_mode: int) -> None:
         self.commands.select_custom_mode(now_us, custom_mode)
+
+    def _radio_failsafe(self, now_us: int, failing: bool) -> None:
+        self.firmware.commander.note_radio_failsafe(now_us, failing)
 
     # ------------------------------------------------------------------ for the servers
     def _send(self, message, target: Peer | None) -> None:

@@ -20,6 +20,11 @@ class NavState(IntEnum):
     POSCTL = 9
     ALTCTL = 10
     STABILIZED = 11
+    ACRO = 12
+    STABILIZE = 13  # ArduCopter's
+    ALT_HOLD = 14
+    FOLLOW_TARGET = 15
+    ORBIT = 16
 
 
 REQUIRES_POSITION = "requires position"

@@ -11,6 +11,7 @@ is the same.
 from __future__ import annotations
 
 from slidequad_fc.messages import VehicleState
+from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.modes.base import FlightMode, ModeSetpoint
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.modes.targets import TargetFlyer
@@ -25,6 +26,7 @@ NO_OFFBOARD_SIGNAL = "no offboard signal"
 
 
 class Offboard(FlightMode):
+    rc_loss_exception = RcLossException.OFFBOARD
     state = NavState.OFFBOARD
     needs_offboard_signal = True
 
@@ -65,7 +67,4 @@ class Offboard(FlightMode):
         return state is not None and self.flyer.asks_to_climb(state)
 
     def setpoint(self, now_us: int, state: VehicleState) -> ModeSetpoint:
-        if self.nav.landed and not self.wants_flight():
-            return self.nav.follower.rest_on_ground(now_us, state)
-        self.nav.follower.reset(state.position_ned_m, state.yaw_rad)  # a later mode starts from here
-        return self.flyer.setpoint(now_us, state)
+        return self.flyer.fly(self.nav, now_us, state, self.wants_flight())
