@@ -12,7 +12,14 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
   vertically; MissionItemReached then, and the next item after param1 s of hold (NaN: 0).
   param4 yaw in degrees; NaN keeps the yaw held (not "face the direction of travel": the
   sliding-arm study compares attitudes, and a heading that follows the path would change them).
-  Legs stop on every waypoint (no corner cutting), so the path is the polyline of the plan.
+  A waypoint without hold time is passed, not stopped on, when the next item flown is a point
+  (PX4 multicopter: navigator gives the trajectory the next point, FlightTaskAuto limits the
+  speed there by the turn): the PathFollower rounds it on an arc inside its acceptance radius
+  at the corner speed (navigation's notes), and it is reached when the vehicle is within that
+  radius (PX4's test) or the setpoint has gone round it. Items done at once in between (speed
+  changes, camera, actuator) do not stop it; a hold time, a loiter, the last item, and a
+  takeoff, delay, jump or return next do: the path is the plan's polyline except inside the
+  acceptance radius of the waypoints passed.
 - NAV_LOITER_TIME: like a waypoint with param1 s of loiter at it (param4 yaw as above).
 - NAV_LOITER_UNLIM: like a waypoint, then loiter at it for good: the mission goes on only when
   the operator moves it on (set current, another mode), as in PX4.
@@ -26,6 +33,8 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
 - Camera and gimbal items (mission_items.PAYLOAD_COMMANDS): done at once, there being neither.
 - DO_SET_ROI_LOCATION / DO_SET_ROI_NONE: set or clear the region of interest the mission points
   its yaw at (slidequad_fc/region_of_interest.py, shared with the commands), done at once.
+- DO_SET_ACTUATOR: done at once; PX4 hands the values to the outputs whose function is
+  "Peripheral via Actuator Set n", and this airframe has none, so they go nowhere.
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
   times. Counters restart with a new plan, a mission start, a restart after completion, or a
   set-current that asks for it (DO_SET_MISSION_CURRENT param2).
@@ -117,6 +126,8 @@ class _Phase(IntEnum):
 _NAV_POINTS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_LOITER_TIME,
                          MissionCommand.NAV_LOITER_UNLIM})
 _FOREVER_US = 1 << 62  # a dwell no clock ends (NAV_LOITER_UNLIM)
+_DONE_AT_ONCE = PAYLOAD_COMMANDS | {MissionCommand.DO_CHANGE_SPEED, MissionCommand.DO_SET_ACTUATOR,
+                                    MissionCommand.DO_SET_ROI_LOCATION, MissionCommand.DO_SET_ROI_NONE}
 
 
 class MissionExecutor:
@@ -141,6 +152,7 @@ class MissionExecutor:
         self._finished = False
         self._phase: _Phase | None = None  # None: the current item has not begun
         self._target: Vector = (0.0, 0.0, 0.0)
+        self._passing = False     # the current waypoint is passed without stopping
         self._dwell_until_us = 0
         self._request = MissionRequest.NONE
         self._reported_seq = self._seq
@@ -260,7 +272,7 @@ class MissionExecutor:
             self._change_speed(item)
             self._reached(item)
             return item.seq + 1
-        if command in PAYLOAD_COMMANDS:
+        if command in PAYLOAD_COMMANDS or command == MissionCommand.DO_SET_ACTUATOR:
             self._reached(item)
             return item.seq + 1
         if command in (MissionCommand.DO_SET_ROI_LOCATION, MissionCommand.DO_SET_ROI_NONE):
@@ -287,13 +299,16 @@ class MissionExecutor:
                 self._phase = _Phase.CLIMB_FIRST
                 follower.go_to((here[0], here[1], self._target[2]), self._takeoff_speeds())
             else:
-                self._start_leg(item)
+                self._start_leg(item, home_ned_m)
         if self._phase is _Phase.CLIMB_FIRST:
             if not (follower.arrived and self._at(follower.position_ned_m, state, math.inf)):
                 return None
-            self._start_leg(item)
+            self._start_leg(item, home_ned_m)
         if self._phase is _Phase.FLY:
-            if not (follower.arrived and self._at(self._target, state, self._radius(item))):
+            if self._passing:  # PX4: within the acceptance radius; or the setpoint has turned past it
+                if not (self._at(self._target, state, self._radius(item)) or follower.passed(self._target)):
+                    return None
+            elif not (follower.arrived and self._at(self._target, state, self._radius(item))):
                 return None
             self._reached(item)
             self._phase = _Phase.DWELL
@@ -358,10 +373,34 @@ class MissionExecutor:
             self._status(Severity.WARNING, f"Item {item.seq}: {error}, speed unchanged")
 
     # ------------------------------------------------------------------ helpers
-    def _start_leg(self, item: MissionItem) -> None:
-        self._follower.go_to(self._target)
+    def _start_leg(self, item: MissionItem, home_ned_m: Vector) -> None:
+        then = self._pass_towards(item, home_ned_m)
+        self._passing = then is not None
+        self._follower.go_to(self._target, then=then, corner_radius_m=self._radius(item))
         self._follower.set_yaw(self._yaw_rad(item))
         self._phase = _Phase.FLY
+
+    def _pass_towards(self, item: MissionItem, home_ned_m: Vector) -> Vector | None:
+        """Where the vehicle heads after passing `item` without stopping, None if it stops on it.
+
+        PX4 (navigator's next position setpoint, FlightTaskAuto): a waypoint with no hold time is
+        passed when the next item flown is a point (waypoint, loiter, a landing's approach at this
+        waypoint's altitude); items done at once in between (speed, camera, actuator, region of
+        interest) do not stop it, anything else does
+        (a takeoff, a delay, a jump, the end of the plan).
+        """
+        if item.command != MissionCommand.NAV_WAYPOINT or (math.isfinite(item.param1) and item.param1 > 0.0):
+            return None
+        for following in self._items()[item.seq + 1:]:
+            if following.command in _DONE_AT_ONCE:
+                continue
+            if following.command in _NAV_POINTS:
+                return item_position_ned(following, self._projection, home_ned_m)
+            if following.command == MissionCommand.NAV_LAND:
+                north, east, _ = item_position_ned(following, self._projection, home_ned_m)
+                return north, east, self._target[2]
+            return None
+        return None
 
     def _reached(self, item: MissionItem) -> None:
         self._events.append(MissionItemReached(item.seq))

@@ -30,6 +30,7 @@ class MissionCommand(IntEnum):
     NAV_DELAY = 93
     DO_JUMP = 177
     DO_CHANGE_SPEED = 178
+    DO_SET_ACTUATOR = 187
     DO_SET_ROI_LOCATION = 195
     DO_SET_ROI_NONE = 197
     DO_DIGICAM_CONTROL = 203

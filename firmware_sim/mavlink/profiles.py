@@ -83,6 +83,9 @@ class Profile:
     # SET_ATTITUDE_TARGET) are flown in the hold, shown as GUIDED, rather than kept for Offboard (PX4),
     # and a lost radio is its radio failsafe (FS_THR_ENABLE), not PX4's manual control loss
     arducopter_modes: bool = False
+    # a command or mission item that sets a param the autopilot does not read is refused (PX4,
+    # param_support.py); False: such params are ignored (ArduPilot)
+    rejects_reserved_params: bool = False
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -123,7 +126,7 @@ PROFILES = {
                                for state, (main, sub) in PX4_MODES.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                    set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
-                   mission_busy_result=mavlink.MAV_MISSION_ERROR),
+                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,
