@@ -1,32 +1,61 @@
-"""MAVLink FTP, read-only, for the files the vehicle serves (the component metadata).
+"""MAVLink FTP for the files the vehicle serves: the component metadata, read-only, and the
+parameter file `@PARAM/param.pck` (param_pack.py), read and written.
 
 What a ground station needs to download a file (mavlink-devguide services/ftp.md): OpenFileRO,
-ReadFile, BurstReadFile, TerminateSession and ResetSessions. Anything else (writing, listing,
-CRC) is NAKed UnknownCommand at once, and a path not served FileNotFound, so a client looking
-for another autopilot's files (MAVProxy and QGC try ArduPilot's @PARAM/param.pck for the
-parameters) falls back to the parameter protocol at once instead of waiting out its retries.
+ReadFile, BurstReadFile, TerminateSession and ResetSessions; to upload one, CreateFile (or
+OpenFileWO), WriteFile and TerminateSession, which PX4 and ArduPilot accept for their parameter
+file only, as we do. Any other command (listing, removing, CRC) is NAKed UnknownCommand at once,
+a path not served FileNotFound, and creating any other file FileProtected, so a client falls
+back at once instead of waiting out its retries.
 
 Replies go to the requester. A burst sends the rest of the file from the requested offset in
 packets of the size asked for (at most 239 bytes), the last one flagged burst_complete; a packet
 shorter than that size, or an EndOfFile NAK when the file ends exactly on a packet, tells the
 client it has the end (as PX4's and ArduPilot's servers do). Each packet of a burst counts the
-sequence number on by one. Sessions are a handful of open files, each a snapshot of its bytes.
+sequence number on by one. Sessions are a handful of open files, each a snapshot of its bytes
+taken at the open (a parameter set during a download cannot splice two versions, PX4's reason
+for the same). An upload collects its writes at their offsets (in any order, a retry
+overwriting) and hands the file to its owner at TerminateSession: ACK if it took it, NAK Fail if
+it refused it or a byte is missing. ResetSessions drops uploads unapplied.
 """
 
 from __future__ import annotations
 
 import struct
-from typing import Mapping
+from dataclasses import dataclass, field
+from typing import Mapping, Protocol, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
 
 OP_TERMINATE_SESSION, OP_RESET_SESSIONS, OP_OPEN_FILE_RO, OP_READ_FILE, OP_BURST_READ_FILE = 1, 2, 4, 5, 15
+OP_CREATE_FILE, OP_WRITE_FILE, OP_OPEN_FILE_WO = 6, 7, 11
 OP_ACK, OP_NAK = 128, 129
-ERR_INVALID_SESSION, ERR_NO_SESSIONS_AVAILABLE, ERR_EOF, ERR_UNKNOWN_COMMAND, ERR_FILE_NOT_FOUND = 4, 5, 6, 7, 10
+ERR_FAIL, ERR_INVALID_SESSION, ERR_NO_SESSIONS_AVAILABLE, ERR_EOF, ERR_UNKNOWN_COMMAND = 1, 4, 5, 6, 7
+ERR_FILE_PROTECTED, ERR_FILE_NOT_FOUND = 9, 10
 MAX_SESSIONS = 4
 DATA_MAX = 239  # bytes of data in one FILE_TRANSFER_PROTOCOL payload
 _HEADER = struct.Struct("<HBBBBBBI")  # seq, session, opcode, size, req_opcode, burst_complete, padding, offset
 _PAYLOAD_BYTES = 251  # FILE_TRANSFER_PROTOCOL.payload
+MAX_UPLOAD_BYTES = 0xFFFF  # the parameter file's length is a u16
+
+
+class VirtualFile(Protocol):
+    """A file made on demand (the parameter file): `claims(path)` says whether `path` is it,
+    `content(path, block_size)` gives its bytes for a download (None: refused), `write(data)`
+    applies an upload (raises ValueError when refusing it)."""
+
+    def claims(self, path: str) -> bool: ...
+
+    def content(self, path: str, block_size: int) -> bytes | None: ...
+
+    def write(self, data: bytes) -> None: ...
+
+
+@dataclass
+class _Upload:
+    owner: VirtualFile
+    data: bytearray = field(default_factory=bytearray)
+    written: bytearray = field(default_factory=bytearray)  # 1 for each byte a write covered
 
 
 def _normal(path: str) -> str:
@@ -34,11 +63,15 @@ def _normal(path: str) -> str:
 
 
 class FtpServer:
-    """Serves `files` (path -> content; a leading "/" is optional) read-only."""
+    """Serves `files` (path -> content; a leading "/" is optional) read-only, and `virtual` files."""
 
-    def __init__(self, files: Mapping[str, bytes]):
+    def __init__(self, files: Mapping[str, bytes], virtual: Sequence[VirtualFile] = ()):
         self._files = {_normal(path): bytes(data) for path, data in files.items()}
-        self._sessions: dict[int, bytes] = {}
+        self._virtual = tuple(virtual)
+        self._sessions: dict[int, bytes | _Upload] = {}
+
+    def _owner(self, path: str) -> VirtualFile | None:
+        return next((file for file in self._virtual if file.claims(path)), None)
 
     def replies(self, request: mavlink.MAVLink_file_transfer_protocol_message) -> list:
         """The FILE_TRANSFER_PROTOCOL messages answering `request`, addressed to its sender."""
@@ -55,26 +88,54 @@ class FtpServer:
         def nak(error):
             return [reply(OP_NAK, bytes([error]))]
 
-        if opcode == OP_OPEN_FILE_RO:
-            content = self._files.get(_normal(data.split(b"\0", 1)[0].decode("ascii", "replace")))
-            if content is None:
-                return nak(ERR_FILE_NOT_FOUND)
+        def open_session(content):
             free = [s for s in range(MAX_SESSIONS) if s not in self._sessions]
             if not free:
-                return nak(ERR_NO_SESSIONS_AVAILABLE)
+                return None
             self._sessions[free[0]] = content
-            return [reply(OP_ACK, struct.pack("<I", len(content)), of=free[0], at=0)]
+            return free[0]
+
+        path = data.split(b"\0", 1)[0].decode("ascii", "replace")
+        if opcode == OP_OPEN_FILE_RO:
+            owner = self._owner(path)
+            content = self._files.get(_normal(path)) if owner is None else owner.content(path, DATA_MAX)
+            if content is None:
+                return nak(ERR_FILE_NOT_FOUND if owner is None else ERR_FAIL)
+            opened = open_session(content)
+            if opened is None:
+                return nak(ERR_NO_SESSIONS_AVAILABLE)
+            return [reply(OP_ACK, struct.pack("<I", len(content)), of=opened, at=0)]
+        if opcode in (OP_CREATE_FILE, OP_OPEN_FILE_WO):
+            owner = self._owner(path)
+            if owner is None:
+                return nak(ERR_FILE_PROTECTED)
+            opened = open_session(_Upload(owner))
+            if opened is None:
+                return nak(ERR_NO_SESSIONS_AVAILABLE)
+            return [reply(OP_ACK, of=opened, at=0)]
         if opcode == OP_RESET_SESSIONS:
             self._sessions.clear()
             return [reply(OP_ACK)]
-        if opcode not in (OP_TERMINATE_SESSION, OP_READ_FILE, OP_BURST_READ_FILE):
+        if opcode not in (OP_TERMINATE_SESSION, OP_READ_FILE, OP_BURST_READ_FILE, OP_WRITE_FILE):
             return nak(ERR_UNKNOWN_COMMAND)
         content = self._sessions.get(session)
-        if content is None:
+        if content is None or (opcode != OP_TERMINATE_SESSION
+                               and (opcode == OP_WRITE_FILE) != isinstance(content, _Upload)):
             return nak(ERR_INVALID_SESSION)
         if opcode == OP_TERMINATE_SESSION:
             del self._sessions[session]
+            if isinstance(content, _Upload) and not self._finish(content):
+                return nak(ERR_FAIL)
             return [reply(OP_ACK)]
+        if opcode == OP_WRITE_FILE:
+            if offset + len(data) > MAX_UPLOAD_BYTES:
+                return nak(ERR_FAIL)
+            end = offset + len(data)
+            for buffer in (content.data, content.written):
+                buffer.extend(bytes(max(0, end - len(buffer))))
+            content.data[offset:end] = data
+            content.written[offset:end] = b"\1" * len(data)
+            return [reply(OP_ACK, struct.pack("<I", len(data)))]
         if offset >= len(content):
             return [reply(OP_NAK, bytes([ERR_EOF]), burst_complete=int(opcode == OP_BURST_READ_FILE))]
         chunk = min(size, DATA_MAX) if size else DATA_MAX
@@ -83,3 +144,14 @@ class FtpServer:
         starts = range(offset, len(content), chunk)
         return [reply(OP_ACK, content[start:start + chunk], at=start,
                       burst_complete=int(start + chunk >= len(content)), count=1 + n) for n, start in enumerate(starts)]
+
+    @staticmethod
+    def _finish(upload: _Upload) -> bool:
+        """Hand a complete upload to its owner; False: a byte is missing or the owner refused it."""
+        if 0 in upload.written:
+            return False
+        try:
+            upload.owner.write(bytes(upload.data))
+        except ValueError:
+            return False
+        return True

@@ -2,7 +2,7 @@
 and PROTOCOL_VERSION (MAVLink 2).
 
 Asked for by REQUEST_MESSAGE / REQUEST_AUTOPILOT_CAPABILITIES: ground stations decide from the
-capabilities which protocols to speak (MISSION_INT, COMMAND_INT, the parameter encoding) and key
+capabilities which protocols to speak (MISSION_INT, COMMAND_INT, FTP, the parameter encoding) and key
 their caches on the UID, so the answer must be the same every time for the same vehicle.
 """
 
@@ -17,7 +17,8 @@ FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0, FIRMWARE_VE
 FIRMWARE_VERSION = ".".join(str((FLIGHT_SW_VERSION >> shift) & 0xFF) for shift in (24, 16, 8))  # "0.1.0"
 VEHICLE_UID = 0x51_1D_E0_AD  # non-zero: QGC keys its parameter cache on it (plus the system id: one per vehicle)
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)  # and the profile's parameter encoding
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_FTP)  # and the profile's parameter encoding
 
 
 def autopilot_version(profile: Profile, system_id: int) -> mavlink.MAVLink_autopilot_version_message:

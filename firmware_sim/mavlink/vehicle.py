@@ -37,6 +37,7 @@ from firmware_sim.mavlink.link import Link, Peer
 from firmware_sim.mavlink.manual_control import ManualControlServer
 from firmware_sim.mavlink.mission import MissionServer
 from firmware_sim.mavlink.outbound import OutboundStreams
+from firmware_sim.mavlink.param_pack import ParamPackFile
 from firmware_sim.mavlink.params import ParamServer
 from firmware_sim.mavlink.profiles import Profile
 from firmware_sim.mavlink.service import BROADCAST, statustext_messages
@@ -96,7 +97,10 @@ class MavlinkVehicle:
                                         encoding=profile.param_encoding_capability, on_change=on_params_changed)
         self.standard_modes = StandardModes(profile, lambda: commander.nav_state)
         self.component_metadata = ComponentMetadata(firmware.store, FIRMWARE_VERSION)
-        self.ftp = FtpServer(self.component_metadata.files)
+        self.param_file = ParamPackFile(firmware.store, profile.param_encoding_capability,
+                                        announce=lambda message: self._send(message, BROADCAST),
+                                        on_change=on_params_changed)
+        self.ftp = FtpServer(self.component_metadata.files, virtual=(self.param_file,))
         self.telemetry = TelemetryBuilder(firmware, self.mission_server, profile, LocalProjection(origin))
         self.outbound = OutboundStreams(link, endpoint_kinds, self._build, self._clock_us)
         positions = CommandPositions(origin, lambda: commander.home_geodetic)
