@@ -17,9 +17,10 @@ from firmware_sim.emulator_params import default_store
 from slidequad_fc.params import ParamKind
 from firmware_sim.mavlink.component_metadata import (GENERAL_PATH, MAVLINK_MSG_ID_COMPONENT_METADATA,
                                                      PARAMETERS_PATH, ComponentMetadata)
-from firmware_sim.mavlink.ftp import (ERR_EOF, ERR_FILE_NOT_FOUND, ERR_INVALID_SESSION, ERR_NO_SESSIONS_AVAILABLE,
-                                      ERR_UNKNOWN_COMMAND, MAX_SESSIONS, OP_ACK, OP_BURST_READ_FILE, OP_NAK,
-                                      OP_OPEN_FILE_RO, OP_READ_FILE, OP_RESET_SESSIONS, OP_TERMINATE_SESSION,
+from firmware_sim.mavlink.ftp import (ERR_EOF, ERR_FILE_NOT_FOUND, ERR_FILE_PROTECTED, ERR_INVALID_SESSION,
+                                      ERR_NO_SESSIONS_AVAILABLE, ERR_UNKNOWN_COMMAND, MAX_SESSIONS, OP_ACK,
+                                      OP_BURST_READ_FILE, OP_CREATE_FILE, OP_NAK, OP_OPEN_FILE_RO, OP_OPEN_FILE_WO,
+                                      OP_READ_FILE, OP_RESET_SESSIONS, OP_TERMINATE_SESSION, OP_WRITE_FILE,
                                       FtpServer)
 from test_mavlink_standard_modes import connect, of_type, vehicle  # noqa: F401 (vehicle: the fixture)
 
@@ -59,7 +60,7 @@ def test_open_answers_the_file_size_and_a_session_a_missing_path_file_not_found(
     assert (reply["opcode"], reply["req_opcode"], reply["seq"]) == (OP_ACK, OP_OPEN_FILE_RO, 8)
     assert struct.unpack("<I", reply["data"]) == (len(CONTENT),)
     assert open_file(server, b"/files/a.bin")["session"] != reply["session"]  # a leading "/" is the same file
-    # ArduPilot's parameter file, which MAVProxy and QGC try first: not here, at once
+    # the parameter file is the vehicle's own (test_param_ftp.py): a server without it says so at once
     nak = open_file(server, b"@PARAM/param.pck?withdefaults=1")
     assert (nak["opcode"], nak["data"]) == (OP_NAK, bytes([ERR_FILE_NOT_FOUND]))
 
@@ -105,11 +106,16 @@ def test_sessions_end_by_terminate_or_reset_and_are_limited():
     assert exchange(server, request(4, OP_READ_FILE, sessions[1], size=10))[0]["data"] == bytes([ERR_INVALID_SESSION])
 
 
-def test_writing_listing_and_the_rest_are_unknown_commands():
+def test_listing_removing_and_the_rest_are_unknown_commands_and_the_served_files_read_only():
     server = FtpServer({"files/a.bin": CONTENT})
-    for opcode in (3, 6, 7, 8, 9, 10, 11, 12, 13, 14):  # list, create, write, remove, mkdir, rmdir, ..., CRC
+    for opcode in (3, 8, 9, 10, 12, 13, 14):  # list, remove, mkdir, rmdir, rename, truncate, CRC
         (reply,) = exchange(server, request(1, opcode, data=b"files/a.bin"))
         assert (reply["opcode"], reply["req_opcode"], reply["data"]) == (OP_NAK, opcode, bytes([ERR_UNKNOWN_COMMAND]))
+    for opcode in (OP_CREATE_FILE, OP_OPEN_FILE_WO):  # only the parameter file takes writes (test_param_ftp.py)
+        (reply,) = exchange(server, request(1, opcode, data=b"files/a.bin"))
+        assert (reply["opcode"], reply["data"]) == (OP_NAK, bytes([ERR_FILE_PROTECTED]))
+    (reply,) = exchange(server, request(1, OP_WRITE_FILE, data=b"abc"))  # no upload session open
+    assert (reply["opcode"], reply["data"]) == (OP_NAK, bytes([ERR_INVALID_SESSION]))
 
 
 # ---------------------------------------------------------------------- the metadata files
