@@ -12,7 +12,11 @@ Replies go to the requester. A burst sends the rest of the file from the request
 packets of the size asked for (at most 239 bytes), the last one flagged burst_complete; a packet
 shorter than that size, or an EndOfFile NAK when the file ends exactly on a packet, tells the
 client it has the end (as PX4's and ArduPilot's servers do). Each packet of a burst counts the
-sequence number on by one. Sessions are a handful of open files, each a snapshot of its bytes
+sequence number on by one. A request repeated byte for byte (a client's retry after a lost
+reply) is answered with the same replies, not done twice, so a retried open does not leak a
+session (PX4 keeps its last reply for the same reason). Sessions are a handful of open files,
+numbered as the client proposes when that number is free (ArduPilot takes the client's; MAVProxy
+routes replies by it; MAVSDK, QGC and pymavlink adopt ours), each a snapshot of its bytes
 taken at the open (a parameter set during a download cannot splice two versions, PX4's reason
 for the same). An upload collects its writes at their offsets (in any order, a retry
 overwriting) and hands the file to its owner at TerminateSession: ACK if it took it, NAK Fail if
@@ -69,13 +73,24 @@ class FtpServer:
         self._files = {_normal(path): bytes(data) for path, data in files.items()}
         self._virtual = tuple(virtual)
         self._sessions: dict[int, bytes | _Upload] = {}
+        self._last: dict[tuple[int, int], tuple[bytes, list]] = {}  # sender -> its last request, our answer
 
     def _owner(self, path: str) -> VirtualFile | None:
         return next((file for file in self._virtual if file.claims(path)), None)
 
     def replies(self, request: mavlink.MAVLink_file_transfer_protocol_message) -> list:
-        """The FILE_TRANSFER_PROTOCOL messages answering `request`, addressed to its sender."""
+        """The FILE_TRANSFER_PROTOCOL messages answering `request`, addressed to its sender; a
+        retransmission of the sender's last request (the same bytes) gets the same answer again."""
         payload = bytes(request.payload)
+        sender = (request.get_srcSystem(), request.get_srcComponent())
+        last = self._last.get(sender)
+        if last is not None and last[0] == payload:
+            return last[1]
+        answer = self._answer(request, payload)
+        self._last[sender] = (payload, answer)
+        return answer
+
+    def _answer(self, request, payload: bytes) -> list:
         seq, session, opcode, size, _, _, _, offset = _HEADER.unpack_from(payload)
         data = payload[_HEADER.size:_HEADER.size + size]
 
@@ -89,11 +104,11 @@ class FtpServer:
             return [reply(OP_NAK, bytes([error]))]
 
         def open_session(content):
-            free = [s for s in range(MAX_SESSIONS) if s not in self._sessions]
-            if not free:
+            if len(self._sessions) >= MAX_SESSIONS:
                 return None
-            self._sessions[free[0]] = content
-            return free[0]
+            opened = session if session not in self._sessions else min(set(range(256)) - set(self._sessions))
+            self._sessions[opened] = content
+            return opened
 
         path = data.split(b"\0", 1)[0].decode("ascii", "replace")
         if opcode == OP_OPEN_FILE_RO:

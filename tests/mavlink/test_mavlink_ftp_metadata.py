@@ -49,8 +49,8 @@ def exchange(server: FtpServer, message) -> list[dict]:
     return replies
 
 
-def open_file(server, path=b"files/a.bin", seq=0) -> dict:
-    (reply,) = exchange(server, request(seq, OP_OPEN_FILE_RO, data=path))
+def open_file(server, path=b"files/a.bin", seq=0, session=0) -> dict:
+    (reply,) = exchange(server, request(seq, OP_OPEN_FILE_RO, session, data=path))
     return reply
 
 
@@ -93,17 +93,35 @@ def test_a_burst_sends_the_rest_of_the_file_in_packets_of_the_size_asked_for():
 
 def test_sessions_end_by_terminate_or_reset_and_are_limited():
     server = FtpServer({"files/a.bin": CONTENT})
-    sessions = [open_file(server)["session"] for _ in range(MAX_SESSIONS)]
+    sessions = [open_file(server, seq=seq)["session"] for seq in range(MAX_SESSIONS)]
     assert len(set(sessions)) == MAX_SESSIONS
-    assert open_file(server)["data"] == bytes([ERR_NO_SESSIONS_AVAILABLE])
-    (done,) = exchange(server, request(1, OP_TERMINATE_SESSION, sessions[0]))
+    assert open_file(server, seq=10)["data"] == bytes([ERR_NO_SESSIONS_AVAILABLE])
+    (done,) = exchange(server, request(11, OP_TERMINATE_SESSION, sessions[0]))
     assert done["opcode"] == OP_ACK
-    (stale,) = exchange(server, request(2, OP_READ_FILE, sessions[0], size=10))
+    (stale,) = exchange(server, request(12, OP_READ_FILE, sessions[0], size=10))
     assert stale["data"] == bytes([ERR_INVALID_SESSION])
-    assert open_file(server)["opcode"] == OP_ACK
+    assert open_file(server, seq=13)["opcode"] == OP_ACK
     (reset,) = exchange(server, request(3, OP_RESET_SESSIONS))
     assert reset["opcode"] == OP_ACK
     assert exchange(server, request(4, OP_READ_FILE, sessions[1], size=10))[0]["data"] == bytes([ERR_INVALID_SESSION])
+
+
+def test_a_session_is_numbered_as_the_client_proposes_when_free():
+    # MAVProxy picks its own number and routes the replies by it (ArduPilot adopts it)
+    server = FtpServer({"files/a.bin": CONTENT})
+    assert open_file(server, seq=0, session=133)["session"] == 133
+    second = open_file(server, seq=1, session=133)["session"]  # taken: another one
+    assert second != 133
+    (read,) = exchange(server, request(2, OP_READ_FILE, 133, size=4))
+    assert read["data"] == CONTENT[:4]
+
+
+def test_a_retransmitted_request_gets_the_same_answer_and_is_not_done_twice():
+    server = FtpServer({"files/a.bin": CONTENT})
+    first = open_file(server, seq=5, session=9)
+    assert open_file(server, seq=5, session=9) == first  # the retry after a lost ACK
+    assert len({open_file(server, seq=6 + n)["session"] for n in range(MAX_SESSIONS - 1)}) == MAX_SESSIONS - 1
+    assert open_file(server, seq=20)["data"] == bytes([ERR_NO_SESSIONS_AVAILABLE])  # one was taken by the first
 
 
 def test_listing_removing_and_the_rest_are_unknown_commands_and_the_served_files_read_only():
