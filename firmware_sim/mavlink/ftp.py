@@ -130,6 +130,7 @@ class FtpServer:
             return [reply(OP_ACK, of=opened, at=0)]
         if opcode == OP_RESET_SESSIONS:
             self._sessions.clear()
+            self._last.clear()  # no retry may revive a session
             return [reply(OP_ACK)]
         if opcode not in (OP_TERMINATE_SESSION, OP_READ_FILE, OP_BURST_READ_FILE, OP_WRITE_FILE):
             return nak(ERR_UNKNOWN_COMMAND)

@@ -122,6 +122,11 @@ def test_a_retransmitted_request_gets_the_same_answer_and_is_not_done_twice():
     assert open_file(server, seq=5, session=9) == first  # the retry after a lost ACK
     assert len({open_file(server, seq=6 + n)["session"] for n in range(MAX_SESSIONS - 1)}) == MAX_SESSIONS - 1
     assert open_file(server, seq=20)["data"] == bytes([ERR_NO_SESSIONS_AVAILABLE])  # one was taken by the first
+    # after a reset the same request is a new one
+    exchange(server, request(21, OP_RESET_SESSIONS))
+    assert open_file(server, seq=5, session=9)["opcode"] == OP_ACK
+    (read,) = exchange(server, request(22, OP_READ_FILE, 9, size=4))
+    assert read["data"] == CONTENT[:4]
 
 
 def test_listing_removing_and_the_rest_are_unknown_commands_and_the_served_files_read_only():

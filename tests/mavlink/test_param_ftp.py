@@ -169,7 +169,8 @@ def test_a_window_of_the_table_and_bad_queries():
     vehicle = Vehicle()
     data = vehicle.download(PCK + b"?start=2&count=3")
     assert struct.unpack_from("<HHH", data) == (MAGIC, 3, len(vehicle.store))
-    assert [n.decode() for n, _, _ in MAVFTP.ftp_param_decode(data).params] == [d.name for d in list(vehicle.store)[2:5]]
+    window = [d.name for d in list(vehicle.store)[2:5]]
+    assert [n.decode() for n, _, _ in MAVFTP.ftp_param_decode(data).params] == window
     for query in (b"?withdefaults=2", b"?start=%d" % len(vehicle.store), b"?count=65535"):
         (refused,) = vehicle.send(OP_OPEN_FILE_RO, data=PCK + query)
         assert (refused["opcode"], refused["data"]) == (OP_NAK, bytes([ERR_FAIL])), query
