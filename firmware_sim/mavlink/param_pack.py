@@ -46,7 +46,7 @@ MAGIC, MAGIC_WITH_DEFAULTS = 0x671B, 0x671C
 TYPE_INT8, TYPE_INT16, TYPE_INT32, TYPE_FLOAT = 1, 2, 3, 4
 FLAG_DEFAULT = 0x1
 HEADER = struct.Struct("<HHH")
-MAX_FILE_BYTES = 0xFFFF  # an upload's length is a u16 in its header
+U16_MAX = 0xFFFF  # the header counts and an upload's length are u16
 _VALUE_FORMATS = {TYPE_INT8: "<b", TYPE_INT16: "<h", TYPE_INT32: "<i", TYPE_FLOAT: "<f"}
 _TYPES = {ParamKind.INT32: TYPE_INT32, ParamKind.FLOAT: TYPE_FLOAT}
 
@@ -184,7 +184,7 @@ class ParamPackFile:
         query = _query(path)
         start, count = _number(query.get("start", "")), _number(query.get("count", ""))
         with_defaults = _number(query.get("withdefaults", ""))
-        if start >= len(self.store) or count >= MAX_FILE_BYTES or with_defaults > 1:
+        if start >= len(self.store) or count >= U16_MAX or with_defaults > 1:
             return None
         return pack(self.store, with_defaults=with_defaults == 1, start=start, count=count, block_size=block_size)
 
