@@ -17,9 +17,10 @@ from firmware_sim.emulator_params import default_store
 from slidequad_fc.params import ParamKind
 from firmware_sim.mavlink.component_metadata import (GENERAL_PATH, MAVLINK_MSG_ID_COMPONENT_METADATA,
                                                      PARAMETERS_PATH, ComponentMetadata)
-from firmware_sim.mavlink.ftp import (ERR_EOF, ERR_FILE_NOT_FOUND, ERR_INVALID_SESSION, ERR_NO_SESSIONS_AVAILABLE,
-                                      ERR_UNKNOWN_COMMAND, MAX_SESSIONS, OP_ACK, OP_BURST_READ_FILE, OP_NAK,
-                                      OP_OPEN_FILE_RO, OP_READ_FILE, OP_RESET_SESSIONS, OP_TERMINATE_SESSION,
+from firmware_sim.mavlink.ftp import (ERR_EOF, ERR_FILE_NOT_FOUND, ERR_FILE_PROTECTED, ERR_INVALID_SESSION,
+                                      ERR_NO_SESSIONS_AVAILABLE, ERR_UNKNOWN_COMMAND, MAX_SESSIONS, OP_ACK,
+                                      OP_BURST_READ_FILE, OP_CREATE_FILE, OP_NAK, OP_OPEN_FILE_RO, OP_OPEN_FILE_WO,
+                                      OP_READ_FILE, OP_RESET_SESSIONS, OP_TERMINATE_SESSION, OP_WRITE_FILE,
                                       FtpServer)
 from test_mavlink_standard_modes import connect, of_type, vehicle  # noqa: F401 (vehicle: the fixture)
 
@@ -48,8 +49,8 @@ def exchange(server: FtpServer, message) -> list[dict]:
     return replies
 
 
-def open_file(server, path=b"files/a.bin", seq=0) -> dict:
-    (reply,) = exchange(server, request(seq, OP_OPEN_FILE_RO, data=path))
+def open_file(server, path=b"files/a.bin", seq=0, session=0) -> dict:
+    (reply,) = exchange(server, request(seq, OP_OPEN_FILE_RO, session, data=path))
     return reply
 
 
@@ -59,7 +60,7 @@ def test_open_answers_the_file_size_and_a_session_a_missing_path_file_not_found(
     assert (reply["opcode"], reply["req_opcode"], reply["seq"]) == (OP_ACK, OP_OPEN_FILE_RO, 8)
     assert struct.unpack("<I", reply["data"]) == (len(CONTENT),)
     assert open_file(server, b"/files/a.bin")["session"] != reply["session"]  # a leading "/" is the same file
-    # ArduPilot's parameter file, which MAVProxy and QGC try first: not here, at once
+    # the parameter file is the vehicle's own (test_param_ftp.py): a server without it says so at once
     nak = open_file(server, b"@PARAM/param.pck?withdefaults=1")
     assert (nak["opcode"], nak["data"]) == (OP_NAK, bytes([ERR_FILE_NOT_FOUND]))
 
@@ -92,24 +93,52 @@ def test_a_burst_sends_the_rest_of_the_file_in_packets_of_the_size_asked_for():
 
 def test_sessions_end_by_terminate_or_reset_and_are_limited():
     server = FtpServer({"files/a.bin": CONTENT})
-    sessions = [open_file(server)["session"] for _ in range(MAX_SESSIONS)]
+    sessions = [open_file(server, seq=seq)["session"] for seq in range(MAX_SESSIONS)]
     assert len(set(sessions)) == MAX_SESSIONS
-    assert open_file(server)["data"] == bytes([ERR_NO_SESSIONS_AVAILABLE])
-    (done,) = exchange(server, request(1, OP_TERMINATE_SESSION, sessions[0]))
+    assert open_file(server, seq=10)["data"] == bytes([ERR_NO_SESSIONS_AVAILABLE])
+    (done,) = exchange(server, request(11, OP_TERMINATE_SESSION, sessions[0]))
     assert done["opcode"] == OP_ACK
-    (stale,) = exchange(server, request(2, OP_READ_FILE, sessions[0], size=10))
+    (stale,) = exchange(server, request(12, OP_READ_FILE, sessions[0], size=10))
     assert stale["data"] == bytes([ERR_INVALID_SESSION])
-    assert open_file(server)["opcode"] == OP_ACK
+    assert open_file(server, seq=13)["opcode"] == OP_ACK
     (reset,) = exchange(server, request(3, OP_RESET_SESSIONS))
     assert reset["opcode"] == OP_ACK
     assert exchange(server, request(4, OP_READ_FILE, sessions[1], size=10))[0]["data"] == bytes([ERR_INVALID_SESSION])
 
 
-def test_writing_listing_and_the_rest_are_unknown_commands():
+def test_a_session_is_numbered_as_the_client_proposes_when_free():
+    # MAVProxy picks its own number and routes the replies by it (ArduPilot adopts it)
     server = FtpServer({"files/a.bin": CONTENT})
-    for opcode in (3, 6, 7, 8, 9, 10, 11, 12, 13, 14):  # list, create, write, remove, mkdir, rmdir, ..., CRC
+    assert open_file(server, seq=0, session=133)["session"] == 133
+    second = open_file(server, seq=1, session=133)["session"]  # taken: another one
+    assert second != 133
+    (read,) = exchange(server, request(2, OP_READ_FILE, 133, size=4))
+    assert read["data"] == CONTENT[:4]
+
+
+def test_a_retransmitted_request_gets_the_same_answer_and_is_not_done_twice():
+    server = FtpServer({"files/a.bin": CONTENT})
+    first = open_file(server, seq=5, session=9)
+    assert open_file(server, seq=5, session=9) == first  # the retry after a lost ACK
+    assert len({open_file(server, seq=6 + n)["session"] for n in range(MAX_SESSIONS - 1)}) == MAX_SESSIONS - 1
+    assert open_file(server, seq=20)["data"] == bytes([ERR_NO_SESSIONS_AVAILABLE])  # one was taken by the first
+    # after a reset the same request is a new one
+    exchange(server, request(21, OP_RESET_SESSIONS))
+    assert open_file(server, seq=5, session=9)["opcode"] == OP_ACK
+    (read,) = exchange(server, request(22, OP_READ_FILE, 9, size=4))
+    assert read["data"] == CONTENT[:4]
+
+
+def test_listing_removing_and_the_rest_are_unknown_commands_and_the_served_files_read_only():
+    server = FtpServer({"files/a.bin": CONTENT})
+    for opcode in (3, 8, 9, 10, 12, 13, 14):  # list, remove, mkdir, rmdir, rename, truncate, CRC
         (reply,) = exchange(server, request(1, opcode, data=b"files/a.bin"))
         assert (reply["opcode"], reply["req_opcode"], reply["data"]) == (OP_NAK, opcode, bytes([ERR_UNKNOWN_COMMAND]))
+    for opcode in (OP_CREATE_FILE, OP_OPEN_FILE_WO):  # only the parameter file takes writes (test_param_ftp.py)
+        (reply,) = exchange(server, request(1, opcode, data=b"files/a.bin"))
+        assert (reply["opcode"], reply["data"]) == (OP_NAK, bytes([ERR_FILE_PROTECTED]))
+    (reply,) = exchange(server, request(1, OP_WRITE_FILE, data=b"abc"))  # no upload session open
+    assert (reply["opcode"], reply["data"]) == (OP_NAK, bytes([ERR_INVALID_SESSION]))
 
 
 # ---------------------------------------------------------------------- the metadata files
