@@ -38,6 +38,7 @@ INDEX_ROWS = (
     (fault_injection, 1),
     (failsafe, 1),
     (follow, 6), (orbit, 2),
+    (estimator, 1),
 )
 
 

@@ -65,8 +65,9 @@ from slidequad_fc.atmosphere import altitude_from_pressure_m
 from slidequad_fc.backends import load_kernel
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_body_to_ned, wrap_pi
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
+from slidequad_fc.height_bias import HeightBias
 from slidequad_fc.messages import EstimatorStatus, SensorBaro, SensorGps, SensorImu, SensorMag, VehicleState
-from slidequad_fc.params import ParamDef
+from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
     ParamDef("EKF_GYR_NOISE", 0.003, 1e-5, 1.0, "rad/s", "Gyro white noise, 1-sigma per IMU sample"),
@@ -87,6 +88,11 @@ PARAMS = (
     ParamDef("EKF_BARO_GATE", 5.0, 1.0, 100.0, "SD", "Baro height innovation gate"),
     ParamDef("EKF_MAG_GATE", 5.0, 1.0, 100.0, "SD", "Magnetometer heading innovation gate"),
     ParamDef("EKF_RESET_S", 5.0, 0.5, 60.0, "s", "Reset states to a sensor rejected this long"),
+    ParamDef("EKF2_HGT_REF", 1, 0, 3, "",
+             "Height reference: 0 baro, 1 GPS, 2 range finder, 3 vision (2 and 3: none on this vehicle, "
+             "the baro is used, PX4's fallback order); the other height sensor is fused relative to it. "
+             "Default 1 as PX4: every flight without a height sensor rejected for EKF_RESET_S is as before",
+             kind=ParamKind.INT32),
 )
 
 # error-state layout
@@ -123,6 +129,8 @@ MAX_EXTRAPOLATION_US = 4_000
 RATIO_GPS_VELOCITY, RATIO_GPS_HORIZONTAL, RATIO_GPS_VERTICAL, RATIO_BARO, RATIO_MAG = 0, 3, 5, 6, 7
 N_RATIOS = 8
 RATIO_TAU_S = 0.5  # PX4's low-pass of the test ratios
+HEIGHT_SENSORS = ("baro", "gps_vertical")  # the measurement groups that measure the height
+HGT_REF_GPS = 1  # EKF2_HGT_REF's GNSS; every other value makes the baro the reference here
 
 
 @dataclass(frozen=True)
@@ -147,6 +155,7 @@ class EstimatorParams:
     baro_gate: float
     mag_gate: float
     reset_timeout_s: float
+    height_ref: int = HGT_REF_GPS
 
     @classmethod
     def from_values(cls, values: dict[str, float]) -> "EstimatorParams":
@@ -155,7 +164,13 @@ class EstimatorParams:
                    values["EKF_GPS_XY_NOISE"], values["EKF_GPS_Z_NOISE"], values["EKF_GPS_V_NOISE"],
                    values["EKF_BARO_NOISE"], values["EKF_MAG_NOISE"], values["EKF_MAG_DECL"],
                    values["EKF_GPS_P_GATE"], values["EKF_GPS_V_GATE"], values["EKF_BARO_GATE"],
-                   values["EKF_MAG_GATE"], values["EKF_RESET_S"])
+                   values["EKF_MAG_GATE"], values["EKF_RESET_S"], round(values["EKF2_HGT_REF"]))
+
+    def height_reference(self) -> str:
+        """The height sensor EKF2_HGT_REF selects: the GPS for 1; for 0 the baro, and for 2 (range
+        finder) and 3 (vision), which this vehicle does not have, the first fitted sensor of PX4's
+        fallback order for them (range, vision, baro, GNSS): the baro."""
+        return "gps_vertical" if self.height_ref == HGT_REF_GPS else "baro"
 
 
 def _tilt_compensated_heading(roll_rad: float, pitch_rad: float, mx: float, my: float,
@@ -196,9 +211,7 @@ class Estimator:
         self.origin = origin
         self._projection = LocalProjection(origin)
         self._initial_attitude = initial_attitude
-        self._initial_attitude_sd_rad = p.attitude_init_rad if initial_attitude_sd_rad is None \
-            else initial_attitude_sd_rad
-        self._reset_us = round(p.reset_timeout_s * 1e6)
+        self._attitude_sd_given = initial_attitude_sd_rad
         # nominal state: (qw, qx, qy, qz, vn, ve, vd, pn, pe, pd) and (bgx, bgy, bgz, baz)
         self._nav = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._bias = (0.0, 0.0, 0.0, 0.0)
@@ -215,16 +228,13 @@ class Estimator:
         self._corr = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._P = np.zeros((N_STATES, N_STATES))
         self._F = np.eye(N_STATES)
-        self._q_key = (0.0, 0.0)
         self._q_diag = np.zeros(N_STATES)
-        self._q_per_dt2 = np.zeros(N_STATES)
-        self._q_per_dt2[ATT:ATT + 3] = p.gyro_noise_radps ** 2
-        self._q_per_dt2[VEL:VEL + 3] = p.accel_noise_mps2 ** 2
-        self._q_per_dt = np.zeros(N_STATES)
-        self._q_per_dt[POS:POS + 3] = POSITION_PROCESS_NOISE_M2
-        self._q_per_dt[GYRO_BIAS:GYRO_BIAS + 3] = p.gyro_bias_rw ** 2
-        self._q_per_dt[ACCEL_BIAS_Z] = p.accel_bias_rw ** 2
+        self._take_params(p)
         self._gps_started = False
+        # the height sensor fused as the height (EKF2_HGT_REF, or the one left when it failed), and
+        # each height sensor's offset [m, down] from the estimate, subtracted before it is fused
+        self._height_ref = p.height_reference()
+        self._height_bias = {name: HeightBias() for name in HEIGHT_SENSORS}
         # time of the last accepted measurement of each group (None: never)
         self._accepted_us: dict[str, int | None] = dict.fromkeys(
             ("gps_horizontal", "gps_vertical", "gps_velocity", "baro", "mag"))
@@ -233,6 +243,42 @@ class Estimator:
         self._ratio_filtered = [0.0] * N_RATIOS
         self._ratio_raw = [0.0] * N_RATIOS
         self._ratio_us: list[int | None] = [None] * N_RATIOS
+
+    def _take_params(self, p: EstimatorParams) -> None:
+        """What the filter derives from its parameters."""
+        self.params = p
+        self._initial_attitude_sd_rad = p.attitude_init_rad if self._attitude_sd_given is None \
+            else self._attitude_sd_given
+        self._reset_us = round(p.reset_timeout_s * 1e6)
+        self._q_key = (math.nan, math.nan)  # the next prediction rebuilds its process noise
+        self._q_per_dt2 = np.zeros(N_STATES)
+        self._q_per_dt2[ATT:ATT + 3] = p.gyro_noise_radps ** 2
+        self._q_per_dt2[VEL:VEL + 3] = p.accel_noise_mps2 ** 2
+        self._q_per_dt = np.zeros(N_STATES)
+        self._q_per_dt[POS:POS + 3] = POSITION_PROCESS_NOISE_M2
+        self._q_per_dt[GYRO_BIAS:GYRO_BIAS + 3] = p.gyro_bias_rw ** 2
+        self._q_per_dt[ACCEL_BIAS_Z] = p.accel_bias_rw ** 2
+
+    def set_params(self, values: dict[str, float]) -> None:
+        """Take new parameter values in flight (PX4's EKF2 reads its parameters live). A new
+        EKF2_HGT_REF makes its sensor the reference at once, keeping the biases, so the height does
+        not jump: the switch PX4 makes when it falls back to another reference (PX4 itself applies
+        EKF2_HGT_REF at the next boot)."""
+        p = EstimatorParams.from_values(values)
+        if p == self.params:
+            return
+        if p.height_ref != self.params.height_ref:
+            self._height_ref = p.height_reference()
+        self._take_params(p)
+
+    @property
+    def height_reference(self) -> str:
+        """The measurement group fused as the height now: "baro" or "gps_vertical"."""
+        return self._height_ref
+
+    def height_bias_m(self, sensor: str) -> float:
+        """The offset [m, down] subtracted from a height sensor ("baro", "gps_vertical")."""
+        return self._height_bias[sensor].value
 
     # ------------------------------------------------------------------ IMU: strapdown (hot path)
     def update_imu(self, imu: SensorImu) -> None:
@@ -361,10 +407,13 @@ class Estimator:
         if past is None:
             return  # older than the history, or before the first integrated sample
         p = self.params
-        z = (*self._projection.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m), *gps.velocity_ned_mps)
+        bias = self._height_bias["gps_vertical"]
+        pn, pe, pd = self._projection.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m)
+        z = (pn, pe, pd - bias.value, *gps.velocity_ned_mps)
         innovation = [z[k] - past[k] for k in range(6)]
         var_h = max(p.gps_horizontal_noise_m, gps.eph_m) ** 2
-        var_v = max(p.gps_vertical_noise_m, gps.epv_m) ** 2
+        reading_var = max(p.gps_vertical_noise_m, gps.epv_m) ** 2
+        var_v = reading_var + bias.variance
         var_vel = p.gps_velocity_noise_mps ** 2
         # in state order, so that a fully accepted fix is one contiguous block of P (VEL..POS + 2)
         groups = (("gps_velocity", (VEL, VEL + 1, VEL + 2), innovation[3:6], var_vel, p.gps_velocity_gate,
@@ -372,25 +421,39 @@ class Estimator:
                   ("gps_horizontal", (POS, POS + 1), innovation[0:2], var_h, p.gps_position_gate,
                    RATIO_GPS_HORIZONTAL),
                   ("gps_vertical", (POS + 2,), innovation[2:3], var_v, p.gps_position_gate, RATIO_GPS_VERTICAL))
-        if not self._gps_started:  # the first fix sets position and velocity
+        if not self._gps_started:  # the first fix sets position, velocity and the reference height
             self._gps_started = True
             for name, indices, innov, var, *_ in groups:
-                self._reset_states(indices, innov, var)
+                if name == self._height_ref or name != "gps_vertical":
+                    self._reset_states(indices, innov, var)
+                else:  # a height sensor that is not the reference starts relative to the height (PX4)
+                    bias.shift(innov[0])
                 self._accepted_us[name] = t
             return
-        self._fuse_groups(t, groups)
+        if self._fuse_groups(t, groups) != "gps_vertical":
+            self._learn_height_bias("gps_vertical", t, innovation[2], reading_var)
 
     def fuse_baro(self, baro: SensorBaro) -> None:
-        """Fuse the ISA height of a pressure sample as the down position (relative to the origin)."""
+        """Fuse the ISA height of a pressure sample as the down position (relative to the origin,
+        less the baro's bias)."""
         if not self._aligned:
             return
         t = baro.timestamp_us
         past = self._past_state(t)
         if past is None:
             return
-        down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa)
+        bias = self._height_bias["baro"]
+        down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa) - bias.value
         p = self.params
-        self._fuse_groups(t, (("baro", (POS + 2,), [down_m - past[2]], p.baro_noise_m ** 2, p.baro_gate, RATIO_BARO),))
+        innovation = down_m - past[2]
+        if self._fuse_groups(t, (("baro", (POS + 2,), [innovation], p.baro_noise_m ** 2 + bias.variance, p.baro_gate,
+                                  RATIO_BARO),)) != "baro":
+            self._learn_height_bias("baro", t, innovation, p.baro_noise_m ** 2)
+
+    def _learn_height_bias(self, name: str, t_us: int, innovation: float, reading_var: float) -> None:
+        """After a height sensor's fusion: its bias learns from it unless it is the reference."""
+        if name != self._height_ref:
+            self._height_bias[name].update(t_us, innovation, reading_var, float(self._P[POS + 2, POS + 2]))
 
     def fuse_mag(self, mag: SensorMag) -> None:
         """Fuse the tilt-compensated magnetic heading: yaw only, never roll or pitch.
@@ -443,12 +506,14 @@ class Estimator:
         self._P = P
         self._inject(gain * innovation)
 
-    def _fuse_groups(self, t_us: int, groups) -> None:
+    def _fuse_groups(self, t_us: int, groups) -> str | None:
         """Gate each group of direct state measurements (name, state indices, innovations, variance,
         gate, first ratio slot), then fuse the accepted ones in one batch update; reset a group's
-        states when it has been rejected for longer than the reset timeout."""
+        states when it has been rejected for longer than the reset timeout (a height sensor: see
+        `_height_reset_due`). Returns the name of the height sensor that was rejected too long, if one was."""
         P = self._P
         accepted = []
+        failed = None
         for name, indices, innov, var, gate, slot in groups:
             limit = gate * gate
             ratios = [float(v * v / (limit * (P[i, i] + var))) for i, v in zip(indices, innov)]
@@ -457,10 +522,36 @@ class Estimator:
                 accepted.extend((i, v, var) for i, v in zip(indices, innov))
                 self._accepted_us[name] = t_us
             elif self._rejected_too_long(name, t_us):
-                self._reset_states(indices, innov, var)
+                if name in HEIGHT_SENSORS:
+                    failed = name
+                    reset = self._height_reset_due(name, t_us)
+                    self._height_sensor_failed(name, innov[0], reset)
+                    if reset:
+                        self._reset_states(indices, innov, var)
+                else:
+                    self._reset_states(indices, innov, var)
                 self._accepted_us[name] = t_us
         if accepted:
             self._update(*zip(*accepted))
+        return failed
+
+    def _height_reset_due(self, name: str, t_us: int) -> bool:
+        """Whether a height sensor rejected too long resets the height: only when the other one
+        has not been fused within the reset timeout either (PX4: all height sources failing)."""
+        return self._rejected_too_long(HEIGHT_SENSORS[name == "baro"], t_us)
+
+    def _height_sensor_failed(self, name: str, innovation: float, reset: bool) -> None:
+        """A height sensor rejected too long, as PX4 handles it: when it resets the height it is
+        the reference from then on; otherwise the height stays with the sensor still fused, which
+        becomes the reference if this one was (PX4's fallback), and this one is taken relative to
+        the height again, its bias moved by its innovation (PX4 stops it and restarts it with the
+        bias it shows)."""
+        if reset:
+            self._height_ref = name
+            return
+        self._height_bias[name].shift(innovation)
+        if self._height_ref == name:
+            self._height_ref = HEIGHT_SENSORS[name == "baro"]
 
     def _update(self, indices, innovations, variances) -> None:
         """Kalman update for direct measurements of the error states `indices` (one batch)."""

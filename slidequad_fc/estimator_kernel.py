@@ -33,7 +33,8 @@ import math
 import numpy as np
 
 from slidequad_fc.atmosphere import altitude_from_pressure_m
-from slidequad_fc.estimator import HISTORY_US, MAX_EXTRAPOLATION_US, PREDICT_PERIOD_US, Estimator, EstimatorParams
+from slidequad_fc.estimator import (HISTORY_US, MAX_EXTRAPOLATION_US, PREDICT_PERIOD_US, Estimator,
+                                    EstimatorParams)
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.messages import SensorBaro, SensorGps, SensorImu, SensorMag, VehicleState
@@ -73,7 +74,8 @@ F_ROWS, F_COLS = np.array((
 # sample [us] and the valid rows [start, end) of the history (whole numbers, exact in a float64);
 # the constants: gravity, the prediction period and history length [us]; the signed innovation
 # test ratios of the last measurement of each component (the reference's ratio slots: GPS
-# velocity N E D, position N E, altitude, baro, heading), which Python filters; the process noise
+# velocity N E D, position N E, altitude, baro, heading), which Python filters, and their
+# innovations (Python moves a height sensor's bias by its innovation); the process noise
 # per dt^2 and per dt of each error state; last the covariance P, row-major.
 X_Q, X_VEL, X_POS, X_GYRO_BIAS, X_ACCEL_BIAS_Z = 0, 4, 7, 10, 13
 X_RATE, X_ACCEL_NED, X_PENDING, X_CORR, X_PREV_GYRO, X_PREV_ACCEL = 14, 17, 20, 25, 31, 34
@@ -84,7 +86,8 @@ X_GRAVITY, X_PREDICT_PERIOD_US, X_HISTORY_US = X_HISTORY_END + 1, X_HISTORY_END 
 RATIO_GPS_VELOCITY, RATIO_GPS_HORIZONTAL, RATIO_GPS_VERTICAL, RATIO_BARO, RATIO_MAG = 0, 3, 5, 6, 7
 N_RATIOS = 8
 X_RATIO = X_HISTORY_US + 1
-X_Q_PER_DT2 = X_RATIO + N_RATIOS
+X_INNOV = X_RATIO + N_RATIOS
+X_Q_PER_DT2 = X_INNOV + N_RATIOS
 X_Q_PER_DT = X_Q_PER_DT2 + N_STATES
 X_P = X_Q_PER_DT + N_STATES
 N_X = X_P + N_STATES * N_STATES
@@ -96,9 +99,12 @@ HISTORY_ROWS = 1024  # initial capacity: 0.5 s up to 2 kHz IMU; grown if a faste
 # `integrate` results
 SAMPLE_IGNORED, SAMPLE_INTEGRATED, HISTORY_FULL = 0, 1, 2
 # how a measurement group is taken: through its gate; through its gate, else reset (it has been
-# rejected for longer than EKF_RESET_S); reset without a gate (the first fix)
-GATE_ONLY, RESET_IF_REJECTED, RESET = 0, 1, 2
-# `fuse_heading` results (`fuse_gps` and `fuse_baro` return a bit mask of the groups taken)
+# rejected for longer than EKF_RESET_S); reset without a gate (the first fix); not at all, only its
+# innovation measured (the first fix's altitude when the baro is the height reference)
+GATE_ONLY, RESET_IF_REJECTED, RESET, MEASURE_ONLY = 0, 1, 2, 3
+# `fuse_heading` results (`fuse_gps` and `fuse_baro` return a bit mask of the groups taken: bit g
+# for group g fused or reset, and bit RESET_BIT + g too when it was reset)
+RESET_BIT = 4
 NO_PAST_STATE = -1
 HEADING_NO_FIELD, HEADING_REJECTED, HEADING_FUSED, HEADING_RESET = -1, 0, 1, 2
 
@@ -399,8 +405,8 @@ def _past_state(x, history, t_us, past):
 @_jit
 def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, slot):
     """`Estimator._fuse_groups`: group g is the measurements bounds[g]:bounds[g + 1] (one variance
-    and gate per group) and modes[g] says whether it may be reset; measurement k's signed test
-    ratio goes to ratio slot `slot` + k. Returns the bit mask of the groups fused or reset."""
+    and gate per group) and modes[g] says how it is taken; measurement k's signed test ratio and
+    innovation go to ratio slot `slot` + k. Returns the bit mask of the groups fused or reset."""
     chosen = np.empty(indices.size, np.int64)
     m = 0
     taken = 0
@@ -411,7 +417,8 @@ def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, sl
             v, i = innovations[k], indices[k]
             ratio = v * v / (limit * (P[i, i] + variances[k]))
             x[X_RATIO + slot + k] = ratio if v >= 0.0 else -ratio
-        accepted = modes[g] != RESET
+            x[X_INNOV + slot + k] = v
+        accepted = modes[g] == GATE_ONLY or modes[g] == RESET_IF_REJECTED
         if accepted:
             for k in range(lo, hi):
                 v, i = innovations[k], indices[k]
@@ -423,9 +430,9 @@ def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, sl
                 chosen[m] = k
                 m += 1
             taken |= 1 << g
-        elif modes[g] != GATE_ONLY:
+        elif modes[g] == RESET_IF_REJECTED or modes[g] == RESET:
             _reset_states(x, P, indices[lo:hi], innovations[lo:hi], variances[lo])
-            taken |= 1 << g
+            taken |= 1 << g | 1 << (RESET_BIT + g)
     if m == indices.size:  # every group accepted
         dx = np.empty(N_STATES)
         update_direct(P, indices, innovations, variances, dx)
@@ -442,9 +449,9 @@ def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, sl
 @_jit
 def fuse_gps(x, history, t_us, pn, pe, pd, vn, ve, vd, var_h, var_v, var_vel, gate_position,
              gate_velocity, mode_velocity, mode_horizontal, mode_vertical):
-    """`Estimator.fuse_gps` from the fix's NED position and velocity: the groups velocity (bit 0),
-    horizontal position (bit 1) and altitude (bit 2) against the state at `t_us`; returns the bit
-    mask of the groups fused or reset, or NO_PAST_STATE."""
+    """`Estimator.fuse_gps` from the fix's NED position (the down one less the GPS height bias) and
+    velocity: the groups velocity (bit 0), horizontal position (bit 1) and altitude (bit 2) against
+    the state at `t_us`; returns the bit mask of the groups fused or reset, or NO_PAST_STATE."""
     past = np.empty(6)
     if not _past_state(x, history, t_us, past):
         return NO_PAST_STATE
@@ -458,8 +465,8 @@ def fuse_gps(x, history, t_us, pn, pe, pd, vn, ve, vd, var_h, var_v, var_vel, ga
 
 @_jit
 def fuse_baro(x, history, t_us, down_m, variance, gate, mode):
-    """`Estimator.fuse_baro` from the baro's down position: 1 if fused or reset, 0 if rejected,
-    NO_PAST_STATE."""
+    """`Estimator.fuse_baro` from the baro's down position (less its bias): bit 0 if fused or reset
+    (and bit RESET_BIT if reset), 0 if rejected, NO_PAST_STATE."""
     past = np.empty(6)
     if not _past_state(x, history, t_us, past):
         return NO_PAST_STATE
@@ -636,36 +643,66 @@ class CompiledEstimator(Estimator):
             return
         t = gps.timestamp_us
         p = self.params
-        if self._gps_started:
+        started = self._gps_started
+        height_failing = reset_height = False
+        if started:
             modes = [RESET_IF_REJECTED if self._rejected_too_long(name, t) else GATE_ONLY for name in GPS_GROUPS]
-        else:  # the first fix sets position and velocity
-            modes = (RESET, RESET, RESET)
-        taken = fuse_gps(self._x, self._history, t,
-                         *self._projection.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m), *gps.velocity_ned_mps,
-                         max(p.gps_horizontal_noise_m, gps.eph_m) ** 2, max(p.gps_vertical_noise_m, gps.epv_m) ** 2,
+            height_failing = modes[2] == RESET_IF_REJECTED
+            reset_height = height_failing and self._height_reset_due("gps_vertical", t)
+            modes[2] = RESET_IF_REJECTED if reset_height else GATE_ONLY
+        else:  # the first fix sets position and velocity, and the height if it is the reference
+            modes = (RESET, RESET, RESET if self._height_ref == "gps_vertical" else MEASURE_ONLY)
+        bias = self._height_bias["gps_vertical"]
+        reading_var = max(p.gps_vertical_noise_m, gps.epv_m) ** 2
+        pn, pe, pd = self._projection.to_ned(gps.lat_deg, gps.lon_deg, gps.alt_amsl_m)
+        taken = fuse_gps(self._x, self._history, t, pn, pe, pd - bias.value, *gps.velocity_ned_mps,
+                         max(p.gps_horizontal_noise_m, gps.eph_m) ** 2, reading_var + bias.variance,
                          p.gps_velocity_noise_mps ** 2, p.gps_position_gate, p.gps_velocity_gate, *modes)
         if taken == NO_PAST_STATE:
             return
-        if self._gps_started:
+        if started:
             self._note_ratios(t, RATIO_GPS_VELOCITY, self._x[X_RATIO:X_RATIO + RATIO_BARO].tolist())
         self._gps_started = True
         for bit, name in enumerate(GPS_GROUPS):
             if taken >> bit & 1:
                 self._accepted_us[name] = t
+        innovation = float(self._x[X_INNOV + RATIO_GPS_VERTICAL])
+        if height_failing and (not taken & 4 or taken >> (RESET_BIT + 2) & 1):
+            self._height_sensor_failed("gps_vertical", innovation, reset_height)
+            self._accepted_us["gps_vertical"] = t
+        elif modes[2] == MEASURE_ONLY:  # not the reference: it starts relative to the height (PX4)
+            bias.shift(innovation)
+            self._accepted_us["gps_vertical"] = t
+        elif started:
+            self._learn_height_bias("gps_vertical", t, innovation, reading_var)
 
     def fuse_baro(self, baro: SensorBaro) -> None:
         if not self._aligned:
             return
         t = baro.timestamp_us
         p = self.params
-        down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa)
-        mode = RESET_IF_REJECTED if self._rejected_too_long("baro", t) else GATE_ONLY
-        taken = fuse_baro(self._x, self._history, t, down_m, p.baro_noise_m ** 2, p.baro_gate, mode)
+        bias = self._height_bias["baro"]
+        down_m = self.origin.alt_m - altitude_from_pressure_m(baro.pressure_pa) - bias.value
+        failing = self._rejected_too_long("baro", t)
+        reset = failing and self._height_reset_due("baro", t)
+        mode = RESET_IF_REJECTED if reset else GATE_ONLY
+        taken = fuse_baro(self._x, self._history, t, down_m, p.baro_noise_m ** 2 + bias.variance, p.baro_gate, mode)
         if taken == NO_PAST_STATE:
             return
         self._note_ratios(t, RATIO_BARO, (float(self._x[X_RATIO + RATIO_BARO]),))
-        if taken == 1:
+        if taken & 1:
             self._accepted_us["baro"] = t
+        innovation = float(self._x[X_INNOV + RATIO_BARO])
+        if failing and (not taken & 1 or taken >> RESET_BIT & 1):
+            self._height_sensor_failed("baro", innovation, reset)
+            self._accepted_us["baro"] = t
+        else:
+            self._learn_height_bias("baro", t, innovation, p.baro_noise_m ** 2)
+
+    def set_params(self, values: dict[str, float]) -> None:
+        super().set_params(values)
+        self._x[X_Q_PER_DT2:X_Q_PER_DT2 + N_STATES] = self._q_per_dt2
+        self._x[X_Q_PER_DT:X_Q_PER_DT + N_STATES] = self._q_per_dt
 
     def fuse_mag(self, mag: SensorMag) -> None:
         if not self._aligned:

@@ -286,6 +286,7 @@ class Firmware:
             self._param_generation = self.store.generation
             values = self.store.values()
             self.sensors.set_params(values)
+            self.estimator.set_params(values)
             self.hal.set_faults(values)
             self.arm_failure_detector.set_params(values)
             self.cascade.set_params(values)

@@ -31,6 +31,7 @@ from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import Sitl, SitlConfig
 from firmware_sim.sim.sensors import ImuModel, SensorSuite
 from slidequad_fc import estimator as ekf
+from slidequad_fc.atmosphere import altitude_from_pressure_m, pressure_from_altitude_pa
 from slidequad_fc.estimator import Estimator, EstimatorParams
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_ned_to_body
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
@@ -483,7 +484,8 @@ def test_aligns_from_a_stationary_tilted_vehicle_on_the_first_samples():
 
 def test_parameters_are_ekf_names_matching_the_simulated_noise():
     names = [d.name for d in ekf.PARAMS]
-    assert all(n.startswith("EKF_") for n in names) and len(set(names)) == len(names)
+    # ours EKF_, PX4's own where a ground station or test sets it by name (EKF2_HGT_REF)
+    assert all(n.startswith(("EKF_", "EKF2_")) for n in names) and len(set(names)) == len(names)
     pairs = {"EKF_GYR_NOISE": "SIM_GYRO_NOISE", "EKF_ACC_NOISE": "SIM_ACC_NOISE", "EKF_GB_RW": "SIM_GYRO_BIAS_RW",
              "EKF_AB_RW": "SIM_ACC_BIAS_RW", "EKF_GB_INIT": "SIM_GYRO_BIAS0", "EKF_AB_INIT": "SIM_ACC_BIAS0",
              "EKF_GPS_XY_NOISE": "SIM_GPS_XY_NOISE", "EKF_GPS_Z_NOISE": "SIM_GPS_Z_NOISE",
@@ -492,6 +494,115 @@ def test_parameters_are_ekf_names_matching_the_simulated_noise():
     assert {e: EKF_DEFAULTS[e] for e in pairs} == {e: SENSOR_DEFAULTS[s] for e, s in pairs.items()}
     # the store's values and the typed parameters build the same filter
     assert Estimator(EKF_DEFAULTS, HOME).params == Estimator(EstimatorParams.from_values(EKF_DEFAULTS), HOME).params
+
+
+# ----------------------------------------------------------------------------- the height reference
+BARO_REF = {**EKF_DEFAULTS, "EKF2_HGT_REF": 0.0}
+GPS_REF = {**EKF_DEFAULTS, "EKF2_HGT_REF": 1.0}
+
+
+def _raise_gps(fix: SensorGps, up_m: float) -> SensorGps:
+    return replace(fix, alt_amsl_m=fix.alt_amsl_m + up_m)
+
+
+def _raise_baro(message, up_m: float):
+    return replace(message, pressure_pa=pressure_from_altitude_pa(altitude_from_pressure_m(message.pressure_pa) + up_m))
+
+
+def _height_error_m(result, t0_s: float) -> float:
+    return float(_after(result, t0_s)["down_m"].max())
+
+
+def test_the_default_height_reference_is_pxs_gps():
+    assert EKF_DEFAULTS["EKF2_HGT_REF"] == 1.0 and Estimator(EKF_DEFAULTS, HOME).height_reference == "gps_vertical"
+    # 0 baro; 2 range finder and 3 vision (none fitted): PX4's fallback order for them reaches the baro
+    for value in (0.0, 2.0, 3.0):
+        assert Estimator({**EKF_DEFAULTS, "EKF2_HGT_REF": value}, HOME).height_reference == "baro"
+
+
+def test_with_the_baro_as_reference_a_gps_altitude_offset_is_carried_as_its_bias(hover_events):
+    # GIVEN every fix 10 m too high, from boot
+    def high(kind, message, _):
+        return _raise_gps(message, 10.0) if kind == "gps" else message
+
+    baro_ref, gps_ref = Estimator(BARO_REF, HOME), Estimator(GPS_REF, HOME)
+    on_baro = _replay(hover_events["default"].events, baro_ref, high)
+    on_gps = _replay(hover_events["default"].events, gps_ref, high)
+    # THEN with EKF2_HGT_REF 0 the height is the baro's all flight long, the GPS altitude fused
+    # 10 m off (PX4 starts a non-reference height sensor with the offset it shows)
+    assert _height_error_m(on_baro, 1.0) < 0.05
+    assert baro_ref.height_bias_m("gps_vertical") == pytest.approx(-10.0, abs=0.5)
+    assert baro_ref.height_bias_m("baro") == 0.0 and baro_ref.height_reference == "baro"
+    end_us = hover_events["default"].events[-1][1].timestamp_us
+    assert baro_ref.status(end_us).gps_fused and baro_ref.status(end_us).baro_fused
+    # AND with EKF2_HGT_REF 1 the height is the GPS's: 10 m up, the baro carried 10 m off instead
+    assert _after(on_gps, GROUND_S)["down_m"].min() == pytest.approx(10.0, abs=0.3)
+    assert gps_ref.height_bias_m("baro") == pytest.approx(10.0, abs=0.5)
+
+
+def test_a_stuck_baro_is_learned_as_its_bias_with_gps_as_reference_and_believed_as_the_reference(hover_events):
+    # GIVEN a baro stuck from 3 s (on the ground) on: it reads the ground's pressure through the
+    # take-off at 5 s and the hover 1 m up, 1 m below the vehicle
+    def stuck(kind, message, _):
+        nonlocal held
+        if kind == "baro" and message.timestamp_us >= 3_000_000:
+            held = held or message
+            return replace(held, timestamp_us=message.timestamp_us)
+        return message
+
+    held = None
+    gps_ref = Estimator(GPS_REF, HOME)
+    on_gps = _replay(hover_events["default"].events, gps_ref, stuck)
+    held = None
+    baro_ref = Estimator(BARO_REF, HOME)
+    on_baro = _replay(hover_events["default"].events, baro_ref, stuck)
+    # THEN with EKF2_HGT_REF 1 its innovations show an offset, which its bias learns: the height,
+    # dragged 0.71 m down in the climb (the baro is 25 times more precise than the GPS altitude),
+    # goes back to the GPS's (0.26 m off at 37 s, and falling)
+    errors = [_height_error_m(on_gps, t) for t in (GROUND_S, 30.0, 35.0)]
+    assert errors[0] < 0.8 and errors[1] < 0.45 and errors[2] < 0.32
+    assert gps_ref.height_bias_m("baro") == pytest.approx(0.85, abs=0.1)
+    # AND with EKF2_HGT_REF 0 the stuck baro is the height, 1 m below the vehicle, as it is in PX4
+    assert _after(on_baro, 20.0)["down_m"].min() > 0.9
+    assert baro_ref.height_bias_m("baro") == 0.0
+
+
+def test_a_baro_step_falls_back_to_gps_as_reference_and_a_gps_step_to_the_baro(hover_events):
+    # GIVEN the baro reading 5 m high from 15 s with the baro as reference
+    def baro_step(kind, message, _):
+        return _raise_baro(message, 5.0) if kind == "baro" and message.timestamp_us >= 15_000_000 else message
+
+    def gps_step(kind, message, _):
+        return _raise_gps(message, 5.0) if kind == "gps" and message.timestamp_us >= 15_000_000 else message
+
+    for reference, step, failed in ((BARO_REF, baro_step, "baro"), (GPS_REF, gps_step, "gps_vertical")):
+        estimator = Estimator(reference, HOME)
+        result = _replay(hover_events["default"].events, estimator, step)
+        # THEN the height stays on truth, on the other sensor, which becomes the reference
+        assert _height_error_m(result, 14.0) < 0.3, failed
+        assert estimator.height_reference != failed and estimator.height_bias_m(failed) == pytest.approx(-5.0, abs=0.3)
+
+
+def test_a_new_height_reference_applies_in_flight_without_a_jump(hover_events):
+    # GIVEN EKF2_HGT_REF 1 and every fix 10 m too high: the height is the GPS's, the baro 10 m off
+    def high(kind, message, _):
+        return _raise_gps(message, 10.0) if kind == "gps" else message
+
+    estimator = Estimator(GPS_REF, HOME)
+    events = hover_events["default"].events
+    switch = next(i for i, (kind, m) in enumerate(events) if kind == "imu" and m.timestamp_us >= 20_000_000)
+    before = _replay(events[:switch], estimator, high)
+    # WHEN EKF2_HGT_REF becomes 0 in flight
+    estimator.set_params(BARO_REF)
+    after = _replay(events[switch:], estimator, high)
+    # THEN the baro is the reference at once, with the bias it had: the height does not move
+    assert estimator.height_reference == "baro"
+    assert estimator.height_bias_m("baro") == pytest.approx(10.0, abs=0.5)
+    assert abs(after["down_m"][0] - before["down_m"][-1]) < 0.05
+    assert abs(after["down_m"] - 10.0).max() < 0.3
+    # (unchanged values change nothing)
+    estimator.set_params(BARO_REF)
+    assert estimator.height_reference == "baro"
 
 
 # ----------------------------------------------------------------------------- test ratios and accuracy
