@@ -125,19 +125,20 @@ def _covariance_difference(a: Estimator, b: Estimator) -> float:
     return float(scaled.max()) if scaled.size else 0.0
 
 
-def _both(**estimator_args) -> tuple[Estimator, Estimator]:
-    ref = Estimator(EKF_DEFAULTS, HOME, backend="python", **estimator_args)
-    fast = Estimator(EKF_DEFAULTS, HOME, backend="numba", **estimator_args)
+def _both(params=EKF_DEFAULTS, **estimator_args) -> tuple[Estimator, Estimator]:
+    ref = Estimator(params, HOME, backend="python", **estimator_args)
+    fast = Estimator(params, HOME, backend="numba", **estimator_args)
     assert (ref.backend, fast.backend) == ("python", "numba")
     assert type(fast) is kernel.CompiledEstimator and isinstance(fast, Estimator)
     return ref, fast
 
 
-def _replay_calls(calls) -> tuple[float, float, Estimator, list]:
+def _replay_calls(calls, params=EKF_DEFAULTS) -> tuple[float, float, Estimator, list]:
     """Make the same calls on a reference and a compiled estimator; compare every state and
-    status they return, and the covariance and biases at every status call. Returns (worst
-    state difference, worst scaled covariance difference, the reference, its statuses)."""
-    ref, fast = _both()
+    status they return, and the covariance and biases (and the height reference and height
+    sensor biases) at every status call. Returns (worst state difference, worst scaled
+    covariance difference, the reference, its statuses)."""
+    ref, fast = _both(params)
     worst_state = worst_p = 0.0
     statuses = []
     for name, argument in calls:
@@ -151,6 +152,8 @@ def _replay_calls(calls) -> tuple[float, float, Estimator, list]:
             (gyro_a, accel_a), (gyro_b, accel_b) = ref.bias_estimates(), fast.bias_estimates()
             worst_state = max(worst_state, abs(accel_a - accel_b), *(abs(x - y) for x, y in zip(gyro_a, gyro_b)))
             worst_p = max(worst_p, _covariance_difference(ref, fast))
+            assert ref.height_reference == fast.height_reference
+            worst_state = max(worst_state, *(abs(ref.height_bias_m(h) - fast.height_bias_m(h)) for h in ekf.HEIGHT_SENSORS))
     return worst_state, worst_p, ref, statuses
 
 
@@ -214,6 +217,33 @@ def test_backends_agree_through_gps_baro_and_yaw_resets(firmware_calls):
     assert faulty_state.position_ned_m[1] - honest_state.position_ned_m[1] == pytest.approx(20.0, abs=0.5)
     assert faulty_state.position_ned_m[2] - honest_state.position_ned_m[2] == pytest.approx(-30.0, abs=0.5)
     assert abs(math.remainder(faulty_state.yaw_rad - honest_state.yaw_rad, math.tau)) > math.radians(50.0)
+
+
+def test_backends_agree_through_height_reference_starts_fallbacks_biases_and_a_live_switch(firmware_calls):
+    # GIVEN the firmware's calls with the baro as height reference (the first fix's altitude taken
+    # as the GPS's bias), every fix 6 m high from 12 s, EKF2_HGT_REF set to 1 at 16 s (the GPS the
+    # reference while it is rejected: at 17 s the height falls back to the baro, the GPS re-biased),
+    # the baro drifting up at 0.3 m/s from 18 to 21 s (the reference: the GPS's bias learns it),
+    # then 5 m higher (rejected: at 26 s the height falls back to the GPS, the baro re-biased), and
+    # EKF2_HGT_REF back to 0 at 29 s (the baro the reference again, with its bias)
+    baro_ref = {**EKF_DEFAULTS, "EKF2_HGT_REF": 0.0}
+    calls, switches = [], [(16_000_000, 1.0), (29_000_000, 0.0)]
+    for name, m in firmware_calls:
+        if name == "fuse_gps" and m.timestamp_us >= 12_000_000:
+            m = replace(m, alt_amsl_m=m.alt_amsl_m + 6.0)
+        elif name == "fuse_baro" and m.timestamp_us >= 18_000_000:
+            up_m = 0.3 * (min(m.timestamp_us, 21_000_000) - 18_000_000) * 1e-6 + (5.0 if m.timestamp_us >= 21_000_000 else 0.0)
+            m = replace(m, pressure_pa=pressure_from_altitude_pa(altitude_from_pressure_m(m.pressure_pa) + up_m))
+        elif name == "status" and switches and m >= switches[0][0]:
+            calls.append(("set_params", {**EKF_DEFAULTS, "EKF2_HGT_REF": switches.pop(0)[1]}))
+        calls.append((name, m))
+    assert not switches
+    worst_state, worst_p, ref, _ = _replay_calls(calls, baro_ref)
+    # THEN the compiled backend follows the reference through all of it, to rounding
+    assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
+    # (the branches were taken: both sensors carried off by their faults, the baro the reference)
+    assert -6.5 < ref.height_bias_m("gps_vertical") < -4.5 and ref.height_bias_m("baro") == pytest.approx(-5.0, abs=0.5)
+    assert ref.height_reference == "baro"
 
 
 def test_backends_agree_on_recorded_sensors_between_and_on_the_imu_ticks(flight_events):
