@@ -451,9 +451,17 @@ class Estimator:
             self._learn_height_bias("baro", t, innovation, p.baro_noise_m ** 2)
 
     def _learn_height_bias(self, name: str, t_us: int, innovation: float, reading_var: float) -> None:
-        """After a height sensor's fusion: its bias learns from it unless it is the reference."""
-        if name != self._height_ref:
-            self._height_bias[name].update(t_us, innovation, reading_var, float(self._P[POS + 2, POS + 2]))
+        """After a height sensor's fusion: its bias learns from it unless it is the reference; if
+        the reference has not been fused for FUSION_TIMEOUT_US (no data, or rejected), this one
+        becomes the reference instead (PX4's fallback when the reference stops), so that the
+        height keeps an anchor. Not before the reference was ever fused (the first fix)."""
+        if name == self._height_ref:
+            return
+        last = self._accepted_us[self._height_ref]
+        if last is not None and t_us - last > FUSION_TIMEOUT_US:
+            self._height_ref = name
+            return
+        self._height_bias[name].update(t_us, innovation, reading_var, float(self._P[POS + 2, POS + 2]))
 
     def fuse_mag(self, mag: SensorMag) -> None:
         """Fuse the tilt-compensated magnetic heading: yaw only, never roll or pitch.
