@@ -43,6 +43,20 @@ was), the raw ratios of the last fix for the GPS glitch flag, and the position's
 Robustness: a measurement group rejected by its gate for longer than EKF_RESET_S resets its states
 to the measurement (position, velocity, height, or yaw), as PX4 does after a GPS glitch that lasts.
 
+Height reference (EKF2_HGT_REF, PX4's height fusion control): both height sensors, the baro and the
+GPS altitude, are fused into the down position, each less its bias (`slidequad_fc.height_bias`).
+The reference's bias stays as it is (zero from the start); the other's learns the offset its
+innovations show, and a sensor that is not the reference starts with the offset it shows (the
+first fix, with the baro as reference). A height sensor rejected for EKF_RESET_S while the other
+one is still fused does not reset the height: it is re-biased by its innovation, and if it was
+the reference the other one becomes it (PX4 stops it and falls back). Only when neither has been
+fused that long is the height reset, to the one that asks, which becomes the reference. A
+reference that has not been fused for FUSION_TIMEOUT_US (no data) also hands the reference to the
+other sensor. EKF2_HGT_REF applies live (`set_params`): its sensor becomes the reference, with the
+bias it has, so the height does not jump. With EKF2_HGT_REF 1 (PX4's default) a flight on healthy
+sensors is, to the last bit, the flight before there was a height reference: both biases stay
+exactly zero until a sensor shows an offset or is rejected for EKF_RESET_S.
+
 Alignment: from the mean accelerometer reading (gravity: on the ground, or in steady hover) and
 the first magnetometer sample, or from an attitude given to the constructor.
 
