@@ -153,7 +153,8 @@ def _replay_calls(calls, params=EKF_DEFAULTS) -> tuple[float, float, Estimator, 
             worst_state = max(worst_state, abs(accel_a - accel_b), *(abs(x - y) for x, y in zip(gyro_a, gyro_b)))
             worst_p = max(worst_p, _covariance_difference(ref, fast))
             assert ref.height_reference == fast.height_reference
-            worst_state = max(worst_state, *(abs(ref.height_bias_m(h) - fast.height_bias_m(h)) for h in ekf.HEIGHT_SENSORS))
+            worst_state = max(worst_state,
+                              *(abs(ref.height_bias_m(h) - fast.height_bias_m(h)) for h in ekf.HEIGHT_SENSORS))
     return worst_state, worst_p, ref, statuses
 
 
@@ -232,7 +233,8 @@ def test_backends_agree_through_height_reference_starts_fallbacks_biases_and_a_l
         if name == "fuse_gps" and m.timestamp_us >= 12_000_000:
             m = replace(m, alt_amsl_m=m.alt_amsl_m + 6.0)
         elif name == "fuse_baro" and m.timestamp_us >= 18_000_000:
-            up_m = 0.3 * (min(m.timestamp_us, 21_000_000) - 18_000_000) * 1e-6 + (5.0 if m.timestamp_us >= 21_000_000 else 0.0)
+            t_s = m.timestamp_us * 1e-6
+            up_m = 0.3 * (min(t_s, 21.0) - 18.0) + (5.0 if t_s >= 21.0 else 0.0)
             m = replace(m, pressure_pa=pressure_from_altitude_pa(altitude_from_pressure_m(m.pressure_pa) + up_m))
         elif name == "status" and switches and m >= switches[0][0]:
             calls.append(("set_params", {**EKF_DEFAULTS, "EKF2_HGT_REF": switches.pop(0)[1]}))
