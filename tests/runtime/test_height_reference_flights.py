@@ -75,3 +75,15 @@ def test_with_baro_height_a_lost_gps_lands_on_the_baro():
         assert flight.firmware.estimator.height_reference == "baro"
         # AND ends on the ground, disarmed
         assert _landed_and_disarmed(flight)
+
+
+def test_a_parameter_set_in_flight_reaches_the_estimator():
+    # GIVEN PX4's default EKF2_HGT_REF 1 in flight
+    with Flight() as flight:
+        flight.take_off()
+        assert flight.firmware.estimator.height_reference == "gps_vertical"
+        # WHEN EKF2_HGT_REF is set to 0 (a PARAM_SET, MAVSDK's set_param_int)
+        flight.firmware.store.set("EKF2_HGT_REF", 0)
+        flight.sitl.run_for(0.1)
+        # THEN the estimator takes it at the commander's next cycle
+        assert flight.firmware.estimator.height_reference == "baro"
