@@ -104,8 +104,9 @@ PARAMS = (
     ParamDef("EKF_RESET_S", 5.0, 0.5, 60.0, "s", "Reset states to a sensor rejected this long"),
     ParamDef("EKF2_HGT_REF", 1, 0, 3, "",
              "Height reference: 0 baro, 1 GPS, 2 range finder, 3 vision (2 and 3: none on this vehicle, "
-             "the baro is used, PX4's fallback order); the other height sensor is fused relative to it. "
-             "Default 1 as PX4: every flight without a height sensor rejected for EKF_RESET_S is as before",
+             "the baro is used, PX4's fallback order); the other height sensor is fused relative to it "
+             "through a bias. Default 1, PX4's: while the sensors agree the height is what it was without "
+             "a reference (both biases stay zero)",
              kind=ParamKind.INT32),
 )
 
@@ -532,7 +533,7 @@ class Estimator:
         """Gate each group of direct state measurements (name, state indices, innovations, variance,
         gate, first ratio slot), then fuse the accepted ones in one batch update; reset a group's
         states when it has been rejected for longer than the reset timeout (a height sensor: see
-        `_height_reset_due`). Returns the name of the height sensor that was rejected too long, if one was."""
+        `_height_reset_due`). Returns the height sensor that was rejected too long, if one was."""
         P = self._P
         accepted = []
         failed = None
