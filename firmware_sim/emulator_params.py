@@ -39,6 +39,7 @@ INDEX_ROWS = (
     (failsafe, 1),
     (follow, 6), (orbit, 2),
     (navigation, 1),
+    (estimator, 1),
 )
 
 
