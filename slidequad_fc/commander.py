@@ -588,6 +588,13 @@ class Commander:
         self._drain_executor()
         if handover is not None:
             self._enter(handover, now_us)
+        force, self._nav.disarm_request = self._nav.disarm_request, None
+        if force is not None:  # a mission's COMPONENT_ARM_DISARM, flown as the command
+            refused = self.disarm(now_us, force)
+            if not refused.accepted:
+                self._status(Severity.CRITICAL, refused.reason)
+            if not self._armed:
+                return None
         if self._mode.state in YAWS_TO_ROI:
             self._roi.aim(self._follower, self._nav.acceptance_m, state)
         return self._mode.setpoint(now_us, state)

@@ -35,6 +35,8 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
   its yaw at (slidequad_fc/region_of_interest.py, shared with the commands), done at once.
 - DO_SET_ACTUATOR: done at once; PX4 hands the values to the outputs whose function is
   "Peripheral via Actuator Set n", and this airframe has none, so they go nowhere.
+- COMPONENT_ARM_DISARM: done at once, as the command: 0 disarms (landed; 21196 in param2 forces),
+  1 arms (the vehicle flying the plan is armed already: nothing).
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
   times. Counters restart with a new plan, a mission start, a restart after completion, or a
   set-current that asks for it (DO_SET_MISSION_CURRENT param2).
@@ -104,6 +106,8 @@ class MissionRequest(Enum):
     NONE = 0
     RTL = 1          # a NAV_RETURN_TO_LAUNCH ended the mission
     NO_MISSION = 2   # the plan was cleared while flying it
+    DISARM = 3       # a COMPONENT_ARM_DISARM item asks to disarm (refused in the air unless forced)
+    FORCE_DISARM = 4
 
 
 class MissionState(Enum):
@@ -272,6 +276,11 @@ class MissionExecutor:
             self._change_speed(item)
             self._reached(item)
             return item.seq + 1
+        if command == MissionCommand.COMPONENT_ARM_DISARM:  # arming an armed vehicle changes nothing
+            self._reached(item)
+            if item.param1 == 0.0:
+                self._request = MissionRequest.FORCE_DISARM if item.param2 == 21196 else MissionRequest.DISARM
+            return item.seq + 1
         if command in PAYLOAD_COMMANDS or command == MissionCommand.DO_SET_ACTUATOR:
             self._reached(item)
             return item.seq + 1
@@ -348,7 +357,7 @@ class MissionExecutor:
         if self._phase is None:
             if landed:
                 self._reached(item)
-                return len(self._items())
+                return item.seq + 1
             north, east, _ = item_position_ned(item, self._projection, home_ned_m)
             self._target = (north, east, follower.stopping_point_ned_m[2])
             follower.go_to(self._target)
@@ -362,7 +371,7 @@ class MissionExecutor:
         if not landed:
             return None
         self._reached(item)
-        return len(self._items())
+        return item.seq + 1  # PX4 goes on with the plan after a landing (a disarm item, a new takeoff)
 
     def _change_speed(self, item: MissionItem) -> None:
         follower = self._follower

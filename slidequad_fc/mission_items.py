@@ -251,6 +251,9 @@ _PARAM_RULES.update({command: () for command in PAYLOAD_COMMANDS})
 # checks none); no output of this airframe has that function, so they go nowhere, as on a PX4
 # vehicle without one
 _PARAM_RULES[MissionCommand.DO_SET_ACTUATOR] = ()
+# COMPONENT_ARM_DISARM (PX4 flies it as the command: param1 1 arm, 0 disarm; param2 21196 forces)
+_PARAM_RULES[MissionCommand.COMPONENT_ARM_DISARM] = (
+    ("param1", lambda v: v in (0.0, 1.0), "param1 must be 0 (disarm) or 1 (arm)"),)
 # Commands whose x, y, z are a position in the item's frame. MAV_CMD_DO_SET_MISSION_CURRENT is
 # deliberately absent: common.xml defines it as a command that moves the vehicle's current item
 # and emits MISSION_CURRENT (the command protocol's job); inside a plan DO_JUMP does that.

@@ -41,6 +41,7 @@ class MissionCommand(IntEnum):
     IMAGE_STOP_CAPTURE = 2001
     VIDEO_START_CAPTURE = 2500
     VIDEO_STOP_CAPTURE = 2501
+    COMPONENT_ARM_DISARM = 400
 
 
 class MissionFrame(IntEnum):

@@ -28,6 +28,7 @@ class Navigation:
         self.state: VehicleState | None = None  # the estimate of the last position cycle
         self.sticks: ManualInput | None = None  # the pilot's input in use (None: none, or lost)
         self.sticks_present = False
+        self.disarm_request: bool | None = None  # a mode asks the commander to disarm (True: forced)
         self.default_speeds = SpeedLimits.from_params(params)
         self.ground_contact = GroundContact(params)
         self._events = events

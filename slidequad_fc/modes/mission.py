@@ -43,6 +43,8 @@ class Mission(FlightMode):
             return NavState.RTL
         if request is MissionRequest.NO_MISSION:
             return NavState.HOLD
+        if request in (MissionRequest.DISARM, MissionRequest.FORCE_DISARM):
+            self.nav.disarm_request = request is MissionRequest.FORCE_DISARM
         return None
 
     def wants_flight(self) -> bool:

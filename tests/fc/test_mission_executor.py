@@ -5,6 +5,7 @@ Items are built as a GCS uploads them (MISSION_ITEM_INT: degE7 for global frames
 metres with LocalProjection; metres * 1e4 for LOCAL_NED) into a real MissionStore.
 """
 
+import dataclasses
 import math
 
 import pytest
@@ -15,6 +16,7 @@ from slidequad_fc.events import Disarmed, MissionCurrentChanged, MissionItemReac
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import LandedState
 from slidequad_fc.mission_executor import MissionState, item_position_ned
+from slidequad_fc.mission_items import MissionItem
 from slidequad_fc.trajectories import PAPER_WAYPOINTS_M
 from toy_flight import HOME, Flight, ToyVehicle, do_item, global_item, local_item, store_with, waypoint
 
@@ -407,3 +409,20 @@ def test_an_actuator_set_is_done_at_once_between_two_passed_waypoints():
     assert flight.reached() == [0, 1, 2, 3]
     times = flight.times(MissionItemReached)
     assert times[1] == times[2] and speed_xy(state_at(flight, times[1])) > 4.0
+
+
+def test_a_component_arm_disarm_item_disarms_once_landed_and_is_refused_in_the_air():
+    # PX4 flies the item as the command: in the air a disarm is refused (and the plan goes on), after
+    # the landing it disarms
+    disarm = MissionItem(0, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1,
+                         0.0, 0.0, 0.0, 0.0, 0, 0, 0.0)
+    items = [global_item(0, mavlink.MAV_CMD_NAV_TAKEOFF, alt_m=3.0), dataclasses.replace(disarm, seq=1),
+             global_item(2, mavlink.MAV_CMD_NAV_LAND), dataclasses.replace(disarm, seq=3)]
+    flight = Flight(store_with(*items), COM_DISARM_LAND=-1.0)  # no auto-disarm: the item does it
+    flight.run(0.2)
+    assert flight.commander.set_nav_mode(NavState.MISSION, flight.now_us).accepted
+    assert flight.arm().accepted
+    assert flight.run(60.0, until=lambda f: f.disarmed())
+    texts = [e.text for e in flight.kinds(StatusText)]
+    assert "Disarm denied: vehicle in air" in texts
+    assert flight.reached() == [0, 1, 2, 3] and flight.state.position_ned_m[2] == pytest.approx(0.0, abs=0.01)

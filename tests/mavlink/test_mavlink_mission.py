@@ -990,12 +990,11 @@ def test_px4_judges_a_legacy_item_s_float_x_y_nan_and_zero_as_unset():
 
 
 def test_without_that_rule_the_same_items_are_judged_on_their_values_only():
-    # ArduPilot ignores what it does not read: the RTL with param1 set and the delay with x are plans
+    # ArduPilot ignores what it does not read: the RTL with param1 set, the delay with x and the
+    # disarm item with param3 are plans
     for case in ("rtl with param1", "delay with x", "disarm item with param3"):
         plan_item, _ = RESERVED_PARAM_ITEMS[case]
-        expected = mavlink.MAV_MISSION_UNSUPPORTED if plan_item.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM \
-            else ACCEPTED
-        assert Bench().gcs().upload([plan_item]).type == expected
+        assert Bench().gcs().upload([plan_item]).type == ACCEPTED
 
 
 def test_every_item_of_the_flight_plan_sets_only_params_px4_reads():
