@@ -19,6 +19,7 @@ from __future__ import annotations
 from types import ModuleType
 
 from firmware_sim.mavlink import manual_control
+from firmware_sim.runtime import outputs
 from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
                           land_detector, manual_input, navigation, position_control, stick_shaping)
@@ -40,6 +41,7 @@ INDEX_ROWS = (
     (follow, 6), (orbit, 2),
     (navigation, 1),
     (estimator, 1),
+    (outputs, 24),
 )
 
 

@@ -64,4 +64,13 @@ class Disarmed:
     reason: str
 
 
-Event = StatusText | MissionItemReached | MissionCurrentChanged | HomeChanged | Landed | Disarmed
+@dataclass(frozen=True, slots=True)
+class ActuatorSet:
+    """A DO_SET_ACTUATOR mission item: values (-1..1, NaN: unchanged) for actuators 1-6 of actuator
+    set `index`; the board hands them to its outputs of the "actuator set" functions."""
+
+    values: tuple[float, float, float, float, float, float]
+    index: int
+
+
+Event = StatusText | MissionItemReached | MissionCurrentChanged | HomeChanged | Landed | Disarmed | ActuatorSet

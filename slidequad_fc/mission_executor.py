@@ -33,8 +33,9 @@ Items (MAVLink's definitions in common.xml; the choices where they leave room):
 - Camera and gimbal items (mission_items.PAYLOAD_COMMANDS): done at once, there being neither.
 - DO_SET_ROI_LOCATION / DO_SET_ROI_NONE: set or clear the region of interest the mission points
   its yaw at (slidequad_fc/region_of_interest.py, shared with the commands), done at once.
-- DO_SET_ACTUATOR: done at once; PX4 hands the values to the outputs whose function is
-  "Peripheral via Actuator Set n", and this airframe has none, so they go nowhere.
+- DO_SET_ACTUATOR: done at once: an ActuatorSet event with param1-4 and x, y (actuators 5 and 6,
+  scaled by 1e7 as PX4 reads them: INT32_MAX is unset, NaN) for the set index z; the board hands
+  them to the outputs whose function is "Peripheral via Actuator Set n".
 - COMPONENT_ARM_DISARM: done at once, as the command: 0 disarms (landed; 21196 in param2 forces),
   1 arms (the vehicle flying the plan is armed already: nothing).
 - DO_JUMP: to param1, param2 times; the jump is counted, so the items between fly param2 + 1
@@ -73,12 +74,13 @@ import dataclasses
 import math
 from enum import Enum, IntEnum
 
-from slidequad_fc.events import Event, MissionCurrentChanged, MissionItemReached, Severity, StatusText
+from slidequad_fc.events import ActuatorSet, Event, MissionCurrentChanged, MissionItemReached, Severity, StatusText
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_items import DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, PAYLOAD_COMMANDS, MissionItem, MissionStore
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame
+from slidequad_fc.params import INT32_MAX
 from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
 from slidequad_fc.region_of_interest import RegionOfInterest
 
@@ -86,6 +88,7 @@ _RELATIVE_FRAMES = frozenset({MissionFrame.GLOBAL_RELATIVE_ALT, MissionFrame.GLO
 _AMSL_FRAMES = frozenset({MissionFrame.GLOBAL, MissionFrame.GLOBAL_INT})
 
 Vector = tuple[float, float, float]
+ACTUATOR_SET_INT_SCALE = 1e7  # DO_SET_ACTUATOR's x, y: actuator values in 1e-7 (PX4)
 
 
 def item_position_ned(item: MissionItem, projection: LocalProjection, home_ned_m: Vector) -> Vector:
@@ -98,6 +101,14 @@ def item_position_ned(item: MissionItem, projection: LocalProjection, home_ned_m
     if item.frame == MissionFrame.LOCAL_NED:
         return item.x / LOCAL_UNITS_PER_M, item.y / LOCAL_UNITS_PER_M, float(item.z)
     raise ValueError(f"item {item.seq}: frame {item.frame} carries no position")
+
+
+def actuator_set(item: MissionItem) -> ActuatorSet:
+    """A DO_SET_ACTUATOR item's values: param1-4 as they are, x and y (actuators 5, 6) in 1e-7 units
+    with INT32_MAX unset (PX4's mission reads them so since the int fields carry them)."""
+    fifth, sixth = (math.nan if v == INT32_MAX else v / ACTUATOR_SET_INT_SCALE for v in (item.x, item.y))
+    index = int(item.z + 0.5) if math.isfinite(item.z) else 0
+    return ActuatorSet((item.param1, item.param2, item.param3, item.param4, fifth, sixth), index)
 
 
 class MissionRequest(Enum):
@@ -281,7 +292,11 @@ class MissionExecutor:
             if item.param1 == 0.0:
                 self._request = MissionRequest.FORCE_DISARM if item.param2 == 21196 else MissionRequest.DISARM
             return item.seq + 1
-        if command in PAYLOAD_COMMANDS or command == MissionCommand.DO_SET_ACTUATOR:
+        if command == MissionCommand.DO_SET_ACTUATOR:
+            self._events.append(actuator_set(item))
+            self._reached(item)
+            return item.seq + 1
+        if command in PAYLOAD_COMMANDS:
             self._reached(item)
             return item.seq + 1
         if command in (MissionCommand.DO_SET_ROI_LOCATION, MissionCommand.DO_SET_ROI_NONE):

@@ -36,6 +36,8 @@ from firmware_sim.sim.sensors import Injected
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.modes import NO_MISSION, REQUIRES_POSITION, NavState
 from slidequad_fc.geodesy import GeodeticPoint
+from slidequad_fc.mission_executor import ACTUATOR_SET_INT_SCALE
+from slidequad_fc.params import INT32_MAX
 
 # common.xml MAV_RESULT 9 (2023); pymavlink 2.4.50's dialect predates it, the number is the spec's
 MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME = getattr(mavlink, "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME", 9)
@@ -72,7 +74,8 @@ class CommandHandler:
     `standard_mode_state(standard_mode)`: the state DO_SET_STANDARD_MODE enters (None: no such mode);
     `preflight_failures(now_us)`: what would block arming now, in the texts arming refuses with;
     `inject_failure(unit, failure, instance)`: the firmware's failure injection (unit or failure
-    None: one the board has no name for), answering a `fault_injection.Outcome`.
+    None: one the board has no name for), answering a `fault_injection.Outcome`;
+    `set_actuators(values, index)`: DO_SET_ACTUATOR's six values (NaN unchanged) for actuator set `index`.
     """
 
     MESSAGE_TYPES = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "REQUEST_DATA_STREAM")
@@ -83,7 +86,8 @@ class CommandHandler:
                  status_text: StatusTextSender, set_current_item: Callable[[int], bool],
                  standard_mode_state: Callable[[int], NavState | None],
                  preflight_failures: Callable[[int], tuple[str, ...]],
-                 inject_failure: Callable[[Unit | None, Injected | None, int], Outcome]):
+                 inject_failure: Callable[[Unit | None, Injected | None, int], Outcome],
+                 set_actuators: Callable[[tuple[float, ...], int], None]):
         self.system_id, self.component_id = system_id, component_id
         self._send = send
         self._commander = commander
@@ -97,6 +101,7 @@ class CommandHandler:
         self._standard_mode_state = standard_mode_state
         self._preflight_failures = preflight_failures
         self._inject_failure = inject_failure
+        self._set_actuators = set_actuators
 
     # ------------------------------------------------------------------ entry
     def handle(self, msg, target, now_us: int) -> None:
@@ -434,12 +439,18 @@ class CommandHandler:
         return INJECTION_RESULTS[outcome], None
 
     def _set_actuator(self, p, frame, is_int, target, now_us):
-        """PX4: the values go to the outputs whose function is "Peripheral via Actuator Set n" (param7
-        the set's index); this airframe has none (its six outputs are four rotors and two arms), so
-        they go nowhere, and no ACTUATOR_OUTPUT_STATUS shows them, as on a PX4 vehicle with no such
-        output, which accepts the command all the same. ArduCopter: not a command it takes here."""
+        """PX4: param1-6 the values of actuators 1-6 (-1..1, NaN unchanged) of actuator set param7
+        (rounded), for the outputs whose function is "Peripheral via Actuator Set n"; in COMMAND_INT
+        actuators 5 and 6 are x and y in 1e-7 units, INT32_MAX unset, and the set index is z.
+        Always ACCEPTED (PX4 hands it on; an index other than 0 changes nothing). ArduCopter: not a
+        command it takes here."""
         if self._profile.autopilot != PX4:
             return mavlink.MAV_RESULT_UNSUPPORTED, None
+        values = list(p[:6])
+        if is_int:
+            values[4:6] = (math.nan if v == INT32_MAX else v / ACTUATOR_SET_INT_SCALE for v in p[4:6])
+        index = int(p[6] + 0.5) if math.isfinite(p[6]) else 0
+        self._set_actuators(tuple(values), index)
         return mavlink.MAV_RESULT_ACCEPTED, None
 
     _HANDLERS = {

@@ -27,8 +27,9 @@ HEARTBEAT_WALL_MAX_US = 1_000_000  # the longest wall-clock gap between heartbea
 NEVER_US = 1 << 62  # a due time no clock reaches
 _AT_ONCE_US = -1  # the due time of a stream just (re)started: the next `due` sends it and sets its phase
 
-# ACTUATOR_OUTPUT_STATUS carries rotor speeds [rad/s] and arm displacements [m]; NAMED_VALUE_FLOAT
-# carries the arm displacements and the mass properties under the names in firmware_sim.mavlink.telemetry.
+# ACTUATOR_OUTPUT_STATUS carries the outputs' pulse widths [us] (px4 profile) or rotor speeds [rad/s] and
+# arm displacements [m] (the others); NAMED_VALUE_FLOAT carries the arm displacements, the mass
+# properties and the rotor speeds under the names in firmware_sim.mavlink.telemetry.
 NAMED_VALUES_ID = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
 
 _COMMON_GCS = {

@@ -49,8 +49,9 @@ MAV_LANDED_STATE = {LandedState.ON_GROUND: mavlink.MAV_LANDED_STATE_ON_GROUND,
                     LandedState.TAKEOFF: mavlink.MAV_LANDED_STATE_TAKEOFF,
                     LandedState.LANDING: mavlink.MAV_LANDED_STATE_LANDING}
 
-# NAMED_VALUE_FLOAT names (<= 10 chars): this airframe's shape, for any GCS that plots named values
-NAMED_VALUES = ("ARM_DX", "ARM_DY", "COG_X", "COG_Y", "COG_Z", "J_XX", "J_YY", "J_ZZ", "J_XY")
+# NAMED_VALUE_FLOAT names (<= 10 chars): this airframe's shape, for any GCS that plots named values,
+# and the measured rotor speeds [rad/s]
+NAMED_VALUES = ("ARM_DX", "ARM_DY", "COG_X", "COG_Y", "COG_Z", "J_XX", "J_YY", "J_ZZ", "J_XY", "W1", "W2", "W3", "W4")
 _NAMED_VALUE_IDS = tuple(name.encode() for name in NAMED_VALUES)
 ACTUATOR_SLOTS = 32  # ACTUATOR_OUTPUT_STATUS.actuator
 
@@ -330,7 +331,15 @@ class TelemetryBuilder:
             status.pos_horiz_accuracy_m, status.pos_vert_accuracy_m)
 
     def actuator_output_status(self, now_us: int):
-        """Rotor speeds [rad/s] in actuator 0-3 and arm displacements [m] in 4-5 (measured)."""
+        """PX4: each output's pulse width [us] (`Firmware.output_pulse_widths_us`), `active` the
+        number of outputs. The other profiles: rotor speeds [rad/s] in actuator 0-3 and arm
+        displacements [m] in 4-5 (measured), `active` a mask of the six."""
+        if self.profile.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+            pulses = self.firmware.output_pulse_widths_us()
+            if pulses is None:
+                return None
+            return mavlink.MAVLink_actuator_output_status_message(
+                now_us, len(pulses), [*pulses, *[0.0] * (ACTUATOR_SLOTS - len(pulses))])
         truth = self.firmware.latest_truth
         if truth is None:
             return None
@@ -400,12 +409,12 @@ class TelemetryBuilder:
                                                    *field, pressure_hpa, 0.0, pressure_alt_m, temperature, updated)
 
     def named_value(self, now_us: int):
-        """All of NAMED_VALUES at once: the arm encoders and the live mass properties."""
+        """All of NAMED_VALUES at once: the arm encoders, the live mass properties, the rotor speeds."""
         bus = self.firmware.bus
-        arm, mass = bus.latest("arm_state"), bus.latest("mass_properties")
-        if arm is None or mass is None:
+        arm, mass, truth = bus.latest("arm_state"), bus.latest("mass_properties"), self.firmware.latest_truth
+        if arm is None or mass is None or truth is None:
             return None
-        values = (*arm.displacement_m, *mass.cog_m, *mass.inertia_kg_m2[:4])
+        values = (*arm.displacement_m, *mass.cog_m, *mass.inertia_kg_m2[:4], *truth.rotor_speed_radps)
         boot_ms = time_boot_ms(now_us)
         message = mavlink.MAVLink_named_value_float_message
         return [message(boot_ms, name, value) for name, value in zip(_NAMED_VALUE_IDS, values)]

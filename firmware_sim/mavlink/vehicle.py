@@ -115,7 +115,7 @@ class MavlinkVehicle:
             status_text=self.status_text, set_current_item=self.mission_server.set_current,
             standard_mode_state=self.standard_modes.standard_mode_state,
             preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures,
-            inject_failure=firmware.inject_failure)
+            inject_failure=firmware.inject_failure, set_actuators=firmware.set_actuators)
         self.follow_target = FollowTargetReceiver(profile, origin, commander.follow_target)
         self.manual_control = ManualControlServer(
             system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,

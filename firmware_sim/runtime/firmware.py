@@ -12,6 +12,7 @@ from typing import Callable
 from firmware_sim.sim import fault_injection
 from firmware_sim.sim.battery import BatteryModel
 from firmware_sim.runtime.bus import Bus
+from firmware_sim.runtime.outputs import OutputDriver
 from firmware_sim.sim.hal import Hal
 from firmware_sim.sim.imu_truth import ImuReader
 from firmware_sim.runtime.scheduler import Task
@@ -21,7 +22,7 @@ from slidequad_fc.airframe import Airframe
 from slidequad_fc.cascade import Cascade
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.estimator import Estimator
-from slidequad_fc.events import Event, Severity, StatusText
+from slidequad_fc.events import ActuatorSet, Event, Severity, StatusText
 from slidequad_fc.failure_detector import ArmFailureDetector, ArmFault
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
@@ -70,6 +71,7 @@ class Firmware:
         self.arm_failure_detector = ArmFailureDetector(values)
         hal.set_faults(values)  # the plant's actuator faults (SIM_ARM_STUCK, SIM_MOT_*) as the store says
         self.fault_injector = fault_injection.FaultInjector(self.sensors, hal)
+        self.outputs = OutputDriver(values)  # which actuator each output drives (PWM_MAIN_FUNCn)
         self.battery = BatteryModel(values, values["SIM_KM"])
         self._weight_n = airframe.mass_kg * GRAVITY_MPS2
         self._max_thrust_n = 4.0 * values["CA_KF"] * values["CA_W_MAX"] ** 2
@@ -293,10 +295,13 @@ class Firmware:
             self.truth_feed.set_params(values)
             self.commander.set_params(values)
             self.land_detector.set_params(values)
+            self.outputs.set_params(values)
         battery = self.bus.latest("battery")
         self.commander.note_battery(math.nan if battery is None else battery.remaining_fraction)
         self.commander.check_failsafes(now_us)
         for event in self.commander.pop_events():
+            if isinstance(event, ActuatorSet):
+                self.set_actuators(event.values, event.index)
             self._emit(event)
         self._note_arming(now_us)
 
@@ -333,7 +338,21 @@ class Firmware:
         command = self.cascade.command if self.commander.armed else ActuatorCommand(now_us, (0.0,) * 4, (0.0, 0.0),
                                                                           (0.0, 0.0, 0.0))
         self.bus.publish("actuator_command", command)
-        self.hal.write_actuators(command)
+        self.hal.write_actuators(self.outputs.drive(command))  # only what an output carries reaches an actuator
+
+    def set_actuators(self, values: tuple[float, ...], index: int) -> None:
+        """MAV_CMD_DO_SET_ACTUATOR (command or mission item): the values of actuator set `index`
+        (-1..1, NaN unchanged) to the outputs of the "actuator set" functions; PX4 has set 0 only,
+        another index changes nothing."""
+        if index == 0:
+            self.outputs.set_actuators(values)
+
+    def output_pulse_widths_us(self) -> tuple[float, ...] | None:
+        """Each output's pulse width [us] now (None before the first output cycle)."""
+        command = self.bus.latest("actuator_command")
+        if command is None:
+            return None
+        return self.outputs.pulse_widths_us(command, self.commander.armed, self.fault_injector.motors_off)
 
     def _battery(self, now_us: int) -> None:
         truth = self._truth

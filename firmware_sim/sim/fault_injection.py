@@ -84,6 +84,11 @@ class FaultInjector:
         self._motors_off = [False] * MOTOR_COUNT
         self._arms_stuck = [False] * ARM_COUNT
 
+    @property
+    def motors_off(self) -> tuple[bool, ...]:
+        """Which motors an injected failure has stopped."""
+        return tuple(self._motors_off)
+
     def inject(self, unit: Unit, failure: Injected, instance: int) -> bool:
         """Inject `failure` (OK: clear) into `instance` of `unit` (0: all of them); False, and
         nothing changed, when this board cannot fail that way or has no such instance."""
