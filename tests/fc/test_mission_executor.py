@@ -12,7 +12,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.modes import NavState
-from slidequad_fc.events import Disarmed, MissionCurrentChanged, MissionItemReached, Severity, StatusText
+from slidequad_fc.events import ActuatorSet, Disarmed, MissionCurrentChanged, MissionItemReached, Severity, StatusText
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import LandedState
 from slidequad_fc.mission_executor import MissionState, item_position_ned
@@ -399,16 +399,22 @@ def test_items_done_at_once_between_two_waypoints_do_not_stop_the_vehicle():
     assert speed_xy(state_at(flight, times[1] + 4.0)) == pytest.approx(3.0, abs=0.05)
 
 
-def test_an_actuator_set_is_done_at_once_between_two_passed_waypoints():
-    # GIVEN an actuator set between two waypoints in a line (PX4: the values go to "Peripheral via
-    #       Actuator Set" outputs, of which this airframe has none)
-    flight = mission_flight(takeoff_item(0, 5.0), waypoint(1, 30.0, 0.0, 5.0),
-                            do_item(2, mavlink.MAV_CMD_DO_SET_ACTUATOR, 0.5, -1.0), waypoint(3, 60.0, 0.0, 5.0))
+def test_an_actuator_set_is_done_at_once_between_two_passed_waypoints_and_hands_on_its_values():
+    # GIVEN an actuator set between two waypoints in a line: actuators 1, 2 in param1, param2, 3, 4
+    #       unset (NaN), 5 in x (1e-7 units, PX4's scale), 6 unset (INT32_MAX), set index 0 in z
+    set_actuator = dataclasses.replace(do_item(2, mavlink.MAV_CMD_DO_SET_ACTUATOR, 0.5, -1.0, math.nan),
+                                       param4=math.nan, x=-2_500_000, y=2**31 - 1, z=0.0)
+    flight = mission_flight(takeoff_item(0, 5.0), waypoint(1, 30.0, 0.0, 5.0), set_actuator,
+                            waypoint(3, 60.0, 0.0, 5.0))
     assert flight.run(120.0, until=finished)
     # THEN it was reached in the same cycle as the waypoint before it, which was passed at cruise speed
     assert flight.reached() == [0, 1, 2, 3]
     times = flight.times(MissionItemReached)
     assert times[1] == times[2] and speed_xy(state_at(flight, times[1])) > 4.0
+    # AND its values went out once, for the board's "Peripheral via Actuator Set" outputs
+    (event,) = flight.kinds(ActuatorSet)
+    assert event.index == 0 and event.values[:2] == (0.5, -1.0) and event.values[4] == -0.25
+    assert all(math.isnan(v) for v in (event.values[2], event.values[3], event.values[5]))
 
 
 def test_a_component_arm_disarm_item_disarms_once_landed_and_is_refused_in_the_air():

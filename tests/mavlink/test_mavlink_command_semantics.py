@@ -374,22 +374,80 @@ def test_ardupilot_ignores_params_it_does_not_read(vehicle):
     assert result(replies, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) != mavlink.MAV_RESULT_DENIED
 
 
-def test_px4_accepts_set_actuator_whose_values_go_to_no_output_of_this_airframe(vehicle):
-    # GIVEN a vehicle whose six outputs are four rotors and two arms (no "Peripheral via Actuator Set")
+def output_pulses_us(vehicle: Gcs) -> list[float]:
+    """The six outputs of an ACTUATOR_OUTPUT_STATUS asked for now (PX4: pulse widths, 6 active)."""
+    status = of_type(vehicle.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                                     seconds=0.1), "ACTUATOR_OUTPUT_STATUS")[-1]
+    assert status.active == 6 and not any(status.actuator[6:])
+    return list(status.actuator[:6])
+
+
+@px4(PWM_MAIN_FUNC5=305, PWM_MAIN_FUNC6=306)
+def test_px4_set_actuator_drives_the_peripheral_outputs_long_and_int_forms_and_unset_leaves_a_value(vehicle):
+    # GIVEN outputs 5 and 6 as "Peripheral via Actuator Set 5 and 6" (the arm servos' outputs), armed
     vehicle.run(ALIGN_S)
-    before = of_type(vehicle.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
-                                     seconds=0.2), "ACTUATOR_OUTPUT_STATUS")[-1]
-    # WHEN an actuator set is commanded (long and int forms)
-    replies = vehicle.command(mavlink.MAV_CMD_DO_SET_ACTUATOR, 0.5, -1.0, 1.0, NAN, NAN, NAN, 0.0, seconds=0.2)
+    assert result(vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                  mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_ACCEPTED
+    # THEN never set, they show their disarmed value
+    assert output_pulses_us(vehicle)[4:] == [1500.0, 1500.0]
+    # WHEN a COMMAND_INT sets actuator 5 to 0.5 (x in 1e-7) and leaves 6 unset (y INT32_MAX)
     vehicle.conn.mav.command_int_send(1, 1, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_SET_ACTUATOR, 0, 0,
-                                      0.25, NAN, NAN, NAN, 2**31 - 1, 2**31 - 1, 0.0)
-    replies += vehicle.run(0.2)
-    # THEN PX4 accepts it (it hands the values to whatever output has that function: none here)
-    assert [a.result for a in acks(replies, mavlink.MAV_CMD_DO_SET_ACTUATOR)] == [mavlink.MAV_RESULT_ACCEPTED] * 2
-    # and the outputs the vehicle reports are still its rotors and arms, idle on the ground as before
-    after = of_type(vehicle.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
-                                    seconds=0.2), "ACTUATOR_OUTPUT_STATUS")[-1]
-    assert after.active == before.active and list(after.actuator) == list(before.actuator)
+                                      NAN, NAN, NAN, NAN, 5_000_000, 2**31 - 1, 0.0)
+    replies = vehicle.run(0.1)
+    assert result(replies, mavlink.MAV_CMD_DO_SET_ACTUATOR) == mavlink.MAV_RESULT_ACCEPTED
+    # THEN output 5 is at 1000 + (0.5 + 1) / 2 * 1000 us, output 6 as it was
+    assert output_pulses_us(vehicle)[4:] == [1750.0, 1500.0]
+    # WHEN a COMMAND_LONG sets only actuator 6 (param6), THEN actuator 5 holds its value
+    replies = vehicle.command(mavlink.MAV_CMD_DO_SET_ACTUATOR, NAN, NAN, NAN, NAN, NAN, -0.5, 0.0)
+    assert result(replies, mavlink.MAV_CMD_DO_SET_ACTUATOR) == mavlink.MAV_RESULT_ACCEPTED
+    assert output_pulses_us(vehicle)[4:] == [1750.0, 1250.0]
+    # WHEN another actuator set index is commanded, THEN it is accepted and changes nothing here
+    replies = vehicle.command(mavlink.MAV_CMD_DO_SET_ACTUATOR, NAN, NAN, NAN, NAN, 1.0, 1.0, 1.0)
+    assert result(replies, mavlink.MAV_CMD_DO_SET_ACTUATOR) == mavlink.MAV_RESULT_ACCEPTED
+    assert output_pulses_us(vehicle)[4:] == [1750.0, 1250.0]
+    # AND the arm X servo, whose output is gone, holds its centre
+    assert abs(vehicle.sitl.firmware.latest_truth.arm.displacement_m[0]) < 1e-6
+
+
+def test_px4_outputs_show_their_disarmed_pulses_disarmed_and_the_rotors_in_range_armed(vehicle):
+    vehicle.run(ALIGN_S)
+    assert output_pulses_us(vehicle) == [900.0] * 4 + [1500.0] * 2
+    assert result(vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                  mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_ACCEPTED
+    vehicle.run(0.5)
+    pulses = output_pulses_us(vehicle)
+    assert all(1000.0 <= p < 2000.0 for p in pulses[:4]) and all(1000.0 <= p <= 2000.0 for p in pulses[4:])
+    # AND the rotor speeds themselves come as NAMED_VALUE_FLOAT W1-W4, the plant's truth
+    replies = vehicle.run(1.1)
+    named = {m.name: m.value for m in of_type(replies, "NAMED_VALUE_FLOAT")}
+    truth = vehicle.sitl.firmware.latest_truth.rotor_speed_radps
+    assert [named[f"W{i}"] for i in range(1, 5)] == pytest.approx(truth, rel=0.05)
+
+
+@px4(PWM_MAIN_FUNC1=0)
+def test_px4_a_rotor_whose_output_is_disabled_gets_no_command_and_stays_stopped_armed(vehicle):
+    # GIVEN output 1 (motor 1) disabled, WHEN armed
+    vehicle.run(ALIGN_S)
+    assert result(vehicle.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                  mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavlink.MAV_RESULT_ACCEPTED
+    vehicle.run(1.0)
+    # THEN rotor 1 does not turn while the others idle, and its output shows its disarmed pulse
+    rotors = vehicle.sitl.firmware.latest_truth.rotor_speed_radps
+    assert rotors[0] == 0.0 and min(rotors[1:]) > 10.0
+    pulses = output_pulses_us(vehicle)
+    assert pulses[0] == 900.0 and min(pulses[1:4]) > 1000.0
+
+
+@ardupilot()
+def test_ardupilot_actuator_output_status_carries_the_rotor_speeds_and_arm_displacements(vehicle):
+    # ArduPilot sends no ACTUATOR_OUTPUT_STATUS of its own (SERVO_OUTPUT_RAW): this profile keeps the
+    # airframe's physical values there
+    vehicle.run(ALIGN_S)
+    status = of_type(vehicle.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                                     seconds=0.1), "ACTUATOR_OUTPUT_STATUS")[-1]
+    truth = vehicle.sitl.firmware.latest_truth
+    assert status.active == 0b111111
+    assert list(status.actuator[:6]) == pytest.approx([*truth.rotor_speed_radps, *truth.arm.displacement_m], abs=1e-3)
 
 
 @ardupilot()

@@ -270,22 +270,34 @@ def test_gps_off_in_flight_loses_the_position_and_the_failsafe_lands_and_disarms
 
 @_px4(SYS_FAILURE_EN=1.0)
 def test_motor_off_stops_that_rotor_in_the_plant_and_ok_releases_it(vehicle):
-    # GIVEN a vehicle hovering 3 m up, asking for the rotor speeds at 50 Hz
+    # GIVEN a vehicle hovering 3 m up, asking for the rotor speeds (NAMED_VALUE_FLOAT W1-W4) and the
+    # outputs' pulse widths (ACTUATOR_OUTPUT_STATUS) at 50 Hz
     _take_off(vehicle)
     vehicle.run(6.0)
     vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, 20_000)
+    vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, 20_000)
     # WHEN motor 1 is injected off, for a quarter of a second (about eight motor time constants)
     replies = vehicle.command(INJECT, MOTOR, OFF, 1, seconds=0.26)
     assert [a.result for a in acks(replies, INJECT)] == [mavlink.MAV_RESULT_ACCEPTED]
     assert vehicle.sitl.plant.motors_off == (True, False, False, False)
     # THEN rotor 1 (the truth's speed) has spun down while the others turn
-    rotors = of_type(replies, "ACTUATOR_OUTPUT_STATUS")[-1].actuator[:4]
+    rotors = _rotor_speeds(replies)
     assert rotors[0] < 0.01 * min(rotors[1:]) and min(rotors[1:]) > 50.0
+    # AND its output is at its disarmed pulse (PX4's mixer stops a failed motor so), the others in range
+    pulses = of_type(replies, "ACTUATOR_OUTPUT_STATUS")[-1].actuator[:4]
+    assert pulses[0] == 900.0 and all(1000.0 < p < 2000.0 for p in pulses[1:]), pulses
     # WHEN it is released (OK, instance 0: all), THEN it follows the controller's command again
     replies = vehicle.command(INJECT, MOTOR, OK, 0, seconds=0.3)
     assert _result(replies) == mavlink.MAV_RESULT_ACCEPTED
     assert vehicle.sitl.plant.motors_off == (False,) * 4
-    assert of_type(replies, "ACTUATOR_OUTPUT_STATUS")[-1].actuator[0] > 50.0
+    assert _rotor_speeds(replies)[0] > 50.0
+    assert of_type(replies, "ACTUATOR_OUTPUT_STATUS")[-1].actuator[0] > 1000.0
+
+
+def _rotor_speeds(replies) -> list[float]:
+    """The last W1-W4 of the NAMED_VALUE_FLOAT in `replies` [rad/s]."""
+    latest = {m.name: m.value for m in of_type(replies, "NAMED_VALUE_FLOAT")}
+    return [latest[f"W{i}"] for i in range(1, 5)]
 
 
 @_px4(SYS_FAILURE_EN=1.0, SQ_CTRL_MODE=1.0)
