@@ -10,7 +10,8 @@ Each group of signals has its own time base, because a tlog's messages arrive at
 
     position_time_s   est_north_m est_east_m est_down_m est_vn_mps est_ve_mps est_vd_mps
     attitude_time_s   est_roll_rad est_pitch_rad est_yaw_rad
-    actuator_time_s   rotor1_radps .. rotor4_radps arm_x_m arm_y_m
+    actuator_time_s   rotor1_radps .. rotor4_radps arm_x_m arm_y_m (a tlog: NAMED_VALUE_FLOAT W1-W4,
+                      ARM_DX, ARM_DY where the vehicle sends them, else ACTUATOR_OUTPUT_STATUS)
     heartbeat_time_s  armed (0/1)
     setpoint_time_s   sp_north_m sp_east_m sp_down_m (NaN where the vehicle has no setpoint)
 
@@ -39,6 +40,7 @@ TIME_KEYS = ("position_time_s", "attitude_time_s", "actuator_time_s", "heartbeat
 POSITION_KEYS = ("est_north_m", "est_east_m", "est_down_m", "est_vn_mps", "est_ve_mps", "est_vd_mps")
 ATTITUDE_KEYS = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad")
 ACTUATOR_KEYS = ("rotor1_radps", "rotor2_radps", "rotor3_radps", "rotor4_radps", "arm_x_m", "arm_y_m")
+NAMED_ACTUATOR_NAMES = ("W1", "W2", "W3", "W4", "ARM_DX", "ARM_DY")  # NAMED_VALUE_FLOAT names of ACTUATOR_KEYS
 SETPOINT_KEYS = ("sp_north_m", "sp_east_m", "sp_down_m")
 # What a truth.csv must have, found by the names in its header: the vehicle writes the file and owns
 # its columns (their order, and any more it adds: all are loaded, under their own names). These are
@@ -190,7 +192,9 @@ def _is_autopilot_heartbeat(msg) -> bool:
 
 def _load_tlog(path: Path, sysid: int | None) -> tuple[dict[str, np.ndarray], int, list[int]]:
     """(arrays for one vehicle, its sysid, every autopilot sysid in the log in order of appearance)."""
-    wanted = {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "ACTUATOR_OUTPUT_STATUS", "POSITION_TARGET_LOCAL_NED"}
+    wanted = {"HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "ACTUATOR_OUTPUT_STATUS", "POSITION_TARGET_LOCAL_NED",
+              "NAMED_VALUE_FLOAT"}
+    named: dict[tuple[int, int], tuple[int, dict[str, float]]] = {}  # source -> (time_boot_ms, names so far)
     rows: dict[tuple[int, int], dict[str, list]] = {}  # (sysid, compid) -> type -> [(time_us, values)]
     autopilots: dict[int, int] = {}  # sysid -> compid of its autopilot (the first one to send a heartbeat)
     first_us = None
@@ -211,6 +215,11 @@ def _load_tlog(path: Path, sysid: int | None) -> tuple[dict[str, np.ndarray], in
             if kind not in wanted:
                 continue
             source = (msg.get_srcSystem(), msg.get_srcComponent())
+            if kind == "NAMED_VALUE_FLOAT":
+                row = _named_actuator_row(named, source, msg)
+                if row is not None:
+                    rows.setdefault(source, {}).setdefault(kind, []).append((t_us, row))
+                continue
             if kind == "HEARTBEAT":
                 if not _is_autopilot_heartbeat(msg):
                     continue
@@ -250,10 +259,30 @@ def _load_tlog(path: Path, sysid: int | None) -> tuple[dict[str, np.ndarray], in
     data: dict[str, np.ndarray] = {}
     data.update(group("LOCAL_POSITION_NED", "position_time_s", POSITION_KEYS))
     data.update(group("ATTITUDE", "attitude_time_s", ATTITUDE_KEYS))
-    data.update(group("ACTUATOR_OUTPUT_STATUS", "actuator_time_s", ACTUATOR_KEYS))
+    # the rotor speeds and arm displacements by name where the vehicle sends them (this emulator: on
+    # PX4, ACTUATOR_OUTPUT_STATUS carries pulse widths), else ACTUATOR_OUTPUT_STATUS
+    actuators = "NAMED_VALUE_FLOAT" if source.get("NAMED_VALUE_FLOAT") else "ACTUATOR_OUTPUT_STATUS"
+    data.update(group(actuators, "actuator_time_s", ACTUATOR_KEYS))
     data.update(group("HEARTBEAT", "heartbeat_time_s", ("armed",)))
     data.update(group("POSITION_TARGET_LOCAL_NED", "setpoint_time_s", SETPOINT_KEYS))
     return data, chosen, seen
+
+
+def _named_actuator_row(named: dict, source: tuple[int, int], msg) -> tuple[float, ...] | None:
+    """The ACTUATOR_KEYS row once a batch (one time_boot_ms) has had all of NAMED_ACTUATOR_NAMES."""
+    name = msg.name if isinstance(msg.name, str) else msg.name.decode(errors="replace")
+    name = name.rstrip("\x00")
+    if name not in NAMED_ACTUATOR_NAMES:
+        return None
+    boot_ms, values = named.get(source, (None, {}))
+    if boot_ms != msg.time_boot_ms:
+        boot_ms, values = msg.time_boot_ms, {}
+    values[name] = msg.value
+    named[source] = (boot_ms, values)
+    if len(values) < len(NAMED_ACTUATOR_NAMES):
+        return None
+    named[source] = (boot_ms, {})
+    return tuple(values[n] for n in NAMED_ACTUATOR_NAMES)
 
 
 def _output_active(active: int, index: int) -> bool:

@@ -1,8 +1,9 @@
 """Follow one or several vehicles flying their missions on one connection, as a GCS's fly view does.
 
 Everything is driven by what the vehicles send: MISSION_ITEM_REACHED and MISSION_CURRENT for
-progress, LOCAL_POSITION_NED for the flown track, ACTUATOR_OUTPUT_STATUS for the arm
-displacements, EXTENDED_SYS_STATE and HEARTBEAT for landing and disarming. Times are the
+progress, LOCAL_POSITION_NED for the flown track, NAMED_VALUE_FLOAT ARM_DX / ARM_DY for the arm
+displacements (or ACTUATOR_OUTPUT_STATUS actuator 4-5 where it carries them: the emulator's
+non-PX4 profiles, `active` 0b111111; on PX4 it carries pulse widths), EXTENDED_SYS_STATE and HEARTBEAT for landing and disarming. Times are the
 vehicle's own (time_boot_ms), counted from the mission start, so a vehicle running faster than
 real time reports the times it flew. Requests made during the flight (land, parameter changes)
 are sent without blocking and retried, so no vehicle's progress message is missed while waiting
@@ -27,7 +28,9 @@ from gcs_scripts.track_plots import cross_track_m
 mavlink = mc.mavlink
 
 # What the track and its figures are sampled from (PX4's GCS link sends LOCAL_POSITION_NED at 1 Hz)
-TRACK_RATES_HZ = {"LOCAL_POSITION_NED": 25.0, "ACTUATOR_OUTPUT_STATUS": 10.0}
+TRACK_RATES_HZ = {"LOCAL_POSITION_NED": 25.0, "ACTUATOR_OUTPUT_STATUS": 10.0, "NAMED_VALUE_FLOAT": 10.0}
+# ACTUATOR_OUTPUT_STATUS.active of the emulator's physical layout (rotor speeds, arm displacements)
+PHYSICAL_OUTPUTS_ACTIVE = 0b111111
 RETRY_INTERVAL_S = 0.5
 MAX_ATTEMPTS = 5
 _ENDS_ON_GROUND = frozenset({mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH})
@@ -77,6 +80,7 @@ class MissionTracker:
         self.current = 0
         self.samples: list[tuple[float, ...]] = []
         self.arm_m = (math.nan, math.nan)
+        self._named_arms = False  # ARM_DX / ARM_DY heard: they, not ACTUATOR_OUTPUT_STATUS, give the arms
         self.boot_s: float | None = None
         self.start_boot_s: float | None = None
         self.started = False
@@ -135,7 +139,12 @@ class MissionTracker:
                     self._land()
         elif kind == "MISSION_CURRENT":
             self.current = max(0, msg.seq - self.first_seq)
-        elif kind == "ACTUATOR_OUTPUT_STATUS" and msg.active >= 6:
+        elif kind == "NAMED_VALUE_FLOAT" and msg.name in ("ARM_DX", "ARM_DY"):
+            self._named_arms = True
+            dx, dy = self.arm_m
+            self.arm_m = (msg.value, dy) if msg.name == "ARM_DX" else (dx, msg.value)
+        elif (kind == "ACTUATOR_OUTPUT_STATUS" and msg.active == PHYSICAL_OUTPUTS_ACTIVE
+              and not self._named_arms):
             self.arm_m = (msg.actuator[4], msg.actuator[5])
         elif kind == "EXTENDED_SYS_STATE":
             self.landed = self.finished and msg.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND

@@ -18,6 +18,8 @@ mavlink = mc.mavlink
 
 CLEAR_SCREEN = "\x1b[H\x1b[2J"
 _ARM_NAMES = ("ARM_DX", "ARM_DY", "COG_X", "COG_Y", "COG_Z")
+_ROTOR_NAMES = ("W1", "W2", "W3", "W4")  # NAMED_VALUE_FLOAT rotor speeds [rad/s]
+PHYSICAL_OUTPUTS_ACTIVE = 0b111111  # ACTUATOR_OUTPUT_STATUS.active of the rotor-speed / arm layout
 
 
 def _enum_name(enum: str, value: int) -> str:
@@ -102,11 +104,15 @@ class TelemetryView:
     def _airframe_lines(self) -> list[str]:
         out = []
         actuators = self.latest.get("ACTUATOR_OUTPUT_STATUS")
-        if actuators is not None and actuators.active >= 6:
-            rotors = " ".join(f"{w:6.0f}" for w in actuators.actuator[:4])
-            out.append(f"  rotors    {rotors} rad/s")
+        # the emulator's physical layout (its non-PX4 profiles); PX4's carries pulse widths [us]
+        physical = actuators is not None and actuators.active == PHYSICAL_OUTPUTS_ACTIVE
+        rotors = [self.named.get(name) for name in _ROTOR_NAMES]
+        if None in rotors and physical:
+            rotors = list(actuators.actuator[:4])
+        if None not in rotors:
+            out.append("  rotors    " + " ".join(f"{w:6.0f}" for w in rotors) + " rad/s")
         dx, dy = self.named.get("ARM_DX"), self.named.get("ARM_DY")
-        if dx is None and actuators is not None and actuators.active >= 6:
+        if dx is None and physical:
             dx, dy = actuators.actuator[4], actuators.actuator[5]
         if dx is not None:
             cog = [self.named.get(n) for n in _ARM_NAMES[2:]]

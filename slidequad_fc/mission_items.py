@@ -248,8 +248,7 @@ PAYLOAD_COMMANDS = frozenset({
     MissionCommand.VIDEO_START_CAPTURE, MissionCommand.VIDEO_STOP_CAPTURE})
 _PARAM_RULES.update({command: () for command in PAYLOAD_COMMANDS})
 # DO_SET_ACTUATOR: the values of "Peripheral via Actuator Set" outputs, taken whatever they are (PX4
-# checks none); no output of this airframe has that function, so they go nowhere, as on a PX4
-# vehicle without one
+# checks none); x, y are actuators 5 and 6 in 1e-7 units (INT32_MAX unset)
 _PARAM_RULES[MissionCommand.DO_SET_ACTUATOR] = ()
 # COMPONENT_ARM_DISARM (PX4 flies it as the command: param1 1 arm, 0 disarm; param2 21196 forces)
 _PARAM_RULES[MissionCommand.COMPONENT_ARM_DISARM] = (

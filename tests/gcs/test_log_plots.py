@@ -291,6 +291,26 @@ def test_tlog_actuator_active_count_limits_the_outputs(tmp_path):
     assert np.isnan(data["arm_x_m"]).all() and np.isnan(data["arm_y_m"]).all()
 
 
+def test_tlog_rotor_speeds_and_arms_come_from_named_values_where_the_vehicle_sends_them(tmp_path):
+    # GIVEN a PX4-profile log: ACTUATOR_OUTPUT_STATUS in pulse widths [us], the rotor speeds and arm
+    #       displacements as NAMED_VALUE_FLOAT batches (one time_boot_ms each, other names between)
+    path = tmp_path / "flight.tlog"
+    w = TlogWriter(path)
+    w.put(LOG_START_US, 1, 1, heartbeat(armed=True))
+    for k in range(3):
+        t = LOG_START_US + 1000 + k * 100_000
+        w.put(t, 1, 1, mavlink.MAVLink_actuator_output_status_message(k * 100_000, 6, [1500.0] * 6 + [0.0] * 26))
+        for i, (name, value) in enumerate((("ARM_DX", 0.01 * k), ("ARM_DY", -0.02), ("J_XX", 0.05), ("W1", 400.0 + k),
+                                           ("W2", 401.0), ("W3", 402.0), ("W4", 403.0))):
+            w.put(t + 10 + i, 1, 1, mavlink.MAVLink_named_value_float_message(k * 100, name.encode(), value))
+    w.close()
+    # THEN the rotor and arm signals are the named values, one sample per batch
+    data = load_log(path)
+    np.testing.assert_array_equal(data["rotor1_radps"], [400.0, 401.0, 402.0])
+    np.testing.assert_array_equal(data["arm_x_m"], f32([0.0, 0.01, 0.02]))
+    assert data["actuator_time_s"].size == 3 and (data["rotor4_radps"] == 403.0).all()
+
+
 def test_tlog_in_mavlink1_is_read(tmp_path):
     path = tmp_path / "v1.tlog"
     w = TlogWriter(path)
