@@ -78,7 +78,8 @@ from slidequad_fc.events import ActuatorSet, Event, MissionCurrentChanged, Missi
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
-from slidequad_fc.mission_items import DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, PAYLOAD_COMMANDS, MissionItem, MissionStore
+from slidequad_fc.mission_items import (ACTUATOR_SET_INT_SCALE, DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, PAYLOAD_COMMANDS,
+                                       MissionItem, MissionStore)
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame
 from slidequad_fc.params import INT32_MAX
 from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
@@ -88,7 +89,6 @@ _RELATIVE_FRAMES = frozenset({MissionFrame.GLOBAL_RELATIVE_ALT, MissionFrame.GLO
 _AMSL_FRAMES = frozenset({MissionFrame.GLOBAL, MissionFrame.GLOBAL_INT})
 
 Vector = tuple[float, float, float]
-ACTUATOR_SET_INT_SCALE = 1e7  # DO_SET_ACTUATOR's x, y: actuator values in 1e-7 (PX4)
 
 
 def item_position_ned(item: MissionItem, projection: LocalProjection, home_ned_m: Vector) -> Vector:

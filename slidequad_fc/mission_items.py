@@ -11,7 +11,8 @@ Coordinates. `x` and `y` are int32, as MISSION_ITEM_INT carries them (common.xml
   Positional Information") notes that in practice flight stacks assume the value is encoded, and
   QGC sends ArduPilot's home item so;
 - local frames (LOCAL_NED): metres * 1e4 (the MISSION_ITEM_INT field definition);
-- MAV_FRAME_MISSION: param5 / param6 unscaled (devguide: integers, sent as-is).
+- MAV_FRAME_MISSION: param5 / param6 unscaled (devguide: integers, sent as-is), except
+  DO_SET_ACTUATOR's, actuator values in 1e-7 units with INT32_MAX unset (PX4's scale).
 A legacy float MISSION_ITEM is converted to the same integers by `coordinates_from_float` (the
 message type, not the frame, says whether the value is scaled: that is how PX4 reads it too) and
 back by `coordinate_to_float`. Local positions therefore keep 0.1 mm, global ones 1e-7 deg (about
@@ -39,6 +40,7 @@ SUPPORTED_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES | {MissionFrame.MISSION}
 DEG_E7_PER_DEG = 10_000_000
 LOCAL_UNITS_PER_M = 10_000
 _INT32_MIN, _INT32_MAX = -(1 << 31), (1 << 31) - 1
+ACTUATOR_SET_INT_SCALE = 1e7  # DO_SET_ACTUATOR's x, y: actuator values in 1e-7 (PX4)
 _LAT_LIMIT_DEG_E7 = 90 * DEG_E7_PER_DEG
 _LON_LIMIT_DEG_E7 = 180 * DEG_E7_PER_DEG
 
@@ -316,8 +318,12 @@ def coordinates_from_float(frame: int, command: int, x: float, y: float) -> tupl
     Only a position must be representable: for a command whose x, y are not a position in a
     supported frame (they are "Empty" for every non-positional command we accept) a NaN becomes 0,
     so an old GCS that fills unused fields with NaN is not refused; the item's frame and command
-    are judged afterwards by `check_item`.
+    are judged afterwards by `check_item`. DO_SET_ACTUATOR's actuator values are scaled by 1e7, a
+    NaN (unset) becoming INT32_MAX.
     """
+    if command == MissionCommand.DO_SET_ACTUATOR:
+        return tuple(round(_clamp_actuator(v) * ACTUATOR_SET_INT_SCALE) if math.isfinite(v) else _INT32_MAX
+                     for v in (x, y))
     positional = command in POSITIONAL_COMMANDS and frame in SUPPORTED_FRAMES and frame != MissionFrame.MISSION
     scale = _coordinate_scale(frame)
     converted = []
@@ -331,8 +337,16 @@ def coordinates_from_float(frame: int, command: int, x: float, y: float) -> tupl
     return converted[0], converted[1]
 
 
-def coordinate_to_float(frame: int, value: int) -> float:
-    """The float a legacy MISSION_ITEM carries for a stored x or y (degrees, metres or as-is)."""
+def _clamp_actuator(value: float) -> float:
+    """An actuator value within what 1e-7 units in an int32 hold (beyond +-1 it saturates anyway)."""
+    return max(-200.0, min(200.0, value))
+
+
+def coordinate_to_float(frame: int, command: int, value: int) -> float:
+    """The float a legacy MISSION_ITEM carries for a stored x or y (degrees, metres or as-is; a
+    DO_SET_ACTUATOR value unscaled, NaN when unset)."""
+    if command == MissionCommand.DO_SET_ACTUATOR:
+        return math.nan if value == _INT32_MAX else value / ACTUATOR_SET_INT_SCALE
     return value / _coordinate_scale(frame)
 
 

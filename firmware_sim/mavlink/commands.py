@@ -36,7 +36,7 @@ from firmware_sim.sim.sensors import Injected
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.modes import NO_MISSION, REQUIRES_POSITION, NavState
 from slidequad_fc.geodesy import GeodeticPoint
-from slidequad_fc.mission_executor import ACTUATOR_SET_INT_SCALE
+from slidequad_fc.mission_items import ACTUATOR_SET_INT_SCALE
 from slidequad_fc.params import INT32_MAX
 
 # common.xml MAV_RESULT 9 (2023); pymavlink 2.4.50's dialect predates it, the number is the spec's

@@ -472,4 +472,5 @@ def _legacy_item_message(item: MissionItem, partner: Partner, current: int) -> m
     return mavlink.MAVLink_mission_item_message(
         partner.system_id, partner.component_id, item.seq, legacy_frame(item.frame), item.command, current,
         item.autocontinue, item.param1, item.param2, item.param3, item.param4,
-        coordinate_to_float(item.frame, item.x), coordinate_to_float(item.frame, item.y), item.z, item.mission_type)
+        coordinate_to_float(item.frame, item.command, item.x),
+        coordinate_to_float(item.frame, item.command, item.y), item.z, item.mission_type)

@@ -254,6 +254,24 @@ def test_legacy_float_items_upload_and_download_through_the_same_scaling():
         [mavlink.MAV_FRAME_LOCAL_NED, MISSION_FRAME]
 
 
+def test_a_legacy_float_actuator_set_item_keeps_its_values_stored_in_1e7_units_as_mission_item_int():
+    # GIVEN a GCS speaking legacy MISSION_ITEM: DO_SET_ACTUATOR with actuator 5 = -0.25, 6 unset (NaN)
+    bench = Bench()
+    gcs = bench.gcs()
+    actuator_set = item(0, mavlink.MAV_CMD_DO_SET_ACTUATOR, MISSION_FRAME, (0.5, NAN, NAN, NAN))
+    gcs.send(count_message(1))
+    assert gcs.take_one("MISSION_REQUEST_INT").seq == 0
+    gcs.send(legacy_item_message(actuator_set, -0.25, NAN))
+    assert gcs.take_one("MISSION_ACK").type == ACCEPTED
+    # THEN it is stored as MISSION_ITEM_INT carries it (PX4's scale, INT32_MAX unset)
+    (stored,) = bench.store.mission().items
+    assert (stored.x, stored.y) == (-2_500_000, INT32_MAX)
+    # AND a legacy download gives the values back as they came
+    gcs.send(mavlink.MAVLink_mission_request_message(VEHICLE_SYSID, VEHICLE_COMPID, 0, MISSION))
+    received = gcs.take_one("MISSION_ITEM")
+    assert received.x == -0.25 and math.isnan(received.y)
+
+
 def test_download_answers_requests_in_any_order_and_any_number_of_times():
     # GIVEN a stored plan and a GCS that pipelines requests (MAVProxy style)
     bench = Bench()
