@@ -10,9 +10,9 @@ The table is PX4's (the commands of its mission and command handlers, multicopte
 NAV_TAKEOFF also takes param1, the pitch QGC sends as -1). A command not in it is not checked
 (PX4 only warns that the table lacks it). Unset, by field:
 - param1..4 and float param5..7: NaN or +-0;
-- a MISSION_ITEM_INT's x, y in a position frame: INT32_MAX (MAVLink's "not used") or INT32_MIN
-  (what a NaN becomes in a ground station's float-to-int conversion), any other value is set,
-  0 included (a latitude); in MAV_FRAME_MISSION they are plain numbers, 0 is unset;
+- a mission item's x, y, z: in MAV_FRAME_MISSION plain params (0, NaN, INT32_MAX and INT32_MIN
+  unset); in a position frame they are the item's position and not judged (PX4's own validation
+  script uploads a NAV_RETURN_TO_LAUNCH in GLOBAL_INT with a position and expects it ACCEPTED);
 - a COMMAND_INT's x, y: 0 too, besides INT32_MAX and INT32_MIN (the GCS default of an unused
   int field, the float 0 of a COMMAND_LONG).
 ArduPilot reads what it knows and ignores the rest, so only the px4 profile applies this
@@ -114,11 +114,10 @@ def unsupported_item_param(msg) -> int | None:
     if entry is None:
         return None
     set_ = {n: not _float_unset(v) for n, v in enumerate((msg.param1, msg.param2, msg.param3, msg.param4), 1)}
-    if msg.get_type() == "MISSION_ITEM":
-        set_.update({5: not _float_unset(msg.x), 6: not _float_unset(msg.y)})
-    elif msg.frame == MissionFrame.MISSION:
-        set_.update({5: msg.x not in (0, _INT32_MAX, _INT32_MIN), 6: msg.y not in (0, _INT32_MAX, _INT32_MIN)})
-    else:
-        set_.update({5: msg.x not in (_INT32_MAX, _INT32_MIN), 6: msg.y not in (_INT32_MAX, _INT32_MIN)})
-    set_[7] = not _float_unset(msg.z)
+    if msg.frame == MissionFrame.MISSION:  # x, y, z are plain params there
+        if msg.get_type() == "MISSION_ITEM":
+            set_.update({5: not _float_unset(msg.x), 6: not _float_unset(msg.y)})
+        else:
+            set_.update({5: msg.x not in (0, _INT32_MAX, _INT32_MIN), 6: msg.y not in (0, _INT32_MAX, _INT32_MIN)})
+        set_[7] = not _float_unset(msg.z)
     return _first_set(entry[0], set_)

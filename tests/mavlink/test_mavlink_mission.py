@@ -963,9 +963,8 @@ RESERVED_PARAM_ITEMS = {
     "waypoint with param3": (item(0, WAYPOINT, GLOBAL_INT, (0.0, 2.0, 1.0, NAN), z=50.0),
                              mavlink.MAV_MISSION_INVALID_PARAM3),
     "rtl with param1": (item(0, RTL, GLOBAL_INT, (1.0, NAN, NAN, NAN), z=50.0), mavlink.MAV_MISSION_INVALID_PARAM1),
-    # RTL reads no param, so a position in a global frame is refused too, at its first field
-    # (PX4's script expects this one accepted; PX4's table refuses it the same way as here)
-    "rtl with a position": (item(0, RTL, GLOBAL_INT, (NAN,) * 4, z=50.0), mavlink.MAV_MISSION_INVALID_PARAM5_X),
+    # in a position frame x, y, z are the item's position, not params (PX4's script: ACCEPTED)
+    "rtl with a position": (item(0, RTL, GLOBAL_INT, (NAN,) * 4, z=50.0), ACCEPTED),
     "rtl in the mission frame": (item(0, RTL, MISSION_FRAME, (NAN,) * 4, x=0, y=0, z=0.0), ACCEPTED),
     "delay with x": (item(0, DELAY, MISSION_FRAME, (10.0, NAN, NAN, NAN), x=42, y=0, z=0.0),
                      mavlink.MAV_MISSION_INVALID_PARAM5_X),
@@ -996,14 +995,14 @@ def test_px4_refuses_an_item_setting_a_param_its_command_does_not_read(case):
     assert ack.type == expected
 
 
-def test_px4_judges_a_legacy_item_s_float_x_y_nan_and_zero_as_unset():
+def test_px4_judges_a_legacy_mission_frame_item_s_float_x_y_nan_and_zero_as_unset():
     bench = Bench(rejects_reserved_params=True)
     gcs = bench.gcs()
-    for x, y, expected in ((NAN, NAN, ACCEPTED), (0.0, 0.0, ACCEPTED), (47.39, 8.54, mavlink.MAV_MISSION_INVALID_PARAM5_X)):
-        rtl = item(0, RTL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, (NAN,) * 4, x=0, y=0, z=0.0)
+    for x, y, expected in ((NAN, NAN, ACCEPTED), (0.0, 0.0, ACCEPTED), (4.0, 2.0, mavlink.MAV_MISSION_INVALID_PARAM5_X)):
+        delay = item(0, DELAY, MISSION_FRAME, (10.0, NAN, NAN, NAN), x=0, y=0, z=0.0)
         gcs.send(count_message(1))
         gcs.take_one("MISSION_REQUEST_INT")
-        gcs.send(legacy_item_message(rtl, x, y))
+        gcs.send(legacy_item_message(delay, x, y))
         assert gcs.take_one("MISSION_ACK").type == expected
 
 
