@@ -55,8 +55,11 @@ FAILURE_UNITS = {mavlink.FAILURE_UNIT_SENSOR_GYRO: Unit.GYRO, mavlink.FAILURE_UN
                  mavlink.FAILURE_UNIT_SENSOR_MAG: Unit.MAG, mavlink.FAILURE_UNIT_SENSOR_BARO: Unit.BARO,
                  mavlink.FAILURE_UNIT_SENSOR_GPS: Unit.GPS, mavlink.FAILURE_UNIT_SYSTEM_MOTOR: Unit.MOTOR,
                  mavlink.FAILURE_UNIT_SYSTEM_SERVO: Unit.ARM_SERVO}
+# common.xml FAILURE_TYPE 8; pymavlink 2.4.50's dialect predates it, the number is the spec's
+FAILURE_TYPE_DRIFT = getattr(mavlink, "FAILURE_TYPE_DRIFT", 8)
 FAILURE_TYPES = {mavlink.FAILURE_TYPE_OK: Injected.OK, mavlink.FAILURE_TYPE_OFF: Injected.OFF,
-                 mavlink.FAILURE_TYPE_STUCK: Injected.STUCK, mavlink.FAILURE_TYPE_WRONG: Injected.WRONG}
+                 mavlink.FAILURE_TYPE_STUCK: Injected.STUCK, mavlink.FAILURE_TYPE_GARBAGE: Injected.GARBAGE,
+                 mavlink.FAILURE_TYPE_WRONG: Injected.WRONG, FAILURE_TYPE_DRIFT: Injected.DRIFT}
 INJECTION_RESULTS = {Outcome.ACCEPTED: mavlink.MAV_RESULT_ACCEPTED, Outcome.DISABLED: mavlink.MAV_RESULT_DENIED,
                      Outcome.UNSUPPORTED: mavlink.MAV_RESULT_UNSUPPORTED}
 

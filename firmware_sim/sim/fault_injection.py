@@ -8,7 +8,9 @@ apart the same way). `SYS_FAILURE_EN` gates it, as in PX4 (INT32, 0 or 1; defaul
 
 What each unit takes (everything else is unsupported), as PX4 SITL's simulated sensors and its
 commander's motor failure injector do it:
-- gyro, accelerometer, magnetometer, barometer: OK, OFF, STUCK (`sensors.Injected`);
+- gyro, accelerometer: OK, OFF, STUCK, GARBAGE (noise), WRONG (bias), DRIFT (a growing bias),
+  the last three with the SYS_FAIL_G_* / SYS_FAIL_A_* magnitudes (`sensors.ImuModel`);
+- magnetometer, barometer: OK, OFF, STUCK (`sensors.Injected`);
 - GPS: OK, OFF, STUCK, WRONG;
 - motor (instance 1-4, 0 all): OK, OFF: the motor stops (`Plant.set_motors_off`). PX4 also takes
   STUCK and WRONG, which act on its ESC telemetry; this vehicle has none, so they are unsupported.
@@ -49,9 +51,10 @@ class Unit(Enum):
 
 
 SENSOR_FAILURES = frozenset({Injected.OK, Injected.OFF, Injected.STUCK})
+IMU_FAILURES = SENSOR_FAILURES | {Injected.GARBAGE, Injected.WRONG, Injected.DRIFT}
 SUPPORTED = {
-    Unit.GYRO: SENSOR_FAILURES,
-    Unit.ACCEL: SENSOR_FAILURES,
+    Unit.GYRO: IMU_FAILURES,
+    Unit.ACCEL: IMU_FAILURES,
     Unit.MAG: SENSOR_FAILURES,
     Unit.BARO: SENSOR_FAILURES,
     Unit.GPS: SENSOR_FAILURES | {Injected.WRONG},

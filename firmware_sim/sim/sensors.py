@@ -35,8 +35,13 @@ back says what the parameter is, and clearing an injection (OK) leaves a paramet
 place. What each does, as PX4 SITL's simulated sensors do it:
 - OFF: the device delivers nothing (for the GPS too: no message at all, not a fix-less one).
 - STUCK: the device keeps delivering its last reading, newly stamped.
-- WRONG (GPS only): plausible but false fixes, 1 deg north and east, 100 m higher, and a
+- WRONG (GPS): plausible but false fixes, 1 deg north and east, 100 m higher, and a
   velocity off by (5, -8, 2) m/s NED.
+- gyro and accelerometer, as PX4's failure injection breaks an IMU, with its SYS_FAIL_G_* /
+  SYS_FAIL_A_* magnitudes: GARBAGE adds white noise (SYS_FAIL_*_NOISE, 1-sigma, from a noise
+  stream of its own), WRONG a bias on every axis (SYS_FAIL_*_BIAS), DRIFT a bias on every axis
+  that grows from zero at the injection (SYS_FAIL_*_DRIFT per second). The magnitudes are read
+  again on a parameter change, like the faults.
 
 Known simplifications: the accelerometer reads the specific force at the current CoG (what the
 plant gives), not at a fixed point of the frame; GPS noise is white, where a real receiver's
@@ -81,6 +86,17 @@ PARAMS = (
     ParamDef("SIM_GPS_GLITCH_N", 0.0, -1000.0, 1000.0, "m", "GPS position error north (a glitch)"),
     ParamDef("SIM_GPS_GLITCH_E", 0.0, -1000.0, 1000.0, "m", "GPS position error east (a glitch)"),
     ParamDef("SIM_BARO_GLITCH", 0.0, -1000.0, 1000.0, "m", "Baro altitude error (a drift)"),
+    ParamDef("SYS_FAIL_G_NOISE", 0.1, 0.0, 10.0, "rad/s",
+             "Gyro injected GARBAGE: white noise added, 1-sigma per axis and sample"),
+    ParamDef("SYS_FAIL_G_BIAS", 0.1, -10.0, 10.0, "rad/s", "Gyro injected WRONG: bias added to every axis"),
+    ParamDef("SYS_FAIL_G_DRIFT", 0.005, -1.0, 1.0, "rad/s/s",
+             "Gyro injected DRIFT: a bias on every axis growing at this rate from the injection"),
+    ParamDef("SYS_FAIL_A_NOISE", 1.0, 0.0, 100.0, "m/s^2",
+             "Accelerometer injected GARBAGE: white noise added, 1-sigma per axis and sample"),
+    ParamDef("SYS_FAIL_A_BIAS", 0.5, -100.0, 100.0, "m/s^2",
+             "Accelerometer injected WRONG: bias added to every axis"),
+    ParamDef("SYS_FAIL_A_DRIFT", 0.02, -10.0, 10.0, "m/s^2/s",
+             "Accelerometer injected DRIFT: a bias on every axis growing at this rate from the injection"),
 )
 
 # The simulated earth field in NED [gauss]: 0.21 north, no declination, 63 deg inclination
@@ -94,6 +110,8 @@ WRONG_GPS_OFFSET_DEG = 1.0
 WRONG_GPS_OFFSET_ALT_M = 100.0
 WRONG_GPS_OFFSET_VEL_NED_MPS = (5.0, -8.0, 2.0)
 _BLOCK_ROWS = 1024
+# the noise stream of the IMU's injected GARBAGE, after the five sensors' (0-4): a stream of its own
+IMU_FAULT_STREAM = 5
 
 
 class Injected(Enum):
@@ -102,7 +120,9 @@ class Injected(Enum):
     OK = "ok"
     OFF = "off"
     STUCK = "stuck"
+    GARBAGE = "garbage"
     WRONG = "wrong"
+    DRIFT = "drift"
 
 
 class NormalStream:
@@ -127,12 +147,22 @@ class ImuModel:
 
     The turn-on biases are drawn once; each sample then steps them by `rw * sqrt(dt)` normals,
     dt from the timestamps, so the bias spread grows as sqrt(t) whatever the sampling rate.
+
+    Injected GARBAGE, WRONG and DRIFT add to a device's reading, with the magnitudes of
+    `gyro_fault` / `accel_fault` (`ImuFault`, SYS_FAIL_*): GARBAGE white noise from `fault_noise`,
+    a stream of its own drawn only while some device is garbage (so the sensor noise, and a
+    healthy flight, are what they were); WRONG a constant bias on every axis; DRIFT a bias on
+    every axis growing linearly from the first sample after the injection (zero there).
     """
 
     def __init__(self, noise: NormalStream, gyro_noise_radps: float, gyro_bias_rw: float,
                  gyro_bias0_radps: float, accel_noise_mps2: float, accel_bias_rw: float,
-                 accel_bias0_mps2: float):
+                 accel_bias0_mps2: float, fault_noise: NormalStream | None = None):
         self._noise = noise
+        self._fault_noise = fault_noise
+        self.gyro_fault = self.accel_fault = ImuFault(0.0, 0.0, 0.0)
+        self._gyro_drift_from_us: int | None = None  # the first sample of an injected DRIFT
+        self._accel_drift_from_us: int | None = None
         self._gyro_sd, self._gyro_rw = gyro_noise_radps, gyro_bias_rw
         self._acc_sd, self._acc_rw = accel_noise_mps2, accel_bias_rw
         first = noise.row()
@@ -142,11 +172,27 @@ class ImuModel:
         self._dt_us = 0
         self._gyro_step = self._acc_step = 0.0
         self.gyro_failed = self.accel_failed = False
-        self.gyro_injected = self.accel_injected = Injected.OK
+        self._gyro_injected = self._accel_injected = Injected.OK
         self._last_gyro = self._last_accel = None  # the last reading each device delivered
         # when each device last delivered a reading (None: never), for the driver's health checks
         self.gyro_data_us: int | None = None
         self.accel_data_us: int | None = None
+
+    @property
+    def gyro_injected(self) -> Injected:
+        return self._gyro_injected
+
+    @gyro_injected.setter
+    def gyro_injected(self, failure: Injected) -> None:
+        self._gyro_injected, self._gyro_drift_from_us = failure, None  # a new drift starts from zero
+
+    @property
+    def accel_injected(self) -> Injected:
+        return self._accel_injected
+
+    @accel_injected.setter
+    def accel_injected(self, failure: Injected) -> None:
+        self._accel_injected, self._accel_drift_from_us = failure, None
 
     def sample(self, truth: VehicleState, specific_force_frd_mps2, timestamp_us: int) -> SensorImu | None:
         """One reading at `timestamp_us` (at the firmware's IMU rate: the row is unpacked into locals,
@@ -167,8 +213,9 @@ class ImuModel:
             ba[1] += as_ * n10
             ba[2] += as_ * n11
         self._last_us = timestamp_us
-        gyro_off = self.gyro_failed or self.gyro_injected is Injected.OFF
-        accel_off = self.accel_failed or self.accel_injected is Injected.OFF
+        gyro_injected, accel_injected = self._gyro_injected, self._accel_injected
+        gyro_off = self.gyro_failed or gyro_injected is Injected.OFF
+        accel_off = self.accel_failed or accel_injected is Injected.OFF
         if not gyro_off:
             self.gyro_data_us = timestamp_us
         if not accel_off:
@@ -180,12 +227,55 @@ class ImuModel:
         sg, sa = self._gyro_sd, self._acc_sd
         gyro = (wx + bg[0] + sg * n0, wy + bg[1] + sg * n1, wz + bg[2] + sg * n2)
         accel = (fx + ba[0] + sa * n3, fy + ba[1] + sa * n4, fz + ba[2] + sa * n5)
-        if self.gyro_injected is Injected.STUCK and self._last_gyro is not None:
-            gyro = self._last_gyro
-        if self.accel_injected is Injected.STUCK and self._last_accel is not None:
-            accel = self._last_accel
+        if gyro_injected is not Injected.OK or accel_injected is not Injected.OK:
+            garbage = (self._fault_noise.row() if Injected.GARBAGE in (gyro_injected, accel_injected)
+                       else None)
+            if gyro_injected is Injected.STUCK and self._last_gyro is not None:
+                gyro = self._last_gyro
+            elif gyro_injected is Injected.DRIFT:
+                if self._gyro_drift_from_us is None:
+                    self._gyro_drift_from_us = timestamp_us
+                gyro = _corrupted(gyro_injected, gyro, self.gyro_fault, garbage, 0,
+                                  timestamp_us - self._gyro_drift_from_us)
+            else:
+                gyro = _corrupted(gyro_injected, gyro, self.gyro_fault, garbage, 0, 0)
+            if accel_injected is Injected.STUCK and self._last_accel is not None:
+                accel = self._last_accel
+            elif accel_injected is Injected.DRIFT:
+                if self._accel_drift_from_us is None:
+                    self._accel_drift_from_us = timestamp_us
+                accel = _corrupted(accel_injected, accel, self.accel_fault, garbage, 3,
+                                   timestamp_us - self._accel_drift_from_us)
+            else:
+                accel = _corrupted(accel_injected, accel, self.accel_fault, garbage, 3, 0)
         self._last_gyro, self._last_accel = gyro, accel
         return SensorImu(timestamp_us, gyro, accel)
+
+
+@dataclasses.dataclass(frozen=True)
+class ImuFault:
+    """The magnitudes of one IMU device's injected failures (SYS_FAIL_G_* or SYS_FAIL_A_*), in its
+    unit (rad/s, m/s^2): GARBAGE's noise 1-sigma, WRONG's bias, DRIFT's growth per second."""
+
+    noise: float
+    bias: float
+    drift_per_s: float
+
+
+def _corrupted(failure: Injected, reading, fault: ImuFault, garbage, first: int, drift_us: int):
+    """`reading` as a device with `failure` (GARBAGE, WRONG or DRIFT; anything else: untouched)
+    delivers it: `garbage[first:first + 3]` the normals of a GARBAGE, `drift_us` how long a DRIFT has run."""
+    x, y, z = reading
+    if failure is Injected.GARBAGE:
+        sd = fault.noise
+        return x + sd * garbage[first], y + sd * garbage[first + 1], z + sd * garbage[first + 2]
+    if failure is Injected.WRONG:
+        offset = fault.bias
+    elif failure is Injected.DRIFT:
+        offset = fault.drift_per_s * drift_us * 1e-6
+    else:
+        return reading
+    return x + offset, y + offset, z + offset
 
 
 class GpsModel:
@@ -321,7 +411,7 @@ class SensorSuite:
     def __init__(self, values: dict[str, float], home: GeodeticPoint, seed: int):
         self.imu = ImuModel(NormalStream(seed, 0, 12), values["SIM_GYRO_NOISE"], values["SIM_GYRO_BIAS_RW"],
                             values["SIM_GYRO_BIAS0"], values["SIM_ACC_NOISE"], values["SIM_ACC_BIAS_RW"],
-                            values["SIM_ACC_BIAS0"])
+                            values["SIM_ACC_BIAS0"], fault_noise=NormalStream(seed, IMU_FAULT_STREAM, 6))
         self.gps = GpsModel(NormalStream(seed, 1, 6), home, round(values["SIM_GPS_LAG_MS"] * 1000.0),
                             values["SIM_GPS_XY_NOISE"], values["SIM_GPS_Z_NOISE"], values["SIM_GPS_V_NOISE"])
         self.baro = BaroModel(NormalStream(seed, 2, 1), home, values["SIM_BARO_NOISE"])
@@ -333,6 +423,9 @@ class SensorSuite:
         """Re-read the fault parameters (the noise levels are fixed at boot)."""
         self.imu.gyro_failed = values["SIM_GYRO_FAIL"] >= 0.5
         self.imu.accel_failed = values["SIM_ACC_FAIL"] >= 0.5
+        self.imu.gyro_fault = ImuFault(values["SYS_FAIL_G_NOISE"], values["SYS_FAIL_G_BIAS"], values["SYS_FAIL_G_DRIFT"])
+        self.imu.accel_fault = ImuFault(values["SYS_FAIL_A_NOISE"], values["SYS_FAIL_A_BIAS"],
+                                        values["SYS_FAIL_A_DRIFT"])
         self.gps.failed = values["SIM_GPS_FAIL"] >= 0.5
         self.gps.glitch_ne_m = (values["SIM_GPS_GLITCH_N"], values["SIM_GPS_GLITCH_E"])
         self.baro.failed = values["SIM_BARO_FAIL"] >= 0.5
