@@ -42,7 +42,7 @@ INDEX_ROWS = (
     (navigation, 1),
     (estimator, 1),
     (outputs, 24),
-    (sensors, 6),
+    (fault_injection, 6),
 )
 
 

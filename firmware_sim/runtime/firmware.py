@@ -70,7 +70,7 @@ class Firmware:
         self.land_detector = LandDetector(values)
         self.arm_failure_detector = ArmFailureDetector(values)
         hal.set_faults(values)  # the plant's actuator faults (SIM_ARM_STUCK, SIM_MOT_*) as the store says
-        self.fault_injector = fault_injection.FaultInjector(self.sensors, hal)
+        self.fault_injector = fault_injection.FaultInjector(self.sensors, hal, values)
         self.outputs = OutputDriver(values)  # which actuator each output drives (PWM_MAIN_FUNCn)
         self.battery = BatteryModel(values, values["SIM_KM"])
         self._weight_n = airframe.mass_kg * GRAVITY_MPS2
@@ -288,6 +288,7 @@ class Firmware:
             self._param_generation = self.store.generation
             values = self.store.values()
             self.sensors.set_params(values)
+            self.fault_injector.set_params(values)
             self.estimator.set_params(values)
             self.hal.set_faults(values)
             self.arm_failure_detector.set_params(values)

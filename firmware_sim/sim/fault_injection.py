@@ -26,12 +26,24 @@ from __future__ import annotations
 from enum import Enum
 
 from firmware_sim.sim.hal import Hal
-from firmware_sim.sim.sensors import Injected, SensorSuite
+from firmware_sim.sim.sensors import ImuFault, Injected, SensorSuite
 from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
     ParamDef("SYS_FAILURE_EN", 1, 0, 1, "bool",
              "1: failures may be injected at run time (MAV_CMD_INJECT_FAILURE)", kind=ParamKind.INT32),
+    ParamDef("SYS_FAIL_G_NOISE", 0.1, 0.0, 10.0, "rad/s",
+             "Gyro injected GARBAGE: white noise added, 1-sigma per axis and sample"),
+    ParamDef("SYS_FAIL_G_BIAS", 0.1, -10.0, 10.0, "rad/s", "Gyro injected WRONG: bias added to every axis"),
+    ParamDef("SYS_FAIL_G_DRIFT", 0.005, -1.0, 1.0, "rad/s/s",
+             "Gyro injected DRIFT: a bias on every axis growing at this rate from the injection"),
+    ParamDef("SYS_FAIL_A_NOISE", 1.0, 0.0, 100.0, "m/s^2",
+             "Accelerometer injected GARBAGE: white noise added, 1-sigma per axis and sample"),
+    ParamDef("SYS_FAIL_A_BIAS", 0.5, -100.0, 100.0, "m/s^2",
+             "Accelerometer injected WRONG: bias added to every axis"),
+    ParamDef("SYS_FAIL_A_DRIFT", 0.02, -10.0, 10.0, "m/s^2/s",
+             "Accelerometer injected DRIFT: a bias on every axis growing at this rate from the injection"),
+
 )
 
 MOTOR_COUNT = 4
@@ -81,11 +93,18 @@ def enabled(sys_failure_en: float) -> bool:
 class FaultInjector:
     """Applies injected failures to the sensor suite and, through the HAL, to the plant."""
 
-    def __init__(self, sensors: SensorSuite, hal: Hal):
+    def __init__(self, sensors: SensorSuite, hal: Hal, values: dict[str, float]):
         self._sensors = sensors
         self._hal = hal
         self._motors_off = [False] * MOTOR_COUNT
         self._arms_stuck = [False] * ARM_COUNT
+        self.set_params(values)
+
+    def set_params(self, values: dict[str, float]) -> None:
+        """Re-read the IMU failures' magnitudes (SYS_FAIL_G_*, SYS_FAIL_A_*): they act from the next sample."""
+        imu = self._sensors.imu
+        imu.gyro_fault = ImuFault(values["SYS_FAIL_G_NOISE"], values["SYS_FAIL_G_BIAS"], values["SYS_FAIL_G_DRIFT"])
+        imu.accel_fault = ImuFault(values["SYS_FAIL_A_NOISE"], values["SYS_FAIL_A_BIAS"], values["SYS_FAIL_A_DRIFT"])
 
     @property
     def motors_off(self) -> tuple[bool, ...]:

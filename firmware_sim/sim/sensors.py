@@ -40,8 +40,8 @@ place. What each does, as PX4 SITL's simulated sensors do it:
 - gyro and accelerometer, as PX4's failure injection breaks an IMU, with its SYS_FAIL_G_* /
   SYS_FAIL_A_* magnitudes: GARBAGE adds white noise (SYS_FAIL_*_NOISE, 1-sigma, from a noise
   stream of its own), WRONG a bias on every axis (SYS_FAIL_*_BIAS), DRIFT a bias on every axis
-  that grows from zero at the injection (SYS_FAIL_*_DRIFT per second). The magnitudes are read
-  again on a parameter change, like the faults.
+  that grows from zero at the injection (SYS_FAIL_*_DRIFT per second). The magnitudes are the
+  failure injection's parameters (`firmware_sim.sim.fault_injection` sets `ImuModel.gyro_fault`).
 
 Known simplifications: the accelerometer reads the specific force at the current CoG (what the
 plant gives), not at a fixed point of the frame; GPS noise is white, where a real receiver's
@@ -86,17 +86,6 @@ PARAMS = (
     ParamDef("SIM_GPS_GLITCH_N", 0.0, -1000.0, 1000.0, "m", "GPS position error north (a glitch)"),
     ParamDef("SIM_GPS_GLITCH_E", 0.0, -1000.0, 1000.0, "m", "GPS position error east (a glitch)"),
     ParamDef("SIM_BARO_GLITCH", 0.0, -1000.0, 1000.0, "m", "Baro altitude error (a drift)"),
-    ParamDef("SYS_FAIL_G_NOISE", 0.1, 0.0, 10.0, "rad/s",
-             "Gyro injected GARBAGE: white noise added, 1-sigma per axis and sample"),
-    ParamDef("SYS_FAIL_G_BIAS", 0.1, -10.0, 10.0, "rad/s", "Gyro injected WRONG: bias added to every axis"),
-    ParamDef("SYS_FAIL_G_DRIFT", 0.005, -1.0, 1.0, "rad/s/s",
-             "Gyro injected DRIFT: a bias on every axis growing at this rate from the injection"),
-    ParamDef("SYS_FAIL_A_NOISE", 1.0, 0.0, 100.0, "m/s^2",
-             "Accelerometer injected GARBAGE: white noise added, 1-sigma per axis and sample"),
-    ParamDef("SYS_FAIL_A_BIAS", 0.5, -100.0, 100.0, "m/s^2",
-             "Accelerometer injected WRONG: bias added to every axis"),
-    ParamDef("SYS_FAIL_A_DRIFT", 0.02, -10.0, 10.0, "m/s^2/s",
-             "Accelerometer injected DRIFT: a bias on every axis growing at this rate from the injection"),
 )
 
 # The simulated earth field in NED [gauss]: 0.21 north, no declination, 63 deg inclination
@@ -423,9 +412,6 @@ class SensorSuite:
         """Re-read the fault parameters (the noise levels are fixed at boot)."""
         self.imu.gyro_failed = values["SIM_GYRO_FAIL"] >= 0.5
         self.imu.accel_failed = values["SIM_ACC_FAIL"] >= 0.5
-        self.imu.gyro_fault = ImuFault(values["SYS_FAIL_G_NOISE"], values["SYS_FAIL_G_BIAS"], values["SYS_FAIL_G_DRIFT"])
-        self.imu.accel_fault = ImuFault(values["SYS_FAIL_A_NOISE"], values["SYS_FAIL_A_BIAS"],
-                                        values["SYS_FAIL_A_DRIFT"])
         self.gps.failed = values["SIM_GPS_FAIL"] >= 0.5
         self.gps.glitch_ne_m = (values["SIM_GPS_GLITCH_N"], values["SIM_GPS_GLITCH_E"])
         self.baro.failed = values["SIM_BARO_FAIL"] >= 0.5

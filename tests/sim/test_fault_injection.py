@@ -18,10 +18,10 @@ from firmware_sim.sim.sensors import Injected, SensorSuite
 from slidequad_fc.frames import euler_from_quat
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.messages import VehicleState
-from slidequad_fc.params import ParamStore
+from slidequad_fc.params import ParamKind, ParamStore
 
 HOME = GeodeticPoint(47.397742, 8.545594, 488.0)
-DEFAULTS = ParamStore(sensors.PARAMS).values()
+DEFAULTS = ParamStore(sensors.PARAMS + fault_injection.PARAMS).values()
 W = 130.0
 TAU_S = 0.03  # SIM_MOT_TAU's default
 BACKENDS = ("python", "numba")
@@ -42,7 +42,7 @@ def _readings(suite: SensorSuite, t_us: int):
 
 def _injector(seed=4, values=DEFAULTS):
     suite = SensorSuite(values, HOME, seed)
-    return suite, FaultInjector(suite, Hal(Plant(PlantConfig(ground_enabled=False, backend="python"))))
+    return suite, FaultInjector(suite, Hal(Plant(PlantConfig(ground_enabled=False, backend="python"))), values)
 
 
 SENSORS = [(Unit.GYRO, 0), (Unit.ACCEL, 0), (Unit.BARO, 1), (Unit.MAG, 2), (Unit.GPS, 3)]
@@ -129,7 +129,10 @@ def test_injections_and_sim_parameter_faults_are_separate_states():
 
 @pytest.mark.parametrize("unit, failure, instance", [
     (Unit.GPS, Injected.WRONG, 2),     # one receiver only
-    (Unit.GYRO, Injected.WRONG, 0),    # WRONG is the GPS's alone
+    (Unit.GYRO, Injected.WRONG, 2),    # one IMU only
+    (Unit.BARO, Injected.GARBAGE, 0),  # GARBAGE and DRIFT are the IMU's alone
+    (Unit.GPS, Injected.DRIFT, 0),
+    (Unit.MAG, Injected.WRONG, 0),
     (Unit.MOTOR, Injected.STUCK, 1),   # PX4's acts on ESC telemetry, which this vehicle has none of
     (Unit.MOTOR, Injected.WRONG, 1),
     (Unit.MOTOR, Injected.OFF, 5),     # four motors
@@ -145,7 +148,7 @@ def test_what_the_board_cannot_do_is_refused_and_changes_nothing(unit, failure, 
 
 
 def test_sys_failure_en_defaults_on_as_px4_sitl_and_is_a_boolean():
-    (definition,) = fault_injection.PARAMS
+    definition = fault_injection.PARAMS[0]
     assert (definition.name, definition.default, definition.min_value, definition.max_value) == \
         ("SYS_FAILURE_EN", 1, 0, 1)
     assert not fault_injection.enabled(0.0) and fault_injection.enabled(1.0)
@@ -163,7 +166,7 @@ def test_a_motor_off_spins_down_with_its_lag_whatever_it_is_commanded_and_ok_rel
     plant = Plant(PlantConfig(ground_enabled=False, backend=backend))
     plant.reset((0.0, 0.0, -50.0), rotor_speed_radps=(W,) * 4)
     plant.set_actuators((W,) * 4, (0.0, 0.0))
-    injector = FaultInjector(SensorSuite(DEFAULTS, HOME, 1), Hal(plant))
+    injector = FaultInjector(SensorSuite(DEFAULTS, HOME, 1), Hal(plant), DEFAULTS)
     # WHEN motor 2 is injected off and the controller keeps commanding W, for one time constant
     assert injector.inject(Unit.MOTOR, Injected.OFF, 2)
     for _ in range(30):
@@ -192,7 +195,7 @@ def test_an_arm_servo_injected_stuck_jams_where_it_is_and_the_parameter_fault_is
     plant.set_actuators((W,) * 4, (0.0, -0.03))
     plant.advance(60)
     assert plant.arm_state().velocity_mps[1] < -0.05
-    injector = FaultInjector(SensorSuite(DEFAULTS, HOME, 1), Hal(plant))
+    injector = FaultInjector(SensorSuite(DEFAULTS, HOME, 1), Hal(plant), DEFAULTS)
     # WHEN arm Y's servo is injected stuck (instance 2) and commanded elsewhere
     assert injector.inject(Unit.ARM_SERVO, Injected.STUCK, 2)
     stuck_at = plant.arm_state().displacement_m[1]
@@ -212,3 +215,107 @@ def test_an_arm_servo_injected_stuck_jams_where_it_is_and_the_parameter_fault_is
     plant.set_faults({"SIM_ARM_STUCK": 0.0, "SIM_MOT_FAIL": 0.0, "SIM_MOT_LOSS": 0.0})
     plant.advance(1500)
     assert plant.arm_state().displacement_m[1] == pytest.approx(0.03, abs=1e-4)
+
+
+# ------------------------------------------------------------ IMU garbage, wrong, drift (SYS_FAIL_*)
+
+IMU_RATE_HZ = 250
+FAULTS = {**DEFAULTS, "SYS_FAIL_G_NOISE": 0.2, "SYS_FAIL_G_BIAS": 0.07, "SYS_FAIL_G_DRIFT": 0.004,
+          "SYS_FAIL_A_NOISE": 1.5, "SYS_FAIL_A_BIAS": -0.6, "SYS_FAIL_A_DRIFT": 0.03}
+
+
+def _imu_run(failure, unit, seconds, values=FAULTS):
+    """(healthy, faulty) IMU samples of two suites of one seed over `seconds` at 250 Hz, `unit`
+    injected with `failure` from the first sample in the faulty one."""
+    healthy = SensorSuite(values, HOME, 4)
+    faulty, injector = _injector(values=values)
+    assert injector.inject(unit, failure, 1)
+    pairs = []
+    for k in range(int(seconds * IMU_RATE_HZ)):
+        t_us = k * 1_000_000 // IMU_RATE_HZ
+        truth = _truth(t_us)
+        pairs.append((healthy.imu.sample(truth, (0.1, 0.0, -9.8), t_us), faulty.imu.sample(truth, (0.1, 0.0, -9.8), t_us)))
+    return pairs
+
+
+def _device(sample, unit):
+    return sample.gyro_frd_radps if unit is Unit.GYRO else sample.accel_frd_mps2
+
+
+@pytest.mark.parametrize("unit, magnitude", [(Unit.GYRO, "SYS_FAIL_G_NOISE"), (Unit.ACCEL, "SYS_FAIL_A_NOISE")])
+def test_an_imu_device_injected_garbage_adds_white_noise_of_its_parameter_and_nothing_else(unit, magnitude):
+    pairs = _imu_run(Injected.GARBAGE, unit, 8.0)
+    other = Unit.ACCEL if unit is Unit.GYRO else Unit.GYRO
+    for axis in range(3):
+        added = [_device(b, unit)[axis] - _device(a, unit)[axis] for a, b in pairs]
+        n = len(added)
+        mean = sum(added) / n
+        sd = math.sqrt(sum((x - mean) ** 2 for x in added) / n)
+        # THEN zero-mean noise of SYS_FAIL_*_NOISE's 1-sigma (2000 samples: the sd within 5 %, the mean 4 SE)
+        assert sd == pytest.approx(FAULTS[magnitude], rel=0.05)
+        assert abs(mean) < 4 * FAULTS[magnitude] / math.sqrt(n)
+        # white: successive samples uncorrelated (|r| < 4 / sqrt(n))
+        r = sum((x - mean) * (y - mean) for x, y in zip(added, added[1:])) / (n * sd * sd)
+        assert abs(r) < 4 / math.sqrt(n)
+    # AND the other device reads what the healthy suite's does, bit for bit (the sensor noise is untouched)
+    assert all(_device(a, other) == _device(b, other) for a, b in pairs)
+
+
+@pytest.mark.parametrize("unit, magnitude", [(Unit.GYRO, "SYS_FAIL_G_BIAS"), (Unit.ACCEL, "SYS_FAIL_A_BIAS")])
+def test_an_imu_device_injected_wrong_reads_its_bias_parameter_off_on_every_axis(unit, magnitude):
+    for a, b in _imu_run(Injected.WRONG, unit, 1.0):
+        assert [y - x for x, y in zip(_device(a, unit), _device(b, unit))] == pytest.approx([FAULTS[magnitude]] * 3,
+                                                                                           abs=1e-9)
+
+
+@pytest.mark.parametrize("unit, magnitude", [(Unit.GYRO, "SYS_FAIL_G_DRIFT"), (Unit.ACCEL, "SYS_FAIL_A_DRIFT")])
+def test_an_imu_device_injected_drift_reads_a_bias_growing_from_zero_at_its_rate(unit, magnitude):
+    pairs = _imu_run(Injected.DRIFT, unit, 4.0)
+    for a, b in pairs:
+        elapsed_s = a.timestamp_us * 1e-6  # injected before the first sample, at t = 0
+        expected = FAULTS[magnitude] * elapsed_s
+        assert [y - x for x, y in zip(_device(a, unit), _device(b, unit))] == pytest.approx([expected] * 3, abs=1e-9)
+    # after 4 s: 4 s worth of drift (0.016 rad/s, 0.12 m/s^2)
+    assert _device(pairs[-1][1], unit)[0] - _device(pairs[-1][0], unit)[0] == pytest.approx(
+        FAULTS[magnitude] * (len(pairs) - 1) / IMU_RATE_HZ, abs=1e-9)
+
+
+def test_an_imu_drift_cleared_and_injected_again_starts_again_from_zero_and_ok_leaves_the_noise_untouched():
+    healthy = SensorSuite(FAULTS, HOME, 4)
+    faulty, injector = _injector(values=FAULTS)
+    truth, force = _truth(0), (0.1, 0.0, -9.8)
+    for k, t_us in enumerate(range(0, 3_000_000, 4000)):
+        if t_us == 0:
+            injector.inject(Unit.ACCEL, Injected.DRIFT, 1)
+        if t_us == 1_000_000:
+            injector.inject(Unit.ACCEL, Injected.GARBAGE, 0)  # a garbage draws from its own stream
+        if t_us == 1_500_000:
+            injector.inject(Unit.ACCEL, Injected.OK, 1)
+        if t_us == 2_000_000:
+            injector.inject(Unit.ACCEL, Injected.DRIFT, 0)
+        a, b = healthy.imu.sample(truth, force, t_us), faulty.imu.sample(truth, force, t_us)
+        offset = b.accel_frd_mps2[2] - a.accel_frd_mps2[2]
+        if 1_500_000 <= t_us < 2_000_000:
+            assert b == a  # cleared: exactly the healthy reading
+        elif t_us >= 2_000_000:
+            assert offset == pytest.approx(FAULTS["SYS_FAIL_A_DRIFT"] * (t_us - 2_000_000) * 1e-6, abs=1e-9)
+        assert b.gyro_frd_radps == a.gyro_frd_radps
+
+
+def test_the_imu_failure_magnitudes_are_read_again_on_a_parameter_change():
+    suite, injector = _injector(values=FAULTS)
+    injector.inject(Unit.GYRO, Injected.WRONG, 0)
+    healthy = SensorSuite(FAULTS, HOME, 4)
+    truth, force = _truth(0), (0.1, 0.0, -9.8)
+    assert suite.imu.sample(truth, force, 0).gyro_frd_radps[0] - healthy.imu.sample(truth, force, 0).gyro_frd_radps[0] \
+        == pytest.approx(0.07, abs=1e-12)
+    injector.set_params({**FAULTS, "SYS_FAIL_G_BIAS": -0.3})
+    assert suite.imu.sample(truth, force, 4000).gyro_frd_radps[1] - \
+        healthy.imu.sample(truth, force, 4000).gyro_frd_radps[1] == pytest.approx(-0.3, abs=1e-12)
+
+
+def test_the_sys_fail_magnitudes_are_floats_in_their_units():
+    defs = {p.name: p for p in fault_injection.PARAMS}
+    for name, unit in (("SYS_FAIL_G_NOISE", "rad/s"), ("SYS_FAIL_G_BIAS", "rad/s"), ("SYS_FAIL_G_DRIFT", "rad/s/s"),
+                       ("SYS_FAIL_A_NOISE", "m/s^2"), ("SYS_FAIL_A_BIAS", "m/s^2"), ("SYS_FAIL_A_DRIFT", "m/s^2/s")):
+        assert defs[name].kind is ParamKind.FLOAT and defs[name].unit == unit and defs[name].default > 0
