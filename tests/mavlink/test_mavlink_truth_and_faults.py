@@ -35,6 +35,8 @@ GPS, GYRO, MOTOR, SERVO = (mavlink.FAILURE_UNIT_SENSOR_GPS, mavlink.FAILURE_UNIT
 OK, OFF, STUCK, GARBAGE, WRONG = (mavlink.FAILURE_TYPE_OK, mavlink.FAILURE_TYPE_OFF, mavlink.FAILURE_TYPE_STUCK,
                                   mavlink.FAILURE_TYPE_GARBAGE, mavlink.FAILURE_TYPE_WRONG)
 GPS_BIT = mavlink.MAV_SYS_STATUS_SENSOR_GPS
+ACCEL = mavlink.FAILURE_UNIT_SENSOR_ACCEL
+DRIFT = 8  # common.xml FAILURE_TYPE_DRIFT, newer than pymavlink 2.4.50's dialect
 
 
 class Probe:
@@ -324,9 +326,93 @@ def test_an_arm_servo_stuck_in_flight_is_detected_and_flown_conventionally_to_it
     assert vehicle.sitl.plant.faults[0] == (False, False)
 
 
+def _scaled_imu_sd(replies, unit) -> list[float]:
+    """Per-axis population standard deviation of SCALED_IMU's gyro (unit GYRO) or accelerometer."""
+    fields = ("xgyro", "ygyro", "zgyro") if unit == GYRO else ("xacc", "yacc", "zacc")
+    samples = of_type(replies, "SCALED_IMU")
+    assert len(samples) >= 140, len(samples)  # 50 Hz over 3 s
+    sds = []
+    for name in fields:
+        values = [getattr(m, name) for m in samples]
+        mean = sum(values) / len(values)
+        sds.append(math.sqrt(sum((v - mean) ** 2 for v in values) / len(values)))
+    return sds
+
+
+@_px4(SYS_FAILURE_EN=1.0)
+@pytest.mark.parametrize("unit", [GYRO, ACCEL], ids=["gyro", "accel"])
+def test_imu_garbage_in_a_hover_shows_in_scaled_imu_the_vehicle_holds_and_ok_clears_it(vehicle, unit):
+    # GIVEN a vehicle hovering 5 m up, streaming SCALED_IMU at 50 Hz (what PX4's IMU failure test reads)
+    _take_off(vehicle, 5.0)
+    vehicle.run(8.0)
+    vehicle.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_SCALED_IMU, 20_000)
+    firmware = vehicle.sitl.firmware
+    hover_down_m = firmware.latest_truth.state.position_ned_m[2]
+    deviations_m = []
+
+    def hover(seconds):  # run, noting the truth's and the estimate's height off the hover every 0.1 s
+        replies = []
+        for _ in range(round(seconds * 10)):
+            replies += vehicle.run(0.1)
+            deviations_m.append(max(abs(firmware.latest_truth.state.position_ned_m[2] - hover_down_m),
+                                    abs(firmware.bus.latest("vehicle_state").position_ned_m[2] - hover_down_m)))
+        return replies
+
+    healthy = _scaled_imu_sd(hover(3.0), unit)
+    # WHEN the device is injected GARBAGE (instance 1), THEN ACCEPTED and its noise is in SCALED_IMU
+    replies = vehicle.command(INJECT, unit, GARBAGE, 1)
+    assert _result(replies) == mavlink.MAV_RESULT_ACCEPTED
+    noisy = _scaled_imu_sd(hover(3.0), unit)
+    # AND OK clears it
+    assert _result(vehicle.command(INJECT, unit, OK, 1)) == mavlink.MAV_RESULT_ACCEPTED
+    cleared = _scaled_imu_sd(hover(3.0), unit)
+    for axis in range(3):  # PX4's test's check (SCALED_IMU's mrad/s and mG: SYS_FAIL_G_NOISE 0.1, _A_NOISE 1.0)
+        assert noisy[axis] > 2 * healthy[axis] > cleared[axis], (healthy, noisy, cleared)
+    assert min(noisy) > 0.8 * (100 if unit == GYRO else 1000 / GRAVITY_MPS2)
+    # AND the vehicle held its altitude throughout, in truth and in its estimate (PX4's tolerance: 1 m)
+    assert max(deviations_m) < 0.5, max(deviations_m)
+
+
+@_px4(SYS_FAILURE_EN=1.0)
+@pytest.mark.parametrize("unit", [GYRO, ACCEL], ids=["gyro", "accel"])
+def test_imu_wrong_and_drift_are_accepted_and_reach_the_driver_as_a_bias_and_a_growing_bias(vehicle, unit):
+    # GIVEN a vehicle resting on the ground (the probe sees the driver's samples and the truth)
+    vehicle.run(1.0)
+    probe = vehicle.probe
+
+    def error(since_us):  # mean (sample - truth) per axis of the driver's samples since `since_us`
+        rows = []
+        for t_us, (imu, _, _) in probe.imu.items():
+            if t_us >= since_us and t_us in probe.truth:
+                state, force = probe.truth[t_us]
+                reading, true = ((imu.gyro_frd_radps, state.rate_frd_radps) if unit == GYRO
+                                 else (imu.accel_frd_mps2, force))
+                rows.append([r - x for r, x in zip(reading, true)])
+        assert len(rows) > 100
+        return [sum(c) / len(c) for c in zip(*rows)]
+
+    base = error(0)  # the turn-on bias
+    bias, drift = (0.1, 0.005) if unit == GYRO else (0.5, 0.02)  # SYS_FAIL_*_BIAS, SYS_FAIL_*_DRIFT defaults
+    # WHEN injected WRONG, THEN ACCEPTED and every axis reads the bias off
+    now_us = vehicle.sitl.firmware.latest_truth.state.timestamp_us
+    assert _result(vehicle.command(INJECT, unit, WRONG, 1, seconds=1.0)) == mavlink.MAV_RESULT_ACCEPTED
+    assert [e - b for e, b in zip(error(now_us + 100_000), base)] == pytest.approx([bias] * 3, abs=0.1 * bias)
+    # WHEN injected DRIFT (FAILURE_TYPE 8), THEN ACCEPTED and the bias grows from zero at its rate
+    assert _result(vehicle.command(INJECT, unit, DRIFT, 1)) == mavlink.MAV_RESULT_ACCEPTED
+    start_us = vehicle.sitl.firmware.latest_truth.state.timestamp_us
+    vehicle.run(4.0)
+    late = error(start_us + 3_000_000)  # 3 s to 4 s after: 3.5 s of drift on average
+    assert [e - b for e, b in zip(late, base)] == pytest.approx([3.5 * drift] * 3, abs=0.15 * 3.5 * drift)
+    # AND OK clears it
+    assert _result(vehicle.command(INJECT, unit, OK, 0, seconds=1.0)) == mavlink.MAV_RESULT_ACCEPTED
+    now_us = vehicle.sitl.firmware.latest_truth.state.timestamp_us
+    vehicle.run(1.0)
+    assert [e - b for e, b in zip(error(now_us), base)] == pytest.approx([0.0] * 3, abs=0.1 * bias)
+
+
 @_px4(SYS_FAILURE_EN=1.0)
 @pytest.mark.parametrize("params", [
-    (GPS, GARBAGE, 0), (GYRO, WRONG, 0), (MOTOR, STUCK, 1), (MOTOR, WRONG, 1), (MOTOR, OFF, 5),
+    (GPS, GARBAGE, 0), (GYRO, WRONG, 2), (mavlink.FAILURE_UNIT_SENSOR_MAG, DRIFT, 0), (MOTOR, STUCK, 1), (MOTOR, WRONG, 1), (MOTOR, OFF, 5),
     (mavlink.FAILURE_UNIT_SENSOR_OPTICAL_FLOW, OFF, 0), (mavlink.FAILURE_UNIT_SYSTEM_BATTERY, OFF, 0),
     (mavlink.FAILURE_UNIT_SENSOR_BARO, mavlink.FAILURE_TYPE_SLOW, 0), (SERVO, OFF, 1), (SERVO, STUCK, 3),
     (NAN, OFF, 0), (GPS, OFF, NAN)])
