@@ -7,7 +7,14 @@ worker, and every vehicle process an end-to-end test starts, would compile them 
 
 from __future__ import annotations
 
-from firmware_sim import kernels
+import os
+
+# pymavlink's mavutil picks its dialect's protocol version once, when first imported: whichever
+# test module imports it first (pymavlink.mavftp, MAVProxy's modules) must find MAVLink 2 chosen,
+# as the ground station's own modules choose it, or later modules of the same worker get MAVLink 1
+os.environ.setdefault("MAVLINK20", "1")
+
+from firmware_sim import kernels  # noqa: E402
 
 
 def pytest_configure(config):
