@@ -81,7 +81,7 @@ def test_a_run_flies_the_scenario_as_its_command_says_and_the_campaign_s_mode_re
     # AND the mode reached the vehicle: arm-only steered with its arms, conventional never moved them
     #     (measured 0.046 m arm-only on this flight)
     assert arm_only["peak_arm_displacement_m"] > 0.015
-    assert conventional["peak_arm_displacement_m"] == 0.0
+    assert conventional["peak_arm_displacement_m"] < 0.002  # the encoders' noise (SIM_ENC_NOISE 0.2 mm) on centred arms
     # AND the command names exactly what the first run ran, with the console scripts
     assert modules_run(started) == ["firmware_sim.sitl_cli", "gcs_scripts.cli"] * 2
     sitl_part, rest = command.split(" & ")

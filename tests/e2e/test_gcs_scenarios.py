@@ -56,13 +56,15 @@ def test_each_control_mode_flies_the_mission_within_its_tolerances(sitl_process,
         assert flight["max_cross_track_m"] == measured["max_cross_track_m"] <= max_cross_track_m, output
         assert measured["closest_approach_m"] <= max_closest_m, output
         assert min_time_s <= flight["mission_time_s"] <= max_time_s, output
-    # AND the arm-only vehicle steered with its arms, the conventional one did not move them
+    # AND the arm-only vehicle steered with its arms, the conventional one did not move them: the
+    #     figures are the arm encoders' (NAMED_VALUE_FLOAT ARM_DX / ARM_DY), so a centred arm reads
+    #     its noise, SIM_ENC_NOISE 0.2 mm 1-sigma: at most 0.7 mm seen; below 2 mm is "not moved"
     #     (measured: arm-only 0.024-0.025 m on the paper waypoints, 0.052-0.060 m on the figure eight;
-    #     combined 0.018-0.021 m and 0.038-0.039 m; conventional exactly 0 in all 10 flights)
+    #     combined 0.018-0.021 m and 0.038-0.039 m)
     by_mode = {mode: report["flight"] for mode, (_, report, _) in zip(MODES, results)}
     assert by_mode["arm_only"]["max_arm_displacement_m"] > 0.015
     assert by_mode["combined"]["max_arm_displacement_m"] > 0.010
-    assert by_mode["conventional"]["max_arm_displacement_m"] == 0.0
+    assert by_mode["conventional"]["max_arm_displacement_m"] < 0.002
 
 
 def test_an_unreachable_tolerance_fails_with_a_report_naming_it_and_a_mode_switch_in_flight_holds(
