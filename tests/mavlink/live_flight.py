@@ -133,3 +133,14 @@ class Flight:
         self.sock.close()
 
 
+@pytest.fixture
+def flight(monkeypatch):
+    """`flight(profile, **params)`: a Flight, closed after the test (import it into a test module)."""
+    made = []
+
+    def make(profile: str, **params) -> Flight:
+        made.append(Flight(monkeypatch, profile, **params))
+        return made[-1]
+    yield make
+    for one in made:
+        one.close()

@@ -9,7 +9,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from live_flight import T, Flight
+from live_flight import T, Flight, flight  # noqa: F401 (the fixture)
 from slidequad_fc.modes import NavState
 
 CUSTOM = T.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
