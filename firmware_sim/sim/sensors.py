@@ -219,24 +219,14 @@ class ImuModel:
         if gyro_injected is not Injected.OK or accel_injected is not Injected.OK:
             garbage = (self._fault_noise.row() if Injected.GARBAGE in (gyro_injected, accel_injected)
                        else None)
-            if gyro_injected is Injected.STUCK and self._last_gyro is not None:
-                gyro = self._last_gyro
-            elif gyro_injected is Injected.DRIFT:
-                if self._gyro_drift_from_us is None:
-                    self._gyro_drift_from_us = timestamp_us
-                gyro = _corrupted(gyro_injected, gyro, self.gyro_fault, garbage, 0,
-                                  timestamp_us - self._gyro_drift_from_us)
-            else:
-                gyro = _corrupted(gyro_injected, gyro, self.gyro_fault, garbage, 0, 0)
-            if accel_injected is Injected.STUCK and self._last_accel is not None:
-                accel = self._last_accel
-            elif accel_injected is Injected.DRIFT:
-                if self._accel_drift_from_us is None:
-                    self._accel_drift_from_us = timestamp_us
-                accel = _corrupted(accel_injected, accel, self.accel_fault, garbage, 3,
-                                   timestamp_us - self._accel_drift_from_us)
-            else:
-                accel = _corrupted(accel_injected, accel, self.accel_fault, garbage, 3, 0)
+            if gyro_injected is Injected.DRIFT and self._gyro_drift_from_us is None:
+                self._gyro_drift_from_us = timestamp_us
+            if accel_injected is Injected.DRIFT and self._accel_drift_from_us is None:
+                self._accel_drift_from_us = timestamp_us
+            gyro = _injected_reading(gyro_injected, gyro, self._last_gyro, self.gyro_fault, garbage, 0,
+                                     self._gyro_drift_from_us, timestamp_us)
+            accel = _injected_reading(accel_injected, accel, self._last_accel, self.accel_fault, garbage, 3,
+                                      self._accel_drift_from_us, timestamp_us)
         self._last_gyro, self._last_accel = gyro, accel
         return SensorImu(timestamp_us, gyro, accel)
 
@@ -249,6 +239,16 @@ class ImuFault:
     noise: float
     bias: float
     drift_per_s: float
+
+
+def _injected_reading(failure: Injected, reading, last, fault: ImuFault, garbage, first: int,
+                      drift_from_us: int | None, timestamp_us: int):
+    """One device's reading under `failure`: STUCK repeats `last` (once there is one), DRIFT grows
+    from `drift_from_us`, the rest as `_corrupted` makes them."""
+    if failure is Injected.STUCK and last is not None:
+        return last
+    drift_us = timestamp_us - drift_from_us if failure is Injected.DRIFT else 0
+    return _corrupted(failure, reading, fault, garbage, first, drift_us)
 
 
 def _corrupted(failure: Injected, reading, fault: ImuFault, garbage, first: int, drift_us: int):
