@@ -172,6 +172,9 @@ class Sitl:
                                           on_params_changed=self._save_params, on_mission_changed=self._save_mission,
                                           signing=self._signing(config.link.signing))
             self._tasks.extend(self.mavlink.tasks())
+            pacer = getattr(self.runner, "pacer", None)
+            if pacer is not None:  # paced: the link is served in the pacer's sleeps too
+                pacer.idle_work = self.mavlink.serve_idle
         self.log_run_dir: Path | None = None
         self._logs: list[TlogWriter | TruthLog] = []
         if config.log_dir is not None:

@@ -177,6 +177,20 @@ class MavlinkVehicle:
         if self.param_server.listing:
             self.param_server.update(self._clock_us())
 
+    def serve_idle(self, now_us: int, timeout_s: float) -> None:
+        """Spend the pacer's idle wall time (`WallPacer.idle_work`) on what arrives, as it arrives:
+        a transfer's next request, a command, the rest of a flood's backlog. Returns after `timeout_s`.
+        Nothing arriving changes nothing, so a flight without ground stations is the same flight."""
+        deadline_us = self._clock_us() + int(timeout_s * 1e6)
+        while (remaining_us := deadline_us - self._clock_us()) > 0:
+            if not self.link.wait_readable(remaining_us / 1e6):
+                continue
+            self._drain(now_us, remaining_us)
+            if self.mission_server.transfer_in_progress:
+                self.mission_server.update(self._clock_us())
+            if self.param_server.listing:
+                self.param_server.update(self._clock_us())
+
     def _drain(self, now_us: int, budget_us: int) -> None:
         """Handle what has arrived, within `budget_us` of wall time."""
         wall_us = self._clock_us()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Callable
 
 PACED, LOCKSTEP, FREE_RUNNING = "paced", "lockstep", "free-running"
 TIMINGS = (PACED, LOCKSTEP, FREE_RUNNING)
@@ -85,6 +86,12 @@ class WallPacer:
     flight stack. Simulated time thus leads the wall clock by less than a quantum. Falling behind
     (a slow cycle, a descheduled process) is repaid by not sleeping, up to `MAX_DEBT_NS`; beyond
     that the pace is re-anchored (`dilations` counts it) and simulated time has run slower for good.
+
+    The sleep is wall time the flight code does not need, and `idle_work` may spend it: called as
+    `idle_work(sim_us, timeout_s)` in place of the sleep, it returns after `timeout_s` of wall time
+    (never sooner, or simulated time would run ahead of its pace), at the simulated time `sim_us` of
+    the next release, before that release's tasks run. The vehicle answers its ground stations in it,
+    so that a request waits for no sleep of the pacer.
     """
 
     QUANTUM_NS = 20_000_000
@@ -100,6 +107,7 @@ class WallPacer:
         self._ns_per_us = 1000 / speedup if math.isfinite(speedup) else 0.0
         self._anchor_ns: int | None = None  # wall time of simulated time `_anchor_sim_us`
         self._anchor_sim_us = 0
+        self.idle_work: Callable[[int, float], None] | None = None
 
     def hold(self, sim_us: int) -> None:
         now_ns = self.wall_ns()
@@ -108,7 +116,10 @@ class WallPacer:
             return
         ahead_ns = self._anchor_ns + int((sim_us - self._anchor_sim_us) * self._ns_per_us) - now_ns
         if ahead_ns >= self.QUANTUM_NS:
-            self._sleep(ahead_ns * 1e-9)
+            if self.idle_work is None:
+                self._sleep(ahead_ns * 1e-9)
+            else:
+                self.idle_work(sim_us, ahead_ns * 1e-9)
         elif ahead_ns < -self.MAX_DEBT_NS:
             self._anchor_ns, self._anchor_sim_us = now_ns, sim_us
             self.dilations += 1

@@ -106,3 +106,21 @@ def test_a_factor_just_under_the_request_is_not_slow_and_flat_out_never_is():
     flat_out = PaceMeter(None, 0, wall)
     run_seconds(flat_out, wall, 0, 0.1, SLOW_WARNING_WINDOWS + 1)
     assert flat_out.slow_windows == 0 and SlowPaceWarning(flat_out).check() is None
+
+
+def test_idle_work_gets_every_sleep_with_its_simulated_time_and_length():
+    wall = FakeWall()
+    pacer = WallPacer(1.0, wall, wall.sleep)
+    spent = []
+
+    def idle_work(sim_us: int, timeout_s: float) -> None:
+        spent.append((sim_us, round(timeout_s * 1e9)))
+        wall.ns += round(timeout_s * 1e9)
+
+    pacer.idle_work = idle_work
+    pacer.hold(0)
+    hold_cycles(pacer, 0, 250)
+    # the pacer slept not once: each quantum of lead went to the idle work, at the release it precedes
+    assert wall.slept_ns == []
+    assert spent == [(sim_us, WallPacer.QUANTUM_NS) for sim_us in range(20_000, 1_000_001, 20_000)]
+    assert wall.ns == 1_000_000_000
