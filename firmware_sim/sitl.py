@@ -41,9 +41,13 @@ from slidequad_fc.mission_items import MissionStore
 
 DEFAULT_HOME = GeodeticPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default home, Zurich
 
-# PX4 SITL's UDP layout for instance i: GCS link 18570+i -> 14550, API link 14580+i -> 14540+i
+# PX4 SITL's UDP layout for instance i (px4-rc.mavlink): GCS link 18570+i -> 14550, API link
+# 14580+i -> 14540+i, and (px4 profile) the onboard payload link 14280+i -> 14030+i (a camera or
+# other payload; PX4 caps it at 4000 B/s) and the gimbal link 13030+i -> 13280+i
 GCS_LOCAL_PORT, GCS_REMOTE_PORT = 18570, 14550
 API_LOCAL_PORT, API_REMOTE_PORT = 14580, 14540
+PAYLOAD_LOCAL_PORT, PAYLOAD_REMOTE_PORT = 14280, 14030
+GIMBAL_LOCAL_PORT, GIMBAL_REMOTE_PORT = 13030, 13280
 TLOG_NAME, TRUTH_LOG_NAME = "flight.tlog", "truth.csv"
 MAX_RUNS_PER_SECOND = 1000  # run directories one log dir may get within one second (suffixes _2, _3, ...)
 PACE_CHECK_RATE_HZ = 10
@@ -51,7 +55,8 @@ PACE_CHECK_RATE_HZ = 10
 
 @dataclass(frozen=True)
 class LinkConfig:
-    """Where the vehicle talks MAVLink. `default_links`: PX4's two send-first UDP endpoints."""
+    """Where the vehicle talks MAVLink. `default_links`: PX4's send-first UDP endpoints (GCS and API;
+    with the px4 profile also payload and gimbal)."""
 
     instance: int = 0
     profile: str = "px4"
@@ -102,20 +107,28 @@ def new_log_run_dir(log_dir: Path, now: datetime | None = None) -> Path:
 
 
 def build_link(config: LinkConfig, seed: int = 0) -> tuple[Link, dict]:
-    """The endpoints of `config` and the stream-rate kind ("gcs"/"api") of each; its impairment, if
-    any, seeded from `seed` (streams of their own: the plant's noise draws are untouched)."""
+    """The endpoints of `config` and the stream-rate kind ("gcs", "api", "payload", "gimbal") of each;
+    its impairment, if any, seeded from `seed` (streams of their own: the plant's noise draws are
+    untouched). The default links forward (PX4's -f), every link with a profile that routes on all."""
     i, sysid, compid = config.instance, config.system_id, 1
+    profile = PROFILES[config.profile]
     endpoints, kinds = [], {}
 
-    def add(endpoint, kind):
+    def add(endpoint, kind, forwarding=profile.forward_on_every_link):
+        endpoint.forwarding = forwarding
         endpoints.append(endpoint)
         kinds[endpoint] = kind
     try:
         if config.default_links:  # loopback only: another host is reached by asking (--gcs, --listen, ...)
             add(UdpEndpoint("gcs", ("127.0.0.1", GCS_LOCAL_PORT + i), sysid, compid,
-                            remote=("127.0.0.1", GCS_REMOTE_PORT)), "gcs")
+                            remote=("127.0.0.1", GCS_REMOTE_PORT)), "gcs", True)
             add(UdpEndpoint("api", ("127.0.0.1", API_LOCAL_PORT + i), sysid, compid,
-                            remote=("127.0.0.1", API_REMOTE_PORT + i)), "api")
+                            remote=("127.0.0.1", API_REMOTE_PORT + i)), "api", True)
+            if profile.onboard_links:
+                add(UdpEndpoint("payload", ("127.0.0.1", PAYLOAD_LOCAL_PORT + i), sysid, compid,
+                                remote=("127.0.0.1", PAYLOAD_REMOTE_PORT + i)), "payload", True)
+                add(UdpEndpoint("gimbal", ("127.0.0.1", GIMBAL_LOCAL_PORT + i), sysid, compid,
+                                remote=("127.0.0.1", GIMBAL_REMOTE_PORT + i)), "gimbal", True)
         for n, remote in enumerate(config.gcs):
             add(UdpEndpoint(f"gcs{n + 1}", ("0.0.0.0", 0), sysid, compid, remote=remote), "gcs")
         for n, remote in enumerate(config.api):

@@ -159,6 +159,7 @@ class _Endpoint:
         self.on_peers_changed: Callable[[], None] = lambda: None
         self.clock_us: Callable[[], int] = wall_clock_us  # the link sets its own
         self.rx_counts = RxCounts()
+        self.forwarding = False  # passes on what is not only for us (forwarding.py; PX4's `mavlink -f`)
 
     def waiting(self) -> list[Peer]:
         """The peers (admitted or not) with received bytes still to parse."""
@@ -344,6 +345,12 @@ class UdpEndpoint(_Endpoint):
             return by_version[False]
         return [p for p in by_version.get(True, ()) if p is not None]
 
+    def forward(self, packet: bytes) -> None:
+        """Send a packet received elsewhere, as it arrived, to every peer (or the remote while there is none)."""
+        targets = [peer.address for peer in self._audience()] or ([self.remote] if self.remote else [])
+        for address in targets:
+            self._send_datagrams([packet], address)
+
     def _send_datagrams(self, packets: list[bytes], address) -> None:
         datagrams = packets if len(packets) == 1 else _datagrams(packets)
         if self.downlink is not None:
@@ -446,6 +453,16 @@ class TcpServerEndpoint(_Endpoint):
             except OSError:
                 self._drop(target.address)
         return [p for p in sent if p is not None]
+
+    def forward(self, packet: bytes) -> None:
+        """Send a packet received elsewhere, as it arrived, to every connection."""
+        for target in self._audience():
+            try:
+                target.connection.sendall(packet)
+            except BlockingIOError:
+                pass
+            except OSError:
+                self._drop(target.address)
 
     def _drop(self, address) -> None:
         peer = self.peers.pop(address, None)

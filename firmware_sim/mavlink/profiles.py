@@ -86,6 +86,14 @@ class Profile:
     # a command or mission item that sets a param the autopilot does not read is refused (PX4,
     # param_support.py); False: such params are ignored (ArduPilot)
     rejects_reserved_params: bool = False
+    # how messages cross between links (forwarding.py: "px4" or "ardupilot"), and which links forward:
+    # PX4's SITL links (`mavlink start -f`) or every link (ArduPilot routes between all its channels)
+    forwarding: str = "px4"
+    forward_on_every_link: bool = False
+    # PX4 SITL's onboard links of each instance (payload and gimbal, sitl.py), and BATTERY_STATUS from
+    # another component of this system taken as a battery of the vehicle's own (batteries.py)
+    onboard_links: bool = False
+    mavlink_batteries: bool = False
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -126,7 +134,8 @@ PROFILES = {
                                for state, (main, sub) in PX4_MODES.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                    set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
-                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True),
+                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True,
+                   onboard_links=True, mavlink_batteries=True),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,
@@ -135,7 +144,8 @@ PROFILES = {
                                      for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
-                         mission_download_during_upload=False, arducopter_modes=True),
+                         mission_download_during_upload=False, arducopter_modes=True,
+                         forwarding="ardupilot", forward_on_every_link=True),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,

@@ -1,7 +1,8 @@
 """Which telemetry message goes out how often, per endpoint (PX4's per-link stream table).
 
-Defaults follow PX4 SITL: the GCS link in its NORMAL mode and the API link in its ONBOARD mode
-(PX4's configure_streams_to_default), plus this airframe's own messages. A rate of 0 is a stream
+Defaults follow PX4 SITL: the GCS link in its NORMAL mode, the API link in its ONBOARD mode, the
+payload link in ONBOARD mode within its 4000 B/s (`fit_to_data_rate`) and the gimbal link in its
+GIMBAL mode (PX4's configure_streams_to_default and `mavlink start -r`), plus this airframe's own messages. A rate of 0 is a stream
 the link carries but does not send until asked (PX4's streams outside the mode's list:
 HIL_STATE_QUATERNION, the ground truth MAVSDK's `set_rate_ground_truth` asks for; SCALED_IMU,
 which PX4 streams on its USB CONFIG link only). SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import heapq
 
 from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import development
 
 from firmware_sim.mavlink.standard_modes import CURRENT_MODE_ID
 
@@ -88,7 +90,36 @@ _COMMON_API = {
     mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 5.0,  # PX4's ONBOARD link
 }
 
-DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}
+PAYLOAD_DATA_RATE_BPS = 4000  # px4-rc.mavlink: `mavlink start ... -r 4000 -f -m onboard` (the camera link)
+MAVLINK2_OVERHEAD_BYTES = 12  # header and checksum around the payload (unsigned)
+MIN_RATE_MULT = 0.05  # PX4 never scales a link's streams below 5 %
+NAMED_VALUES_PER_STREAM = 13  # NAMED_VALUE_FLOATs per release of that stream (telemetry.NAMED_VALUES)
+
+
+def packet_bytes(msg_id: int) -> int:
+    """The largest MAVLink 2 packet of `msg_id` (every extension field; PX4's get_size)."""
+    size = development.mavlink_map[msg_id].unpacker.size + MAVLINK2_OVERHEAD_BYTES
+    return size * NAMED_VALUES_PER_STREAM if msg_id == NAMED_VALUES_ID else size
+
+
+def fit_to_data_rate(rates_hz: dict[int, float], data_rate_bps: int) -> dict[int, float]:
+    """`rates_hz` on a link of `data_rate_bps` bytes per second, as PX4 scales a link's streams
+    (update_rate_mult): HEARTBEAT keeps its rate, every other stream is multiplied by the one
+    factor that makes their bytes fit what is left, at most 1 and at least MIN_RATE_MULT."""
+    constant = packet_bytes(HEARTBEAT_ID) * rates_hz.get(HEARTBEAT_ID, 0.0)
+    scaled = sum(packet_bytes(msg_id) * hz for msg_id, hz in rates_hz.items() if msg_id != HEARTBEAT_ID)
+    mult = min(1.0, max(MIN_RATE_MULT, (data_rate_bps - constant) / scaled)) if scaled > 0 else 1.0
+    return {msg_id: hz if msg_id == HEARTBEAT_ID else hz * mult for msg_id, hz in rates_hz.items()}
+
+
+# PX4's GIMBAL mode: the autopilot's state for a gimbal device (GIMBAL_DEVICE_SET_ATTITUDE and
+# GIMBAL_MANAGER_SET_PITCHYAW go out only under a gimbal manager, which this vehicle has not);
+# the other streams are there to be asked for
+_GIMBAL = {**{msg_id: 0.0 for msg_id in _COMMON_API}, mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+           mavlink.MAVLINK_MSG_ID_AUTOPILOT_STATE_FOR_GIMBAL_DEVICE: 20.0}
+
+DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API,
+                    "payload": fit_to_data_rate(_COMMON_API, PAYLOAD_DATA_RATE_BPS), "gimbal": _GIMBAL}
 
 # ArduPilot's stream groups, for REQUEST_DATA_STREAM (MAVProxy asks for MAV_DATA_STREAM_ALL); this
 # airframe's own messages keep their rates (nine NAMED_VALUE_FLOATs at a GCS's "all streams" rate

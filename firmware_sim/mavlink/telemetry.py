@@ -144,6 +144,7 @@ class TelemetryBuilder:
             mavlink.MAVLINK_MSG_ID_SCALED_IMU: self.scaled_imu,
             mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
             mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: self.orbit_execution_status,
+            mavlink.MAVLINK_MSG_ID_AUTOPILOT_STATE_FOR_GIMBAL_DEVICE: self.autopilot_state_for_gimbal_device,
         }
         # the magnetometer and barometer samples the last HIGHRES_IMU carried (its fields_updated)
         self._highres_mag_us = self._highres_baro_us = None
@@ -312,6 +313,20 @@ class TelemetryBuilder:
             0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 32767, voltages[:10],
             int(battery.current_a * 100), int(battery.consumed_mah), -1,
             int(round(battery.remaining_fraction * 100)))
+
+    def autopilot_state_for_gimbal_device(self, now_us: int):
+        """What a gimbal device stabilises with, as PX4's gimbal link streams it (to every gimbal:
+        targets 0): the attitude, the NED velocity, the estimator's flags, on the ground or in the
+        air (taking off and landing count as in the air). No yaw-rate feed-forward or NED yaw rate
+        is published: NaN, the spec's "ignore" / "unknown"."""
+        s = self._state()
+        if s is None:
+            return None
+        status = self.firmware.bus.latest("estimator_status")
+        landed = self.firmware.commander.landed_state == LandedState.ON_GROUND
+        return mavlink.MAVLink_autopilot_state_for_gimbal_device_message(
+            0, 0, now_us, s.q, 0, *s.velocity_ned_mps, 0, math.nan, estimator_flags(status) if status else 0,
+            mavlink.MAV_LANDED_STATE_ON_GROUND if landed else mavlink.MAV_LANDED_STATE_IN_AIR, math.nan)
 
     def system_time(self, now_us: int):
         return mavlink.MAVLink_system_time_message(self._unix_offset_us + now_us, time_boot_ms(now_us))

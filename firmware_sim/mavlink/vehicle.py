@@ -2,7 +2,8 @@
 
 MavlinkVehicle assembles the pieces and routes what arrives. `mavlink_rx` drains every endpoint
 and routes each message to its server (commands, missions, parameters, SETUP_SIGNING) or answers it itself
-(TIMESYNC, PING, FTP), and runs the servers' timers; `mavlink_tx` sends the messages the
+(TIMESYNC, PING, FTP), passes on to the other links what is not only for this autopilot
+(forwarding.py: PX4's or ArduPilot's rules), and runs the servers' timers; `mavlink_tx` sends the messages the
 flight code's events call for (event_messages), CURRENT_MODE when the mode has changed
 (standard_modes), and whatever each endpoint's stream table says is due (outbound). Neither
 blocks: the control loop never waits for the network, and a tick with nothing to do costs one
@@ -24,12 +25,14 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_sim.mavlink.batteries import MavlinkBatteries
 from firmware_sim.mavlink.command_position import CommandPositions
 from firmware_sim.mavlink.extensions import ProtocolVersion
 from firmware_sim.mavlink.commands import CommandHandler
 from firmware_sim.mavlink.event_messages import EventMessages
 from firmware_sim.mavlink.component_metadata import MAVLINK_MSG_ID_COMPONENT_METADATA, ComponentMetadata
 from firmware_sim.mavlink.follow_target import FollowTargetReceiver
+from firmware_sim.mavlink.forwarding import FORWARDING
 from firmware_sim.mavlink.ftp import FtpServer
 from firmware_sim.mavlink.gcs_presence import GcsPresence
 from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
@@ -121,13 +124,18 @@ class MavlinkVehicle:
             system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,
             status_text=self.status_text, on_radio_failsafe=self._radio_failsafe)
         self.telemetry.builders[mavlink.MAVLINK_MSG_ID_RC_CHANNELS] = self.manual_control.rc_channels
+        self.forwarding = FORWARDING[profile.forwarding](link.endpoints, system_id, component_id)
+        self.batteries = MavlinkBatteries(system_id, component_id) if profile.mavlink_batteries else None
+        if self.batteries is not None:
+            self.telemetry.builders[mavlink.MAVLINK_MSG_ID_BATTERY_STATUS] = self._battery_status
         self._event_messages = EventMessages(self.mission_server.current_message, self.telemetry.home_position)
         self._next_poll_us = 0  # wall time of the next poll of the sockets
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)
         self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
         for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
                                       (self.gcs_presence, True), (self.signing, False), (self.setpoints, False),
-                                      (self.manual_control, False), (self.follow_target, False)):
+                                      (self.manual_control, False), (self.follow_target, False),
+                                      *(((self.batteries, False),) if self.batteries is not None else ())):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation
@@ -183,10 +191,11 @@ class MavlinkVehicle:
         self._next_poll_us = wall_us + RX_POLL_INTERVAL_US
 
         def handle(msg, peer: Peer) -> None:
-            try:
-                self._dispatch(msg, peer, now_us, wall_us)
-            except Exception as exc:  # SAFETY: a malformed request must not take the flight stack down
-                self._report_failure(msg.get_type(), exc)
+            for step in (self._dispatch, self._forward):
+                try:
+                    step(msg, peer, now_us, wall_us)
+                except Exception as exc:  # SAFETY: a malformed request must not take the flight stack down
+                    self._report_failure(msg.get_type(), exc)
 
         received = self.link.poll(wall_us, budget_us, deliver=handle)
         self.outbound.check_audience()
@@ -209,6 +218,9 @@ class MavlinkVehicle:
         elif kind == "PING" and msg.target_system == 0:  # a request; answer it to the sender
             self._send(mavlink.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                                     msg.get_srcComponent()), peer)
+
+    def _forward(self, msg, peer: Peer, now_us: int, wall_us: int) -> None:
+        self.forwarding.forward(msg, peer)
 
     def _report_failure(self, kind: str, exc: Exception) -> None:
         """Once per message type: what failed, on stderr and as a STATUSTEXT."""
@@ -251,6 +263,11 @@ class MavlinkVehicle:
         if msg_id == CURRENT_MODE_ID:
             return self.standard_modes.current_mode()
         return self.telemetry.build(msg_id, now_us)
+
+    def _battery_status(self, now_us: int) -> list:
+        """The vehicle's own battery (id 0) and those other components report (batteries.py)."""
+        own = self.telemetry.battery_status(now_us)
+        return ([own] if own is not None else []) + self.batteries.messages(now_us)
 
     def _message_for_request(self, msg_id: int, now_us: int, params=()):
         """What MAV_CMD_REQUEST_MESSAGE answers with, or None (-> UNSUPPORTED); `params`: its
