@@ -183,7 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
                         help=f"home position (default {DEFAULT_HOME.lat_deg},{DEFAULT_HOME.lon_deg},{DEFAULT_HOME.alt_m}; "
                         "write --home=-35.3,149.1,584 for a negative latitude)")
-    link = parser.add_argument_group("MAVLink (PX4 SITL layout: UDP 18570+I -> 14550, 14580+I -> 14540+I)")
+    link = parser.add_argument_group("MAVLink (PX4 SITL layout: UDP 18570+I -> 14550, 14580+I -> 14540+I; px4 "
+                                     "profile also payload 14280+I -> 14030+I, gimbal 13030+I -> 13280+I)")
     link.add_argument("--instance", type=int, default=0, metavar="I", help="port offset; system id I+1")
     link.add_argument("--profile", choices=sorted(PROFILES), default="px4", help="identity shown to the GCS")
     link.add_argument("--gcs", type=_host_port, action="append", default=[], metavar="HOST:PORT",
@@ -195,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
                       metavar="[HOST:]PORT", help="wait for GCSs on this UDP port (udpin; repeatable)")
     link.add_argument("--tcp", type=_port, action="append", default=[], metavar="PORT",
                       help="accept TCP connections on this port (e.g. 5760; repeatable)")
-    link.add_argument("--no-default-links", action="store_true", help="do not open the two PX4-style UDP links")
+    link.add_argument("--no-default-links", action="store_true", help="do not open the PX4-style UDP links")
     link.add_argument("--no-mavlink", action="store_true", help="run without any MAVLink link")
     bad = parser.add_argument_group(
         "bad radio (docs/bad_radio.md): impair every UDP endpoint, seeded from --seed; each value is X for both "

@@ -23,6 +23,9 @@ A UDP endpoint may be impaired (`impair`, see impairment.py): datagrams received
 sendto; delayed ones are delivered by `Link.poll` and `Link.flush` (the receive and transmit ticks).
 TCP endpoints are never impaired.
 
+An endpoint with `forwarding` on passes on what forwarding.py decides (`forward`: a received
+packet, as it arrived, to every peer or to the remote while there is none).
+
 With `Link.sign_with(signing)` (signing.py) every parser checks signatures against the vehicle's
 signing state, each endpoint's encoder signs with its own link id, and `_decode` passes on only
 what the signing policy admits: a UDP sender whose messages are all refused stays a candidate,
