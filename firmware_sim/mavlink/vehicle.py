@@ -132,10 +132,12 @@ class MavlinkVehicle:
         self._next_poll_us = 0  # wall time of the next poll of the sockets
         self._routes = {}  # message type -> (handler, whether its timers run on the housekeeping clock)
         self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
-        for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
-                                      (self.gcs_presence, True), (self.signing, False), (self.setpoints, False),
-                                      (self.manual_control, False), (self.follow_target, False),
-                                      *(((self.batteries, False),) if self.batteries is not None else ())):
+        servers = [(self.commands, False), (self.mission_server, True), (self.param_server, True),
+                   (self.gcs_presence, True), (self.signing, False), (self.setpoints, False),
+                   (self.manual_control, False), (self.follow_target, False)]
+        if self.batteries is not None:
+            servers.append((self.batteries, False))
+        for server, on_wall_clock in servers:
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation
