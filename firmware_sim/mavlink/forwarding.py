@@ -98,7 +98,8 @@ class ArduPilotForwarding:
             return
         if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             known = {endpoint for s, c, endpoint in self._routes if (s, c) == sender}
-            self._send(msg, [endpoint for endpoint in self._endpoints if endpoint is not source and endpoint not in known])
+            self._send(msg, [endpoint for endpoint in self._endpoints
+                             if endpoint is not source and endpoint not in known])
             return
         target_system, target_component = _targets(msg)
         broadcast_system = target_system in (0, _NO_TARGET)
