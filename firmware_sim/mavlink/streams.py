@@ -3,10 +3,10 @@
 Defaults follow PX4 SITL: the GCS link in its NORMAL mode, the API link in its ONBOARD mode, the
 payload link in ONBOARD mode within its 4000 B/s (`fit_to_data_rate`) and the gimbal link in its
 GIMBAL mode (PX4's configure_streams_to_default and `mavlink start -r`), plus this airframe's own
-messages. A rate of 0 is a stream
-the link carries but does not send until asked (PX4's streams outside the mode's list:
-HIL_STATE_QUATERNION, the ground truth MAVSDK's `set_rate_ground_truth` asks for; SCALED_IMU,
-which PX4 streams on its USB CONFIG link only). SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM change a link's table at run time.
+messages. A rate of 0 is a stream the link carries but does not send until asked (PX4's streams
+outside the mode's list: HIL_STATE_QUATERNION, the ground truth MAVSDK's `set_rate_ground_truth`
+asks for; SCALED_IMU, which PX4 streams on its USB CONFIG link only). SET_MESSAGE_INTERVAL and
+REQUEST_DATA_STREAM change a link's table at run time.
 
 Intervals run on simulated time (a stream at 10 Hz is 10 per simulated second, like the data it
 carries), except that HEARTBEAT's also holds on the wall clock, capped at HEARTBEAT_WALL_MAX_US:
