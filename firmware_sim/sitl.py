@@ -164,6 +164,7 @@ class Sitl:
         self.firmware = Firmware(self.store, self.hal, config.home, config.seed, airframe, missions,
                                  first_item_seq=1 if profile.item0_is_home else 0,
                                  arducopter=profile.arducopter_modes)
+        self.firmware.param_listeners.append(self._save_params)  # its own calibrations persist too
         self._tasks: list[Task] = list(self.firmware.tasks())
         self.mavlink: MavlinkVehicle | None = None
         if config.link is not None:

@@ -2,6 +2,11 @@
 
 `Firmware.tasks()` is the task table, declared in one place in data-flow order. Tasks talk through
 the typed `Bus`; the flight algorithms (slidequad_fc) get plain values and return messages.
+
+The barometer on the bus (`sensor_baro`) is the corrected one, the raw reading less CAL_BARO0_OFF
+(PX4's vehicle_air_data, what its estimator and HIGHRES_IMU use); the baro task runs the GNSS
+calibration that sets the offset (slidequad_fc.baro_calibration) and writes it to the store, where
+it persists (`param_listeners`, as for a parameter set by a ground station).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sim.sensors import SensorSuite
 from firmware_sim.sim.truth_feed import TruthFeed
 from slidequad_fc.airframe import Airframe
+from slidequad_fc.baro_calibration import BaroCalibration
 from slidequad_fc.cascade import Cascade
 from slidequad_fc.commander import Commander, CommandResult
 from slidequad_fc.estimator import Estimator
@@ -63,6 +69,7 @@ class Firmware:
         self.bus = Bus()
         self.sensors = SensorSuite(values, home, seed)
         self.estimator = Estimator(values, home)
+        self.baro_calibration = BaroCalibration(values)
         self.truth_feed = TruthFeed(values, seed)
         self.cascade = Cascade(values, airframe)
         self.missions = missions if missions is not None else MissionStore()
@@ -78,11 +85,14 @@ class Firmware:
         # an override of the commander's setpoint (paper studies, tests): called at the position rate
         self.setpoint_source: SetpointSource | None = None
         self.event_listeners: list[Callable[[Event], None]] = []  # the commander's events, as they happen
+        # told (name, value) of each parameter the flight code writes itself, to persist it
+        self.param_listeners: list[Callable[[str, float], None]] = []
         self.load_source: Callable[[], int] = lambda: 0           # CPU load [permille], for SYS_STATUS
         self.latest_truth = None
         self._was_armed = False
         self._param_generation = store.generation
         self._gps_sub = self.bus.subscribe("sensor_gps")
+        self._calibration_gps_sub = self.bus.subscribe("sensor_gps")
         self._baro_sub = self.bus.subscribe("sensor_baro")
         self._mag_sub = self.bus.subscribe("sensor_mag")
         # each control loop runs on a new state only (see `_estimator`)
@@ -178,6 +188,12 @@ class Firmware:
             return fault_injection.Outcome.ACCEPTED
         return fault_injection.Outcome.UNSUPPORTED
 
+    def _write_param(self, name: str, value: float) -> None:
+        """A parameter the flight code sets itself: stored, re-read as any change is, persisted."""
+        value = self.store.set(name, value)
+        for listener in self.param_listeners:
+            listener(name, value)
+
     def _emit(self, event: Event) -> None:
         for listener in self.event_listeners:
             listener(event)
@@ -204,10 +220,15 @@ class Firmware:
 
     def _sensors_baro_mag(self, now_us: int) -> None:
         state = self._truth.state
-        baro = self.sensors.baro.sample(state, now_us)
-        if baro is not None:
+        raw = self.sensors.baro.sample(state, now_us)
+        if raw is not None:
             self._data_us[HealthComponent.BARO] = now_us
+            baro = self.baro_calibration.corrected(raw)
             self.bus.publish("sensor_baro", baro)
+            gps = self._calibration_gps_sub.update()
+            offset_pa = None if gps is None else self.baro_calibration.update(baro, gps)
+            if offset_pa is not None:
+                self._write_param("CAL_BARO0_OFF", offset_pa)
         mag = self.sensors.mag.sample(state, now_us)
         if mag is not None:
             self._data_us[HealthComponent.MAG] = now_us
@@ -290,6 +311,7 @@ class Firmware:
             self.sensors.set_params(values)
             self.fault_injector.set_params(values)
             self.estimator.set_params(values)
+            self.baro_calibration.set_params(values)
             self.hal.set_faults(values)
             self.arm_failure_detector.set_params(values)
             self.cascade.set_params(values)
