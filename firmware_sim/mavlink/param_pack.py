@@ -26,8 +26,8 @@ one changes nothing. Then each entry is applied in order: a name the vehicle lac
 float parameter to its value, a float entry an integer parameter truncated toward zero; a value
 the store refuses (out of range, or a float beyond int32 or not finite for an integer parameter)
 fails the upload there, the entries before it staying set, as PX4's does. Each parameter that
-changed is echoed by a broadcast PARAM_VALUE (PX4 broadcasts every changed parameter) and handed
-to `on_change(name, value)` (persisted like a PARAM_SET).
+changed is handed to `on_change(name, value)` (persisted like a PARAM_SET); the parameter server
+announces it to every peer, as it announces every change (params.py).
 """
 
 from __future__ import annotations
@@ -36,9 +36,7 @@ import math
 import struct
 from typing import Callable, NamedTuple
 
-from pymavlink.dialects.v20 import common as mavlink
-
-from firmware_sim.mavlink.params import BYTEWISE, WIRE_TYPES, int32_as_float_bytes, value_from_wire
+from firmware_sim.mavlink.params import value_from_wire
 from slidequad_fc.params import INT32_MAX, INT32_MIN, PARAM_NAME_MAX_LEN, ParamError, ParamKind, ParamStore
 
 PATH = "@PARAM/param.pck"
@@ -155,26 +153,12 @@ def _store_value(entry: Entry, store: ParamStore) -> float:
     return float(math.trunc(entry.value))
 
 
-def param_value_message(store: ParamStore, name: str, encoding: int) -> mavlink.MAVLink_param_value_message:
-    """The PARAM_VALUE announcing `name`'s value, encoded as the parameter server encodes it."""
-    definition = store.definition(name)
-    value = store.get(name)
-    if definition.kind is ParamKind.INT32 and encoding == BYTEWISE:
-        value = int32_as_float_bytes(int(value))
-    return mavlink.MAVLink_param_value_message(name.encode("ascii"), value, WIRE_TYPES[definition.kind],
-                                               len(store), store.index(name))
-
-
 class ParamPackFile:
     """`@PARAM/param.pck` of `store` for the FTP server: built at each open, applied at each
-    completed upload. `announce(message)` broadcasts the echoes; `on_change(name, value)` runs
-    for each parameter an upload changed."""
+    completed upload. `on_change(name, value)` runs for each parameter an upload changed."""
 
-    def __init__(self, store: ParamStore, encoding: int, announce: Callable,
-                 on_change: Callable[[str, float], None] | None = None):
+    def __init__(self, store: ParamStore, on_change: Callable[[str, float], None] | None = None):
         self.store = store
-        self.encoding = encoding
-        self._announce = announce
         self._on_change = on_change
 
     claims = staticmethod(is_param_path)
@@ -198,7 +182,5 @@ class ParamPackFile:
                 value = self.store.set(entry.name, _store_value(entry, self.store))
             except ParamError as refusal:
                 raise PackError(str(refusal)) from None
-            if self.store.generation != generation:
-                self._announce(param_value_message(self.store, entry.name, self.encoding))
-                if self._on_change is not None:
-                    self._on_change(entry.name, value)
+            if self.store.generation != generation and self._on_change is not None:
+                self._on_change(entry.name, value)

@@ -44,9 +44,21 @@ Decisions:
 - List and read answers go to the requester's link only (PX4 and ArduPilot answer on the
   requesting channel; the devguide's "broadcast" would multiply a 200-message list by the peers).
 - PARAM_SET, accepted or refused (but for a bytewise type mismatch, above), is answered by a
-  broadcast PARAM_VALUE with the value now held (devguide "Write Parameters": broadcast, and
-  "even if the write operation fails ... the current/unchanged parameter value"; ArduPilot
-  broadcasts too). GCSs retry until the echo matches.
+  PARAM_VALUE with the value now held (devguide "Write Parameters": "even if the write operation
+  fails ... the current/unchanged parameter value"): broadcast (`echo_broadcast`, the devguide's
+  and ArduPilot's way) or, as PX4's parameter manager answers it, on the requester's link only.
+  GCSs retry until the echo matches.
+- Every change of the store, whoever made it (a PARAM_SET, an FTP upload of param.pck, the flight
+  code's own calibration writing CAL_BARO0_OFF), is announced: a PARAM_VALUE to every peer once
+  `announce_delay_us` has passed since `update` noticed the change, in table order, with the value
+  held then, at most `burst` per call; a broadcast echo is its own change's announcement. PX4
+  (5 ms): after each parameter_update every MAVLink instance sends each changed, not yet saved
+  parameter 5 ms later, so the client that set a value hears it twice and every other one once.
+  MAVSDK depends on the second: its parameter client gives a PARAM_VALUE to the subscriptions
+  (the Failure plugin's watch on SYS_FAILURE_EN) only while none of its own requests is in flight,
+  and the echo of its PARAM_SET is consumed by that request. ArduPilot (0): AP_Param's notify sends
+  a changed value on every channel at once. A value changed and changed back before `update`
+  looks is not announced (PX4 would send it again: it is unsaved).
 - Every other refusal also gets PARAM_ERROR to the requester when pymavlink's dialect has the
   message (common.xml: "for example failing to set a parameter because it does not exist"; the draft
   of mavlink-devguide PR #644: sent for any error, alongside PARAM_VALUE when the value is
@@ -94,7 +106,8 @@ class ParamServer(ProtocolServer):
 
     def __init__(self, store: ParamStore, system_id: int, component_id: int, send: Send, *,
                  encoding: int = BYTEWISE, on_change: OnChange | None = None,
-                 interval_us: int = PARAM_INTERVAL_US, burst: int = PARAM_BURST):
+                 interval_us: int = PARAM_INTERVAL_US, burst: int = PARAM_BURST,
+                 echo_broadcast: bool = True, announce_delay_us: int = 0):
         if encoding not in (BYTEWISE, C_CAST):
             raise ValueError(f"encoding {encoding!r} is neither PARAM_ENCODE_BYTEWISE nor PARAM_ENCODE_C_CAST")
         self.store = store
@@ -108,6 +121,12 @@ class ParamServer(ProtocolServer):
         self._definitions = tuple(store)  # param_index -> definition
         self._names = tuple(definition.name for definition in self._definitions)
         self._streams: dict[Partner, _ListStream] = {}
+        self.echo_broadcast = echo_broadcast
+        self.announce_delay_us = announce_delay_us
+        self._announced = store.values()  # each parameter's value as last announced (or first seen)
+        self._seen_generation = store.generation
+        self._unannounced: list[int] = []  # indices of changed parameters still to announce, ascending
+        self._announce_due_us = 0
 
     # --- entry points --------------------------------------------------------------------------
 
@@ -117,7 +136,9 @@ class ParamServer(ProtocolServer):
         return bool(self._streams)
 
     def update(self, now_us: int) -> None:
-        """Send the list entries that are due, at most `burst` per stream per call."""
+        """Announce the changes that are due, and send the list entries that are due, at most
+        `burst` of each per call (and per stream)."""
+        self._announce_changes(now_us)
         count = len(self._names)
         for partner, stream in list(self._streams.items()):
             stream.next_due_us = max(stream.next_due_us, now_us - (self.burst - 1) * self.interval_us)
@@ -127,6 +148,22 @@ class ParamServer(ProtocolServer):
                 stream.next_due_us += self.interval_us
             if stream.next_index >= count:
                 del self._streams[partner]
+
+    def _announce_changes(self, now_us: int) -> None:
+        """Note the parameters changed since the last look; broadcast them when due (module notes)."""
+        if self.store.generation != self._seen_generation:
+            self._seen_generation = self.store.generation
+            values = self.store.values()
+            changed = [i for i, name in enumerate(self._names) if values[name] != self._announced[name]]
+            self._announced = values
+            if changed:
+                if not self._unannounced:
+                    self._announce_due_us = now_us + self.announce_delay_us
+                self._unannounced = sorted({*self._unannounced, *changed})
+        if self._unannounced and now_us >= self._announce_due_us:
+            for index in self._unannounced[:self.burst]:
+                self._send(self._value_message(index), BROADCAST)
+            del self._unannounced[:self.burst]
 
     # --- handlers ------------------------------------------------------------------------------
 
@@ -161,13 +198,16 @@ class ParamServer(ProtocolServer):
                 self._send(message, target)
             return
         generation = self.store.generation
+        echo_target = BROADCAST if self.echo_broadcast else target
         try:
             value = self.store.set(name, self._value_from_set(msg.param_value, definition))
         except ParamError as refusal:
-            self._send(self._value_message(index), BROADCAST)  # the unchanged value
+            self._send(self._value_message(index), echo_target)  # the unchanged value
             self._refuse(partner, target, name, -1, mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE, str(refusal))
             return
-        self._send(self._value_message(index), BROADCAST)
+        self._send(self._value_message(index), echo_target)
+        if self.echo_broadcast:
+            self._announced[name] = value  # every peer has just heard it
         if self._on_change is not None and self.store.generation != generation:
             self._on_change(name, value)
 

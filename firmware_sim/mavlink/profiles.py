@@ -2,7 +2,8 @@
 
 One table: HEARTBEAT.autopilot, how navigation states are encoded in custom_mode (and which
 custom modes a GCS may ask for), how a mode change arrives, what NAV_TAKEOFF's altitude means,
-whether mission item 0 is home, which parameter-encoding capability bit is declared, and what
+whether mission item 0 is home, which parameter-encoding capability bit is declared, how a
+parameter change is echoed and announced, and what
 the modes are called in AVAILABLE_MODES (firmware_sim/mavlink/standard_modes.py).
 A mode a profile cannot display truthfully is refused rather than shown as something else.
 
@@ -35,6 +36,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from slidequad_fc.modes import NavState
 
 PX4_MAIN_AUTO = 4
+PX4_PARAM_ANNOUNCE_DELAY_US = 5_000  # MavlinkParametersManager: changed parameters go out 5 ms after the update
 PX4_MAIN_POSCTL = 3  # its sub modes: POSCTL 0, ORBIT 1
 # PX4's (main mode, sub mode) of each state shown (px4_custom_mode.h); sub modes under AUTO and POSCTL
 PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
@@ -86,6 +88,11 @@ class Profile:
     # a command or mission item that sets a param the autopilot does not read is refused (PX4,
     # param_support.py); False: such params are ignored (ArduPilot)
     rejects_reserved_params: bool = False
+    # the parameter protocol (params.py, "Decisions"): a PARAM_SET's echo to every peer (ArduPilot,
+    # the devguide) or on the requester's link only (PX4), and how long after a change, from any
+    # source, the changed parameters are announced to every peer (PX4's parameter manager: 5 ms)
+    param_set_echo_broadcast: bool = True
+    param_announce_delay_us: int = 0
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -126,7 +133,8 @@ PROFILES = {
                                for state, (main, sub) in PX4_MODES.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                    set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
-                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True),
+                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True,
+                   param_set_echo_broadcast=False, param_announce_delay_us=PX4_PARAM_ANNOUNCE_DELAY_US),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,

@@ -95,12 +95,12 @@ class MavlinkVehicle:
                                             mission_status=commander.mission_status,
                                             rejects_reserved_params=profile.rejects_reserved_params)
         self.param_server = ParamServer(firmware.store, system_id, component_id, self._send,
-                                        encoding=profile.param_encoding_capability, on_change=on_params_changed)
+                                        encoding=profile.param_encoding_capability, on_change=on_params_changed,
+                                        echo_broadcast=profile.param_set_echo_broadcast,
+                                        announce_delay_us=profile.param_announce_delay_us)
         self.standard_modes = StandardModes(profile, lambda: commander.nav_state)
         self.component_metadata = ComponentMetadata(firmware.store, FIRMWARE_VERSION)
-        self.param_file = ParamPackFile(firmware.store, profile.param_encoding_capability,
-                                        announce=lambda message: self._send(message, BROADCAST),
-                                        on_change=on_params_changed)
+        self.param_file = ParamPackFile(firmware.store, on_change=on_params_changed)
         self.ftp = FtpServer(self.component_metadata.files, virtual=(self.param_file,))
         self.telemetry = TelemetryBuilder(firmware, self.mission_server, profile, LocalProjection(origin))
         self.outbound = OutboundStreams(link, endpoint_kinds, self._build, self._clock_us)
@@ -151,6 +151,7 @@ class MavlinkVehicle:
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:
         self.gcs_presence.update(self._clock_us())
+        self.param_server.update(self._clock_us())  # announces parameter changes, whoever made them
         self.manual_control.update(now_us)
         busy = self.mission_server.transfer_in_progress or self.param_server.listing or self.link.backlogged
         if not busy and self._clock_us() < self._next_poll_us:

@@ -366,6 +366,107 @@ def test_set_of_an_unknown_name_changes_nothing_and_says_it_does_not_exist():
     assert only(answer, "PARAM_ERROR").error == mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST
 
 
+# --- announcing changes ---------------------------------------------------------------------------
+
+PX4_DELAY_US = 5_000  # PX4's MavlinkParametersManager: changed parameters go out 5 ms after the update
+
+
+def px4_bench(store: ParamStore | None = None) -> Bench:
+    """PX4's parameter manager: the echo on the requester's link, every change announced after 5 ms."""
+    return Bench(store, echo_broadcast=False, announce_delay_us=PX4_DELAY_US)
+
+
+def test_px4_answers_a_set_on_the_requesters_link_then_announces_it_to_every_peer_after_5_ms():
+    # GIVEN a PX4-like vehicle and two GCSs that have looked at the store
+    bench = px4_bench()
+    setter, watcher = bench.gcs("gcs-a"), bench.gcs("gcs-b", system_id=254)
+    bench.server.update(bench.now_us)
+    # WHEN one sets an integer parameter (MAVSDK's set_param_int: the int32's bytes, typed INT32)
+    echo = only(setter.set("MODE", int32_as_float_bytes(2), INT32), "PARAM_VALUE")
+    # THEN the setter alone has the echo at once (PX4's send_param on the requesting channel)
+    assert_value(echo, bench.store, "MODE")
+    assert watcher.take() == []
+    # AND nobody hears more until 5 ms have passed since the change was noticed
+    bench.server.update(bench.now_us)
+    bench.server.update(bench.now_us + PX4_DELAY_US - 1)
+    assert setter.take() == [] and watcher.take() == []
+    # AND then one PARAM_VALUE goes to every peer with the new value, its index and the count: the
+    # setter hears it a second time, after its own request was answered (what MAVSDK's parameter
+    # subscriptions, the Failure plugin's SYS_FAILURE_EN, are fed with), the watcher once
+    bench.server.update(bench.now_us + PX4_DELAY_US)
+    (announced,) = [msg for target, msg in bench.outbox[-1:] if target is BROADCAST]
+    assert_value(announced, bench.store, "MODE")
+    assert int32_from_float_bytes(announced.param_value) == 2
+    assert len(setter.take("PARAM_VALUE")) == len(watcher.take("PARAM_VALUE")) == 1
+    # AND once only
+    run_until_quiet(bench, 10)
+    assert setter.take() == [] and watcher.take() == []
+
+
+def test_px4_refused_or_repeated_sets_are_answered_to_the_requester_and_announce_nothing():
+    bench = px4_bench()
+    setter, watcher = bench.gcs("gcs-a"), bench.gcs("gcs-b", system_id=254)
+    setter.set("GAIN_P", 0.5)
+    run_until_quiet(bench, 10)
+    setter.take(), watcher.take()
+    # WHEN the same value is set again, and then a value out of range
+    assert_value(only(setter.set("GAIN_P", 0.5), "PARAM_VALUE"), bench.store, "GAIN_P")
+    assert_value(only(setter.set("GAIN_P", 1.5), "PARAM_VALUE"), bench.store, "GAIN_P")  # the unchanged value
+    run_until_quiet(bench, 10)
+    # THEN nothing changed, so nothing is announced, and the watcher heard none of it
+    assert setter.take("PARAM_VALUE") == [] and watcher.take() == []
+
+
+def test_a_change_made_outside_the_protocol_is_announced_to_every_peer_in_table_order():
+    # GIVEN a PX4-like vehicle on the emulator's table
+    bench = px4_bench(default_store())
+    gcs = bench.gcs()
+    bench.server.update(bench.now_us)
+    # WHEN the flight code writes parameters itself (its baro calibration), one of them twice and
+    # one changed and changed back before the server looks
+    for name, value in (("CAL_BARO0_OFF", 12.5), ("MPC_XY_P", 1.5), ("CAL_BARO0_OFF", 13.0),
+                        ("NAV_DLL_ACT", 2), ("NAV_DLL_ACT", bench.store.get("NAV_DLL_ACT"))):
+        bench.store.set(name, value)
+    run_until_quiet(bench, 10)
+    # THEN each changed one is announced once, broadcast, in table order, with the value it holds
+    announced = gcs.take("PARAM_VALUE")
+    names = sorted(("CAL_BARO0_OFF", "MPC_XY_P"), key=bench.store.index)
+    assert [msg.param_id for msg in announced] == names
+    assert all(target is BROADCAST for target, msg in bench.outbox)
+    for msg in announced:
+        assert_value(msg, bench.store, msg.param_id)
+    assert bench.store.get("CAL_BARO0_OFF") == 13.0
+
+
+def test_many_changes_are_announced_at_most_a_burst_per_update():
+    bench = px4_bench(default_store())
+    bench.server.update(0)
+    names = [definition.name for definition in bench.store if definition.kind is ParamKind.FLOAT][:PARAM_BURST + 3]
+    for name in names:
+        definition = bench.store.definition(name)
+        bench.store.set(name, definition.max_value if bench.store.get(name) != definition.max_value
+                        else definition.min_value)
+    bench.server.update(0)
+    bench.server.update(PX4_DELAY_US)
+    assert len(bench.outbox) == PARAM_BURST
+    bench.server.update(PX4_DELAY_US)
+    assert [msg.param_id for _, msg in bench.outbox] == names
+
+
+def test_ardupilot_broadcasts_the_echo_once_and_announces_other_changes_at_the_next_update():
+    # GIVEN the devguide's (and ArduPilot's) vehicle: a broadcast echo, changes announced at once
+    bench = Bench()
+    setter, watcher = bench.gcs("gcs-a"), bench.gcs("gcs-b", system_id=254)
+    # WHEN a GCS sets a parameter THEN both hear the echo, and no second copy follows
+    echoes = [m for m in setter.set("GAIN_P", 0.35) if m.get_type() == "PARAM_VALUE"]
+    run_until_quiet(bench, 10)
+    assert len(echoes + setter.take("PARAM_VALUE")) == len(watcher.take("PARAM_VALUE")) == 1
+    # WHEN the vehicle changes one itself THEN both hear it at the next update (AP_Param's notify)
+    bench.store.set("TRIM", 0.5)
+    bench.tick()
+    assert [m.param_id for m in watcher.take("PARAM_VALUE")] == ["TRIM"]
+
+
 # --- types ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("value", EDGE_INTS)

@@ -1,6 +1,7 @@
 """The parameters over MAVLink FTP: `@PARAM/param.pck` downloaded (read back by pymavlink's and
 MAVProxy's own decoders, and one entry checked by hand against the format), and uploaded, applied
-as PX4 applies it, echoed and persisted; bad uploads refused with the store untouched.
+as PX4 applies it, announced by the parameter server and persisted; bad uploads refused with the
+store untouched.
 
 The FTP exchanges cross a real pymavlink encoder and decoder (test_mavlink_ftp_metadata.exchange);
 MAVSDK's FTP client against a vehicle process is in tests/e2e/test_mavsdk_param_ftp.py.
@@ -22,7 +23,7 @@ from firmware_sim.mavlink.ftp import (ERR_FAIL, ERR_FILE_PROTECTED, ERR_INVALID_
                                       OP_TERMINATE_SESSION, OP_WRITE_FILE, FtpServer)
 from firmware_sim.mavlink.identity import autopilot_version
 from firmware_sim.mavlink.param_pack import MAGIC, MAGIC_WITH_DEFAULTS, ParamPackFile, pack
-from firmware_sim.mavlink.params import BYTEWISE, C_CAST, int32_from_float_bytes
+from firmware_sim.mavlink.params import BYTEWISE, C_CAST, ParamServer, int32_from_float_bytes
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.runtime.clock import FakeClock
@@ -56,15 +57,23 @@ def int_entry(name, value):
 
 
 class Vehicle:
-    """A store with its param.pck file on an FTP server, the echoes and changes it reports."""
+    """A store with its param.pck file on an FTP server and its parameter server; the changes the
+    file reports, and the PARAM_VALUEs the parameter server announces (`echoes`)."""
 
     def __init__(self, encoding=BYTEWISE):
         self.store = default_store()
-        self.echoes, self.changes = [], []
-        self.file = ParamPackFile(self.store, encoding, self.echoes.append,
-                                  on_change=lambda name, value: self.changes.append((name, value)))
+        self.changes, self._announced = [], []
+        self.file = ParamPackFile(self.store, on_change=lambda name, value: self.changes.append((name, value)))
         self.server = FtpServer({"metadata/general.json": b"{}"}, virtual=(self.file,))
+        self.params = ParamServer(self.store, 1, 1, lambda message, target: self._announced.append(message),
+                                  encoding=encoding)
         self.seq = 0
+
+    @property
+    def echoes(self) -> list:
+        """Every PARAM_VALUE announced so far, the parameter server having looked at the store."""
+        self.params.update(0)
+        return self._announced
 
     def send(self, opcode, session=0, data=b"", size=None, offset=0) -> list[dict]:
         self.seq += 1
@@ -228,8 +237,10 @@ def test_types_convert_as_px4_converts_and_unknown_names_are_skipped():
     assert vehicle.upload(data)["opcode"] == OP_ACK
     # a float into an integer truncated toward zero, integers (INT8 too) into either
     assert [vehicle.store.get(n) for n in ("NAV_DLL_ACT", "MPC_XY_P", "SQ_CTRL_MODE")] == [2, 3.0, 1]
-    assert [m.param_id for m in vehicle.echoes] == ["NAV_DLL_ACT", "MPC_XY_P", "SQ_CTRL_MODE"]
-    assert vehicle.echoes[0].param_value == 2.0  # ardupilot: the integer cast to float
+    # announced in table order, as PX4's parameter manager walks its table
+    names = sorted(("NAV_DLL_ACT", "MPC_XY_P", "SQ_CTRL_MODE"), key=vehicle.store.index)
+    assert [m.param_id for m in vehicle.echoes] == names
+    assert vehicle.echoes[names.index("NAV_DLL_ACT")].param_value == 2.0  # ardupilot: the integer cast to float
 
 
 @pytest.mark.parametrize("data", [
