@@ -1,8 +1,10 @@
-"""The vehicle side of the MAVLink parameter microservice: list, read by name or index, write.
+"""The vehicle side of the MAVLink parameter microservice: list, read by name or index, write,
+and the announcement of changed values.
 
 Same shape as the mission server (firmware_sim.mavlink.mission): no sockets or clocks of its own;
 the link hands it each decoded message with the peer it came from (`handle`), calls `update` at
-its own rate for the paced list stream while `listing`, and gives it a `send(message, target)`;
+its own rate (for the paced list stream, and to notice and announce changes of the store), and
+gives it a `send(message, target)`;
 BROADCAST (None) means every peer. Its `now_us` is the vehicle's wall clock: the pacing protects
 the GCS's link, which runs on wall time. The requester's ids are read from the message header. Spec: mavlink-devguide
 services/parameter.md. QGC and MAVProxy re-send a PARAM_SET until the echoed PARAM_VALUE matches, and

@@ -175,8 +175,7 @@ class MavlinkVehicle:
                 self._drain(now_us, RX_BUDGET_US - spent_us)
                 spent_us += self._clock_us() - drain_start_us
             self.mission_server.update(self._clock_us())
-        if self.param_server.listing:
-            self.param_server.update(self._clock_us())
+        self.param_server.update(self._clock_us())  # the list's next entries; a change made just now
 
     def _drain(self, now_us: int, budget_us: int) -> None:
         """Handle what has arrived, within `budget_us` of wall time."""

@@ -351,35 +351,47 @@ def vehicle_values(bench: Bench) -> dict[str, bytes]:
     return {definition.name: f32(bench.params.get(definition.name)) for definition in bench.params}
 
 
+ANNOUNCED_US = 3 * TICK_US  # PX4 announces a change 5 ms after its parameter server notices it
+
+
 @pytest.mark.parametrize("layout", LAYOUTS)
-def test_a_parameter_set_by_either_gcs_reaches_both_and_the_last_writer_wins(make_bench, layout):
-    bench = make_bench(layout=layout)
+@pytest.mark.parametrize("profile, heard_at_once", [("px4", ([2.5], [])), ("ardupilot", ([2.5], [2.5]))])
+def test_a_parameter_set_by_either_gcs_reaches_both_and_the_last_writer_wins(make_bench, layout, profile,
+                                                                              heard_at_once):
+    bench = make_bench(profile=profile, layout=layout)
     view_a, view_b = ParamView(bench.a), ParamView(bench.b)
-    # WHEN A sets a gain THEN both see the new value, B without having asked
+    # WHEN A sets a gain THEN A has the echo at once; so has B under ArduPilot (a broadcast echo),
+    # not under PX4 (the answer goes on the writer's link)
     view_a.set("MPC_XY_P", 2.5)
     bench.tick()
-    for view in (view_a, view_b):
+    for view, values in zip((view_a, view_b), heard_at_once):
         view.update()
-        assert view.seen == [("MPC_XY_P", 2.5)]
+        assert view.seen == [("MPC_XY_P", value) for value in values]
+    # AND then B has it too without having asked (PX4: announced to every link 5 ms after the
+    # change, A hearing it a second time)
+    bench.run_for(ANNOUNCED_US)
+    for view, times in zip((view_a, view_b), {"px4": (2, 1), "ardupilot": (1, 1)}[profile]):
+        view.update()
+        assert view.seen == [("MPC_XY_P", 2.5)] * times
     # WHEN B then sets it to another value THEN both see that, and the vehicle holds it
     view_b.set("MPC_XY_P", 3.0)
-    bench.tick()
+    bench.run_for(ANNOUNCED_US)
     for view in (view_a, view_b):
         view.update()
         assert view.seen[-1] == ("MPC_XY_P", 3.0)
     assert bench.params.get("MPC_XY_P") == 3.0
-    # WHEN both set it in the same tick THEN both see both echoes in the same order, and the last of
-    # them is what the vehicle holds: neither GCS is left with a stale value
+    # WHEN both set it in the same tick THEN both hear the last of the two last, and it is what the
+    # vehicle holds: neither GCS is left with a stale value
     view_a.set("MPC_XY_P", 4.0)
     view_b.set("MPC_XY_P", 5.0)
-    bench.tick()
+    bench.run_for(ANNOUNCED_US)
     for view in (view_a, view_b):
         view.update()
-    assert view_a.seen[-2:] == view_b.seen[-2:] and {v for _, v in view_a.seen[-2:]} == {4.0, 5.0}
-    assert view_a.values["MPC_XY_P"] == view_b.values["MPC_XY_P"] == bench.params.get("MPC_XY_P")
-    # WHEN one sets a value out of range THEN both are told the value kept
+    assert {v for _, v in view_a.seen[-2:]} | {v for _, v in view_b.seen[-2:]} == {4.0, 5.0}
+    assert view_a.seen[-1] == view_b.seen[-1] == ("MPC_XY_P", bench.params.get("MPC_XY_P"))
+    # WHEN one sets a value out of range THEN both hold the value kept
     view_b.set("MPC_XY_P", 1e6)
-    bench.tick()
+    bench.run_for(ANNOUNCED_US)
     for view in (view_a, view_b):
         view.update()
         assert view.values["MPC_XY_P"] == bench.params.get("MPC_XY_P")

@@ -57,7 +57,11 @@ class Flight:
         return False
 
     def run_until_disarmed(self, limit_s: float) -> bool:
-        return self.run_until(lambda: not self.commander.armed, limit_s)
+        """Disarmed within `limit_s`, and the commander's events of it told (at its next cycle: a
+        disarming late in a step is not in `events` at the step's end)."""
+        disarmed = self.run_until(lambda: not self.commander.armed, limit_s)
+        self.sitl.run_for(0.1)
+        return disarmed
 
     def texts(self) -> list[str]:
         return [e.text for e in self.events if isinstance(e, StatusText)]

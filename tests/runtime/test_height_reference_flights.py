@@ -27,10 +27,8 @@ def _true_altitude_m(flight: Flight) -> float:
 
 
 def _landed_and_disarmed(flight: Flight) -> bool:
-    """Disarmed within 40 s, with the commander's events of it told (at its next cycle)."""
-    disarmed = flight.run_until_disarmed(40.0)
-    flight.sitl.run_for(0.1)
-    return disarmed and flight.ended_landed_and_disarmed()
+    """Disarmed within 40 s, with the commander's events of it told."""
+    return flight.run_until_disarmed(40.0) and flight.ended_landed_and_disarmed()
 
 
 def _climb_and_descend(flight: Flight) -> list[float]:
@@ -48,8 +46,11 @@ def _climb_and_descend(flight: Flight) -> list[float]:
 @pytest.mark.parametrize("reference", [1, 0], ids=["gps_height", "baro_height"])
 @pytest.mark.parametrize("failure", [Injected.STUCK, Injected.OFF], ids=["stuck", "off"])
 def test_a_failed_baro_does_not_disturb_climbs_descents_or_the_landing(reference, failure):
-    # GIVEN EKF2_HGT_REF 1 (GPS) or 0 (baro), holding after the takeoff
-    with Flight(EKF2_HGT_REF=reference) as flight:
+    # GIVEN EKF2_HGT_REF 1 (GPS) or 0 (baro), holding after the takeoff; the baro as it reads, not
+    # calibrated onto the GNSS altitude after boot (SENS_BAR_AUTOCAL 0), which would start it, and
+    # the height, with the 2 s mean of the GNSS error (0.14 m with this seed) on top of the errors
+    # measured here
+    with Flight(EKF2_HGT_REF=reference, SENS_BAR_AUTOCAL=0) as flight:
         flight.take_off()
         # WHEN the baro sticks (or goes off), injected
         assert flight.firmware.inject_failure(Unit.BARO, failure, 0) is Outcome.ACCEPTED
