@@ -68,6 +68,7 @@ class MissionTracker:
         (read before the flight; REAL32 when missing), which its PARAM_SET must carry."""
         self.master, self.sysid, self.items, self.first_seq = master, sysid, items, first_seq
         self.param_types = dict(param_types or {})
+        self.origin = origin
         self.planned = [item_ned_m(item, origin, home_alt_m) for item in items]
         self.positional = [i for i, p in enumerate(self.planned) if p is not None]
         if not self.positional:
@@ -131,6 +132,8 @@ class MissionTracker:
             return
         if kind == "LOCAL_POSITION_NED":
             self._position(np.array([msg.x, msg.y, msg.z]))
+        elif kind == "HOME_POSITION":  # set again at arming: the items' heights are above this home
+            self.planned = [item_ned_m(item, self.origin, msg.altitude / 1000.0) for item in self.items]
         elif kind == "MISSION_ITEM_REACHED":
             index = msg.seq - self.first_seq
             if 0 <= index < len(self.items) and index not in self.reached_s:

@@ -66,12 +66,15 @@ class BaroCalibration:
         """The reading less the offset: what the estimator and the telemetry use."""
         return SensorBaro(raw.timestamp_us, raw.pressure_pa - self.offset_pa, raw.temperature_degc)
 
-    def update(self, baro: SensorBaro, gps: SensorGps) -> float | None:
+    def update(self, baro: SensorBaro, gps: SensorGps, armed: bool) -> float | None:
         """One GNSS fix with the corrected baro reading at hand; the new offset [Pa] when this
-        completes the calibration (it then applies from the next `corrected`), else None."""
+        completes the calibration (it then applies from the next `corrected`), else None. Only a
+        disarmed vehicle calibrates: the home altitude is taken at arming, and a baro that moved
+        in flight would move the vehicle against its mission's altitudes; arming ends a window
+        under way, and the calibration starts again once disarmed, if none completed."""
         if self.done:
             return None
-        if not (self.enabled and gps.fix_type >= GNSS_FIX_3D and gps.epv_m <= GNSS_MAX_EPV_M):
+        if armed or not (self.enabled and gps.fix_type >= GNSS_FIX_3D and gps.epv_m <= GNSS_MAX_EPV_M):
             self._start_us = None
             return None
         baro_alt_m = altitude_from_pressure_m(baro.pressure_pa)

@@ -226,7 +226,7 @@ class Firmware:
             baro = self.baro_calibration.corrected(raw)
             self.bus.publish("sensor_baro", baro)
             gps = self._calibration_gps_sub.update()
-            offset_pa = None if gps is None else self.baro_calibration.update(baro, gps)
+            offset_pa = None if gps is None else self.baro_calibration.update(baro, gps, self.armed)
             if offset_pa is not None:
                 self._write_param("CAL_BARO0_OFF", offset_pa)
         mag = self.sensors.mag.sample(state, now_us)

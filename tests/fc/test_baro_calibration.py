@@ -31,12 +31,13 @@ def calibration(enabled: int = 1, offset_pa: float = 0.0) -> BaroCalibration:
     return BaroCalibration({"SENS_BAR_AUTOCAL": enabled, "CAL_BARO0_OFF": offset_pa})
 
 
-def feed(cal: BaroCalibration, start_us: int, seconds: float, baro_alt_m: float, **fix_fields):
+def feed(cal: BaroCalibration, start_us: int, seconds: float, baro_alt_m: float, armed: bool = False,
+         **fix_fields):
     """Fixes at 10 Hz from `start_us` with a raw baro reading `baro_alt_m`; (time, offset) of the
     first call that completed the calibration, or None."""
     for k in range(round(seconds * 1e6 / FIX_PERIOD_US)):
         t_us = start_us + k * FIX_PERIOD_US
-        offset = cal.update(cal.corrected(raw_reading(t_us, baro_alt_m)), fix(t_us, **fix_fields))
+        offset = cal.update(cal.corrected(raw_reading(t_us, baro_alt_m)), fix(t_us, **fix_fields), armed)
         if offset is not None:
             return t_us, offset
     return None
@@ -74,7 +75,8 @@ def test_the_mean_of_the_window_is_taken_and_a_wobble_within_4_m_keeps_the_windo
     result = None
     for k in range(21):
         t_us = k * FIX_PERIOD_US
-        result = cal.update(cal.corrected(raw_reading(t_us, ALT_M)), fix(t_us, ALT_M + (1.5 if k % 2 else -1.5)))
+        result = cal.update(cal.corrected(raw_reading(t_us, ALT_M)), fix(t_us, ALT_M + (1.5 if k % 2 else -1.5)),
+                            False)
         if result is not None:
             break
     # THEN the window is not restarted: it completes after 2 s, on the mean of its 21 differences
@@ -138,3 +140,16 @@ def test_the_offset_stays_within_px4s_search_range():
     cal = calibration()
     assert feed(cal, 0, 3.0, ALT_M + 2000.0) is not None  # 2 km of error: about 21 kPa
     assert cal.offset_pa == -OFFSET_LIMIT_PA
+
+
+def test_an_armed_vehicle_does_not_calibrate_and_arming_ends_a_window_under_way():
+    cal = calibration()
+    # GIVEN a baro 30 m high, and a window of fixes 1.5 s long when the vehicle arms
+    assert feed(cal, 0, 1.5, ALT_M + 30.0) is None
+    # WHEN it flies armed for 10 s THEN nothing is calibrated: its baro keeps its offset in flight
+    assert feed(cal, 1_500_000, 10.0, ALT_M + 30.0, armed=True) is None
+    assert corrected_alt_m(cal, ALT_M + 30.0) == pytest.approx(ALT_M + 30.0, abs=1e-6)
+    # WHEN it is disarmed again THEN a whole new 2 s window is needed: the one cut by arming is gone
+    t_us, _ = feed(cal, 11_500_000, 5.0, ALT_M + 30.0)
+    assert t_us == 11_500_000 + 2_000_000
+    assert corrected_alt_m(cal, ALT_M + 30.0) == pytest.approx(ALT_M, abs=0.01)

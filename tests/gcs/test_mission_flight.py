@@ -172,3 +172,17 @@ def test_the_trace_measures_cross_track_from_the_planned_path():
     np.testing.assert_allclose(trace["cross_track_m"], [0.0, 0.1, 0.3, 0.0], atol=1e-12)
     np.testing.assert_allclose(trace["time_s"], [0.0, 0.5, 1.0, 1.5])
     np.testing.assert_allclose(trace["target_distance_m"][0], 0.0)
+
+
+def test_a_home_set_again_at_arming_moves_the_planned_heights_with_it():
+    # GIVEN a waypoint 2 m above home, home read before arming at the local origin's height
+    item = PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.3, 0.0, math.nan),
+                    ORIGIN[0], ORIGIN[1], 2.0)
+    master, tracker = started_tracker([item], land=False)
+    # WHEN the vehicle arms and sets its home 0.14 m higher (its baro calibrated to the GNSS altitude)
+    tracker.handle(from_vehicle(mavlink.MAVLink_home_position_message(
+        int(ORIGIN[0] * 1e7), int(ORIGIN[1] * 1e7), round((ORIGIN[2] + 0.14) * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)))
+    # AND it flies to 2 m above that home
+    tracker.handle(local(11_000, 0.0, 0.0, -2.14))
+    # THEN it reached the waypoint where it was meant: 2 m above the home of the flight
+    assert tracker.closest_m[0] == pytest.approx(0.0, abs=1e-6)
