@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from types import ModuleType
 
+from firmware_sim.logs import onboard_log
 from firmware_sim.mavlink import manual_control
 from firmware_sim.runtime import outputs
 from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
@@ -43,6 +44,7 @@ INDEX_ROWS = (
     (estimator, 1),
     (outputs, 24),
     (fault_injection, 6),
+    (onboard_log, 2),
 )
 
 

@@ -5,7 +5,9 @@
         sitl.run_for(10.0)
 
 With `log_dir` set, every run writes its flight logs to a fresh subdirectory of it (see
-docs/flight_logs.md): the MAVLink telemetry log `flight.tlog` and the truth log `truth.csv`.
+docs/flight_logs.md): the MAVLink telemetry log `flight.tlog`, the truth log `truth.csv`, and the
+autopilot's onboard logs in its profile's format (docs/logs.md: ULog for px4, DataFlash for
+ardupilot), which log download serves.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim import kernels
 from firmware_sim.runtime.firmware import BASE_RATE_HZ, Firmware
 from firmware_sim.sim.hal import Hal
+from firmware_sim.mavlink.identity import FIRMWARE_VERSION
 from firmware_sim.mavlink.impairment import LinkImpairment
 from firmware_sim.mavlink.link import Link, TcpServerEndpoint, UdpEndpoint
 from firmware_sim.mavlink.profiles import PROFILES
@@ -30,9 +33,13 @@ from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.emulator_params import default_store
 from firmware_sim.runtime.pacing import LOCKSTEP, PACED, TIMINGS, SlowPaceWarning
 from firmware_sim.sim.plant import Plant, PlantConfig
+from firmware_sim.runtime.log_store import DATAFLASH, ULOG, LogStore
 from firmware_sim.runtime.plant_runner import make_plant_runner
 from firmware_sim.runtime.scheduler import Scheduler, Task
 from firmware_sim.runtime.state_file import VehicleStateFile
+from firmware_sim.logs import onboard_log
+from firmware_sim.logs.onboard_log import OnboardLog
+from firmware_sim.logs.px4_log import open_ulog
 from firmware_sim.logs.tlog import TlogWriter
 from firmware_sim.logs.truth_log import DEFAULT_RATE_HZ, TASK_BUDGET_US, TASK_PRIORITY, TruthLog, check_rate
 from slidequad_fc.airframe import Airframe
@@ -165,15 +172,17 @@ class Sitl:
                                  first_item_seq=1 if profile.item0_is_home else 0,
                                  arducopter=profile.arducopter_modes)
         self._tasks: list[Task] = list(self.firmware.tasks())
+        self._profile = profile
+        self.log_store = LogStore(config.log_dir, DATAFLASH if profile.name == "ardupilot" else ULOG)
         self.mavlink: MavlinkVehicle | None = None
         if config.link is not None:
             link, kinds = build_link(config.link, config.seed)
             self.mavlink = MavlinkVehicle(self.firmware, link, kinds, profile, config.link.system_id,
                                           on_params_changed=self._save_params, on_mission_changed=self._save_mission,
-                                          signing=self._signing(config.link.signing))
+                                          signing=self._signing(config.link.signing), log_store=self.log_store)
             self._tasks.extend(self.mavlink.tasks())
         self.log_run_dir: Path | None = None
-        self._logs: list[TlogWriter | TruthLog] = []
+        self._logs: list[TlogWriter | TruthLog | OnboardLog] = []
         if config.log_dir is not None:
             try:
                 self._open_logs(config.log_dir)
@@ -201,6 +210,22 @@ class Sitl:
             tlog = TlogWriter(self.log_run_dir / TLOG_NAME, self.runner.clock.now_us, self.boot_unix_us)
             self._logs.append(tlog)
             self.mavlink.link.recorder = tlog.record
+        onboard = OnboardLog(self.log_store, self.log_run_dir, self.firmware, self._onboard_rule(),
+                             self._open_onboard_session, self.boot_unix_us)
+        self._logs.append(onboard)
+        self._tasks.append(Task("onboard_log", onboard, onboard_log.RATE_HZ, onboard_log.TASK_BUDGET_US,
+                                onboard_log.TASK_PRIORITY))
+
+    def _onboard_rule(self) -> str:
+        return "ardupilot" if self.log_store.kind == DATAFLASH else "px4"
+
+    def _open_onboard_session(self, path: Path, now_us: int, params: list):
+        """A new onboard log file in the profile's format."""
+        values = self.store.values()
+        max_thrust_n = 4.0 * values["CA_KF"] * values["CA_W_MAX"] ** 2
+        system_id = self.config.link.system_id if self.config.link else 1
+        return open_ulog(path, now_us, self.firmware, params, system_id=system_id, boot_unix_us=self.boot_unix_us,
+                         max_thrust_n=max_thrust_n, software_version=FIRMWARE_VERSION)
 
     def _signing(self, config: SigningConfig) -> Signing:
         """The signing state: the key from `config`, else from the state file, where changes are kept."""

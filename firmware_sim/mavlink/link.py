@@ -583,6 +583,13 @@ class Link:
             for packet in packets:
                 self.recorder(packet)
 
+    def send_batch_to(self, target: Peer, messages: list) -> None:
+        """To one peer only, together (a log download's chunks): as few datagrams as keep them whole."""
+        packets = target.endpoint._send_packed(messages, [target])
+        if self.recorder is not None:
+            for packet in packets:
+                self.recorder(packet)
+
     def _record(self, packet: bytes | None) -> None:
         if packet is not None and self.recorder is not None:
             self.recorder(packet)

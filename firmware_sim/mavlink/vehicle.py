@@ -1,7 +1,7 @@
 """The vehicle's MAVLink side: the link, the protocol servers and the telemetry, as two scheduled tasks.
 
 MavlinkVehicle assembles the pieces and routes what arrives. `mavlink_rx` drains every endpoint
-and routes each message to its server (commands, missions, parameters, SETUP_SIGNING) or answers it itself
+and routes each message to its server (commands, missions, parameters, SETUP_SIGNING, log download) or answers it itself
 (TIMESYNC, PING, FTP), and runs the servers' timers; `mavlink_tx` sends the messages the
 flight code's events call for (event_messages), CURRENT_MODE when the mode has changed
 (standard_modes), and whatever each endpoint's stream table says is due (outbound). Neither
@@ -34,6 +34,7 @@ from firmware_sim.mavlink.ftp import FtpServer
 from firmware_sim.mavlink.gcs_presence import GcsPresence
 from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
 from firmware_sim.mavlink.link import Link, Peer
+from firmware_sim.mavlink.log_transfer import LogTransfer
 from firmware_sim.mavlink.manual_control import ManualControlServer
 from firmware_sim.mavlink.mission import MissionServer
 from firmware_sim.mavlink.outbound import OutboundStreams
@@ -45,6 +46,7 @@ from firmware_sim.mavlink.setpoint_targets import SetpointTargets
 from firmware_sim.mavlink.signing import Signing
 from firmware_sim.mavlink.standard_modes import AVAILABLE_MODES_ID, CURRENT_MODE_ID, StandardModes
 from firmware_sim.mavlink.telemetry import TelemetryBuilder
+from firmware_sim.runtime.log_store import ULOG, LogStore
 from firmware_sim.runtime.scheduler import Task
 from slidequad_fc.events import Event
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
@@ -70,12 +72,14 @@ class MavlinkVehicle:
     """Everything a ground station talks to. `endpoint_kinds` maps each endpoint to "gcs" or "api"
     (which default stream rates it gets: PX4's NORMAL and ONBOARD link modes);
     `housekeeping_clock_us` is the wall clock the protocol timers run on (tests inject a fake);
-    `signing` the MAVLink 2 signing state (default: off until a SETUP_SIGNING turns it on)."""
+    `signing` the MAVLink 2 signing state (default: off until a SETUP_SIGNING turns it on);
+    `log_store` the onboard logs log download serves (default: none)."""
 
     def __init__(self, firmware, link: Link, endpoint_kinds: dict, profile: Profile, system_id: int,
                  component_id: int = mavlink.MAV_COMP_ID_AUTOPILOT1, on_params_changed: Callable | None = None,
                  on_mission_changed: Callable | None = None,
-                 housekeeping_clock_us: Callable[[], int] | None = None, signing: Signing | None = None):
+                 housekeeping_clock_us: Callable[[], int] | None = None, signing: Signing | None = None,
+                 log_store: LogStore | None = None):
         self.firmware = firmware
         self.link = link
         self.profile = profile
@@ -116,6 +120,10 @@ class MavlinkVehicle:
             standard_mode_state=self.standard_modes.standard_mode_state,
             preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures,
             inject_failure=firmware.inject_failure, set_actuators=firmware.set_actuators)
+        self.log_transfer = LogTransfer(log_store or LogStore(None, ULOG), system_id, component_id, self._send,
+                                        self.link.send_batch_to,
+                                        clock_us=self._clock_us, ardupilot=profile.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                        armed=lambda: firmware.armed, status_text=self.status_text)
         self.follow_target = FollowTargetReceiver(profile, origin, commander.follow_target)
         self.manual_control = ManualControlServer(
             system_id, component_id, profile.autopilot, firmware.store, self, instance_of=lambda peer: 1,
@@ -127,7 +135,8 @@ class MavlinkVehicle:
         self.gcs_presence = GcsPresence(firmware.store, commander.note_data_link)
         for server, on_wall_clock in ((self.commands, False), (self.mission_server, True), (self.param_server, True),
                                       (self.gcs_presence, True), (self.signing, False), (self.setpoints, False),
-                                      (self.manual_control, False), (self.follow_target, False)):
+                                      (self.manual_control, False), (self.follow_target, False),
+                                      (self.log_transfer, True)):
             for kind in server.MESSAGE_TYPES:
                 self._routes[kind] = (server.handle, on_wall_clock)
         self._mission_generation = firmware.missions.generation
@@ -229,6 +238,8 @@ class MavlinkVehicle:
         if current_mode is not None:
             self._send(current_mode, BROADCAST)
         self.outbound.send_due(now_us)
+        if self.log_transfer.busy:  # a log download streams at the link's pace, within its share of the tick
+            self.log_transfer.send_due()
         if self.link.impaired:  # delayed datagrams go out when due, traffic or not
             self.link.flush(self._clock_us())
 

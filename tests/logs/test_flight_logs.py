@@ -239,7 +239,7 @@ def test_without_a_log_dir_nothing_is_written(tmp_path, monkeypatch):
     with Sitl(SitlConfig(timing="lockstep", state_dir=tmp_path / "state")) as sitl:
         sitl.run_for(0.5)
         assert sitl.log_run_dir is None and sitl.summary()["log_dir"] is None
-    assert not [p for p in tmp_path.rglob("*") if p.is_file() and p.suffix in (".csv", ".tlog")]
+    assert not [p for p in tmp_path.rglob("*") if p.is_file() and p.suffix in (".csv", ".tlog", ".ulg", ".BIN")]
 
 
 def cli(tmp_path, *extra: str) -> list[str]:

@@ -1,0 +1,152 @@
+"""The onboard log in each profile's format, read back with the libraries its users read it with.
+
+A lockstep vehicle without MAVLink and a log dir in tmp_path: on the ground, armed, a hover at
+1 m, disarmed. The px4 profile's ULog is read with pyulog (what Flight Review and PlotJuggler
+use); its figures are checked against what the vehicle's own bus and plant held at the time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyulog")
+from pyulog import ULog  # noqa: E402
+
+from firmware_sim.logs.px4_log import PX4_NAV_STATES, TOPIC_NAMES  # noqa: E402
+from firmware_sim.runtime.log_store import LogStore  # noqa: E402
+from firmware_sim.runtime.scheduler import Task  # noqa: E402
+from firmware_sim.sitl import Sitl, SitlConfig  # noqa: E402
+from slidequad_fc.messages import TrajectorySetpoint  # noqa: E402
+from slidequad_fc.modes import NavState  # noqa: E402
+
+GROUND_S, FLIGHT_S = 2.0, 6.0
+HOVER_NED_M = (0.0, 0.0, -1.0)
+
+
+def fly(sitl: Sitl, flights: int = 1, ground_s: float = GROUND_S, flight_s: float = FLIGHT_S) -> None:
+    """`flights` times: on the ground, armed and hovering at 1 m, disarmed (forced, in the air)."""
+    for _ in range(flights):
+        sitl.run_for(ground_s)
+        sitl.firmware.setpoint_source = lambda now_us, state: TrajectorySetpoint(now_us, HOVER_NED_M)
+        assert sitl.firmware.arm(sitl.now_us()).accepted
+        sitl.run_for(flight_s)
+        sitl.firmware.disarm(sitl.now_us(), force=True)
+        sitl.run_for(0.2)
+
+
+@pytest.fixture(scope="module")
+def px4_flight(tmp_path_factory):
+    log_dir = tmp_path_factory.mktemp("logs")
+    truth = []
+    with Sitl(SitlConfig(timing="lockstep", seed=3, log_dir=log_dir)) as sitl:
+        sitl.add_task(Task("probe", lambda now: truth.append((now, sitl.firmware.bus.latest("vehicle_state"),
+                                                               sitl.firmware.armed)), 50, 500, 99))
+        sitl.run_for(GROUND_S)
+        sitl.store.set("MPC_XY_VEL_MAX", 4.5)  # a parameter changed before the flight...
+        sitl.firmware.setpoint_source = lambda now_us, state: TrajectorySetpoint(now_us, HOVER_NED_M)
+        assert sitl.firmware.arm(sitl.now_us()).accepted
+        armed_us = sitl.now_us()
+        sitl.run_for(FLIGHT_S / 2)
+        sitl.store.set("MPC_XY_VEL_MAX", 5.5)  # ...and one in flight
+        sitl.run_for(FLIGHT_S / 2)
+        sitl.firmware.disarm(sitl.now_us(), force=True)
+        disarmed_us = sitl.now_us()
+        sitl.run_for(1.0)
+        run_dir, boot_unix_us = sitl.log_run_dir, sitl.boot_unix_us
+    logs = sorted(run_dir.glob("*.ulg"))
+    yield {"logs": logs, "ulog": ULog(str(logs[0])), "armed_us": armed_us, "disarmed_us": disarmed_us,
+           "truth": truth, "boot_unix_us": boot_unix_us, "log_dir": log_dir}
+
+
+def test_one_ulog_per_arming_named_by_its_utc_start_beside_the_tlog(px4_flight):
+    (path,) = px4_flight["logs"]
+    start_s = (px4_flight["boot_unix_us"] + px4_flight["armed_us"]) / 1e6
+    # PX4's HH_MM_SS of the log's start, UTC (within the logger's 20 ms period of the arming)
+    names = {f"{h:02d}_{m:02d}_{s:02d}.ulg" for t in (start_s, start_s + 0.02)
+             for h, m, s in [(int(t // 3600 % 24), int(t // 60 % 60), int(t % 60))]}
+    assert path.name in names
+    assert (path.parent / "truth.csv").exists()
+    ulog = px4_flight["ulog"]
+    # from the arming to the disarming (SDLOG_MODE 0, the default), on the boot's clock
+    assert abs(ulog.start_timestamp - px4_flight["armed_us"]) <= 20_000
+    assert abs(ulog.last_timestamp - px4_flight["disarmed_us"]) <= 20_000
+
+
+def test_pyulog_reads_every_topic_at_its_rate(px4_flight):
+    ulog = px4_flight["ulog"]
+    topics = {d.name: d for d in ulog.data_list}
+    assert set(topics) == set(TOPIC_NAMES)
+    duration_s = FLIGHT_S
+    for name, dataset in topics.items():
+        stamps = dataset.data["timestamp"]
+        assert np.all(np.diff(stamps.astype(np.int64)) > 0), name
+        rate_hz = len(stamps) / duration_s
+        expected = {"vehicle_status": 5, "battery_status": 10, "sensor_gps": 10}.get(name, 50)
+        assert rate_hz == pytest.approx(expected, rel=0.1), name
+    assert ulog.msg_info_dict["sys_name"] == "PX4"
+
+
+def test_the_logged_state_is_the_vehicles(px4_flight):
+    ulog = px4_flight["ulog"]
+    position = ulog.get_dataset("vehicle_local_position").data
+    truth = {now: state for now, state, _ in px4_flight["truth"]}
+    # the estimate the bus held at each logged tick, to float precision
+    matched = [(i, truth[t]) for i, t in enumerate(position["timestamp"]) if int(t) in truth]
+    assert len(matched) > 0.9 * len(position["timestamp"])
+    for i, state in matched:
+        assert position["z"][i] == pytest.approx(state.position_ned_m[2], abs=1e-5)
+        assert position["vx"][i] == pytest.approx(state.velocity_ned_mps[0], abs=1e-5)
+    assert position["z"][-1] == pytest.approx(-1.0, abs=0.15)  # the hover
+    attitude = ulog.get_dataset("vehicle_attitude").data
+    norms = np.sqrt(sum(attitude[f"q[{k}]"] ** 2 for k in range(4)))
+    assert np.allclose(norms, 1.0, atol=1e-5)
+    glob = ulog.get_dataset("vehicle_global_position").data
+    assert glob["lat"][-1] == pytest.approx(47.397742, abs=1e-4) and glob["alt"][-1] == pytest.approx(489.0, abs=0.2)
+    status = ulog.get_dataset("vehicle_status").data
+    # armed throughout; the last record is the disarming's, written as the log closes
+    assert set(status["arming_state"][:-1]) == {2} and status["arming_state"][-1] == 1
+    assert set(status["nav_state"]) <= set(PX4_NAV_STATES.values())
+    battery = ulog.get_dataset("battery_status").data
+    assert np.all(np.diff(battery["discharged_mah"]) >= 0) and battery["discharged_mah"][-1] > 0
+    outputs = ulog.get_dataset("actuator_outputs").data
+    assert set(outputs["noutputs"]) == {6} and np.all((1000 < outputs["output[0]"][:-1]) & (outputs["output[0]"][:-1] < 2000))
+
+
+def test_the_airframes_own_topics_hold_the_arms_and_mass_properties(px4_flight):
+    ulog = px4_flight["ulog"]
+    arms = ulog.get_dataset("slidequad_arm_state").data
+    assert {"displacement_m[0]", "displacement_m[1]", "command_m[0]", "velocity_m_s[1]"} <= set(arms)
+    mass = ulog.get_dataset("slidequad_mass_properties").data
+    assert np.all(mass["mass_kg"] > 0) and np.all(mass["inertia_kg_m2[0]"] > 0)
+    # the CoG moves with the arms by the arm mass fraction (MassProperties' own rule)
+    assert np.allclose(mass["cog_m[0]"], mass["arm_mass_fraction[0]"] * np.interp(
+        mass["timestamp"], arms["timestamp"], arms["displacement_m[0]"]), atol=2e-3)
+
+
+def test_parameters_and_their_changes_and_the_operators_texts_are_in_the_log(px4_flight):
+    ulog = px4_flight["ulog"]
+    params = ulog.initial_parameters
+    assert params["MPC_XY_VEL_MAX"] == pytest.approx(4.5)
+    assert params["SDLOG_MODE"] == 0 and isinstance(params["SDLOG_MODE"], int)
+    changes = [(name, value) for _, name, value in ulog.changed_parameters]
+    assert ("MPC_XY_VEL_MAX", pytest.approx(5.5)) in changes
+    texts = [(m.log_level_str(), m.message) for m in ulog.logged_messages]
+    assert ("INFO", "Takeoff detected") in texts
+
+
+@pytest.mark.parametrize("mode, flights, expected", [(-1, 2, 0), (0, 2, 2), (1, 2, 2), (2, 2, 1)])
+def test_sdlog_mode_decides_when_a_log_runs(tmp_path, mode, flights, expected):
+    with Sitl(SitlConfig(timing="lockstep", seed=1, log_dir=tmp_path, params={"SDLOG_MODE": mode})) as sitl:
+        fly(sitl, flights, ground_s=1.0, flight_s=1.0)
+        boot_end_us = sitl.now_us()
+    logs = sorted(tmp_path.glob("*/*.ulg"))
+    assert len(logs) == expected
+    if mode in (1, 2):  # from boot: the first log starts at time 0
+        first = ULog(str(logs[0]))
+        assert first.start_timestamp <= 20_000
+        if mode == 2:
+            assert first.last_timestamp >= boot_end_us - 20_000
+        else:  # until the first disarming; the second flight has a log of its own
+            assert first.last_timestamp <= 2_000_000 + 40_000
+    assert [e.id for e in LogStore(tmp_path, "ulog").entries()] == list(range(expected))
