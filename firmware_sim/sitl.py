@@ -38,6 +38,7 @@ from firmware_sim.runtime.plant_runner import make_plant_runner
 from firmware_sim.runtime.scheduler import Scheduler, Task
 from firmware_sim.runtime.state_file import VehicleStateFile
 from firmware_sim.logs import onboard_log
+from firmware_sim.logs.ardupilot_log import open_dataflash
 from firmware_sim.logs.onboard_log import OnboardLog
 from firmware_sim.logs.px4_log import open_ulog
 from firmware_sim.logs.tlog import TlogWriter
@@ -221,11 +222,22 @@ class Sitl:
 
     def _open_onboard_session(self, path: Path, now_us: int, params: list):
         """A new onboard log file in the profile's format."""
+        if self.log_store.kind == DATAFLASH:
+            return open_dataflash(path, now_us, self.firmware, params, mode_number=self._mode_number,
+                                  boot_unix_us=self.boot_unix_us, software_version=FIRMWARE_VERSION,
+                                  defaults={d.name: float(d.default) for d in self.store})
         values = self.store.values()
         max_thrust_n = 4.0 * values["CA_KF"] * values["CA_W_MAX"] ** 2
         system_id = self.config.link.system_id if self.config.link else 1
         return open_ulog(path, now_us, self.firmware, params, system_id=system_id, boot_unix_us=self.boot_unix_us,
                          max_thrust_n=max_thrust_n, software_version=FIRMWARE_VERSION)
+
+    def _mode_number(self, state) -> int:
+        """The profile's custom_mode of a navigation state; 255 (a reader's UNKNOWN) for one it cannot show."""
+        try:
+            return self._profile.custom_mode(state)
+        except KeyError:
+            return 255
 
     def _signing(self, config: SigningConfig) -> Signing:
         """The signing state: the key from `config`, else from the state file, where changes are kept."""

@@ -1,22 +1,30 @@
 """The onboard log in each profile's format, read back with the libraries its users read it with.
 
-A lockstep vehicle without MAVLink and a log dir in tmp_path: on the ground, armed, a hover at
-1 m, disarmed. The px4 profile's ULog is read with pyulog (what Flight Review and PlotJuggler
-use); its figures are checked against what the vehicle's own bus and plant held at the time.
+A lockstep vehicle and a log dir in tmp_path: on the ground, armed, a hover at 1 m, disarmed. The
+px4 profile's ULog is read with pyulog (what Flight Review and PlotJuggler use), its figures checked
+against what the vehicle's own bus held at the time; the ardupilot profile's DataFlash log with
+pymavlink's DFReader and `mavlogdump.py` (what MAVExplorer and MAVProxy use).
 """
 
 from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("pyulog")
 from pyulog import ULog  # noqa: E402
+from pymavlink import DFReader  # noqa: E402
+
+from firmware_sim.emulator_params import ALL_PARAMS  # noqa: E402
 
 from firmware_sim.logs.px4_log import PX4_NAV_STATES, TOPIC_NAMES  # noqa: E402
 from firmware_sim.runtime.log_store import LogStore  # noqa: E402
 from firmware_sim.runtime.scheduler import Task  # noqa: E402
-from firmware_sim.sitl import Sitl, SitlConfig  # noqa: E402
+from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
 from slidequad_fc.messages import TrajectorySetpoint  # noqa: E402
 from slidequad_fc.modes import NavState  # noqa: E402
 
@@ -25,11 +33,12 @@ HOVER_NED_M = (0.0, 0.0, -1.0)
 
 
 def fly(sitl: Sitl, flights: int = 1, ground_s: float = GROUND_S, flight_s: float = FLIGHT_S) -> None:
-    """`flights` times: on the ground, armed and hovering at 1 m, disarmed (forced, in the air)."""
-    for _ in range(flights):
+    """`flights` times: on the ground, armed and hovering at 1 m, disarmed (forced, in the air); the
+    later armings are forced too (the drop from 1 m upsets the health checks for a while)."""
+    for n in range(flights):
         sitl.run_for(ground_s)
         sitl.firmware.setpoint_source = lambda now_us, state: TrajectorySetpoint(now_us, HOVER_NED_M)
-        assert sitl.firmware.arm(sitl.now_us()).accepted
+        assert sitl.firmware.arm(sitl.now_us(), force=n > 0).accepted
         sitl.run_for(flight_s)
         sitl.firmware.disarm(sitl.now_us(), force=True)
         sitl.run_for(0.2)
@@ -150,3 +159,78 @@ def test_sdlog_mode_decides_when_a_log_runs(tmp_path, mode, flights, expected):
         else:  # until the first disarming; the second flight has a log of its own
             assert first.last_timestamp <= 2_000_000 + 40_000
     assert [e.id for e in LogStore(tmp_path, "ulog").entries()] == list(range(expected))
+
+
+# ------------------------------------------------------------------------------ DataFlash (ardupilot)
+@pytest.fixture(scope="module")
+def ardupilot_flight(tmp_path_factory):
+    log_dir = tmp_path_factory.mktemp("aplogs")
+    config = SitlConfig(timing="lockstep", seed=3, log_dir=log_dir,
+                        link=LinkConfig(profile="ardupilot", default_links=False))
+    with Sitl(config) as sitl:
+        fly(sitl, flights=2, ground_s=1.0, flight_s=3.0)
+        run_dir, boot_unix_us = sitl.log_run_dir, sitl.boot_unix_us
+    yield {"run_dir": run_dir, "boot_unix_us": boot_unix_us, "log_dir": log_dir}
+
+
+def read_dataflash(path) -> tuple[dict, DFReader.DFReader_binary]:
+    reader = DFReader.DFReader_binary(str(path))
+    messages: dict[str, list] = {}
+    while (m := reader.recv_msg()) is not None:
+        messages.setdefault(m.get_type(), []).append(m)
+    return messages, reader
+
+
+def test_ardupilot_numbers_a_log_per_arming_and_keeps_lastlog(ardupilot_flight):
+    run_dir, log_dir = ardupilot_flight["run_dir"], ardupilot_flight["log_dir"]
+    assert sorted(p.name for p in run_dir.glob("*.BIN")) == ["00000001.BIN", "00000002.BIN"]
+    assert (log_dir / "LASTLOG.TXT").read_text().strip() == "2"
+    # the next run numbers on from there
+    with Sitl(SitlConfig(timing="lockstep", seed=3, log_dir=log_dir,
+                         link=LinkConfig(profile="ardupilot", default_links=False))) as sitl:
+        fly(sitl, flights=1, ground_s=0.5, flight_s=0.5)
+        assert [p.name for p in sitl.log_run_dir.glob("*.BIN")] == ["00000003.BIN"]
+    assert [e.id for e in LogStore(log_dir, "dataflash").entries()] == [1, 2, 3]
+
+
+def test_dfreader_reads_every_message_with_arducopters_names(ardupilot_flight):
+    messages, reader = read_dataflash(ardupilot_flight["run_dir"] / "00000001.BIN")
+    assert set(messages) == {"FMT", "PARM", "MSG", "MODE", "ATT", "POS", "GPS", "IMU", "RCOU", "BAT", "SQA", "SQM"}
+    assert messages["MSG"][0].Message.startswith("ArduCopter") and reader.flightmode == "GUIDED"
+    assert reader.params["LOG_DISARMED"] == 0 and len(reader.params) == len(ALL_PARAMS)
+    # DFReader dates the log from GPS week and milliseconds: the vehicle's boot clock exactly
+    gps = messages["GPS"][0]
+    assert gps._timestamp == pytest.approx(ardupilot_flight["boot_unix_us"] / 1e6 + gps.TimeUS / 1e6, abs=1e-3)
+    att = messages["ATT"]
+    assert len(att) == pytest.approx(3.0 * 50, rel=0.05) and len(messages["POS"]) == pytest.approx(3.0 * 10, rel=0.1)
+    assert messages["POS"][-1].RelOriginAlt == pytest.approx(1.0, abs=0.15)
+    assert abs(att[-1].Roll) < 5 and 0 <= att[-1].Yaw < 360
+    assert all(1000 <= m.C1 <= 2000 for m in messages["RCOU"][:-1]) and messages["RCOU"][0].C7 == 0
+    assert messages["BAT"][-1].CurrTot > 0 and messages["BAT"][-1].Volt > 10
+    sqm = messages["SQM"][-1]
+    assert sqm.Mass > 0 and sqm.Jxx > 0 and 0 < sqm.FrX < 1
+
+
+def test_mavlogdump_opens_the_dataflash_log(ardupilot_flight):
+    path = ardupilot_flight["run_dir"] / "00000001.BIN"
+    script = Path(sys.executable).with_name("mavlogdump.py")
+    command = [str(script)] if script.exists() else [sys.executable, "-m", "pymavlink.tools.mavlogdump"]
+    out = subprocess.run([*command, "--types", "MODE,MSG,SQA", str(path)], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    lines = out.splitlines()
+    assert any("MSG {TimeUS" in line and "Takeoff detected" in line for line in lines)
+    assert any("MODE {TimeUS" in line and "ModeNum : 4" in line for line in lines)
+    assert sum("SQA {TimeUS" in line for line in lines) == pytest.approx(150, rel=0.05)
+
+
+@pytest.mark.parametrize("log_disarmed, expected", [(0, 2), (1, 1)])
+def test_log_disarmed_logs_from_boot_in_one_log(tmp_path, log_disarmed, expected):
+    config = SitlConfig(timing="lockstep", seed=1, log_dir=tmp_path, params={"LOG_DISARMED": log_disarmed},
+                        link=LinkConfig(profile="ardupilot", default_links=False))
+    with Sitl(config) as sitl:
+        fly(sitl, flights=2, ground_s=0.5, flight_s=0.5)
+    logs = sorted(tmp_path.glob("*/*.BIN"))
+    assert len(logs) == expected
+    first, _ = read_dataflash(logs[0])
+    start_us = first["MSG"][0].TimeUS
+    assert (start_us <= 20_000) == bool(log_disarmed)
