@@ -1,15 +1,23 @@
-"""MAVLink FTP for the files the vehicle serves: the component metadata, read-only, and the
-parameter file `@PARAM/param.pck` (param_pack.py), read and written.
+"""MAVLink FTP for the files the vehicle serves: the component metadata, read-only, the
+parameter file `@PARAM/param.pck` (param_pack.py), read and written, and read-only directories
+(the onboard logs under `@MAV_LOG`, log_files.py), listed and read.
 
 What a ground station needs to download a file (mavlink-devguide services/ftp.md): OpenFileRO,
 ReadFile, BurstReadFile, TerminateSession and ResetSessions; to upload one, CreateFile (or
 OpenFileWO), WriteFile and TerminateSession, which PX4 and ArduPilot accept for their parameter
-file only, as we do. Any other command (listing, removing, CRC) is NAKed UnknownCommand at once,
-a path not served FileNotFound, and creating any other file FileProtected, so a client falls
-back at once instead of waiting out its retries.
+file only, as we do; ListDirectory for a directory a handler serves. Any other command (removing,
+CRC, listing elsewhere) is NAKed UnknownCommand at once, a path not served FileNotFound, and
+creating any other file FileProtected, so a client falls back at once instead of waiting out its
+retries.
+
+A listing (PX4's format) answers from the entry index in the request's offset with as many entries
+as fit the payload, each a type letter and a NUL-terminated name, `F` files with a tab and their
+size, `D` directories; an offset past the last entry is NAKed EndOfFile.
 
 Replies go to the requester. A burst sends the rest of the file from the requested offset in
-packets of the size asked for (at most 239 bytes), the last one flagged burst_complete; a packet
+packets of the size asked for (at most 239 bytes), at most BURST_MAX_PACKETS of them (a log of
+megabytes comes in bursts of 61 KB, each answered in one tick), the last one flagged
+burst_complete, after which the client asks for the next burst from where it got to; a packet
 shorter than that size, or an EndOfFile NAK when the file ends exactly on a packet, tells the
 client it has the end (as PX4's and ArduPilot's servers do). Each packet of a burst counts the
 sequence number on by one. A request repeated byte for byte (a client's retry after a lost
@@ -31,7 +39,8 @@ from typing import Mapping, Protocol, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
 
-OP_TERMINATE_SESSION, OP_RESET_SESSIONS, OP_OPEN_FILE_RO, OP_READ_FILE, OP_BURST_READ_FILE = 1, 2, 4, 5, 15
+OP_TERMINATE_SESSION, OP_RESET_SESSIONS, OP_LIST_DIRECTORY, OP_OPEN_FILE_RO, OP_READ_FILE = 1, 2, 3, 4, 5
+OP_BURST_READ_FILE = 15
 OP_CREATE_FILE, OP_WRITE_FILE, OP_OPEN_FILE_WO = 6, 7, 11
 OP_ACK, OP_NAK = 128, 129
 ERR_FAIL, ERR_INVALID_SESSION, ERR_NO_SESSIONS_AVAILABLE, ERR_EOF, ERR_UNKNOWN_COMMAND = 1, 4, 5, 6, 7
@@ -41,6 +50,7 @@ DATA_MAX = 239  # bytes of data in one FILE_TRANSFER_PROTOCOL payload
 _HEADER = struct.Struct("<HBBBBBBI")  # seq, session, opcode, size, req_opcode, burst_complete, padding, offset
 _PAYLOAD_BYTES = 251  # FILE_TRANSFER_PROTOCOL.payload
 MAX_UPLOAD_BYTES = 0xFFFF  # the parameter file's length is a u16
+BURST_MAX_PACKETS = 256   # 61 KB at 239 bytes: the largest metadata file comes in one burst
 
 
 class VirtualFile(Protocol):
@@ -55,6 +65,16 @@ class VirtualFile(Protocol):
     def write(self, data: bytes) -> None: ...
 
 
+class Directory(Protocol):
+    """Read-only files under a directory of their own (the onboard logs): `listing(path)` gives a
+    directory's entries as (name, size; None for a subdirectory), None when it is not one served;
+    `content(path)` a file's bytes, None when it is not one served."""
+
+    def listing(self, path: str) -> list[tuple[str, int | None]] | None: ...
+
+    def content(self, path: str) -> bytes | None: ...
+
+
 @dataclass
 class _Upload:
     owner: VirtualFile
@@ -67,11 +87,14 @@ def _normal(path: str) -> str:
 
 
 class FtpServer:
-    """Serves `files` (path -> content; a leading "/" is optional) read-only, and `virtual` files."""
+    """Serves `files` (path -> content; a leading "/" is optional) read-only, `virtual` files, and
+    `directories`."""
 
-    def __init__(self, files: Mapping[str, bytes], virtual: Sequence[VirtualFile] = ()):
+    def __init__(self, files: Mapping[str, bytes], virtual: Sequence[VirtualFile] = (),
+                 directories: Sequence[Directory] = ()):
         self._files = {_normal(path): bytes(data) for path, data in files.items()}
         self._virtual = tuple(virtual)
+        self._directories = tuple(directories)
         self._sessions: dict[int, bytes | _Upload] = {}
         self._last: dict[tuple[int, int], tuple[bytes, list]] = {}  # sender -> its last request, our answer
 
@@ -111,9 +134,16 @@ class FtpServer:
             return opened
 
         path = data.split(b"\0", 1)[0].decode("ascii", "replace")
+        if opcode == OP_LIST_DIRECTORY:
+            entries = next((found for d in self._directories if (found := d.listing(path)) is not None), None)
+            if entries is None:
+                return nak(ERR_UNKNOWN_COMMAND)
+            return [reply(*_listing(entries, offset))]
         if opcode == OP_OPEN_FILE_RO:
             owner = self._owner(path)
             content = self._files.get(_normal(path)) if owner is None else owner.content(path, DATA_MAX)
+            if content is None and owner is None:
+                content = next((found for d in self._directories if (found := d.content(path)) is not None), None)
             if content is None:
                 return nak(ERR_FILE_NOT_FOUND if owner is None else ERR_FAIL)
             opened = open_session(content)
@@ -157,9 +187,9 @@ class FtpServer:
         chunk = min(size, DATA_MAX) if size else DATA_MAX
         if opcode == OP_READ_FILE:
             return [reply(OP_ACK, content[offset:offset + chunk])]
-        starts = range(offset, len(content), chunk)
+        starts = range(offset, min(len(content), offset + BURST_MAX_PACKETS * chunk), chunk)
         return [reply(OP_ACK, content[start:start + chunk], at=start,
-                      burst_complete=int(start + chunk >= len(content)), count=1 + n) for n, start in enumerate(starts)]
+                      burst_complete=int(n == len(starts) - 1), count=1 + n) for n, start in enumerate(starts)]
 
     @staticmethod
     def _finish(upload: _Upload) -> bool:
@@ -171,3 +201,16 @@ class FtpServer:
         except ValueError:
             return False
         return True
+
+
+def _listing(entries: list[tuple[str, int | None]], offset: int) -> tuple[int, bytes]:
+    """The ACK (or EndOfFile NAK) answering a listing from entry `offset`: the entries that fit."""
+    if offset >= len(entries):
+        return OP_NAK, bytes([ERR_EOF])
+    body = b""
+    for name, size in entries[offset:]:
+        entry = (b"D" + name.encode() if size is None else b"F" + f"{name}\t{size}".encode()) + b"\0"
+        if len(body) + len(entry) > DATA_MAX:
+            break
+        body += entry
+    return OP_ACK, body

@@ -34,6 +34,7 @@ from firmware_sim.mavlink.ftp import FtpServer
 from firmware_sim.mavlink.gcs_presence import GcsPresence
 from firmware_sim.mavlink.identity import FIRMWARE_VERSION, autopilot_version, protocol_version
 from firmware_sim.mavlink.link import Link, Peer
+from firmware_sim.mavlink.log_files import MavLogDirectory
 from firmware_sim.mavlink.log_transfer import LogTransfer
 from firmware_sim.mavlink.manual_control import ManualControlServer
 from firmware_sim.mavlink.mission import MissionServer
@@ -105,7 +106,9 @@ class MavlinkVehicle:
         self.param_file = ParamPackFile(firmware.store, profile.param_encoding_capability,
                                         announce=lambda message: self._send(message, BROADCAST),
                                         on_change=on_params_changed)
-        self.ftp = FtpServer(self.component_metadata.files, virtual=(self.param_file,))
+        log_store = log_store or LogStore(None, ULOG)
+        self.ftp = FtpServer(self.component_metadata.files, virtual=(self.param_file,),
+                             directories=(MavLogDirectory(log_store),))
         self.telemetry = TelemetryBuilder(firmware, self.mission_server, profile, LocalProjection(origin))
         self.outbound = OutboundStreams(link, endpoint_kinds, self._build, self._clock_us)
         positions = CommandPositions(origin, lambda: commander.home_geodetic)
@@ -120,9 +123,10 @@ class MavlinkVehicle:
             standard_mode_state=self.standard_modes.standard_mode_state,
             preflight_failures=lambda now_us: firmware.assess_health(now_us).arming_failures,
             inject_failure=firmware.inject_failure, set_actuators=firmware.set_actuators)
-        self.log_transfer = LogTransfer(log_store or LogStore(None, ULOG), system_id, component_id, self._send,
+        self.log_transfer = LogTransfer(log_store, system_id, component_id, self._send,
                                         self.link.send_batch_to,
-                                        clock_us=self._clock_us, ardupilot=profile.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                        clock_us=self._clock_us,
+                                        ardupilot=profile.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                         armed=lambda: firmware.armed, status_text=self.status_text)
         self.follow_target = FollowTargetReceiver(profile, origin, commander.follow_target)
         self.manual_control = ManualControlServer(
@@ -213,8 +217,7 @@ class MavlinkVehicle:
         elif kind == "TIMESYNC" and msg.tc1 == 0:
             self._send(mavlink.MAVLink_timesync_message(now_us * 1000, msg.ts1), peer)
         elif kind == "FILE_TRANSFER_PROTOCOL" and msg.target_system in (0, self.system_id):
-            for reply in self.ftp.replies(msg):
-                self._send(reply, peer)
+            self.link.send_batch_to(peer, self.ftp.replies(msg))  # a burst in as few datagrams as hold it
         elif kind == "PING" and msg.target_system == 0:  # a request; answer it to the sender
             self._send(mavlink.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                                     msg.get_srcComponent()), peer)
