@@ -1,12 +1,15 @@
 """What the ardupilot profile's onboard log holds: ArduCopter's DataFlash messages, from the bus.
 
 ArduCopter's names, columns and units for what MAVExplorer and UAV Log Viewer graph: ATT (desired
-and actual attitude, degrees), POS (the estimate's position), GPS (with its week and milliseconds,
+and actual attitude, degrees), POS (the estimate's position), XKF1 (the EKF's attitude, NED
+velocity and position; its gyro biases and origin height are not modelled and read 0), EV (armed
+10, disarmed 11), GPS (with its week and milliseconds,
 from which DFReader dates the log), IMU, RCOU (output pulse widths), BAT, MODE (ArduCopter's mode
 numbers), MSG (the firmware line, the frame, and every status text), PARM (every parameter at the
 start, and each change); and this airframe's own: SQA (measured and commanded arm displacements)
-and SQM (the live mass, CoG, inertia and arm mass fractions). ATT, IMU, RCOU, SQA and SQM are
-written at the logger's rate, POS at a fifth of it, BAT and GPS when they publish. The simulation
+SQR (the rotor speeds commanded, rad/s, and the mixer's roll/pitch/yaw deltas) and SQM (the live
+mass, CoG, inertia and arm mass fractions). ATT, XKF1, IMU, RCOU, SQA, SQR and SQM are written at
+the logger's rate, POS at a fifth of it, BAT and GPS when they publish. The simulation
 has no dilution of precision: GPS.HDop carries the fix's horizontal accuracy in metres instead.
 """
 
@@ -38,9 +41,14 @@ BAT = MessageType(95, "BAT", "QBfffffcfBBB", ("TimeUS", "Inst", "Volt", "VoltR",
                                              "Temp", "Res", "RemPct", "H", "SH"))
 POS = MessageType(96, "POS", "QLLfff", ("TimeUS", "Lat", "Lng", "Alt", "RelHomeAlt", "RelOriginAlt"))
 SQA = MessageType(200, "SQA", "Qffffff", ("TimeUS", "ArmX", "ArmY", "VelX", "VelY", "CmdX", "CmdY"))
+SQR = MessageType(202, "SQR", "Qfffffff", ("TimeUS", "W1", "W2", "W3", "W4", "DRoll", "DPitch", "DYaw"))
+XKF1 = MessageType(97, "XKF1", "QBccCfffffffccce", ("TimeUS", "C", "Roll", "Pitch", "Yaw", "VN", "VE", "VD", "dPD",
+                                                    "PN", "PE", "PD", "GX", "GY", "GZ", "OH"))
+EV = MessageType(98, "EV", "QB", ("TimeUS", "Id"))
+EV_ARMED, EV_DISARMED = 10, 11  # ArduPilot's LogEvent ids
 SQM = MessageType(201, "SQM", "Qffffffffffff", ("TimeUS", "Mass", "CoGX", "CoGY", "CoGZ", "Jxx", "Jyy", "Jzz",
                                                 "Jxy", "Jxz", "Jyz", "FrX", "FrY"))
-TYPES = (PARM, GPS, IMU, MSG, RCOU, ATT, MODE, BAT, POS, SQA, SQM)
+TYPES = (PARM, GPS, IMU, MSG, RCOU, ATT, MODE, BAT, POS, XKF1, EV, SQA, SQR, SQM)
 EKF_ATTITUDE = 3  # ATT.AEKF: which EKF the attitude is from (EKF3)
 
 
@@ -74,6 +82,7 @@ class DataflashSession:
         self._battery = firmware.bus.subscribe("battery")
         self._gps = firmware.bus.subscribe("sensor_gps")
         self._mode = None
+        self._armed = None
         self._runs = 0
         self._energy_wh = 0.0
         self._battery_us = None
@@ -93,17 +102,24 @@ class DataflashSession:
     def sample(self, now_us: int) -> None:
         write, bus = self._w.write, self._bus
         self._runs += 1
+        armed = self._fw.armed
+        if armed != self._armed:
+            self._armed = armed
+            write(EV.type_id, now_us, EV_ARMED if armed else EV_DISARMED)
         mode = self._mode_number(self._fw.commander.nav_state)
         if mode != self._mode:
             self._mode = mode
             write(MODE.type_id, now_us, mode, mode, 0)
         state = bus.latest("vehicle_state")
         if state is not None:
-            setpoint = bus.latest("attitude_setpoint") if self._fw.armed else None
+            setpoint = bus.latest("attitude_setpoint") if armed else None
             want = (setpoint.roll_rad, setpoint.pitch_rad, setpoint.yaw_rad) if setpoint else \
                 (state.roll_rad, state.pitch_rad, state.yaw_rad)
             write(ATT.type_id, now_us, _deg(want[0]), _deg(state.roll_rad), _deg(want[1]), _deg(state.pitch_rad),
                   _deg360(want[2]), _deg360(state.yaw_rad), EKF_ATTITUDE)
+            write(XKF1.type_id, now_us, 0, int(round(100 * _deg(state.roll_rad))), int(round(100 * _deg(state.pitch_rad))),
+                  int(round(100 * _deg360(state.yaw_rad))) % 36000, *state.velocity_ned_mps, state.velocity_ned_mps[2],
+                  *state.position_ned_m, 0, 0, 0, 0)
             if self._runs % POS_EVERY == 1:
                 point = self._projection.to_geodetic(*state.position_ned_m)
                 home = self._fw.commander.home_ned_m
@@ -120,6 +136,8 @@ class DataflashSession:
         arm, command = bus.latest("arm_state"), bus.latest("actuator_command")
         if arm is not None and command is not None:
             write(SQA.type_id, now_us, *arm.displacement_m, *arm.velocity_mps, *command.arm_displacement_m)
+        if command is not None:
+            write(SQR.type_id, now_us, *command.rotor_speed_radps, *command.rotor_delta_radps)
         mass = bus.latest("mass_properties")
         if mass is not None:
             write(SQM.type_id, now_us, mass.mass_kg, *mass.cog_m, *mass.inertia_kg_m2, *mass.arm_mass_fraction)

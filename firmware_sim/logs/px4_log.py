@@ -4,8 +4,10 @@ The topics Flight Review and PlotJuggler plot, with PX4's topic and field names 
 (vehicle_local_position, vehicle_global_position, vehicle_attitude, vehicle_attitude_setpoint,
 vehicle_local_position_setpoint, vehicle_angular_velocity, actuator_outputs, vehicle_status,
 battery_status, sensor_combined, sensor_gps), a subset of each message's fields, plus this
-airframe's own: `slidequad_arm_state` (measured and commanded arm displacements) and
-`slidequad_mass_properties` (the live CoG, inertia, rotor lever arms). Each sample is built from
+airframe's own: `slidequad_arm_state` (the measured arm displacements and speeds),
+`slidequad_actuator_command` (the rotor speeds and arm displacements commanded, and the mixer's
+roll/pitch/yaw rotor-speed deltas) and `slidequad_mass_properties` (the live CoG, inertia, rotor
+lever arms). Each sample is built from
 what the bus and the flight code already hold; a topic with a publisher of its own (battery, GPS,
 mass properties) is written when it has published anew, the rest at the logger's rate or a
 fraction of it (vehicle_status at 5 Hz, as PX4's default logger profile does).
@@ -65,13 +67,15 @@ FORMATS = (
                                                                     "altitude_msl_m")
            + _f("float", "eph", "epv", "vel_n_m_s", "vel_e_m_s", "vel_d_m_s", "vel_m_s")
            + _f("uint8_t", "fix_type", "satellites_used")),
-    Format("slidequad_arm_state", T + _f("float[2]", "displacement_m", "velocity_m_s", "command_m")),
+    Format("slidequad_arm_state", T + _f("float[2]", "displacement_m", "velocity_m_s")),
+    Format("slidequad_actuator_command", T + _f("float[4]", "rotor_speed_radps") + _f("float[2]", "arm_displacement_m")
+           + _f("float[3]", "rotor_delta_radps")),
     Format("slidequad_mass_properties", T + _f("float", "mass_kg") + _f("float[3]", "cog_m")
            + _f("float[6]", "inertia_kg_m2") + _f("float[12]", "rotor_arm_m") + _f("float[2]", "arm_mass_fraction")),
 )
 TOPIC_NAMES = tuple(f.name for f in FORMATS)
 (ATTITUDE, ATTITUDE_SP, LOCAL_POSITION, LOCAL_POSITION_SP, GLOBAL_POSITION, ANGULAR_VELOCITY, ACTUATOR_OUT,
- STATUS, BATTERY, SENSOR_COMBINED, SENSOR_GPS, ARM_STATE, MASS_PROPERTIES) = range(len(FORMATS))
+ STATUS, BATTERY, SENSOR_COMBINED, SENSOR_GPS, ARM_STATE, ACTUATOR_COMMAND, MASS_PROPERTIES) = range(len(FORMATS))
 IMU_INTERVAL_US = 4000  # the IMU driver's sample interval (sensors_imu at 250 Hz)
 
 
@@ -121,8 +125,11 @@ class Px4Samples:
             yield SENSOR_COMBINED, (now_us, *imu.gyro_frd_radps, IMU_INTERVAL_US, imu.timestamp_us - now_us,
                                     *imu.accel_frd_mps2, IMU_INTERVAL_US)
         arm, command = bus.latest("arm_state"), bus.latest("actuator_command")
-        if arm is not None and command is not None:
-            yield ARM_STATE, (now_us, *arm.displacement_m, *arm.velocity_mps, *command.arm_displacement_m)
+        if arm is not None:
+            yield ARM_STATE, (now_us, *arm.displacement_m, *arm.velocity_mps)
+        if command is not None:
+            yield ACTUATOR_COMMAND, (now_us, *command.rotor_speed_radps, *command.arm_displacement_m,
+                                     *command.rotor_delta_radps)
         if (mass := self._mass.update()) is not None:
             yield MASS_PROPERTIES, (now_us, mass.mass_kg, *mass.cog_m, *mass.inertia_kg_m2,
                                     *(c for arm_m in mass.rotor_arm_m for c in arm_m), *mass.arm_mass_fraction)

@@ -125,7 +125,11 @@ def test_the_logged_state_is_the_vehicles(px4_flight):
 def test_the_airframes_own_topics_hold_the_arms_and_mass_properties(px4_flight):
     ulog = px4_flight["ulog"]
     arms = ulog.get_dataset("slidequad_arm_state").data
-    assert {"displacement_m[0]", "displacement_m[1]", "command_m[0]", "velocity_m_s[1]"} <= set(arms)
+    assert {"displacement_m[0]", "displacement_m[1]", "velocity_m_s[1]"} <= set(arms)
+    command = ulog.get_dataset("slidequad_actuator_command").data
+    # hovering: the commanded rotor speeds hold the weight, about the same on every rotor
+    speeds = np.array([command[f"rotor_speed_radps[{k}]"][-2] for k in range(4)])
+    assert np.all(speeds > 100) and np.ptp(speeds) < 0.2 * speeds.mean()
     mass = ulog.get_dataset("slidequad_mass_properties").data
     assert np.all(mass["mass_kg"] > 0) and np.all(mass["inertia_kg_m2[0]"] > 0)
     # the CoG moves with the arms by the arm mass fraction (MassProperties' own rule)
@@ -195,7 +199,9 @@ def test_ardupilot_numbers_a_log_per_arming_and_keeps_lastlog(ardupilot_flight):
 
 def test_dfreader_reads_every_message_with_arducopters_names(ardupilot_flight):
     messages, reader = read_dataflash(ardupilot_flight["run_dir"] / "00000001.BIN")
-    assert set(messages) == {"FMT", "PARM", "MSG", "MODE", "ATT", "POS", "GPS", "IMU", "RCOU", "BAT", "SQA", "SQM"}
+    assert set(messages) == {"FMT", "PARM", "MSG", "MODE", "ATT", "POS", "XKF1", "EV", "GPS", "IMU", "RCOU", "BAT",
+                             "SQA", "SQR", "SQM"}
+    assert [m.Id for m in messages["EV"]] == [10, 11]  # armed at the start, disarmed at the end
     assert messages["MSG"][0].Message.startswith("ArduCopter") and reader.flightmode == "GUIDED"
     assert reader.params["LOG_DISARMED"] == 0 and len(reader.params) == len(ALL_PARAMS)
     # DFReader dates the log from GPS week and milliseconds: the vehicle's boot clock exactly
@@ -204,6 +210,8 @@ def test_dfreader_reads_every_message_with_arducopters_names(ardupilot_flight):
     att = messages["ATT"]
     assert len(att) == pytest.approx(3.0 * 50, rel=0.05) and len(messages["POS"]) == pytest.approx(3.0 * 10, rel=0.1)
     assert messages["POS"][-1].RelOriginAlt == pytest.approx(1.0, abs=0.15)
+    assert messages["XKF1"][-2].PD == pytest.approx(-1.0, abs=0.15)
+    assert messages["XKF1"][-2].Roll == pytest.approx(att[-2].Roll, abs=0.01)
     assert abs(att[-1].Roll) < 5 and 0 <= att[-1].Yaw < 360
     assert all(1000 <= m.C1 <= 2000 for m in messages["RCOU"][:-1]) and messages["RCOU"][0].C7 == 0
     assert messages["BAT"][-1].CurrTot > 0 and messages["BAT"][-1].Volt > 10
