@@ -9,6 +9,8 @@
     slidequad-gcs params save vehicle.params
     slidequad-gcs test examples/scenarios/paper_waypoints_combined.toml --out results/
     slidequad-gcs plot ~/.local/state/slidequad/instance-0/logs/<run>/truth.csv
+    slidequad-gcs logs list                     # the vehicle's onboard logs (ULog, DataFlash)
+    slidequad-gcs logs download 0 --out logs/   # then: slidequad-gcs plot logs/log_0.ulg
     slidequad-gcs --signing-passphrase "correct horse" params set MPC_XY_VEL_MAX 3   # a signed vehicle
 
 Exit status: 0 success, 1 the vehicle refused or a test failed, 2 bad input (nothing was sent).
@@ -21,8 +23,11 @@ import fnmatch
 import json
 import math
 import sys
+import time
+from datetime import datetime, timezone
 from pathlib import Path
 
+from gcs_scripts import log_client
 from gcs_scripts import mission_client as mc
 from gcs_scripts import monitor, param_client, scenario
 from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, arm_and_start, fly, tracking
@@ -284,6 +289,45 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _log_suffix(master) -> str:
+    """What the vehicle's logs are: ULog from PX4, DataFlash from ArduPilot."""
+    heartbeat = master.messages.get("HEARTBEAT")
+    return ".bin" if heartbeat is not None and heartbeat.autopilot == mc.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else ".ulg"
+
+
+def cmd_logs(args) -> int:
+    if args.action == "download" and args.id != "all" and not args.id.isdigit():
+        raise UsageError(f"logs download {args.id!r}: a log id from `logs list`, or all")
+    master = _connect(args)
+    try:
+        entries = log_client.list_logs(master)
+        if args.action == "list":
+            for entry in entries:
+                stamp = datetime.fromtimestamp(entry.time_utc, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+                print(f"{entry.id:5d} {entry.size:12d} B  {stamp} UTC")
+            print(f"{len(entries)} logs")
+        elif args.action == "erase":
+            log_client.erase_logs(master)
+            left = log_client.list_logs(master)
+            print(f"erased {len(entries) - len(left)} logs; {len(left)} left")
+        else:
+            chosen = entries if args.id == "all" else [e for e in entries if e.id == int(args.id)]
+            if not chosen:
+                raise mc.GcsError(f"no log {args.id} on the vehicle (ids: {[e.id for e in entries]})")
+            out = args.out or Path(".")
+            out.mkdir(parents=True, exist_ok=True)
+            for entry in chosen:
+                started = time.monotonic()
+                data = log_client.download_log(master, entry)
+                path = out / f"log_{entry.id}{_log_suffix(master)}"
+                path.write_bytes(data)
+                seconds = time.monotonic() - started
+                print(f"{path}: {len(data)} B in {seconds:.1f} s ({len(data) / 1e6 / max(seconds, 1e-9):.2f} MB/s)")
+    finally:
+        master.close()
+    return 0
+
+
 def _positive(text: str) -> float:
     value = float(text)
     if not value > 0 or not math.isfinite(value):
@@ -379,7 +423,16 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--no-progress", action="store_true")
     test.set_defaults(handler=cmd_test)
 
-    plot = sub.add_parser("plot", help="plot a truth.csv or .tlog flight log (needs the plot extra)")
+    logs = sub.add_parser("logs", help="list, download or erase the vehicle's onboard logs (LOG_* messages)")
+    log_actions = logs.add_subparsers(dest="action", required=True, metavar="ACTION")
+    log_actions.add_parser("list", help="id, size and time of each log")
+    fetch = log_actions.add_parser("download", help="download log ID (or all) as log_ID.ulg / .bin")
+    fetch.add_argument("id", metavar="ID|all")
+    fetch.add_argument("--out", type=Path, metavar="DIR", help="where the logs go (default: here)")
+    log_actions.add_parser("erase", help="erase every log on the vehicle")
+    logs.set_defaults(handler=cmd_logs)
+
+    plot = sub.add_parser("plot", help="plot a truth.csv, .tlog, .ulg or DataFlash .bin log (needs the plot extra)")
     plot.add_argument("log", type=Path)
     plot.add_argument("--out", type=Path, metavar="DIR", help="where the PNGs go (default: beside the log)")
     plot.set_defaults(handler=cmd_plot)

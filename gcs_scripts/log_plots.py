@@ -1,9 +1,11 @@
 """Figures of one flight log: the backend of `slidequad-gcs plot LOG`.
 
-LOG is either a vehicle `truth.csv` (truth and estimate side by side, one row per sample) or a
-MAVLink telemetry log `.tlog` (what a ground station recorded: only what the vehicle reports, so
-there is no truth, only the "vehicle estimate"). Everything comes from the file: nothing here
-imports the emulator. The figures need the `plot` extra (matplotlib), imported only when drawing.
+LOG is a vehicle `truth.csv` (truth and estimate side by side, one row per sample), a MAVLink
+telemetry log `.tlog` (what a ground station recorded: only what the vehicle reports, so there is
+no truth, only the "vehicle estimate"), or an onboard log as `slidequad-gcs logs download` fetches
+it: a PX4 ULog `.ulg` (read with pyulog) or an ArduPilot DataFlash `.bin` (pymavlink's DFReader),
+the vehicle's estimate again. Everything comes from the file: nothing here imports the emulator.
+The figures need the `plot` extra (matplotlib, and pyulog for a ULog), imported only when used.
 
 `load_log` returns a flat dict of 1-D numpy arrays in SI units (metres, radians, rad/s, seconds).
 Each group of signals has its own time base, because a tlog's messages arrive at their own rates:
@@ -20,7 +22,14 @@ A truth.csv is read by the names in its header, whatever their order: it must ha
 ...: the list is the vehicle's, see docs/flight_logs.md), with `time_s` (= time_us / 1e6, the
 vehicle's time since boot); all the group time keys are that same array. For a tlog the times are
 seconds since the log's first packet (of any system), taken from the logger's per-packet
-timestamps, and every key is present even when its message never came (empty arrays).
+timestamps, and every key is present even when its message never came (empty arrays). For an
+onboard log the times are the vehicle's seconds since boot, and every key is present too:
+
+    ULog       vehicle_local_position, vehicle_attitude (q), vehicle_local_position_setpoint,
+               vehicle_status (armed), and this airframe's slidequad_actuator_command and
+               slidequad_arm_state (rotor speeds, arm displacements measured and commanded)
+    DataFlash  XKF1 (NED position, velocity), ATT (degrees), EV (armed 10 / disarmed 11), SQR and
+               SQA (rotor speeds, arm displacements); no setpoint
 """
 
 from __future__ import annotations
@@ -49,6 +58,11 @@ TRUTH_CSV_NEEDS = ("time_us", "armed", *POSITION_KEYS, *ATTITUDE_KEYS,
                    *(f"true_{key.removeprefix('est_')}" for key in POSITION_KEYS + ATTITUDE_KEYS),
                    *SETPOINT_KEYS, *ACTUATOR_KEYS)
 
+ULOG_MAGIC = b"ULog\x01\x12\x35"
+DATAFLASH_FMT_HEAD = b"\xa3\x95\x80"  # a DataFlash log opens with its FMT messages (type 128)
+PX4_ARMING_STATE_ARMED = 2
+ARDUPILOT_EV_ARMED, ARDUPILOT_EV_DISARMED = 10, 11
+
 # MAVLink constants used here (common.xml), so this module needs no dialect at import time
 _MAV_MODE_FLAG_SAFETY_ARMED = 128
 _MAV_AUTOPILOT_INVALID = 8
@@ -72,6 +86,10 @@ def _load(path: Path, sysid: int | None) -> tuple[dict[str, np.ndarray], str]:
     kind = _log_kind(path)
     if kind == "csv":
         return _load_truth_csv(path), f"{path.name} (truth vs estimate)"
+    if kind == "ulog":
+        return _load_ulog(path), f"{path.name} (PX4 ULog)"
+    if kind == "dataflash":
+        return _load_dataflash(path), f"{path.name} (ArduPilot DataFlash)"
     data, chosen, seen = _load_tlog(path, sysid)
     others = f" of {len(seen)} vehicles" if len(seen) > 1 else ""
     return data, f"{path.name} (vehicle sysid {chosen}{others})"
@@ -82,6 +100,12 @@ def _log_kind(path: Path) -> str:
         raise FileNotFoundError(f"no such log file: {path}")
     if path.stat().st_size == 0:
         raise ValueError(f"{path}: the log file is empty")
+    with path.open("rb") as f:
+        magic = f.read(7)
+    if magic == ULOG_MAGIC:
+        return "ulog"
+    if magic[:3] == DATAFLASH_FMT_HEAD:
+        return "dataflash"
     suffix = path.suffix.lower()
     if suffix == ".csv":
         return "csv"
@@ -94,7 +118,7 @@ def _log_kind(path: Path) -> str:
     header = head.lstrip().split(b"\n", 1)[0]
     if b"time_us" in (name.strip().strip(b'"') for name in header.split(b",")):
         return "csv"
-    raise ValueError(f"{path}: neither a truth.csv (a header naming time_us) nor a MAVLink .tlog")
+    raise ValueError(f"{path}: not a truth.csv (a header naming time_us), a MAVLink .tlog, a ULog or a DataFlash log")
 
 
 def _check_header(path: Path, header_line: str) -> list[str]:
@@ -266,6 +290,106 @@ def _load_tlog(path: Path, sysid: int | None) -> tuple[dict[str, np.ndarray], in
     data.update(group("HEARTBEAT", "heartbeat_time_s", ("armed",)))
     data.update(group("POSITION_TARGET_LOCAL_NED", "setpoint_time_s", SETPOINT_KEYS))
     return data, chosen, seen
+
+
+def _groups(**series: tuple[np.ndarray, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Every key of `load_log`: each group's (times, {key: values}) given, the others empty."""
+    layout = {"position_time_s": POSITION_KEYS, "attitude_time_s": ATTITUDE_KEYS,
+              "actuator_time_s": ACTUATOR_KEYS, "heartbeat_time_s": ("armed",), "setpoint_time_s": SETPOINT_KEYS}
+    data: dict[str, np.ndarray] = {}
+    for time_key, keys in layout.items():
+        times, values = series.get(time_key.removesuffix("_time_s"), (np.zeros(0), {}))
+        data[time_key] = np.asarray(times, dtype=float)
+        for key in keys:
+            data[key] = np.asarray(values.get(key, np.full(len(times), math.nan)), dtype=float)
+        data.update({k: np.asarray(v, dtype=float) for k, v in values.items() if k not in keys})
+    return data
+
+
+def _euler(qw, qx, qy, qz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ZYX Euler angles of the body-to-NED quaternions, as arrays."""
+    roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
+
+
+def _load_ulog(path: Path) -> dict[str, np.ndarray]:
+    try:
+        from pyulog import ULog
+    except ImportError:
+        raise ImportError(f"reading a ULog needs pyulog: {PLOT_EXTRA_HINT}") from None
+    try:
+        ulog = ULog(str(path))
+    except Exception as exc:  # pyulog raises its own and struct errors on a damaged file
+        raise ValueError(f"{path}: not a readable ULog ({exc})") from None
+    topics = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
+
+    def seconds(topic):
+        return topic["timestamp"] * 1e-6
+
+    series = {}
+    if (lpos := topics.get("vehicle_local_position")) is not None:
+        series["position"] = (seconds(lpos), dict(zip(POSITION_KEYS, (lpos[k] for k in ("x", "y", "z", "vx", "vy", "vz")))))
+    if (att := topics.get("vehicle_attitude")) is not None:
+        series["attitude"] = (seconds(att), dict(zip(ATTITUDE_KEYS, _euler(*(att[f"q[{i}]"] for i in range(4))))))
+    if (sp := topics.get("vehicle_local_position_setpoint")) is not None:
+        series["setpoint"] = (seconds(sp), dict(zip(SETPOINT_KEYS, (sp["x"], sp["y"], sp["z"]))))
+    if (status := topics.get("vehicle_status")) is not None:
+        series["heartbeat"] = (seconds(status), {"armed": (status["arming_state"] == PX4_ARMING_STATE_ARMED) * 1.0})
+    command, arms = topics.get("slidequad_actuator_command"), topics.get("slidequad_arm_state")
+    if command is not None:
+        t = seconds(command)
+        values = {f"rotor{i + 1}_radps": command[f"rotor_speed_radps[{i}]"] for i in range(4)}
+        values.update(arm_x_cmd_m=command["arm_displacement_m[0]"], arm_y_cmd_m=command["arm_displacement_m[1]"])
+        if arms is not None:
+            values.update(arm_x_m=np.interp(t, seconds(arms), arms["displacement_m[0]"]),
+                          arm_y_m=np.interp(t, seconds(arms), arms["displacement_m[1]"]))
+        series["actuator"] = (t, values)
+    if not series:
+        raise ValueError(f"{path}: the ULog has none of the topics plotted (vehicle_local_position, ...)")
+    return _groups(**series)
+
+
+def _load_dataflash(path: Path) -> dict[str, np.ndarray]:
+    from pymavlink import DFReader
+    try:
+        reader = DFReader.DFReader_binary(str(path))
+    except Exception as exc:  # DFReader raises what struct and its parser raise on a damaged file
+        raise ValueError(f"{path}: not a readable DataFlash log ({exc})") from None
+    rows: dict[str, list] = {}
+    fields = {"XKF1": ("PN", "PE", "PD", "VN", "VE", "VD"), "ATT": ("Roll", "Pitch", "Yaw"), "EV": ("Id",),
+              "SQR": ("W1", "W2", "W3", "W4"), "SQA": ("ArmX", "ArmY", "CmdX", "CmdY")}
+    last_us = 0
+    while (m := reader.recv_msg()) is not None:
+        kind = m.get_type()
+        last_us = max(last_us, getattr(m, "TimeUS", 0))
+        if kind in fields and not (kind == "XKF1" and m.C != 0):
+            rows.setdefault(kind, []).append((m.TimeUS, *(getattr(m, f) for f in fields[kind])))
+    tables = {kind: np.array(r, dtype=float) for kind, r in rows.items()}
+    series = {}
+    if "XKF1" in tables:
+        t = tables["XKF1"]
+        series["position"] = (t[:, 0] * 1e-6, dict(zip(POSITION_KEYS, t[:, 1:7].T)))
+    if "ATT" in tables:
+        t = tables["ATT"]
+        series["attitude"] = (t[:, 0] * 1e-6, dict(zip(ATTITUDE_KEYS, np.radians(t[:, 1:4]).T)))
+    if "EV" in tables:
+        events = [(us, 1.0 if ev == ARDUPILOT_EV_ARMED else 0.0) for us, ev in tables["EV"]
+                  if ev in (ARDUPILOT_EV_ARMED, ARDUPILOT_EV_DISARMED)]
+        events.append((last_us, events[-1][1] if events else 0.0))  # the state holds to the log's end
+        series["heartbeat"] = (np.array([us for us, _ in events]) * 1e-6, {"armed": np.array([a for _, a in events])})
+    if "SQA" in tables:
+        arms = tables["SQA"]
+        t = arms[:, 0] * 1e-6
+        values = dict(arm_x_m=arms[:, 1], arm_y_m=arms[:, 2], arm_x_cmd_m=arms[:, 3], arm_y_cmd_m=arms[:, 4])
+        if "SQR" in tables:
+            rotors = tables["SQR"]
+            values.update({f"rotor{i}_radps": np.interp(t, rotors[:, 0] * 1e-6, rotors[:, i]) for i in range(1, 5)})
+        series["actuator"] = (t, values)
+    if not series:
+        raise ValueError(f"{path}: the DataFlash log has none of the messages plotted (XKF1, ATT, ...)")
+    return _groups(**series)
 
 
 def _named_actuator_row(named: dict, source: tuple[int, int], msg) -> tuple[float, ...] | None:

@@ -20,6 +20,7 @@ from pyulog import ULog  # noqa: E402
 from pymavlink import DFReader  # noqa: E402
 
 from firmware_sim.emulator_params import ALL_PARAMS  # noqa: E402
+from gcs_scripts.log_plots import load_log, plot_log  # noqa: E402
 
 from firmware_sim.logs.px4_log import PX4_NAV_STATES, TOPIC_NAMES  # noqa: E402
 from firmware_sim.runtime.log_store import LogStore  # noqa: E402
@@ -242,3 +243,19 @@ def test_log_disarmed_logs_from_boot_in_one_log(tmp_path, log_disarmed, expected
     first, _ = read_dataflash(logs[0])
     start_us = first["MSG"][0].TimeUS
     assert (start_us <= 20_000) == bool(log_disarmed)
+
+
+# ------------------------------------------------------------------------------ the ground station reads them
+def test_the_ground_stations_plot_reads_both_onboard_logs(px4_flight, ardupilot_flight, tmp_path):
+    pytest.importorskip("matplotlib")
+    for path in (px4_flight["logs"][0], ardupilot_flight["run_dir"] / "00000001.BIN"):
+        data = load_log(path)
+        # the hover, from the estimate in the log: up 1 m at the end, level, both arms' signals there
+        assert -data["est_down_m"][-2] == pytest.approx(1.0, abs=0.15), path
+        assert abs(np.degrees(data["est_roll_rad"][-2])) < 5 and np.all(data["rotor1_radps"][5:-2] > 100)
+        assert data["armed"].max() == 1 and data["armed"][-1] == 0
+        assert len(data["arm_x_m"]) == len(data["actuator_time_s"]) == len(data["arm_x_cmd_m"])
+        written = plot_log(path, tmp_path / path.suffix.strip("."))
+        assert sorted(p.name for p in written) == sorted(["position.png", "attitude.png", "rotors.png", "arms.png"])
+    ulog = load_log(px4_flight["logs"][0])
+    assert ulog["sp_down_m"][-2] == pytest.approx(-1.0)  # the hover setpoint (the DataFlash log has none)
