@@ -8,7 +8,8 @@
     slidequad-sitl --count 3 --gcs 127.0.0.1:14550   # three vehicles, system ids 1-3, 3 m apart
     slidequad-sitl --signing-passphrase "correct horse"  # MAVLink 2 signing, MAVProxy's key for it
 
-Every run writes flight.tlog and truth.csv to a new directory under --log-dir (docs/flight_logs.md).
+Every run writes flight.tlog and truth.csv to a new directory under --log-dir (docs/flight_logs.md),
+and the onboard log of each arming in the profile's format (docs/logs.md).
 """
 
 from __future__ import annotations
