@@ -16,8 +16,9 @@ LOG_REQUEST_END, served from the onboard log store as PX4's and ArduPilot's log 
 - ArduPilot serves none of this while armed: "Disarm for log download", once per armed spell.
 
 The stream is sent from the transmit task: at most `CHUNKS_PER_TICK` LOG_DATA each tick and no more
-than `SLICE_US` of wall time, so a download cannot starve the control loop (PX4 bounds it by the
-link's free transmit buffer, ArduPilot by a count per loop).
+than `SLICE_US` of wall time (`ARMED_SLICE_US` while armed), so a download cannot starve the control
+loop (PX4 bounds it by the link's free transmit buffer, ArduPilot by a count per loop). Packing a
+LOG_DATA costs pymavlink about 17 us with its `fastcrc` accelerator installed, 27 us without.
 """
 
 from __future__ import annotations
@@ -30,9 +31,10 @@ from pymavlink.dialects.v20 import common as mavlink
 from firmware_sim.runtime.log_store import LogEntry, LogStore
 
 CHUNK_BYTES = 90  # LOG_DATA.data
-# LOG_DATA per transmit tick: 250 Hz x 120 x 90 B = 2.7 MB/s of log, about 3.2 MB/s on the wire
-CHUNKS_PER_TICK = 120
-SLICE_US = 1_500  # wall time per tick the stream may take, whatever the count
+# LOG_DATA per transmit tick: 250 Hz x 200 x 90 B = 4.5 MB/s of log, about 5.5 MB/s on the wire
+CHUNKS_PER_TICK = 200
+SLICE_US = 2_000        # wall time per tick the stream may take on the ground, whatever the count
+ARMED_SLICE_US = 500    # and in flight (PX4 serves a download while armed): the control loop comes first
 ENTRIES_PER_TICK = 40
 READ_BLOCK_BYTES = 1 << 16
 ALL_LOGS = 0xFFFF
@@ -146,7 +148,7 @@ class LogTransfer:
         stream = self._stream
         if stream is None:
             return
-        deadline_us = self._clock_us() + SLICE_US
+        deadline_us = self._clock_us() + (ARMED_SLICE_US if self._armed() else SLICE_US)
         chunks = []
         for _ in range(CHUNKS_PER_TICK):
             data = stream.chunk()
