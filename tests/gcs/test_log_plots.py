@@ -170,10 +170,23 @@ def test_empty_and_garbage_files_give_clear_errors(tmp_path):
         load_log(noise)
     unknown = tmp_path / "flight.dat"
     unknown.write_bytes(b"\x00\x01\x02 not a log at all")
-    with pytest.raises(ValueError, match="neither a truth.csv"):
+    with pytest.raises(ValueError, match="not a truth.csv .*, a MAVLink .tlog, a ULog or a DataFlash log"):
         load_log(unknown)
     with pytest.raises(FileNotFoundError):
         load_log(tmp_path / "absent.tlog")
+
+
+def test_damaged_onboard_logs_give_clear_errors(tmp_path):
+    pytest.importorskip("pyulog")
+    junk = np.random.default_rng(1).integers(0, 256, 4000, dtype=np.uint8).tobytes()
+    ulog = tmp_path / "log_0.ulg"
+    ulog.write_bytes(b"ULog\x01\x12\x35\x01" + bytes(8) + junk)  # the header, then noise
+    with pytest.raises(ValueError, match="ULog"):
+        load_log(ulog)
+    dataflash = tmp_path / "log_1.bin"
+    dataflash.write_bytes(b"\xa3\x95\x80" + junk)
+    with pytest.raises(ValueError, match="DataFlash"):
+        load_log(dataflash)
 
 
 def png_shape(path) -> tuple:
