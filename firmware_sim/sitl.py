@@ -214,6 +214,8 @@ class Sitl:
         onboard = OnboardLog(self.log_store, self.log_run_dir, self.firmware, self._onboard_rule(),
                              self._open_onboard_session, self.boot_unix_us)
         self._logs.append(onboard)
+        if self.mavlink is not None:  # the texts the link words itself (refusals, warnings) go in too
+            self.mavlink.text_listeners.append(onboard.text)
         self._tasks.append(Task("onboard_log", onboard, onboard_log.RATE_HZ, onboard_log.TASK_BUDGET_US,
                                 onboard_log.TASK_PRIORITY))
 

@@ -11,8 +11,9 @@ When a log runs is each autopilot's parameter, read as it reads it:
   1 from boot until the first disarming, then per arming; 2 from boot until shutdown.
 - ardupilot, `LOG_DISARMED`: 0 (default) only while armed, a new log per arming; 1 while
   disarmed too: one log from boot until shutdown.
-Each log starts with every parameter, then records its samples, each status text the flight code
-shows the operator (as a logged message with its syslog level) and each parameter change.
+Each log starts with every parameter, then records its samples, each status text the operator is
+shown (the flight code's, and the link's own, handed to `text`: as a logged message with its syslog
+level) and each parameter change.
 """
 
 from __future__ import annotations
@@ -74,8 +75,13 @@ class OnboardLog:
         firmware.event_listeners.append(self._on_event)
 
     def _on_event(self, event) -> None:
-        if isinstance(event, StatusText) and self._session is not None:
-            self._texts.append((SYSLOG_LEVEL[event.severity], event.text))
+        if isinstance(event, StatusText):
+            self.text(SYSLOG_LEVEL[event.severity], event.text)
+
+    def text(self, level: int, text: str) -> None:
+        """A status text the link sent (its MAV_SEVERITY is the syslog level), for the next run to log."""
+        if self._session is not None:
+            self._texts.append((level, text))
 
     def _wanted(self, armed: bool) -> bool:
         if self._rule == "ardupilot":

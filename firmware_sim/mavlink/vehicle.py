@@ -84,6 +84,7 @@ class MavlinkVehicle:
         self.firmware = firmware
         self.link = link
         self.profile = profile
+        self.text_listeners: list[Callable[[int, str], None]] = []  # (MAV_SEVERITY, text) of each status text
         self.system_id, self.component_id = system_id, component_id
         origin: GeodeticPoint = firmware.origin
         self._clock_us = housekeeping_clock_us or monotonic_us
@@ -157,9 +158,12 @@ class MavlinkVehicle:
         self.link.close()
 
     def status_text(self, severity: int, text: str, target: Peer | None = BROADCAST) -> None:
-        """STATUSTEXT with MAV_SEVERITY `severity` to `target` (BROADCAST: every peer)."""
+        """STATUSTEXT with MAV_SEVERITY `severity` to `target` (BROADCAST: every peer); each
+        `text_listeners` entry hears it too (the onboard log)."""
         for message in statustext_messages(severity, text):
             self._send(message, target)
+        for listener in self.text_listeners:
+            listener(severity, text)
 
     # ------------------------------------------------------------------ receive
     def _receive(self, now_us: int) -> None:

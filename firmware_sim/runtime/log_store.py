@@ -8,7 +8,8 @@ beside flight.tlog and truth.csv, named as each autopilot names them:
     <log-dir>/LASTLOG.TXT                 ardupilot: the last log number taken (ArduPilot's file)
 
 A log's id in LOG_ENTRY is what each autopilot gives: PX4 the log's place in the list, oldest
-first, from 0 (its log handler numbers the files it finds); ArduPilot the log number. The size is
+first (by run directory, then by modification time), from 0 (its log handler numbers the files it
+finds); ArduPilot the log number. The size is
 the file's and the time its modification time (both autopilots stat the file). Erasing removes every
 finished log (both erase all); the one being written stays, as a log open on an SD card does.
 ArduPilot's numbering starts again at 1 once no log is left.
@@ -51,19 +52,19 @@ class LogStore:
         """Every log on the storage, oldest first, with the id log download gives it."""
         if self.root is None or not self.root.is_dir():
             return []
-        paths = sorted(self.root.glob(f"*/*{self.suffix}"))
-        if self.kind == DATAFLASH:
-            numbered = sorted((int(p.stem), p) for p in paths if p.stem.isdigit())
-        else:
-            numbered = list(enumerate(paths))
-        entries = []
-        for log_id, path in numbered:
+        found = []
+        for path in self.root.glob(f"*/*{self.suffix}"):
             try:
                 stat = path.stat()
             except FileNotFoundError:  # erased meanwhile
                 continue
-            entries.append(LogEntry(log_id, path, stat.st_size, int(stat.st_mtime)))
-        return entries
+            found.append((path, stat.st_size, stat.st_mtime))
+        if self.kind == DATAFLASH:
+            numbered = sorted((int(p.stem), p, size, mtime) for p, size, mtime in found if p.stem.isdigit())
+        else:  # by run, then by when each log was last written (a run may pass UTC midnight)
+            found.sort(key=lambda f: (f[0].parent.name, f[2], f[0].name))
+            numbered = [(n, p, size, mtime) for n, (p, size, mtime) in enumerate(found)]
+        return [LogEntry(log_id, path, size, int(mtime)) for log_id, path, size, mtime in numbered]
 
     def entry(self, log_id: int) -> LogEntry | None:
         return next((e for e in self.entries() if e.id == log_id), None)

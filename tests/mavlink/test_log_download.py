@@ -229,7 +229,10 @@ def test_the_flights_ulog_downloads_over_udp_byte_for_byte(tmp_path, monkeypatch
         gcs.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         gcs.run(3.0)
         assert sitl.firmware.arm(sitl.now_us()).accepted
-        gcs.run(2.0)
+        gcs.run(1.0)
+        refusal = gcs.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 99)  # no such mode: the link's own refusal text
+        assert [m.text for m in of_type(refusal, "STATUSTEXT")] == ["Mode not supported"]
+        gcs.run(1.0)
         sitl.firmware.disarm(sitl.now_us(), force=True)
         gcs.run(0.1)
         gcs.conn.mav.log_request_list_send(1, 1, 0, 0xFFFF)
@@ -240,3 +243,6 @@ def test_the_flights_ulog_downloads_over_udp_byte_for_byte(tmp_path, monkeypatch
         gcs.close()
     (path,) = tmp_path.glob("*/*.ulg")
     assert entry.size == path.stat().st_size and assemble(chunks, entry.size) == path.read_bytes()
+    # the copy is a ULog with the link's status text among its logged messages
+    ulog = pytest.importorskip("pyulog").ULog(str(path))
+    assert ("WARNING", "Mode not supported") in [(m.log_level_str(), m.message) for m in ulog.logged_messages]
