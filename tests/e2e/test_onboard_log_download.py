@@ -1,10 +1,11 @@
 """The flight's onboard ULog downloaded from `slidequad-sitl` by the real clients: MAVSDK's LogFiles
 plugin (and its FTP plugin under @MAV_LOG), MAVProxy's `log list` / `log download`, and
 `slidequad-gcs logs`; each copy is the vehicle's file byte for byte, and pyulog reads every topic.
+And an ardupilot-profile vehicle's DataFlash log by MAVProxy, which `mavlogdump.py` then opens.
 
-One short flight shared by the module: a px4-profile vehicle on a loopback port with its log dir
-in tmp, armed, taking off to 2.5 m, disarmed; its one ULog is then downloaded by each client in
-turn (the erase comes last).
+One short flight shared by the px4 tests: a vehicle on a loopback port with its log dir in tmp,
+armed, taking off to 2.5 m, disarmed; its one ULog is then downloaded by each client in turn (the
+erase comes last). The ardupilot vehicle is armed on the ground for a moment.
 """
 
 from __future__ import annotations
@@ -12,7 +13,10 @@ from __future__ import annotations
 import asyncio
 import os
 import re
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -45,12 +49,11 @@ def _command(conn, command: int, *params: float, timeout_s: float = 10.0):
     raise AssertionError(f"no COMMAND_ACK for {command}")
 
 
-@pytest.fixture(scope="module")
-def flown(module_sitl_process, tmp_path_factory):
-    """The vehicle after its flight, and the ULog it wrote."""
-    port, log_dir = free_port(), tmp_path_factory.mktemp("logs")
-    sitl = module_sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}",
-                                "--log-dir", str(log_dir), "--wipe"])
+def _fly(start, log_dir, profile: str, takeoff_alt_m: float | None) -> dict:
+    """A vehicle of `profile` armed (taking off to `takeoff_alt_m` if given) and disarmed; its log."""
+    port = free_port()
+    sitl = start(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}",
+                  "--log-dir", str(log_dir), "--profile", profile, "--wipe"])
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=254, source_component=190)
     try:
         deadline = time.monotonic() + 60
@@ -59,8 +62,9 @@ def flown(module_sitl_process, tmp_path_factory):
             if _command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED:
                 break
             time.sleep(0.5)
-        assert _command(conn, mavlink.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 6, 488.0 + 2.5) == \
-            mavlink.MAV_RESULT_ACCEPTED
+        if takeoff_alt_m is not None:
+            assert _command(conn, mavlink.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 6, takeoff_alt_m) == \
+                mavlink.MAV_RESULT_ACCEPTED
         time.sleep(6.0 / float(E2E_SPEEDUP))
         assert _command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == mavlink.MAV_RESULT_ACCEPTED
         time.sleep(0.5)
@@ -68,8 +72,14 @@ def flown(module_sitl_process, tmp_path_factory):
         raise AssertionError(f"{exc}\n--- slidequad-sitl ---\n{sitl.stop()}") from None
     finally:
         conn.close()
-    (path,) = log_dir.glob("*/*.ulg")
+    (path,) = [p for p in log_dir.glob("*/*") if p.suffix in (".ulg", ".BIN")]
     return {"port": port, "path": path, "sitl": sitl}
+
+
+@pytest.fixture(scope="module")
+def flown(module_sitl_process, tmp_path_factory):
+    """The px4 vehicle after its flight, and the ULog it wrote."""
+    return _fly(module_sitl_process, tmp_path_factory.mktemp("logs"), "px4", 488.0 + 2.5)
 
 
 def read_every_topic(path) -> set[str]:
@@ -165,3 +175,25 @@ def test_slidequad_gcs_lists_downloads_and_erases_the_logs(flown, tmp_path):
     erased = gcs(*url, "logs", "erase")
     assert erased.returncode == 0 and "erased 1 logs; 0 left" in erased.stdout, erased.stdout + erased.stderr
     assert not path.exists() and (path.parent / "truth.csv").exists()
+
+
+@pytest.mark.timeout(180)
+def test_mavproxy_downloads_an_ardupilot_vehicles_dataflash_log_which_mavlogdump_opens(sitl_process, tmp_path):
+    flown = _fly(sitl_process, tmp_path / "logs", "ardupilot", None)
+    path = flown["path"]
+    assert path.name == "00000001.BIN"
+    mp = MavproxyDriver(f"udpout:127.0.0.1:{flown['port']}", tmp_path, ["--streamrate=1"])
+    try:
+        mp.expect(r"online system 1", 60.0, since=0)
+        listed = mp.command("log list", r"Log (\d+)\s+numLogs (\d+) lastLog (\d+) size (\d+)", 20.0)
+        assert listed.groups() == ("1", "1", "1", str(path.stat().st_size))
+        mp.command("log download 1 copy.bin", r"Finished downloading copy\.bin", 60.0)
+    finally:
+        mp.close()
+    copy = tmp_path / "copy.bin"
+    assert copy.read_bytes() == path.read_bytes()
+    script = Path(sys.executable).with_name("mavlogdump.py")
+    command = [str(script)] if script.exists() else [sys.executable, "-m", "pymavlink.tools.mavlogdump"]
+    dump = subprocess.run([*command, "--types", "MSG,MODE", str(copy)], capture_output=True, text=True, timeout=60,
+                          check=True).stdout
+    assert "ArduCopter (slidequad" in dump and "MODE {TimeUS" in dump
