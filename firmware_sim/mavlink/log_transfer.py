@@ -11,7 +11,8 @@ LOG_REQUEST_END, served from the onboard log store as PX4's and ArduPilot's log 
   ignored (no answer), the transfer under way going on.
 - A second request while one is streaming: PX4 takes the new range at once (a client re-asking
   for a gap steers the stream); ArduPilot drops it until the stream has ended (and tells another
-  link "Log download in progress").
+  link "Log download in progress"). A list request during a stream: PX4 ends the stream and lists;
+  ArduPilot answers "Log download in progress" and goes on streaming.
 - LOG_ERASE removes every finished log, LOG_REQUEST_END stops the stream; neither is answered.
 - ArduPilot serves none of this while armed: "Disarm for log download", once per armed spell.
 
@@ -100,6 +101,12 @@ class LogTransfer:
             self._end_stream()
 
     def _list(self, start: int, end: int, peer) -> None:
+        if self._stream is not None:
+            if self._ardupilot:  # one transfer at a time
+                if self._status_text is not None:
+                    self._status_text(mavlink.MAV_SEVERITY_INFO, "Log download in progress", peer)
+                return
+            self._end_stream()  # PX4's handler does one thing at a time: listing ends the data stream
         entries = self._store.entries()
         if not entries:
             self._listing = [mavlink.MAVLink_log_entry_message(0, 0, 0, 0, 0)]

@@ -27,7 +27,7 @@ from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
 from test_mavlink_vehicle import Gcs, free_udp_port, of_type  # noqa: E402
 
 mavlink = mavutil.mavlink
-SIZES = (5000, 90 * 40, 123)  # a log, one ending exactly on a chunk, one shorter than a tick's share
+SIZES = (50_000, 90 * 40, 123)  # a log of several ticks' share, one ending exactly on a chunk, a short one
 
 
 class Bench:
@@ -69,7 +69,7 @@ class Bench:
 def make_logs(tmp_path, kind: str) -> tuple[LogStore, list[bytes]]:
     """Three logs of random bytes, in two run directories, named as the profile names them."""
     rng = random.Random(7)
-    contents = [bytes(rng.randrange(256) for _ in range(n)) for n in SIZES]
+    contents = [rng.randbytes(n) for n in SIZES]
     names = ("10_00_00.ulg", "10_05_00.ulg", "09_00_00.ulg") if kind == ULOG else \
         ("00000001.BIN", "00000002.BIN", "00000003.BIN")
     for run_dir, name, data in zip(("2026-01-01_10-00-00", "2026-01-01_10-00-00", "2026-01-02_09-00-00"),
@@ -124,7 +124,7 @@ def test_a_log_comes_down_whole_in_90_byte_chunks_streamed_not_one_per_request(p
     bench, contents = px4
     bench.send(mavlink.MAVLink_log_request_data_message(1, 1, 0, 0, 0xFFFFFFFF))
     first = bench.tick()
-    assert len(first) == CHUNKS_PER_TICK or first[-1].count < CHUNK_BYTES
+    assert len(first) == CHUNKS_PER_TICK and bench.server.busy  # the stream goes on over the next ticks
     chunks = first + bench.drain()
     assert [m.ofs for m in chunks] == list(range(0, SIZES[0], CHUNK_BYTES))
     assert all(m.count == CHUNK_BYTES for m in chunks[:-1]) and chunks[-1].count == SIZES[0] % CHUNK_BYTES
@@ -150,8 +150,9 @@ def test_a_range_comes_down_as_asked_and_an_offset_past_the_end_gets_count_0(px4
     assert (empty.ofs, empty.count) == (0, 0)
 
 
-def test_a_log_id_that_does_not_exist_is_ignored_and_the_download_goes_on(px4):
+def test_a_log_id_that_does_not_exist_is_ignored_and_the_download_goes_on(px4, tmp_path):
     bench, contents = px4
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
     bench.send(mavlink.MAVLink_log_request_data_message(1, 1, 0, 0, 0xFFFFFFFF))
     chunks = bench.tick()
     for bad_id in (3, 0xFFFF):
@@ -159,6 +160,10 @@ def test_a_log_id_that_does_not_exist_is_ignored_and_the_download_goes_on(px4):
     chunks += bench.drain()
     assert {m.id for m in chunks} == {0} and assemble(chunks, SIZES[0]) == contents[0]
     assert bench.download(5) == []
+    # nor do absurd ranges change anything stored
+    for offset, count in ((0xFFFFFFFF, 0xFFFFFFFF), (SIZES[0] - 1, 0xFFFFFFFF), (10, 0)):
+        bench.download(0, offset=offset, count=count)
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
 
 
 def test_px4_steers_the_stream_to_a_new_overlapping_range_at_once(px4):
@@ -183,6 +188,23 @@ def test_ardupilot_finishes_a_stream_before_taking_another_request(tmp_path):
     assert [(text, peer) for _, text, peer in bench.texts] == [("Log download in progress", "other")]
 
 
+def test_a_list_request_during_a_stream_ends_it_on_px4_and_is_refused_on_ardupilot(px4, tmp_path):
+    bench, _ = px4
+    bench.send(mavlink.MAVLink_log_request_data_message(1, 1, 0, 0, 0xFFFFFFFF))
+    bench.tick()
+    bench.send(mavlink.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF))
+    assert {m.get_type() for m in bench.drain()} == {"LOG_ENTRY"}
+    (tmp_path / "ap").mkdir()
+    store, contents = make_logs(tmp_path / "ap", DATAFLASH)
+    ardupilot = Bench(store, ardupilot=True)
+    ardupilot.send(mavlink.MAVLink_log_request_data_message(1, 1, 1, 0, 0xFFFFFFFF))
+    first = ardupilot.tick()
+    ardupilot.send(mavlink.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF))
+    rest = ardupilot.drain()
+    assert {m.get_type() for m in rest} == {"LOG_DATA"} and assemble(first + rest, SIZES[0]) == contents[0]
+    assert [text for _, text, _ in ardupilot.texts] == ["Log download in progress"]
+
+
 def test_ardupilot_refuses_log_download_while_armed_once_per_armed_spell(tmp_path):
     store, _ = make_logs(tmp_path, DATAFLASH)
     bench = Bench(store, ardupilot=True)
@@ -201,6 +223,7 @@ def test_request_end_stops_the_stream_and_erase_removes_every_finished_log(px4, 
     bench, _ = px4
     bench.send(mavlink.MAVLink_log_request_data_message(1, 1, 0, 0, 0xFFFFFFFF))
     bench.tick()
+    assert bench.server.busy
     bench.send(mavlink.MAVLink_log_request_end_message(1, 1))
     assert not bench.server.busy and bench.tick() == []
     store = LogStore(tmp_path, ULOG)
