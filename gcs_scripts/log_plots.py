@@ -330,7 +330,8 @@ def _load_ulog(path: Path) -> dict[str, np.ndarray]:
 
     series = {}
     if (lpos := topics.get("vehicle_local_position")) is not None:
-        series["position"] = (seconds(lpos), dict(zip(POSITION_KEYS, (lpos[k] for k in ("x", "y", "z", "vx", "vy", "vz")))))
+        fields = (lpos[k] for k in ("x", "y", "z", "vx", "vy", "vz"))
+        series["position"] = (seconds(lpos), dict(zip(POSITION_KEYS, fields)))
     if (att := topics.get("vehicle_attitude")) is not None:
         series["attitude"] = (seconds(att), dict(zip(ATTITUDE_KEYS, _euler(*(att[f"q[{i}]"] for i in range(4))))))
     if (sp := topics.get("vehicle_local_position_setpoint")) is not None:

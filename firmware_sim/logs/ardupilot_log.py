@@ -66,6 +66,10 @@ def _deg360(angle_rad: float) -> float:
     return math.degrees(angle_rad) % 360.0
 
 
+def _centi(degrees: float) -> int:
+    return int(round(100 * degrees))
+
+
 def _e7(degrees: float) -> int:
     return int(round(degrees * 1e7))
 
@@ -117,8 +121,8 @@ class DataflashSession:
                 (state.roll_rad, state.pitch_rad, state.yaw_rad)
             write(ATT.type_id, now_us, _deg(want[0]), _deg(state.roll_rad), _deg(want[1]), _deg(state.pitch_rad),
                   _deg360(want[2]), _deg360(state.yaw_rad), EKF_ATTITUDE)
-            write(XKF1.type_id, now_us, 0, int(round(100 * _deg(state.roll_rad))), int(round(100 * _deg(state.pitch_rad))),
-                  int(round(100 * _deg360(state.yaw_rad))) % 36000, *state.velocity_ned_mps, state.velocity_ned_mps[2],
+            write(XKF1.type_id, now_us, 0, _centi(_deg(state.roll_rad)), _centi(_deg(state.pitch_rad)),
+                  _centi(_deg360(state.yaw_rad)) % 36000, *state.velocity_ned_mps, state.velocity_ned_mps[2],
                   *state.position_ned_m, 0, 0, 0, 0)
             if self._runs % POS_EVERY == 1:
                 point = self._projection.to_geodetic(*state.position_ned_m)
@@ -143,7 +147,8 @@ class DataflashSession:
             write(SQM.type_id, now_us, mass.mass_kg, *mass.cog_m, *mass.inertia_kg_m2, *mass.arm_mass_fraction)
         if (battery := self._battery.update()) is not None:
             if self._battery_us is not None:
-                self._energy_wh += battery.voltage_v * battery.current_a * (battery.timestamp_us - self._battery_us) / 3.6e9
+                dt_h = (battery.timestamp_us - self._battery_us) / 3.6e9
+                self._energy_wh += battery.voltage_v * battery.current_a * dt_h
             self._battery_us = battery.timestamp_us
             write(BAT.type_id, now_us, 0, battery.voltage_v, battery.voltage_v, battery.current_a,
                   battery.consumed_mah, self._energy_wh, 0, 0.0, int(round(100 * battery.remaining_fraction)), 1, 100)

@@ -66,7 +66,8 @@ class LogTransfer:
     MESSAGE_TYPES = ("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_ERASE", "LOG_REQUEST_END")
 
     def __init__(self, store: LogStore, system_id: int, component_id: int, send: Callable,
-                 send_batch: Callable, *, clock_us: Callable[[], int], ardupilot: bool = False, armed: Callable[[], bool] = lambda: False,
+                 send_batch: Callable, *, clock_us: Callable[[], int], ardupilot: bool = False,
+                 armed: Callable[[], bool] = lambda: False,
                  status_text: Callable | None = None):
         self._store, self._system_id, self._component_id = store, system_id, component_id
         self._send, self._send_batch, self._clock_us = send, send_batch, clock_us

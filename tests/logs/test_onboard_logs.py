@@ -27,7 +27,6 @@ from firmware_sim.runtime.log_store import LogStore  # noqa: E402
 from firmware_sim.runtime.scheduler import Task  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
 from slidequad_fc.messages import TrajectorySetpoint  # noqa: E402
-from slidequad_fc.modes import NavState  # noqa: E402
 
 GROUND_S, FLIGHT_S = 2.0, 6.0
 HOVER_NED_M = (0.0, 0.0, -1.0)
@@ -120,7 +119,8 @@ def test_the_logged_state_is_the_vehicles(px4_flight):
     battery = ulog.get_dataset("battery_status").data
     assert np.all(np.diff(battery["discharged_mah"]) >= 0) and battery["discharged_mah"][-1] > 0
     outputs = ulog.get_dataset("actuator_outputs").data
-    assert set(outputs["noutputs"]) == {6} and np.all((1000 < outputs["output[0]"][:-1]) & (outputs["output[0]"][:-1] < 2000))
+    motor = outputs["output[0]"][:-1]  # armed: a pulse between the output's minimum and maximum
+    assert set(outputs["noutputs"]) == {6} and np.all((1000 < motor) & (motor < 2000))
 
 
 def test_the_airframes_own_topics_hold_the_arms_and_mass_properties(px4_flight):
