@@ -23,6 +23,9 @@ A UDP endpoint may be impaired (`impair`, see impairment.py): datagrams received
 sendto; delayed ones are delivered by `Link.poll` and `Link.flush` (the receive and transmit ticks).
 TCP endpoints are never impaired.
 
+An endpoint with `forwarding` on passes on what forwarding.py decides (`forward`: a received
+packet, as it arrived, to every peer or to the remote while there is none).
+
 With `Link.sign_with(signing)` (signing.py) every parser checks signatures against the vehicle's
 signing state, each endpoint's encoder signs with its own link id, and `_decode` passes on only
 what the signing policy admits: a UDP sender whose messages are all refused stays a candidate,
@@ -159,6 +162,7 @@ class _Endpoint:
         self.on_peers_changed: Callable[[], None] = lambda: None
         self.clock_us: Callable[[], int] = wall_clock_us  # the link sets its own
         self.rx_counts = RxCounts()
+        self.forwarding = False  # passes on what is not only for us (forwarding.py; PX4's `mavlink -f`)
 
     def waiting(self) -> list[Peer]:
         """The peers (admitted or not) with received bytes still to parse."""
@@ -344,6 +348,12 @@ class UdpEndpoint(_Endpoint):
             return by_version[False]
         return [p for p in by_version.get(True, ()) if p is not None]
 
+    def forward(self, packet: bytes) -> None:
+        """Send a packet received elsewhere, as it arrived, to every peer (or the remote while there is none)."""
+        targets = [peer.address for peer in self._audience()] or ([self.remote] if self.remote else [])
+        for address in targets:
+            self._send_datagrams([packet], address)
+
     def _send_datagrams(self, packets: list[bytes], address) -> None:
         datagrams = packets if len(packets) == 1 else _datagrams(packets)
         if self.downlink is not None:
@@ -446,6 +456,16 @@ class TcpServerEndpoint(_Endpoint):
             except OSError:
                 self._drop(target.address)
         return [p for p in sent if p is not None]
+
+    def forward(self, packet: bytes) -> None:
+        """Send a packet received elsewhere, as it arrived, to every connection."""
+        for target in self._audience():
+            try:
+                target.connection.sendall(packet)
+            except BlockingIOError:
+                pass
+            except OSError:
+                self._drop(target.address)
 
     def _drop(self, address) -> None:
         peer = self.peers.pop(address, None)
