@@ -19,7 +19,7 @@ LOG_REQUEST_END, served from the onboard log store as PX4's and ArduPilot's log 
 The stream is sent from the transmit task: at most `CHUNKS_PER_TICK` LOG_DATA each tick and no more
 than `SLICE_US` of wall time (`ARMED_SLICE_US` while armed), so a download cannot starve the control
 loop (PX4 bounds it by the link's free transmit buffer, ArduPilot by a count per loop). Packing a
-LOG_DATA costs pymavlink about 17 us with its `fastcrc` accelerator installed, 27 us without.
+LOG_DATA costs pymavlink about 15 us on an idle core (a third less with `fastcrc`, the `fast` extra).
 """
 
 from __future__ import annotations
