@@ -259,3 +259,18 @@ def test_the_ground_stations_plot_reads_both_onboard_logs(px4_flight, ardupilot_
         assert sorted(p.name for p in written) == sorted(["position.png", "attitude.png", "rotors.png", "arms.png"])
     ulog = load_log(px4_flight["logs"][0])
     assert ulog["sp_down_m"][-2] == pytest.approx(-1.0)  # the hover setpoint (the DataFlash log has none)
+
+
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_logging_leaves_the_flight_exactly_as_it_is(tmp_path, profile):
+    """Off the control path: the same seeded flight, with and without the onboard log, ends in the
+    same state to the last bit."""
+    finals = []
+    for log_dir in (None, tmp_path):
+        config = SitlConfig(timing="lockstep", seed=5, log_dir=log_dir,
+                            link=LinkConfig(profile=profile, default_links=False))
+        with Sitl(config) as sitl:
+            fly(sitl, flights=1, ground_s=1.0, flight_s=2.0)
+            finals.append((sitl.firmware.bus.latest("vehicle_state"), sitl.plant.vehicle_state()))
+    assert len([p for p in tmp_path.glob("*/*") if p.suffix in (".ulg", ".BIN")]) == 1
+    assert finals[0] == finals[1]
