@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from types import ModuleType
 
+from firmware_sim.logs import onboard_log
 from firmware_sim.mavlink import manual_control
 from firmware_sim.runtime import outputs
 from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
@@ -44,6 +45,7 @@ INDEX_ROWS = (
     (outputs, 24),
     (fault_injection, 6),
     (baro_calibration, 2),
+    (onboard_log, 2),
 )
 
 
