@@ -80,7 +80,7 @@ from slidequad_fc.land_detector import FlightPhase
 from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_items import (ACTUATOR_SET_INT_SCALE, DEG_E7_PER_DEG, LOCAL_UNITS_PER_M, PAYLOAD_COMMANDS,
                                        MissionItem, MissionStore)
-from slidequad_fc.mission_protocol import MissionCommand, MissionFrame
+from slidequad_fc.mission_protocol import MissionCommand, MissionFrame, MissionType
 from slidequad_fc.params import INT32_MAX
 from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
 from slidequad_fc.region_of_interest import RegionOfInterest
@@ -159,7 +159,7 @@ class MissionExecutor:
         self._projection = projection
         self.first_item_seq = first_item_seq
         self.set_params(params)
-        self._generation = store.generation
+        self._generation = store.generation_of(MissionType.MISSION)
         self._seq = store.current_seq
         self._jumps_done: dict[int, int] = {}
         self._active = False      # in MISSION mode: flying the plan
@@ -466,8 +466,8 @@ class MissionExecutor:
     def _sync_with_store(self) -> bool:
         """Follow a new plan or a current item set from outside; True if the plan flown was cleared."""
         store = self._store
-        if store.generation != self._generation:
-            self._generation = store.generation
+        if store.generation_of(MissionType.MISSION) != self._generation:
+            self._generation = store.generation_of(MissionType.MISSION)
             self._jumps_done.clear()
             self._phase = None
             flying = self._active and not self._finished

@@ -30,7 +30,7 @@ from typing import Callable, Iterable
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame, MissionResult, MissionType, SpeedType
 
 MAX_MISSION_ITEMS = 10_000  # the store's capacity; a larger MISSION_COUNT gets MAV_MISSION_NO_SPACE
-SUPPORTED_MISSION_TYPES = frozenset({MissionType.MISSION})  # no geofence, no rally points
+SUPPORTED_MISSION_TYPES = frozenset(MissionType)  # flight plan, geofence, rally points (plan_checks.py)
 
 GLOBAL_FRAMES = frozenset({MissionFrame.GLOBAL, MissionFrame.GLOBAL_RELATIVE_ALT,
                            MissionFrame.GLOBAL_INT, MissionFrame.GLOBAL_RELATIVE_ALT_INT})
@@ -121,14 +121,16 @@ class MissionStore:
 
     Used from the scheduler thread only. Every change swaps in a complete, immutable Mission, so a
     reader (the mission executor) never sees half an upload. `generation` increments whenever a
-    plan's content changes (replace or clear), so the executor can tell "a new mission" from "the
-    same mission, next item" without comparing items.
+    plan's content changes (replace or clear), `generation_of(type)` when that type's does, so the
+    executor can tell "a new mission" from "the same mission, next item" without comparing items,
+    and a fence upload is not a new mission to it.
     """
 
     def __init__(self, supported_types: frozenset[int] = SUPPORTED_MISSION_TYPES):
         self._missions = {t: Mission(t) for t in supported_types}
         self._current_seq = 0
         self._generation = 0
+        self._generations = dict.fromkeys(self._missions, 0)
 
     def supports(self, mission_type: int) -> bool:
         return mission_type in self._missions
@@ -143,6 +145,9 @@ class MissionStore:
     @property
     def generation(self) -> int:
         return self._generation
+
+    def generation_of(self, mission_type: int) -> int:
+        return self._generations[mission_type]
 
     @property
     def current_seq(self) -> int:
@@ -163,6 +168,7 @@ class MissionStore:
         if mission_type == MissionType.MISSION:
             self._current_seq = current_seq
         self._generation += 1
+        self._generations[mission_type] += 1
         return mission
 
     def clear(self, mission_type: int) -> None:
@@ -176,10 +182,10 @@ class MissionStore:
         return True
 
 
-def check_count(count: int) -> Check:
+def check_count(count: int, capacity: int = MAX_MISSION_ITEMS) -> Check:
     """Whether a plan of `count` items fits (MISSION_COUNT); the spec's answer otherwise is NO_SPACE."""
-    if count > MAX_MISSION_ITEMS:
-        return Check(MissionResult.NO_SPACE, f"Only {MAX_MISSION_ITEMS} mission items fit")
+    if count > capacity:
+        return Check(MissionResult.NO_SPACE, f"Only {capacity} items of this plan type fit")
     return ACCEPTED
 
 
@@ -262,6 +268,11 @@ POSITIONAL_COMMANDS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV
                                  MissionCommand.NAV_LAND, MissionCommand.NAV_LOITER_TIME,
                                  MissionCommand.NAV_LOITER_UNLIM, MissionCommand.DO_SET_ROI_LOCATION})
 SUPPORTED_COMMANDS = frozenset(_PARAM_RULES)
+# fence vertices, circles, return points and rally points: x, y are a position too (plan_checks.py)
+LOCATED_PLAN_COMMANDS = frozenset({
+    MissionCommand.NAV_FENCE_RETURN_POINT, MissionCommand.NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    MissionCommand.NAV_FENCE_POLYGON_VERTEX_EXCLUSION, MissionCommand.NAV_FENCE_CIRCLE_INCLUSION,
+    MissionCommand.NAV_FENCE_CIRCLE_EXCLUSION, MissionCommand.NAV_RALLY_POINT})
 
 _INVALID_PARAM = {"param1": MissionResult.INVALID_PARAM1, "param2": MissionResult.INVALID_PARAM2,
                   "param3": MissionResult.INVALID_PARAM3, "param4": MissionResult.INVALID_PARAM4}
@@ -324,7 +335,8 @@ def coordinates_from_float(frame: int, command: int, x: float, y: float) -> tupl
     if command == MissionCommand.DO_SET_ACTUATOR:
         return tuple(round(_clamp_actuator(v) * ACTUATOR_SET_INT_SCALE) if math.isfinite(v) else _INT32_MAX
                      for v in (x, y))
-    positional = command in POSITIONAL_COMMANDS and frame in SUPPORTED_FRAMES and frame != MissionFrame.MISSION
+    positional = (command in POSITIONAL_COMMANDS | LOCATED_PLAN_COMMANDS and frame in SUPPORTED_FRAMES
+                  and frame != MissionFrame.MISSION)
     scale = _coordinate_scale(frame)
     converted = []
     for value, invalid in ((x, MissionResult.INVALID_PARAM5_X), (y, MissionResult.INVALID_PARAM6_Y)):

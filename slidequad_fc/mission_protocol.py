@@ -42,6 +42,12 @@ class MissionCommand(IntEnum):
     VIDEO_START_CAPTURE = 2500
     VIDEO_STOP_CAPTURE = 2501
     COMPONENT_ARM_DISARM = 400
+    NAV_FENCE_RETURN_POINT = 5000
+    NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
+    NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+    NAV_FENCE_CIRCLE_INCLUSION = 5003
+    NAV_FENCE_CIRCLE_EXCLUSION = 5004
+    NAV_RALLY_POINT = 5100
 
 
 class MissionFrame(IntEnum):
@@ -59,6 +65,7 @@ class MissionResult(IntEnum):
     """MAV_MISSION_RESULT: the verdicts of the acceptance rules on an item or a count."""
 
     ACCEPTED = 0
+    ERROR = 1
     UNSUPPORTED_FRAME = 2
     UNSUPPORTED = 3
     NO_SPACE = 4
@@ -72,9 +79,11 @@ class MissionResult(IntEnum):
 
 
 class MissionType(IntEnum):
-    """MAV_MISSION_TYPE: the kinds of plan the store can hold (no geofence, no rally points)."""
+    """MAV_MISSION_TYPE: the kinds of plan the store holds, each independent of the others."""
 
     MISSION = 0
+    FENCE = 1
+    RALLY = 2
 
 
 class SpeedType(IntEnum):

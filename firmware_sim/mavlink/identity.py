@@ -18,6 +18,7 @@ FIRMWARE_VERSION = ".".join(str((FLIGHT_SW_VERSION >> shift) & 0xFF) for shift i
 VEHICLE_UID = 0x51_1D_E0_AD  # non-zero: QGC keys its parameter cache on it (plus the system id: one per vehicle)
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
                 | mavlink.MAV_PROTOCOL_CAPABILITY_FTP)  # and the profile's parameter encoding
 
 

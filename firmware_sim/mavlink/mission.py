@@ -47,8 +47,14 @@ Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" an
 - MISSION_COUNT 0 clears the plan and ACKs ACCEPTED (spec). CLEAR_ALL during an upload of that
   type, from anyone: MAV_MISSION_ERROR (ArduPilot; PX4 says "IGN CLEAR CMD: Busy" and sends no ACK,
   which leaves the GCS to time out), the plan kept.
-- Unsupported mission types (geofence, rally; see SUPPORTED_MISSION_TYPES): MAV_MISSION_UNSUPPORTED
-  for every request, so they must not be advertised in AUTOPILOT_VERSION either.
+- Three plan types, each uploaded, stored, persisted, downloaded and cleared on its own (the
+  devguide: "must be stored and handled separately"): the flight plan, the geofence and the rally
+  points (MAV_PROTOCOL_CAPABILITY_MISSION_FENCE / _RALLY in AUTOPILOT_VERSION). A fence or rally
+  item is judged by its plan type's rules as it arrives and the fence as a whole when the last item
+  has (slidequad_fc/plan_checks.py: the codes and capacities of the profile's autopilot,
+  `plan_rules`); a refusal at either point ends the upload and leaves the stored plan as it was.
+  Item 0 is home (ArduPilot) in the flight plan only; only the flight plan has a current item.
+  An unknown mission type (e.g. 3) is MAV_MISSION_UNSUPPORTED for every request.
 - Download: MISSION_REQUEST_LIST opens a per-peer session holding a snapshot, so two GCSs can
   download at once and an upload committed meanwhile cannot mix two plans in one download;
   requests come in any order, any number of times (MAVProxy pipelines). A request with no session
@@ -62,8 +68,8 @@ Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" an
   "Set Current Mission Item"); the current item does not change.
 - opaque_id (the plan id, `Mission.opaque_id`, 0 without a plan) goes into the final MISSION_ACK
   of an upload, MISSION_COUNT and MISSION_CURRENT.mission_id (spec "Detecting Mission/Plan
-  Changes"), as the MAVLink 2 extension fields of extensions.py; fence_id and rally_points_id
-  are 0 (spec: "not supported"). Error and other ACKs carry 0.
+  Changes"), as the MAVLink 2 extension fields of extensions.py; MISSION_CURRENT carries the
+  fence's and the rally points' ids too (fence_id, rally_points_id). Error and other ACKs carry 0.
 
 Two ground stations. An upload has one partner, the (sysid, compid) whose MISSION_COUNT opened it,
 until it commits, fails, is cancelled or times out; the other peers are refused the way the
@@ -92,8 +98,9 @@ ArduPilot's MissionItemProtocol objects are shared by all links).
   MISSION_COUNT from anyone opens a new upload. (PX4 gives up after 5 s with "Operation timeout"
   and no ACK, ArduPilot after 8 s with OPERATION_CANCELLED and "Mission upload timeout"; our 5 s
   is PX4's for both profiles: a GCS never depends on the vehicle's timeout, only on being free again.)
-- Other mission types (fence, rally) are not supported, so an upload of one during a mission
-  upload is answered MAV_MISSION_UNSUPPORTED, as at any time, and the mission upload goes on.
+- One upload at a time for the whole vehicle, whatever its type: a fence upload while the mission
+  uploads (QGC sends them one after the other, each after the other's ACK) is refused as another
+  partner's would be (PX4's one `_transfer_in_progress`), and the mission upload goes on.
 - Peers with the same (sysid, compid), two QGCs left at 255/190, are one partner to the vehicle
   (as to both autopilots): a MISSION_COUNT of the second restarts the first's upload. Give each
   GCS its own system id.
@@ -111,7 +118,8 @@ from firmware_sim.mavlink.param_support import unsupported_item_param
 from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_messages
 from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.mission_items import (SUPPORTED_FRAMES, Check, Mission, MissionItem, MissionStore, check_count,
-                                        check_item, coordinate_to_float, coordinates_from_float, legacy_frame)
+                                        coordinate_to_float, coordinates_from_float, legacy_frame)
+from slidequad_fc.plan_checks import PX4_RULES, PlanRules, check_plan, check_plan_item
 
 RETRY_INTERVAL_US = 250_000
 TRANSFER_TIMEOUT_US = 5_000_000
@@ -166,13 +174,14 @@ class MissionServer(ProtocolServer):
                  item0_is_home: bool = False, mission_status: MissionStatus | None = None,
                  busy_result: int = mavlink.MAV_MISSION_DENIED, download_during_upload: bool = True,
                  retry_interval_us: int = RETRY_INTERVAL_US, transfer_timeout_us: int = TRANSFER_TIMEOUT_US,
-                 rejects_reserved_params: bool = False):
+                 rejects_reserved_params: bool = False, plan_rules: PlanRules = PX4_RULES):
         """`item0_is_home`: ArduPilot convention, item 0 of the flight plan is home (stored and
         returned as uploaded, never current, not counted in MISSION_CURRENT.total, no jump target).
         `mission_status`: the commander's (MissionState, in MISSION mode) for MISSION_CURRENT.
         `busy_result`, `download_during_upload`: how other peers are answered during an upload
         (module notes, "Two ground stations"). `rejects_reserved_params`: an item setting a param the
-        autopilot does not read is refused with MAV_MISSION_INVALID_PARAMn (PX4, param_support.py)."""
+        autopilot does not read is refused with MAV_MISSION_INVALID_PARAMn (PX4, param_support.py).
+        `plan_rules`: how fence and rally plans are judged (the profile's autopilot, plan_checks.py)."""
         self.store = store
         self.system_id = system_id
         self.component_id = component_id
@@ -184,6 +193,7 @@ class MissionServer(ProtocolServer):
         self.retry_interval_us = retry_interval_us
         self.transfer_timeout_us = transfer_timeout_us
         self.rejects_reserved_params = rejects_reserved_params
+        self.plan_rules = plan_rules
         self._upload: _Upload | None = None
         self._downloads: dict[tuple[Partner, int], _Download] = {}
         self._last_commit: _Commit | None = None
@@ -247,7 +257,9 @@ class MissionServer(ProtocolServer):
             mode = MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_SUSPENDED
         if not flyable:
             state = mavlink.MISSION_STATE_NO_MISSION
-        return MissionCurrent(self.store.current_seq, flyable or NO_MISSION_TOTAL, state, mode, mission.opaque_id)
+        return MissionCurrent(self.store.current_seq, flyable or NO_MISSION_TOTAL, state, mode, mission.opaque_id,
+                              self.opaque_id(mavlink.MAV_MISSION_TYPE_FENCE),
+                              self.opaque_id(mavlink.MAV_MISSION_TYPE_RALLY))
 
     # --- upload --------------------------------------------------------------------------------
 
@@ -261,7 +273,7 @@ class MissionServer(ProtocolServer):
             return
         self._upload = None  # the same peer counting again restarts its upload
         self._last_commit = None
-        verdict = check_count(msg.count)
+        verdict = check_count(msg.count, self.plan_rules.capacity(mission_type))
         if not verdict.accepted:
             self._reject(partner, target, mission_type, verdict)
         elif msg.count == 0:
@@ -309,16 +321,22 @@ class MissionServer(ProtocolServer):
 
     def _check(self, msg, item: MissionItem, count: int) -> Check:
         """The item's verdict: its frame first, then (PX4) the params it may set, then its values."""
-        if self.rejects_reserved_params and item.frame in SUPPORTED_FRAMES:
+        if self.rejects_reserved_params and item.mission_type == _MISSION and item.frame in SUPPORTED_FRAMES:
             param = unsupported_item_param(msg)
             if param is not None:
                 return Check(mavlink.MAV_MISSION_INVALID_PARAM1 + param - 1,
                              f"Item {item.seq}: param{param} is not used by command {item.command}, leave it unset")
-        return check_item(item, count, self.first_item_seq)
+        first = self.first_item_seq if item.mission_type == _MISSION else 0
+        return check_plan_item(item, count, first, self.plan_rules)
 
     def _commit(self, upload: _Upload) -> None:
         self._upload = None
-        mission = self.store.replace(upload.mission_type, upload.items, self._initial_current(upload.items))
+        verdict = check_plan(upload.mission_type, upload.items, self.plan_rules)
+        if not verdict.accepted:
+            self._reject(upload.partner, upload.target, upload.mission_type, verdict)
+            return
+        current = self._initial_current(upload.items) if upload.mission_type == _MISSION else 0
+        mission = self.store.replace(upload.mission_type, upload.items, current)
         self._last_commit = _Commit(upload.partner, upload.mission_type, upload.count - 1, self.store.generation)
         self._ack(upload.partner, upload.target, upload.mission_type, mavlink.MAV_MISSION_ACCEPTED, mission.opaque_id)
 

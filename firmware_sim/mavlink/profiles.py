@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.modes import NavState
+from slidequad_fc.plan_checks import ARDUPILOT_RULES, PX4_RULES, PlanRules
 
 PX4_MAIN_AUTO = 4
 PX4_MAIN_POSCTL = 3  # its sub modes: POSCTL 0, ORBIT 1
@@ -86,6 +87,8 @@ class Profile:
     # a command or mission item that sets a param the autopilot does not read is refused (PX4,
     # param_support.py); False: such params are ignored (ArduPilot)
     rejects_reserved_params: bool = False
+    # how fence and rally plans are judged: codes, vertex count reading, capacities (plan_checks.py)
+    plan_rules: PlanRules = PX4_RULES
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -135,7 +138,8 @@ PROFILES = {
                                      for number in sorted({*ARDUCOPTER.values(), *ARDUCOPTER_REQUESTS})},
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
-                         mission_download_during_upload=False, arducopter_modes=True),
+                         mission_download_during_upload=False, arducopter_modes=True,
+                         plan_rules=ARDUPILOT_RULES),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,

@@ -93,7 +93,8 @@ class MavlinkVehicle:
                                             busy_result=profile.mission_busy_result,
                                             download_during_upload=profile.mission_download_during_upload,
                                             mission_status=commander.mission_status,
-                                            rejects_reserved_params=profile.rejects_reserved_params)
+                                            rejects_reserved_params=profile.rejects_reserved_params,
+                                            plan_rules=profile.plan_rules)
         self.param_server = ParamServer(firmware.store, system_id, component_id, self._send,
                                         encoding=profile.param_encoding_capability, on_change=on_params_changed)
         self.standard_modes = StandardModes(profile, lambda: commander.nav_state)

@@ -9,10 +9,11 @@ The file is readable by its owner only, since it may hold the key.
 What loading promises: the vehicle always boots. A missing file is a fresh vehicle; an
 unreadable or corrupt file, or one of another format version, is reported and ignored (defaults
 stay); inside a readable file each parameter and each plan is judged alone, by the same rules a
-GCS write meets (`ParamStore.set`, `check_item`), so a value now out of range, an unknown name or
+GCS write meets (`ParamStore.set`, `check_stored_plan`), so a value now out of range, an unknown name or
 a damaged plan is reported and skipped while the rest is restored. A plan is restored whole or
 not at all. DO_JUMP targets are checked as if item 0 were flyable: the file does not know
-whether item 0 is home, the mission server does. A damaged signing section is reported and
+whether item 0 is home, the mission server does. Fence and rally plans are judged by PX4's
+rules, the stricter ones (a plan ArduPilot's rules accept that PX4's would not is dropped). A damaged signing section is reported and
 leaves signing as the command line says.
 
 Writing is atomic: the whole file goes to slidequad-state.json.tmp, is fsynced and replaces the
@@ -39,9 +40,10 @@ import struct
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from slidequad_fc.mission_items import MissionItem, MissionStore, check_item
+from slidequad_fc.mission_items import MissionItem, MissionStore
 from slidequad_fc.mission_protocol import MissionType
 from slidequad_fc.params import ParamDef, ParamError, ParamKind, ParamStore
+from slidequad_fc.plan_checks import check_stored_plan
 
 FILE_NAME = "slidequad-state.json"
 FORMAT_NAME = "slidequad-state"
@@ -112,10 +114,13 @@ class VehicleStateFile:
         self._write(params=params)
 
     def save_mission(self, missions: MissionStore) -> None:
-        """Keep every mission type's plan, and the flight plan's current item (raises OSError if the
+        """Keep the flight plan with its current item, and the geofence and rally points when there are
+        any (raises OSError if the
         file cannot be written). Call it after set-current too if a reboot should resume there."""
         plans = {}
         for mission_type in missions.supported_types:
+            if mission_type != MissionType.MISSION and not missions.mission(mission_type).items:
+                continue  # no fence, no rally points: nothing to restore
             current_seq = missions.current_seq if mission_type == MissionType.MISSION else 0
             plans[str(mission_type)] = {"current_seq": current_seq,
                                         "items": [_encode_item(item) for item in missions.mission(mission_type).items]}
@@ -232,10 +237,9 @@ def _decode_plan(plan, mission_type: int) -> tuple[list[MissionItem], int]:
     if not isinstance(plan, dict) or not isinstance(plan.get("items"), list):
         raise ValueError("not a plan")
     items = [_decode_item(encoded, mission_type) for encoded in plan["items"]]
-    for item in items:
-        verdict = check_item(item, len(items))
-        if not verdict.accepted:
-            raise ValueError(verdict.reason)
+    verdict = check_stored_plan(mission_type, items)
+    if not verdict.accepted:
+        raise ValueError(verdict.reason)
     return items, _checked_int(plan.get("current_seq"), 0, 0xFFFF, "current_seq")
 
 

@@ -716,14 +716,14 @@ def test_a_count_beyond_capacity_is_no_space():
     assert gcs.take_one("MISSION_REQUEST_INT").seq == 0
 
 
-@pytest.mark.parametrize("mission_type", [mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY])
-def test_geofence_and_rally_are_unsupported_for_every_operation(mission_type):
-    # GIVEN a stored flight plan
+def test_an_unknown_mission_type_is_unsupported_for_every_operation():
+    # GIVEN a stored flight plan, and a mission type common.xml does not define (3)
+    mission_type = 3
     bench = Bench()
     gcs = bench.gcs()
     gcs.upload(waypoints(2))
     old = bench.store.mission()
-    # WHEN a GCS uploads, downloads, requests, sends an item or clears a fence / rally plan
+    # WHEN a GCS uploads, downloads, requests, sends an item or clears a plan of that type
     for message in (count_message(1, mission_type), request_list_message(mission_type),
                     request_int_message(0, mission_type), item_int_message(waypoints(1)[0], mission_type),
                     mavlink.MAVLink_mission_clear_all_message(VEHICLE_SYSID, VEHICLE_COMPID, mission_type)):

@@ -129,10 +129,9 @@ def test_qgc_connect_sequence_is_answered_completely(gcs):
     assert (ack.target_system, ack.target_component) == (QGC_SYSID, QGC_COMPID)
     version = of_type(replies, "AUTOPILOT_VERSION")[0]
     for bit in (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2, mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT,
-                mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT):
+                mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT, mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+                mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY, mavlink.MAV_PROTOCOL_CAPABILITY_FTP):
         assert version.capabilities & bit
-    assert not version.capabilities & (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-                                       | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
     assert version.uid != 0
     # standard modes and component metadata are answered at once (their contents:
     # tests/mavlink/test_mavlink_standard_modes.py, test_mavlink_ftp_metadata.py)

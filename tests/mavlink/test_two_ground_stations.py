@@ -303,14 +303,15 @@ def test_clear_all_from_another_gcs_during_an_upload_is_refused_and_the_upload_c
 
 
 @pytest.mark.parametrize("mission_type", [mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY])
-def test_a_fence_or_rally_upload_during_a_mission_upload_is_unsupported_and_the_mission_upload_goes_on(
+def test_a_fence_or_rally_upload_during_a_mission_upload_is_refused_and_the_mission_upload_goes_on(
         make_bench, mission_type):
     bench = make_bench()
     plan = waypoints(2)
     exchange(bench, bench.a, count_message(len(plan)), "MISSION_REQUEST_INT")
-    # WHEN B uploads a geofence or rally points meanwhile THEN UNSUPPORTED (neither is implemented)
+    # WHEN B uploads a geofence or rally points meanwhile THEN it is refused as another upload
+    # would be (one upload at a time for the whole vehicle: PX4's single transfer)
     refusal = exchange(bench, bench.b, count_message(3, mission_type), "MISSION_ACK")
-    assert (refusal.type, refusal.mission_type) == (mavlink.MAV_MISSION_UNSUPPORTED, mission_type)
+    assert (refusal.type, refusal.mission_type) == (BUSY["px4"], mission_type)
     # AND A's mission upload completes
     for it in plan:
         bench.a.send(item_int_message(it))

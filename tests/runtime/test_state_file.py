@@ -332,12 +332,12 @@ def test_a_current_item_outside_the_plan_rejects_the_plan(state):
 
 def test_a_mission_type_this_vehicle_does_not_support_is_rejected(state):
     document = _saved_plan_document(state)
-    document["missions"][str(mavlink.MAV_MISSION_TYPE_FENCE)] = {"current_seq": 0, "items": []}
+    document["missions"]["3"] = {"current_seq": 0, "items": []}  # no MAV_MISSION_TYPE 3
     write_document(state, document)
     store, missions = vehicle()
     report = state.load(store, missions)
     assert report.missions_restored == (MISSION,)
-    assert [r.what for r in report.rejected] == [f"mission type {mavlink.MAV_MISSION_TYPE_FENCE}"]
+    assert [r.what for r in report.rejected] == ["mission type 3"]
 
 
 # --- wipe ----------------------------------------------------------------------------------------
