@@ -21,7 +21,7 @@ from types import ModuleType
 from firmware_sim.mavlink import manual_control
 from firmware_sim.runtime import outputs
 from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
-from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector,
+from slidequad_fc import (attitude_control, cascade, commander, estimator, failsafe, failure_detector, geofence,
                           land_detector, manual_input, navigation, position_control, stick_shaping)
 from slidequad_fc.modes import follow, guided, offboard, orbit, rtl, takeoff
 from slidequad_fc.params import ParamDef, ParamStore
@@ -43,6 +43,7 @@ INDEX_ROWS = (
     (estimator, 1),
     (outputs, 24),
     (fault_injection, 6),
+    (geofence, 8),
 )
 
 

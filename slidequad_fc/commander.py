@@ -57,6 +57,7 @@ from slidequad_fc.events import Disarmed, Event, HomeChanged, Landed, Severity, 
 from slidequad_fc.failsafe import (GCS_LOST_TEXT, GCS_REGAINED_TEXT, Action, Conditions, Failsafe, ModeNeeds,
                                    PositionCheck)
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
+from slidequad_fc.geofence import FenceResponse, Geofence
 from slidequad_fc.land_detector import LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, VehicleState
 from slidequad_fc.mission_executor import MissionExecutor, MissionState
@@ -131,6 +132,7 @@ class Commander:
         self._manual = ManualInputMonitor(params)
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
+        self._geofence = Geofence(params, store, self._projection, arducopter)
         self.set_params(params)
         self._armed = False
         self._position_valid = False
@@ -163,6 +165,7 @@ class Commander:
         self._executor.set_params(v)
         self._position_fs_eph_m = v["COM_POS_FS_EPH"]
         self._failsafe.set_params(v)
+        self._geofence.set_params(v)
         self._manual.set_params(v)
 
     # ------------------------------------------------------------------ state
@@ -269,6 +272,13 @@ class Commander:
             return "Arming denied: position estimate not valid, no home"
         if not self._nav.landed:
             return "Arming denied: vehicle not landed"
+        estimate, home = self._estimate, self._nav.home
+        if estimate is not None:
+            altitude_m = 0.0 if home is None else home.position_ned_m[2] - estimate.position_ned_m[2]
+            refusal = self._geofence.arming_refusal(estimate.position_ned_m[:2], altitude_m,
+                                                    None if home is None else home.position_ned_m[:2])
+            if refusal:
+                return refusal
         return self._mode.arming_refusal(now_us)
 
     def _disarm(self, reason: str) -> None:
@@ -541,6 +551,7 @@ class Commander:
         home, estimate = self._nav.home, self._estimate
         altitude_m = math.nan if home is None or estimate is None \
             else home.position_ned_m[2] - estimate.position_ned_m[2]
+        fence_breached, fence_response = self._check_geofence(now_us, estimate, altitude_m)
         conditions = Conditions(
             armed=self._armed,
             mode=ModeNeeds(position=mode.needs_position, home=mode.needs_home,
@@ -551,11 +562,43 @@ class Commander:
             offboard_ok=self._offboard.signal_ok(now_us), manual_ok=self._nav.sticks_present,
             manual_lost=self._manual.lost and not self._arducopter,
             manual_loss_excepted=mode.rc_loss_exception is not None and self._manual.loss_excepted(
-                mode.rc_loss_exception))
+                mode.rc_loss_exception), geofence_breached=fence_breached)
         action = self._failsafe.update(now_us, conditions, self._user_mode_updated)
         self._user_mode_updated = False
         self._events.extend(self._failsafe.pop_texts())
         self._fly_failsafe(action, now_us)
+        self._fly_fence_response(fence_response, now_us)
+
+    def _check_geofence(self, now_us: int, estimate: VehicleState | None,
+                        altitude_m: float) -> tuple[bool, FenceResponse]:
+        """PX4's horizontal geofence (for the failsafe) or ArduPilot's fence (a response to fly)."""
+        fence = self._geofence
+        fence.refresh()
+        home = None if self._nav.home is None else self._nav.home.position_ned_m[:2]
+        position = None if estimate is None or not self._position_valid else estimate.position_ned_m[:2]
+        breached, response = False, FenceResponse.NONE
+        if self._arducopter:
+            response = fence.ardu.update(now_us, position, altitude_m, home, self._armed, self._nav.landed)
+        else:
+            velocity = (0.0, 0.0) if estimate is None else estimate.velocity_ned_mps[:2]
+            breached = fence.px4.update(now_us, position, velocity, home, self._armed).any
+        self._events.extend(fence.pop_texts())
+        return breached, response
+
+    def _fly_fence_response(self, response: FenceResponse, now_us: int) -> None:
+        """ArduCopter's fence action: a mode change (RTL falls back to Land), or a disarm on the ground."""
+        if response is FenceResponse.NONE or not self._armed:
+            return
+        if response is FenceResponse.DISARM:
+            self._disarm("fence breach")
+            return
+        mode = {FenceResponse.RTL: NavState.RTL, FenceResponse.LAND: NavState.LAND,
+                FenceResponse.BRAKE: NavState.BRAKE}[response]
+        if self._refusal(mode, now_us):
+            mode = NavState.LAND
+        self._user_selected()
+        if self._mode.state is not mode:
+            self._enter(mode, now_us)
 
     def _fly_failsafe(self, action: Action, now_us: int) -> None:
         if action in (Action.TERMINATE, Action.DISARM):

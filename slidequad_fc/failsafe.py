@@ -13,8 +13,10 @@ The conditions and their actions (PX4's parameters, values and defaults):
 - Battery (`battery_remaining`, 0..1): below BAT_LOW_THR a warning, below BAT_CRIT_THR
   critical, below BAT_EMERGEN_THR emergency. COM_LOW_BAT_ACT 0 Warning (default), 1 Return,
   2 Land, 3 Return at critical and Land at emergency. A level already reached at arming only warns.
-- Altitude limit (GF_MAX_VER_DIST above home, 0 = off): GF_ACTION 0 None, 1 Warning, 2 Hold
-  (default), 3 Return, 4 Terminate, 5 Land.
+- Geofence: the altitude limit (GF_MAX_VER_DIST above home, 0 = off), judged here, and the
+  horizontal ones (GF_MAX_HOR_DIST, the uploaded fence: `geofence_breached`, judged by
+  slidequad_fc/geofence.py): GF_ACTION 0 None, 1 Warning, 2 Hold (default), 3 Return,
+  4 Terminate, 5 Land.
 - Estimator: a mode that needs a position estimate (all but Land) without one (`position_ok`,
   see `PositionCheck`, COM_POS_FS_EPH), or Return / Mission without home: Return, and without a
   position Land (PX4's mode fallback; PX4 descends where Land cannot run, ours can). Clears when
@@ -174,6 +176,7 @@ class Conditions:
     manual_ok: bool = False  # a pilot's sticks are present (COM_RC_LOSS_T)
     manual_lost: bool = False  # PX4's manual control loss flag (never set with COM_RC_IN_MODE 4)
     manual_loss_excepted: bool = False  # COM_RCL_EXCEPT exempts the mode flown
+    geofence_breached: bool = False  # beyond GF_MAX_HOR_DIST or outside the uploaded fence (geofence.py)
 
 
 def battery_warning(remaining: float, low: float, critical: float, emergency: float) -> BatteryWarning:
@@ -327,11 +330,12 @@ class Failsafe:
         rcl = _link_loss_option(self._rcl_action, Cause.MANUAL_CONTROL_LOSS)
         if rcl is not None and c.armed and not c.manual_loss_excepted and not self._manual_lost_at_arming:
             self._check("manual", c.manual_lost, rcl)
-        breached = (self._geofence_action != 0 and self._max_altitude_m > 0.0 and c.home_ok
+        too_high = (self._geofence_action != 0 and self._max_altitude_m > 0.0 and c.home_ok
                     and c.altitude_above_home_m >= self._max_altitude_m)
-        if breached and not self._geofence_breached and c.armed:
+        if too_high and not self._geofence_breached and c.armed:
             self._texts.append(StatusText(Severity.CRITICAL, GEOFENCE_ALTITUDE_TEXT))
-        self._geofence_breached = breached and c.armed
+        self._geofence_breached = too_high and c.armed
+        breached = too_high or c.geofence_breached
         if self._geofence_action != 0:
             self._check("geofence", breached, _geofence_option(self._geofence_action))
         level = battery_warning(c.battery_remaining, *self._thresholds)

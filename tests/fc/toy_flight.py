@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 
-from slidequad_fc import (cascade, commander, failsafe, land_detector, manual_input, navigation, position_control,
+from slidequad_fc import (cascade, commander, failsafe, geofence, land_detector, manual_input, navigation, position_control,
                           stick_shaping)
 from slidequad_fc.commander import Commander
-from slidequad_fc.modes import follow, offboard, orbit, rtl, takeoff
+from slidequad_fc.modes import follow, guided, offboard, orbit, rtl, takeoff
 from slidequad_fc.events import Event, MissionItemReached
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.land_detector import LandDetector
@@ -33,7 +33,7 @@ NAN = math.nan
 def params(**overrides) -> dict[str, float]:
     store = ParamStore(navigation.PARAMS + takeoff.PARAMS + rtl.PARAMS + offboard.PARAMS + commander.PARAMS
                        + failsafe.PARAMS + cascade.PARAMS + manual_input.PARAMS + stick_shaping.PARAMS + land_detector.PARAMS
-                       + position_control.PARAMS + follow.PARAMS + orbit.PARAMS)
+                       + position_control.PARAMS + follow.PARAMS + orbit.PARAMS + geofence.PARAMS + guided.PARAMS)
     for name, value in overrides.items():
         store.set(name, value)
     return store.values()

@@ -1,0 +1,253 @@
+"""The geofence: its geometry against analytic answers, and breach flights per profile and action.
+
+The flights are the commander and the real land detector on the toy vehicle (toy_flight.py) on
+fake time, with the commander's 25 Hz cycle (failsafes, fence) between position cycles, as the
+firmware runs them. Each breach flight flies straight out of a 40 m square inclusion fence around
+home at the cruise speed and measures how far past the fence the vehicle got and how long after
+crossing it the action began; the bounds are the autopilot's own timing (PX4 judges every 200 ms,
+ArduPilot at the commander's 25 Hz) plus the braking distance at the speed flown.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from toy_flight import HOME, VALID, Flight, params
+
+from slidequad_fc.commander import Commander
+from slidequad_fc.events import StatusText
+from slidequad_fc.geodesy import LocalProjection
+from slidequad_fc.geofence import (ArduFence, FenceKind, FenceResponse, FenceShapes, LocalCircle, LocalPolygon,
+                                   distance_to_edges, fence_names, point_in_polygon, segments_intersect,
+                                   stopping_point)
+from slidequad_fc.mission_items import MissionItem, MissionStore
+from slidequad_fc.modes import NavState
+from slidequad_fc.plan_checks import fence_plan
+
+FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+SQUARE = ((-20.0, -20.0), (20.0, -20.0), (20.0, 20.0), (-20.0, 20.0))
+COMMANDER_PERIOD_US = 40_000  # 25 Hz
+
+
+# --- geometry ------------------------------------------------------------------------------------
+
+def test_point_in_polygon_follows_the_even_odd_rule_on_a_concave_polygon():
+    notch = ((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (5.0, 5.0), (0.0, 10.0))  # a V cut into the top
+    assert point_in_polygon((2.0, 2.0), notch)
+    assert not point_in_polygon((5.0, 8.0), notch)  # in the notch
+    assert not point_in_polygon((11.0, 2.0), notch)
+    assert point_in_polygon((9.0, 8.0), notch)
+
+
+def test_distances_to_edges_and_circles_are_the_analytic_ones():
+    assert distance_to_edges((0.0, 0.0), SQUARE) == pytest.approx(20.0)
+    assert distance_to_edges((30.0, 0.0), SQUARE) == pytest.approx(10.0)
+    assert distance_to_edges((30.0, 30.0), SQUARE) == pytest.approx(math.hypot(10.0, 10.0))
+    shapes = FenceShapes((LocalPolygon(True, SQUARE),), (LocalCircle(False, (10.0, 0.0), 3.0),))
+    assert shapes.breach_distance_m((0.0, 0.0)) == pytest.approx(-7.0)  # the exclusion circle is nearest
+    assert shapes.breach_distance_m((10.0, 1.0)) == pytest.approx(2.0)  # inside the exclusion circle
+    assert shapes.breach_distance_m((25.0, 0.0)) == pytest.approx(5.0)
+    assert FenceShapes().breach_distance_m((0.0, 0.0)) == -math.inf
+
+
+def test_segments_cross_or_not():
+    assert segments_intersect((0, 0), (10, 10), (0, 10), (10, 0))
+    assert not segments_intersect((0, 0), (10, 0), (0, 1), (10, 1))
+    assert segments_intersect((0, 0), (10, 0), (10, 0), (10, 5))  # touching counts
+
+
+def test_the_stopping_point_is_the_braking_distance_along_the_velocity():
+    assert stopping_point((0.0, 0.0), (3.0, 4.0), 2.5) == pytest.approx((3.0, 4.0))  # 25 / 5 = 5 m
+    assert stopping_point((1.0, 2.0), (0.0, 0.0), 2.5) == (1.0, 2.0)
+
+
+def test_ardupilot_fence_names_are_ac_fences():
+    assert fence_names(FenceKind.POLYGON) == "Polygon fence"
+    assert fence_names(FenceKind.ALT_MAX | FenceKind.CIRCLE) == "Max Alt and Circle fences"
+    assert fence_names(FenceKind.ALT_MAX | FenceKind.CIRCLE | FenceKind.POLYGON) == "Max Alt, Circle and Polygon fences"
+
+
+def test_ardupilot_breaches_again_20_m_further_out_and_clears_inside():
+    fence = ArduFence(params(FENCE_ENABLE=1, FENCE_TYPE=2, FENCE_RADIUS=50.0, FENCE_ACTION=1))
+    home = (0.0, 0.0)
+    assert fence.update(0, (49.0, 0.0), 5.0, home, True, False) is FenceResponse.NONE
+    assert fence.update(1, (50.5, 0.0), 5.0, home, True, False) is FenceResponse.RTL
+    assert fence.update(2, (69.0, 0.0), 5.0, home, True, False) is FenceResponse.NONE  # the same breach
+    assert fence.update(3, (71.0, 0.0), 5.0, home, True, False) is FenceResponse.RTL   # past the backup fence
+    assert fence.breach_count == 2
+    assert fence.update(4, (40.0, 0.0), 5.0, home, True, False) is FenceResponse.NONE
+    assert [t.text for t in fence.pop_texts()] == ["Circle fence breached", "Circle fence breached",
+                                                   "Circle fence breach cleared"]
+    # more than 100 m out at the first breach: land
+    assert fence.update(5, (160.0, 0.0), 5.0, home, True, False) is FenceResponse.LAND
+    # on the ground: disarm
+    fence.update(6, (0.0, 0.0), 0.0, home, True, True)
+    assert fence.update(7, (60.0, 0.0), 0.0, home, True, True) is FenceResponse.DISARM
+
+
+# --- breach flights ------------------------------------------------------------------------------
+
+_PROJECTION = LocalProjection(HOME)
+
+
+def fence_items(vertices=SQUARE, command=mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION) -> list[MissionItem]:
+    items = []
+    for seq, (north, east) in enumerate(vertices):
+        point = _PROJECTION.to_geodetic(north, east, 0.0)
+        items.append(MissionItem(seq, mavlink.MAV_FRAME_GLOBAL_INT, command, 0, 0, float(len(vertices)), 0.0, 0.0,
+                                 0.0, round(point.lat_deg * 1e7), round(point.lon_deg * 1e7), 0.0, FENCE))
+    return items
+
+
+class FenceFlight(Flight):
+    """The toy flight with the commander's 25 Hz cycle, for the profile's commander."""
+
+    def __init__(self, arducopter: bool = False, fence: list[MissionItem] | None = None, **overrides):
+        store = MissionStore()
+        if fence:
+            store.replace(FENCE, fence)
+        super().__init__(store, **overrides)
+        self.commander = Commander(self.values, HOME, self.store, 1 if arducopter else 0, arducopter)
+        self.shapes = FenceShapes.from_plan(fence_plan(self.store.mission(FENCE).items), _PROJECTION)
+        self.modes: list[tuple[float, NavState]] = []
+
+    def step(self) -> None:
+        if self.now_us % COMMANDER_PERIOD_US == 0:
+            self.commander.note_estimate(self.now_us, self.state, VALID)
+            self.commander.check_failsafes(self.now_us)
+            mode = self.commander.nav_state
+            if not self.modes or self.modes[-1][1] is not mode:
+                self.modes.append((self.t_s, mode))
+        super().step()
+
+    def take_off(self) -> None:
+        self.run(1.0)
+        assert self.commander.takeoff(self.now_us, 5.0).accepted
+        assert self.arm().accepted
+        assert self.run(20.0, until=lambda f: f.commander.nav_state is NavState.HOLD
+                        and abs(f.state.position_ned_m[2] + 5.0) < 0.2 and f.t_s > 5.0)
+
+    def fly_out(self, north_m: float = 60.0):
+        """Reposition north past the fence; (crossing time, time the action began after it: a mode
+        change, or the failsafe's Hold over the reposition's)."""
+        self.modes.clear()
+        assert self.commander.reposition(self.now_us, (north_m, 0.0, -5.0)).accepted
+        start = self.commander.nav_state
+        crossed_s = None
+        while self.t_s < 120.0:
+            self.step()
+            if crossed_s is None and self.shapes.breached(self.state.position_ned_m[:2]):
+                crossed_s = self.t_s
+            if crossed_s is not None and (self.commander.nav_state is not start or self.commander.failsafe_active):
+                return crossed_s, self.t_s
+        raise AssertionError(f"no action; modes {self.modes}")
+
+    def overshoot_m(self, seconds: float) -> float:
+        """The farthest past the fence over the next `seconds`."""
+        worst = -math.inf
+        end_us = self.now_us + int(seconds * 1e6)
+        while self.now_us < end_us:
+            self.step()
+            worst = max(worst, self.shapes.breach_distance_m(self.state.position_ned_m[:2]))
+        return worst
+
+    def texts(self) -> list[str]:
+        return [e.text for e in self.kinds(StatusText)]
+
+
+CRUISE_MPS, BRAKE_MPS2 = 5.0, 3.0  # MPC_XY_CRUISE, MPC_ACC_HOR defaults
+BRAKING_M = CRUISE_MPS ** 2 / (2 * BRAKE_MPS2)  # 4.2 m
+
+
+@pytest.mark.parametrize("action, mode", [(2, NavState.HOLD), (3, NavState.RTL), (5, NavState.LAND)])
+def test_px4_breach_flies_gf_action_within_one_check_interval(action, mode):
+    flight = FenceFlight(fence=fence_items(), GF_ACTION=action, COM_FAIL_ACT_T=0.0)
+    flight.take_off()
+    crossed_s, acted_s = flight.fly_out()
+    overshoot_m = flight.overshoot_m(6.0)
+    # THEN the mode is GF_ACTION's, within PX4's 200 ms check plus one commander cycle
+    assert flight.commander.nav_state is mode or (mode is NavState.LAND and flight.commander.landed)
+    assert 0.0 <= acted_s - crossed_s <= 0.2 + 0.04 + 0.02
+    # AND it stopped within the braking distance of the speed flown plus that latency's travel
+    assert 0.0 < overshoot_m <= BRAKING_M + CRUISE_MPS * 0.26 + 1.0
+    assert "Geofence violation: approaching or outside geofence" in flight.texts()
+
+
+def test_px4_prediction_acts_before_the_fence():
+    flight = FenceFlight(fence=fence_items(), GF_ACTION=2, GF_PREDICT=1)
+    flight.take_off()
+    flight.modes.clear()
+    assert flight.commander.reposition(flight.now_us, (60.0, 0.0, -5.0)).accepted
+    assert flight.run(30.0, until=lambda f: f.commander.failsafe_active)
+    # THEN Hold was taken while still inside (the stopping point was outside)
+    assert not flight.shapes.breached(flight.state.position_ned_m[:2])
+    overshoot_m = flight.overshoot_m(6.0)
+    assert overshoot_m < BRAKING_M  # less than stopping from cruise at the fence would give
+
+
+def test_px4_warning_only_says_so_and_flies_on():
+    flight = FenceFlight(fence=fence_items(), GF_ACTION=1)
+    flight.take_off()
+    flight.commander.reposition(flight.now_us, (40.0, 0.0, -5.0))
+    flight.run(20.0)
+    assert flight.commander.nav_state is NavState.HOLD and not flight.commander.failsafe_active
+    assert flight.state.position_ned_m[0] == pytest.approx(40.0, abs=0.5)
+    assert flight.texts().count("Geofence violation: approaching or outside geofence") == 1
+
+
+def test_px4_max_horizontal_distance_is_a_circle_around_home():
+    flight = FenceFlight(GF_ACTION=2, GF_MAX_HOR_DIST=15.0)
+    flight.take_off()
+    flight.commander.reposition(flight.now_us, (40.0, 0.0, -5.0))
+    assert flight.run(20.0, until=lambda f: f.commander.failsafe_active)
+    assert 15.0 <= flight.state.position_ned_m[0] <= 15.0 + CRUISE_MPS * 0.26 + 0.5
+    assert "Geofence violation: exceeding maximum distance to Home" in flight.texts()
+
+
+def test_px4_refuses_to_arm_outside_the_fence():
+    outside = tuple((n + 100.0, e) for n, e in SQUARE)
+    flight = FenceFlight(fence=fence_items(outside), GF_ACTION=2)
+    flight.run(1.0)
+    refused = flight.arm()
+    assert not refused.accepted and refused.reason == "Arming denied: Geofence violation: approaching or outside geofence"
+
+
+@pytest.mark.parametrize("action, mode", [(1, NavState.RTL), (2, NavState.LAND), (4, NavState.BRAKE)])
+def test_ardupilot_breach_flies_fence_action_at_once(action, mode):
+    flight = FenceFlight(True, fence_items(), FENCE_ENABLE=1, FENCE_TYPE=4, FENCE_ACTION=action)
+    flight.take_off()
+    crossed_s, acted_s = flight.fly_out()
+    overshoot_m = flight.overshoot_m(6.0)
+    assert flight.commander.nav_state is mode or (mode is NavState.LAND and flight.commander.landed)
+    assert 0.0 <= acted_s - crossed_s <= 0.04 + 0.02  # Copter's fence check: every commander cycle
+    assert 0.0 < overshoot_m <= BRAKING_M + CRUISE_MPS * 0.06 + 1.0
+    assert "Polygon fence breached" in flight.texts()
+
+
+def test_ardupilot_report_only_and_the_altitude_fence():
+    flight = FenceFlight(True, FENCE_ENABLE=1, FENCE_TYPE=1, FENCE_ALT_MAX=10.0, FENCE_ACTION=0)
+    flight.take_off()
+    flight.commander.reposition(flight.now_us, (0.0, 0.0, -12.0))
+    flight.run(10.0)
+    assert flight.commander.nav_state is NavState.HOLD
+    assert "Max Alt fence breached" in flight.texts()
+
+
+def test_ardupilot_refuses_to_arm_outside_the_fence():
+    outside = tuple((n + 100.0, e) for n, e in SQUARE)
+    flight = FenceFlight(True, fence_items(outside), FENCE_ENABLE=1, FENCE_TYPE=4)
+    flight.run(1.0)
+    refused = flight.arm()
+    assert not refused.accepted and refused.reason == "Arming denied: Vehicle breaching Polygon fence"
+
+
+def test_a_disabled_ardupilot_fence_does_nothing():
+    flight = FenceFlight(True, fence_items(), FENCE_ENABLE=0)
+    flight.take_off()
+    flight.commander.reposition(flight.now_us, (40.0, 0.0, -5.0))
+    flight.run(20.0)
+    assert flight.commander.nav_state is NavState.HOLD
+    assert flight.state.position_ned_m[0] == pytest.approx(40.0, abs=0.5)
