@@ -44,6 +44,7 @@ INDEX_ROWS = (
     (outputs, 24),
     (fault_injection, 6),
     (geofence, 8),
+    (rtl, 3),
 )
 
 

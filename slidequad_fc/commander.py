@@ -62,7 +62,8 @@ from slidequad_fc.land_detector import LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, VehicleState
 from slidequad_fc.mission_executor import MissionExecutor, MissionState
 from slidequad_fc.mission_items import MissionStore
-from slidequad_fc.mission_protocol import SpeedType
+from slidequad_fc.mission_protocol import MissionType, SpeedType
+from slidequad_fc.plan_checks import rally_points
 from slidequad_fc.modes import FlightMode, Navigation, NavState, NO_HOME, REQUIRES_POSITION
 from slidequad_fc.modes.base import ModeSetpoint
 from slidequad_fc.modes.follow import FollowTarget
@@ -121,11 +122,14 @@ class Commander:
         nav = self._nav
         self._takeoff = Takeoff(nav)
         self._arducopter = arducopter
+        self._store = store
+        self._rtl = Rtl(nav, arducopter)
+        self._rally_cache: tuple[int, tuple | None, tuple] = (-1, None, ())
         self._hold = Guided(nav, TargetFlyer(params)) if arducopter else Hold(nav)
         self._offboard = Offboard(nav, TargetFlyer(params))
         self._follow, self._orbit = FollowTarget(nav, params), Orbit(nav, params)
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
-            self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
+            self._hold, self._takeoff, Mission(nav), Land(nav), self._rtl,
             PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard,
             Position(nav), Altitude(nav), Stabilized(nav), Acro(nav), AcStabilize(nav), AcAltHold(nav),
             self._follow, self._orbit)}
@@ -133,6 +137,10 @@ class Commander:
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
         self._geofence = Geofence(params, store, self._projection, arducopter)
+        self._rtl.rally_points = self._rally_points_ned
+        if arducopter:
+            self._rtl.rally_point_valid = self._inside_fence
+            self._rtl.ceiling_m = lambda: self._geofence.ardu.safe_alt_max_m
         self.set_params(params)
         self._armed = False
         self._position_valid = False
@@ -584,6 +592,23 @@ class Commander:
             breached = fence.px4.update(now_us, position, velocity, home, self._armed).any
         self._events.extend(fence.pop_texts())
         return breached, response
+
+    def _rally_points_ned(self) -> tuple[tuple[float, float, float], ...]:
+        """The stored rally points in the local frame, on the ground at home's level (modes/rtl.py)."""
+        home = self._nav.home
+        key = (self._store.generation_of(MissionType.RALLY), None if home is None else home.position_ned_m)
+        if self._rally_cache[:2] != key:
+            ground_m = 0.0 if home is None else home.position_ned_m[2]
+            points = tuple((*self._projection.to_ned(p.latitude_deg, p.longitude_deg, 0.0)[:2], ground_m)
+                           for p in rally_points(self._store.mission(MissionType.RALLY).items))
+            self._rally_cache = (*key, points)
+        return self._rally_cache[2]
+
+    def _inside_fence(self, point: tuple[float, float, float]) -> bool:
+        """ArduPilot's rally point check: not outside an enabled fence."""
+        home = self._nav.home
+        self._geofence.refresh()
+        return not self._geofence.ardu.outside(point[:2], 0.0, None if home is None else home.position_ned_m[:2])
 
     def _fly_fence_response(self, response: FenceResponse, now_us: int) -> None:
         """ArduCopter's fence action: a mode change (RTL falls back to Land), or a disarm on the ground."""

@@ -1,4 +1,5 @@
-"""The geofence: its geometry against analytic answers, and breach flights per profile and action.
+"""The geofence and the return to rally points: geometry against analytic answers, breach flights
+per profile and action, and returns that land at the closest rally point.
 
 The flights are the commander and the real land detector on the toy vehicle (toy_flight.py) on
 fake time, with the commander's 25 Hz cycle (failsafes, fence) between position cycles, as the
@@ -25,6 +26,7 @@ from slidequad_fc.geofence import (ArduFence, FenceKind, FenceResponse, FenceSha
                                    stopping_point)
 from slidequad_fc.mission_items import MissionItem, MissionStore
 from slidequad_fc.modes import NavState
+from slidequad_fc.modes.rtl import ardupilot_destination, px4_destination
 from slidequad_fc.plan_checks import fence_plan
 
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
@@ -251,3 +253,74 @@ def test_a_disabled_ardupilot_fence_does_nothing():
     flight.run(20.0)
     assert flight.commander.nav_state is NavState.HOLD
     assert flight.state.position_ned_m[0] == pytest.approx(40.0, abs=0.5)
+
+
+# --- return to the closest rally point ----------------------------------------------------------
+
+RALLY = mavlink.MAV_MISSION_TYPE_RALLY
+
+
+def rally_items(*points) -> list[MissionItem]:
+    items = []
+    for seq, (north, east) in enumerate(points):
+        point = _PROJECTION.to_geodetic(north, east, 0.0)
+        items.append(MissionItem(seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_CMD_NAV_RALLY_POINT,
+                                 int(seq == 0), 0, 0.0, 0.0, 0.0, 0.0, round(point.lat_deg * 1e7),
+                                 round(point.lon_deg * 1e7), 0.0, RALLY))
+    return items
+
+
+HOME_NED = (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("rtl_type, expected", [(0, (30.0, 0.0, 0.0)), (1, (30.0, 0.0, 0.0)), (2, HOME_NED),
+                                                (3, (30.0, 0.0, 0.0)), (4, HOME_NED), (5, (30.0, 0.0, 0.0)),
+                                                (6, (30.0, 0.0, 0.0))])
+def test_px4_rtl_type_picks_the_destination(rtl_type, expected):
+    here = (40.0, 0.0, -10.0)
+    rally = [(30.0, 0.0, 0.0), (-50.0, 0.0, 0.0)]
+    assert px4_destination(here, HOME_NED, rally, rtl_type) == expected
+    # home nearer than every rally point: 0, 3, 6 take home; 1 and 5 still take the nearest rally point
+    near_home = (5.0, 0.0, -10.0)
+    chosen = px4_destination(near_home, HOME_NED, rally, rtl_type)
+    assert chosen == (HOME_NED if rtl_type in (0, 2, 3, 4, 6) else (30.0, 0.0, 0.0))
+    assert px4_destination(here, HOME_NED, [], rtl_type) == HOME_NED
+
+
+def test_ardupilot_rally_choice_follows_incl_home_limit_and_the_fence():
+    here = (400.0, 0.0, -10.0)
+    rally = [(300.0, 0.0, 0.0)]
+    assert ardupilot_destination(here, HOME_NED, rally, True, 0.0, lambda p: True) == rally[0]
+    assert ardupilot_destination(here, HOME_NED, rally, True, 50.0, lambda p: True) == HOME_NED  # beyond 50 m
+    near_home = (20.0, 0.0, -10.0)
+    assert ardupilot_destination(near_home, HOME_NED, rally, True, 0.0, lambda p: True) == HOME_NED
+    assert ardupilot_destination(near_home, HOME_NED, rally, False, 0.0, lambda p: True) == rally[0]
+    assert ardupilot_destination(here, HOME_NED, rally, False, 0.0, lambda p: False) == HOME_NED  # outside the fence
+
+
+@pytest.mark.parametrize("arducopter, overrides", [(False, dict(RTL_TYPE=0)), (True, dict(RALLY_LIMIT_KM=0.0))])
+def test_the_return_lands_at_the_closest_rally_point(arducopter, overrides):
+    flight = FenceFlight(arducopter, RTL_RETURN_ALT=10.0, **overrides)
+    flight.store.replace(RALLY, rally_items((60.0, 10.0), (-80.0, 0.0)))
+    flight.take_off()
+    assert flight.commander.reposition(flight.now_us, (80.0, 0.0, -5.0)).accepted
+    assert flight.run(40.0, until=lambda f: f.state.position_ned_m[0] > 79.5 and abs(f.state.velocity_ned_mps[0]) < 0.1)
+    assert flight.commander.rtl(flight.now_us).accepted
+    assert flight.run(90.0, until=lambda f: f.disarmed())
+    north, east, _ = flight.state.position_ned_m
+    assert math.hypot(north - 60.0, east - 10.0) < 0.5  # the rally point 22 m away, not home 80 m away
+    assert "RTL: return to rally point" in flight.texts()
+
+
+def test_ardupilot_return_stays_fence_margin_below_the_altitude_fence():
+    flight = FenceFlight(True, RTL_RETURN_ALT=30.0, FENCE_ENABLE=1, FENCE_TYPE=1, FENCE_ALT_MAX=20.0,
+                         FENCE_MARGIN=3.0)
+    flight.take_off()
+    flight.commander.reposition(flight.now_us, (20.0, 0.0, -5.0))
+    flight.run(15.0)
+    assert flight.commander.rtl(flight.now_us).accepted
+    highest = 0.0
+    while not flight.disarmed() and flight.t_s < 120.0:
+        flight.step()
+        highest = max(highest, -flight.state.position_ned_m[2])
+    assert 16.5 < highest <= 17.0 + 0.3  # FENCE_ALT_MAX - FENCE_MARGIN, not RTL_RETURN_ALT
