@@ -57,7 +57,7 @@ from slidequad_fc.events import Disarmed, Event, HomeChanged, Landed, Severity, 
 from slidequad_fc.failsafe import (GCS_LOST_TEXT, GCS_REGAINED_TEXT, Action, Conditions, Failsafe, ModeNeeds,
                                    PositionCheck)
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
-from slidequad_fc.geofence import FenceResponse, Geofence
+from slidequad_fc.geofence import ArduFence, FenceResponse, Geofence
 from slidequad_fc.land_detector import LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, VehicleState
 from slidequad_fc.mission_executor import MissionExecutor, MissionState
@@ -213,6 +213,11 @@ class Commander:
     def landed_state(self) -> LandedState:
         """Where the vehicle is with respect to the ground (EXTENDED_SYS_STATE on the link)."""
         return landed_state_of(self._nav.landed, self._mode.flight_phase())
+
+    @property
+    def ardupilot_fence(self) -> ArduFence | None:
+        """ArduPilot's fence state, for FENCE_STATUS (None under PX4's rules)."""
+        return self._geofence.ardu if self._arducopter else None
 
     @property
     def failsafe_active(self) -> bool:

@@ -58,6 +58,7 @@ _COMMON_GCS = {
     mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.0,
     mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0,
     mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 2.0,  # PX4's NORMAL link; sent only while orbiting
+    mavlink.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,  # ArduPilot's extended status; sent only with its fence enabled
 }
 
 _COMMON_API = {
@@ -86,6 +87,7 @@ _COMMON_API = {
     mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.0,
     mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
     mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 5.0,  # PX4's ONBOARD link
+    mavlink.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,
 }
 
 DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}
@@ -96,7 +98,8 @@ DEFAULT_RATES_HZ = {"gcs": _COMMON_GCS, "api": _COMMON_API}
 DATA_STREAM_GROUPS = {
     mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
                                               mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
-                                              mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT),
+                                              mavlink.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT,
+                                              mavlink.MAVLINK_MSG_ID_FENCE_STATUS),
     mavlink.MAV_DATA_STREAM_POSITION: (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     mavlink.MAV_DATA_STREAM_EXTRA1: (mavlink.MAVLINK_MSG_ID_ATTITUDE,),

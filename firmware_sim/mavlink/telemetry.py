@@ -16,6 +16,7 @@ from firmware_sim.mavlink.streams import NAMED_VALUES_ID
 from slidequad_fc.atmosphere import altitude_from_pressure_m
 from slidequad_fc.frames import GRAVITY_MPS2, rotate_body_to_ned
 from slidequad_fc.geodesy import LocalProjection
+from slidequad_fc.geofence import FenceKind
 from slidequad_fc.land_detector import LandedState
 from slidequad_fc.messages import HealthComponent, VehicleState
 from slidequad_fc.setpoints import AttitudeTarget, PositionTarget
@@ -144,6 +145,7 @@ class TelemetryBuilder:
             mavlink.MAVLINK_MSG_ID_SCALED_IMU: self.scaled_imu,
             mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
             mavlink.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: self.orbit_execution_status,
+            mavlink.MAVLINK_MSG_ID_FENCE_STATUS: self.fence_status,
         }
         # the magnetometer and barometer samples the last HIGHRES_IMU carried (its fields_updated)
         self._highres_mag_us = self._highres_baro_us = None
@@ -442,6 +444,20 @@ class TelemetryBuilder:
     def attitude_target(self, now_us: int):
         target = self.firmware.commander.target
         return attitude_target(target if isinstance(target, AttitudeTarget) else None, now_us, self.profile)
+
+    def fence_status(self, now_us: int):
+        """ArduPilot's FENCE_STATUS, while its fence is enabled (PX4 sends none): breached now or not,
+        the breaches so far, the last one's kind (MAXALT for the altitude fence, else BOUNDARY) and
+        time; no breach mitigation flies here (NONE)."""
+        fence = self.firmware.commander.ardupilot_fence
+        if fence is None or not fence.enabled:
+            return None
+        kind = mavlink.FENCE_BREACH_NONE
+        if fence.breach_kind:
+            kind = mavlink.FENCE_BREACH_MAXALT if fence.breach_kind == FenceKind.ALT_MAX else mavlink.FENCE_BREACH_BOUNDARY
+        return mavlink.MAVLink_fence_status_message(int(bool(fence.breaches)), fence.breach_count & 0xFFFF, kind,
+                                                    (fence.breach_time_us // 1000) & 0xFFFFFFFF,
+                                                    mavlink.FENCE_MITIGATE_NONE)
 
     def orbit_execution_status(self, now_us: int):
         """While orbiting (else nothing, as PX4 publishes its orbit status only from the Orbit task):

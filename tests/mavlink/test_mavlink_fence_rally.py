@@ -232,3 +232,35 @@ def test_fence_and_rally_plans_persist_and_restore_exactly(tmp_path):
     assert report.clean and sorted(report.missions_restored) == [MISSION, FENCE, RALLY]
     for mission_type in (MISSION, FENCE, RALLY):
         assert booted.mission(mission_type) == bench.store.mission(mission_type)
+
+
+def test_fence_status_reports_ardupilots_fence_and_nothing_for_px4():
+    from types import SimpleNamespace
+
+    from firmware_sim.emulator_params import default_store
+    from firmware_sim.mavlink.profiles import PROFILES as AUTOPILOTS
+    from firmware_sim.mavlink.telemetry import TelemetryBuilder
+    from slidequad_fc.commander import Commander
+    from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
+    from slidequad_fc.geofence import FenceResponse
+    from slidequad_fc.mission_items import MissionStore
+
+    origin = GeodeticPoint(47.397742, 8.545594, 488.0)
+    store = default_store()
+    store.set("FENCE_ENABLE", 1)
+    store.set("FENCE_TYPE", 2)
+    store.set("FENCE_RADIUS", 50.0)
+    builds = {}
+    for arducopter in (False, True):
+        commander = Commander(store.values(), origin, MissionStore(), int(arducopter), arducopter)
+        telemetry = TelemetryBuilder(SimpleNamespace(commander=commander), None, AUTOPILOTS["ardupilot"],
+                                     LocalProjection(origin))
+        if arducopter:
+            assert telemetry.fence_status(0).breach_status == 0
+            fence = commander.ardupilot_fence
+            assert fence.update(2_500_000, (60.0, 0.0), 5.0, (0.0, 0.0), True, False) is FenceResponse.RTL
+        builds[arducopter] = telemetry.fence_status(3_000_000)
+    assert builds[False] is None
+    status = builds[True]
+    assert (status.breach_status, status.breach_count, status.breach_type, status.breach_time) == (
+        1, 1, mavlink.FENCE_BREACH_BOUNDARY, 2500)
