@@ -60,7 +60,8 @@ def cmd_upload(args) -> int:
         mc.upload_plan(master, plan)
     finally:
         master.close()
-    print(f"uploaded {len(plan.items)} items to vehicle {master.target_system}")
+    print(f"uploaded {len(plan.items)} items, {len(plan.fence)} fence items and {len(plan.rally)} rally points "
+          f"to vehicle {master.target_system}")
     return 0
 
 
@@ -73,13 +74,20 @@ def cmd_download(args) -> int:
     finally:
         master.close()
     if args.file is None:
-        for seq, item in enumerate(plan.items):
-            name = mc.mavlink.enums["MAV_CMD"].get(item.command)
-            print(f"{seq:4d} {name.name if name else item.command:28s} frame {item.frame:2d} "
-                  f"x {item.x:.7f} y {item.y:.7f} z {item.z:.2f} params {list(item.params)}")
+        for title, items in (("mission", plan.items), ("geofence", plan.fence), ("rally points", plan.rally)):
+            if items or title == "mission":
+                print(f"{title}:")
+            for seq, item in enumerate(items):
+                name = mc.mavlink.enums["MAV_CMD"].get(item.command)
+                print(f"{seq:4d} {name.name if name else item.command:28s} frame {item.frame:2d} "
+                      f"x {item.x:.7f} y {item.y:.7f} z {item.z:.2f} params {list(item.params)}")
     else:
-        write_plan(args.file, plan)
-        print(f"downloaded {len(plan.items)} items to {args.file}")
+        try:
+            write_plan(args.file, plan)
+        except PlanFileError as exc:
+            raise UsageError(str(exc)) from None
+        print(f"downloaded {len(plan.items)} items, {len(plan.fence)} fence items and {len(plan.rally)} rally points "
+              f"to {args.file}")
     return 0
 
 

@@ -30,6 +30,9 @@ PX4_MAIN_AUTO, PX4_SUB_MISSION, PX4_SUB_LOITER = 4, 4, 3
 ARDUCOPTER_AUTO = 3
 AUTOPILOT_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1
 INT32_MAX = 2**31 - 1
+MISSION, FENCE, RALLY = (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE,
+                         mavlink.MAV_MISSION_TYPE_RALLY)
+PLAN_NAMES = {MISSION: "mission", FENCE: "geofence", RALLY: "rally points"}
 
 # MISSION_ITEM_INT x/y: degrees * 1e7 in global frames, metres * 1e4 in local ones, as-is otherwise
 _GLOBAL_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -144,12 +147,12 @@ def _unscaled(value: int, scale: float) -> float:
     return math.nan if value == INT32_MAX else value / scale
 
 
-def item_message(master, seq: int, item: PlanItem):
-    """The MISSION_ITEM_INT that carries `item` as entry `seq` to the targeted vehicle."""
+def item_message(master, seq: int, item: PlanItem, mission_type: int = MISSION):
+    """The MISSION_ITEM_INT that carries `item` as entry `seq` of plan type `mission_type` to the targeted vehicle."""
     scale = _coordinate_scale(item.frame)
     return mavlink.MAVLink_mission_item_int_message(
         master.target_system, master.target_component, seq, item.frame, item.command, 0, int(item.autocontinue),
-        *item.params, _scaled(item.x, scale), _scaled(item.y, scale), item.z, mavlink.MAV_MISSION_TYPE_MISSION)
+        *item.params, _scaled(item.x, scale), _scaled(item.y, scale), item.z, mission_type)
 
 
 def item_from_message(msg) -> PlanItem:
@@ -170,7 +173,7 @@ RETRY_S = 1.5  # QGC's PlanManager: wait this long for the vehicle's next messag
 MAX_RETRIES = 5
 
 
-def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> None:
+def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0, mission_type: int = MISSION) -> None:
     """MISSION_COUNT, answer each request, until MISSION_ACK; raises on a NACK or silence.
 
     As QGC does on a lossy link: when the vehicle says nothing for RETRY_S, the last message sent
@@ -179,9 +182,10 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> No
     a transfer (ArduPilot sends it for an item that crossed a re-request, then asks again).
     `timeout_s` bounds the wait for progress, not the transfer: it restarts whenever the vehicle
     asks for an item it has not asked for before (QGC has no overall limit either; a 150-item
-    mission through a link losing a fifth each way takes about 25 s)."""
+    mission through a link losing a fifth each way takes about 25 s). `mission_type`: the flight plan,
+    the geofence or the rally points, each its own transaction (QGC's Plan view sends all three)."""
     last_sent = mavlink.MAVLink_mission_count_message(master.target_system, master.target_component, len(items),
-                                                      mavlink.MAV_MISSION_TYPE_MISSION)
+                                                      mission_type)
     master.mav.send(last_sent)
     deadline = time.monotonic() + timeout_s
     retries, next_new_seq = 0, 0
@@ -191,18 +195,19 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0) -> No
         if msg is None:
             retries += 1
             continue
-        if msg.target_system not in (0, master.source_system):
-            continue  # another GCS's transfer
+        if msg.target_system not in (0, master.source_system) or msg.mission_type != mission_type:
+            continue  # another GCS's transfer, or a late answer about another plan type
         if msg.get_type() == "MISSION_ACK":
             if msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
                 continue
             if msg.type != mavlink.MAV_MISSION_ACCEPTED:
-                raise GcsError(f"mission upload refused: {mavlink.enums['MAV_MISSION_RESULT'][msg.type].name}")
+                raise GcsError(f"{PLAN_NAMES[mission_type]} upload refused: "
+                               f"{mavlink.enums['MAV_MISSION_RESULT'][msg.type].name}")
             return
         if 0 <= msg.seq < len(items):
             if msg.seq >= next_new_seq:
                 next_new_seq, deadline = msg.seq + 1, time.monotonic() + timeout_s
-            last_sent, retries = item_message(master, msg.seq, items[msg.seq]), 0
+            last_sent, retries = item_message(master, msg.seq, items[msg.seq], mission_type), 0
             master.mav.send(last_sent)
 
 
@@ -218,38 +223,46 @@ def _recv_or_resend(master, types, last_sent, deadline: float, retries: int):
         return None
 
 
-def download_mission(master, timeout_s: float = 10.0) -> list:
+def download_mission(master, timeout_s: float = 10.0, mission_type: int = MISSION) -> list:
     """MISSION_REQUEST_LIST (re-sent after RETRY_S of silence), then each MISSION_REQUEST_INT;
-    returns the MISSION_ITEM_INT messages."""
+    returns the MISSION_ITEM_INT messages. A vehicle that answers the list with a MISSION_ACK has
+    no such plan type (MAV_MISSION_UNSUPPORTED): GcsError."""
     request = mavlink.MAVLink_mission_request_list_message(master.target_system, master.target_component,
-                                                           mavlink.MAV_MISSION_TYPE_MISSION)
+                                                           mission_type)
     master.mav.send(request)
     deadline = time.monotonic() + timeout_s
     retries = 0
-    while (count_msg := _recv_or_resend(master, "MISSION_COUNT", request, deadline, retries)) is None:
-        retries += 1
-    count = count_msg.count
+    while True:
+        answer = _recv_or_resend(master, ["MISSION_COUNT", "MISSION_ACK"], request, deadline, retries)
+        if answer is None:
+            retries += 1
+        elif answer.mission_type == mission_type and answer.get_type() == "MISSION_ACK":
+            raise GcsError(f"{PLAN_NAMES[mission_type]} download refused: "
+                           f"{mavlink.enums['MAV_MISSION_RESULT'][answer.type].name}")
+        elif answer.mission_type == mission_type:
+            break
+    count = answer.count
     items = []
     for seq in range(count):
         for attempt in range(5):
-            master.mav.mission_request_int_send(master.target_system, master.target_component, seq,
-                                                mavlink.MAV_MISSION_TYPE_MISSION)
+            master.mav.mission_request_int_send(master.target_system, master.target_component, seq, mission_type)
             try:
-                items.append(recv(master, "MISSION_ITEM_INT", 1.0, lambda m, seq=seq: m.seq == seq))
+                items.append(recv(master, "MISSION_ITEM_INT", 1.0,
+                                  lambda m, seq=seq: m.seq == seq and m.mission_type == mission_type))
                 break
             except GcsError:
                 if attempt == 4:
                     raise
     master.mav.mission_ack_send(master.target_system, master.target_component, mavlink.MAV_MISSION_ACCEPTED,
-                                mavlink.MAV_MISSION_TYPE_MISSION)
+                                mission_type)
     return items
 
 
-def clear_mission(master, timeout_s: float = 5.0) -> None:
-    """MISSION_CLEAR_ALL until MISSION_ACK ACCEPTED (retried: the request or the ACK may be lost)."""
+def clear_mission(master, timeout_s: float = 5.0, mission_type: int = MISSION) -> None:
+    """MISSION_CLEAR_ALL until MISSION_ACK ACCEPTED (retried: the request or the ACK may be lost);
+    `mission_type` MAV_MISSION_TYPE_ALL clears every plan type."""
     for _ in range(3):
-        master.mav.mission_clear_all_send(master.target_system, master.target_component,
-                                          mavlink.MAV_MISSION_TYPE_MISSION)
+        master.mav.mission_clear_all_send(master.target_system, master.target_component, mission_type)
         try:
             ack = recv(master, "MISSION_ACK", timeout_s / 3)
         except GcsError:
@@ -294,24 +307,58 @@ def _requested(master, msg_id: int, name: str, timeout_s: float) -> tuple[float,
     raise GcsError(f"no {name} within {timeout_s:g} s")
 
 
+def capabilities(master, timeout_s: float = 5.0) -> int:
+    """AUTOPILOT_VERSION.capabilities of the targeted vehicle (MAV_PROTOCOL_CAPABILITY bits)."""
+    for _ in range(MAX_RETRIES):
+        master.mav.command_long_send(master.target_system, master.target_component, mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                     0, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+        try:
+            return recv(master, "AUTOPILOT_VERSION", timeout_s / MAX_RETRIES).capabilities
+        except GcsError:
+            continue
+    raise GcsError(f"no AUTOPILOT_VERSION within {timeout_s:g} s")
+
+
+def _fence_and_rally_types(master) -> list[int]:
+    """The plan types besides the mission the vehicle keeps (QGC's GeoFenceManager / RallyPointManager
+    `supported`: the capability bit)."""
+    bits = capabilities(master)
+    return [t for t, bit in ((FENCE, mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE),
+                             (RALLY, mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)) if bits & bit]
+
+
 def upload_plan(master, plan: Plan, timeout_s: float = 10.0) -> None:
-    """Upload `plan`'s items; to a vehicle that keeps home as item 0, with the home item first."""
+    """Upload `plan` as QGC's Plan view does: the mission (to a vehicle that keeps home as item 0,
+    with the home item first), then the geofence, then the rally points, each its own transaction,
+    an empty one clearing what the vehicle held. A vehicle without fence or rally support gets only
+    the mission, and a plan that has a fence or rally points for it is refused (GcsError)."""
     if item_zero_is_home(master):
         lat, lon, alt = plan.home if plan.home is not None else home_position(master)
         items = [PlanItem(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0), lat, lon, alt),
                  *plan.items]
     else:
         items = _renumber_jumps(list(plan.items), -1)
+    supported = _fence_and_rally_types(master)
+    for mission_type, extra in ((FENCE, plan.fence), (RALLY, plan.rally)):
+        if extra and mission_type not in supported:
+            raise GcsError(f"the vehicle keeps no {PLAN_NAMES[mission_type]} (no capability bit), the plan has one")
     upload_mission(master, items, timeout_s)
+    for mission_type, extra in ((FENCE, plan.fence), (RALLY, plan.rally)):
+        if mission_type in supported:
+            upload_mission(master, list(extra), timeout_s, mission_type)
 
 
 def download_plan(master, timeout_s: float = 10.0) -> Plan:
-    """The vehicle's mission with its home position (ArduPilot's item 0 becomes the home)."""
+    """The vehicle's mission with its home position (ArduPilot's item 0 becomes the home), its
+    geofence and its rally points (when the vehicle keeps them)."""
     items = [item_from_message(msg) for msg in download_mission(master, timeout_s)]
+    extras = {t: tuple(item_from_message(msg) for msg in download_mission(master, timeout_s, t))
+              for t in _fence_and_rally_types(master)}
+    fence, rally = extras.get(FENCE, ()), extras.get(RALLY, ())
     if item_zero_is_home(master) and items:
         home_item = items.pop(0)
-        return Plan(tuple(items), (home_item.x, home_item.y, home_item.z))
-    return Plan(tuple(_renumber_jumps(items, +1)), home_position(master))
+        return Plan(tuple(items), (home_item.x, home_item.y, home_item.z), fence=fence, rally=rally)
+    return Plan(tuple(_renumber_jumps(items, +1)), home_position(master), fence=fence, rally=rally)
 
 
 def command(master, command_id: int, *params: float, timeout_s: float = 3.0) -> int:

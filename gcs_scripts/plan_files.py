@@ -8,10 +8,20 @@ MissionItem; pymavlink's mavwp, which MAVProxy uses):
   `plannedHomePosition` is [lat, lon, alt AMSL], all null when unknown. `Altitude`/`AltitudeMode`
   are QGC's editor state, written for global frames but not read: `frame` and params[6] are what
   QGC uploads.
+- `.plan` geoFence (version 2): `polygons` [{inclusion, polygon: [[lat, lon], ...], version 1}],
+  `circles` [{inclusion, circle: {center: [lat, lon], radius}, version 1}], optional
+  `breachReturn` [lat, lon, alt]; rallyPoints (version 2): `points` [[lat, lon, alt], ...]. They
+  are kept as the mission items QGC uploads for them (GeoFenceManager, RallyPointManager): each
+  polygon vertex a NAV_FENCE_POLYGON_VERTEX_INCLUSION/EXCLUSION in MAV_FRAME_GLOBAL with param1
+  the vertex count, polygons first, then each circle (param1 the radius), then the return point
+  (MAV_FRAME_GLOBAL_RELATIVE_ALT); each rally point a NAV_RALLY_POINT in GLOBAL_RELATIVE_ALT;
+  autocontinue off. A fence downloaded from a vehicle is written back only if it reads as QGC's
+  shapes (whole polygons of one kind, then circles).
 - WPL: a header line, then `seq current frame command param1-4 x y z autocontinue`, tab
   separated (QGC splits on tabs only; spaces are accepted on reading, as mavwp does). Line seq 0
   is the home (frame GLOBAL, command NAV_WAYPOINT, all zeros when unknown, which QGC reads as no
   home); mission items are seq 1..N.
+WPL holds the mission only: writing a plan with a fence or rally points to it is an error.
 Both number DO_JUMP targets the same way (first mission item = 1), so targets pass through as
 they are. Floats are written with repr (the shortest text that reads back exactly), so a round
 trip through either format gives an equal Plan. What a format cannot hold is an error, or a
@@ -86,9 +96,13 @@ class Plan:
     home: tuple[float, float, float] | None = None    # planned home lat_deg, lon_deg, alt_m (AMSL)
     cruise_speed_mps: float | None = None
     hover_speed_mps: float | None = None
+    fence: tuple[PlanItem, ...] = ()                  # the geofence as QGC uploads it (module notes)
+    rally: tuple[PlanItem, ...] = ()                  # the rally points as QGC uploads them
 
     def __post_init__(self):
         object.__setattr__(self, "items", tuple(self.items))
+        object.__setattr__(self, "fence", tuple(self.fence))
+        object.__setattr__(self, "rally", tuple(self.rally))
         if self.home is not None:
             home = tuple(_float(v) for v in self.home)
             if len(home) != 3:
@@ -143,11 +157,12 @@ def _check_lat_lon(lat_deg: float, lon_deg: float, lat_field: str, lon_field: st
 
 
 def _check_plan_for_writing(path, plan: Plan) -> None:
-    for index, item in enumerate(plan.items):
-        try:
-            _check_item(item, len(plan.items))
-        except _Bad as bad:
-            raise PlanFileError(f"{path}: items[{index}]: field '{bad.field}': {bad.what}") from None
+    for name, items in (("items", plan.items), ("fence", plan.fence), ("rally", plan.rally)):
+        for index, item in enumerate(items):
+            try:
+                _check_item(item, len(items))
+            except _Bad as bad:
+                raise PlanFileError(f"{path}: {name}[{index}]: field '{bad.field}': {bad.what}") from None
     if plan.home is not None:
         try:
             _check_lat_lon(plan.home[0], plan.home[1], "lat_deg", "lon_deg")
@@ -196,7 +211,7 @@ def _read_text(path) -> str:
 # --- QGroundControl .plan ---------------------------------------------------------------------
 
 def read_qgc_plan(path) -> Plan:
-    """A plan from a QGC `.plan`; only simple items, no geofence or rally points (the vehicle has neither)."""
+    """A plan from a QGC `.plan`: simple mission items, the geofence and the rally points."""
     return _parse_qgc_plan(_read_text(path), path)
 
 
@@ -212,9 +227,9 @@ def write_qgc_plan(path, plan: Plan) -> None:
     if plan.hover_speed_mps is not None:
         mission["hoverSpeed"] = _json_number(plan.hover_speed_mps)
     document = {"fileType": "Plan", "version": QGC_PLAN_VERSION, "groundStation": "QGroundControl",
-                "mission": mission,
-                "geoFence": {"circles": [], "polygons": [], "version": QGC_FENCE_RALLY_VERSION},
-                "rallyPoints": {"points": [], "version": QGC_FENCE_RALLY_VERSION}}
+                "mission": mission, "geoFence": _json_fence(path, plan.fence),
+                "rallyPoints": {"points": [[_json_number(v) for v in (p.x, p.y, p.z)] for p in plan.rally],
+                                "version": QGC_FENCE_RALLY_VERSION}}
     text = json.dumps(document, indent=4, sort_keys=True, allow_nan=False) + "\n"  # QGC's own layout
     Path(path).write_text(text, encoding="utf-8")
 
@@ -253,7 +268,8 @@ def _parse_qgc_plan(text: str, path) -> Plan:
         raise reader.error("fileType", f"{file_type!r}, a QGC plan file has 'Plan'")
     reader.member(document, "groundStation", "", str)  # QGC refuses a file without it
     reader.version(document, "", QGC_PLAN_VERSION)
-    _check_no_fence_or_rally(reader, document)
+    fence = _read_fence(reader, document)
+    rally = _read_rally(reader, document)
 
     mission = reader.member(document, "mission", "", dict)
     reader.version(mission, "mission", QGC_MISSION_VERSION)
@@ -270,22 +286,123 @@ def _parse_qgc_plan(text: str, path) -> Plan:
             _check_item(item, len(items))
         except _Bad as bad:
             raise reader.error(f"mission.items[{index}].{_JSON_FIELD[bad.field]}", bad.what) from None
-    return Plan(tuple(items), home, *speeds)
+    return Plan(tuple(items), home, *speeds, fence=fence, rally=rally)
 
 
-def _check_no_fence_or_rally(reader: "_JsonReader", document: dict) -> None:
-    """The vehicle has neither a geofence nor rally points: a plan holding them cannot be flown as saved."""
-    fence = reader.member(document, "geoFence", "", dict) if "geoFence" in document else {}
-    for key in ("polygons", "circles"):
-        if fence.get(key):
-            raise reader.error(f"geoFence.{key}", "geofence not supported by this tool (the vehicle has none); "
-                                                  "remove it from the plan")
+_POLYGON_COMMANDS = {True: mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                     False: mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION}
+_CIRCLE_COMMANDS = {True: mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, False: mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION}
+
+
+def fence_polygon(vertices, inclusion: bool = True) -> list[PlanItem]:
+    """A polygon's vertex items as QGC uploads them; `vertices` [(lat_deg, lon_deg), ...]."""
+    vertices = list(vertices)
+    return [PlanItem(_POLYGON_COMMANDS[inclusion], mavlink.MAV_FRAME_GLOBAL, (float(len(vertices)), 0.0, 0.0, 0.0),
+                     lat, lon, 0.0, autocontinue=False) for lat, lon in vertices]
+
+
+def fence_circle(lat_deg: float, lon_deg: float, radius_m: float, inclusion: bool = True) -> PlanItem:
+    return PlanItem(_CIRCLE_COMMANDS[inclusion], mavlink.MAV_FRAME_GLOBAL, (radius_m, 0.0, 0.0, 0.0),
+                    lat_deg, lon_deg, 0.0, autocontinue=False)
+
+
+def fence_return_point(lat_deg: float, lon_deg: float, alt_m: float) -> PlanItem:
+    return PlanItem(mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                    (0.0, 0.0, 0.0, 0.0), lat_deg, lon_deg, alt_m, autocontinue=False)
+
+
+def rally_point(lat_deg: float, lon_deg: float, alt_m: float) -> PlanItem:
+    return PlanItem(mavlink.MAV_CMD_NAV_RALLY_POINT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, 0.0),
+                    lat_deg, lon_deg, alt_m, autocontinue=False)
+
+
+def _read_fence(reader: "_JsonReader", document: dict) -> tuple[PlanItem, ...]:
+    if "geoFence" not in document:
+        return ()
+    fence = reader.member(document, "geoFence", "", dict)
+    reader.version(fence, "geoFence", QGC_FENCE_RALLY_VERSION)
+    items: list[PlanItem] = []
+    for index, raw in enumerate(reader.member(fence, "polygons", "geoFence", list) if "polygons" in fence else []):
+        where = f"geoFence.polygons[{index}]"
+        reader.object(raw, where)
+        inclusion = reader.member(raw, "inclusion", where, bool)
+        vertices = [reader.lat_lon(v, f"{where}.polygon[{i}]")
+                    for i, v in enumerate(reader.member(raw, "polygon", where, list))]
+        if len(vertices) < 3:
+            raise reader.error(f"{where}.polygon", f"{len(vertices)} vertices; a polygon needs 3 or more")
+        items += fence_polygon(vertices, inclusion)
+    for index, raw in enumerate(reader.member(fence, "circles", "geoFence", list) if "circles" in fence else []):
+        where = f"geoFence.circles[{index}]"
+        reader.object(raw, where)
+        inclusion = reader.member(raw, "inclusion", where, bool)
+        circle = reader.member(raw, "circle", where, dict)
+        lat, lon = reader.lat_lon(reader.member(circle, "center", f"{where}.circle", list), f"{where}.circle.center")
+        if "radius" not in circle:
+            raise reader.error(f"{where}.circle.radius", "missing")
+        radius = reader.number(circle["radius"], f"{where}.circle.radius")
+        if not (math.isfinite(radius) and radius > 0):
+            raise reader.error(f"{where}.circle.radius", f"{radius!r} is not a positive radius [m]")
+        items.append(fence_circle(lat, lon, radius, inclusion))
     if fence.get("breachReturn") is not None:
-        raise reader.error("geoFence.breachReturn", "geofence breach return not supported by this tool")
-    rally = reader.member(document, "rallyPoints", "", dict) if "rallyPoints" in document else {}
-    if rally.get("points"):
-        raise reader.error("rallyPoints.points", "rally points not supported by this tool (the vehicle has none); "
-                                                 "remove them from the plan")
+        point = reader.member(fence, "breachReturn", "geoFence", list)
+        if len(point) != 3:
+            raise reader.error("geoFence.breachReturn", f"expected [lat, lon, alt], got {len(point)} values")
+        lat, lon = reader.lat_lon(point[:2], "geoFence.breachReturn")
+        items.append(fence_return_point(lat, lon, reader.number(point[2], "geoFence.breachReturn[2]")))
+    return tuple(items)
+
+
+def _read_rally(reader: "_JsonReader", document: dict) -> tuple[PlanItem, ...]:
+    if "rallyPoints" not in document:
+        return ()
+    rally = reader.member(document, "rallyPoints", "", dict)
+    reader.version(rally, "rallyPoints", QGC_FENCE_RALLY_VERSION)
+    items = []
+    for index, raw in enumerate(reader.member(rally, "points", "rallyPoints", list)):
+        where = f"rallyPoints.points[{index}]"
+        if not isinstance(raw, list) or len(raw) != 3:
+            raise reader.error(where, "expected [lat, lon, alt]")
+        lat, lon = reader.lat_lon(raw[:2], where)
+        alt = reader.number(raw[2], f"{where}[2]")
+        if not math.isfinite(alt):
+            raise reader.error(f"{where}[2]", "null altitude")
+        items.append(rally_point(lat, lon, alt))
+    return tuple(items)
+
+
+def _json_fence(path, fence: tuple[PlanItem, ...]) -> dict:
+    """The fence items back as QGC's shapes (its GeoFenceManager's reading); PlanFileError if they are not."""
+    polygons, circles, breach_return = [], [], None
+    index = 0
+    while index < len(fence):
+        item = fence[index]
+        where = f"{path}: fence[{index}]"
+        if item.command in _POLYGON_COMMANDS.values():
+            count = int(item.params[0]) if math.isfinite(item.params[0]) else 0
+            run = fence[index:index + count]
+            if count < 3 or len(run) < count or any(v.command != item.command or v.params[0] != item.params[0]
+                                                    for v in run):
+                raise PlanFileError(f"{where}: not a whole polygon of {item.params[0]:g} vertices of one kind")
+            if circles or breach_return is not None:
+                raise PlanFileError(f"{where}: a polygon after a circle or return point does not fit a .plan")
+            polygons.append({"inclusion": item.command == _POLYGON_COMMANDS[True],
+                             "polygon": [[v.x, v.y] for v in run], "version": 1})
+            index += count
+            continue
+        if item.command in _CIRCLE_COMMANDS.values():
+            if breach_return is not None:
+                raise PlanFileError(f"{where}: a circle after the return point does not fit a .plan")
+            circles.append({"circle": {"center": [item.x, item.y], "radius": _json_number(item.params[0])},
+                            "inclusion": item.command == _CIRCLE_COMMANDS[True], "version": 1})
+        elif item.command == mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT and breach_return is None:
+            breach_return = [item.x, item.y, _json_number(item.z)]
+        else:
+            raise PlanFileError(f"{where}: command {item.command} is not a fence item a .plan holds")
+        index += 1
+    document = {"circles": circles, "polygons": polygons, "version": QGC_FENCE_RALLY_VERSION}
+    if breach_return is not None:
+        document["breachReturn"] = breach_return
+    return document
 
 
 def _resolve_jumps(reader: "_JsonReader", parsed: list[tuple[PlanItem, int | None]]) -> list[PlanItem]:
@@ -371,6 +488,19 @@ class _JsonReader:
             raise self.error(f"{where}{bad.field}", bad.what) from None
         return lat, lon, alt
 
+    def lat_lon(self, value, where: str) -> tuple[float, float]:
+        """[lat, lon] in degrees, both numbers."""
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.error(where, "expected [lat, lon]")
+        lat, lon = (self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
+        if not (math.isfinite(lat) and math.isfinite(lon)):
+            raise self.error(where, "null coordinate")
+        try:
+            _check_lat_lon(lat, lon, "[0]", "[1]")
+        except _Bad as bad:
+            raise self.error(f"{where}{bad.field}", bad.what) from None
+        return lat, lon
+
     def item(self, raw, where: str) -> tuple[PlanItem, int | None]:
         """The item and its doJumpId (None when absent)."""
         self.object(raw, where)
@@ -412,6 +542,9 @@ def read_wpl(path) -> Plan:
 def write_wpl(path, plan: Plan) -> None:
     """`plan` as `QGC WPL 110`, tab separated, home as line 0; planning speeds do not fit (warning)."""
     _check_plan_for_writing(path, plan)
+    if plan.fence or plan.rally:
+        raise PlanFileError(f"{path}: {WPL_HEADER} holds the mission only; write the geofence and rally points "
+                            "to a .plan")
     if plan.home is not None and plan.home[0] == 0 and plan.home[1] == 0:
         raise PlanFileError(f"{path}: home: a home at 0 deg, 0 deg reads back as 'no home' in {WPL_HEADER}")
     dropped = [name for name in ("cruise_speed_mps", "hover_speed_mps") if getattr(plan, name) is not None]

@@ -40,17 +40,21 @@ def item_ned_m(item: PlanItem, origin: tuple[float, float, float], home_alt_m: f
 
 def relocated(plan: Plan, home: tuple[float, float, float]) -> Plan:
     """The same mission flown from `home`: every global item keeps its north/east/up offset from the
-    plan's home (relative altitudes are unchanged; AMSL ones move with the home's altitude)."""
+    plan's home (relative altitudes are unchanged; AMSL ones move with the home's altitude), and so
+    do the geofence and the rally points."""
     if plan.home is None:
         raise ValueError("the plan has no planned home position to move from")
     old_lat, old_lon, old_alt = plan.home
     lat, lon, alt = home
-    items = []
-    for item in plan.items:
-        if item.frame in RELATIVE_FRAMES or item.frame in AMSL_FRAMES:
-            n, e, d = pymap3d.geodetic2ned(item.x, item.y, old_alt, old_lat, old_lon, old_alt)
-            new_lat, new_lon, _ = pymap3d.ned2geodetic(n, e, d, lat, lon, alt)
-            z = item.z + (alt - old_alt if item.frame in AMSL_FRAMES else 0.0)
-            item = dataclasses.replace(item, x=float(new_lat), y=float(new_lon), z=z)
-        items.append(item)
-    return dataclasses.replace(plan, items=tuple(items), home=home)
+
+    def moved(item: PlanItem, keep_z: bool = False) -> PlanItem:
+        if item.frame not in RELATIVE_FRAMES and item.frame not in AMSL_FRAMES:
+            return item
+        n, e, d = pymap3d.geodetic2ned(item.x, item.y, old_alt, old_lat, old_lon, old_alt)
+        new_lat, new_lon, _ = pymap3d.ned2geodetic(n, e, d, lat, lon, alt)
+        z = item.z + (alt - old_alt if item.frame in AMSL_FRAMES and not keep_z else 0.0)
+        return dataclasses.replace(item, x=float(new_lat), y=float(new_lon), z=z)
+    # fence vertices and circles carry no altitude (z unused); rally points are relative to home
+    return dataclasses.replace(plan, items=tuple(moved(i) for i in plan.items), home=home,
+                               fence=tuple(moved(i, keep_z=True) for i in plan.fence),
+                               rally=tuple(moved(i) for i in plan.rally))

@@ -246,10 +246,18 @@ BAD_PLANS = {
     "jump to nowhere": (lambda d: _items(d).append({"autoContinue": True, "command": 177, "doJumpId": 5, "frame": 2,
                                                     "params": [9, 1, 0, 0, 0, 0, 0], "type": "SimpleItem"}),
                         "mission.items[4].params[0]: DO_JUMP to doJumpId 9"),
-    "geofence": (lambda d: d["geoFence"]["polygons"].append({"inclusion": True, "polygon": [[47, 8], [47, 9], [48, 8]],
-                                                             "version": 1}),
-                 "geoFence.polygons: geofence not supported"),
-    "rally": (lambda d: d["rallyPoints"]["points"].append([47.39, 8.54, 20]), "rallyPoints.points: rally points not"),
+    "two-vertex polygon": (lambda d: d["geoFence"]["polygons"].append({"inclusion": True, "polygon": [[47, 8], [47, 9]],
+                                                                       "version": 1}),
+                           "geoFence.polygons[0].polygon: 2 vertices; a polygon needs 3 or more"),
+    "null vertex": (lambda d: d["geoFence"]["polygons"].append({"inclusion": True,
+                                                                "polygon": [[47, 8], [None, 9], [48, 8]], "version": 1}),
+                    "geoFence.polygons[0].polygon[1]: null coordinate"),
+    "negative radius": (lambda d: d["geoFence"]["circles"].append({"circle": {"center": [47.39, 8.54], "radius": -5},
+                                                                   "inclusion": False, "version": 1}),
+                        "geoFence.circles[0].circle.radius: -5.0 is not a positive radius"),
+    "rally without altitude": (lambda d: d["rallyPoints"]["points"].append([47.39, 8.54]),
+                               "rallyPoints.points[0]: expected [lat, lon, alt]"),
+    "fence version": (lambda d: d["geoFence"].update(version=1), "geoFence.version: version 1 not supported"),
 }
 
 
@@ -395,3 +403,32 @@ def test_figure_eight_example_is_one_closed_lap_of_the_lissajous_after_a_speed_c
         phase = 2 * math.pi * k / 24
         assert (item.command, item.frame, item.params[:3]) == (16, 3, (0.0, 0.15, 0.0))
         assert _neu_m(item, plan.home) == pytest.approx((math.sin(phase), 0.5 * math.sin(2 * phase), 1.0), abs=0.02)
+
+
+def test_a_plans_geofence_and_rally_points_round_trip_as_qgcs_upload_items(tmp_path):
+    from gcs_scripts.plan_files import fence_circle, fence_polygon, fence_return_point, rally_point
+    document = json.loads(json.dumps(QGC_SAVED_PLAN))
+    square = [[47.398, 8.545], [47.398, 8.547], [47.396, 8.547], [47.396, 8.545]]
+    document["geoFence"] = {"circles": [{"circle": {"center": [47.3975, 8.546], "radius": 25.5}, "inclusion": False,
+                                         "version": 1}],
+                            "polygons": [{"inclusion": True, "polygon": square, "version": 1},
+                                         {"inclusion": False, "polygon": square[:3], "version": 1}],
+                            "breachReturn": [47.397, 8.5455, 15], "version": 2}
+    document["rallyPoints"] = {"points": [[47.3972, 8.5461, 12.5], [47.3981, 8.5449, 20]], "version": 2}
+    path = tmp_path / "fenced.plan"
+    path.write_text(json.dumps(document))
+    plan = read_plan(path)
+    # THEN the items are the ones QGC uploads: polygons vertex by vertex, then circles, then the return point
+    assert plan.fence == (*fence_polygon([tuple(v) for v in square], True),
+                          *fence_polygon([tuple(v) for v in square[:3]], False),
+                          fence_circle(47.3975, 8.546, 25.5, False), fence_return_point(47.397, 8.5455, 15.0))
+    assert plan.fence[0].frame == mavlink.MAV_FRAME_GLOBAL and plan.fence[0].params[0] == 4.0
+    assert plan.rally == (rally_point(47.3972, 8.5461, 12.5), rally_point(47.3981, 8.5449, 20.0))
+    # AND writing it gives the same shapes back
+    write_plan(tmp_path / "again.plan", plan)
+    again = json.loads((tmp_path / "again.plan").read_text())
+    assert again["geoFence"] == document["geoFence"] and again["rallyPoints"] == document["rallyPoints"]
+    assert read_plan(tmp_path / "again.plan") == plan
+    # AND a WPL, which holds the mission only, refuses it rather than dropping it
+    with pytest.raises(PlanFileError, match="holds the mission only"):
+        write_plan(tmp_path / "fenced.waypoints", plan)
