@@ -74,8 +74,9 @@ def cmd_download(args) -> int:
     finally:
         master.close()
     if args.file is None:
+        titled = bool(plan.fence or plan.rally)  # a mission alone is listed as it always was
         for title, items in (("mission", plan.items), ("geofence", plan.fence), ("rally points", plan.rally)):
-            if items or title == "mission":
+            if titled and (items or title == "mission"):
                 print(f"{title}:")
             for seq, item in enumerate(items):
                 name = mc.mavlink.enums["MAV_CMD"].get(item.command)
