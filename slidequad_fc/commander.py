@@ -57,6 +57,7 @@ from slidequad_fc.events import Disarmed, Event, HomeChanged, Landed, Severity, 
 from slidequad_fc.failsafe import (GCS_LOST_TEXT, GCS_REGAINED_TEXT, Action, Conditions, Failsafe, ModeNeeds,
                                    PositionCheck)
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
+from slidequad_fc.fence_route import FenceRoute
 from slidequad_fc.geofence import ArduFence, FenceResponse, Geofence
 from slidequad_fc.land_detector import LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, VehicleState
@@ -141,6 +142,9 @@ class Commander:
         if arducopter:
             self._rtl.rally_point_valid = self._inside_fence
             self._rtl.ceiling_m = lambda: self._geofence.ardu.safe_alt_max_m
+        else:
+            self._rtl.route = self._route_around_fence
+        self._fence_route: tuple[tuple, FenceRoute | None] = ((), None)
         self.set_params(params)
         self._armed = False
         self._position_valid = False
@@ -608,6 +612,18 @@ class Commander:
                            for p in rally_points(self._store.mission(MissionType.RALLY).items))
             self._rally_cache = (*key, points)
         return self._rally_cache[2]
+
+    def _route_around_fence(self, start: tuple[float, float], end: tuple[float, float]) -> list | None:
+        """PX4's RTL_DIRECT path around the uploaded fence (slidequad_fc/fence_route.py), its margin
+        twice NAV_ACC_RAD; None without a fence (straight there)."""
+        fence = self._geofence
+        fence.refresh()
+        if fence.px4.shapes.empty:
+            return None
+        key = (fence.px4.shapes, 2.0 * self._nav.acceptance_m)
+        if self._fence_route[0] != key:
+            self._fence_route = (key, FenceRoute(*key))
+        return self._fence_route[1].path(start, end)
 
     def _inside_fence(self, point: tuple[float, float, float]) -> bool:
         """ArduPilot's rally point check: not outside an enabled fence."""

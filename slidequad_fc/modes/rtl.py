@@ -14,6 +14,11 @@ The destination is home or a rally point (`return_destination`), chosen when the
   fence enabled the return flies at most FENCE_MARGIN below FENCE_ALT_MAX (Copter's ModeRTL).
 Distances are horizontal, from where the vehicle is when the return starts. Rally points stand on
 the ground at home's level (the world is flat): their altitude field does not change the landing.
+
+PX4 with a fence uploaded plans the way there around it (its RTL_DIRECT avoidance planner,
+slidequad_fc/fence_route.py, whatever GF_ACTION): the return flies to each corner of the path at
+the return altitude, stopping there, then to the destination ("RTL: avoiding geofence"); without a
+path it flies straight.
 """
 
 from __future__ import annotations
@@ -95,7 +100,10 @@ class Rtl(FlightMode):
         self.rally_points: Callable[[], Sequence[Point]] = lambda: ()
         self.rally_point_valid: Callable[[Point], bool] = lambda point: True
         self.ceiling_m: Callable[[], float] = lambda: math.inf
+        # PX4: the corners to fly through from a point to the destination (None: straight there)
+        self.route: Callable[[tuple[float, float], tuple[float, float]], list | None] = lambda start, end: None
         self.destination_ned_m: Point | None = None
+        self._legs: list[tuple[float, float]] = []
 
     def set_params(self, v: dict[str, float]) -> None:
         self._return_height_m = v["RTL_RETURN_ALT"]
@@ -130,9 +138,14 @@ class Rtl(FlightMode):
             return None
         if self._phase is _Phase.CLIMB:
             self._phase = _Phase.RETURN
-            north, east, _ = self.destination_ned_m
+            here, there = follower.position_ned_m[:2], self.destination_ned_m[:2]
+            self._legs = list(self.route(here, there) or [there])
+            if len(self._legs) > 1:
+                nav.status(Severity.INFO, "RTL: avoiding geofence")
+        if self._phase is _Phase.RETURN and self._legs:
+            north, east = self._legs.pop(0)
             follower.go_to((north, east, follower.position_ned_m[2]))
-        else:
+        elif self._phase is _Phase.RETURN:
             self._phase = _Phase.LAND
             follower.descend(self._land_speed_mps)
             nav.status(Severity.INFO, "RTL: landing")

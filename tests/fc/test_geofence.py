@@ -20,6 +20,7 @@ from toy_flight import HOME, VALID, Flight, params
 
 from slidequad_fc.commander import Commander
 from slidequad_fc.events import StatusText
+from slidequad_fc.fence_route import FenceRoute, offset_polygon
 from slidequad_fc.geodesy import LocalProjection
 from slidequad_fc.geofence import (ArduFence, FenceKind, FenceResponse, FenceShapes, LocalCircle, LocalPolygon,
                                    distance_to_edges, fence_names, point_in_polygon, segments_intersect,
@@ -324,3 +325,62 @@ def test_ardupilot_return_stays_fence_margin_below_the_altitude_fence():
         flight.step()
         highest = max(highest, -flight.state.position_ned_m[2])
     assert 16.5 < highest <= 17.0 + 0.3  # FENCE_ALT_MAX - FENCE_MARGIN, not RTL_RETURN_ALT
+
+
+# --- PX4's return around the fence --------------------------------------------------------------
+
+
+def test_offset_polygon_moves_every_corner_along_its_mitre():
+    def flat(points):
+        return [c for point in points for c in point]
+    grown = [(-22.0, -22.0), (22.0, -22.0), (22.0, 22.0), (-22.0, 22.0)]
+    assert flat(offset_polygon(SQUARE, 2.0)) == pytest.approx(flat(grown))
+    reversed_square = SQUARE[::-1]  # the other winding grows it the same way
+    assert flat(sorted(offset_polygon(reversed_square, 2.0))) == pytest.approx(flat(sorted(grown)))
+    assert offset_polygon(SQUARE, -2.0)[0] == pytest.approx((-18.0, -18.0))
+
+
+def test_the_route_goes_round_an_exclusion_zone_by_the_shorter_side_and_keeps_out():
+    wall = ((-5.0, -10.0), (5.0, -10.0), (5.0, 30.0), (-5.0, 30.0))  # a slab across the way, longer eastwards
+    shapes = FenceShapes((LocalPolygon(False, wall),))
+    route = FenceRoute(shapes, 2.0)
+    path = route.path((-20.0, 0.0), (20.0, 0.0))
+    assert path[-1] == (20.0, 0.0) and len(path) == 3
+    assert all(east < -10.0 for _, east in path[:-1])  # round the west end, 2 m off its corners
+    assert path[0] == pytest.approx((-7.0, -12.0)) and path[1] == pytest.approx((7.0, -12.0))
+    legs = [(-20.0, 0.0), *path]
+    for a, b in zip(legs, legs[1:]):
+        for k in range(101):
+            point = (a[0] + (b[0] - a[0]) * k / 100, a[1] + (b[1] - a[1]) * k / 100)
+            assert not shapes.breached(point)
+    # a clear line is flown straight; no way through at all is None
+    assert route.path((-20.0, 0.0), (-20.0, 50.0)) == [(-20.0, 50.0)]
+    boxed = FenceShapes((LocalPolygon(False, ((10.0, -10.0), (30.0, -10.0), (30.0, 10.0), (10.0, 10.0))),
+                         LocalPolygon(True, ((-40.0, -40.0), (15.0, -40.0), (15.0, 40.0), (-40.0, 40.0)))))
+    assert FenceRoute(boxed, 2.0).path((0.0, 0.0), (20.0, 0.0)) is None
+
+
+def test_the_route_keeps_out_of_an_exclusion_circle():
+    shapes = FenceShapes((), (LocalCircle(False, (0.0, 0.0), 10.0),))
+    path = FenceRoute(shapes, 1.0).path((-30.0, 0.0), (30.0, 0.0))
+    legs = [(-30.0, 0.0), *path]
+    assert len(path) > 1
+    for a, b in zip(legs, legs[1:]):
+        assert distance_to_edges((0.0, 0.0), (a, b)) >= 10.0
+
+
+def test_px4_returns_home_round_an_exclusion_zone_without_breaching_it():
+    wall = ((30.0, -10.0), (40.0, -10.0), (40.0, 30.0), (30.0, 30.0))
+    items = fence_items(wall, mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+    flight = FenceFlight(fence=items, GF_ACTION=1, NAV_ACC_RAD=1.0)
+    flight.take_off()
+    assert flight.commander.reposition(flight.now_us, (60.0, 0.0, -5.0)).accepted is True
+    # (Warning only: the flight out crosses the zone; the return must not)
+    assert flight.run(40.0, until=lambda f: f.state.position_ned_m[0] > 59.5 and abs(f.state.velocity_ned_mps[0]) < 0.05)
+    assert flight.commander.rtl(flight.now_us).accepted
+    start = len(flight.trace)
+    assert flight.run(150.0, until=lambda f: f.disarmed())
+    worst = max(flight.shapes.breach_distance_m(state.position_ned_m[:2]) for _, state, _ in flight.trace[start:])
+    assert worst < -1.0  # kept more than a metre off the zone (the margin is 2 NAV_ACC_RAD = 2 m)
+    assert math.hypot(*flight.state.position_ned_m[:2]) < 0.5
+    assert "RTL: avoiding geofence" in flight.texts()
