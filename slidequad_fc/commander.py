@@ -386,8 +386,20 @@ class Commander:
         self._user_selected()
         self._select(NavState.HOLD)
         if self._armed and not self._nav.landed:
-            self._hold.reposition(target_ned_m, yaw_rad)
+            if self._reposition_outside_fence(target_ned_m):
+                self._status(Severity.CRITICAL, "Reposition is outside geofence")
+                self._hold.reposition(None, yaw_rad)
+            else:
+                self._hold.reposition(target_ned_m, yaw_rad)
         return ACCEPTED
+
+    def _reposition_outside_fence(self, target_ned_m: tuple[float, float, float] | None) -> bool:
+        """PX4's navigator drops a reposition outside its fence (geofence.py)."""
+        if self._arducopter or target_ned_m is None or not all(math.isfinite(v) for v in target_ned_m[:2]):
+            return False
+        self._geofence.refresh()
+        home = None if self._nav.home is None else self._nav.home.position_ned_m[:2]
+        return not self._geofence.px4.allows(target_ned_m[:2], home)
 
     def position_target(self, now_us: int, target: PositionTarget) -> None:
         """A trajectory target from outside (SET_POSITION_TARGET_*): PX4 flies it in OFFBOARD and

@@ -14,7 +14,8 @@ vehicle would stop at instead of where it is (PX4's multicopter braking distance
 v^2 / (2 MPC_ACC_HOR) along the velocity), so the action comes before the fence. Nothing is judged
 with GF_ACTION 0. The failsafe flies GF_ACTION (failsafe.py); the texts are the health check's
 ("Geofence violation: exceeding maximum distance to Home", "... approaching or outside geofence"),
-once per breach, armed.
+once per breach, armed. A reposition (Go to) outside the fence is not flown ("Reposition is
+outside geofence"; the vehicle holds where it is), unless GF_ACTION is none or a warning.
 
 ArduPilot (`ArduFence`, AC_Fence and Copter's fence_check at 25 Hz): with FENCE_ENABLE, FENCE_TYPE
 says which fences count (bit 1 the maximum altitude FENCE_ALT_MAX above home, bit 2 the circle of
@@ -198,13 +199,16 @@ class Px4Geofence:
     def test_point(self, position: Point, velocity: Point) -> Point:
         return stopping_point(position, velocity, self._braking_mps2) if self._predict else position
 
-    def allows(self, point: Point, home: Point | None) -> bool:
-        """Whether a target point is inside every horizontal fence (PX4's geofence_allows_position)."""
-        if self._action == 0:
-            return True
+    def inside(self, point: Point, home: Point | None) -> bool:
+        """Whether a point is inside every horizontal fence."""
         far = self._max_horizontal_m > 0.0 and home is not None and \
             math.hypot(point[0] - home[0], point[1] - home[1]) >= self._max_horizontal_m
         return not far and not self.shapes.breached(point)
+
+    def allows(self, point: Point, home: Point | None) -> bool:
+        """PX4's geofence_allows_position: a reposition target must be inside, unless GF_ACTION is
+        none or a warning."""
+        return self._action in (0, 1) or self.inside(point, home)
 
     def update(self, now_us: int, position: Point | None, velocity: Point, home: Point | None,
                armed: bool) -> Px4Breach:
@@ -392,7 +396,7 @@ class Geofence:
         if self.arducopter:
             outside = self.ardu.outside(position, altitude_m, home)
             return f"Arming denied: Vehicle breaching {fence_names(outside)}" if outside else ""
-        if self.px4.allows(position, home):
+        if self.px4._action == 0 or self.px4.inside(position, home):
             return ""
         text = OUTSIDE_FENCE_TEXT if self.px4.shapes.breached(position) else MAX_DISTANCE_TEXT
         return f"Arming denied: {text}"

@@ -2,7 +2,8 @@
 altitude, land there.
 
 The destination is home or a rally point (`return_destination`), chosen when the return starts:
-- PX4, RTL_TYPE (navigator rtl.cpp's values): 0 the closest of home and the rally points, 1 the
+- PX4, RTL_TYPE (navigator rtl.cpp's values; a rally point within 10 m of home counts as home,
+  and one is taken over home only when 2 m nearer): 0 the closest of home and the rally points, 1 the
   closest rally point (home when there is none), 3 as 0 (no mission landing patterns here), 5 the
   closest rally point only (home when there is none), 6 home if the battery allows, else the
   closest rally point; without a battery time estimate (this vehicle keeps none) PX4 takes the
@@ -51,14 +52,24 @@ def _horizontal_m(a: Sequence[float], b: Sequence[float]) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
+PX4_SAME_AS_HOME_M = 10.0  # PX4: a rally point this close to home is home (MAX_DIST_FROM_HOME_FOR_LAND_APPROACHES)
+PX4_CLOSER_BY_M = 2.0      # PX4: a rally point must be this much nearer than home (MIN_DIST_THRESHOLD)
+
+
 def px4_destination(here: Point, home: Point, rally: Sequence[Point], rtl_type: int) -> Point:
-    """PX4's return destination for RTL_TYPE (module notes)."""
-    if rtl_type in (2, 4) or not rally:
+    """PX4's return destination for RTL_TYPE (module notes). As PX4's findRtlDestination: a rally
+    point within 10 m of home counts as home (except for 5), and one is taken over home only when
+    2 m nearer; 1 and 5 take the nearest rally point, home only without one."""
+    if rtl_type in (2, 4):
+        return home
+    if rtl_type != 5:
+        rally = [p for p in rally if _horizontal_m(p, home) > PX4_SAME_AS_HOME_M]
+    if not rally:
         return home
     nearest = min(rally, key=lambda p: _horizontal_m(here, p))
     if rtl_type in (1, 5):
         return nearest
-    return nearest if _horizontal_m(here, nearest) < _horizontal_m(here, home) else home
+    return nearest if _horizontal_m(here, nearest) + PX4_CLOSER_BY_M < _horizontal_m(here, home) else home
 
 
 def ardupilot_destination(here: Point, home: Point, rally: Sequence[Point], include_home: bool,

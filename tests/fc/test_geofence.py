@@ -126,6 +126,13 @@ class FenceFlight(Flight):
                 self.modes.append((self.t_s, mode))
         super().step()
 
+    def go_to(self, target: tuple[float, float, float]) -> None:
+        """A reposition past the fence: PX4 flies none outside it unless GF_ACTION only warns, so the
+        Go to is given with GF_ACTION 1 and the action set back at once (as an operator would)."""
+        self.commander.set_params({**self.values, "GF_ACTION": 1})
+        assert self.commander.reposition(self.now_us, target).accepted
+        self.commander.set_params(self.values)
+
     def take_off(self) -> None:
         self.run(1.0)
         assert self.commander.takeoff(self.now_us, 5.0).accepted
@@ -137,7 +144,7 @@ class FenceFlight(Flight):
         """Reposition north past the fence; (crossing time, time the action began after it: a mode
         change, or the failsafe's Hold over the reposition's)."""
         self.modes.clear()
-        assert self.commander.reposition(self.now_us, (north_m, 0.0, -5.0)).accepted
+        self.go_to((north_m, 0.0, -5.0))
         start = self.commander.nav_state
         crossed_s = None
         while self.t_s < 120.0:
@@ -183,7 +190,7 @@ def test_px4_prediction_acts_before_the_fence():
     flight = FenceFlight(fence=fence_items(), GF_ACTION=2, GF_PREDICT=1)
     flight.take_off()
     flight.modes.clear()
-    assert flight.commander.reposition(flight.now_us, (60.0, 0.0, -5.0)).accepted
+    flight.go_to((60.0, 0.0, -5.0))
     assert flight.run(30.0, until=lambda f: f.commander.failsafe_active)
     # THEN Hold was taken while still inside (the stopping point was outside)
     assert not flight.shapes.breached(flight.state.position_ned_m[:2])
@@ -204,10 +211,22 @@ def test_px4_warning_only_says_so_and_flies_on():
 def test_px4_max_horizontal_distance_is_a_circle_around_home():
     flight = FenceFlight(GF_ACTION=2, GF_MAX_HOR_DIST=15.0)
     flight.take_off()
-    flight.commander.reposition(flight.now_us, (40.0, 0.0, -5.0))
+    flight.go_to((40.0, 0.0, -5.0))
     assert flight.run(20.0, until=lambda f: f.commander.failsafe_active)
     assert 15.0 <= flight.state.position_ned_m[0] <= 15.0 + CRUISE_MPS * 0.26 + 0.5
     assert "Geofence violation: exceeding maximum distance to Home" in flight.texts()
+
+
+def test_px4_flies_no_reposition_outside_the_fence():
+    flight = FenceFlight(fence=fence_items(), GF_ACTION=2)
+    flight.take_off()
+    assert flight.commander.reposition(flight.now_us, (40.0, 0.0, -5.0)).accepted  # ACKed by the commander
+    flight.run(10.0)
+    assert math.hypot(*flight.state.position_ned_m[:2]) < 0.5  # held where it was
+    assert "Reposition is outside geofence" in flight.texts()
+    assert flight.commander.reposition(flight.now_us, (10.0, 0.0, -5.0)).accepted  # inside: flown
+    flight.run(10.0)
+    assert flight.state.position_ned_m[0] == pytest.approx(10.0, abs=0.3)
 
 
 def test_px4_refuses_to_arm_outside_the_fence():
@@ -286,6 +305,15 @@ def test_px4_rtl_type_picks_the_destination(rtl_type, expected):
     chosen = px4_destination(near_home, HOME_NED, rally, rtl_type)
     assert chosen == (HOME_NED if rtl_type in (0, 2, 3, 4, 6) else (30.0, 0.0, 0.0))
     assert px4_destination(here, HOME_NED, [], rtl_type) == HOME_NED
+
+
+def test_px4_takes_a_rally_point_near_home_as_home_and_wants_it_2_m_nearer():
+    here = (40.0, 0.0, -10.0)
+    assert px4_destination(here, HOME_NED, [(8.0, 0.0, 0.0)], 0) == HOME_NED  # within 10 m of home
+    assert px4_destination(here, HOME_NED, [(8.0, 0.0, 0.0)], 5) == (8.0, 0.0, 0.0)  # 5 takes it anyway
+    one_nearer = (4.0, 15.0, 0.0)  # 39.0 m from `here`, home 40 m: not 2 m nearer
+    assert px4_destination(here, HOME_NED, [one_nearer], 0) == HOME_NED
+    assert px4_destination(here, HOME_NED, [(20.0, 30.0, 0.0)], 0) == (20.0, 30.0, 0.0)  # 36.1 m
 
 
 def test_ardupilot_rally_choice_follows_incl_home_limit_and_the_fence():
