@@ -61,9 +61,9 @@ from slidequad_fc.fence_route import FenceRoute
 from slidequad_fc.geofence import ArduFence, FenceResponse, Geofence
 from slidequad_fc.land_detector import LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, VehicleState
-from slidequad_fc.mission_executor import MissionExecutor, MissionState
-from slidequad_fc.mission_items import MissionStore
-from slidequad_fc.mission_protocol import MissionType, SpeedType
+from slidequad_fc.mission_executor import MissionExecutor, MissionState, item_position_ned
+from slidequad_fc.mission_items import GLOBAL_FRAMES, LOCAL_FRAMES, MissionStore
+from slidequad_fc.mission_protocol import MissionCommand, MissionType, SpeedType
 from slidequad_fc.plan_checks import rally_points
 from slidequad_fc.modes import FlightMode, Navigation, NavState, NO_HOME, REQUIRES_POSITION
 from slidequad_fc.modes.base import ModeSetpoint
@@ -95,6 +95,13 @@ PARAMS = (
 FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.LAND: NavState.LAND,
                   Action.FALLBACK_POSCTL: NavState.POSCTL, Action.FALLBACK_ALTCTL: NavState.ALTCTL,
                   Action.FALLBACK_STABILIZED: NavState.STABILIZED}
+
+
+# the items PX4's feasibility check holds to the fence (MissionBlock::item_contains_position), and
+# the frames a position is read in
+FENCED_COMMANDS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_TAKEOFF, MissionCommand.NAV_LAND,
+                             MissionCommand.NAV_LOITER_TIME, MissionCommand.NAV_LOITER_UNLIM})
+POSITION_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES
 
 
 class CommandResult(NamedTuple):
@@ -290,6 +297,10 @@ class Commander:
         if not self._nav.landed:
             return "Arming denied: vehicle not landed"
         estimate, home = self._estimate, self._nav.home
+        if self._mode.state is NavState.MISSION:
+            outside = self._mission_outside_fence()
+            if outside:
+                return outside
         if estimate is not None:
             altitude_m = 0.0 if home is None else home.position_ned_m[2] - estimate.position_ned_m[2]
             refusal = self._geofence.arming_refusal(estimate.position_ned_m[:2], altitude_m,
@@ -502,6 +513,24 @@ class Commander:
             return refusal
         if mode.needs_home and self._nav.home is None:
             return NO_HOME
+        if state is NavState.MISSION:
+            return self._mission_outside_fence()
+        return ""
+
+    def _mission_outside_fence(self) -> str:
+        """PX4's mission feasibility check: every item with a position inside the fence (with a fence
+        action set and a home to place relative altitudes), else "Geofence violation for waypoint N"
+        (N counted from 1) and the mission is not flown."""
+        fence = self._geofence
+        home = self._nav.home
+        if self._arducopter or home is None or fence.px4.action == 0:
+            return ""
+        fence.refresh()
+        for item in self._store.mission(MissionType.MISSION).items:
+            if item.command in FENCED_COMMANDS and item.frame in POSITION_FRAMES:
+                north, east, _ = item_position_ned(item, self._projection, home.position_ned_m)
+                if not fence.px4.inside((north, east), home.position_ned_m[:2]):
+                    return f"Geofence violation for waypoint {item.seq + 1}"
         return ""
 
     def _drain_executor(self) -> None:

@@ -14,7 +14,8 @@ vehicle would stop at instead of where it is (PX4's multicopter braking distance
 v^2 / (2 MPC_ACC_HOR) along the velocity), so the action comes before the fence. Nothing is judged
 with GF_ACTION 0. The failsafe flies GF_ACTION (failsafe.py); the texts are the health check's
 ("Geofence violation: exceeding maximum distance to Home", "... approaching or outside geofence"),
-once per breach, armed. A reposition (Go to) outside the fence is not flown ("Reposition is
+once per breach, armed. A mission with an item outside the fence is not flown ("Geofence
+violation for waypoint N"). A reposition (Go to) outside the fence is not flown ("Reposition is
 outside geofence"; the vehicle holds where it is), unless GF_ACTION is none or a warning.
 
 ArduPilot (`ArduFence`, AC_Fence and Copter's fence_check at 25 Hz): with FENCE_ENABLE, FENCE_TYPE
@@ -187,7 +188,7 @@ class Px4Geofence:
         self.set_params(params)
 
     def set_params(self, v: dict[str, float]) -> None:
-        self._action = int(v["GF_ACTION"])
+        self.action = int(v["GF_ACTION"])
         self._max_horizontal_m = v["GF_MAX_HOR_DIST"]
         self._predict = bool(v["GF_PREDICT"])
         self._braking_mps2 = v["MPC_ACC_HOR"]
@@ -208,11 +209,11 @@ class Px4Geofence:
     def allows(self, point: Point, home: Point | None) -> bool:
         """PX4's geofence_allows_position: a reposition target must be inside, unless GF_ACTION is
         none or a warning."""
-        return self._action in (0, 1) or self.inside(point, home)
+        return self.action in (0, 1) or self.inside(point, home)
 
     def update(self, now_us: int, position: Point | None, velocity: Point, home: Point | None,
                armed: bool) -> Px4Breach:
-        if self._action == 0 or position is None:
+        if self.action == 0 or position is None:
             self.breach = Px4Breach()
             return self.breach
         if self._last_check_us is not None and now_us - self._last_check_us < PX4_CHECK_INTERVAL_US:
@@ -396,7 +397,7 @@ class Geofence:
         if self.arducopter:
             outside = self.ardu.outside(position, altitude_m, home)
             return f"Arming denied: Vehicle breaching {fence_names(outside)}" if outside else ""
-        if self.px4._action == 0 or self.px4.inside(position, home):
+        if self.px4.action == 0 or self.px4.inside(position, home):
             return ""
         text = OUTSIDE_FENCE_TEXT if self.px4.shapes.breached(position) else MAX_DISTANCE_TEXT
         return f"Arming denied: {text}"

@@ -412,3 +412,14 @@ def test_px4_returns_home_round_an_exclusion_zone_without_breaching_it():
     assert worst < -1.0  # kept more than a metre off the zone (the margin is 2 NAV_ACC_RAD = 2 m)
     assert math.hypot(*flight.state.position_ned_m[:2]) < 0.5
     assert "RTL: avoiding geofence" in flight.texts()
+
+
+def test_px4_flies_no_mission_with_a_waypoint_outside_the_fence():
+    from toy_flight import waypoint
+    flight = FenceFlight(fence=fence_items(), GF_ACTION=2)
+    flight.store.replace(mavlink.MAV_MISSION_TYPE_MISSION, [waypoint(0, 10.0, 0.0, 5.0), waypoint(1, 30.0, 0.0, 5.0)])
+    flight.take_off()
+    refused = flight.commander.mission_start(flight.now_us)
+    assert not refused.accepted and refused.reason == "Geofence violation for waypoint 2"
+    flight.store.replace(mavlink.MAV_MISSION_TYPE_MISSION, [waypoint(0, 10.0, 0.0, 5.0), waypoint(1, 15.0, 5.0, 5.0)])
+    assert flight.commander.mission_start(flight.now_us).accepted
