@@ -35,7 +35,7 @@ from typing import Sequence
 
 from slidequad_fc.mission_items import (ACCEPTED, GLOBAL_FRAMES, MAX_MISSION_ITEMS, Check, MissionItem,
                                         check_item)
-from slidequad_fc.mission_protocol import MissionCommand, MissionFrame, MissionResult, MissionType
+from slidequad_fc.mission_protocol import MissionCommand, MissionResult, MissionType
 
 POLYGON_COMMANDS = frozenset({MissionCommand.NAV_FENCE_POLYGON_VERTEX_INCLUSION,
                               MissionCommand.NAV_FENCE_POLYGON_VERTEX_EXCLUSION})
@@ -85,23 +85,20 @@ class FenceCircle:
 
 @dataclass(frozen=True)
 class FencePlan:
-    """The shapes of an accepted fence plan (empty: no fence uploaded)."""
+    """The shapes of an accepted fence plan (none: no fence uploaded). The return point is not
+    among them: neither autopilot's multicopter flies to it."""
 
     polygons: tuple[FencePolygon, ...] = ()
     circles: tuple[FenceCircle, ...] = ()
-    return_point_deg: tuple[float, float] | None = None
-
-    @property
-    def empty(self) -> bool:
-        return not self.polygons and not self.circles
 
 
 @dataclass(frozen=True)
 class RallyPoint:
+    """Where a rally point is; the return lands there on the ground (modes/rtl.py), so its
+    altitude is not read."""
+
     latitude_deg: float
     longitude_deg: float
-    altitude_m: float
-    altitude_is_amsl: bool  # GLOBAL frames: above mean sea level; else above home
 
 
 def vertex_count(item: MissionItem, rules: PlanRules) -> int:
@@ -115,7 +112,7 @@ def vertex_count(item: MissionItem, rules: PlanRules) -> int:
 
 def fence_plan(items: Sequence[MissionItem], rules: PlanRules = PX4_RULES) -> FencePlan:
     """The shapes an accepted fence plan describes."""
-    polygons, circles, return_point = [], [], None
+    polygons, circles = [], []
     index = 0
     while index < len(items):
         item = items[index]
@@ -129,15 +126,12 @@ def fence_plan(items: Sequence[MissionItem], rules: PlanRules = PX4_RULES) -> Fe
             continue
         if item.command in CIRCLE_COMMANDS:
             circles.append(FenceCircle(item.command in INCLUSION_COMMANDS, point, float(item.param1)))
-        elif item.command == MissionCommand.NAV_FENCE_RETURN_POINT:
-            return_point = point
         index += 1
-    return FencePlan(tuple(polygons), tuple(circles), return_point)
+    return FencePlan(tuple(polygons), tuple(circles))
 
 
 def rally_points(items: Sequence[MissionItem]) -> tuple[RallyPoint, ...]:
-    return tuple(RallyPoint(item.x * DEG_E7, item.y * DEG_E7, float(item.z),
-                            item.frame in (MissionFrame.GLOBAL, MissionFrame.GLOBAL_INT)) for item in items)
+    return tuple(RallyPoint(item.x * DEG_E7, item.y * DEG_E7) for item in items)
 
 
 # --- the rules -------------------------------------------------------------------------------------

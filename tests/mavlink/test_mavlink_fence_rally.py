@@ -114,7 +114,6 @@ def test_the_fence_plan_reads_as_its_shapes():
     plan = fence_plan(qgc_fence())
     assert [(p.inclusion, len(p.vertices_deg)) for p in plan.polygons] == [(True, 4), (False, 4)]
     assert [(c.inclusion, c.radius_m) for c in plan.circles] == [(False, 12.5)]
-    assert plan.return_point_deg == pytest.approx(((LAT_E7 + 10_000) * 1e-7, (LON_E7 + 10_000) * 1e-7))
 
 
 def bad_fences():
