@@ -2,7 +2,8 @@
 
 One table: HEARTBEAT.autopilot, how navigation states are encoded in custom_mode (and which
 custom modes a GCS may ask for), how a mode change arrives, what NAV_TAKEOFF's altitude means,
-whether mission item 0 is home, which parameter-encoding capability bit is declared, and what
+whether mission item 0 is home, which parameter-encoding capability bit is declared, how a
+parameter change is echoed and announced, and what
 the modes are called in AVAILABLE_MODES (firmware_sim/mavlink/standard_modes.py).
 A mode a profile cannot display truthfully is refused rather than shown as something else.
 
@@ -36,6 +37,7 @@ from slidequad_fc.modes import NavState
 from slidequad_fc.plan_checks import ARDUPILOT_RULES, PX4_RULES, PlanRules
 
 PX4_MAIN_AUTO = 4
+PX4_PARAM_ANNOUNCE_DELAY_US = 5_000  # MavlinkParametersManager: changed parameters go out 5 ms after the update
 PX4_MAIN_POSCTL = 3  # its sub modes: POSCTL 0, ORBIT 1
 # PX4's (main mode, sub mode) of each state shown (px4_custom_mode.h); sub modes under AUTO and POSCTL
 PX4_MODES = {NavState.TAKEOFF: (PX4_MAIN_AUTO, 2), NavState.HOLD: (PX4_MAIN_AUTO, 3),
@@ -87,6 +89,19 @@ class Profile:
     # a command or mission item that sets a param the autopilot does not read is refused (PX4,
     # param_support.py); False: such params are ignored (ArduPilot)
     rejects_reserved_params: bool = False
+    # how messages cross between links (forwarding.py: "px4" or "ardupilot"), and which links forward:
+    # PX4's SITL links (`mavlink start -f`) or every link (ArduPilot routes between all its channels)
+    forwarding: str = "px4"
+    forward_on_every_link: bool = False
+    # PX4 SITL's onboard links of each instance (payload and gimbal, sitl.py), and BATTERY_STATUS from
+    # another component of this system taken as a battery of the vehicle's own (batteries.py)
+    onboard_links: bool = False
+    mavlink_batteries: bool = False
+    # the parameter protocol (params.py, "Decisions"): a PARAM_SET's echo to every peer (ArduPilot,
+    # the devguide) or on the requester's link only (PX4), and how long after a change, from any
+    # source, the changed parameters are announced to every peer (PX4's parameter manager: 5 ms)
+    param_set_echo_broadcast: bool = True
+    param_announce_delay_us: int = 0
     # how fence and rally plans are judged: codes, vertex count reading, capacities (plan_checks.py)
     plan_rules: PlanRules = PX4_RULES
 
@@ -129,7 +144,9 @@ PROFILES = {
                                for state, (main, sub) in PX4_MODES.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                    set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
-                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True),
+                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True,
+                   onboard_links=True, mavlink_batteries=True,
+                   param_set_echo_broadcast=False, param_announce_delay_us=PX4_PARAM_ANNOUNCE_DELAY_US),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                          lambda state: ARDUCOPTER[state], ARDUCOPTER_REQUESTS.get,
                          takeoff_altitude_is_amsl=False, item0_is_home=True,
@@ -139,7 +156,7 @@ PROFILES = {
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
                          mission_download_during_upload=False, arducopter_modes=True,
-                         plan_rules=ARDUPILOT_RULES),
+                         forwarding="ardupilot", forward_on_every_link=True, plan_rules=ARDUPILOT_RULES),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,
