@@ -23,7 +23,8 @@ from firmware_sim.mavlink import manual_control
 from firmware_sim.runtime import outputs
 from firmware_sim.sim import battery, fault_injection, plant, sensors, truth_feed
 from slidequad_fc import (attitude_control, baro_calibration, cascade, commander, estimator, failsafe,
-                          failure_detector, land_detector, manual_input, navigation, position_control, stick_shaping)
+                          failure_detector, geofence, land_detector, manual_input, navigation, position_control,
+                          stick_shaping)
 from slidequad_fc.modes import follow, guided, offboard, orbit, rtl, takeoff
 from slidequad_fc.params import ParamDef, ParamStore
 
@@ -46,6 +47,8 @@ INDEX_ROWS = (
     (fault_injection, 6),
     (baro_calibration, 2),
     (onboard_log, 2),
+    (geofence, 8),
+    (rtl, 3),
 )
 
 

@@ -57,11 +57,14 @@ from slidequad_fc.events import Disarmed, Event, HomeChanged, Landed, Severity, 
 from slidequad_fc.failsafe import (GCS_LOST_TEXT, GCS_REGAINED_TEXT, Action, Conditions, Failsafe, ModeNeeds,
                                    PositionCheck)
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
+from slidequad_fc.fence_route import FenceRoute
+from slidequad_fc.geofence import ArduFence, FenceResponse, Geofence
 from slidequad_fc.land_detector import LandedState, landed_state_of
 from slidequad_fc.messages import EstimatorStatus, HomePosition, VehicleState
-from slidequad_fc.mission_executor import MissionExecutor, MissionState
-from slidequad_fc.mission_items import MissionStore
-from slidequad_fc.mission_protocol import SpeedType
+from slidequad_fc.mission_executor import MissionExecutor, MissionState, item_position_ned
+from slidequad_fc.mission_items import GLOBAL_FRAMES, LOCAL_FRAMES, MissionStore
+from slidequad_fc.mission_protocol import MissionCommand, MissionType, SpeedType
+from slidequad_fc.plan_checks import rally_points
 from slidequad_fc.modes import FlightMode, Navigation, NavState, NO_HOME, REQUIRES_POSITION
 from slidequad_fc.modes.base import ModeSetpoint
 from slidequad_fc.modes.follow import FollowTarget
@@ -94,6 +97,13 @@ FAILSAFE_MODES = {Action.HOLD: NavState.HOLD, Action.RTL: NavState.RTL, Action.L
                   Action.FALLBACK_STABILIZED: NavState.STABILIZED}
 
 
+# the items PX4's feasibility check holds to the fence (MissionBlock::item_contains_position), and
+# the frames a position is read in
+FENCED_COMMANDS = frozenset({MissionCommand.NAV_WAYPOINT, MissionCommand.NAV_TAKEOFF, MissionCommand.NAV_LAND,
+                             MissionCommand.NAV_LOITER_TIME, MissionCommand.NAV_LOITER_UNLIM})
+POSITION_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES
+
+
 class CommandResult(NamedTuple):
     accepted: bool
     reason: str = ""
@@ -120,17 +130,28 @@ class Commander:
         nav = self._nav
         self._takeoff = Takeoff(nav)
         self._arducopter = arducopter
+        self._store = store
+        self._rtl = Rtl(nav, arducopter)
+        self._rally_cache: tuple[int, tuple | None, tuple] = (-1, None, ())
         self._hold = Guided(nav, TargetFlyer(params)) if arducopter else Hold(nav)
         self._offboard = Offboard(nav, TargetFlyer(params))
         self._follow, self._orbit = FollowTarget(nav, params), Orbit(nav, params)
         self._modes: dict[NavState, FlightMode] = {mode.state: mode for mode in (
-            self._hold, self._takeoff, Mission(nav), Land(nav), Rtl(nav),
+            self._hold, self._takeoff, Mission(nav), Land(nav), self._rtl,
             PilotHold(nav, NavState.LOITER), PilotHold(nav, NavState.POSHOLD), Brake(nav), self._offboard,
             Position(nav), Altitude(nav), Stabilized(nav), Acro(nav), AcStabilize(nav), AcAltHold(nav),
             self._follow, self._orbit)}
         self._manual = ManualInputMonitor(params)
         self._mode: FlightMode = self._hold
         self._failsafe = Failsafe(params)
+        self._geofence = Geofence(params, store, self._projection, arducopter)
+        self._rtl.rally_points = self._rally_points_ned
+        if arducopter:
+            self._rtl.rally_point_valid = self._inside_fence
+            self._rtl.ceiling_m = lambda: self._geofence.ardu.safe_alt_max_m
+        else:
+            self._rtl.route = self._route_around_fence
+        self._fence_route: tuple[tuple, FenceRoute | None] = ((), None)
         self.set_params(params)
         self._armed = False
         self._position_valid = False
@@ -163,6 +184,7 @@ class Commander:
         self._executor.set_params(v)
         self._position_fs_eph_m = v["COM_POS_FS_EPH"]
         self._failsafe.set_params(v)
+        self._geofence.set_params(v)
         self._manual.set_params(v)
 
     # ------------------------------------------------------------------ state
@@ -202,6 +224,11 @@ class Commander:
     def landed_state(self) -> LandedState:
         """Where the vehicle is with respect to the ground (EXTENDED_SYS_STATE on the link)."""
         return landed_state_of(self._nav.landed, self._mode.flight_phase())
+
+    @property
+    def ardupilot_fence(self) -> ArduFence | None:
+        """ArduPilot's fence state, for FENCE_STATUS (None under PX4's rules)."""
+        return self._geofence.ardu if self._arducopter else None
 
     @property
     def failsafe_active(self) -> bool:
@@ -269,6 +296,17 @@ class Commander:
             return "Arming denied: position estimate not valid, no home"
         if not self._nav.landed:
             return "Arming denied: vehicle not landed"
+        estimate, home = self._estimate, self._nav.home
+        if self._mode.state is NavState.MISSION:
+            outside = self._mission_outside_fence()
+            if outside:
+                return outside
+        if estimate is not None:
+            altitude_m = 0.0 if home is None else home.position_ned_m[2] - estimate.position_ned_m[2]
+            refusal = self._geofence.arming_refusal(estimate.position_ned_m[:2], altitude_m,
+                                                    None if home is None else home.position_ned_m[:2])
+            if refusal:
+                return refusal
         return self._mode.arming_refusal(now_us)
 
     def _disarm(self, reason: str) -> None:
@@ -359,8 +397,20 @@ class Commander:
         self._user_selected()
         self._select(NavState.HOLD)
         if self._armed and not self._nav.landed:
-            self._hold.reposition(target_ned_m, yaw_rad)
+            if self._reposition_outside_fence(target_ned_m):
+                self._status(Severity.CRITICAL, "Reposition is outside geofence")
+                self._hold.reposition(None, yaw_rad)
+            else:
+                self._hold.reposition(target_ned_m, yaw_rad)
         return ACCEPTED
+
+    def _reposition_outside_fence(self, target_ned_m: tuple[float, float, float] | None) -> bool:
+        """PX4's navigator drops a reposition outside its fence (geofence.py)."""
+        if self._arducopter or target_ned_m is None or not all(math.isfinite(v) for v in target_ned_m[:2]):
+            return False
+        self._geofence.refresh()
+        home = None if self._nav.home is None else self._nav.home.position_ned_m[:2]
+        return not self._geofence.px4.allows(target_ned_m[:2], home)
 
     def position_target(self, now_us: int, target: PositionTarget) -> None:
         """A trajectory target from outside (SET_POSITION_TARGET_*): PX4 flies it in OFFBOARD and
@@ -463,6 +513,24 @@ class Commander:
             return refusal
         if mode.needs_home and self._nav.home is None:
             return NO_HOME
+        if state is NavState.MISSION:
+            return self._mission_outside_fence()
+        return ""
+
+    def _mission_outside_fence(self) -> str:
+        """PX4's mission feasibility check: every item with a position inside the fence (with a fence
+        action set and a home to place relative altitudes), else "Geofence violation for waypoint N"
+        (N counted from 1) and the mission is not flown."""
+        fence = self._geofence
+        home = self._nav.home
+        if self._arducopter or home is None or fence.px4.action == 0:
+            return ""
+        fence.refresh()
+        for item in self._store.mission(MissionType.MISSION).items:
+            if item.command in FENCED_COMMANDS and item.frame in POSITION_FRAMES:
+                north, east, _ = item_position_ned(item, self._projection, home.position_ned_m)
+                if not fence.px4.inside((north, east), home.position_ned_m[:2]):
+                    return f"Geofence violation for waypoint {item.seq + 1}"
         return ""
 
     def _drain_executor(self) -> None:
@@ -541,6 +609,7 @@ class Commander:
         home, estimate = self._nav.home, self._estimate
         altitude_m = math.nan if home is None or estimate is None \
             else home.position_ned_m[2] - estimate.position_ned_m[2]
+        fence_breached, fence_response = self._check_geofence(now_us, estimate, altitude_m)
         conditions = Conditions(
             armed=self._armed,
             mode=ModeNeeds(position=mode.needs_position, home=mode.needs_home,
@@ -551,11 +620,72 @@ class Commander:
             offboard_ok=self._offboard.signal_ok(now_us), manual_ok=self._nav.sticks_present,
             manual_lost=self._manual.lost and not self._arducopter,
             manual_loss_excepted=mode.rc_loss_exception is not None and self._manual.loss_excepted(
-                mode.rc_loss_exception))
+                mode.rc_loss_exception), geofence_breached=fence_breached)
         action = self._failsafe.update(now_us, conditions, self._user_mode_updated)
         self._user_mode_updated = False
         self._events.extend(self._failsafe.pop_texts())
         self._fly_failsafe(action, now_us)
+        self._fly_fence_response(fence_response, now_us)
+
+    def _check_geofence(self, now_us: int, estimate: VehicleState | None,
+                        altitude_m: float) -> tuple[bool, FenceResponse]:
+        """PX4's horizontal geofence (for the failsafe) or ArduPilot's fence (a response to fly)."""
+        fence = self._geofence
+        fence.refresh()
+        home = None if self._nav.home is None else self._nav.home.position_ned_m[:2]
+        position = None if estimate is None or not self._position_valid else estimate.position_ned_m[:2]
+        breached, response = False, FenceResponse.NONE
+        if self._arducopter:
+            response = fence.ardu.update(now_us, position, altitude_m, home, self._armed, self._nav.landed)
+        else:
+            velocity = (0.0, 0.0) if estimate is None else estimate.velocity_ned_mps[:2]
+            breached = fence.px4.update(now_us, position, velocity, home, self._armed).any
+        self._events.extend(fence.pop_texts())
+        return breached, response
+
+    def _rally_points_ned(self) -> tuple[tuple[float, float, float], ...]:
+        """The stored rally points in the local frame, on the ground at home's level (modes/rtl.py)."""
+        home = self._nav.home
+        key = (self._store.generation_of(MissionType.RALLY), None if home is None else home.position_ned_m)
+        if self._rally_cache[:2] != key:
+            ground_m = 0.0 if home is None else home.position_ned_m[2]
+            points = tuple((*self._projection.to_ned(p.latitude_deg, p.longitude_deg, 0.0)[:2], ground_m)
+                           for p in rally_points(self._store.mission(MissionType.RALLY).items))
+            self._rally_cache = (*key, points)
+        return self._rally_cache[2]
+
+    def _route_around_fence(self, start: tuple[float, float], end: tuple[float, float]) -> list | None:
+        """PX4's RTL_DIRECT path around the uploaded fence (slidequad_fc/fence_route.py), its margin
+        twice NAV_ACC_RAD; None without a fence (straight there)."""
+        fence = self._geofence
+        fence.refresh()
+        if fence.px4.shapes.empty:
+            return None
+        key = (fence.px4.shapes, 2.0 * self._nav.acceptance_m)
+        if self._fence_route[0] != key:
+            self._fence_route = (key, FenceRoute(*key))
+        return self._fence_route[1].path(start, end)
+
+    def _inside_fence(self, point: tuple[float, float, float]) -> bool:
+        """ArduPilot's rally point check: not outside an enabled fence."""
+        home = self._nav.home
+        self._geofence.refresh()
+        return not self._geofence.ardu.outside(point[:2], 0.0, None if home is None else home.position_ned_m[:2])
+
+    def _fly_fence_response(self, response: FenceResponse, now_us: int) -> None:
+        """ArduCopter's fence action: a mode change (RTL falls back to Land), or a disarm on the ground."""
+        if response is FenceResponse.NONE or not self._armed:
+            return
+        if response is FenceResponse.DISARM:
+            self._disarm("fence breach")
+            return
+        mode = {FenceResponse.RTL: NavState.RTL, FenceResponse.LAND: NavState.LAND,
+                FenceResponse.BRAKE: NavState.BRAKE}[response]
+        if self._refusal(mode, now_us):
+            mode = NavState.LAND
+        self._user_selected()
+        if self._mode.state is not mode:
+            self._enter(mode, now_us)
 
     def _fly_failsafe(self, action: Action, now_us: int) -> None:
         if action in (Action.TERMINATE, Action.DISARM):

@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.modes import NavState
+from slidequad_fc.plan_checks import ARDUPILOT_RULES, PX4_RULES, PlanRules
 
 PX4_MAIN_AUTO = 4
 PX4_PARAM_ANNOUNCE_DELAY_US = 5_000  # MavlinkParametersManager: changed parameters go out 5 ms after the update
@@ -101,6 +102,8 @@ class Profile:
     # source, the changed parameters are announced to every peer (PX4's parameter manager: 5 ms)
     param_set_echo_broadcast: bool = True
     param_announce_delay_us: int = 0
+    # how fence and rally plans are judged: codes, vertex count reading, capacities (plan_checks.py)
+    plan_rules: PlanRules = PX4_RULES
 
     def do_set_mode_state(self, param2: float, param3: float) -> NavState | None:
         """DO_SET_MODE: param1 base mode flags, param2 custom (or PX4 main) mode, param3 PX4 sub mode."""
@@ -153,7 +156,7 @@ PROFILES = {
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
                          mission_download_during_upload=False, arducopter_modes=True,
-                         forwarding="ardupilot", forward_on_every_link=True),
+                         forwarding="ardupilot", forward_on_every_link=True, plan_rules=ARDUPILOT_RULES),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,
