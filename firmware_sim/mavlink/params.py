@@ -60,7 +60,10 @@ Decisions:
   (the Failure plugin's watch on SYS_FAILURE_EN) only while none of its own requests is in flight,
   and the echo of its PARAM_SET is consumed by that request. ArduPilot (0): AP_Param's notify sends
   a changed value on every channel at once. A value changed and changed back before `update`
-  looks is not announced (PX4 would send it again: it is unsaved).
+  looks is not announced (PX4 would send it again: it is unsaved). A value the flight code stores
+  as a calibration (`note_quiet_change`) is not announced on the ardupilot profile: ArduPilot keeps
+  its boot calibrations (GND_ABS_PRESS) without notifying, and a PARAM_VALUE arriving before
+  MAVProxy starts its FTP download of the list makes it fetch the list item by item instead.
 - Every other refusal also gets PARAM_ERROR to the requester when pymavlink's dialect has the
   message (common.xml: "for example failing to set a parameter because it does not exist"; the draft
   of mavlink-devguide PR #644: sent for any error, alongside PARAM_VALUE when the value is
@@ -136,6 +139,10 @@ class ParamServer(ProtocolServer):
     def listing(self) -> bool:
         """A list stream is under way (`update` has nothing to do otherwise)."""
         return bool(self._streams)
+
+    def note_quiet_change(self, name: str) -> None:
+        """`name` was changed by the vehicle itself and is not to be announced (module notes)."""
+        self._announced[name] = self.store.values()[name]
 
     def update(self, now_us: int) -> None:
         """Announce the changes that are due, and send the list entries that are due, at most

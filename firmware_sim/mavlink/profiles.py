@@ -102,6 +102,9 @@ class Profile:
     # source, the changed parameters are announced to every peer (PX4's parameter manager: 5 ms)
     param_set_echo_broadcast: bool = True
     param_announce_delay_us: int = 0
+    # whether a value the flight code stores itself (a calibration: CAL_BARO0_OFF) is announced as
+    # any change is (PX4's parameter manager) or kept quiet (ArduPilot's boot calibrations)
+    announces_calibrations: bool = True
     # how fence and rally plans are judged: codes, vertex count reading, capacities (plan_checks.py)
     plan_rules: PlanRules = PX4_RULES
 
@@ -156,7 +159,7 @@ PROFILES = {
                          standard_modes=False, refused_result=mavlink.MAV_RESULT_FAILED,
                          set_mode_ack_command=mavlink.MAVLINK_MSG_ID_SET_MODE,
                          mission_download_during_upload=False, arducopter_modes=True,
-                         forwarding="ardupilot", forward_on_every_link=True, plan_rules=ARDUPILOT_RULES),
+                         forwarding="ardupilot", forward_on_every_link=True, announces_calibrations=False, plan_rules=ARDUPILOT_RULES),
     "generic": Profile("generic", mavlink.MAV_AUTOPILOT_GENERIC,
                        lambda state: int(state) + 1, _generic_requested,
                        takeoff_altitude_is_amsl=False, item0_is_home=False,

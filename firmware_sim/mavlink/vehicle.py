@@ -108,6 +108,8 @@ class MavlinkVehicle:
                                         encoding=profile.param_encoding_capability, on_change=on_params_changed,
                                         echo_broadcast=profile.param_set_echo_broadcast,
                                         announce_delay_us=profile.param_announce_delay_us)
+        if not profile.announces_calibrations:
+            firmware.param_listeners.append(lambda name, _value: self.param_server.note_quiet_change(name))
         self.standard_modes = StandardModes(profile, lambda: commander.nav_state)
         self.component_metadata = ComponentMetadata(firmware.store, FIRMWARE_VERSION)
         self.param_file = ParamPackFile(firmware.store, on_change=on_params_changed)

@@ -465,6 +465,14 @@ def test_ardupilot_broadcasts_the_echo_once_and_announces_other_changes_at_the_n
     bench.store.set("TRIM", 0.5)
     bench.tick()
     assert [m.param_id for m in watcher.take("PARAM_VALUE")] == ["TRIM"]
+    setter.take()
+    # WHEN it stores a calibration of its own, kept quiet as ArduPilot keeps GND_ABS_PRESS
+    bench.store.set("GAIN_P", 0.4)
+    bench.server.note_quiet_change("GAIN_P")
+    run_until_quiet(bench, 10)
+    # THEN nobody hears of it, and a request still reads the new value
+    assert setter.take() == [] and watcher.take() == []
+    assert bench.store.get("GAIN_P") == pytest.approx(0.4)
 
 
 # --- types ---------------------------------------------------------------------------------------

@@ -97,3 +97,16 @@ def test_a_healthy_baro_is_moved_by_no_more_than_the_gnss_error():
         assert abs(_baro_error_m(sitl)) < 0.5
     finally:
         sitl.close()
+
+
+@pytest.mark.parametrize("profile, announced", [("px4", True), ("ardupilot", False)])
+def test_the_boot_calibration_is_announced_as_px4_announces_it_and_kept_quiet_as_ardupilot_keeps_its_own(
+        monkeypatch, profile, announced):
+    from test_mavlink_vehicle import connected_gcs, of_type
+    for gcs in connected_gcs(monkeypatch, profile):
+        # WHEN the vehicle stands on the ground past its 2 s of GNSS fixes
+        heard = gcs.run(4.0)
+        assert gcs.sitl.store.get("CAL_BARO0_OFF") != 0.0  # the calibration was made
+        # THEN a PX4 vehicle announced its new CAL_BARO0_OFF (parameter manager), an ArduPilot one did not
+        names = [m.param_id for m in of_type(heard, "PARAM_VALUE")]
+        assert (names == ["CAL_BARO0_OFF"]) is announced and (names == []) is not announced
