@@ -469,6 +469,12 @@ class Commander:
         """Take the executor's events now, so the queue keeps the order things happened in."""
         self._events.extend(self._executor.pop_events())
 
+    def note_horizontal_aiding(self, aided: bool) -> None:
+        """Whether the horizontal velocity estimate may be flown on (slidequad_fc.horizontal_aiding):
+        while it may not, ground contact and the setpoint's lead judge the vertical alone."""
+        self._nav.velocity_xy_valid = aided
+        self._follower.horizontal_aided = aided
+
     def note_estimate(self, now_us: int, state: VehicleState, estimator_status: EstimatorStatus) -> None:
         """Take a first home as soon as the position estimate is valid on the ground (PX4 does):
         ground stations (MAVSDK's health check, QGC's takeoff) want one before arming. The estimate's

@@ -7,7 +7,10 @@ setpoint runs on below the vehicle; resting, the commander asks for none). A veh
 needs about hover thrust to hold, climb or descend steadily, so it is never taken for landed.
 
 Landed once all of these have held for LNDMC_TRIG_TIME:
-- vertical speed below LNDMC_Z_VEL_MAX and horizontal speed below LNDMC_XY_VEL_MAX;
+- vertical speed below LNDMC_Z_VEL_MAX and horizontal speed below LNDMC_XY_VEL_MAX; the horizontal
+  speed only while the estimator says it is valid (GPS velocity fused lately): without GPS it is
+  dead reckoning, which drifts on the ground by a metre a second within half a minute, and PX4's
+  detector counts horizontal movement as "not known" then, not as movement;
 - thrust below min + LNDMC_LOW_T_THR (hover - min), PX4's definition of "low thrust", where min is
   the lowest thrust the position loop commands, m (g - MPC_ACC_Z_MAX), and hover is m g.
 Airborne as soon as one fails: a takeoff must not wait for a timer. Disarmed means landed (rotors
@@ -81,15 +84,17 @@ class LandDetector:
     def landed(self) -> bool:
         return self._landed
 
-    def update(self, now_us: int, state: VehicleState, armed: bool, thrust_n: float, hover_thrust_n: float) -> bool:
-        """The verdict at `now_us`. `thrust_n`: the attitude setpoint's collective; `hover_thrust_n`: m g."""
+    def update(self, now_us: int, state: VehicleState, armed: bool, thrust_n: float, hover_thrust_n: float,
+               velocity_xy_valid: bool = True) -> bool:
+        """The verdict at `now_us`. `thrust_n`: the attitude setpoint's collective; `hover_thrust_n`: m g;
+        `velocity_xy_valid`: the estimator's horizontal velocity is aided (else it is not judged)."""
         if not armed:
             self._landed, self._resting_since_us = True, None
             return True
         min_thrust_n = self.min_thrust_fraction * hover_thrust_n
         low_thrust = thrust_n < min_thrust_n + self.low_thrust_fraction * (hover_thrust_n - min_thrust_n)
         vn, ve, vd = state.velocity_ned_mps
-        still = abs(vd) < self.z_vel_max_mps and math.hypot(vn, ve) < self.xy_vel_max_mps
+        still = abs(vd) < self.z_vel_max_mps and (not velocity_xy_valid or math.hypot(vn, ve) < self.xy_vel_max_mps)
         if not (low_thrust and still):
             self._landed, self._resting_since_us = False, None
             return False
@@ -117,9 +122,10 @@ class GroundContact:
         self._xy_vel_max_mps = v["LNDMC_XY_VEL_MAX"]
         self._trigger_us = int(round(v["LNDMC_TRIG_TIME"] * 1e6 / 3.0))
 
-    def update(self, now_us: int, state: VehicleState, descent_asked: bool) -> bool:
+    def update(self, now_us: int, state: VehicleState, descent_asked: bool, velocity_xy_valid: bool = True) -> bool:
         vn, ve, vd = state.velocity_ned_mps
-        if not (descent_asked and abs(vd) < self._z_vel_max_mps and math.hypot(vn, ve) < self._xy_vel_max_mps):
+        still_xy = not velocity_xy_valid or math.hypot(vn, ve) < self._xy_vel_max_mps
+        if not (descent_asked and abs(vd) < self._z_vel_max_mps and still_xy):
             self._since_us = None
             return False
         if self._since_us is None:

@@ -38,7 +38,7 @@ are not passed (PX4: the waypoints overlap) and `target` is stopped on.
 
 Bounded lead: the setpoint's clock slows when the vehicle falls behind and stops at a lead of
 MPC_XY_ERR_MAX (PX4's "time stretch"; here on the 3-D error, since takeoff and landing legs are
-vertical), full speed up to half that lead, so the setpoint never runs away from a vehicle that
+vertical; on the vertical error alone while the horizontal estimate is unaided), full speed up to half that lead, so the setpoint never runs away from a vehicle that
 cannot follow (a long leg at full tilt, a landing that has touched down).
 
 Yaw: a commanded yaw (rad, NaN = keep the one held) is approached at MPC_YAWRAUTO_MAX, so a
@@ -232,6 +232,9 @@ class PathFollower:
     def __init__(self, limits: MotionLimits, speeds: SpeedLimits, position_ned_m: Vector, yaw_rad: float):
         self.limits = limits
         self.speeds = speeds  # the cruise limits of legs that bring none of their own
+        # whether the horizontal estimate may be flown on (slidequad_fc.horizontal_aiding): while it
+        # may not, the vehicle is not steered horizontally, so only the vertical lead bounds the setpoint
+        self.horizontal_aided = True
         self.reset(position_ned_m, yaw_rad)
 
     # ------------------------------------------------------------------ commands
@@ -535,7 +538,10 @@ class PathFollower:
         self._leg = None
 
     def _time_stretch(self, vehicle_ned_m: Vector) -> float:
-        lead_m = math.dist(self._position, vehicle_ned_m)
+        if self.horizontal_aided:
+            lead_m = math.dist(self._position, vehicle_ned_m)
+        else:  # a drifting dead-reckoned position must not hold up a blind descent
+            lead_m = abs(self._position[2] - vehicle_ned_m[2])
         return min(1.0, max(0.0, 2.0 * (1.0 - lead_m / self.limits.max_lead_m)))
 
     def _turn(self, dt_s: float) -> None:

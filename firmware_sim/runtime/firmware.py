@@ -27,6 +27,7 @@ from slidequad_fc.failure_detector import ArmFailureDetector, ArmFault
 from slidequad_fc.frames import GRAVITY_MPS2
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.health import assess as assess_health
+from slidequad_fc.horizontal_aiding import HorizontalAiding, level_horizontally
 from slidequad_fc.land_detector import LandDetector
 from slidequad_fc.messages import (ActuatorCommand, AttitudeSetpoint, HealthComponent, HealthReport, TrajectorySetpoint, VehicleState,
                                    VehicleStatus)
@@ -68,6 +69,7 @@ class Firmware:
         self.missions = missions if missions is not None else MissionStore()
         self.commander = Commander(values, home, self.missions, first_item_seq, arducopter)
         self.land_detector = LandDetector(values)
+        self.horizontal_aiding = HorizontalAiding()
         self.arm_failure_detector = ArmFailureDetector(values)
         hal.set_faults(values)  # the plant's actuator faults (SIM_ARM_STUCK, SIM_MOT_*) as the store says
         self.fault_injector = fault_injection.FaultInjector(self.sensors, hal, values)
@@ -311,13 +313,18 @@ class Firmware:
         if state is None:  # no new state since the last cycle: the last setpoint stands
             return
         commander = self.commander
+        status = self.bus.latest("estimator_status")
+        aided = self.horizontal_aiding.update(now_us, status is not None and status.velocity_valid)
+        commander.note_horizontal_aiding(aided)
         landed = self.land_detector.update(now_us, state, commander.armed, self.cascade.attitude_setpoint.thrust_n,
-                                           self._weight_n)
+                                           self._weight_n, aided)
         setpoint = commander.update(now_us, state, landed)
         if setpoint is None:  # disarmed
             return
         if self.setpoint_source is not None:
             setpoint = self.setpoint_source(now_us, state)
+        if not aided and isinstance(setpoint, TrajectorySetpoint):  # no horizontal velocity to fly on: level
+            setpoint = level_horizontally(setpoint, state)
         if isinstance(setpoint, AttitudeSetpoint):  # an attitude target: the position loop stands aside
             self.bus.publish("attitude_setpoint", self.cascade.fly_attitude(setpoint))
             return

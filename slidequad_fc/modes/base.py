@@ -31,6 +31,7 @@ class Navigation:
         self.disarm_request: bool | None = None  # a mode asks the commander to disarm (True: forced)
         self.default_speeds = SpeedLimits.from_params(params)
         self.ground_contact = GroundContact(params)
+        self.velocity_xy_valid = True  # the estimator's horizontal velocity is aided (GPS), as last noted
         self._events = events
         self.set_params(params)
 
@@ -44,7 +45,7 @@ class Navigation:
         if isinstance(setpoint, AttitudeSetpoint):
             return False
         asked = setpoint.velocity_ned_mps[2] > 0.1 or setpoint.position_ned_m[2] > state.position_ned_m[2] + 0.3
-        return self.ground_contact.update(now_us, state, asked)
+        return self.ground_contact.update(now_us, state, asked, self.velocity_xy_valid)
 
     def status(self, severity: Severity, text: str) -> None:
         self._events.append(StatusText(severity, text))
