@@ -482,7 +482,7 @@ def test_aligns_from_a_stationary_tilted_vehicle_on_the_first_samples():
     assert estimator.status(18_000).attitude_valid
 
 
-def test_parameters_are_ekf_names_matching_the_simulated_noise():
+def test_parameters_are_ekf_names_assuming_at_least_the_simulated_noise():
     names = [d.name for d in ekf.PARAMS]
     # ours EKF_, PX4's own where a ground station or test sets it by name (EKF2_HGT_REF)
     assert all(n.startswith(("EKF_", "EKF2_")) for n in names) and len(set(names)) == len(names)
@@ -491,7 +491,11 @@ def test_parameters_are_ekf_names_matching_the_simulated_noise():
              "EKF_GPS_XY_NOISE": "SIM_GPS_XY_NOISE", "EKF_GPS_Z_NOISE": "SIM_GPS_Z_NOISE",
              "EKF_GPS_V_NOISE": "SIM_GPS_V_NOISE", "EKF_BARO_NOISE": "SIM_BARO_NOISE",
              "EKF_MAG_NOISE": "SIM_MAG_NOISE"}
-    assert {e: EKF_DEFAULTS[e] for e in pairs} == {e: SENSOR_DEFAULTS[s] for e, s in pairs.items()}
+    # PX4's EKF2 way: the filter assumes at least the noise the sensors have (PX4's defaults are 5 to
+    # 15 times its SITL's), so a bias that appears in flight is learned, not rejected by the gates
+    assert all(EKF_DEFAULTS[e] >= SENSOR_DEFAULTS[s] for e, s in pairs.items())
+    assert EKF_DEFAULTS["EKF_GYR_NOISE"] >= 5 * SENSOR_DEFAULTS["SIM_GYRO_NOISE"]
+    assert EKF_DEFAULTS["EKF_ACC_NOISE"] >= 5 * SENSOR_DEFAULTS["SIM_ACC_NOISE"]
     # the store's values and the typed parameters build the same filter
     assert Estimator(EKF_DEFAULTS, HOME).params == Estimator(EstimatorParams.from_values(EKF_DEFAULTS), HOME).params
 
