@@ -26,8 +26,8 @@ class Flight:
     """A lockstep vehicle, taken off to MIS_TAKEOFF_ALT, that records its events and the modes it
     flew after the takeoff."""
 
-    def __init__(self, **params):
-        self.sitl = Sitl(SitlConfig(timing=LOCKSTEP, seed=2, params=params))
+    def __init__(self, seed: int = 2, **params):
+        self.sitl = Sitl(SitlConfig(timing=LOCKSTEP, seed=seed, params=params))
         self.firmware = self.sitl.firmware
         self.commander = self.firmware.commander
         self.telemetry = TelemetryBuilder(self.firmware, None, PROFILES["px4"], LocalProjection(self.firmware.origin))
