@@ -189,18 +189,18 @@ def figure_eight_result(figure_eight_events):
 def _assert_accurate(result):
     """Bounds: measured on seed 1 (hover / figure-eight, RMS and max), plus about 25 %: the flights are
     deterministic, so the margin is for changes that re-draw the noise, not for run-to-run scatter.
-    The process noise is PX4's (above the sensors', so that a bias appearing in flight is learned):
-    the steady-flight errors are a little larger than those of a filter tuned to the sensors exactly
-    (then: attitude 0.28 deg RMS, max 0.60; height 0.009 m; velocity 0.022 m/s)."""
+    The process noise is above the sensors' (PX4's way, so that a bias appearing in flight is
+    learned): the steady-flight errors are a little larger than those of a filter tuned to the sensors
+    exactly (then: attitude 0.28 deg RMS, max 0.60; height 0.009 m; velocity 0.022 m/s)."""
     r = _after(result, GROUND_S)  # airborne
-    # attitude 0.325 / 0.331 deg RMS, max 0.80; tilt 0.220 / 0.223 deg RMS
-    assert _rms(r["att_rad"]) < math.radians(0.41) and r["att_rad"].max() < math.radians(1.0)
-    assert _rms(r["tilt_rad"]) < math.radians(0.28)
-    # horizontal position 0.055 / 0.054 m RMS, max 0.125; height 0.014 / 0.013 m, max 0.044
+    # attitude 0.296 / 0.301 deg RMS, max 0.66; tilt 0.205 / 0.204 deg RMS
+    assert _rms(r["att_rad"]) < math.radians(0.37) and r["att_rad"].max() < math.radians(0.82)
+    assert _rms(r["tilt_rad"]) < math.radians(0.26)
+    # horizontal position 0.055 / 0.054 m RMS, max 0.124; height 0.011 m, max 0.035
     assert _rms(r["pos_h_m"]) < 0.07 and r["pos_h_m"].max() < 0.16
-    assert _rms(r["down_m"]) < 0.018 and r["down_m"].max() < 0.055
-    # velocity 0.032 m/s RMS, max 0.075
-    assert _rms(r["vel_mps"]) < 0.04 and r["vel_mps"].max() < 0.095
+    assert _rms(r["down_m"]) < 0.014 and r["down_m"].max() < 0.044
+    # velocity 0.024 m/s RMS, max 0.055
+    assert _rms(r["vel_mps"]) < 0.03 and r["vel_mps"].max() < 0.07
 
 
 def test_hover_estimate_follows_truth(hover_result):
@@ -230,13 +230,13 @@ def test_without_accelerometer_bias_the_attitude_error_is_about_a_tenth_of_a_deg
     events = (hover_events if flight == "hover" else figure_eight_events)["no_accel_bias"].events
     estimator = Estimator(EKF_DEFAULTS, HOME)
     r = _after(_replay(events, estimator), GROUND_S)
-    # THEN what remains is the filter's own error (0.20-0.21 deg RMS, tilt 0.12)
-    assert _rms(r["att_rad"]) < math.radians(0.26)
-    assert _rms(r["tilt_rad"]) < math.radians(0.15)
-    # and the filter knows it: the tilt error is of the covariance's size (measured 0.45-0.48 of it:
+    # THEN what remains is the filter's own error (0.15-0.16 deg RMS, tilt 0.08)
+    assert _rms(r["att_rad"]) < math.radians(0.2)
+    assert _rms(r["tilt_rad"]) < math.radians(0.1)
+    # and the filter knows it: the tilt error is of the covariance's size (measured 0.59-0.61 of it:
     # the process noise is above the sensors', so the filter is on the cautious side)
     sd_north, sd_east, _ = estimator.attitude_sd_rad()
-    assert 0.3 < _rms(_after(r, GROUND_S + 15.0)["tilt_rad"]) / math.hypot(sd_north, sd_east) < 2.0
+    assert 0.4 < _rms(_after(r, GROUND_S + 15.0)["tilt_rad"]) / math.hypot(sd_north, sd_east) < 2.0
 
 
 def test_gyro_and_vertical_accelerometer_biases_are_learned(hover_events, hover_result):
@@ -244,9 +244,9 @@ def test_gyro_and_vertical_accelerometer_biases_are_learned(hover_events, hover_
     _, estimator = hover_result
     imu = hover_events["default"].imu
     gyro_bias, accel_bias_z = estimator.bias_estimates()
-    # THEN by the end of the hover the EKF holds them to a fraction of their size (gyro within
-    # 1.4e-3 rad/s: its bias random walk lets it follow a bias that moves in flight)
-    assert gyro_bias == pytest.approx(imu.gyro_bias_radps, abs=2e-3)
+    # THEN by the end of the hover the EKF holds them to a few percent of their size (gyro within
+    # 6.5e-4 rad/s: its bias random walk lets it follow a bias that moves in flight)
+    assert gyro_bias == pytest.approx(imu.gyro_bias_radps, abs=1e-3)
     assert accel_bias_z == pytest.approx(imu.accel_bias_mps2[2], abs=3e-3)
     assert max(abs(b) for b in imu.gyro_bias_radps) > 5e-3  # there was something to learn
 
@@ -277,8 +277,8 @@ def test_gps_latency_compensation_beats_fusing_the_fix_as_if_it_were_current(
 
     naive = _after(_replay(figure_eight_events["default"].events, Estimator(EKF_DEFAULTS, HOME), restamp), GROUND_S)
     honest = _after(figure_eight_result, GROUND_S)
-    # measured: velocity RMS 0.038 vs 0.032 m/s, horizontal position 0.061 vs 0.054 m
-    assert _rms(naive["vel_mps"]) > 1.1 * _rms(honest["vel_mps"])
+    # measured: velocity RMS 0.031 vs 0.024 m/s, horizontal position 0.061 vs 0.054 m
+    assert _rms(naive["vel_mps"]) > 1.2 * _rms(honest["vel_mps"])
     assert _rms(naive["pos_h_m"]) > 1.05 * _rms(honest["pos_h_m"])
 
 
@@ -496,11 +496,13 @@ def test_parameters_are_ekf_names_assuming_at_least_the_simulated_noise():
              "EKF_GPS_XY_NOISE": "SIM_GPS_XY_NOISE", "EKF_GPS_Z_NOISE": "SIM_GPS_Z_NOISE",
              "EKF_GPS_V_NOISE": "SIM_GPS_V_NOISE", "EKF_BARO_NOISE": "SIM_BARO_NOISE",
              "EKF_MAG_NOISE": "SIM_MAG_NOISE"}
-    # PX4's EKF2 way: the filter assumes at least the noise the sensors have (PX4's defaults are 5 to
-    # 15 times its SITL's), so a bias that appears in flight is learned, not rejected by the gates
+    # the filter assumes at least the noise the sensors have, and (PX4's EKF2 way: its defaults are 5
+    # to 15 times its SITL's) more on the gyro and much faster bias random walks, so that a bias
+    # appearing in flight (an injected WRONG or DRIFT) is learned instead of rejected by the gates
     assert all(EKF_DEFAULTS[e] >= SENSOR_DEFAULTS[s] for e, s in pairs.items())
     assert EKF_DEFAULTS["EKF_GYR_NOISE"] >= 5 * SENSOR_DEFAULTS["SIM_GYRO_NOISE"]
-    assert EKF_DEFAULTS["EKF_ACC_NOISE"] >= 5 * SENSOR_DEFAULTS["SIM_ACC_NOISE"]
+    assert EKF_DEFAULTS["EKF_GB_RW"] > 2 * SENSOR_DEFAULTS["SIM_GYRO_BIAS_RW"]
+    assert EKF_DEFAULTS["EKF_AB_RW"] >= 5 * SENSOR_DEFAULTS["SIM_ACC_BIAS_RW"]
     # the store's values and the typed parameters build the same filter
     assert Estimator(EKF_DEFAULTS, HOME).params == Estimator(EstimatorParams.from_values(EKF_DEFAULTS), HOME).params
 
@@ -567,11 +569,11 @@ def test_a_stuck_baro_is_learned_as_its_bias_with_gps_as_reference_and_believed_
     on_baro = _replay(hover_events["default"].events, baro_ref, stuck)
     # THEN with EKF2_HGT_REF 1 its innovations show an offset, which its bias learns: the height,
     # dragged down in the climb (the baro is 25 times more precise than the GPS altitude), goes back
-    # to the GPS's (measured 0.20 m off at take-off, 0.09 m at 30 s and 35 s); the bias is the 1 m
-    # the stuck baro reads below the vehicle (measured 1.02 m)
+    # to the GPS's (measured 0.53 m off at take-off, 0.33 m at 30 s and 35 s); the bias is most of
+    # the 1 m the stuck baro reads below the vehicle (measured 0.77 m)
     errors = [_height_error_m(on_gps, t) for t in (GROUND_S, 30.0, 35.0)]
-    assert errors[0] < 0.8 and errors[1] < 0.45 and errors[2] < 0.32
-    assert gps_ref.height_bias_m("baro") == pytest.approx(1.0, abs=0.1)
+    assert errors[0] < 0.8 and errors[1] < 0.45 and errors[2] < 0.42
+    assert gps_ref.height_bias_m("baro") == pytest.approx(0.85, abs=0.15)
     # AND with EKF2_HGT_REF 0 the stuck baro is the height, 1 m below the vehicle, as it is in PX4
     assert _after(on_baro, 20.0)["down_m"].min() > 0.9
     assert baro_ref.height_bias_m("baro") == 0.0
@@ -637,7 +639,7 @@ def test_test_ratios_in_a_healthy_hover_are_well_below_one_and_the_accuracy_matc
         hover_events, hover_result):
     statuses = _statuses(hover_events["default"].events, Estimator(EKF_DEFAULTS, HOME))
     hovering = [s for t, s in statuses.items() if t >= GROUND_S + 3.0]
-    # measured (seed 1, 32 s at 1 m): means 0.020 vel horizontal, 0.016 vertical (their gate is 30 SD
+    # measured (seed 1, 32 s at 1 m): means 0.022 vel horizontal, 0.019 vertical (their gate is 30 SD
     # of the sensor's 0.05 m/s, PX4's 1.5 m/s), 0.14 position, 0.13 height, 0.08 heading; none above 0.3
     for name in RATIOS:
         values = [getattr(s, name) for s in hovering]

@@ -107,7 +107,9 @@ def _assert_same_status(a, b) -> None:
     for field in dataclasses.fields(a):
         x, y = getattr(a, field.name), getattr(b, field.name)
         if isinstance(x, float):
-            assert (math.isnan(x) and math.isnan(y)) or x == pytest.approx(y, rel=STATUS_RTOL, abs=1e-15), field.name
+            # (abs: a ratio is a fraction of its gate, and one far inside a wide gate, 3e-5 of the 30 SD
+            # velocity gate, carries its innovation's rounding at 1e-9 relative)
+            assert (math.isnan(x) and math.isnan(y)) or x == pytest.approx(y, rel=STATUS_RTOL, abs=1e-12), field.name
         else:
             assert x == y, field.name
 

@@ -417,9 +417,13 @@ def test_px4_outputs_show_their_disarmed_pulses_disarmed_and_the_rotors_in_range
     vehicle.run(0.5)
     pulses = output_pulses_us(vehicle)
     assert all(1000.0 <= p < 2000.0 for p in pulses[:4]) and all(1000.0 <= p <= 2000.0 for p in pulses[4:])
-    # AND the rotor speeds themselves come as NAMED_VALUE_FLOAT W1-W4, the plant's truth
-    replies = vehicle.run(1.1)
-    named = {m.name: m.value for m in of_type(replies, "NAMED_VALUE_FLOAT")}
+    # AND the rotor speeds themselves come as NAMED_VALUE_FLOAT W1-W4, the plant's truth when sent
+    # (compared on the tick that sends them: the idle rotors follow the attitude loop from tick to tick)
+    named = {}
+    for _ in range(500):  # up to 2 s of 4 ms ticks
+        named = {m.name: m.value for m in of_type(vehicle.run(0.004), "NAMED_VALUE_FLOAT")}
+        if "W4" in named:
+            break
     truth = vehicle.sitl.firmware.latest_truth.rotor_speed_radps
     assert [named[f"W{i}"] for i in range(1, 5)] == pytest.approx(truth, rel=0.05)
 
