@@ -43,6 +43,13 @@ was), the raw ratios of the last fix for the GPS glitch flag, and the position's
 Robustness: a measurement group rejected by its gate for longer than EKF_RESET_S resets its states
 to the measurement (position, velocity, height, or yaw), as PX4 does after a GPS glitch that lasts.
 
+Tuning, PX4's way: the measurement noises are the sensors' (the estimate stays as precise as they
+allow), but the process noise is above them (gyro noise, and bias random walks several times the
+simulated sensor's), and the GPS velocity gate is as wide in m/s as PX4's (EKF2_GPS_V_GATE 5 SD of
+its 0.3 m/s: here 30 SD of 0.05 m/s). So a bias that appears in flight (an injected WRONG or DRIFT:
+0.1 rad/s, 0.5 m/s^2) is learned by the bias states while its innovations grow, instead of being
+gated out within seconds, after which the tilt or the height runs away uncorrected.
+
 Height reference (EKF2_HGT_REF, PX4's height fusion control): both height sensors, the baro and the
 GPS altitude, are fused into the down position, each less its bias (`slidequad_fc.height_bias`).
 The reference's bias stays as it is (zero from the start); the other's learns the offset its
