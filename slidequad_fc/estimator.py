@@ -92,7 +92,7 @@ from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
     ParamDef("EKF_GYR_NOISE", 0.015, 1e-5, 1.0, "rad/s", "Gyro white noise, 1-sigma per IMU sample"),
-    ParamDef("EKF_ACC_NOISE", 0.03, 1e-4, 10.0, "m/s^2", "Accelerometer white noise, 1-sigma per IMU sample"),
+    ParamDef("EKF_ACC_NOISE", 0.1, 1e-4, 10.0, "m/s^2", "Accelerometer white noise, 1-sigma per IMU sample"),
     ParamDef("EKF_GB_RW", 3e-4, 0.0, 0.1, "rad/s/sqrt(s)", "Gyro bias random walk"),
     ParamDef("EKF_AB_RW", 3e-3, 0.0, 1.0, "m/s^2/sqrt(s)", "Accelerometer z bias random walk"),
     ParamDef("EKF_GB_INIT", 0.01, 1e-5, 1.0, "rad/s", "Initial gyro bias uncertainty, 1-sigma"),

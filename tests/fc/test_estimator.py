@@ -196,10 +196,10 @@ def _assert_accurate(result):
     # attitude 0.296 / 0.301 deg RMS, max 0.66; tilt 0.205 / 0.204 deg RMS
     assert _rms(r["att_rad"]) < math.radians(0.37) and r["att_rad"].max() < math.radians(0.82)
     assert _rms(r["tilt_rad"]) < math.radians(0.26)
-    # horizontal position 0.055 / 0.054 m RMS, max 0.124; height 0.011 m, max 0.035
+    # horizontal position 0.055 / 0.054 m RMS, max 0.124; height 0.012 / 0.011 m, max 0.037
     assert _rms(r["pos_h_m"]) < 0.07 and r["pos_h_m"].max() < 0.16
     assert _rms(r["down_m"]) < 0.014 and r["down_m"].max() < 0.044
-    # velocity 0.024 m/s RMS, max 0.055
+    # velocity 0.025 m/s RMS, max 0.055
     assert _rms(r["vel_mps"]) < 0.03 and r["vel_mps"].max() < 0.07
 
 
@@ -233,7 +233,7 @@ def test_without_accelerometer_bias_the_attitude_error_is_about_a_tenth_of_a_deg
     # THEN what remains is the filter's own error (0.15-0.16 deg RMS, tilt 0.08)
     assert _rms(r["att_rad"]) < math.radians(0.2)
     assert _rms(r["tilt_rad"]) < math.radians(0.1)
-    # and the filter knows it: the tilt error is of the covariance's size (measured 0.59-0.61 of it:
+    # and the filter knows it: the tilt error is of the covariance's size (measured 0.56-0.58 of it:
     # the process noise is above the sensors', so the filter is on the cautious side)
     sd_north, sd_east, _ = estimator.attitude_sd_rad()
     assert 0.4 < _rms(_after(r, GROUND_S + 15.0)["tilt_rad"]) / math.hypot(sd_north, sd_east) < 2.0
@@ -277,7 +277,7 @@ def test_gps_latency_compensation_beats_fusing_the_fix_as_if_it_were_current(
 
     naive = _after(_replay(figure_eight_events["default"].events, Estimator(EKF_DEFAULTS, HOME), restamp), GROUND_S)
     honest = _after(figure_eight_result, GROUND_S)
-    # measured: velocity RMS 0.031 vs 0.024 m/s, horizontal position 0.061 vs 0.054 m
+    # measured: velocity RMS 0.032 vs 0.025 m/s, horizontal position 0.061 vs 0.054 m
     assert _rms(naive["vel_mps"]) > 1.2 * _rms(honest["vel_mps"])
     assert _rms(naive["pos_h_m"]) > 1.05 * _rms(honest["pos_h_m"])
 
@@ -569,8 +569,8 @@ def test_a_stuck_baro_is_learned_as_its_bias_with_gps_as_reference_and_believed_
     on_baro = _replay(hover_events["default"].events, baro_ref, stuck)
     # THEN with EKF2_HGT_REF 1 its innovations show an offset, which its bias learns: the height,
     # dragged down in the climb (the baro is 25 times more precise than the GPS altitude), goes back
-    # to the GPS's (measured 0.53 m off at take-off, 0.33 m at 30 s and 35 s); the bias is most of
-    # the 1 m the stuck baro reads below the vehicle (measured 0.77 m)
+    # to the GPS's (measured 0.50 m off at take-off, 0.32 m at 30 s and 35 s); the bias is most of
+    # the 1 m the stuck baro reads below the vehicle (measured 0.79 m)
     errors = [_height_error_m(on_gps, t) for t in (GROUND_S, 30.0, 35.0)]
     assert errors[0] < 0.8 and errors[1] < 0.45 and errors[2] < 0.42
     assert gps_ref.height_bias_m("baro") == pytest.approx(0.85, abs=0.15)

@@ -63,16 +63,16 @@ def test_an_accelerometer_bias_and_drift_are_learned_and_the_height_held():
         # WHEN the accelerometer reads 0.5 m/s^2 high on every axis for 20 s (WRONG)
         wrong = _fly_fault(flight, Unit.ACCEL, Injected.WRONG, estimate, truth)
         # THEN the EKF has learned the vertical part (measured 0.50 m/s^2 with the 0.02 turn-on bias)
-        # and the height estimate stayed within 1 m (PX4's test's bound; measured 0.19 m), the true
-        # height within 2 m (measured 1.3 m: the baro's bias learns part of the error before the EKF does)
+        # and the height estimate stayed within 1 m (PX4's test's bound; measured 0.22 m), the true
+        # height within 2 m (measured 1.0 m: the baro's bias learns part of the error before the EKF does)
         _, accel_bias_z = flight.firmware.estimator.bias_estimates()
         assert 0.4 < accel_bias_z < 0.6
         assert wrong["estimate_down_m"] < 1.0 and wrong["true_down_m"] < 2.0 and wrong["true_horizontal_m"] < 2.0
         assert flight.firmware.inject_failure(Unit.ACCEL, Injected.OK, 1) is Outcome.ACCEPTED
         # WHEN it then drifts by 0.02 m/s^2 a second for 20 s (DRIFT: 0.4 m/s^2 at the end)
         drift = _fly_fault(flight, Unit.ACCEL, Injected.DRIFT, estimate, truth)
-        # THEN it is followed as well (measured: bias 0.35 m/s^2 at the end, estimate within 0.22 m,
-        # truth 1.2 m)
+        # THEN it is followed as well (measured: bias 0.34 m/s^2 at the end, estimate within 0.23 m,
+        # truth 0.94 m)
         assert drift["estimate_down_m"] < 1.0 and drift["true_down_m"] < 2.0 and drift["true_horizontal_m"] < 2.0
         assert flight.firmware.inject_failure(Unit.ACCEL, Injected.OK, 1) is Outcome.ACCEPTED
         # AND it lands and disarms: the land detector sees the touchdown
