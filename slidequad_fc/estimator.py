@@ -43,6 +43,13 @@ was), the raw ratios of the last fix for the GPS glitch flag, and the position's
 Robustness: a measurement group rejected by its gate for longer than EKF_RESET_S resets its states
 to the measurement (position, velocity, height, or yaw), as PX4 does after a GPS glitch that lasts.
 
+Tuning, PX4's way: the measurement noises are the sensors' (the estimate stays as precise as they
+allow), but the process noise is above them (gyro noise, and bias random walks several times the
+simulated sensor's), and the GPS velocity gate is as wide in m/s as PX4's (EKF2_GPS_V_GATE 5 SD of
+its 0.3 m/s: here 30 SD of 0.05 m/s). So a bias that appears in flight (an injected WRONG or DRIFT:
+0.1 rad/s, 0.5 m/s^2) is learned by the bias states while its innovations grow, instead of being
+gated out within seconds, after which the tilt or the height runs away uncorrected.
+
 Height reference (EKF2_HGT_REF, PX4's height fusion control): both height sensors, the baro and the
 GPS altitude, are fused into the down position, each less its bias (`slidequad_fc.height_bias`).
 The reference's bias stays as it is (zero from the start); the other's learns the offset its
@@ -84,10 +91,10 @@ from slidequad_fc.messages import EstimatorStatus, SensorBaro, SensorGps, Sensor
 from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
-    ParamDef("EKF_GYR_NOISE", 0.003, 1e-5, 1.0, "rad/s", "Gyro white noise, 1-sigma per IMU sample"),
-    ParamDef("EKF_ACC_NOISE", 0.03, 1e-4, 10.0, "m/s^2", "Accelerometer white noise, 1-sigma per IMU sample"),
-    ParamDef("EKF_GB_RW", 1e-4, 0.0, 0.1, "rad/s/sqrt(s)", "Gyro bias random walk"),
-    ParamDef("EKF_AB_RW", 2e-4, 0.0, 1.0, "m/s^2/sqrt(s)", "Accelerometer z bias random walk"),
+    ParamDef("EKF_GYR_NOISE", 0.015, 1e-5, 1.0, "rad/s", "Gyro white noise, 1-sigma per IMU sample"),
+    ParamDef("EKF_ACC_NOISE", 0.1, 1e-4, 10.0, "m/s^2", "Accelerometer white noise, 1-sigma per IMU sample"),
+    ParamDef("EKF_GB_RW", 3e-4, 0.0, 0.1, "rad/s/sqrt(s)", "Gyro bias random walk"),
+    ParamDef("EKF_AB_RW", 3e-3, 0.0, 1.0, "m/s^2/sqrt(s)", "Accelerometer z bias random walk"),
     ParamDef("EKF_GB_INIT", 0.01, 1e-5, 1.0, "rad/s", "Initial gyro bias uncertainty, 1-sigma"),
     ParamDef("EKF_AB_INIT", 0.02, 1e-5, 2.0, "m/s^2", "Initial accelerometer z bias uncertainty, 1-sigma"),
     ParamDef("EKF_ATT_INIT", 0.05, 1e-4, 3.0, "rad", "Attitude uncertainty after alignment, 1-sigma"),
@@ -98,7 +105,7 @@ PARAMS = (
     ParamDef("EKF_MAG_NOISE", 0.003, 1e-5, 1.0, "gauss", "Magnetometer noise, 1-sigma per axis"),
     ParamDef("EKF_MAG_DECL", 0.0, -math.pi, math.pi, "rad", "Magnetic declination (east positive)"),
     ParamDef("EKF_GPS_P_GATE", 5.0, 1.0, 100.0, "SD", "GPS position innovation gate"),
-    ParamDef("EKF_GPS_V_GATE", 5.0, 1.0, 100.0, "SD", "GPS velocity innovation gate"),
+    ParamDef("EKF_GPS_V_GATE", 30.0, 1.0, 100.0, "SD", "GPS velocity innovation gate"),
     ParamDef("EKF_BARO_GATE", 5.0, 1.0, 100.0, "SD", "Baro height innovation gate"),
     ParamDef("EKF_MAG_GATE", 5.0, 1.0, 100.0, "SD", "Magnetometer heading innovation gate"),
     ParamDef("EKF_RESET_S", 5.0, 0.5, 60.0, "s", "Reset states to a sensor rejected this long"),
