@@ -60,12 +60,17 @@ waypoints at 1-2 m) would otherwise climb and dive back down before its first le
 At the end the vehicle holds at the last point (unless the mission landed or went home), and the
 mission is COMPLETE; entering MISSION again on the ground restarts it from the first item.
 
-A new plan while flying (generation changes): the item with the same number is flown from the
-start (PX4 keeps the index, so an edit in flight does not send the vehicle back to item 0); a
-plan too short for that number ends the mission (hold); an empty plan stops it (NO_MISSION, the
+A new plan while flying (MissionStore.plan_generation_of changes): the item with the same number
+is flown from the start (PX4 keeps the index, so an edit in flight does not send the vehicle back
+to item 0); a plan too short for that number ends the mission (hold); an empty plan stops it (NO_MISSION, the
 commander holds). Not flying one (not in MISSION, or the old plan completed): the new plan's
 own current item is taken, and flown at once in MISSION. A current item changed by the mission
 server (MISSION_SET_CURRENT) is flown from the next cycle.
+
+Items edited in place (a partial write, MissionStore.edit: ArduPilot's AP_Mission.replace_cmd) are
+not a new plan: the current item and the jump counts stay, and the item under way goes on as it
+began (ArduPilot flies its copy of the active command: "replacing the current active command will
+have no effect until the command is restarted"); an edited item takes effect when it next begins.
 """
 
 from __future__ import annotations
@@ -159,13 +164,14 @@ class MissionExecutor:
         self._projection = projection
         self.first_item_seq = first_item_seq
         self.set_params(params)
-        self._generation = store.generation_of(MissionType.MISSION)
+        self._plan_generation = store.plan_generation_of(MissionType.MISSION)
         self._seq = store.current_seq
         self._jumps_done: dict[int, int] = {}
         self._active = False      # in MISSION mode: flying the plan
         self._started = False     # flown since this plan arrived or restarted (PAUSED, not NOT_STARTED)
         self._finished = False
         self._phase: _Phase | None = None  # None: the current item has not begun
+        self._begun: MissionItem | None = None  # the current item as it began (module notes, items edited)
         self._target: Vector = (0.0, 0.0, 0.0)
         self._passing = False     # the current waypoint is passed without stopping
         self._dwell_until_us = 0
@@ -208,7 +214,7 @@ class MissionExecutor:
         if self._phase is _Phase.DESCEND:
             return FlightPhase.LANDING
         if self._phase is _Phase.CLIMB_FIRST or (
-                self._phase is _Phase.FLY and self._current_item().command == MissionCommand.NAV_TAKEOFF):
+                self._phase is _Phase.FLY and self._item_in_hand().command == MissionCommand.NAV_TAKEOFF):
             return FlightPhase.TAKEOFF
         return FlightPhase.CRUISE
 
@@ -255,11 +261,13 @@ class MissionExecutor:
             return MissionRequest.NONE
         items = self._items()
         for _ in range(len(items)):  # items completing at once chain; bounded so DO_JUMP loops cannot spin
-            next_seq = self._step(items[self._seq], now_us, state, landed, home_ned_m)
+            item = self._item_in_hand()
+            next_seq = self._step(item, now_us, state, landed, home_ned_m)
+            self._begun = item
             if next_seq is None:
                 break
             if next_seq >= len(items):
-                self._finish(items[self._seq])
+                self._finish(item)
                 break
             self._go_to_item(next_seq)
         self._report_current()
@@ -457,17 +465,22 @@ class MissionExecutor:
     def _items(self) -> tuple[MissionItem, ...]:
         return self._store.mission().items
 
-    def _current_item(self) -> MissionItem:
+    def _item_in_hand(self) -> MissionItem:
+        """The current item as it began while it is under way, else as stored (module notes, items edited)."""
+        begun = self._begun
+        if self._phase is not None and begun is not None and begun.seq == self._seq:
+            return begun
         return self._items()[self._seq]
 
     def _status(self, severity: Severity, text: str) -> None:
         self._events.append(StatusText(severity, text))
 
     def _sync_with_store(self) -> bool:
-        """Follow a new plan or a current item set from outside; True if the plan flown was cleared."""
+        """Follow a new plan or a current item set from outside (items edited in place change neither,
+        module notes); True if the plan flown was cleared."""
         store = self._store
-        if store.generation_of(MissionType.MISSION) != self._generation:
-            self._generation = store.generation_of(MissionType.MISSION)
+        if store.plan_generation_of(MissionType.MISSION) != self._plan_generation:
+            self._plan_generation = store.plan_generation_of(MissionType.MISSION)
             self._jumps_done.clear()
             self._phase = None
             flying = self._active and not self._finished
@@ -487,7 +500,8 @@ class MissionExecutor:
                 self._status(Severity.WARNING, f"Mission changed: no item {self._seq}, holding")
             else:
                 self._seq, self._finished, self._started = store.current_seq, False, self._active
-        elif store.current_seq != self._seq:
+            return False
+        if store.current_seq != self._seq:
             self._seq, self._finished, self._phase = store.current_seq, False, None
         return False
 

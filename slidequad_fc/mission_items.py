@@ -121,9 +121,11 @@ class MissionStore:
 
     Used from the scheduler thread only. Every change swaps in a complete, immutable Mission, so a
     reader (the mission executor) never sees half an upload. `generation` increments whenever a
-    plan's content changes (replace or clear), `generation_of(type)` when that type's does, so the
-    executor can tell "a new mission" from "the same mission, next item" without comparing items,
-    and a fence upload is not a new mission to it.
+    plan's content changes (replace, clear or edit), `generation_of(type)` when that type's does, so
+    the executor can tell "a new mission" from "the same mission, next item" without comparing
+    items, and a fence upload is not a new mission to it. `plan_generation_of(type)` increments
+    only when a whole plan replaces the old one (replace, clear), not when items are edited in place
+    (`edit`, a partial write): the executor restarts its item on the one and carries on over the other.
     """
 
     def __init__(self, supported_types: frozenset[int] = SUPPORTED_MISSION_TYPES):
@@ -131,6 +133,7 @@ class MissionStore:
         self._current_seq = 0
         self._generation = 0
         self._generations = dict.fromkeys(self._missions, 0)
+        self._plan_generations = dict.fromkeys(self._missions, 0)
 
     def supports(self, mission_type: int) -> bool:
         return mission_type in self._missions
@@ -149,6 +152,9 @@ class MissionStore:
     def generation_of(self, mission_type: int) -> int:
         return self._generations[mission_type]
 
+    def plan_generation_of(self, mission_type: int) -> int:
+        return self._plan_generations[mission_type]
+
     @property
     def current_seq(self) -> int:
         """The flight plan's current item (the one to fly to or execute next)."""
@@ -163,16 +169,35 @@ class MissionStore:
         current_valid = 0 <= current_seq < len(items) if items else current_seq == 0
         if not current_valid:
             raise ValueError(f"current item {current_seq} outside a {len(items)}-item plan")
-        mission = Mission(mission_type, items, plan_id(mission_type, items))
-        self._missions[mission_type] = mission
         if mission_type == MissionType.MISSION:
             self._current_seq = current_seq
-        self._generation += 1
-        self._generations[mission_type] += 1
-        return mission
+        self._plan_generations[mission_type] += 1
+        return self._store(mission_type, items)
 
     def clear(self, mission_type: int) -> None:
         self.replace(mission_type, ())
+
+    def edit(self, mission_type: int, items: Iterable[MissionItem]) -> Mission:
+        """Put `items` in place of the stored items with their numbers, in one step; an item numbered
+        the plan's length is appended. The rest of the plan and the current item stay.
+
+        A partial write (MISSION_WRITE_PARTIAL_LIST) as ArduPilot stores it: a misnumbered item (a gap
+        after the end, another mission type) is refused with ValueError and nothing changes.
+        """
+        stored = list(self._missions[mission_type].items)
+        for item in items:
+            if not 0 <= item.seq <= len(stored) or item.mission_type != mission_type:
+                raise ValueError(f"item {item.seq} of type {item.mission_type} is not in a "
+                                 f"{len(stored)}-item plan of type {mission_type}")
+            stored[item.seq:item.seq + 1] = [item]
+        return self._store(mission_type, tuple(stored))
+
+    def _store(self, mission_type: int, items: tuple[MissionItem, ...]) -> Mission:
+        mission = Mission(mission_type, items, plan_id(mission_type, items))
+        self._missions[mission_type] = mission
+        self._generation += 1
+        self._generations[mission_type] += 1
+        return mission
 
     def set_current(self, seq: int) -> bool:
         """Make flight-plan item `seq` current; False (and no change) if there is no such item."""

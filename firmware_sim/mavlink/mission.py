@@ -1,4 +1,4 @@
-"""The vehicle side of the MAVLink mission microservice: upload, download, clear, set current.
+"""The vehicle side of the MAVLink mission microservice: upload, partial write, download, clear, set current.
 
 A state machine without sockets or clocks of its own: the link hands it each decoded message
 with the peer it came from (`handle`), calls `update` for the timers while `transfer_in_progress`
@@ -24,7 +24,8 @@ Timing (integer microseconds, constructor arguments):
 Decisions where the spec, PX4 and ArduPilot differ (spec = devguide, "Errors" and "Timeouts and Retries"):
 - Upload is staged and committed only when the last item arrives and passes `check_item`;
   any error ACK ends the transfer and leaves the old plan untouched (spec: "restore the mission
-  to its previous state"; PX4 does this, ArduPilot does not).
+  to its previous state"; PX4 does this, ArduPilot does not). A partial write is stored as
+  ArduPilot stores it ("Partial writes" below).
 - Out-of-sequence item during an upload: MISSION_ACK(MAV_MISSION_INVALID_SEQUENCE) at once, as
   ArduPilot sends, and the transfer goes on: the item is dropped and the expected one requested
   again at once (spec: "the out-of-sequence item is dropped", "the expected item should be
@@ -104,6 +105,30 @@ ArduPilot's MissionItemProtocol objects are shared by all links).
 - Peers with the same (sysid, compid), two QGCs left at 255/190, are one partner to the vehicle
   (as to both autopilots): a MISSION_COUNT of the second restarts the first's upload. Give each
   GCS its own system id.
+
+Partial writes (MISSION_WRITE_PARTIAL_LIST, `partial_writes`): PX4's mission manager has no case for
+the message, so under the px4 profile it is ignored (no answer, nothing changed). ArduPilot serves
+it for every plan type through the same protocol object as a full upload, and so do we (ardupilot
+and generic profiles):
+- The range is start_index..end_index, both inclusive, against the stored count n: start <= end <=
+  n, else MAV_MISSION_ERROR and a STATUSTEXT ("Flight plan update rejected"), nothing changed (a
+  negative index, the fields being int16, is out of range). end = n appends one item (the devguide's
+  message text: a start above the list size is rejected).
+- Any upload in progress, even the asking GCS's own: MAV_MISSION_DENIED (ArduPilot: it "may lead
+  to storing a whole bunch of empty items"). An unknown type: MAV_MISSION_UNSUPPORTED.
+- Then it is an upload like a whole plan's: items requested one by one from start (MISSION_REQUEST_INT,
+  or MISSION_REQUEST after an UNSUPPORTED), each judged as it arrives, the same retry, timeout,
+  out-of-sequence and two-GCS rules, downloads of that type refused meanwhile (ardupilot), and the
+  final MISSION_ACK(ACCEPTED) carries the plan's new id. Only the items start..end change; the rest
+  of the plan, its count (but for an append) and the current item stay: the item being flown goes
+  on as it began (slidequad_fc/mission_executor.py, "items edited in place").
+- Where ArduPilot stores as it receives, so do we, unlike a whole upload: flight plan items and
+  rally points are written one by one as they are accepted, so a partial write cut short (timeout,
+  a refused item, a cancel) leaves those received before in place. The fence is staged (ArduPilot's
+  fence protocol keeps a copy of the stored items and writes the fence whole at the end): judged as
+  a whole when the last item has come, stored then or not at all, and it cannot grow (an item at
+  seq n: MAV_MISSION_INVALID_SEQUENCE, the upload ends). An item past the plan type's capacity:
+  MAV_MISSION_ERROR.
 """
 
 from __future__ import annotations
@@ -117,14 +142,15 @@ from firmware_sim.mavlink.extensions import MissionAck, MissionCount, MissionCur
 from firmware_sim.mavlink.param_support import unsupported_item_param
 from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_messages
 from slidequad_fc.mission_executor import MissionState
-from slidequad_fc.mission_items import (SUPPORTED_FRAMES, Check, Mission, MissionItem, MissionStore, check_count,
-                                        coordinate_to_float, coordinates_from_float, legacy_frame)
+from slidequad_fc.mission_items import (ACCEPTED, SUPPORTED_FRAMES, Check, Mission, MissionItem, MissionStore,
+                                        check_count, coordinate_to_float, coordinates_from_float, legacy_frame)
 from slidequad_fc.plan_checks import PX4_RULES, PlanRules, check_plan, check_plan_item
 
 RETRY_INTERVAL_US = 250_000
 TRANSFER_TIMEOUT_US = 5_000_000
 NO_MISSION_TOTAL = 0xFFFF  # MISSION_CURRENT.total when there is no plan (common.xml)
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+_FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 
 MissionStatus = Callable[[], tuple[MissionState, bool]]  # the commander's: progress, whether in MISSION mode
 MAV_MISSION_STATE = {MissionState.NO_MISSION: mavlink.MISSION_STATE_NO_MISSION,
@@ -137,14 +163,23 @@ MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 1, 2  # MISSION_CURRENT.missio
 
 @dataclass
 class _Upload:
+    """A whole plan (MISSION_COUNT: items 0..count-1) or a partial write (items first_seq..last_seq)."""
+
     partner: Partner
     target: Hashable
     mission_type: int
-    count: int
+    count: int  # the plan's item count once the upload is done
     last_progress_us: int
     last_request_us: int
+    first_seq: int
+    last_seq: int
+    partial: bool = False
     items: list[MissionItem] = field(default_factory=list)
     legacy_requests: bool = False
+
+    @property
+    def expected_seq(self) -> int:
+        return self.first_seq + len(self.items)
 
 
 @dataclass
@@ -174,14 +209,17 @@ class MissionServer(ProtocolServer):
                  item0_is_home: bool = False, mission_status: MissionStatus | None = None,
                  busy_result: int = mavlink.MAV_MISSION_DENIED, download_during_upload: bool = True,
                  retry_interval_us: int = RETRY_INTERVAL_US, transfer_timeout_us: int = TRANSFER_TIMEOUT_US,
-                 rejects_reserved_params: bool = False, plan_rules: PlanRules = PX4_RULES):
+                 rejects_reserved_params: bool = False, plan_rules: PlanRules = PX4_RULES,
+                 partial_writes: bool = True):
         """`item0_is_home`: ArduPilot convention, item 0 of the flight plan is home (stored and
         returned as uploaded, never current, not counted in MISSION_CURRENT.total, no jump target).
         `mission_status`: the commander's (MissionState, in MISSION mode) for MISSION_CURRENT.
         `busy_result`, `download_during_upload`: how other peers are answered during an upload
         (module notes, "Two ground stations"). `rejects_reserved_params`: an item setting a param the
         autopilot does not read is refused with MAV_MISSION_INVALID_PARAMn (PX4, param_support.py).
-        `plan_rules`: how fence and rally plans are judged (the profile's autopilot, plan_checks.py)."""
+        `plan_rules`: how fence and rally plans are judged (the profile's autopilot, plan_checks.py).
+        `partial_writes`: MISSION_WRITE_PARTIAL_LIST is served as ArduPilot serves it; False: ignored,
+        no answer (PX4, which has no handler for it). Module notes, "Partial writes"."""
         self.store = store
         self.system_id = system_id
         self.component_id = component_id
@@ -194,6 +232,7 @@ class MissionServer(ProtocolServer):
         self.transfer_timeout_us = transfer_timeout_us
         self.rejects_reserved_params = rejects_reserved_params
         self.plan_rules = plan_rules
+        self.partial_writes = partial_writes
         self._upload: _Upload | None = None
         self._downloads: dict[tuple[Partner, int], _Download] = {}
         self._last_commit: _Commit | None = None
@@ -280,8 +319,31 @@ class MissionServer(ProtocolServer):
             self.store.clear(mission_type)
             self._ack(partner, target, mission_type, mavlink.MAV_MISSION_ACCEPTED)
         else:
-            self._upload = _Upload(partner, target, mission_type, msg.count, now_us, now_us)
+            self._upload = _Upload(partner, target, mission_type, msg.count, now_us, now_us, 0, msg.count - 1)
             self._request_item(self._upload, now_us)
+
+    def _on_write_partial(self, msg, partner: Partner, target, now_us: int) -> None:
+        """MISSION_WRITE_PARTIAL_LIST: request items start..end (inclusive) to replace those stored."""
+        if not self.partial_writes:
+            return
+        mission_type = msg.mission_type
+        if not self.store.supports(mission_type):
+            self._reject(partner, target, mission_type, _unsupported_type(mission_type))
+            return
+        if self._upload is not None:  # ArduPilot: denied while it receives, even from the uploading GCS
+            self._reject(partner, target, mission_type, Check(mavlink.MAV_MISSION_DENIED, "Mission upload in progress"))
+            return
+        stored = len(self.store.mission(mission_type).items)
+        start, end = msg.start_index, msg.end_index  # int16 on the wire: a negative index is out of range too
+        if not 0 <= start <= end <= stored:
+            self._reject(partner, target, mission_type,
+                         Check(mavlink.MAV_MISSION_ERROR, f"Flight plan update rejected: items {start}..{end} "
+                                                          f"of a {stored}-item plan"))
+            return
+        self._last_commit = None
+        self._upload = _Upload(partner, target, mission_type, max(stored, end + 1), now_us, now_us, start, end,
+                               partial=True)
+        self._request_item(self._upload, now_us)
 
     def _on_item(self, msg, partner: Partner, target, now_us: int) -> None:
         mission_type = msg.mission_type
@@ -299,22 +361,26 @@ class MissionServer(ProtocolServer):
             self._reject(partner, target, mission_type, self._busy)
             return
         upload.target = target
-        expected = len(upload.items)
+        expected = upload.expected_seq
         if msg.seq != expected:
-            if msg.seq != expected - 1:  # not a duplicate of the item just accepted (module notes)
+            if not (upload.items and msg.seq == expected - 1):  # not a duplicate of the item just accepted
                 self._ack(partner, target, mission_type, mavlink.MAV_MISSION_INVALID_SEQUENCE)
                 self._request_item(upload, now_us)
             return
         item = _item_from_message(msg)
         verdict = item if isinstance(item, Check) else self._check(msg, item, upload.count)
+        if verdict.accepted and upload.partial:
+            verdict = self._edit_verdict(item)
         if not verdict.accepted:
             self._upload = None
             self._reject(partner, target, mission_type, verdict)
             return
         upload.items.append(item)
+        if upload.partial and mission_type != _FENCE:  # written as it arrives (module notes, "Partial writes")
+            self.store.edit(mission_type, (item,))
         upload.last_progress_us = now_us
         self.items_moved += 1
-        if len(upload.items) < upload.count:
+        if upload.expected_seq <= upload.last_seq:
             self._request_item(upload, now_us)
         else:
             self._commit(upload)
@@ -329,16 +395,33 @@ class MissionServer(ProtocolServer):
         first = self.first_item_seq if item.mission_type == _MISSION else 0
         return check_plan_item(item, count, first, self.plan_rules)
 
+    def _edit_verdict(self, item: MissionItem) -> Check:
+        """Whether a partial write can put `item` where its number says (ArduPilot's limits)."""
+        if item.mission_type == _FENCE and item.seq >= len(self.store.mission(_FENCE).items):
+            return Check(mavlink.MAV_MISSION_INVALID_SEQUENCE, f"Fence item {item.seq}: a partial write "
+                                                               "cannot add to the fence")
+        if item.seq >= self.plan_rules.capacity(item.mission_type):
+            return Check(mavlink.MAV_MISSION_ERROR, f"Item {item.seq}: no room for it")
+        return ACCEPTED
+
     def _commit(self, upload: _Upload) -> None:
         self._upload = None
-        verdict = check_plan(upload.mission_type, upload.items, self.plan_rules)
+        mission_type = upload.mission_type
+        stored = self.store.mission(mission_type)
+        whole = _edited(stored.items, upload.items) if upload.partial else upload.items
+        verdict = check_plan(mission_type, whole, self.plan_rules)  # a flight plan's or rally points' always passes
         if not verdict.accepted:
-            self._reject(upload.partner, upload.target, upload.mission_type, verdict)
+            self._reject(upload.partner, upload.target, mission_type, verdict)
             return
-        current = self._initial_current(upload.items) if upload.mission_type == _MISSION else 0
-        mission = self.store.replace(upload.mission_type, upload.items, current)
-        self._last_commit = _Commit(upload.partner, upload.mission_type, upload.count - 1, self.store.generation)
-        self._ack(upload.partner, upload.target, upload.mission_type, mavlink.MAV_MISSION_ACCEPTED, mission.opaque_id)
+        if not upload.partial:
+            mission = self.store.replace(mission_type, whole, self._initial_current(whole) if mission_type == _MISSION
+                                         else 0)
+        elif mission_type == _FENCE:  # staged, stored now all at once (ArduPilot)
+            mission = self.store.edit(mission_type, upload.items)
+        else:  # stored item by item as they came
+            mission = stored
+        self._last_commit = _Commit(upload.partner, mission_type, upload.last_seq, self.store.generation)
+        self._ack(upload.partner, upload.target, mission_type, mavlink.MAV_MISSION_ACCEPTED, mission.opaque_id)
 
     def _initial_current(self, items: list[MissionItem]) -> int:
         """The first item flagged current (MAVSDK and QGC flag one), else the first flyable one."""
@@ -346,7 +429,7 @@ class MissionServer(ProtocolServer):
         return next((item.seq for item in items[first:] if item.current == 1), first)
 
     def _request_item(self, upload: _Upload, now_us: int) -> None:
-        seq = len(upload.items)
+        seq = upload.expected_seq
         request = mavlink.MAVLink_mission_request_message if upload.legacy_requests \
             else mavlink.MAVLink_mission_request_int_message
         self._send(request(upload.partner.system_id, upload.partner.component_id, seq, upload.mission_type),
@@ -453,7 +536,8 @@ class MissionServer(ProtocolServer):
         for message in statustext_messages(mavlink.MAV_SEVERITY_WARNING, text):
             self._send(message, target)
 
-    _HANDLERS = {"MISSION_COUNT": _on_count, "MISSION_ITEM_INT": _on_item, "MISSION_ITEM": _on_item,
+    _HANDLERS = {"MISSION_COUNT": _on_count, "MISSION_WRITE_PARTIAL_LIST": _on_write_partial,
+                 "MISSION_ITEM_INT": _on_item, "MISSION_ITEM": _on_item,
                  "MISSION_REQUEST_LIST": _on_request_list, "MISSION_REQUEST_INT": _on_request,
                  "MISSION_REQUEST": _on_request, "MISSION_ACK": _on_ack, "MISSION_CLEAR_ALL": _on_clear_all,
                  "MISSION_SET_CURRENT": _on_set_current}
@@ -461,6 +545,15 @@ class MissionServer(ProtocolServer):
 
 
 _DOWNLOAD_DENIED = Check(mavlink.MAV_MISSION_DENIED, "Mission upload in progress")  # ArduPilot's code for it
+
+
+def _edited(stored: tuple[MissionItem, ...], edits: list[MissionItem]) -> list[MissionItem]:
+    """The plan `stored` with `edits` in place of the items with their numbers (an edit numbered
+    one past the end is appended)."""
+    items = list(stored)
+    for item in edits:
+        items[item.seq:item.seq + 1] = [item]
+    return items
 
 
 def _unsupported_type(mission_type: int) -> Check:

@@ -21,7 +21,8 @@ How a refusal is answered differs too: PX4 answers TEMPORARILY_REJECTED, ArduPil
 DENIED; and a SET_MODE message gets a COMMAND_ACK from both autopilots (PX4 runs it as
 DO_SET_MODE, 176; ArduPilot acknowledges it as command 11), none from ours. So does how a second
 ground station is refused while another uploads a plan: PX4 MAV_MISSION_ERROR and its download
-served, ArduPilot MAV_MISSION_DENIED for both (firmware_sim/mavlink/mission.py says why).
+served, ArduPilot MAV_MISSION_DENIED for both (firmware_sim/mavlink/mission.py says why); and
+whether MISSION_WRITE_PARTIAL_LIST is served (ArduPilot, ours) or ignored (PX4).
 """
 
 from __future__ import annotations
@@ -82,6 +83,8 @@ class Profile:
     # MISSION_COUNT or item gets, and whether its download is served (from the stored plan) or refused so
     mission_busy_result: int = mavlink.MAV_MISSION_DENIED
     mission_download_during_upload: bool = True
+    # MISSION_WRITE_PARTIAL_LIST served as ArduPilot serves it; False: ignored (PX4 has no handler)
+    mission_partial_writes: bool = True
     # ArduCopter's mode rules in the flight code: external targets (SET_POSITION_TARGET_*,
     # SET_ATTITUDE_TARGET) are flown in the hold, shown as GUIDED, rather than kept for Offboard (PX4),
     # and a lost radio is its radio failsafe (FS_THR_ENABLE), not PX4's manual control loss
@@ -144,7 +147,8 @@ PROFILES = {
                                for state, (main, sub) in PX4_MODES.items()},
                    refused_result=mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
                    set_mode_ack_command=mavlink.MAV_CMD_DO_SET_MODE,
-                   mission_busy_result=mavlink.MAV_MISSION_ERROR, rejects_reserved_params=True,
+                   mission_busy_result=mavlink.MAV_MISSION_ERROR, mission_partial_writes=False,
+                   rejects_reserved_params=True,
                    onboard_links=True, mavlink_batteries=True,
                    param_set_echo_broadcast=False, param_announce_delay_us=PX4_PARAM_ANNOUNCE_DELAY_US),
     "ardupilot": Profile("ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,

@@ -101,6 +101,7 @@ class MavlinkVehicle:
                                             item0_is_home=profile.item0_is_home,
                                             busy_result=profile.mission_busy_result,
                                             download_during_upload=profile.mission_download_during_upload,
+                                            partial_writes=profile.mission_partial_writes,
                                             mission_status=commander.mission_status,
                                             rejects_reserved_params=profile.rejects_reserved_params,
                                             plan_rules=profile.plan_rules)
