@@ -337,8 +337,7 @@ class MissionServer(ProtocolServer):
         start, end = msg.start_index, msg.end_index  # int16 on the wire: a negative index is out of range too
         if not 0 <= start <= end <= stored:
             self._reject(partner, target, mission_type,
-                         Check(mavlink.MAV_MISSION_ERROR, f"Flight plan update rejected: items {start}..{end} "
-                                                          f"of a {stored}-item plan"))
+                         Check(mavlink.MAV_MISSION_ERROR, f"Flight plan update rejected: {start}..{end} of {stored}"))
             return
         self._last_commit = None
         self._upload = _Upload(partner, target, mission_type, max(stored, end + 1), now_us, now_us, start, end,
