@@ -301,6 +301,29 @@ def test_a_plan_replaced_in_flight_continues_at_the_same_item_of_the_new_plan():
     assert flight.store.current_seq == 3
 
 
+def test_items_edited_in_flight_leave_the_item_under_way_as_it_began_and_count_from_their_next_start():
+    # GIVEN a vehicle flying to item 2 (a 1 s hold at 8 m north) of a line plan
+    flight = mission_flight(takeoff_item(0, 2.0), waypoint(1, 4.0, 0.0, 2.0), waypoint(2, 8.0, 0.0, 2.0, hold_s=1.0),
+                            waypoint(3, 12.0, 0.0, 2.0))
+    assert flight.run(30.0, until=lambda f: f.reached() == [0, 1])
+    # WHEN a partial write moves items 2 and 3 east, item 2 with a 20 s hold (ArduPilot's replace_cmd,
+    # MissionStore.edit)
+    flight.store.edit(MISSION, [waypoint(2, 8.0, 6.0, 2.0, hold_s=20.0), waypoint(3, 0.0, 6.0, 2.0)])
+    flight.run(0.1)
+    # THEN the current item stays 2 and nothing restarts (no "Mission changed")
+    assert flight.store.current_seq == 2
+    assert not [e for e in flight.kinds(StatusText) if e.text.startswith("Mission changed")]
+    assert flight.run(60.0, until=finished)
+    # AND item 2 was flown as it began, to 8 m north with its 1 s hold; item 3 as edited, to 6 m east of home
+    assert flight.reached() == [0, 1, 2, 3]
+    reached_2_s = flight.times(MissionItemReached)[2]
+    assert math.dist(state_at(flight, reached_2_s).position_ned_m[:2], (8.0, 0.0)) <= 0.5
+    left_2_s = flight.times(MissionCurrentChanged)[-1]  # item 3 became current
+    assert flight.kinds(MissionCurrentChanged)[-1] == MissionCurrentChanged(3)
+    assert left_2_s - reached_2_s == pytest.approx(1.0, abs=0.05)
+    assert flight.state.position_ned_m == pytest.approx((0.0, 6.0, -2.0), abs=0.02)
+
+
 def test_a_plan_cleared_in_flight_stops_the_mission_and_holds():
     flight = mission_flight(takeoff_item(0, 2.0), waypoint(1, 100.0, 0.0, 2.0))
     assert flight.run(30.0, until=lambda f: f.state.position_ned_m[0] > 20.0)
