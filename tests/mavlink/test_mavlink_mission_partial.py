@@ -5,25 +5,34 @@ the fake clock and through the real encoder and decoder of test_mavlink_mission'
 asserted is ArduPilot's MissionItemProtocol: the range start..end inclusive against the stored
 count (end = count appends), MAV_MISSION_ERROR for a bad one, DENIED while anything uploads, the
 items requested one by one from start, only those replaced, one ACK at the end; flight plan and
-rally items stored as they arrive, the fence staged and written whole. PX4's mission manager has
-no case for the message: no answer, nothing changed.
+rally items stored as they arrive, the fence staged and written whole; the result saved to the
+state file as a whole upload's is (one lockstep vehicle over UDP loopback). PX4's mission manager
+has no case for the message: no answer, nothing changed.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from test_mavlink_fence_rally import FENCE, RALLY, qgc_fence, rally_items, upload
+from test_mavlink_vehicle import QGC_COMPID, QGC_SYSID, Gcs as UdpClient, free_udp_port
 from test_mavlink_mission import (ACCEPTED, MISSION, RETRY_INTERVAL_US, TICK_US, TRANSFER_TIMEOUT_US,
                                   VEHICLE_COMPID, VEHICLE_SYSID, Bench, ack_message, addressed_to, count_message,
                                   item_int_message, legacy_item_message, message_fields, request_list_message,
                                   stored_fields, waypoints)
 
+from firmware_sim import sitl as sitl_module
 from firmware_sim.mavlink.profiles import PROFILES as AUTOPILOTS
+from firmware_sim.mavlink.vehicle import MavlinkVehicle
+from firmware_sim.runtime.clock import FakeClock
+from firmware_sim.runtime.state_file import VehicleStateFile
+from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.mission_items import MissionItem, MissionStore
+from slidequad_fc.params import ParamStore
 
 ERROR, DENIED = mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_DENIED
 
@@ -350,3 +359,39 @@ def test_store_edit_replaces_in_place_appends_at_the_end_and_refuses_a_gap():
         assert store.mission() is mission
     store.replace(MISSION, waypoints(2))
     assert store.plan_generation_of(MISSION) == plan_generation + 1
+
+
+# --- persisted like a whole upload ---------------------------------------------------------------
+
+def test_a_partial_write_is_saved_to_the_state_file_like_a_whole_upload(monkeypatch, tmp_path):
+    # GIVEN an ardupilot-profile vehicle in lockstep with a state directory, holding a three-item plan
+    port, wall = free_udp_port(), FakeClock()
+    monkeypatch.setattr(sitl_module, "MavlinkVehicle",
+                        functools.partial(MavlinkVehicle, housekeeping_clock_us=wall.now_us))
+    sitl = Sitl(SitlConfig(timing="lockstep", seed=1, state_dir=tmp_path, link=LinkConfig(
+        profile="ardupilot", default_links=False, listen=(("127.0.0.1", port),))))
+    client = UdpClient(sitl, port, wall)
+    try:
+        def answer_requests(items: dict[int, MissionItem]):
+            for _ in range(50):
+                for msg in client.run(0.02):
+                    if msg.get_type() == "MISSION_REQUEST_INT" and msg.target_system == QGC_SYSID:
+                        client.conn.mav.send(item_int_message(items[msg.seq]))
+                    elif msg.get_type() == "MISSION_ACK" and msg.target_component == QGC_COMPID:
+                        return msg.type
+            raise AssertionError("no MISSION_ACK")
+
+        plan = waypoints(3, z=20.0)
+        client.conn.mav.mission_count_send(1, 1, 3, MISSION)
+        assert answer_requests(dict(enumerate(plan))) == ACCEPTED
+        # WHEN a GCS writes item 1 alone
+        client.conn.mav.mission_write_partial_list_send(1, 1, 1, 1, MISSION)
+        assert answer_requests({1: moved(plan[1], z=25.0)}) == ACCEPTED
+        # THEN the state file holds the edited plan, as the vehicle does
+        booted = MissionStore()
+        assert VehicleStateFile(tmp_path).load(ParamStore(()), booted).missions_restored == (MISSION,)
+        assert booted.mission() == sitl.firmware.missions.mission()
+        assert [it.z for it in booted.mission().items] == [20.0, 25.0, 20.0]
+    finally:
+        client.close()
+        sitl.close()
