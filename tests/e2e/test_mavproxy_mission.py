@@ -4,6 +4,8 @@ MAVProxy is driven as a user would: one command at a time on its stdin, each ans
 `mavproxy_driver`). A QGC WPL 110 file (item 0 = home, as the format has it) is loaded with
 `wp load`, read back with `wp list`, the vehicle armed with `arm throttle`, put into its mission
 mode, the mission flown to its last item, landed, and the vehicle disarms itself on the ground.
+And `wp changealt`, which MAVProxy sends as MISSION_WRITE_PARTIAL_LIST, against the ardupilot
+profile: only the items it names change.
 
 - ardupilot profile: ArduCopter mode numbers, so `mode auto` / `mode land` work as on ArduCopter,
   and item 0 is home (never flown): the flown items are 1..4.
@@ -248,4 +250,48 @@ def test_mavproxy_loads_lists_flies_and_lands_the_paper_mission(profile, sitl_pr
         code = mp.close()
     assert code is not None  # MAVProxy ended (EOF on stdin, else terminated or killed)
     # and the emulator shut down cleanly with its summary
+    assert "real-time factor" in sitl.stop()
+
+
+def test_mavproxy_changealt_rewrites_items_with_a_partial_write(sitl_process, tmp_path):
+    """`wp changealt` sends MISSION_WRITE_PARTIAL_LIST (MAVProxy lib/mission_item_protocol.py): an
+    ardupilot-profile vehicle requests the range, replaces only those items and ACKs."""
+    budget = Budget(CASE_BUDGET_S)
+    # GIVEN an ardupilot-profile vehicle holding the paper's mission, listed by MAVProxy
+    port = free_port()
+    sitl = sitl_process(["--speedup", E2E_SPEEDUP, "--no-default-links", "--listen", f"127.0.0.1:{port}",
+                         "--profile", "ardupilot", "--wipe"])
+    mission_file = tmp_path / "paper.waypoints"
+    rows = wpl_110(mission_file, HOME, PAPER_WAYPOINTS_NEU_M, ACCEPTANCE_M)
+    count = len(rows)
+    mp = MavproxyDriver(f"udpout:127.0.0.1:{port}", tmp_path, ["--streamrate=1"])
+    try:
+        mp.expect(r"online system 1", budget(30.0), since=0)
+        upload(mp, budget, mission_file, count)
+        mark = mp.send("wp list")
+        mp.expect_all(WP_LINE.pattern, count, budget(20.0), since=mark)
+        # WHEN the user changes item 2's altitude (MAVProxy writes items 2..3: its end index is one past)
+        for _ in range(3):  # a lost datagram gets no answer: the user types it again
+            mark = mp.send("wp changealt 2 7.5")
+            mp.expect(r"Changed alt for WPs 2:2 to 7\.5", budget(5.0), since=mark)
+            try:
+                found = mp.expect(r"Got MISSION_ACK: TYPE_MISSION: (\w+)", budget(10.0), since=mark)
+                break
+            except MavproxyError:
+                continue
+        else:
+            raise MavproxyError(f"no MISSION_ACK for the partial write\n{mp.tail()}")
+        # THEN the vehicle ACKs it
+        assert found.group(1) == "ACCEPTED", mp.output(mark)
+        # AND a fresh download shows item 2 at 7.5 m and every other item as uploaded
+        mark = mp.send("wp list")
+        mp.expect(rf"Requesting {count} waypoints", budget(10.0), since=mark)
+        listed = mp.expect_all(WP_LINE.pattern, count, budget(20.0), since=mark)
+        expected = [row[:10] + (7.5,) + row[11:] if row[0] == 2 else row for row in rows]
+        assert listed_mismatches(expected, listed) == [], mp.output(mark)
+    except AssertionError as exc:
+        mp.close()
+        raise AssertionError(f"{exc}\n--- slidequad-sitl ---\n{sitl.stop()}") from None
+    finally:
+        mp.close()
     assert "real-time factor" in sitl.stop()
