@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import random
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -33,6 +34,7 @@ from firmware_sim.runtime.state_file import VehicleStateFile
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.mission_items import MissionItem, MissionStore
 from slidequad_fc.params import ParamStore
+from slidequad_fc.plan_checks import ARDUPILOT_RULES, check_stored_plan
 
 ERROR, DENIED = mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_DENIED
 
@@ -318,6 +320,45 @@ def test_a_rally_point_beyond_the_capacity_is_an_error():
     requested, ack = partial_write(gcs, 10, 10, {10: moved(ten[9], seq=10)}, RALLY)
     assert requested == [10] and ack.type == ERROR
     assert len(bench.store.mission(RALLY).items) == 10
+
+
+def test_random_partial_writes_among_other_mission_messages_leave_only_whole_valid_plans():
+    # GIVEN an ardupilot-profile server holding a plan, a fence and rally points
+    rng = random.Random(11)
+    bench = Bench(**server_options("ardupilot"))
+    gcs = bench.gcs()
+    for mission_type, items in ((MISSION, waypoints(5)), (FENCE, qgc_fence()), (RALLY, rally_items())):
+        assert upload(gcs, items, mission_type).type == ACCEPTED
+    shapes = {MISSION: waypoints(12), FENCE: qgc_fence() + qgc_fence(), RALLY: rally_items() * 4}
+
+    def some_item(mission_type: int, seq: int):
+        it = moved(shapes[mission_type][seq], seq=seq, param1=rng.choice([0.0, 4.0, 5.0, -1.0]),
+                   z=rng.choice([10.0, 20.0]))
+        return item_int_message(it, mission_type)
+
+    def answer():  # mostly the item last requested, as a GCS would send it
+        requests = [m for _, m in bench.outbox if m.get_type() == "MISSION_REQUEST_INT"]
+        if not requests or rng.random() < 0.2:
+            return some_item(rng.choice([MISSION, FENCE, RALLY]), rng.randrange(0, 12))
+        return some_item(requests[-1].mission_type, min(requests[-1].seq, 11))
+
+    factories = [lambda: partial_message(rng.randrange(-2, 8), rng.randrange(-2, 8), rng.choice([0, 1, 2, 9])),
+                 answer, answer, answer, answer,
+                 lambda: count_message(rng.randrange(0, 6), rng.choice([0, 1, 2])),
+                 lambda: ack_message(rng.choice([ACCEPTED, mavlink.MAV_MISSION_OPERATION_CANCELLED]),
+                                     rng.choice([0, 1, 2]))]
+    # WHEN thousands of them arrive, with time passing
+    for _ in range(3000):
+        gcs.send(rng.choice(factories)())
+        bench.run_for(rng.choice([0, TICK_US, RETRY_INTERVAL_US]))
+    # THEN nothing raised, and each stored plan is numbered 0..n-1 and passes its upload's checks
+    for mission_type in (MISSION, FENCE, RALLY):
+        items = bench.store.mission(mission_type).items
+        assert [it.seq for it in items] == list(range(len(items)))
+        assert check_stored_plan(mission_type, items, ARDUPILOT_RULES).accepted, mission_type
+    # AND partial writes did edit plans (an edit moves a type's generation but not its plan generation)
+    edits = sum(bench.store.generation_of(t) - bench.store.plan_generation_of(t) for t in (MISSION, FENCE, RALLY))
+    assert edits > 10, edits
 
 
 # --- the px4 profile: ignored ---------------------------------------------------------------------
