@@ -25,7 +25,7 @@ import math
 import struct
 import zlib
 from dataclasses import dataclass
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Sequence
 
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame, MissionResult, MissionType, SpeedType
 
@@ -184,13 +184,11 @@ class MissionStore:
         A partial write (MISSION_WRITE_PARTIAL_LIST) as ArduPilot stores it: a misnumbered item (a gap
         after the end, another mission type) is refused with ValueError and nothing changes.
         """
-        stored = list(self._missions[mission_type].items)
+        items = tuple(items)
         for item in items:
-            if not 0 <= item.seq <= len(stored) or item.mission_type != mission_type:
-                raise ValueError(f"item {item.seq} of type {item.mission_type} is not in a "
-                                 f"{len(stored)}-item plan of type {mission_type}")
-            stored[item.seq:item.seq + 1] = [item]
-        return self._store(mission_type, tuple(stored))
+            if item.mission_type != mission_type:
+                raise ValueError(f"item {item.seq} has mission type {item.mission_type}, not {mission_type}")
+        return self._store(mission_type, edited_items(self._missions[mission_type].items, items))
 
     def _store(self, mission_type: int, items: tuple[MissionItem, ...]) -> Mission:
         mission = Mission(mission_type, items, plan_id(mission_type, items))
@@ -205,6 +203,17 @@ class MissionStore:
             return False
         self._current_seq = seq
         return True
+
+
+def edited_items(items: Sequence[MissionItem], edits: Iterable[MissionItem]) -> tuple[MissionItem, ...]:
+    """`items` with each edit, in turn, in place of the item with its number, or appended when
+    numbered one past the end; ValueError for a number beyond that."""
+    result = list(items)
+    for item in edits:
+        if not 0 <= item.seq <= len(result):
+            raise ValueError(f"item {item.seq} is beyond a {len(result)}-item plan")
+        result[item.seq:item.seq + 1] = [item]
+    return tuple(result)
 
 
 def check_count(count: int, capacity: int = MAX_MISSION_ITEMS) -> Check:

@@ -143,7 +143,8 @@ from firmware_sim.mavlink.param_support import unsupported_item_param
 from firmware_sim.mavlink.service import BROADCAST, Partner, ProtocolServer, Send, statustext_messages
 from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.mission_items import (ACCEPTED, SUPPORTED_FRAMES, Check, Mission, MissionItem, MissionStore,
-                                        check_count, coordinate_to_float, coordinates_from_float, legacy_frame)
+                                        check_count, coordinate_to_float, coordinates_from_float, edited_items,
+                                        legacy_frame)
 from slidequad_fc.plan_checks import PX4_RULES, PlanRules, check_plan, check_plan_item
 
 RETRY_INTERVAL_US = 250_000
@@ -405,24 +406,28 @@ class MissionServer(ProtocolServer):
 
     def _commit(self, upload: _Upload) -> None:
         self._upload = None
+        mission = self._store_upload(upload)
+        if mission is not None:
+            self._last_commit = _Commit(upload.partner, upload.mission_type, upload.last_seq, self.store.generation)
+            self._ack(upload.partner, upload.target, upload.mission_type, mavlink.MAV_MISSION_ACCEPTED,
+                      mission.opaque_id)
+
+    def _store_upload(self, upload: _Upload) -> Mission | None:
+        """Store what a completed upload brought; None (the refusal sent) if the plan as a whole is refused."""
         mission_type = upload.mission_type
-        stored = self.store.mission(mission_type)
-        whole = _edited(stored.items, upload.items) if upload.partial else upload.items
-        verdict = check_plan(mission_type, whole, self.plan_rules)  # a flight plan's or rally points' always passes
+        if upload.partial and mission_type != _FENCE:  # stored item by item as they came
+            return self.store.mission(mission_type)
+        whole = (edited_items(self.store.mission(mission_type).items, upload.items) if upload.partial
+                 else tuple(upload.items))
+        verdict = check_plan(mission_type, whole, self.plan_rules)
         if not verdict.accepted:
             self._reject(upload.partner, upload.target, mission_type, verdict)
-            return
-        if not upload.partial:
-            mission = self.store.replace(mission_type, whole, self._initial_current(whole) if mission_type == _MISSION
-                                         else 0)
-        elif mission_type == _FENCE:  # staged, stored now all at once (ArduPilot)
-            mission = self.store.edit(mission_type, upload.items)
-        else:  # stored item by item as they came
-            mission = stored
-        self._last_commit = _Commit(upload.partner, mission_type, upload.last_seq, self.store.generation)
-        self._ack(upload.partner, upload.target, mission_type, mavlink.MAV_MISSION_ACCEPTED, mission.opaque_id)
+            return None
+        if upload.partial:  # the fence, staged: stored whole now (ArduPilot)
+            return self.store.edit(mission_type, upload.items)
+        return self.store.replace(mission_type, whole, self._initial_current(whole) if mission_type == _MISSION else 0)
 
-    def _initial_current(self, items: list[MissionItem]) -> int:
+    def _initial_current(self, items: tuple[MissionItem, ...]) -> int:
         """The first item flagged current (MAVSDK and QGC flag one), else the first flyable one."""
         first = self.first_item_seq if len(items) > self.first_item_seq else 0
         return next((item.seq for item in items[first:] if item.current == 1), first)
@@ -544,15 +549,6 @@ class MissionServer(ProtocolServer):
 
 
 _DOWNLOAD_DENIED = Check(mavlink.MAV_MISSION_DENIED, "Mission upload in progress")  # ArduPilot's code for it
-
-
-def _edited(stored: tuple[MissionItem, ...], edits: list[MissionItem]) -> list[MissionItem]:
-    """The plan `stored` with `edits` in place of the items with their numbers (an edit numbered
-    one past the end is appended)."""
-    items = list(stored)
-    for item in edits:
-        items[item.seq:item.seq + 1] = [item]
-    return items
 
 
 def _unsupported_type(mission_type: int) -> Check:
