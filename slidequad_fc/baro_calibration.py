@@ -22,6 +22,12 @@ compares two parameter downloads sets it so that CAL_BARO0_OFF cannot change bet
 corrects it further. PX4 finds the offset by bisection, to 0.1 m, within +-OFFSET_LIMIT_PA; here
 the standard atmosphere is inverted exactly, and the offset kept within the same bounds.
 
+The default here is 0, not PX4's 1: the simulated barometer reads the standard atmosphere at the
+true altitude (its SIM_BARO_* faults aside), so at boot there is no offset for the calibration to
+find, and it would only copy the GNSS altitude's 2 s mean error into the baro: 0.0-0.28 m over seeds
+1-6, which moved the paper's figure eight flown on the estimator from 0.09 to 0.16 m off its
+reference. Set it to 1 for PX4's behaviour, e.g. with a baro offset at boot (SIM_BARO_GLITCH).
+
 Not modelled: PX4's relative calibration of further barometers against the first (this board has
 one), and the tracking of newer PX4 versions that recalibrates a landed, disarmed vehicle whose
 baro drifts from the GNSS altitude.
@@ -40,9 +46,9 @@ STABLE_M = 4.0         # PX4: within 4 m of the filtered difference
 OFFSET_LIMIT_PA = 10_000.0  # PX4's bisection searches the offset within +-10 kPa
 
 PARAMS = (
-    ParamDef("SENS_BAR_AUTOCAL", 1, 0, 1, "bool",
+    ParamDef("SENS_BAR_AUTOCAL", 0, 0, 1, "bool",
              "Barometer auto calibration: 1 sets CAL_BARO0_OFF from the GNSS altitude once after boot "
-             "(PX4's default), 0 leaves the offset alone", kind=ParamKind.INT32),
+             "(PX4's default; 0 here, module notes), 0 leaves the offset alone", kind=ParamKind.INT32),
     ParamDef("CAL_BARO0_OFF", 0.0, -OFFSET_LIMIT_PA, OFFSET_LIMIT_PA, "Pa",
              "Baro 0 offset: subtracted from the pressure read; set by the GNSS auto calibration"),
 )

@@ -44,13 +44,12 @@ def vehicle(start_vehicle):
 def test_fetch_all_gets_the_whole_table_which_a_params_file_keeps_exactly(vehicle, tmp_path):
     # WHEN the GCS fetches every parameter
     fetched = param_client.fetch_all(vehicle, timeout_s=15)
-    # THEN it has the vehicle's whole table, in index order 0..count-1, with the default values but
-    # for the baro offset the vehicle calibrates after boot (SENS_BAR_AUTOCAL, as PX4 does)
+    # THEN it has the vehicle's whole table, in index order 0..count-1, with the default values
     store = default_store()
     assert len(fetched) == len(store) > 100
     assert [p.index for p in fetched.values()] == list(range(len(store)))
     assert list(fetched) == [definition.name for definition in store]
-    assert all(float32(p.value) == float32(store.get(name)) for name, p in fetched.items() if name != "CAL_BARO0_OFF")
+    assert all(float32(p.value) == float32(store.get(name)) for name, p in fetched.items())
     # AND a parameter file of them (both formats) reads back float32 for float32
     values = {name: p.value for name, p in fetched.items()}
     types = {name: p.type for name, p in fetched.items()}

@@ -76,9 +76,6 @@ def bench():
     with pytest.MonkeyPatch.context() as patch:
         vehicle = connected_gcs(patch)
         bench = Bench(next(vehicle))
-        # past the baro's calibration after boot (2 s of fixes), the one parameter the vehicle writes itself
-        bench.gcs.run(3.0)
-        assert bench.firmware.baro_calibration.done
         yield bench
         bench.close()
         next(vehicle, None)  # the vehicle's own clean-up

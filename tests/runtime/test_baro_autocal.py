@@ -29,11 +29,10 @@ def _baro_error_m(sitl: Sitl) -> float:
 
 
 def test_a_baro_reading_high_at_boot_is_calibrated_onto_the_gnss_altitude():
-    sitl = _sitl(SIM_BARO_GLITCH=BARO_HIGH_M)
+    sitl = _sitl(SIM_BARO_GLITCH=BARO_HIGH_M, SENS_BAR_AUTOCAL=1)
     try:
         firmware = sitl.firmware
         # GIVEN PX4's default SENS_BAR_AUTOCAL 1; before 2 s of fixes the baro is as it reads
-        assert firmware.store.get("SENS_BAR_AUTOCAL") == 1
         sitl.run_for(1.5)
         assert firmware.store.get("CAL_BARO0_OFF") == 0.0
         assert _baro_error_m(sitl) == pytest.approx(BARO_HIGH_M, abs=0.5)
@@ -67,7 +66,7 @@ def test_switched_off_the_baro_stays_off_and_the_estimator_carries_the_offset_as
 
 
 def test_the_offset_persists_and_the_next_boot_starts_from_it(tmp_path):
-    sitl = _sitl(tmp_path, SIM_BARO_GLITCH=BARO_HIGH_M)
+    sitl = _sitl(tmp_path, SIM_BARO_GLITCH=BARO_HIGH_M, SENS_BAR_AUTOCAL=1)
     try:
         sitl.run_for(3.0)
         saved_pa = sitl.store.get("CAL_BARO0_OFF")
@@ -75,7 +74,7 @@ def test_the_offset_persists_and_the_next_boot_starts_from_it(tmp_path):
     finally:
         sitl.close()
     # WHEN the vehicle boots again with its state THEN the offset is there and applies at once
-    restarted = _sitl(tmp_path, SIM_BARO_GLITCH=BARO_HIGH_M)
+    restarted = _sitl(tmp_path, SIM_BARO_GLITCH=BARO_HIGH_M, SENS_BAR_AUTOCAL=1)
     try:
         assert restarted.store.get("CAL_BARO0_OFF") == saved_pa
         restarted.run_for(0.5)
@@ -88,8 +87,14 @@ def test_the_offset_persists_and_the_next_boot_starts_from_it(tmp_path):
         restarted.close()
 
 
-def test_a_healthy_baro_is_moved_by_no_more_than_the_gnss_error():
-    sitl = _sitl()
+def test_a_healthy_baro_is_left_alone_by_default_and_moved_by_no_more_than_the_gnss_error_when_asked():
+    default = _sitl()
+    try:
+        default.run_for(3.0)
+        assert not default.firmware.baro_calibration.done and default.store.get("CAL_BARO0_OFF") == 0.0
+    finally:
+        default.close()
+    sitl = _sitl(SENS_BAR_AUTOCAL=1)
     try:
         sitl.run_for(3.0)
         assert sitl.firmware.baro_calibration.done
@@ -103,7 +108,7 @@ def test_a_healthy_baro_is_moved_by_no_more_than_the_gnss_error():
 def test_the_boot_calibration_is_announced_as_px4_announces_it_and_kept_quiet_as_ardupilot_keeps_its_own(
         monkeypatch, profile, announced):
     from test_mavlink_vehicle import connected_gcs, of_type
-    for gcs in connected_gcs(monkeypatch, profile):
+    for gcs in connected_gcs(monkeypatch, profile, params={"SENS_BAR_AUTOCAL": 1}):
         # WHEN the vehicle stands on the ground past its 2 s of GNSS fixes
         heard = gcs.run(4.0)
         assert gcs.sitl.store.get("CAL_BARO0_OFF") != 0.0  # the calibration was made
