@@ -158,6 +158,10 @@ class Vehicle:
             await self.action.arm()
             await self.action.takeoff()
             await _until(telemetry.in_air, bool, "in air")
+            # at the take-off altitude: the HOLD and the stillness below are the ones after the climb,
+            # not a HOLD heard before it began and the slow first instant of lift-off
+            altitude_m = await self.action.get_takeoff_altitude()
+            await _until(telemetry.position, lambda p: p.relative_altitude_m > altitude_m - 0.3, "take-off altitude")
         elif await telemetry.flight_mode() != FlightMode.HOLD:
             await self.action.hold()
         await _until(telemetry.flight_mode, lambda m: m == FlightMode.HOLD, "flight mode HOLD")
