@@ -292,6 +292,18 @@ class ArduFence:
         return texts
 
     @property
+    def present(self) -> bool:
+        """AC_Fence's present(): a circle or altitude fence configured, or a polygon one with a
+        fence uploaded (SYS_STATUS's GEOFENCE bit, as ArduPilot's GCS reports it)."""
+        return bool(self._types & (FenceKind.ALT_MAX | FenceKind.CIRCLE)) or \
+            bool(self._types & FenceKind.POLYGON and not self.shapes.empty)
+
+    @property
+    def reports_enabled(self) -> bool:
+        """SYS_STATUS's GEOFENCE enabled bit: present, enabled, and an action other than report-only."""
+        return self.present and self.enabled and self._action != 0
+
+    @property
     def safe_alt_max_m(self) -> float:
         """The highest a return may fly above home (inf: no altitude fence in force)."""
         if not self.enabled or not self._types & FenceKind.ALT_MAX:

@@ -212,6 +212,11 @@ class TelemetryBuilder:
             healthy |= mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
         if self.prearm_ok():
             healthy |= PREARM
+        fence = self.firmware.commander.ardupilot_fence
+        if fence is not None:  # ArduPilot: healthy unless breached, present and enabled as AC_Fence says
+            present |= mavlink.MAV_SYS_STATUS_GEOFENCE if fence.present else 0
+            enabled |= mavlink.MAV_SYS_STATUS_GEOFENCE if fence.reports_enabled else 0
+            healthy |= mavlink.MAV_SYS_STATUS_GEOFENCE if not (fence.present and fence.breaches) else 0
         battery = bus.latest("battery")
         volts_mv = int(battery.voltage_v * 1000) if battery else UINT16_MAX
         current_ca = int(battery.current_a * 100) if battery else -1

@@ -263,3 +263,20 @@ def test_fence_status_reports_ardupilots_fence_and_nothing_for_px4():
     status = builds[True]
     assert (status.breach_status, status.breach_count, status.breach_type, status.breach_time) == (
         1, 1, mavlink.FENCE_BREACH_BOUNDARY, 2500)
+
+
+@pytest.mark.parametrize("params, present, enabled", [
+    ({}, True, False),                                     # the circle and altitude fences configured, off
+    ({"FENCE_ENABLE": 1}, True, True),
+    ({"FENCE_ENABLE": 1, "FENCE_ACTION": 0}, True, False),  # report only: not shown enabled
+    ({"FENCE_ENABLE": 1, "FENCE_TYPE": 4}, False, False),   # polygons only, none uploaded
+])
+def test_ardupilot_sys_status_shows_the_fence_as_ac_fence_reports_it_healthy_unbreached(monkeypatch, params, present,
+                                                                                        enabled):
+    from test_mavlink_vehicle import connected_gcs, of_type
+    for gcs in connected_gcs(monkeypatch, "ardupilot", params=params):
+        status = of_type(gcs.run(1.5), "SYS_STATUS")[-1]
+        bit = mavlink.MAV_SYS_STATUS_GEOFENCE
+        # (MAVProxy says "fence breach" when the health bit is clear)
+        assert (bool(status.onboard_control_sensors_present & bit), bool(status.onboard_control_sensors_enabled & bit),
+                bool(status.onboard_control_sensors_health & bit)) == (present, enabled, True)
