@@ -19,7 +19,7 @@ from slidequad_fc.land_detector import FlightPhase, LandDetector, LandedState, l
 from slidequad_fc.mission_executor import MissionState
 from slidequad_fc.messages import VehicleState
 from slidequad_fc.mission_items import MissionStore
-from toy_flight import G, HOME, MASS_KG, VALID, Flight, params, store_with, waypoint
+from tests.fc.toy_flight import G, HOME, MASS_KG, VALID, Flight, params, store_with, waypoint
 
 HOVER_N = MASS_KG * G
 
@@ -454,7 +454,7 @@ def test_closed_loop_the_papers_mission_with_a_landing_on_the_full_sitl_runtime(
     from firmware_sim.runtime.scheduler import Task
     from firmware_sim.sitl import Sitl, SitlConfig
     from slidequad_fc.trajectories import PAPER_WAYPOINTS_M
-    from toy_flight import global_item
+    from tests.fc.toy_flight import global_item
 
     items = [waypoint(seq, north, east, up) for seq, (north, east, up) in enumerate(PAPER_WAYPOINTS_M)]
     items.append(global_item(4, mavlink.MAV_CMD_NAV_LAND, 2.0, 3.0, 0.0))

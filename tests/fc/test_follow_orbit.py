@@ -20,7 +20,7 @@ from slidequad_fc.modes.orbit import RADIUS_REFUSED
 from slidequad_fc.setpoints import NAN3, ManualInput, TargetReport
 from slidequad_fc.mission_items import check_item
 from slidequad_fc.mission_protocol import MissionCommand, MissionResult
-from toy_flight import Flight, do_item, global_item, store_with, waypoint
+from tests.fc.toy_flight import Flight, do_item, global_item, store_with, waypoint
 
 NAN = math.nan
 REPORT_PERIOD_US = 1_000_000  # MAVSDK's FollowMe sends the target at 1 Hz

@@ -16,7 +16,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from toy_flight import HOME, VALID, Flight, params
+from tests.fc.toy_flight import HOME, VALID, Flight, params
 
 from slidequad_fc.commander import Commander
 from slidequad_fc.events import StatusText
@@ -415,7 +415,7 @@ def test_px4_returns_home_round_an_exclusion_zone_without_breaching_it():
 
 
 def test_px4_flies_no_mission_with_a_waypoint_outside_the_fence():
-    from toy_flight import waypoint
+    from tests.fc.toy_flight import waypoint
     flight = FenceFlight(fence=fence_items(), GF_ACTION=2)
     flight.store.replace(mavlink.MAV_MISSION_TYPE_MISSION, [waypoint(0, 10.0, 0.0, 5.0), waypoint(1, 30.0, 0.0, 5.0)])
     flight.take_off()

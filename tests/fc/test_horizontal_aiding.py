@@ -10,7 +10,7 @@ from slidequad_fc.horizontal_aiding import DEAD_RECKONING_US, HorizontalAiding, 
 from slidequad_fc.land_detector import GroundContact, LandDetector
 from slidequad_fc.messages import TrajectorySetpoint, VehicleState
 from slidequad_fc.navigation import MotionLimits, PathFollower, SpeedLimits
-from toy_flight import G, MASS_KG, params
+from tests.fc.toy_flight import G, MASS_KG, params
 
 HOVER_N = MASS_KG * G
 LOW_N = 0.55 * HOVER_N  # below min + 0.3 (hover - min) = 0.572 hover

@@ -18,7 +18,7 @@ from slidequad_fc.land_detector import LandedState
 from slidequad_fc.mission_executor import MissionState, item_position_ned
 from slidequad_fc.mission_items import MissionItem
 from slidequad_fc.trajectories import PAPER_WAYPOINTS_M
-from toy_flight import HOME, Flight, ToyVehicle, do_item, global_item, local_item, store_with, waypoint
+from tests.fc.toy_flight import HOME, Flight, ToyVehicle, do_item, global_item, local_item, store_with, waypoint
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 TAKEOFF, LAND, RTL = mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH

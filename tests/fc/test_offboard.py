@@ -9,7 +9,7 @@ from slidequad_fc.events import StatusText
 from slidequad_fc.modes import NavState
 from slidequad_fc.modes.offboard import NO_OFFBOARD_SIGNAL
 from slidequad_fc.setpoints import PositionTarget
-from toy_flight import Flight
+from tests.fc.toy_flight import Flight
 
 NAN3 = (math.nan,) * 3
 COMMANDER_PERIOD_US = 40_000  # the failsafe runs at the commander's 25 Hz

@@ -11,7 +11,7 @@ from slidequad_fc.manual_input import InputSource, SourceKind
 from slidequad_fc.modes import NavState
 from slidequad_fc.modes.manual import NO_MANUAL_INPUT
 from slidequad_fc.setpoints import ManualInput, PositionTarget
-from toy_flight import Flight
+from tests.fc.toy_flight import Flight
 
 JOYSTICK = InputSource(SourceKind.MAVLINK, 1)
 STICK_PERIOD_US = 40_000  # QGC's joystick: MANUAL_CONTROL at 25 Hz

@@ -14,7 +14,7 @@ import struct
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
-from saved_figures import assert_line, capture_saved_figures, legend_labels, lines, xy
+from tests.saved_figures import assert_line, capture_saved_figures, legend_labels, lines, xy
 
 from gcs_scripts.log_plots import TRUTH_CSV_NEEDS, plot_log
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from saved_figures import (annotations, assert_line, assert_line_3d, capture_saved_figures, horizontal_lines_y,
+from tests.saved_figures import (annotations, assert_line, assert_line_3d, capture_saved_figures, horizontal_lines_y,
                            legend_labels, lines, vertical_lines_x)
 
 from gcs_scripts import track_plots

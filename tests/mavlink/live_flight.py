@@ -18,6 +18,7 @@ from firmware_sim.sitl import DEFAULT_HOME, LinkConfig, Sitl, SitlConfig
 from gcs_scripts.status_text import StatusTextJoiner
 from slidequad_fc.modes import NavState
 
+
 STEP_S = 0.01          # the ground station looks and sends between steps of the vehicle this long
 SEND_PERIOD_US = 50_000  # a stream is sent at 20 Hz, MAVSDK's offboard rate
 TAKEOFF_M = 5.0
@@ -131,16 +132,3 @@ class Flight:
     def close(self) -> None:
         self.sitl.close()
         self.sock.close()
-
-
-@pytest.fixture
-def flight(monkeypatch):
-    """`flight(profile, **params)`: a Flight, closed after the test (import it into a test module)."""
-    made = []
-
-    def make(profile: str, **params) -> Flight:
-        made.append(Flight(monkeypatch, profile, **params))
-        return made[-1]
-    yield make
-    for one in made:
-        one.close()

@@ -10,9 +10,9 @@ import functools
 import socket
 
 import pytest
-from fake_gcs import UdpGcs
 from pymavlink.dialects.v20 import common as mavlink
 
+from tests.mavlink.fake_gcs import UdpGcs
 from firmware_sim import sitl as sitl_module
 from firmware_sim.mavlink import telemetry
 from firmware_sim.mavlink.streams import (DEFAULT_RATES_HZ, NAMED_VALUES_PER_STREAM, PAYLOAD_DATA_RATE_BPS,
@@ -20,6 +20,7 @@ from firmware_sim.mavlink.streams import (DEFAULT_RATES_HZ, NAMED_VALUES_PER_STR
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.runtime.clock import FakeClock
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig, build_link
+
 
 HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 GIMBAL_STATE_ID = mavlink.MAVLINK_MSG_ID_AUTOPILOT_STATE_FOR_GIMBAL_DEVICE

@@ -22,6 +22,7 @@ from gcs_scripts.status_text import StatusTextJoiner
 from slidequad_fc.modes import NavState
 from slidequad_fc.events import StatusText
 
+
 GCS_SYSID, GCS_COMPID = 255, 190
 HEARTBEAT_INTERVAL_US = 1_000_000
 STATION_RATE_HZ = 50

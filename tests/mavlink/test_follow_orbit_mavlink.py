@@ -21,8 +21,8 @@ from pymavlink.dialects.v20 import common
 from firmware_sim.mavlink.follow_target import decode
 from firmware_sim.mavlink.commands import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
-from test_mavlink_command_semantics import ALIGN_S, HOME_AMSL_M, NAN, ardupilot, result, shown_mode, texts, vehicle  # noqa: F401
-from test_mavlink_vehicle import mavlink, of_type
+from tests.mavlink.lockstep_gcs import ALIGN_S, HOME_AMSL_M, NAN, ardupilot, mavlink, of_type, result, shown_mode, texts
+
 
 ORIGIN = GeodeticPoint(47.397742, 8.545594, 488.0)
 PROJECTION = LocalProjection(ORIGIN)

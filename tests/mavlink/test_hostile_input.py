@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 from gcs_scripts.fuzz import KINDS, REQUEST_KINDS, WIRE_KINDS, HostileTraffic
 from slidequad_fc.mission_items import MissionItem
-from test_mavlink_vehicle import connected_gcs, mavlink, of_type
+from tests.mavlink.lockstep_gcs import connected_gcs, mavlink, of_type
+
 
 TRANSFER_TIMEOUT_US = 6_000_000  # past the mission server's 5 s: a partial upload has been given up
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import pytest
 
-from test_mavlink_vehicle import connected_gcs, mavlink, of_type
+from tests.mavlink.lockstep_gcs import connected_gcs, mavlink, of_type
+
 
 IDLE_S = 0.02  # one quantum of the pacer (WallPacer.QUANTUM_NS)
 

@@ -12,6 +12,7 @@ from firmware_sim.mavlink.impairment import (REORDER_MAX_HOLD_US, Impairment, Im
                                              endpoint_impairments)
 from firmware_sim.mavlink.link import Link, UdpEndpoint
 
+
 N = 10_000
 
 

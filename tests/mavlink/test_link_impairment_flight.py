@@ -9,6 +9,7 @@ from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.messages import TrajectorySetpoint
 
+
 TRACE_RATE_HZ = 50
 BAD = ImpairmentSpec(loss=0.3, delay_ms=20, jitter_ms=10, dup=0.1, reorder=0.1)
 

@@ -9,8 +9,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from live_flight import T, Flight, flight  # noqa: F401 (the fixture)
+from tests.mavlink.live_flight import T, Flight  # noqa: F401 (the fixture)
 from slidequad_fc.modes import NavState
+
 
 CUSTOM = T.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 PX4_POSCTL, PX4_ALTCTL = 3, 2

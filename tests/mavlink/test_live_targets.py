@@ -19,8 +19,9 @@ from pymavlink import mavextra
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.sitl import DEFAULT_HOME
-from live_flight import STEP_S, T, Flight, flight  # noqa: F401 (the fixture)
+from tests.mavlink.live_flight import STEP_S, T, Flight  # noqa: F401 (the fixture)
 from slidequad_fc.modes import NavState
+
 
 X, Y, Z, VX, VY, VZ, AX, AY, AZ = (getattr(T, f"POSITION_TARGET_TYPEMASK_{axis}_IGNORE")
                                    for axis in ("X", "Y", "Z", "VX", "VY", "VZ", "AX", "AY", "AZ"))

@@ -15,6 +15,7 @@ import random
 
 import pytest
 
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
@@ -24,7 +25,7 @@ from firmware_sim.mavlink.vehicle import MavlinkVehicle  # noqa: E402
 from firmware_sim.runtime.clock import FakeClock  # noqa: E402
 from firmware_sim.runtime.log_store import DATAFLASH, ULOG, LogStore  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
-from test_mavlink_vehicle import Gcs, free_udp_port, of_type  # noqa: E402
+from tests.mavlink.lockstep_gcs import Gcs, free_udp_port, of_type
 
 mavlink = mavutil.mavlink
 SIZES = (50_000, 90 * 40, 123)  # a log of several ticks' share, one ending exactly on a chunk, a short one

@@ -13,6 +13,7 @@ from firmware_sim.emulator_params import default_store
 from firmware_sim.mavlink.manual_control import ManualControlServer, mode_switch_position
 from slidequad_fc.manual_input import InputSource, SourceKind
 
+
 SYSID, COMPID = 1, 1
 PEER = ("127.0.0.1", 14550)
 PX4, ARDUPILOT = mavlink.MAV_AUTOPILOT_PX4, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA

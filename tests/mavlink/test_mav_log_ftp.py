@@ -12,7 +12,8 @@ from firmware_sim.mavlink.ftp import (BURST_MAX_PACKETS, ERR_EOF, ERR_FILE_NOT_F
                                       OP_OPEN_FILE_RO, FtpServer)
 from firmware_sim.mavlink.log_files import MavLogDirectory
 from firmware_sim.runtime.log_store import DATAFLASH, ULOG, LogStore
-from test_mavlink_ftp_metadata import exchange, open_file, request
+from tests.mavlink.ftp_exchange import exchange, open_file, request
+
 
 OP_LIST = 3
 RUNS = ("2026-01-01_10-00-00", "2026-01-02_09-00-00")

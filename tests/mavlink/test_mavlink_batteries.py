@@ -8,12 +8,13 @@ with the vehicle's own battery published once and only HEARTBEAT and BATTERY_STA
 from __future__ import annotations
 
 import pytest
-from fake_gcs import UdpGcs
 from pymavlink.dialects.v20 import common as mavlink
-from test_forwarding import TICK_US, Bench
 
+from tests.mavlink.fake_gcs import UdpGcs
 from firmware_sim.mavlink import outbound
 from firmware_sim.mavlink.batteries import MAX_INSTANCES, ONBOARD_BATTERIES, STALE_US
+from tests.mavlink.forwarding_bench import Bench, TICK_US
+
 
 STREAMS = {kind: {mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0}
            for kind in ("gcs", "api", "payload")}

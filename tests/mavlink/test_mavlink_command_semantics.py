@@ -16,41 +16,12 @@ import pytest
 
 from slidequad_fc.modes import NavState
 from slidequad_fc.mission_items import MissionItem
-from test_mavlink_vehicle import Gcs, acks, connected_gcs, mavlink, of_type
+from tests.mavlink.lockstep_gcs import (ALIGN_S, Gcs, HOME_AMSL_M, NAN, ardupilot, mavlink, of_type, px4, result,
+                                        shown_mode, texts)
 
-HOME_AMSL_M = 488.0
+
 PX4_TAKEOFF, PX4_HOLD, PX4_MISSION, PX4_RTL, PX4_LAND = ((sub << 24) | (4 << 16) for sub in (2, 3, 4, 5, 6))
 GUIDED, LOITER, BRAKE = 4, 5, 17
-ALIGN_S = 8.0  # the EKF has aligned and home is known (SYS_STATUS pre-arm bit) well within this
-NAN = math.nan
-
-
-@pytest.fixture
-def vehicle(monkeypatch, request):
-    """A Gcs on a lockstep vehicle; `request.param`: (profile, parameter overrides)."""
-    profile, params = getattr(request, "param", ("px4", {}))
-    yield from connected_gcs(monkeypatch, profile, params)
-
-
-def ardupilot(**params):
-    return pytest.mark.parametrize("vehicle", [("ardupilot", params)], indirect=True)
-
-
-def px4(**params):
-    return pytest.mark.parametrize("vehicle", [("px4", params)], indirect=True)
-
-
-def result(replies, command_id) -> int:
-    (ack,) = acks(replies, command_id)
-    return ack.result
-
-
-def texts(replies) -> list[str]:
-    return [m.text for m in of_type(replies, "STATUSTEXT")]
-
-
-def shown_mode(replies) -> int:
-    return of_type(replies, "HEARTBEAT")[-1].custom_mode
 
 
 def armed(replies) -> bool:

@@ -10,6 +10,7 @@ from slidequad_fc.events import (Disarmed, HomeChanged, Landed, MissionCurrentCh
                                  StatusText)
 from slidequad_fc.messages import HomePosition
 
+
 HOME = HomePosition(0, 47.4, 8.5, 488.0, (0.0, 0.0, 0.0), 0.0, False)
 
 

@@ -12,56 +12,19 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from test_mavlink_mission import (ACCEPTED, LAT_E7, LON_E7, NAN, VEHICLE_COMPID, VEHICLE_SYSID, Bench, count_message,
-                                  item_int_message, legacy_item_message, message_fields, request_int_message,
-                                  request_list_message, ack_message, stored_fields, waypoints)
-
 from slidequad_fc.mission_items import MissionItem
 from slidequad_fc.plan_checks import ARDUPILOT_RULES, PX4_RULES, fence_plan
+from tests.mavlink.mission_bench import (ACCEPTED, Bench, CIRCLE_IN, EXCLUSION, FENCE, INCLUSION, MISSION, NAN, RALLY,
+                                         RALLY_POINT, VEHICLE_COMPID, VEHICLE_SYSID, ack_message, count_message,
+                                         fence_item, item_int_message, legacy_item_message, message_fields, qgc_fence,
+                                         rally_items, request_int_message, request_list_message, square, stored_fields,
+                                         upload, waypoints)
 
-FENCE, RALLY, MISSION = (mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY,
-                         mavlink.MAV_MISSION_TYPE_MISSION)
-GLOBAL_INT = mavlink.MAV_FRAME_GLOBAL_INT
-INCLUSION, EXCLUSION = (mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-                        mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
-CIRCLE_IN, CIRCLE_OUT = mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
-RALLY_POINT = mavlink.MAV_CMD_NAV_RALLY_POINT
+
 PROFILES = {"px4": dict(plan_rules=PX4_RULES),
             "ardupilot": dict(plan_rules=ARDUPILOT_RULES, item0_is_home=True, download_during_upload=False)}
 # the refusal of a fence that is wrong as a whole (PX4 main INVALID_PARAM1, ArduPilot MAV_MISSION_ERROR)
 PLAN_ERROR = {"px4": mavlink.MAV_MISSION_INVALID_PARAM1, "ardupilot": mavlink.MAV_MISSION_ERROR}
-
-
-def fence_item(seq, command, param1, x=LAT_E7, y=LON_E7, frame=GLOBAL_INT, mission_type=FENCE):
-    return MissionItem(seq, frame, command, int(seq == 0), 0, param1, 0.0, 0.0, 0.0, x, y, 0.0, mission_type)
-
-
-def square(first_seq: int, command: int, side_e7: int, count: float = 4.0) -> list[MissionItem]:
-    corners = [(0, 0), (side_e7, 0), (side_e7, side_e7), (0, side_e7)]
-    return [fence_item(first_seq + i, command, count, LAT_E7 + dn, LON_E7 + de) for i, (dn, de) in enumerate(corners)]
-
-
-def qgc_fence() -> list[MissionItem]:
-    """An inclusion square, an exclusion square inside it, an exclusion circle and a return point."""
-    items = square(0, INCLUSION, 20_000) + square(4, EXCLUSION, 5_000)
-    items.append(fence_item(8, CIRCLE_OUT, 12.5, LAT_E7 + 15_000, LON_E7 + 15_000))
-    items.append(fence_item(9, mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT, 0.0, LAT_E7 + 10_000, LON_E7 + 10_000))
-    return items
-
-
-def rally_items() -> list[MissionItem]:
-    return [MissionItem(i, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, RALLY_POINT, int(i == 0), 0, 0.0, 0.0, 0.0, 0.0,
-                        LAT_E7 + 3_000 * i, LON_E7 - 2_000 * i, 15.0 + i, RALLY) for i in range(3)]
-
-
-def upload(gcs, items, mission_type):
-    gcs.send(count_message(len(items), mission_type))
-    while True:
-        answer = gcs.take_one_of("MISSION_REQUEST_INT", "MISSION_ACK")
-        if answer.get_type() == "MISSION_ACK":
-            return answer
-        assert answer.mission_type == mission_type
-        gcs.send(item_int_message(items[answer.seq], mission_type))
 
 
 def download(gcs, mission_type):

@@ -22,36 +22,12 @@ from firmware_sim.mavlink.ftp import (ERR_EOF, ERR_FILE_NOT_FOUND, ERR_FILE_PROT
                                       OP_BURST_READ_FILE, OP_CREATE_FILE, OP_NAK, OP_OPEN_FILE_RO, OP_OPEN_FILE_WO,
                                       OP_READ_FILE, OP_RESET_SESSIONS, OP_TERMINATE_SESSION, OP_WRITE_FILE,
                                       FtpServer)
-from test_mavlink_standard_modes import connect, of_type, vehicle  # noqa: F401 (vehicle: the fixture)
+from tests.mavlink.dialect_client import connect
+from tests.mavlink.ftp_exchange import exchange, open_file, request
+from tests.mavlink.lockstep_gcs import of_type
 
-GCS = (255, 190)
-HEADER = struct.Struct("<HBBBBBBI")
+
 CONTENT = bytes(range(256)) * 3 + b"tail"  # 772 bytes
-
-
-def request(seq, opcode, session=0, data=b"", size=None, offset=0):
-    header = HEADER.pack(seq, session, opcode, len(data) if size is None else size, 0, 0, 0, offset)
-    return mavlink.MAVLink_file_transfer_protocol_message(0, 1, 1, list((header + data).ljust(251, b"\0")))
-
-
-def exchange(server: FtpServer, message) -> list[dict]:
-    """`message` from the GCS through the wire to `server`, and its replies back, decoded."""
-    gcs, vehicle_side = mavlink.MAVLink(None, *GCS), mavlink.MAVLink(None, 1, 1)
-    (received,) = mavlink.MAVLink(None).parse_buffer(message.pack(gcs))
-    replies = []
-    for reply in server.replies(received):
-        (decoded,) = mavlink.MAVLink(None).parse_buffer(reply.pack(vehicle_side))
-        assert (decoded.target_system, decoded.target_component) == GCS
-        payload = bytes(decoded.payload)
-        seq, session, opcode, size, req_opcode, burst_complete, _, offset = HEADER.unpack_from(payload)
-        replies.append(dict(seq=seq, session=session, opcode=opcode, req_opcode=req_opcode, offset=offset,
-                            burst_complete=burst_complete, data=payload[12:12 + size]))
-    return replies
-
-
-def open_file(server, path=b"files/a.bin", seq=0, session=0) -> dict:
-    (reply,) = exchange(server, request(seq, OP_OPEN_FILE_RO, session, data=path))
-    return reply
 
 
 def test_open_answers_the_file_size_and_a_session_a_missing_path_file_not_found():
@@ -184,8 +160,8 @@ def test_every_parameter_is_described_and_the_control_modes_are_named():
 # ---------------------------------------------------------------------- over the wire
 
 
-def test_the_vehicle_answers_component_metadata_and_serves_its_files_over_ftp(vehicle):
-    client = connect(vehicle, mavlink)
+def test_the_vehicle_answers_component_metadata_and_serves_its_files_over_ftp(lockstep_vehicle):
+    client = connect(lockstep_vehicle, mavlink)
     # WHEN QGC's first request of its component-information step arrives
     replies = client.command(mavlink.MAV_CMD_REQUEST_MESSAGE, MAVLINK_MSG_ID_COMPONENT_METADATA)
     # THEN ACCEPTED, and COMPONENT_METADATA follows (an unknown id to pymavlink 2.4.50: read off the wire)
@@ -207,8 +183,8 @@ def test_the_vehicle_answers_component_metadata_and_serves_its_files_over_ftp(ve
     assert json.loads(data)["metadataTypes"][0]["uri"] == f"mftp://{PARAMETERS_PATH}"
 
 
-def test_protocol_version_is_answered_by_request_message_and_by_its_own_command(vehicle):
-    client = connect(vehicle, mavlink)
+def test_protocol_version_is_answered_by_request_message_and_by_its_own_command(lockstep_vehicle):
+    client = connect(lockstep_vehicle, mavlink)
     for command, param1 in ((mavlink.MAV_CMD_REQUEST_MESSAGE, 300), (mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1)):
         replies = client.command(command, param1)
         (ack,) = [m for m in of_type(replies, "COMMAND_ACK") if m.command == command]

@@ -19,13 +19,6 @@ import random
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from test_mavlink_fence_rally import FENCE, RALLY, qgc_fence, rally_items, upload
-from test_mavlink_vehicle import QGC_COMPID, QGC_SYSID, Gcs as UdpClient, free_udp_port
-from test_mavlink_mission import (ACCEPTED, MISSION, RETRY_INTERVAL_US, TICK_US, TRANSFER_TIMEOUT_US,
-                                  VEHICLE_COMPID, VEHICLE_SYSID, Bench, ack_message, addressed_to, count_message,
-                                  item_int_message, legacy_item_message, message_fields, request_list_message,
-                                  stored_fields, waypoints)
-
 from firmware_sim import sitl as sitl_module
 from firmware_sim.mavlink.profiles import PROFILES as AUTOPILOTS
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
@@ -35,6 +28,13 @@ from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.mission_items import MissionItem, MissionStore
 from slidequad_fc.params import ParamStore
 from slidequad_fc.plan_checks import ARDUPILOT_RULES, check_stored_plan
+from tests.mavlink.lockstep_gcs import Gcs as UdpClient, QGC_COMPID, QGC_SYSID, free_udp_port
+from tests.mavlink.mission_bench import (ACCEPTED, Bench, FENCE, MISSION, RALLY, TICK_US, VEHICLE_COMPID, VEHICLE_SYSID,
+                                         ack_message, addressed_to, count_message, item_int_message,
+                                         legacy_item_message, message_fields, qgc_fence, rally_items,
+                                         request_list_message, stored_fields, upload, waypoints)
+from firmware_sim.mavlink.mission import RETRY_INTERVAL_US, TRANSFER_TIMEOUT_US
+
 
 ERROR, DENIED = mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_DENIED
 

@@ -8,14 +8,16 @@ import math
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.geodesy import LocalProjection
-from test_mavlink_standard_modes import connect, of_type, vehicle  # noqa: F401 (vehicle: the fixture)
+from tests.mavlink.dialect_client import connect
+from tests.mavlink.lockstep_gcs import of_type
+
 
 REL_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 NAN = math.nan
 
 
-def test_every_item_flown_is_reported_reached_with_its_seq_do_change_speed_too_but_not_do_jump(vehicle):
-    client = connect(vehicle, mavlink)
+def test_every_item_flown_is_reported_reached_with_its_seq_do_change_speed_too_but_not_do_jump(lockstep_vehicle):
+    client = connect(lockstep_vehicle, mavlink)
     projection = LocalProjection(client.sitl.firmware.origin)
 
     def global_item(seq, command, north_m=0.0, up_m=2.0, params=(0.0, 0.0, 0.0, NAN)):

@@ -11,15 +11,16 @@ import math
 import struct
 
 import pytest
-from fake_gcs import FakeGcs
 from pymavlink.dialects.v20 import common as mavlink
 
+from tests.mavlink.fake_gcs import FakeGcs
 from firmware_sim.mavlink import params as mavlink_params
 from firmware_sim.mavlink.params import (BROADCAST, BYTEWISE, C_CAST, PARAM_BURST, PARAM_INTERVAL_US, ParamServer,
                                          c_cast_to_int32, int32_as_float_bytes, int32_from_float_bytes, param_name,
                                          value_from_wire)
 from firmware_sim.emulator_params import default_store
 from slidequad_fc.params import INT32_MAX, INT32_MIN, ParamDef, ParamKind, ParamStore
+
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
 GCS_SYSID, GCS_COMPID = 255, mavlink.MAV_COMP_ID_MISSIONPLANNER

@@ -10,22 +10,17 @@ gets the new messages as unknown ids and goes on working.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import socket
 
-import pytest
 from pymavlink.dialects.v20 import common, development
 
-from firmware_sim import sitl as sitl_module
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.standard_modes import StandardModes
-from firmware_sim.mavlink.vehicle import MavlinkVehicle
-from firmware_sim.runtime.clock import FakeClock
-from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.modes import NavState
+from tests.mavlink.dialect_client import STEP_S, connect
 
-STEP_S = 0.02
+
 NOT_SELECTABLE = development.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
 PX4_HOLD, PX4_MISSION, PX4_RTL, PX4_LAND, PX4_TAKEOFF = (
     (sub << 24) | (4 << 16) for sub in (3, 4, 5, 6, 2))
@@ -129,60 +124,6 @@ def free_udp_port() -> int:
         return probe.getsockname()[1]
 
 
-class Client:
-    """A MAVLink 2 client on one dialect (255/190, QGC's ids) stepping a lockstep vehicle."""
-
-    def __init__(self, sitl: Sitl, port: int, wall: FakeClock, dialect):
-        self.sitl, self.wall = sitl, wall
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.setblocking(False)
-        self.vehicle = ("127.0.0.1", port)
-        self.mav = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
-        self.mav.robust_parsing = True
-
-    def send(self, message) -> None:
-        self.sock.sendto(message.pack(self.mav), self.vehicle)
-
-    def run(self, seconds: float) -> list:
-        received = []
-        for _ in range(max(1, round(seconds / STEP_S))):
-            self.sitl.run_for(STEP_S)
-            self.wall.advance_us(int(STEP_S * 1e6))
-            while True:
-                try:
-                    data = self.sock.recv(65535)
-                except BlockingIOError:
-                    break
-                received += [m for m in self.mav.parse_buffer(data) or () if m.get_type() != "BAD_DATA"]
-        return received
-
-    def command(self, command_id: int, *params: float, seconds: float = 0.1) -> list:
-        p = list(params) + [0.0] * (7 - len(params))
-        self.send(development.MAVLink_command_long_message(1, 1, command_id, 0, *p))
-        return self.run(seconds)
-
-
-@pytest.fixture
-def vehicle(monkeypatch):
-    """(sitl, port, wall clock) of a px4-profile vehicle listening on a free port."""
-    port = free_udp_port()
-    wall = FakeClock()
-    monkeypatch.setattr(sitl_module, "MavlinkVehicle", functools.partial(MavlinkVehicle,
-                                                                         housekeeping_clock_us=wall.now_us))
-    sitl = Sitl(SitlConfig(timing="lockstep", seed=1,
-                           link=LinkConfig(default_links=False, listen=(("127.0.0.1", port),))))
-    yield sitl, port, wall
-    sitl.close()
-
-
-def connect(vehicle, dialect) -> Client:
-    client = Client(*vehicle, dialect)
-    client.send(dialect.MAVLink_heartbeat_message(dialect.MAV_TYPE_GCS, dialect.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
-    client.run(0.1)
-    return client
-
-
 def of_type(messages, kind):
     return [m for m in messages if m.get_type() == kind]
 
@@ -196,8 +137,8 @@ REQUEST_MESSAGE = development.MAV_CMD_REQUEST_MESSAGE
 AVAILABLE_MODES = development.MAVLINK_MSG_ID_AVAILABLE_MODES
 
 
-def test_a_gcs_reads_the_modes_one_index_at_a_time_as_qgc_does_and_all_at_once(vehicle):
-    client = connect(vehicle, development)
+def test_a_gcs_reads_the_modes_one_index_at_a_time_as_qgc_does_and_all_at_once(lockstep_vehicle):
+    client = connect(lockstep_vehicle, development)
     # WHEN it asks for index 1, 2, ... until mode_index reaches number_modes (QGC's StandardModes loop)
     listed, index = [], 1
     while True:
@@ -220,8 +161,8 @@ def test_a_gcs_reads_the_modes_one_index_at_a_time_as_qgc_does_and_all_at_once(v
     assert not of_type(replies, "AVAILABLE_MODES")
 
 
-def test_current_mode_streams_at_half_a_hertz_and_comes_at_once_on_a_mode_change(vehicle):
-    client = connect(vehicle, development)
+def test_current_mode_streams_at_half_a_hertz_and_comes_at_once_on_a_mode_change(lockstep_vehicle):
+    client = connect(lockstep_vehicle, development)
     # GIVEN 10 s of simulated time in HOLD: CURRENT_MODE every 2 s, saying Hold
     quiet = of_type(client.run(10.0), "CURRENT_MODE")
     assert 4 <= len(quiet) <= 6
@@ -241,8 +182,8 @@ def test_current_mode_streams_at_half_a_hertz_and_comes_at_once_on_a_mode_change
         (PX4_LAND, development.MAV_STANDARD_MODE_LAND)]
 
 
-def test_do_set_standard_mode_enters_the_mode_and_fails_for_one_the_vehicle_lacks(vehicle):
-    client = connect(vehicle, development)
+def test_do_set_standard_mode_enters_the_mode_and_fails_for_one_the_vehicle_lacks(lockstep_vehicle):
+    client = connect(lockstep_vehicle, development)
     replies = client.command(development.MAV_CMD_DO_SET_STANDARD_MODE, development.MAV_STANDARD_MODE_SAFE_RECOVERY,
                              seconds=1.2)
     assert ack_of(replies, development.MAV_CMD_DO_SET_STANDARD_MODE) == development.MAV_RESULT_ACCEPTED
@@ -260,8 +201,8 @@ def test_do_set_standard_mode_enters_the_mode_and_fails_for_one_the_vehicle_lack
     assert of_type(replies, "HEARTBEAT")[-1].custom_mode == PX4_POSCTL
 
 
-def test_a_common_dialect_client_gets_them_as_unknown_ids_and_keeps_working(vehicle):
-    client = connect(vehicle, common)
+def test_a_common_dialect_client_gets_them_as_unknown_ids_and_keeps_working(lockstep_vehicle):
+    client = connect(lockstep_vehicle, common)
     # WHEN a common-dialect client (which lacks 435/436) asks for the modes and listens for a while
     replies = client.command(REQUEST_MESSAGE, AVAILABLE_MODES, 0, seconds=3.0)
     # THEN the new messages arrive as unknown ids pymavlink skips, with a valid CRC so the stream

@@ -7,6 +7,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ, HEARTBEAT_WALL_MAX_US, NEVER_US, StreamTable
 
+
 HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 VFR_HUD = mavlink.MAVLINK_MSG_ID_VFR_HUD

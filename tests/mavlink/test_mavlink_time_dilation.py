@@ -23,6 +23,7 @@ from firmware_sim.mavlink.params import PARAM_BURST, PARAM_INTERVAL_US
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.sitl import Sitl, SitlConfig
 
+
 TICK_US = 4_000  # the MAVLink tasks' period in simulated time
 GCS_SYSID, GCS_COMPID = 255, 190
 LAT_E7, LON_E7 = 473_977_420, 85_455_940

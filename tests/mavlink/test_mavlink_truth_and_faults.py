@@ -24,7 +24,8 @@ from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.frames import GRAVITY_MPS2, rotate_body_to_ned
 from slidequad_fc.geodesy import LocalProjection
-from test_mavlink_vehicle import Gcs, acks, free_udp_port, mavlink, of_type
+from tests.mavlink.lockstep_gcs import Gcs, acks, free_udp_port, mavlink, of_type
+
 
 HOME_AMSL_M = 488.0
 ALIGN_S = 8.0

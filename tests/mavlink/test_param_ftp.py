@@ -29,8 +29,10 @@ from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.runtime.clock import FakeClock
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 from slidequad_fc.params import ParamKind
-from test_mavlink_ftp_metadata import exchange, request
-from test_mavlink_standard_modes import Client, free_udp_port, of_type
+from tests.mavlink.dialect_client import Client
+from tests.mavlink.ftp_exchange import exchange, request
+from tests.mavlink.lockstep_gcs import free_udp_port, of_type
+
 
 PCK = b"@PARAM/param.pck"
 PCK_TYPES = {ParamKind.INT32: 3, ParamKind.FLOAT: 4}  # the format's INT32 and FLOAT

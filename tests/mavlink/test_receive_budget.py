@@ -10,8 +10,8 @@ import sys
 import pytest
 
 from firmware_sim.mavlink import receive
-from firmware_sim.mavlink.link import PEER_STALE_US, Link, UdpEndpoint
-from test_mavlink_link import WALL_US, Client, named_value, udp  # noqa: F401  (udp: a fixture)
+from firmware_sim.mavlink.link import PEER_STALE_US
+from tests.mavlink.link_client import Client, WALL_US, named_value
 
 
 class SteppingClock:

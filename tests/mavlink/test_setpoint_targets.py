@@ -22,6 +22,7 @@ from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
 from slidequad_fc.messages import VehicleState
 from slidequad_fc.setpoints import AttitudeTarget, PositionTarget
 
+
 SYSID, COMPID = 1, 1
 NOW_US = 12_345_678
 NAN, INF = math.nan, math.inf

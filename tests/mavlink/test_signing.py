@@ -17,6 +17,7 @@ import time
 
 import pytest
 
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
@@ -28,7 +29,7 @@ from firmware_sim.mavlink.vehicle import MavlinkVehicle  # noqa: E402
 from firmware_sim.runtime.clock import FakeClock  # noqa: E402
 from firmware_sim.runtime.state_file import VehicleStateFile  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
-from test_mavlink_vehicle import free_udp_port  # noqa: E402
+from tests.mavlink.lockstep_gcs import free_udp_port
 
 mavlink = mavutil.mavlink
 KEY = key_from_passphrase("sliding arms")
@@ -392,4 +393,3 @@ def test_the_command_line_gives_one_key_from_a_passphrase_hex_or_a_file_and_refu
             parse(bad)
         assert exit_info.value.code == 2
     assert "a signing passphrase may not be empty" in capsys.readouterr().err
-

@@ -15,12 +15,9 @@ import random
 import struct
 
 import pytest
-from fake_gcs import UdpGcs
 from pymavlink.dialects.v20 import common as mavlink
-from test_mavlink_mission import (ACCEPTED, MISSION, ack_message, count_message, flight_plan, item_int_message,
-                                  message_fields, request_int_message, request_list_message, stored_fields,
-                                  waypoints)
 
+from tests.mavlink.fake_gcs import UdpGcs
 from firmware_sim.mavlink import outbound
 from firmware_sim.mavlink.link import Link, UdpEndpoint
 from firmware_sim.mavlink.mission import TRANSFER_TIMEOUT_US
@@ -31,6 +28,10 @@ from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.runtime.clock import FakeClock
 from firmware_sim.sitl import Sitl, SitlConfig
 from slidequad_fc.params import ParamKind
+from tests.mavlink.mission_bench import (ACCEPTED, MISSION, ack_message, count_message, flight_plan, item_int_message,
+                                         message_fields, request_int_message, request_list_message, stored_fields,
+                                         waypoints)
+
 
 TICK_US = 4_000  # the MAVLink tasks' period
 QGC_IDS, MAVSDK_IDS = (255, 190), (245, 190)

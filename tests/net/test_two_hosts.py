@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import sys
 
-import netns
+from tests.net import netns
 import pytest
 
 pytestmark = pytest.mark.timeout(300)

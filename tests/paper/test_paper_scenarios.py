@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from saved_figures import capture_saved_figures, lines as labelled_lines
+from tests.saved_figures import capture_saved_figures, lines as labelled_lines
 
 from firmware_sim.paper import cli as paper_cli
 from firmware_sim.paper import plots as paper_plots

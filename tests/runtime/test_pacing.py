@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from fake_wall import FakeWall
+from tests.runtime.fake_wall import FakeWall
 
 from firmware_sim.runtime.pacing import SLOW_WARNING_WINDOWS, PaceMeter, SlowPaceWarning, WallPacer
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from fake_wall import FakeWall
+from tests.runtime.fake_wall import FakeWall
 
 from firmware_sim.sim.hal import Hal
 from firmware_sim.runtime.pacing import WallPacer

@@ -11,7 +11,7 @@ import sys
 import threading
 
 import pytest
-from fake_wall import FakeWall
+from tests.runtime.fake_wall import FakeWall
 
 from firmware_sim import sitl_cli
 from firmware_sim.runtime import plant_runner
