@@ -183,7 +183,7 @@ def test_a_worker_killed_mid_run_loses_no_run(tmp_path):
 def test_a_failing_run_is_recorded_with_its_error_and_the_others_go_on(tmp_path):
     """A scenario-file campaign whose first cell gives the ground station 1 s: those runs cannot
     finish (the vehicle alone takes longer to boot), the rest fly and pass."""
-    from tests.campaign.test_scenario_runs import write_scenario
+    from tests.campaign.scenario_files import write_scenario
     write_scenario(tmp_path)
     spec = _spec(tmp_path, """
 scenario = "scenario.toml"

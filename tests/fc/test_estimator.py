@@ -19,88 +19,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import NamedTuple
 
 import numpy as np
 import pytest
 
-from firmware_sim.sim import sensors
-from firmware_sim.sim.imu_truth import ImuReader
-from firmware_sim.runtime.firmware import ATTITUDE_RATE_HZ, BARO_MAG_RATE_HZ, GPS_RATE_HZ
-from firmware_sim.runtime.scheduler import Task
-from firmware_sim.sitl import Sitl, SitlConfig
-from firmware_sim.sim.sensors import ImuModel, SensorSuite
+from firmware_sim.sim.sensors import SensorSuite
 from slidequad_fc import estimator as ekf
 from slidequad_fc.atmosphere import altitude_from_pressure_m, pressure_from_altitude_pa
 from slidequad_fc.estimator import Estimator, EstimatorParams
 from slidequad_fc.frames import GRAVITY_MPS2, euler_from_quat, quat_from_euler, rotate_ned_to_body
-from slidequad_fc.geodesy import GeodeticPoint, LocalProjection
-from slidequad_fc.messages import SensorGps, SensorMag, TrajectorySetpoint, VehicleState
-from slidequad_fc.params import ParamStore
-from slidequad_fc.trajectories import FigureEight
+from slidequad_fc.messages import SensorGps, SensorMag, VehicleState
+from tests.fc.estimator_flights import (BARO_MAG_US, EKF_DEFAULTS, GPS_US, GROUND_S, HOME, IMU_US, Q_ACCEL,
+                                        SENSOR_DEFAULTS, THRUST_MPS2, accelerating, fly, shift_east, starting_at,
+                                        wrong_start)
 
-HOME = GeodeticPoint(47.397742, 8.545594, 488.0)
-SENSOR_DEFAULTS = ParamStore(sensors.PARAMS).values()
-EKF_DEFAULTS = ParamStore(ekf.PARAMS).values()
-# the firmware's sensor rates (its task table), and the comparison with truth
-IMU_US, BARO_MAG_US, GPS_US = (1_000_000 // hz for hz in (ATTITUDE_RATE_HZ, BARO_MAG_RATE_HZ, GPS_RATE_HZ))
-TRUTH_US = 20_000
-
-
-# ----------------------------------------------------------------------------- flights and replay
-GROUND_S = 5.0  # armed at idle on the ground first, as before a real flight (the estimator settles)
-BELOW_GROUND = TrajectorySetpoint(0, (0.0, 0.0, 1.0))  # keeps the thrust below the weight
-HOVER = TrajectorySetpoint(0, (0.0, 0.0, -1.0))
-
-
-class Recording(NamedTuple):
-    events: list    # (kind, message) in arrival order: sensors, then "truth" for comparison
-    imu: ImuModel   # the simulated IMU, holding its biases as they were at the end
-
-
-def _fly(hover_s: float, laps: int = 0, seed: int = 1, variants=None) -> dict[str, Recording]:
-    """Fly once through the runtime and record each sensor variant (name -> SIM_ overrides;
-    "default" always), sampled by a probe task at the firmware's sensor rates.
-
-    GROUND_S armed on the ground at the origin, take-off to 1 m and `hover_s` there, then `laps` of
-    the paper's figure-eight from its centre; the controller flies on truth with the paper's
-    +-2 deg roll/pitch noise, so the recorded flight does not depend on the filters under test."""
-    trajectory = FigureEight()
-    variants = {"default": {}, **(variants or {})}
-    suites = {name: SensorSuite({**SENSOR_DEFAULTS, **overrides}, HOME, seed) for name, overrides in variants.items()}
-    recorded = {name: [] for name in variants}
-    take_off_us = round(GROUND_S * 1e6)
-    tracking_us = take_off_us + round(hover_s * 1e6)
-    end_us = tracking_us + round(laps * trajectory.period_s * 1e6)
-    with Sitl(SitlConfig(timing="lockstep", seed=seed, params={"SIM_TRUTH_EST": 1.0, "SIM_TRUTH_NOISE": 2.0})) as sitl:
-        imu = ImuReader(sitl.hal)  # our own accelerometer view, ground impulses included
-
-        def probe(t):
-            sample = imu.sample()
-            truth, force = sample.state, sample.specific_force_frd_mps2
-            for name, suite in suites.items():
-                events = recorded[name]
-                events.append(("imu", suite.imu.sample(truth, force, t)))
-                if t % BARO_MAG_US == 0:
-                    events.append(("baro", suite.baro.sample(truth, t)))
-                    events.append(("mag", suite.mag.sample(truth, t)))
-                if t % GPS_US == 0:
-                    fix = suite.gps.sample(truth, t)
-                    if fix is not None:
-                        events.append(("gps", fix))
-                if t % TRUTH_US == 0:
-                    events.append(("truth", truth))
-
-        def setpoint(t, state):
-            if t >= tracking_us:
-                return trajectory.setpoint((t - tracking_us) * 1e-6, t)
-            return HOVER if t >= take_off_us else BELOW_GROUND
-        sitl.add_task(Task("probe", probe, 1_000_000 // IMU_US, 1000, 90))
-        sitl.firmware.setpoint_source = setpoint
-        sitl.run_for(0.004)
-        assert sitl.firmware.arm(sitl.now_us(), force=True).accepted  # before the firmware's own EKF aligns
-        sitl.run_until(end_us + 1)
-    return {name: Recording(recorded[name], suites[name].imu) for name in variants}
 
 
 def _angle_rad(a, b) -> float:
@@ -151,13 +83,6 @@ def _after(result, t0_s: float) -> dict[str, np.ndarray]:
     return {k: v[keep] for k, v in result.items()}
 
 
-def _starting_at(events, t0_s: float):
-    """The messages from `t0_s` on (an estimator switched on in flight)."""
-    t0_us = round(t0_s * 1e6)
-    first = next(i for i, (kind, m) in enumerate(events) if kind == "imu" and m.timestamp_us >= t0_us)
-    return events[first:]
-
-
 NO_ACCEL_BIAS = {"SIM_ACC_BIAS0": 0.0, "SIM_ACC_BIAS_RW": 0.0}
 TRACKING_S = GROUND_S + 6.0  # the figure-eight starts after 6 s of hover
 
@@ -165,13 +90,13 @@ TRACKING_S = GROUND_S + 6.0  # the figure-eight starts after 6 s of hover
 @pytest.fixture(scope="module")
 def hover_events():
     # on the ground, take-off, then holding 1 m for 32 s
-    return _fly(32.0, variants={"no_accel_bias": NO_ACCEL_BIAS})
+    return fly(32.0, variants={"no_accel_bias": NO_ACCEL_BIAS})
 
 
 @pytest.fixture(scope="module")
 def figure_eight_events():
     # on the ground, take-off, 6 s of hover, then two laps of the figure-eight (T = 20 s)
-    return _fly(6.0, laps=2, variants={"no_accel_bias": NO_ACCEL_BIAS})
+    return fly(6.0, laps=2, variants={"no_accel_bias": NO_ACCEL_BIAS})
 
 
 @pytest.fixture(scope="module")
@@ -256,7 +181,7 @@ def test_tilt_comes_from_gps_aiding_because_the_accelerometer_never_sees_it(
     # GIVEN the figure-eight, where the vehicle tilts to accelerate and there is no drag
     accel_tilt_errors = []
     imu = None
-    for kind, message in _starting_at(figure_eight_events["default"].events, TRACKING_S):
+    for kind, message in starting_at(figure_eight_events["default"].events, TRACKING_S):
         if kind == "imu":
             imu = message
         elif kind == "truth":
@@ -286,12 +211,6 @@ def test_gps_latency_compensation_beats_fusing_the_fix_as_if_it_were_current(
 SWITCH_ON_S = TRACKING_S + 10.0  # half-way round the first lap
 
 
-def _wrong_start(events):
-    first = next(m for k, m in events if k == "truth")
-    return quat_from_euler(first.roll_rad + math.radians(15.0), first.pitch_rad - math.radians(10.0),
-                           first.yaw_rad + math.radians(40.0))
-
-
 def _converged_after_s(result, bound_rad) -> float:
     """How long after the start the attitude error stays below the bound."""
     above = np.nonzero(result["att_rad"] >= bound_rad)[0]
@@ -302,8 +221,8 @@ def _converged_after_s(result, bound_rad) -> float:
 def test_converges_in_flight_from_a_wrong_attitude_given_with_its_uncertainty(figure_eight_events):
     # GIVEN an EKF switched on during the figure-eight 15 deg off in roll, -10 in pitch, 40 in yaw,
     # declared 0.7 rad uncertain, and knowing nothing of the gyro bias
-    events = _starting_at(figure_eight_events["default"].events, SWITCH_ON_S)
-    estimator = Estimator(EKF_DEFAULTS, HOME, initial_attitude=_wrong_start(events), initial_attitude_sd_rad=0.7)
+    events = starting_at(figure_eight_events["default"].events, SWITCH_ON_S)
+    estimator = Estimator(EKF_DEFAULTS, HOME, initial_attitude=wrong_start(events), initial_attitude_sd_rad=0.7)
     result = _replay(events, estimator)
     assert result["att_rad"][0] > math.radians(40.0)
     # THEN it is within 2 deg after 5 s, and as accurate as a settled filter 10 s later
@@ -314,8 +233,8 @@ def test_converges_in_flight_from_a_wrong_attitude_given_with_its_uncertainty(fi
 def test_recovers_from_an_overconfident_wrong_attitude_by_resetting_the_yaw(figure_eight_events):
     # GIVEN the same wrong start with the default (small) uncertainty: the 40 deg heading innovation
     # fails the gate, so at first only the GPS-observed tilt converges
-    events = _starting_at(figure_eight_events["default"].events, SWITCH_ON_S)
-    result = _replay(events, Estimator(EKF_DEFAULTS, HOME, initial_attitude=_wrong_start(events)))
+    events = starting_at(figure_eight_events["default"].events, SWITCH_ON_S)
+    result = _replay(events, Estimator(EKF_DEFAULTS, HOME, initial_attitude=wrong_start(events)))
     before_reset = _after(result, SWITCH_ON_S + 4.0)
     assert before_reset["att_rad"][0] > math.radians(10.0) and before_reset["tilt_rad"][0] < math.radians(3.0)
     # THEN after EKF_RESET_S (5 s) of rejected headings the yaw is reset to the magnetometer
@@ -323,19 +242,11 @@ def test_recovers_from_an_overconfident_wrong_attitude_by_resetting_the_yaw(figu
     assert _rms(_after(result, SWITCH_ON_S + 10.0)["att_rad"]) < math.radians(0.5)
 
 
-# ----------------------------------------------------------------------------- outliers
-def _shift_east(fix: SensorGps, east_m: float) -> SensorGps:
-    projection = LocalProjection(HOME)
-    north, east, down = projection.to_ned(fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)
-    point = projection.to_geodetic(north, east + east_m, down)
-    return replace(fix, lat_deg=point.lat_deg, lon_deg=point.lon_deg)
-
-
 def test_a_gps_glitch_is_gated_out(hover_events):
     # GIVEN 20 m jumps east in every fix stamped between 15 and 17 s
     def glitch(kind, message, _):
         if kind == "gps" and 15_000_000 <= message.timestamp_us < 17_000_000:
-            return _shift_east(message, 20.0)
+            return shift_east(message, 20.0)
         return message
 
     result = _replay(hover_events["default"].events, Estimator(EKF_DEFAULTS, HOME), glitch)
@@ -349,7 +260,7 @@ def test_a_gps_glitch_is_gated_out(hover_events):
 def test_a_lasting_gps_jump_is_accepted_after_the_reset_timeout(hover_events):
     # GIVEN every fix from 15 s on moved 20 m east (a datum change, or a receiver that relocked)
     def jump(kind, message, _):
-        return _shift_east(message, 20.0) if kind == "gps" and message.timestamp_us >= 15_000_000 else message
+        return shift_east(message, 20.0) if kind == "gps" and message.timestamp_us >= 15_000_000 else message
 
     result = _replay(hover_events["default"].events, Estimator(EKF_DEFAULTS, HOME), jump)
     error = dict(zip(np.round(result["t_s"], 2), result["pos_h_m"]))
@@ -394,19 +305,6 @@ def test_a_magnetic_heading_error_turns_the_yaw_but_not_the_tilt(figure_eight_ev
     assert np.max(np.abs(disturbed["tilt_rad"] - clean["tilt_rad"])) < math.radians(0.15)
 
 
-# ----------------------------------------------------------------------------- exact synthetic motion
-ACCEL_NORTH_MPS2 = 1.0
-PITCH_RAD = -math.atan2(ACCEL_NORTH_MPS2, GRAVITY_MPS2)  # nose down to accelerate north
-Q_ACCEL = quat_from_euler(0.0, PITCH_RAD, 0.0)
-THRUST_MPS2 = math.hypot(ACCEL_NORTH_MPS2, GRAVITY_MPS2)
-
-
-def _accelerating(t_us: int) -> VehicleState:
-    t = t_us * 1e-6
-    return VehicleState(t_us, (0.5 * ACCEL_NORTH_MPS2 * t * t, 0.0, -10.0), (ACCEL_NORTH_MPS2 * t, 0.0, 0.0),
-                        Q_ACCEL, (0.0, 0.0, 0.0), 0.0, PITCH_RAD, 0.0)
-
-
 def _exact_run(seconds: float, restamp_gps: bool,
                backend: str = "auto") -> tuple[Estimator, list[tuple[float, float, float]]]:
     """Constant 1 m/s^2 north from rest, noise-free sensors; returns (estimator, [(t, |dv|, |dp|)])."""
@@ -415,7 +313,7 @@ def _exact_run(seconds: float, restamp_gps: bool,
     estimator = Estimator(EKF_DEFAULTS, HOME, initial_attitude=Q_ACCEL, backend=backend)
     errors = []
     for t_us in range(0, round(seconds * 1e6) + 1, IMU_US):
-        truth = _accelerating(t_us)
+        truth = accelerating(t_us)
         estimator.update_imu(suite.imu.sample(truth, (0.0, 0.0, -THRUST_MPS2), t_us))
         if t_us % BARO_MAG_US == 0:
             estimator.fuse_baro(suite.baro.sample(truth, t_us))
@@ -439,7 +337,7 @@ def test_delayed_fixes_fused_at_their_own_time_leave_an_exact_estimate_exact():
     assert max(dp for t, _, dp in errors if t >= 0.5) < 1e-5
     # and between IMU samples the state is carried forward at the measured acceleration
     later = estimator.state(8_001_000)
-    truth = _accelerating(8_001_000)
+    truth = accelerating(8_001_000)
     assert math.dist(later.position_ned_m, truth.position_ned_m) < 1e-3
     assert math.dist(later.velocity_ned_mps, truth.velocity_ned_mps) < 1e-3
 
@@ -457,10 +355,10 @@ def test_a_held_imu_sample_is_carried_one_sample_period_at_most(backend):
     assert later.timestamp_us == 28_000_000
     assert later.position_ned_m == one_period.position_ned_m
     assert later.velocity_ned_mps == one_period.velocity_ned_mps and later.q == one_period.q
-    truth = _accelerating(8_000_000 + IMU_US)
+    truth = accelerating(8_000_000 + IMU_US)
     assert math.dist(later.position_ned_m, truth.position_ned_m) < 1e-3
     earlier = estimator.state(8_000_000 - 20_000_000)
-    assert math.dist(earlier.position_ned_m, _accelerating(8_000_000 - IMU_US).position_ned_m) < 1e-3
+    assert math.dist(earlier.position_ned_m, accelerating(8_000_000 - IMU_US).position_ned_m) < 1e-3
 
 
 def test_ignoring_the_gps_latency_costs_about_acceleration_times_lag():
@@ -659,7 +557,7 @@ def test_a_gps_jump_sends_the_position_ratio_past_one_with_a_glitch_flag_then_it
     # GIVEN 20 m jumps east in every fix stamped between 15 and 17 s
     def glitch(kind, message):
         if kind == "gps" and 15_000_000 <= message.timestamp_us < 17_000_000:
-            return _shift_east(message, 20.0)
+            return shift_east(message, 20.0)
         return message
 
     statuses = _statuses(hover_events["default"].events, Estimator(EKF_DEFAULTS, HOME), glitch)

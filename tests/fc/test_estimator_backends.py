@@ -17,6 +17,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+
 pytest.importorskip("numba", reason="numba is not installed: the compiled estimator backend is not available "
                                     "(pip install 'numba>=0.59', the 'fast' extra)")
 
@@ -29,8 +30,8 @@ from slidequad_fc.atmosphere import altitude_from_pressure_m, pressure_from_alti
 from slidequad_fc.estimator import Estimator  # noqa: E402
 from slidequad_fc.messages import SensorMag, TrajectorySetpoint  # noqa: E402
 from slidequad_fc.trajectories import FigureEight  # noqa: E402
-from test_estimator import (EKF_DEFAULTS, HOME, SENSOR_DEFAULTS, THRUST_MPS2, _accelerating, _fly,  # noqa: E402
-                            _shift_east, _starting_at, _wrong_start)
+from tests.fc.estimator_flights import (EKF_DEFAULTS, HOME, SENSOR_DEFAULTS, THRUST_MPS2, accelerating, fly,  # noqa: E402
+                            shift_east, starting_at, wrong_start)
 
 STATE_ATOL = 5e-13       # m, m/s, rad, rad/s: the estimate's values are of order one
 COVARIANCE_RTOL = 1e-12  # of sd_i sd_j
@@ -41,7 +42,7 @@ N = ekf.N_STATES
 @pytest.fixture(scope="module")
 def flight_events():
     # on the ground, take-off, 6 s of hover, one lap of the figure-eight (T = 20 s)
-    return _fly(6.0, laps=1)["default"].events
+    return fly(6.0, laps=1)["default"].events
 
 
 class _Recorder:
@@ -92,7 +93,7 @@ def _with_lasting_faults(calls, from_us: int = 15_000_000):
     for name, m in calls:
         if name in ("fuse_gps", "fuse_baro", "fuse_mag") and m.timestamp_us >= from_us:
             if name == "fuse_gps":
-                m = replace(_shift_east(m, 20.0), alt_amsl_m=m.alt_amsl_m + 30.0)
+                m = replace(shift_east(m, 20.0), alt_amsl_m=m.alt_amsl_m + 30.0)
             elif name == "fuse_baro":
                 m = replace(m, pressure_pa=pressure_from_altitude_pa(altitude_from_pressure_m(m.pressure_pa) + 30.0))
             else:
@@ -260,8 +261,8 @@ def test_backends_agree_on_recorded_sensors_between_and_on_the_imu_ticks(flight_
 def test_backends_agree_through_a_yaw_reset_after_a_wrong_start(flight_events):
     # GIVEN a filter switched on in flight 40 deg off in heading and over-confident: the
     # magnetometer is gated out until its states are reset to it
-    events = _starting_at(flight_events, 12.0)
-    worst_state, worst_p, ref, _ = _replay_events(events, initial_attitude=_wrong_start(events))
+    events = starting_at(flight_events, 12.0)
+    worst_state, worst_p, ref, _ = _replay_events(events, initial_attitude=wrong_start(events))
     assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
     last_truth = next(m for k, m in reversed(events) if k == "truth")
     assert abs(ref.state(last_truth.timestamp_us).yaw_rad - last_truth.yaw_rad) < math.radians(2.0)
@@ -274,7 +275,7 @@ def test_a_fast_imu_grows_the_history_and_repeated_samples_are_ignored():
     suite = SensorSuite({**SENSOR_DEFAULTS, **quiet}, HOME, 1)
     events, previous = [], None
     for t_us in range(0, 2_000_001, 250):
-        truth = _accelerating(t_us)
+        truth = accelerating(t_us)
         sample = suite.imu.sample(truth, (0.0, 0.0, -THRUST_MPS2), t_us)
         events.append(("imu", sample))
         if t_us % 2500 == 0 and previous is not None:
@@ -288,7 +289,7 @@ def test_a_fast_imu_grows_the_history_and_repeated_samples_are_ignored():
                 events.append(("gps", fix))
         if t_us % 20_000 == 0:
             events.append(("truth", truth))
-    worst_state, worst_p, ref, fast = _replay_events(events, initial_attitude=_accelerating(0).q)
+    worst_state, worst_p, ref, fast = _replay_events(events, initial_attitude=accelerating(0).q)
     assert worst_state < STATE_ATOL and worst_p < COVARIANCE_RTOL
     # (the history did outgrow its initial rows, and kept what the reference's deque keeps)
     assert len(ref._history) == 2001
@@ -299,7 +300,7 @@ def test_a_fast_imu_grows_the_history_and_repeated_samples_are_ignored():
 
 def test_no_kernel_compiles_after_the_warm_up(flight_events):
     # GIVEN the kernels warmed up by the first estimator, then a whole flight
-    _replay_events(_starting_at(flight_events, 20.0))
+    _replay_events(starting_at(flight_events, 20.0))
     # THEN each kernel still has the one compiled signature of the warm-up
     assert all(len(k.signatures) == 1 for k in kernel.KERNELS), [k.signatures for k in kernel.KERNELS]
 

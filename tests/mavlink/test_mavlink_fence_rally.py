@@ -236,7 +236,7 @@ def test_fence_status_reports_ardupilots_fence_and_nothing_for_px4():
 ])
 def test_ardupilot_sys_status_shows_the_fence_as_ac_fence_reports_it_healthy_unbreached(monkeypatch, params, present,
                                                                                         enabled):
-    from test_mavlink_vehicle import connected_gcs, of_type
+    from tests.mavlink.lockstep_gcs import connected_gcs, of_type
     for gcs in connected_gcs(monkeypatch, "ardupilot", params=params):
         status = of_type(gcs.run(1.5), "SYS_STATUS")[-1]
         bit = mavlink.MAV_SYS_STATUS_GEOFENCE

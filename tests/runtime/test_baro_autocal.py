@@ -107,7 +107,7 @@ def test_a_healthy_baro_is_left_alone_by_default_and_moved_by_no_more_than_the_g
 @pytest.mark.parametrize("profile, announced", [("px4", True), ("ardupilot", False)])
 def test_the_boot_calibration_is_announced_as_px4_announces_it_and_kept_quiet_as_ardupilot_keeps_its_own(
         monkeypatch, profile, announced):
-    from test_mavlink_vehicle import connected_gcs, of_type
+    from tests.mavlink.lockstep_gcs import connected_gcs, of_type
     for gcs in connected_gcs(monkeypatch, profile, params={"SENS_BAR_AUTOCAL": 1}):
         # WHEN the vehicle stands on the ground past its 2 s of GNSS fixes
         heard = gcs.run(4.0)

@@ -16,7 +16,7 @@ from firmware_sim.sim.sensors import Injected
 from slidequad_fc.horizontal_aiding import DEAD_RECKONING_US
 from slidequad_fc.modes import NavState
 
-from test_failsafe_flights import Flight
+from tests.runtime.failsafe_flight import Flight
 
 CRUISE_M = 60.0
 

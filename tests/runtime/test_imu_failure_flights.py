@@ -17,7 +17,7 @@ from firmware_sim.sim.fault_injection import Outcome, Unit
 from firmware_sim.sim.sensors import Injected
 from slidequad_fc.modes import NavState
 
-from test_failsafe_flights import Flight
+from tests.runtime.failsafe_flight import Flight
 
 HOVER_M = 10.0
 FAULT_S = 20.0
