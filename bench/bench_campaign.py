@@ -41,7 +41,7 @@ def _campaign(directory: Path, scenario: str, modes: list[str], seeds: int) -> P
 
 def _fly(spec: Path, out: Path, extra: list[str]) -> float:
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "firmware_sim.campaign.cli", str(spec), "--out", str(out),
+    subprocess.run([sys.executable, "-m", "slidequad_campaign.cli", str(spec), "--out", str(out),
                     "--no-progress", *extra], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                    text=True)
     return time.perf_counter() - started

@@ -11,7 +11,7 @@ the journal resumes it), then prints:
   conventional on transient peak and cross-track max;
 - rotor_thrust_loss: per thrust-loss fraction, the share of runs that survived, per mode, with
   its 95 % Wilson interval.
-Statistics are `firmware_sim.campaign.stats`, as `slidequad-campaign report` computes them. The
+Statistics are `slidequad_campaign.stats`, as `slidequad-campaign report` computes them. The
 runs are lockstep and seeded, so the figures do not depend on the machine or its load; the wall
 time of each campaign and the load average are printed anyway.
 """
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from firmware_sim.campaign.report import load_results
-from firmware_sim.campaign.stats import mean_interval, paired_comparison, proportion_interval
+from slidequad_campaign.report import load_results
+from slidequad_campaign.stats import mean_interval, paired_comparison, proportion_interval
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "campaigns"
 CAMPAIGNS = {"figure8": "figure_eight_200_seeds", "servo": "arm_servo_sweep", "rotor": "rotor_thrust_loss"}
@@ -42,7 +42,7 @@ def _loadavg() -> str:
 
 def _fly(name: str, results: Path, workers: int | None) -> pd.DataFrame:
     out = results / name
-    command = [sys.executable, "-m", "firmware_sim.campaign.cli", str(EXAMPLES / f"{name}.toml"), "--out", str(out),
+    command = [sys.executable, "-m", "slidequad_campaign.cli", str(EXAMPLES / f"{name}.toml"), "--out", str(out),
                "--no-progress", *(["--workers", str(workers)] if workers else [])]
     started = time.perf_counter()
     subprocess.run(command, check=False)

@@ -9,5 +9,6 @@ Rooms, from the top (each may import only the rooms below it; `tests/test_archit
 - `runtime/` (clock, scheduler, bus, pacing, plant runner, the firmware's task table, state file);
 - `sim/` (the simulated world: plant, sensors, battery, truth feed, HAL).
 
-Every room may import the flight code (`slidequad_fc`); none imports the ground station (`gcs_scripts`).
+Every room may import the flight code (`slidequad_fc`); none imports the ground station (`gcs_scripts`)
+or the campaign runner (`slidequad_campaign`), which stands above both.
 """

@@ -13,10 +13,19 @@ from importlinter.cli import lint_imports
 import firmware_sim
 
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
+CONFIG = tomllib.loads(PYPROJECT.read_text())
 
 
 def _contracts() -> list[dict]:
-    return tomllib.loads(PYPROJECT.read_text())["tool"]["importlinter"]["contracts"]
+    return CONFIG["tool"]["importlinter"]["contracts"]
+
+
+def _named(contract: dict) -> set[str]:
+    """Every module a contract names: its sources, its forbidden modules, the rooms of its layers."""
+    names = set(contract.get("source_modules", ())) | set(contract.get("forbidden_modules", ()))
+    for layer in contract.get("layers", ()):
+        names.update(name.strip() for name in layer.replace(":", "|").split("|"))
+    return names
 
 
 def test_every_import_contract_is_kept(capsys):
@@ -24,13 +33,24 @@ def test_every_import_contract_is_kept(capsys):
     assert status == 0, capsys.readouterr().out
 
 
+def test_every_installed_package_is_a_root_package_under_a_contract():
+    """A new top-level package must be installed, linted and given a rule, or it escapes them all."""
+    patterns = CONFIG["tool"]["setuptools"]["packages"]["find"]["include"]
+    installed = {pattern.rstrip("*").rstrip(".") for pattern in patterns}
+    on_disk = {init.parent.name for init in PYPROJECT.parent.glob("*/__init__.py")} - {"tests"}
+    assert on_disk - installed == set()
+    roots = set(CONFIG["tool"]["importlinter"]["root_packages"])
+    assert installed - roots == set()
+    named = set().union(*(_named(contract) for contract in _contracts()))
+    assert roots - named == set()
+
+
 def test_every_room_of_the_runtime_has_its_place_in_the_layers():
     """A new subpackage or top-level module of firmware_sim must be given a layer, or it escapes the rules."""
     layered = set()
     for contract in _contracts():
         if contract["type"] == "layers":
-            for layer in contract["layers"]:
-                layered.update(name.strip() for name in layer.split("|"))
+            layered |= {name for name in _named(contract) if name.startswith("firmware_sim.")}
     rooms = {f"firmware_sim.{info.name}" for info in pkgutil.iter_modules(firmware_sim.__path__)}
     assert rooms - layered == set()
     assert layered - rooms == set()  # no rule about a room that is gone

@@ -17,10 +17,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from firmware_sim.campaign import cli, executors
-from firmware_sim.campaign.journal import Journal
-from firmware_sim.campaign.runner import flatten
-from firmware_sim.campaign.spec import load_campaign
+from slidequad_campaign import cli, executors
+from slidequad_campaign.journal import Journal
+from slidequad_campaign.runner import flatten
+from slidequad_campaign.spec import load_campaign
 
 SMALL = """
 name = "small"
@@ -118,7 +118,7 @@ def _journal_lines(path) -> list[dict]:
 def test_an_interrupted_campaign_resumes_without_flying_a_finished_run_again(tmp_path):
     spec = _spec(tmp_path, SMALL.replace("seeds = [1, 2]", "seeds = [1, 2, 3]"))
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "firmware_sim.campaign.cli", str(spec), "--out", str(out), "--workers", "1",
+    command = [sys.executable, "-m", "slidequad_campaign.cli", str(spec), "--out", str(out), "--workers", "1",
                "--no-progress"]
     campaign = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

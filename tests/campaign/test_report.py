@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from firmware_sim.campaign.report import build_report, load_results, write_report
+from slidequad_campaign.report import build_report, load_results, write_report
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 WN_VALUES = (2.0, 20.0, 200.0)
@@ -239,7 +239,7 @@ def test_a_diverged_cell_puts_the_y_axis_on_symlog_so_the_others_stay_readable()
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from firmware_sim.campaign.report_plots import _symlog_when_spread
+    from slidequad_campaign.report_plots import _symlog_when_spread
     fig, (near, spread) = plt.subplots(1, 2)
     _symlog_when_spread(near, np.array([[0.004, 0.003, 0.005], [0.05, 0.04, 0.06]]))
     _symlog_when_spread(spread, np.array([[0.004, 0.003, 0.005], [0.005, 0.004, 0.006], [14.0, 10.0, 18.0]]))

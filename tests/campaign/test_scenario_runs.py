@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from firmware_sim.campaign.scenario_runs import ScenarioRunError, check_scenario, run_scenario
+from slidequad_campaign.scenario_runs import ScenarioRunError, check_scenario, run_scenario
 from gcs_scripts.scenario import ScenarioError, load_scenario
 from tests.campaign.scenario_files import LOITER_TURNS, TWO_WAYPOINTS, write_scenario
 

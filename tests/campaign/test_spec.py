@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from firmware_sim.campaign.spec import CampaignError, load_campaign
+from slidequad_campaign.spec import CampaignError, load_campaign
 
 
 def _write(tmp_path, text: str):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from firmware_sim.campaign.stats import mean_interval, paired_comparison, proportion_interval
+from slidequad_campaign.stats import mean_interval, paired_comparison, proportion_interval
 
 T_975_DF4 = 2.776445  # Student t, 97.5 % quantile, 4 degrees of freedom (printed tables)
 Z_975 = 1.959964  # standard normal, 97.5 % quantile

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from firmware_sim.campaign.stats import mean_interval, paired_comparison, proportion_interval
+from slidequad_campaign.stats import mean_interval, paired_comparison, proportion_interval
 
 KEY_METRICS = ("m.tracking_error_rms_m", "m.transient_peak_error_m", "m.cross_track_max_m",
                "m.peak_arm_displacement_m")
@@ -250,5 +250,5 @@ def write_report(results_path, out_dir=None, baseline: str = "conventional", x: 
     paths[0].write_text(report.markdown())
     report.cells.to_csv(paths[1], index=False)
     report.paired.to_csv(paths[2], index=False)
-    from firmware_sim.campaign.report_plots import write_plots  # matplotlib only here: the tables need none
+    from slidequad_campaign.report_plots import write_plots  # matplotlib only here: the tables need none
     return paths + write_plots(report, out)

@@ -14,7 +14,7 @@ import time
 import traceback
 from pathlib import Path
 
-from firmware_sim.campaign.spec import PAPER_FIGURE8, PAPER_WAYPOINTS, SCENARIO_OWN_MODE, Run
+from slidequad_campaign.spec import PAPER_FIGURE8, PAPER_WAYPOINTS, SCENARIO_OWN_MODE, Run
 from slidequad_fc.messages import ControlMode
 
 OK, FAILED = "ok", "failed"
@@ -37,9 +37,9 @@ def flatten(metrics: dict, prefix: str = "m.") -> dict:
 
 def _fly(run: Run) -> tuple[dict, str]:
     if run.scenario in (PAPER_FIGURE8, PAPER_WAYPOINTS):
-        from firmware_sim.campaign.paper_runs import run_paper
+        from slidequad_campaign.paper_runs import run_paper
         return run_paper(run)
-    from firmware_sim.campaign.scenario_runs import run_scenario
+    from slidequad_campaign.scenario_runs import run_scenario
     options = dict(run.options)
     params = dict(run.params)
     if run.mode != SCENARIO_OWN_MODE:

@@ -204,7 +204,7 @@ def _scenario(path: Path, data: dict) -> tuple[str, str, str, bool]:
     if scenario.startswith("paper:"):
         raise CampaignError(f"{path}: scenario: no paper study {scenario!r} (there are {PAPER_FIGURE8} and "
                             f"{PAPER_WAYPOINTS})")
-    from firmware_sim.campaign.scenario_runs import check_scenario
+    from slidequad_campaign.scenario_runs import check_scenario
     from gcs_scripts.scenario import ScenarioError, load_scenario
     file = (path.parent / scenario).resolve()
     try:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from firmware_sim.campaign.report import COMPLETED, LEVEL, Report, centre, short_name, unit
+from slidequad_campaign.report import COMPLETED, LEVEL, Report, centre, short_name, unit
 
 
 def _pyplot():

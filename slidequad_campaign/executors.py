@@ -17,8 +17,8 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
-from firmware_sim.campaign.runner import FAILED, execute
-from firmware_sim.campaign.spec import Run
+from slidequad_campaign.runner import FAILED, execute
+from slidequad_campaign.spec import Run
 
 Record = Callable[[dict], None]
 WORKER_DIED = ("the worker process died during this run (killed, out of memory, or a crash in native "

@@ -23,10 +23,10 @@ import sys
 import time
 from pathlib import Path
 
-from firmware_sim.campaign.journal import Journal
-from firmware_sim.campaign.runner import FAILED
-from firmware_sim.campaign.spec import Campaign, CampaignError, load_campaign
-from firmware_sim.campaign.table import write_results
+from slidequad_campaign.journal import Journal
+from slidequad_campaign.runner import FAILED
+from slidequad_campaign.spec import Campaign, CampaignError, load_campaign
+from slidequad_campaign.table import write_results
 
 
 def run_parser() -> argparse.ArgumentParser:
@@ -62,7 +62,7 @@ def _todo(campaign: Campaign, finished: dict[str, dict], retry_failed: bool) -> 
 
 
 def _execute(args, todo: list, record) -> None:
-    from firmware_sim.campaign import executors
+    from slidequad_campaign import executors
     if args.ray:
         executors.run_ray(todo, args.ray, args.workers, record)
         return
@@ -144,7 +144,7 @@ def run_campaign(args) -> int:
 
 
 def report(args) -> int:
-    from firmware_sim.campaign.report import write_report
+    from slidequad_campaign.report import write_report
     try:
         paths = write_report(args.results, args.out, args.baseline, args.x)
     except (OSError, ValueError, KeyError) as exc:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import shlex
 
-from firmware_sim.campaign.spec import PAPER_FIGURE8, Run
+from slidequad_campaign.spec import PAPER_FIGURE8, Run
 from firmware_sim.paper.cli import build_parser, fly_study
 from firmware_sim.paper.metrics import SURVIVE_MAX_TRACK_ERROR_M
 from slidequad_fc.messages import ControlMode
