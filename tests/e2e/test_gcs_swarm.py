@@ -12,6 +12,7 @@ import time
 from conftest import E2E_SPEEDUP, SitlProcess, free_port
 from gcs_cli import EXAMPLES
 
+from firmware_sim.runtime.pacing import WallPacer
 from gcs_scripts.plan_files import Plan, PlanItem, read_plan, write_plan
 
 NAV_WAYPOINT, RELATIVE_ALT = 16, 3
@@ -21,6 +22,9 @@ NAV_WAYPOINT, RELATIVE_ALT = 16, 3
 # pass"`): paper waypoints 0.245-0.269 m, 6.00-6.26 s; figure eight 0.121-0.126 m, 17.90-17.94 s;
 # square 0.317-0.356 m, 7.42-7.67 s. Bounds: cross-track +0.07-0.09 m (25-30 %), times -+20 %.
 FLOWN = {1: (0.35, (5.0, 7.5)), 2: (0.20, (15.0, 21.5)), 3: (0.45, (6.0, 9.2))}
+# how far ahead of its pace a paced vehicle may run (wall seconds: the pacer's quantum), and the
+# millisecond rounding of the report's times
+PACER_LEAD_S = WallPacer.QUANTUM_NS / 1e9 + 0.001
 
 
 def _square(home: tuple[float, float, float], side_m: float) -> Plan:
@@ -73,7 +77,8 @@ def test_three_vehicles_fly_different_missions_at_once_from_one_connection(tmp_p
         max_cross_track_m, (min_time_s, max_time_s) = FLOWN[sysid]
         assert report["max_cross_track_m"] <= max_cross_track_m, report
         assert min_time_s <= report["mission_time_s"] <= max_time_s, report
-        # AND its wall time, from its start to disarmed, is real: a paced vehicle never runs ahead of
-        #     the wall clock, so it took at least its mission time over the speed-up (measured: 3.2-3.3,
-        #     6.0 and 3.5 s of wall time for 1.5-1.6, 4.5 and 1.9 s of mission time over 4)
-        assert report["wall_time_s"] >= report["mission_time_s"] / float(E2E_SPEEDUP), report
+        # AND its wall time, from its start to disarmed, is real: a paced vehicle leads its pace by less
+        #     than the pacer's quantum of wall time (docs/timing.md), so it took at least its mission
+        #     time over the speed-up less that lead (measured: 3.2-3.3, 6.0 and 3.5 s of wall time for
+        #     1.5-1.6, 4.5 and 1.9 s of mission time over 4)
+        assert report["wall_time_s"] >= report["mission_time_s"] / float(E2E_SPEEDUP) - PACER_LEAD_S, report

@@ -1,5 +1,5 @@
 """Follow Me, Orbit and ROI on the wire, as PX4 answers them (the lockstep vehicle over loopback,
-the Gcs client of test_mavlink_vehicle), and FOLLOW_TARGET's decoding.
+the Gcs client of lockstep_gcs.py), and FOLLOW_TARGET's decoding.
 
 - FOLLOW_TARGET (144): lat/lon degE7, alt AMSL and vel NED are read, nothing else; an unset
   latitude (MAVSDK's INT32_MIN) is no position. Entered as PX4's AUTO.FOLLOW_TARGET (main 4,

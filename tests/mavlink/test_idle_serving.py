@@ -1,7 +1,7 @@
 """The link served in the pacer's idle time (`MavlinkVehicle.serve_idle`): a request is answered as it
 arrives, with no tick of simulated time run for it, and idle time with nothing arriving changes nothing.
 
-The vehicle is the lockstep one of test_mavlink_vehicle; its housekeeping (wall) clock moves on 1 ms
+The vehicle is the lockstep one of lockstep_gcs.py; its housekeeping (wall) clock moves on 1 ms
 each time it is read, so a call that must spend 20 ms of idle wall time ends after a bounded number
 of looks at the clock."""
 

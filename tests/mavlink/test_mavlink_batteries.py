@@ -1,6 +1,6 @@
 """Batteries reported by other components of the vehicle's system, as PX4 takes them (batteries.py).
 
-The bench of test_forwarding (a GCS, a MAVSDK app and, on the payload link, a smart battery 1/180),
+The bench of forwarding_bench.py (a GCS, a MAVSDK app and, on the payload link, a smart battery 1/180),
 with the vehicle's own battery published once and only HEARTBEAT and BATTERY_STATUS streamed, at
 1 Hz. What the MAVSDK app reads from component 1 is what PX4's BATTERY_STATUS stream would send.
 """

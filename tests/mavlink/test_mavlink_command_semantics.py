@@ -5,7 +5,7 @@ PX4 (the default profile): what QGroundControl's PX4 fly view and MAVSDK send, w
 as mode changes, TEMPORARILY_REJECTED refusals, DO_CHANGE_SPEED always accepted, MISSION_START
 arming. ArduPilot: ArduCopter's set_mode and do_user_takeoff (FAILED, "Mode change to <MODE>
 failed: <reason>", "No such mode"), LOITER and BRAKE. The emulator runs in lockstep in-process
-(the Gcs client of test_mavlink_vehicle), so every exchange is deterministic.
+(the Gcs client of lockstep_gcs.py), so every exchange is deterministic.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """MISSION_WRITE_PARTIAL_LIST: ArduPilot's partial write of a plan, and PX4 ignoring the message.
 
 The server is built with the options of the real profiles (firmware_sim/mavlink/profiles.py), on
-the fake clock and through the real encoder and decoder of test_mavlink_mission's bench. What is
+the fake clock and through the real encoder and decoder of mission_bench.py. What is
 asserted is ArduPilot's MissionItemProtocol: the range start..end inclusive against the stored
 count (end = count appends), MAV_MISSION_ERROR for a bad one, DENIED while anything uploads, the
 items requested one by one from start, only those replaced, one ACK at the end; flight plan and
