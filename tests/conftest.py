@@ -44,6 +44,9 @@ def pytest_collection_modifyitems(config, items):
 
 def pytest_xdist_auto_num_workers(config):
     """`-n auto`: one worker per CPU this process may run on (its affinity, which a container's or a
-    CI runner's CPU set narrows), two at least: one waits on its vehicle while the other computes."""
+    CI runner's CPU set narrows), two at least: one waits on its vehicle while the other computes.
+    PYTEST_XDIST_AUTO_NUM_WORKERS, as without this hook, says how many instead."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return int(os.environ["PYTEST_XDIST_AUTO_NUM_WORKERS"])
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     return max(2, usable)

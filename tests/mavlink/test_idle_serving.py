@@ -88,6 +88,7 @@ def test_idle_time_with_nothing_arriving_sends_nothing_and_changes_nothing(gcs, 
 def test_a_paced_vehicle_hands_its_pacers_sleeps_to_its_link():
     from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
     from tests.mavlink.lockstep_gcs import free_udp_port
+
     def link() -> LinkConfig:
         return LinkConfig(default_links=False, listen=(("127.0.0.1", free_udp_port()),))
     paced, lockstep = Sitl(SitlConfig(timing="paced", link=link())), Sitl(SitlConfig(timing="lockstep", link=link()))
