@@ -74,6 +74,7 @@ def short_serial(tmp_path_factory):
     return tmp_path / "out"
 
 
+@pytest.mark.slow
 def test_every_run_is_a_row_with_its_metrics_in_parquet_and_csv(serial_results):
     parquet = pd.read_parquet(serial_results / "results.parquet")
     csv = pd.read_csv(serial_results / "results.csv")
@@ -90,6 +91,7 @@ def test_every_run_is_a_row_with_its_metrics_in_parquet_and_csv(serial_results):
     pd.testing.assert_frame_equal(_metrics(parquet), _metrics(csv), check_dtype=False)
 
 
+@pytest.mark.slow
 def test_each_row_s_command_reproduces_its_metrics_bit_for_bit(serial_results):
     row = pd.read_parquet(serial_results / "results.parquet").iloc[-1]
     argv = shlex.split(row["command"])
@@ -102,6 +104,7 @@ def test_each_row_s_command_reproduces_its_metrics_bit_for_bit(serial_results):
             assert printed[column] == value or (pd.isna(value) and printed[column] is None), column
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executor", [["--workers", "2"], ["--ray", "local", "--workers", "2"]],
                          ids=["processes", "ray"])
 def test_every_executor_gives_the_same_rows(tmp_path, short_serial, executor):
@@ -115,6 +118,7 @@ def _journal_lines(path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
+@pytest.mark.slow
 def test_an_interrupted_campaign_resumes_without_flying_a_finished_run_again(tmp_path):
     spec = _spec(tmp_path, SMALL.replace("seeds = [1, 2]", "seeds = [1, 2, 3]"))
     out = tmp_path / "out"
@@ -162,6 +166,7 @@ def _rows_skipping_torn(path) -> list[dict]:
     return rows
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_run_loses_no_run(tmp_path):
     runs = load_campaign(_spec(tmp_path, SHORT)).runs
     rows, killed = [], []
@@ -180,6 +185,7 @@ def test_a_worker_killed_mid_run_loses_no_run(tmp_path):
     assert {r["status"] for r in rows} == {"ok"}
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_recorded_with_its_error_and_the_others_go_on(tmp_path):
     """A scenario-file campaign whose first cell gives the ground station 1 s: those runs cannot
     finish (the vehicle alone takes longer to boot), the rest fly and pass."""
@@ -204,6 +210,8 @@ timeout_s = [1.0, 120.0]
     assert len(Journal(out / "runs.jsonl").rows()) == 2
 
 
+@pytest.mark.slow
+@pytest.mark.net  # a Ray head as its own processes, joined over loopback
 def test_a_ray_cluster_joined_by_its_address_gives_the_same_rows(tmp_path, short_serial):
     """`--ray HOST:PORT` against a head started here as a user starts one (`ray start --head`)."""
     with socket.socket() as probe:
@@ -235,6 +243,7 @@ def test_a_ray_cluster_joined_by_its_address_gives_the_same_rows(tmp_path, short
             head.wait()
 
 
+@pytest.mark.slow
 def test_the_report_command_summarises_the_campaign_and_refuses_a_bad_path(serial_results, tmp_path, capsys):
     assert cli.main(["report", str(serial_results), "--out", str(tmp_path / "report")]) == 0
     printed = capsys.readouterr().out

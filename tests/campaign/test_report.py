@@ -203,6 +203,7 @@ def _assert_pngs(paths, out_dir) -> None:
             assert height > 300 and width > 500
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["csv", "parquet"])
 def test_write_report_writes_the_tables_and_figures_of_a_sweep(tmp_path, kind):
     table = _with_failure(_sweep_table())
@@ -218,6 +219,7 @@ def test_write_report_writes_the_tables_and_figures_of_a_sweep(tmp_path, kind):
     assert (tmp_path / "report" / "summary.md").read_text() == build_report(load_results(path)).markdown()
 
 
+@pytest.mark.slow
 def test_write_report_without_a_sweep_draws_each_cell_and_its_runs(tmp_path):
     table = _sweep_table()
     table[table["param.SIM_ARM_WN"] == 20.0].to_csv(tmp_path / "results.csv", index=False)

@@ -12,6 +12,8 @@ from slidequad_campaign.scenario_runs import ScenarioRunError, check_scenario, r
 from gcs_scripts.scenario import ScenarioError, load_scenario
 from tests.campaign.scenario_files import LOITER_TURNS, TWO_WAYPOINTS, write_scenario
 
+pytestmark = pytest.mark.net  # the emulator and the ground station as processes, over loopback
+
 
 SPEEDUP = 4.0  # as tests/e2e's E2E_SPEEDUP: paced, the same flight on a loaded machine, only slower
 
@@ -33,6 +35,7 @@ def modules_run(processes) -> list[str]:
     return [p.args[2] for p in processes]
 
 
+@pytest.mark.slow
 def test_a_run_flies_the_scenario_as_its_command_says_and_the_campaign_s_mode_reaches_the_vehicle(
         tmp_path, started):
     path = write_scenario(tmp_path)
@@ -71,6 +74,7 @@ def test_a_run_flies_the_scenario_as_its_command_says_and_the_campaign_s_mode_re
     assert all(p.poll() is not None for p in started)
 
 
+@pytest.mark.slow
 def test_a_mission_the_vehicle_refuses_raises_with_the_refusal_and_stops_the_emulator(tmp_path, started):
     path = write_scenario(tmp_path, items=[TWO_WAYPOINTS[0], LOITER_TURNS])
     with pytest.raises(ScenarioRunError, match="refused: MAV_MISSION_UNSUPPORTED"):
@@ -79,6 +83,7 @@ def test_a_mission_the_vehicle_refuses_raises_with_the_refusal_and_stops_the_emu
     assert all(p.poll() is not None for p in started)
 
 
+@pytest.mark.slow
 def test_a_ground_station_over_its_time_is_killed_and_the_run_raises(tmp_path, started):
     # From boot to disarmed on the ground the flight takes about 17 simulated seconds: at 4x, 4 wall seconds or more
     path = write_scenario(tmp_path)
@@ -88,6 +93,7 @@ def test_a_ground_station_over_its_time_is_killed_and_the_run_raises(tmp_path, s
     assert all(p.poll() is not None for p in started)
 
 
+@pytest.mark.slow
 def test_a_scenario_the_ground_station_rejects_raises_with_its_message(tmp_path, started):
     path = write_scenario(tmp_path, extra="speed = 3")
     with pytest.raises(ScenarioRunError, match=r"(?s)status 2 without a report.*unknown key\(s\) speed"):

@@ -128,6 +128,7 @@ def _assert_accurate(result):
     assert _rms(r["vel_mps"]) < 0.03 and r["vel_mps"].max() < 0.07
 
 
+@pytest.mark.slow
 def test_hover_estimate_follows_truth(hover_result):
     # GIVEN alignment and 5 s on the ground, take-off and 32 s of hover, the EKF on the sensors
     result, estimator = hover_result
@@ -141,6 +142,7 @@ def test_hover_estimate_follows_truth(hover_result):
     assert status.gps_fused and status.baro_fused and status.mag_fused
 
 
+@pytest.mark.slow
 def test_figure_eight_estimate_follows_truth(figure_eight_result):
     _assert_accurate(figure_eight_result)
     # the flight really tilts (the paper's noise in the loop): a level estimate would fail the bounds

@@ -322,6 +322,7 @@ def _random_covariance(rng) -> np.ndarray:
     return a @ a.T + np.diag(rng.uniform(1e-6, 1.0, N))
 
 
+@pytest.mark.slow
 def test_prediction_kernel_matches_the_dense_product():
     rng = np.random.default_rng(1)
     for _ in range(20):

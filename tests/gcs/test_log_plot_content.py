@@ -82,6 +82,7 @@ def armed_spans(ax) -> list[tuple[float, float]]:
     return spans
 
 
+@pytest.mark.slow
 def test_truth_csv_position_figure_draws_truth_estimate_and_setpoint(truth_figures):
     c, t, figures = truth_figures
     north, east, altitude, plan = figures["position.png"].axes

@@ -194,6 +194,7 @@ def png_shape(path) -> tuple:
     return image.imread(path).shape
 
 
+@pytest.mark.slow
 def test_truth_csv_figures(tmp_path):
     path = tmp_path / "truth.csv"
     write_csv(path, circle_rows())
@@ -369,6 +370,7 @@ def test_tlog_with_several_vehicles_picks_one(tmp_path):
     assert "vehicle sysid 1 of 2 vehicles" in log_plots._load(path, 1)[1]
 
 
+@pytest.mark.slow
 def test_tlog_figures(tmp_path):
     path = tmp_path / "two.tlog"
     write_two_vehicles(path)

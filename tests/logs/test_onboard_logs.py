@@ -246,6 +246,7 @@ def test_log_disarmed_logs_from_boot_in_one_log(tmp_path, log_disarmed, expected
 
 
 # ------------------------------------------------------------------------------ the ground station reads them
+@pytest.mark.slow
 def test_the_ground_stations_plot_reads_both_onboard_logs(px4_flight, ardupilot_flight, tmp_path):
     pytest.importorskip("matplotlib")
     for path in (px4_flight["logs"][0], ardupilot_flight["run_dir"] / "00000001.BIN"):

@@ -86,6 +86,7 @@ def local(replies):
     return of_type(replies, "LOCAL_POSITION_NED")[-1]
 
 
+@pytest.mark.slow
 def test_do_orbit_from_qgc_circles_the_centre_and_streams_orbit_execution_status(vehicle):
     take_off(vehicle)
     center = PROJECTION.to_geodetic(12.0, 0.0, 0.0)
@@ -129,6 +130,7 @@ def test_arducopter_has_no_do_orbit(vehicle):
     assert result(replies, mavlink.MAV_CMD_DO_ORBIT) == mavlink.MAV_RESULT_UNSUPPORTED
 
 
+@pytest.mark.slow
 def test_roi_location_turns_the_hold_to_face_it_and_roi_none_clears_it(vehicle):
     take_off(vehicle)
     roi = PROJECTION.to_geodetic(0.0, -40.0, 0.0)  # west
@@ -147,6 +149,7 @@ def test_roi_location_turns_the_hold_to_face_it_and_roi_none_clears_it(vehicle):
     assert of_type(replies, "ATTITUDE")[-1].yaw == pytest.approx(0.0, abs=math.radians(3))
 
 
+@pytest.mark.slow
 def test_follow_me_entered_as_mavsdk_does_flies_behind_the_reported_target(vehicle):
     take_off(vehicle, 8.0)
     replies = vehicle.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 8,

@@ -82,6 +82,7 @@ def bench():
         next(vehicle, None)  # the vehicle's own clean-up
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(kinds=st.lists(st.sampled_from(KINDS), min_size=1, max_size=30), seed=st.integers(0, 2**32 - 1))

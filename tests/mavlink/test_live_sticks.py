@@ -92,6 +92,7 @@ def test_px4_position_mode_without_sticks_is_refused(flight):
     assert "Switching to Position is currently not available" in f.texts_since(0)
 
 
+@pytest.mark.slow
 def test_ardupilot_rc_override_flies_loiter_and_holds_when_centred(flight):
     f = flight("ardupilot")
     f.take_off()

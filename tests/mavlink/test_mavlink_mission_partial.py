@@ -322,6 +322,7 @@ def test_a_rally_point_beyond_the_capacity_is_an_error():
     assert len(bench.store.mission(RALLY).items) == 10
 
 
+@pytest.mark.slow
 def test_random_partial_writes_among_other_mission_messages_leave_only_whole_valid_plans():
     # GIVEN an ardupilot-profile server holding a plan, a fence and rally points
     rng = random.Random(11)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.geodesy import LocalProjection
@@ -16,6 +17,7 @@ REL_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 NAN = math.nan
 
 
+@pytest.mark.slow
 def test_every_item_flown_is_reported_reached_with_its_seq_do_change_speed_too_but_not_do_jump(lockstep_vehicle):
     client = connect(lockstep_vehicle, mavlink)
     projection = LocalProjection(client.sitl.firmware.origin)

@@ -340,6 +340,7 @@ def _scaled_imu_sd(replies, unit) -> list[float]:
     return sds
 
 
+@pytest.mark.slow
 @_px4(SYS_FAILURE_EN=1.0)
 @pytest.mark.parametrize("unit", [GYRO, ACCEL], ids=["gyro", "accel"])
 def test_imu_garbage_in_a_hover_shows_in_scaled_imu_the_vehicle_holds_and_ok_clears_it(vehicle, unit):

@@ -127,6 +127,7 @@ def test_arming_is_refused_with_a_reason_until_the_estimate_is_good_then_accepte
     assert not of_type(replies, "HEARTBEAT")[-1].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 
+@pytest.mark.slow
 def test_takeoff_hold_reposition_and_land_through_commands(gcs):
     gcs.run(8.0)
     gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)

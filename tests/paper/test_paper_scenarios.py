@@ -83,6 +83,7 @@ def test_figure_eight_on_the_estimator_tracks_within_gps_grade_tolerance(mode):
     assert metrics["cross_track_max_m"] < 0.15
 
 
+@pytest.mark.slow
 def test_figure_eight_noise_is_seeded():
     first = fly_figure_eight(ControlMode.COMBINED, noise_deg=2.0, seed=5, laps=1).record.rows[:300]
     again = fly_figure_eight(ControlMode.COMBINED, noise_deg=2.0, seed=5, laps=1).record.rows[:300]

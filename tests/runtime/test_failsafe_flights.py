@@ -8,6 +8,7 @@ station, is in tests/mavlink/test_failsafe_data_link.py.
 
 from __future__ import annotations
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from slidequad_fc.modes import NavState
@@ -43,6 +44,7 @@ def test_a_critical_battery_returns_and_lands_and_an_emergency_one_would_land():
         assert flight.telemetry.heartbeat(flight.sitl.now_us()).system_status == mavlink.MAV_STATE_STANDBY
 
 
+@pytest.mark.slow
 def test_the_default_battery_action_only_warns():
     # GIVEN PX4's default COM_LOW_BAT_ACT 0 (warning) and the same small pack
     params = dict(SIM_BAT_CAP_MAH=100.0, BAT_LOW_THR=0.5, BAT_CRIT_THR=0.25, BAT_EMERGEN_THR=0.1)

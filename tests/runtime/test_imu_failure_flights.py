@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from firmware_sim.sim.fault_injection import Outcome, Unit
 from firmware_sim.sim.sensors import Injected
 from slidequad_fc.modes import NavState
@@ -56,6 +58,7 @@ def _lands(flight: Flight) -> bool:
     return disarmed and flight.ended_landed_and_disarmed()
 
 
+@pytest.mark.slow
 def test_an_accelerometer_bias_and_drift_are_learned_and_the_height_held():
     # GIVEN a 10 m hover
     with Flight(MIS_TAKEOFF_ALT=HOVER_M) as flight:
@@ -79,6 +82,7 @@ def test_an_accelerometer_bias_and_drift_are_learned_and_the_height_held():
         assert _lands(flight)
 
 
+@pytest.mark.slow
 def test_a_gyro_bias_and_drift_are_learned_and_the_vehicle_holds_its_place():
     # GIVEN a 10 m hover
     with Flight(MIS_TAKEOFF_ALT=HOVER_M) as flight:
