@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import pkgutil
 import subprocess
 import sys
@@ -61,6 +62,19 @@ def test_every_room_says_what_it_owns_and_what_it_may_import():
         if info.ispkg:
             doc = __import__(f"firmware_sim.{info.name}", fromlist=["_"]).__doc__ or ""
             assert "May import" in doc, info.name
+
+
+def test_no_test_module_imports_another():
+    """What test modules share lives in a room's conftest.py or a helper module (docs/testing_our_suite.md)."""
+    tests = Path(__file__).resolve().parent
+    offenders = []
+    for path in tests.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [alias.name for alias in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            offenders += [f"{path.relative_to(tests)}: {name}" for name in names
+                          if name.rpartition(".")[2].startswith("test_")]
+    assert offenders == []
 
 
 def test_the_task_table_of_the_architecture_doc_is_the_code_s():
