@@ -102,6 +102,7 @@ def test_truth_csv_with_blank_cells_text_mode_and_a_line_being_written(tmp_path)
     assert list(data["ctrl_mode"][:2]) == ["POSITION", "POSITION"]
 
 
+@pytest.mark.slow
 def test_truth_csv_of_100k_rows_loads_in_one_vectorised_read(tmp_path, monkeypatch):
     n = 100_000
     table = np.random.default_rng(1).normal(size=(n, len(COLUMNS)))

@@ -108,6 +108,7 @@ def png_shape(path) -> tuple:
     return image.imread(path).shape
 
 
+@pytest.mark.slow
 def test_mission_track_figures(tmp_path, monkeypatch):
     figures = capture_saved_figures(monkeypatch)
     trace = flown_trace()

@@ -89,6 +89,7 @@ def assert_clean_exit(vehicle: netns.NetnsProcess) -> None:
     assert "real-time factor" in vehicle.stdout, vehicle.describe()
 
 
+@pytest.mark.slow
 def test_vehicle_sends_first_to_a_gcs_on_another_host(hosts, tmp_path):
     # GIVEN the vehicle in host A sending first to host B's address (`--gcs B:14550`, like PX4 to QGC)
     vehicle = start_vehicle(hosts, tmp_path / "state", ["--gcs", f"{hosts.b.ip}:14550"])
@@ -105,6 +106,7 @@ def test_vehicle_sends_first_to_a_gcs_on_another_host(hosts, tmp_path):
     assert_clean_exit(vehicle)
 
 
+@pytest.mark.slow
 def test_gcs_on_another_host_connects_to_the_vehicle(hosts, tmp_path):
     # GIVEN the vehicle in host A waiting for GCSs on UDP 14560 (`--listen`) and TCP 5760 (`--tcp`)
     vehicle = start_vehicle(hosts, tmp_path / "state", ["--listen", "0.0.0.0:14560", "--tcp", "5760"])
