@@ -31,7 +31,7 @@ from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.signing import Signing, SigningConfig
 from firmware_sim.mavlink.vehicle import MavlinkVehicle
 from firmware_sim.emulator_params import default_store
-from firmware_sim.runtime.pacing import LOCKSTEP, PACED, TIMINGS, SlowPaceWarning
+from firmware_sim.runtime.pacing import LOCKSTEP, PACED, STEPPED, TIMINGS, SlowPaceWarning
 from firmware_sim.sim.plant import Plant, PlantConfig
 from firmware_sim.runtime.log_store import DATAFLASH, ULOG, LogStore
 from firmware_sim.runtime.plant_runner import make_plant_runner
@@ -83,7 +83,7 @@ class LinkConfig:
 
 @dataclass(frozen=True)
 class SitlConfig:
-    timing: str = PACED                   # see firmware_sim.runtime.pacing: "paced", "lockstep" or "free-running"
+    timing: str = PACED                   # see firmware_sim.runtime.pacing: "paced", "lockstep", "free-running", "stepped"
     speedup: float = 1.0                  # simulated seconds per wall second asked for (not in lockstep)
     seed: int = 0
     home: GeodeticPoint = DEFAULT_HOME
@@ -192,7 +192,10 @@ class Sitl:
         self.mavlink: MavlinkVehicle | None = None
         if config.link is not None:
             link, kinds = build_link(config.link, config.seed)
+            # stepped, the link's timers run on simulated time too: nothing the vehicle does depends on the machine
+            housekeeping = self.runner.clock.now_us if config.timing == STEPPED else None
             self.mavlink = MavlinkVehicle(self.firmware, link, kinds, profile, config.link.system_id,
+                                          housekeeping_clock_us=housekeeping,
                                           on_params_changed=self._save_params, on_mission_changed=self._save_mission,
                                           signing=self._signing(config.link.signing), log_store=self.log_store)
             self._tasks.extend(self.mavlink.tasks())
@@ -375,7 +378,7 @@ class Sitl:
         cpu_s = (self._cpu_end_ns - self._cpu_start_ns) * 1e-9
         tasks = self.scheduler.summaries() if self.scheduler else []
         return {"timing": self.config.timing,
-                "speedup_requested": None if self.config.timing == LOCKSTEP else self.config.speedup,
+                "speedup_requested": None if self.config.timing in (LOCKSTEP, STEPPED) else self.config.speedup,
                 "sim_time_s": round(sim_s, 3), "wall_time_s": round(wall_s, 3),
                 "real_time_factor": round(sim_s / wall_s, 3) if wall_s > 0 else None,
                 "cpu_percent": round(100 * cpu_s / wall_s, 1) if wall_s > 0 else None,

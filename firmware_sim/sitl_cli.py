@@ -7,6 +7,7 @@
     slidequad-sitl --lockstep --duration 60 --seed 3 --param SQ_CTRL_MODE=1
     slidequad-sitl --count 3 --gcs 127.0.0.1:14550   # three vehicles, system ids 1-3, 3 m apart
     slidequad-sitl --signing-passphrase "correct horse"  # MAVLink 2 signing, MAVProxy's key for it
+    slidequad-sitl --stepped 5555        # simulated time moves only when a test says (docs/timing.md)
 
 Every run writes flight.tlog and truth.csv to a new directory under --log-dir (docs/flight_logs.md),
 and the onboard log of each arming in the profile's format (docs/logs.md).
@@ -30,9 +31,10 @@ from firmware_sim.compile_notice import compile_notice
 from firmware_sim.mavlink.impairment import ImpairmentSpec, LinkImpairment
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.signing import UNSIGNED_POLICIES, SigningConfig, key_from_hex, key_from_passphrase
-from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED
+from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED, STEPPED
 from firmware_sim.runtime.scheduler import Task
 from firmware_sim.sitl import DEFAULT_HOME, LinkConfig, Sitl, SitlConfig
+from firmware_sim.stepping.control import serve_stepped
 from firmware_sim.logs.truth_log import DEFAULT_RATE_HZ, check_rate
 from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.params import ParamError
@@ -171,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     flat_or_free.add_argument("--free-running", action="store_true",
                               help="the plant keeps wall-clock time and late releases are skipped, as on an "
                               "overloaded board (timing studies: on a loaded machine the flight changes)")
+    flat_or_free.add_argument("--stepped", type=_port, nargs="?", const=0, metavar="PORT",
+                              help="simulated time moves only when a test says, through a control channel on "
+                              "loopback TCP PORT (default: a free one, printed); deterministic")
     timing.add_argument("--speedup", type=_positive, metavar="N",
                         help="simulated seconds per wall second (default 1); paced, a machine too slow for it "
                         "runs slower instead, and says so")
@@ -249,6 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def timing_of(args) -> str:
+    if args.stepped is not None:
+        return STEPPED
     return LOCKSTEP if args.lockstep else FREE_RUNNING if args.free_running else PACED
 
 
@@ -315,7 +322,8 @@ def _print_summary(summary: dict, as_json: bool) -> None:
 
 def _print_banner(sitl: Sitl, config: SitlConfig, args) -> None:
     pacing = {LOCKSTEP: "lockstep (flat out)", PACED: f"paced lockstep at {config.speedup:g}x",
-              FREE_RUNNING: f"free-running at {config.speedup:g}x (late releases skipped)"}[config.timing]
+              FREE_RUNNING: f"free-running at {config.speedup:g}x (late releases skipped)",
+              STEPPED: "stepped (time moves only when told)"}[config.timing]
     logs = f"; logs in {sitl.log_run_dir}" if sitl.log_run_dir is not None else ""
     print(f"slidequad-sitl: vehicle on the ground, disarmed, at {config.home.lat_deg:.7f} "
           f"{config.home.lon_deg:.7f} {config.home.alt_m:.1f} m; {pacing}, seed {args.seed}{logs}", flush=True)
@@ -358,6 +366,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.lockstep and args.speedup is not None:
         parser.error("--lockstep runs flat out; it takes no --speedup")
+    if args.stepped is not None and (args.speedup is not None or args.duration or args.stats_after or args.count != 1):
+        parser.error("--stepped runs only when told: it takes no --speedup, --duration, --stats-after or --count")
     if args.instance < 0 or args.instance > 254:
         print("slidequad-sitl: --instance must be 0..254", file=sys.stderr)
         return 2
@@ -394,7 +404,10 @@ def main(argv: list[str] | None = None) -> int:
         # the ~130k objects of the boot (modules, numba, pymavlink) live as long as the process: a full
         # collection rescans them all, 38 ms (nine 250 Hz releases skipped) every two minutes or so
         gc.freeze()  # (undone at the end, for a caller that runs main() in its own process)
-        _run(sitl, args.duration, args.stats_after)
+        if args.stepped is not None:
+            serve_stepped(sitl, args.stepped, lambda text: print(text, flush=True))
+        else:
+            _run(sitl, args.duration, args.stats_after)
     finally:
         gc.unfreeze()
         sitl.close()

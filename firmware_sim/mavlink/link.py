@@ -582,6 +582,11 @@ class Link:
     def _waiting(self) -> list[Peer]:
         return [peer for endpoint in self.endpoints for peer in endpoint.waiting()]
 
+    def fileno(self) -> int:
+        """A descriptor readable whenever some endpoint is (the selector's own), for a caller that
+        waits on the link and on sockets of its own at once (a stepped vehicle's control channel)."""
+        return self._selector.fileno()
+
     def wait_readable(self, timeout_s: float) -> bool:
         """Block up to `timeout_s` until some endpoint has data (True) or not (False); True at
         once while received bytes wait to be parsed."""

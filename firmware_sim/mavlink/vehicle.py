@@ -221,7 +221,19 @@ class MavlinkVehicle:
             if self.param_server.listing:
                 self.param_server.update(self._clock_us())
 
-    def _drain(self, now_us: int, budget_us: int) -> None:
+    def serve_pending(self, now_us: int, max_passes: int = 64) -> None:
+        """Handle what has arrived, at simulated time `now_us`, without waiting and without a budget:
+        a stepped vehicle's pause (firmware_sim/stepping), which answers its ground stations between
+        two steps. At most `max_passes` reads of the sockets, so a flood cannot hold the pause forever."""
+        for _ in range(max_passes):
+            if not self.link.wait_readable(0.0):
+                break
+            self._drain(now_us, None)
+        if self.mission_server.transfer_in_progress:
+            self.mission_server.update(self._clock_us())
+        self.param_server.update(self._clock_us())
+
+    def _drain(self, now_us: int, budget_us: int | None) -> None:
         """Handle what has arrived, within `budget_us` of wall time."""
         wall_us = self._clock_us()
         self._next_poll_us = wall_us + RX_POLL_INTERVAL_US

@@ -1,10 +1,13 @@
-"""The three ways simulated time can relate to the wall clock, and the meter of how fast it went.
+"""The four ways simulated time can relate to the wall clock, and the meter of how fast it went.
 
 - `PACED` (the default): paced lockstep. The plant owns simulated time: the firmware and the plant
   strictly alternate, and after each hand-off the plant waits until the wall clock has caught up
   with simulated time / speed-up. No release is ever late or skipped; a process that cannot keep
   up makes simulated time run slower than asked, and the flight stays the same flight.
 - `LOCKSTEP`: the same alternation, flat out (no waiting): tests, benchmarks, studies.
+- `STEPPED`: the same alternation, only when told (firmware_sim/stepping): simulated time moves by
+  `run_for` / `run_until` and holds in between, and the link's housekeeping runs on simulated time,
+  so a test driving it sees every message at a simulated time that does not depend on the machine.
 - `FREE_RUNNING`: the plant keeps wall-clock time on its own and the firmware is released by the
   wall clock; a late release is skipped and counted, as on a board whose loop overruns. For timing
   studies only: on a loaded machine the flight changes.
@@ -19,8 +22,8 @@ import math
 import time
 from typing import Callable
 
-PACED, LOCKSTEP, FREE_RUNNING = "paced", "lockstep", "free-running"
-TIMINGS = (PACED, LOCKSTEP, FREE_RUNNING)
+PACED, LOCKSTEP, FREE_RUNNING, STEPPED = "paced", "lockstep", "free-running", "stepped"
+TIMINGS = (PACED, LOCKSTEP, FREE_RUNNING, STEPPED)
 
 WINDOW_NS = 1_000_000_000  # the achieved factor is measured over windows of this much wall time
 SLOW_FRACTION = 0.9        # below this share of the requested factor, a window counts as slow

@@ -4,7 +4,7 @@ Every runner has a `clock` for the scheduler, `start()`/`stop()`, a `meter` (the
 and `dilations` (how often a stall was too long to repay). The firmware sleeps on the clock until
 its next release; what that sleep does is the mode:
 
-- LOCKSTEP and PACED, `LockstepPlant`: the sleep steps the plant to the release time, in the
+- LOCKSTEP, STEPPED and PACED, `LockstepPlant`: the sleep steps the plant to the release time, in the
   firmware's own thread, so firmware and plant strictly alternate and the trajectory depends on
   nothing but the seed and the inputs. Paced, a `WallPacer` then holds simulated time to the wall
   clock x speed-up. The plant has no thread of its own here: with strict alternation a thread
@@ -22,7 +22,7 @@ import threading
 
 from firmware_sim.runtime.clock import LockstepClock, MonotonicClock
 from firmware_sim.sim.hal import Hal
-from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED, PaceMeter, WallPacer
+from firmware_sim.runtime.pacing import FREE_RUNNING, LOCKSTEP, PACED, STEPPED, PaceMeter, WallPacer
 
 
 def _steps_to(plant, target_us: int) -> int:
@@ -103,7 +103,7 @@ class FreeRunningPlantThread:
 
 def make_plant_runner(hal: Hal, timing: str, speedup: float = 1.0):
     """The runner of `timing` (see `firmware_sim.runtime.pacing`)."""
-    if timing == LOCKSTEP:
+    if timing in (LOCKSTEP, STEPPED):  # stepped: the same runner, run only when told
         return LockstepPlant(hal)
     if timing == PACED:
         return LockstepPlant(hal, WallPacer(speedup))
