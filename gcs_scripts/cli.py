@@ -8,6 +8,7 @@
     slidequad-gcs joystick                      # fly on the keyboard (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
     slidequad-gcs params save vehicle.params
     slidequad-gcs test examples/scenarios/paper_waypoints_combined.toml --out results/
+    slidequad-gcs --connect udpout:127.0.0.1:14560 test SCENARIO.toml --stepped 5555   # slidequad-sitl --stepped 5555
     slidequad-gcs plot ~/.local/state/slidequad/instance-0/logs/<run>/truth.csv
     slidequad-gcs logs list                     # the vehicle's onboard logs (ULog, DataFlash)
     slidequad-gcs logs download 0 --out logs/   # then: slidequad-gcs plot logs/log_0.ulg
@@ -34,6 +35,7 @@ from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, arm_and_s
 from gcs_scripts.params_file import ParamsFileError, read_params, write_params
 from gcs_scripts.plan_files import Plan, PlanFileError, read_plan, write_plan
 from gcs_scripts.plan_geometry import relocated
+from gcs_scripts.step_client import StepClient
 
 DEFAULT_CONNECT = "udpin:0.0.0.0:14550"  # where PX4-style vehicles send their GCS link
 
@@ -42,8 +44,9 @@ class UsageError(Exception):
     """Bad input found before anything was sent to the vehicle (exit status 2)."""
 
 
-def _connect(args):
-    master = mc.connect(args.connect, timeout_s=args.connect_timeout, sysid=args.sysid, key=args.signing_key)
+def _connect(args, stepper=None):
+    master = mc.connect(args.connect, timeout_s=args.connect_timeout, sysid=args.sysid, key=args.signing_key,
+                        stepper=stepper)
     if args.tlog:
         master.setup_logfile(str(args.tlog), mode="wb")
     return master
@@ -276,11 +279,16 @@ def cmd_test(args) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.tlog is None:
         args.tlog = out_dir / "gcs.tlog"
-    master = _connect(args)
+    stepper = StepClient(args.stepped) if args.stepped is not None else None
     try:
-        report = scenario.run(master, test, out_dir, progress=not args.no_progress, plots=not args.no_plots)
+        master = _connect(args, stepper)
+        try:
+            report = scenario.run(master, test, out_dir, progress=not args.no_progress, plots=not args.no_plots)
+        finally:
+            master.close()
     finally:
-        master.close()
+        if stepper is not None:
+            stepper.close()
     print("\n".join(scenario.summary_lines(report)))
     print(f"report: {out_dir / 'report.json'}")
     return 0 if report["passed"] else 1
@@ -361,6 +369,14 @@ def _signing_key_hex(text: str) -> bytes:
     return key
 
 
+def _stepped_address(text: str) -> tuple[str, int]:
+    """[HOST:]PORT of a stepped vehicle's control channel (HOST default 127.0.0.1)."""
+    host, sep, port = text.rpartition(":")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected [HOST:]PORT, got {text!r}")
+    return (host if sep else "127.0.0.1") or "127.0.0.1", int(port)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="slidequad-gcs", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -430,6 +446,9 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--out", type=Path, metavar="DIR", help="report.json, plots and gcs.tlog go here")
     test.add_argument("--no-plots", action="store_true")
     test.add_argument("--no-progress", action="store_true")
+    test.add_argument("--stepped", type=_stepped_address, metavar="[HOST:]PORT",
+                      help="drive a stepped vehicle (slidequad-sitl --stepped PORT) through its control channel: "
+                      "every wait counts simulated time, and the run is the same run every time")
     test.set_defaults(handler=cmd_test)
 
     logs = sub.add_parser("logs", help="list, download or erase the vehicle's onboard logs (LOG_* messages)")

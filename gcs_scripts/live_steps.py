@@ -43,11 +43,11 @@ Expectations of a step, measured at its end (`expect = {...}`):
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 
 from gcs_scripts import joystick
 from gcs_scripts import mission_client as mc
+from gcs_scripts.gcs_clock import now_s
 
 mavlink = mc.mavlink
 
@@ -305,13 +305,13 @@ class StepRunner:
 
     # ---- the pump: read, stream, beat -----------------------------------------------------------
     def pump(self, wait_s: float = COMMAND_PUMP_S) -> None:
-        if time.monotonic() > self.deadline:
+        if now_s(self.master) > self.deadline:
             raise LiveControlError("the scenario ran out of time")
         msg = self.master.recv_match(blocking=True, timeout=wait_s)
         while msg is not None:
             self.vehicle.handle(msg)
             msg = self.master.recv_match(blocking=False)
-        now = time.monotonic()
+        now = now_s(self.master)
         if now >= self._next_beat:
             self.master.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             self._next_beat = now + 1.0
@@ -353,8 +353,8 @@ class StepRunner:
             self.vehicle.acks.clear()
             self.master.mav.command_long_send(self.master.target_system, self.master.target_component,
                                               command_id, 0, *values)
-            until = time.monotonic() + RETRY_S
-            while time.monotonic() < until:
+            until = now_s(self.master) + RETRY_S
+            while now_s(self.master) < until:
                 self.pump()
                 answers = [a for a in self.vehicle.acks if a.command == command_id
                            and a.result != mavlink.MAV_RESULT_IN_PROGRESS]

@@ -1,8 +1,9 @@
 """Ground-station side of the MAVLink microservices, over a pymavlink connection, with bounded waits.
 
 Only MAVLink crosses this boundary: nothing here imports the emulator. MAVLink 2 is used (set
-before pymavlink is imported). Every wait has a timeout measured on this machine's clock (the
-vehicle may run faster than real time) and raises `GcsError` with what was expected, never hangs.
+before pymavlink is imported). Every wait has a timeout measured on the ground station's clock
+(`gcs_clock.now_s`: this machine's, as the vehicle may run faster than real time; the vehicle's
+simulated time on a stepped connection) and raises `GcsError` with what was expected, never hangs.
 
 One connection may carry several vehicles (a udpin port that every vehicle sends to): the
 functions talk to `master.target_system` and only accept answers from it; `targeting` switches
@@ -15,7 +16,6 @@ import dataclasses
 import hashlib
 import math
 import os
-import time
 from contextlib import contextmanager
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 1 unless told otherwise
@@ -23,6 +23,8 @@ os.environ.setdefault("MAVLINK20", "1")  # pymavlink speaks MAVLink 1 unless tol
 from pymavlink import mavextra, mavutil  # noqa: E402  (after choosing the protocol version)
 
 from gcs_scripts.plan_files import Plan, PlanItem  # noqa: E402
+from gcs_scripts.stepped_link import SteppedConnection  # noqa: E402
+from gcs_scripts.gcs_clock import now_s
 
 mavlink = mavutil.mavlink
 
@@ -55,15 +57,19 @@ def signing_key(passphrase: str) -> bytes:
 
 
 def connect(url: str, timeout_s: float = 15.0, sysid: int | None = None, source_system: int = 255,
-            source_component: int = 190, key: bytes | None = None):
+            source_component: int = 190, key: bytes | None = None, stepper=None):
     """Open `url` (any pymavlink connection string) and wait for an autopilot's heartbeat
     (from `sysid` if given); the connection then targets that vehicle. With `key` (32 bytes)
-    everything sent is signed and only correctly signed messages are accepted (MAVLink 2 signing)."""
+    everything sent is signed and only correctly signed messages are accepted (MAVLink 2 signing).
+    With `stepper` (a stepped vehicle's `StepClient`) the connection is a `SteppedConnection`: its
+    waits, this one's included, run the vehicle's simulated time."""
     master = mavutil.mavlink_connection(url, source_system=source_system, source_component=source_component)
     if key is not None:
         master.setup_signing(key, sign_outgoing=True)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    if stepper is not None:
+        master = SteppedConnection(master, stepper)
+    deadline = now_s(master) + timeout_s
+    while now_s(master) < deadline:
         master.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         msg = master.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
         if msg is not None and msg.get_srcComponent() == AUTOPILOT_COMPONENT \
@@ -79,9 +85,9 @@ def connect(url: str, timeout_s: float = 15.0, sysid: int | None = None, source_
 def wait_vehicles(master, count: int, timeout_s: float = 15.0) -> list[int]:
     """The system ids of the first `count` autopilots heard on this connection, sorted."""
     heard: set[int] = {master.target_system} if master.target_system else set()
-    deadline = time.monotonic() + timeout_s
+    deadline = now_s(master) + timeout_s
     while len(heard) < count:
-        if time.monotonic() > deadline:
+        if now_s(master) > deadline:
             raise GcsError(f"heard {len(heard)} vehicles ({sorted(heard)}), expected {count}, in {timeout_s:g} s")
         master.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         msg = master.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
@@ -109,9 +115,9 @@ def from_target(master, msg) -> bool:
 def recv(master, types, timeout_s: float, condition=None):
     """The next message of `types` from the targeted vehicle (matching `condition`) within
     `timeout_s`, else GcsError."""
-    deadline = time.monotonic() + timeout_s
+    deadline = now_s(master) + timeout_s
     while True:
-        remaining = deadline - time.monotonic()
+        remaining = deadline - now_s(master)
         if remaining <= 0:
             raise GcsError(f"no {types} within {timeout_s:g} s")
         msg = master.recv_match(type=types, blocking=True, timeout=min(remaining, 0.5))
@@ -187,7 +193,7 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0, missi
     last_sent = mavlink.MAVLink_mission_count_message(master.target_system, master.target_component, len(items),
                                                       mission_type)
     master.mav.send(last_sent)
-    deadline = time.monotonic() + timeout_s
+    deadline = now_s(master) + timeout_s
     retries, next_new_seq = 0, 0
     while True:
         msg = _recv_or_resend(master, ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], last_sent,
@@ -206,7 +212,7 @@ def upload_mission(master, items: list[PlanItem], timeout_s: float = 10.0, missi
             return
         if 0 <= msg.seq < len(items):
             if msg.seq >= next_new_seq:
-                next_new_seq, deadline = msg.seq + 1, time.monotonic() + timeout_s
+                next_new_seq, deadline = msg.seq + 1, now_s(master) + timeout_s
             last_sent, retries = item_message(master, msg.seq, items[msg.seq], mission_type), 0
             master.mav.send(last_sent)
 
@@ -215,9 +221,9 @@ def _recv_or_resend(master, types, last_sent, deadline: float, retries: int):
     """The next message of `types`, or None after re-sending `last_sent` when RETRY_S passed without
     one; GcsError once the deadline has passed or MAX_RETRIES re-sends in a row went unanswered."""
     try:
-        return recv(master, types, max(0.0, min(RETRY_S, deadline - time.monotonic())))
+        return recv(master, types, max(0.0, min(RETRY_S, deadline - now_s(master))))
     except GcsError:
-        if time.monotonic() >= deadline or retries >= MAX_RETRIES:
+        if now_s(master) >= deadline or retries >= MAX_RETRIES:
             raise
         master.mav.send(last_sent)
         return None
@@ -230,7 +236,7 @@ def download_mission(master, timeout_s: float = 10.0, mission_type: int = MISSIO
     request = mavlink.MAVLink_mission_request_list_message(master.target_system, master.target_component,
                                                            mission_type)
     master.mav.send(request)
-    deadline = time.monotonic() + timeout_s
+    deadline = now_s(master) + timeout_s
     retries = 0
     while True:
         answer = _recv_or_resend(master, ["MISSION_COUNT", "MISSION_ACK"], request, deadline, retries)

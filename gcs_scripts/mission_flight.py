@@ -13,7 +13,6 @@ for another's answer.
 from __future__ import annotations
 
 import math
-import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -21,6 +20,7 @@ import numpy as np
 
 from gcs_scripts import mission_client as mc
 from gcs_scripts import param_client
+from gcs_scripts.gcs_clock import now_s
 from gcs_scripts.plan_files import PlanItem
 from gcs_scripts.plan_geometry import item_ned_m
 from gcs_scripts.track_plots import cross_track_m
@@ -89,7 +89,7 @@ class MissionTracker:
         self.landed = False
         self.disarmed = False
         self.aborted = False
-        self.start_wall = time.monotonic()
+        self.start_wall = now_s(master)
         self.wall_s: float | None = None
         self._requests: list[_Request] = []
         self.errors: list[str] = []
@@ -117,7 +117,7 @@ class MissionTracker:
     def mark_started(self) -> None:
         """The mission has just been started: times count from here, progress is watched from now."""
         self.start_boot_s = self.boot_s
-        self.start_wall = time.monotonic()
+        self.start_wall = now_s(self.master)
         self.started = True
 
     # ---- input ----------------------------------------------------------------------------------
@@ -158,7 +158,7 @@ class MissionTracker:
                 self.aborted = True
                 self.errors.append(f"vehicle {self.sysid}: disarmed before the mission finished")
             if self.done and self.wall_s is None:
-                self.wall_s = time.monotonic() - self.start_wall
+                self.wall_s = now_s(self.master) - self.start_wall
         for request in self._requests:
             if request.answer is None and request.answered(msg):
                 request.answer = msg
@@ -311,10 +311,10 @@ def fly(master, trackers: list[MissionTracker], timeout_s: float, progress: bool
     `timeout_s` wall seconds."""
     bar = _progress_bar(trackers, progress)
     shown = 0
-    deadline = time.monotonic() + timeout_s
+    deadline = now_s(master) + timeout_s
     try:
         while not all(t.done for t in trackers):
-            now = time.monotonic()
+            now = now_s(master)
             if now > deadline:
                 raise mc.GcsError("mission not finished in {:g} s: {}".format(timeout_s, "; ".join(
                     f"vehicle {t.sysid} reached {sorted(t.reached_s)} of {len(t.items)}"

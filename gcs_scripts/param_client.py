@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import math
 import struct
-import time
 from dataclasses import dataclass
 
+from gcs_scripts.gcs_clock import now_s
 from gcs_scripts.mission_client import GcsError, mavlink
 
 REQUEST_ATTEMPTS = 3       # per read or write, as QGC (kParamRequestReadRetryCount + 1)
@@ -65,15 +65,15 @@ class ParamRefused(GcsError):
 def fetch_all(master, timeout_s: float = 30.0) -> dict[str, ParamValue]:
     """Every parameter of the targeted autopilot, by name in index order: PARAM_REQUEST_LIST, then
     missing indices by PARAM_REQUEST_READ whenever the stream goes quiet."""
-    deadline = time.monotonic() + timeout_s
+    deadline = now_s(master) + timeout_s
     encoding = param_encoding(master)
     received: dict[int, ParamValue] = {}
     count: int | None = None
     lists_sent, stalled_rounds, known_at_last_round = 1, 0, 0
     master.mav.param_request_list_send(master.target_system, master.target_component)
-    last_heard = time.monotonic()
+    last_heard = now_s(master)
     while count is None or len(received) < count:
-        now = time.monotonic()
+        now = now_s(master)
         if now > deadline:
             raise GcsError(f"parameter list of vehicle {master.target_system} incomplete after {timeout_s:g} s: "
                            f"{len(received)} of {count if count is not None else '?'}")
@@ -86,9 +86,9 @@ def fetch_all(master, timeout_s: float = 30.0) -> dict[str, ParamValue]:
                                f"{msg.param_count} during the list (the protocol requires a fixed table)")
             if 0 <= msg.param_index < count:  # 65535: an unsolicited change, not a list entry
                 received[msg.param_index] = _param_value(msg, encoding)
-            last_heard = time.monotonic()
+            last_heard = now_s(master)
             continue
-        if time.monotonic() - last_heard < LIST_QUIET_S:
+        if now_s(master) - last_heard < LIST_QUIET_S:
             continue
         if count is None:
             if lists_sent == REQUEST_ATTEMPTS:
@@ -106,7 +106,7 @@ def fetch_all(master, timeout_s: float = 30.0) -> dict[str, ParamValue]:
             known_at_last_round = len(received)
             for index in missing[:LIST_BATCH]:
                 master.mav.param_request_read_send(master.target_system, master.target_component, b"", index)
-        last_heard = time.monotonic()
+        last_heard = now_s(master)
     return {p.name: p for p in sorted(received.values(), key=lambda p: p.index)}
 
 
@@ -116,7 +116,7 @@ def get(master, name: str, timeout_s: float = 3.0) -> ParamValue:
     param_id = _encode(name)
     for _ in range(REQUEST_ATTEMPTS):
         master.mav.param_request_read_send(master.target_system, master.target_component, param_id, -1)
-        for msg in _answers(master, name, time.monotonic() + timeout_s / REQUEST_ATTEMPTS):
+        for msg in _answers(master, name, now_s(master) + timeout_s / REQUEST_ATTEMPTS):
             if msg.get_type() == "PARAM_ERROR":
                 raise GcsError(f"vehicle {master.target_system} cannot read {name}: {_error_name(msg.error)}")
             return _param_value(msg, param_encoding(master))
@@ -141,7 +141,7 @@ def set(master, name: str, value: float, timeout_s: float = 3.0,  # noqa: A001  
     for _ in range(REQUEST_ATTEMPTS):
         master.mav.param_set_send(master.target_system, master.target_component, param_id, wire, param_type)
         held, error = None, None
-        for msg in _answers(master, name, time.monotonic() + timeout_s / REQUEST_ATTEMPTS):
+        for msg in _answers(master, name, now_s(master) + timeout_s / REQUEST_ATTEMPTS):
             if msg.get_type() == "PARAM_VALUE":
                 held = decode_value(msg.param_value, msg.param_type, encoding)
                 if _same_number(held, wanted):
@@ -197,7 +197,7 @@ def decode_value(param_value: float, param_type: int, encoding: int) -> float:
 
 def _answers(master, name: str, deadline: float):
     """PARAM_VALUE and PARAM_ERROR about `name` from the targeted autopilot, until `deadline`."""
-    while (remaining := deadline - time.monotonic()) > 0:
+    while (remaining := deadline - now_s(master)) > 0:
         msg = master.recv_match(type=["PARAM_VALUE", "PARAM_ERROR"], blocking=True, timeout=min(_POLL_S, remaining))
         if msg is not None and _from_autopilot(master, msg) and param_name(msg.param_id) == name:
             yield msg

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +42,7 @@ from pathlib import Path
 from gcs_scripts import live_steps
 from gcs_scripts import mission_client as mc
 from gcs_scripts import param_client
+from gcs_scripts.gcs_clock import now_s
 from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, ParamChange, arm_and_start, fly, tracking
 from gcs_scripts.plan_files import Plan, read_plan
 from gcs_scripts.plan_geometry import POSITIONAL_COMMANDS, relocated
@@ -280,7 +280,7 @@ def _run_steps(master, scenario: Scenario, report: dict) -> None:
     """Fly the live-control steps and judge them into `report`."""
     home = mc.home_position(master)
     mc.set_message_rates(master, live_steps.TELEMETRY_RATES_HZ)
-    runner = live_steps.StepRunner(master, mc.autopilot_type(master), home[2], time.monotonic() + scenario.timeout_s)
+    runner = live_steps.StepRunner(master, mc.autopilot_type(master), home[2], now_s(master) + scenario.timeout_s)
     records = runner.run(scenario.steps)
     report["steps"] = records
     report["setpoints_sent"] = runner.sent
