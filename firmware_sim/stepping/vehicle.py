@@ -9,6 +9,7 @@ answers what its ground stations have sent (a parameter read, a mission transfer
 command's ACK) at the paused time. Every step begins with a pause, so a message sent before a step
 is handled at the step's first instant, before any task runs (docs/timing.md, "Stepped").
 
+Simulated time moves in the plant's steps (1 ms): a step asked to end between two ends on the next.
 `run_until` checks its condition every CHECK_PERIOD_US of simulated time (the firmware's fastest
 rate, after the MAVLink tasks of that tick), and before the first tick, so it stops at the first
 such instant at which the condition holds: the same instant on every run.
