@@ -89,7 +89,8 @@ def test_a_vehicle_silent_through_every_retry_is_an_error(monkeypatch):
 
 
 class SlowClock:
-    """mission_client's `time`, advanced `step_s` by every answer of the scripted vehicle."""
+    """The clock mission_client's waits count (the connection's `clock_s`, see gcs_clock.now_s),
+    advanced `step_s` by every answer of the scripted vehicle."""
 
     def __init__(self, step_s: float):
         self.now_s, self.step_s = 0.0, step_s
@@ -109,7 +110,7 @@ def test_the_timeout_bounds_the_wait_for_progress_not_the_whole_upload(monkeypat
         return scripted_recv(master, types, timeout_s)
 
     monkeypatch.setattr(mission_client, "recv", slow_recv)
-    monkeypatch.setattr(mission_client, "time", clock)
+    vehicle.clock_s = clock.monotonic
     # WHEN it uploads (longer in total than the timeout, never longer than it without a new request)
     upload_mission(vehicle, ITEMS, timeout_s=1.0)
     # THEN the silence cost one re-send of item 1, not the transfer
@@ -128,7 +129,7 @@ def test_repeated_requests_for_the_same_item_do_not_hold_the_deadline_off(monkey
         return scripted_recv(master, types, timeout_s)
 
     monkeypatch.setattr(mission_client, "recv", slow_recv)
-    monkeypatch.setattr(mission_client, "time", clock)
+    vehicle.clock_s = clock.monotonic
     # THEN it gives up 1 s after the first request for item 0 (no progress since)
     with pytest.raises(GcsError, match="within"):
         upload_mission(vehicle, ITEMS, timeout_s=1.0)

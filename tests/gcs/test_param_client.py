@@ -128,8 +128,9 @@ class ScriptedLink:
 
 
 class FakeMonotonic:
-    """Stands in for param_client's `time` module: `monotonic()` reads `now_s`, which only the
-    link's waits move, so how long the client waited is known exactly and costs no wall time."""
+    """The clock the client's waits count (a connection's `clock_s`, see gcs_clock.now_s):
+    `monotonic()` reads `now_s`, which only the link's waits move, so how long the client waited is
+    known exactly and costs no wall time."""
 
     def __init__(self):
         self.now_s = 0.0
@@ -163,12 +164,11 @@ def test_fetch_all_takes_values_from_the_targeted_autopilot_only():
     assert {name: p.value for name, p in param_client.fetch_all(link, timeout_s=10).items()} == TABLE
 
 
-def test_fetch_all_gives_up_on_a_silent_vehicle_after_three_lists(monkeypatch):
+def test_fetch_all_gives_up_on_a_silent_vehicle_after_three_lists():
     # GIVEN a vehicle that never answers, and the client's clock moved only by its waits on the link
     clock = FakeMonotonic()
-    monkeypatch.setattr(param_client, "time", clock)
     link = ScriptedLink(TABLE)
-    link.silent, link.clock = True, clock
+    link.silent, link.clock, link.clock_s = True, clock, clock.monotonic
     sent_at = []
     send = link.param_request_list_send
     link.param_request_list_send = lambda *ids: (sent_at.append(clock.now_s), send(*ids))
@@ -275,12 +275,11 @@ def test_a_value_the_integer_type_cannot_hold_is_refused_before_sending(value, m
     assert link.requests == []
 
 
-def test_a_set_of_the_wrong_type_gets_no_echo_from_px4(monkeypatch):
+def test_a_set_of_the_wrong_type_gets_no_echo_from_px4():
     # GIVEN a caller that names REAL32 for PX4's INT32 parameter (the client's clock moved by its waits)
     clock = FakeMonotonic()
-    monkeypatch.setattr(param_client, "time", clock)
     link = ScriptedLink(INT_TABLE, types=INT_TYPES, autopilot=PX4)
-    link.clock = clock
+    link.clock, link.clock_s = clock, clock.monotonic
     # THEN PX4 stays silent and the client says so after its retries, value unchanged
     with pytest.raises(GcsError, match="no PARAM_VALUE echo for MODE"):
         param_client.set(link, "MODE", 3, timeout_s=0.6, param_type=REAL32)

@@ -9,7 +9,6 @@ import threading
 
 import pytest
 
-from gcs_scripts import mission_client as mc  # noqa: F401  (chooses MAVLink 2 before pymavlink loads)
 from gcs_scripts.step_client import StepClient, StepError
 from pymavlink import mavutil
 

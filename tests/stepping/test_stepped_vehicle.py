@@ -8,7 +8,7 @@ import socket
 
 import pytest
 
-from gcs_scripts import mission_client as mc  # noqa: F401  (chooses MAVLink 2 before pymavlink loads)
+from gcs_scripts import mission_client as mc  # first: it chooses MAVLink 2 before pymavlink loads
 from pymavlink import mavutil
 
 from firmware_sim.runtime.pacing import STEPPED
