@@ -9,10 +9,10 @@ entry's size. Erasing is LOG_ERASE, which no autopilot answers: the list after i
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from typing import Callable
 
+from gcs_scripts.gcs_clock import now_s
 from gcs_scripts.mission_client import GcsError
 
 CHUNK_BYTES = 90
@@ -33,9 +33,9 @@ def list_logs(master, timeout_s: float = 1.0) -> list[Entry]:
     entries: dict[int, Entry] = {}
     for _ in range(RETRIES):
         master.mav.log_request_list_send(master.target_system, master.target_component, 0, 0xFFFF)
-        deadline = time.monotonic() + timeout_s
+        deadline = now_s(master) + timeout_s
         total = None
-        while time.monotonic() < deadline:
+        while now_s(master) < deadline:
             msg = master.recv_match(type="LOG_ENTRY", blocking=True, timeout=0.1)
             if msg is None or msg.get_srcSystem() != master.target_system:
                 continue
@@ -45,7 +45,7 @@ def list_logs(master, timeout_s: float = 1.0) -> list[Entry]:
             entries[msg.id] = Entry(msg.id, msg.size, msg.time_utc)
             if len(entries) >= total:
                 return sorted(entries.values(), key=lambda e: e.id)
-            deadline = time.monotonic() + timeout_s
+            deadline = now_s(master) + timeout_s
     raise GcsError(f"the vehicle listed {len(entries)} logs of {total}" if entries else "no LOG_ENTRY from the vehicle")
 
 
@@ -77,12 +77,12 @@ def download_log(master, entry: Entry, progress: Callable[[int, int], None] | No
         master.mav.log_request_data_send(master.target_system, master.target_component, entry.id, offset, count)
         first, end = offset // CHUNK_BYTES, min(len(have), -(-(offset + count) // CHUNK_BYTES))
         before = received
-        last_s = time.monotonic()
-        while time.monotonic() - last_s < QUIET_S:
+        last_s = now_s(master)
+        while now_s(master) - last_s < QUIET_S:
             msg = master.recv_match(type="LOG_DATA", blocking=True, timeout=QUIET_S)
             if msg is None or msg.id != entry.id or msg.get_srcSystem() != master.target_system:
                 continue
-            last_s = time.monotonic()
+            last_s = now_s(master)
             n = msg.ofs // CHUNK_BYTES
             if msg.ofs % CHUNK_BYTES == 0 and n < len(have) and not have[n] and msg.count:
                 data[msg.ofs:msg.ofs + msg.count] = bytes(msg.data[:msg.count])

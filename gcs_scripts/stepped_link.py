@@ -3,7 +3,7 @@
     master = SteppedConnection(mavutil.mavlink_connection(url), StepClient(("127.0.0.1", port)))
 
 It is the connection in every other respect (attributes, `mav`, hooks, sending: all the wrapped
-connection's). Only `recv_match` differs: when nothing that matches has arrived, a blocking call
+connection's). Only `recv_match` (and `wait_heartbeat`, which is one) differs: when nothing that matches has arrived, a blocking call
 first lets the vehicle answer what was sent since the last step, at the time it holds (`pause`),
 then runs it QUANTUM_S of simulated time at a time until a match arrives or `timeout` simulated
 seconds have passed. `clock_s()` is that simulated time, which `gcs_clock.now_s` hands every wait
@@ -69,3 +69,7 @@ class SteppedConnection:
             step_us = self._quantum_us if end_us is None else min(self._quantum_us, end_us - now_us)
             self._mark_answered()
             vehicle.run_for(step_us / US_PER_S)
+
+    def wait_heartbeat(self, blocking=True, timeout=None):
+        """pymavlink's `wait_heartbeat`, through the stepped `recv_match`."""
+        return self.recv_match(type="HEARTBEAT", blocking=blocking, timeout=timeout)

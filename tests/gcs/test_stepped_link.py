@@ -109,3 +109,10 @@ def test_vehicle_time_is_the_latest_time_boot_ms_of_the_autopilot():
     assert clock.boot_ms == 2_250
     sent(mavlink.MAVLink_system_time_message(0, 40))                          # rebooted
     assert clock.boot_ms == 40
+
+
+def test_wait_heartbeat_steps_too():
+    conn, _, vehicle = _connection()
+    heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3)
+    vehicle.arrivals[30_000] = [heartbeat]
+    assert conn.wait_heartbeat(timeout=1.0) is heartbeat and vehicle.time_us == 40_000

@@ -120,3 +120,20 @@ def test_a_refused_request_raises_step_error_with_the_vehicle_s_text_and_stop_en
             vehicle.run_until("armd", 1.0)
         vehicle.stop()
     assert server.stopped
+
+
+def test_a_command_sent_before_a_step_request_is_handled_before_the_step_runs(served):
+    server, port = served
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+    try:
+        with StepClient(server.address) as vehicle:
+            vehicle.run_for(3.0)  # the estimate has converged: it may arm
+            # GIVEN an arm command sent over MAVLink, from another socket, just before a step request
+            gcs.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            # WHEN the step asks for arming THEN it holds at once: the command was handled at the held time
+            assert vehicle.run_until("armed", 1.0)
+            assert vehicle.time_us == 3_000_000
+            ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=30)
+            assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    finally:
+        gcs.close()
