@@ -279,7 +279,7 @@ def cmd_test(args) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.tlog is None:
         args.tlog = out_dir / "gcs.tlog"
-    stepper = StepClient(args.stepped) if args.stepped is not None else None
+    stepper = StepClient(args.stepped, connect_timeout_s=args.connect_timeout) if args.stepped is not None else None
     try:
         master = _connect(args, stepper)
         try:

@@ -15,10 +15,12 @@ from __future__ import annotations
 
 import json
 import socket
+import time
 
 from gcs_scripts.mission_client import GcsError
 
 REPLY_TIMEOUT_S = 600.0  # wall seconds for one reply: a long run_until on a loaded machine, never forever
+CONNECT_RETRY_S = 0.1
 
 
 class StepError(GcsError):
@@ -28,11 +30,19 @@ class StepError(GcsError):
 class StepClient:
     """A connection to one stepped vehicle's control channel at `address` (host, port)."""
 
-    def __init__(self, address: tuple[str, int], reply_timeout_s: float = REPLY_TIMEOUT_S):
-        try:
-            self._sock = socket.create_connection(address, timeout=reply_timeout_s)
-        except OSError as exc:
-            raise StepError(f"no stepped vehicle at {address[0]}:{address[1]}: {exc.strerror or exc}") from None
+    def __init__(self, address: tuple[str, int], reply_timeout_s: float = REPLY_TIMEOUT_S,
+                 connect_timeout_s: float = 0.0):
+        """`connect_timeout_s`: wall seconds to keep trying while the vehicle boots (started at the same time)."""
+        deadline = time.monotonic() + connect_timeout_s
+        while True:
+            try:
+                self._sock = socket.create_connection(address, timeout=reply_timeout_s)
+                break
+            except OSError as exc:
+                if time.monotonic() >= deadline:
+                    raise StepError(f"no stepped vehicle at {address[0]}:{address[1]}: "
+                                    f"{exc.strerror or exc}") from None
+                time.sleep(CONNECT_RETRY_S)
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._file = self._sock.makefile("rb")
         self.address = address

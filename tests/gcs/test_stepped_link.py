@@ -3,10 +3,15 @@ clock every wait counts on, and the vehicle's time as its messages tell it."""
 
 from __future__ import annotations
 
+import socket
 import time
 from types import SimpleNamespace
 
+import pytest
+
 from gcs_scripts import mission_client as mc
+from gcs_scripts import step_client
+from gcs_scripts.step_client import StepClient, StepError
 from gcs_scripts.gcs_clock import VehicleTime, now_s
 from gcs_scripts.stepped_link import QUANTUM_S, SteppedConnection
 
@@ -116,3 +121,44 @@ def test_wait_heartbeat_steps_too():
     heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0, 3)
     vehicle.arrivals[30_000] = [heartbeat]
     assert conn.wait_heartbeat(timeout=1.0) is heartbeat and vehicle.time_us == 40_000
+
+
+
+class BootingVehicle:
+    """Stands in for step_client's `socket` and `time`: refuses `refusals` connections, one per
+    CONNECT_RETRY_S of a clock only its sleeps move, then accepts."""
+
+    def __init__(self, refusals: int):
+        self.refusals, self.attempts, self.now_s = refusals, 0, 0.0
+        self.socket = SimpleNamespace(create_connection=self.create_connection, IPPROTO_TCP=socket.IPPROTO_TCP,
+                                      TCP_NODELAY=socket.TCP_NODELAY)
+        self.time = SimpleNamespace(monotonic=lambda: self.now_s, sleep=self.sleep)
+        self.listener = socket.create_server(("127.0.0.1", 0))
+
+    def create_connection(self, address, timeout):
+        self.attempts += 1
+        if self.attempts <= self.refusals:
+            raise ConnectionRefusedError(111, "Connection refused")
+        return socket.create_connection(self.listener.getsockname(), timeout=timeout)
+
+    def sleep(self, seconds: float) -> None:
+        self.now_s += seconds
+
+
+def test_the_step_client_waits_for_a_booting_vehicle_then_says_none_is_there(monkeypatch):
+    # GIVEN a vehicle that accepts on the fourth attempt
+    booting = BootingVehicle(refusals=3)
+    monkeypatch.setattr(step_client, "socket", booting.socket)
+    monkeypatch.setattr(step_client, "time", booting.time)
+    # WHEN the client may wait 1 s THEN it connects, having tried every CONNECT_RETRY_S
+    StepClient(("127.0.0.1", 5555), connect_timeout_s=1.0).close()
+    assert booting.attempts == 4 and booting.now_s == pytest.approx(3 * step_client.CONNECT_RETRY_S)
+    booting.listener.close()
+    # AND with less patience than the boot takes, it says where it found no vehicle
+    booting = BootingVehicle(refusals=100)
+    monkeypatch.setattr(step_client, "socket", booting.socket)
+    monkeypatch.setattr(step_client, "time", booting.time)
+    with pytest.raises(StepError, match="no stepped vehicle at 127.0.0.1:5555: Connection refused"):
+        StepClient(("127.0.0.1", 5555), connect_timeout_s=0.25)
+    assert booting.attempts == 4  # at 0, 0.1, 0.2 and 0.3 s: the last one past the deadline
+    booting.listener.close()
