@@ -203,3 +203,26 @@ def test_a_stepped_vehicle_refuses_another_timing_and_bad_durations_and_conditio
         with pytest.raises(ValueError, match="whole number"):
             vehicle.run_until("item_reached=1.5", 1.0)
         assert vehicle.time_us == 0
+
+
+def test_the_ground_station_s_own_clients_over_a_stepped_connection_count_simulated_time():
+    from gcs_scripts import param_client
+    from gcs_scripts.gcs_clock import now_s
+    vehicle, port = _stepped_vehicle()
+    try:
+        # GIVEN the ground station's connect, over a connection whose waits step this vehicle
+        master = mc.connect(f"udpout:127.0.0.1:{port}", timeout_s=5.0, stepper=vehicle)
+        try:
+            assert master.target_system == 1 and 0 < vehicle.time_us <= 20_000  # the first heartbeat's quantum
+            # WHEN it reads a parameter THEN the paused vehicle answers: no simulated time passes
+            held_us = vehicle.time_us
+            assert param_client.get(master, "MPC_XY_VEL_MAX").value == pytest.approx(12.0)
+            assert vehicle.time_us == held_us and now_s(master) == held_us / 1e6
+            # AND a wait for what never comes lasts its timeout in simulated seconds, to the microsecond
+            with pytest.raises(mc.GcsError, match="within 2 s"):
+                mc.recv(master, "MISSION_ITEM_REACHED", 2.0)
+            assert vehicle.time_us == held_us + 2_000_000
+        finally:
+            master.close()
+    finally:
+        vehicle.close()
