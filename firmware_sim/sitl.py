@@ -193,9 +193,8 @@ class Sitl:
         if config.link is not None:
             link, kinds = build_link(config.link, config.seed)
             # stepped, the link's timers run on simulated time too: nothing the vehicle does depends on the machine
-            housekeeping = self.runner.clock.now_us if config.timing == STEPPED else None
-            self.mavlink = MavlinkVehicle(self.firmware, link, kinds, profile, config.link.system_id,
-                                          housekeeping_clock_us=housekeeping,
+            stepped = {"housekeeping_clock_us": self.runner.clock.now_us} if config.timing == STEPPED else {}
+            self.mavlink = MavlinkVehicle(self.firmware, link, kinds, profile, config.link.system_id, **stepped,
                                           on_params_changed=self._save_params, on_mission_changed=self._save_mission,
                                           signing=self._signing(config.link.signing), log_store=self.log_store)
             self._tasks.extend(self.mavlink.tasks())
