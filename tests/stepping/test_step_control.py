@@ -4,8 +4,10 @@ by a stepped vehicle (here in a thread of the test), with the ground station's c
 from __future__ import annotations
 
 import json
+import re
 import socket
 import threading
+import time
 
 import pytest
 
@@ -14,7 +16,8 @@ from pymavlink import mavutil
 
 from firmware_sim.runtime.pacing import STEPPED
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
-from firmware_sim.stepping.control import MAX_LINE_BYTES, ControlServer
+from firmware_sim import sitl_cli
+from firmware_sim.stepping.control import MAX_LINE_BYTES, ControlServer, serve_stepped
 from firmware_sim.stepping.vehicle import SteppedVehicle
 
 mavlink = mavutil.mavlink
@@ -137,3 +140,33 @@ def test_a_command_sent_before_a_step_request_is_handled_before_the_step_runs(se
             assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
     finally:
         gcs.close()
+
+
+def test_slidequad_sitl_stepped_announces_its_channel_and_serves_without_mavlink_until_stopped():
+    said = []
+    thread = threading.Thread(target=serve_stepped, args=(Sitl(SitlConfig(timing=STEPPED)), 0, said.append),
+                              daemon=True)
+    thread.start()
+    with _announced(said) as vehicle:
+        assert vehicle.run_for(0.1) == 100_000
+        vehicle.stop()
+    thread.join(timeout=30)
+    assert not thread.is_alive()
+
+
+def _announced(said: list) -> StepClient:
+    """A client of the channel whose announcement lands in `said` (the vehicle boots meanwhile)."""
+    deadline = time.monotonic() + 60
+    while not said:
+        assert time.monotonic() < deadline, "no announcement"
+        time.sleep(0.01)
+    port = int(re.search(r"control channel tcp 127\.0\.0\.1:(\d+)", said[0]).group(1))
+    return StepClient(("127.0.0.1", port))
+
+
+@pytest.mark.parametrize("extra", [["--speedup", "2"], ["--duration", "5"], ["--count", "2"], ["--lockstep"]])
+def test_slidequad_sitl_stepped_refuses_what_only_runs_on_its_own(extra, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        sitl_cli.main(["--stepped", *extra, "--no-mavlink"])
+    assert exit_.value.code == 2
+    assert "--stepped" in capsys.readouterr().err
