@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 import time
 
+import pytest
 from conftest import free_port
 from gcs_cli import SCENARIOS, gcs
 
@@ -24,14 +25,16 @@ def _stepped_vehicle(sitl_process, seed: int) -> tuple[int, int]:
     return port, int(found.group(1))
 
 
-def test_a_scenario_flown_twice_stepped_gives_the_same_report_to_the_last_figure(sitl_process, tmp_path):
+# a mission (the ground station follows it) and live control (it streams setpoints on the vehicle's clock)
+@pytest.mark.parametrize("scenario", ["paper_waypoints_conventional", "offboard_live_control"])
+def test_a_scenario_flown_twice_stepped_gives_the_same_report_to_the_last_figure(sitl_process, tmp_path, scenario):
     reports = []
     for run in range(2):
         # GIVEN a fresh stepped vehicle of the same seed each time
         port, control = _stepped_vehicle(sitl_process, seed=1)
         out = tmp_path / f"run{run}"
         # WHEN the same scenario is flown through its control channel
-        done = gcs("--connect", f"udpout:127.0.0.1:{port}", "test", str(SCENARIOS / "paper_waypoints_conventional.toml"),
+        done = gcs("--connect", f"udpout:127.0.0.1:{port}", "test", str(SCENARIOS / f"{scenario}.toml"),
                    "--stepped", str(control), "--out", str(out), "--no-progress", "--no-plots", timeout_s=600)
         assert done.returncode == 0, done.stdout + done.stderr
         reports.append((out / "report.json").read_bytes())
