@@ -106,10 +106,11 @@ class ControlServer:
         client.buffer += data
         while not self.stopped:
             line, sep, rest = bytes(client.buffer).partition(b"\n")
-            if not sep:
-                if len(client.buffer) > MAX_LINE_BYTES:  # answered, then the connection is closed
-                    self._reply(client, self._error(None, f"request longer than {MAX_LINE_BYTES} bytes"))
+            if len(line) > MAX_LINE_BYTES:  # answered, then the connection is closed
+                if self._reply(client, self._error(None, f"request longer than {MAX_LINE_BYTES} bytes")):
                     self._drop(client)
+                return
+            if not sep:
                 return
             client.buffer = bytearray(rest)
             if line.strip() and not self._reply(client, self.handle(line)):

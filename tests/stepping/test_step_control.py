@@ -98,6 +98,13 @@ def test_a_line_too_long_is_answered_then_the_connection_closed_and_others_go_on
         assert reply["ok"] is False and f"longer than {MAX_LINE_BYTES} bytes" in reply["error"]
         assert reader.readline() == b""  # closed
         assert other.run_for(0.1) == 100_000
+    # AND a whole line over the limit, newline and all, is refused the same way, never run
+    with socket.create_connection(server.address) as sender:
+        sender.sendall(b'{"op": "run_for", "seconds": 1' + b" " * MAX_LINE_BYTES + b"}\n")
+        reader = sender.makefile("rb")
+        assert "longer than" in json.loads(reader.readline())["error"] and reader.readline() == b""
+    with StepClient(server.address) as other:
+        assert other.time() == 100_000
 
 
 def test_the_link_is_served_while_paused_without_any_request_and_time_holds(served):
