@@ -136,6 +136,8 @@ class ControlServer:
                 request = json.loads(line)
             except (UnicodeDecodeError, json.JSONDecodeError) as exc:
                 raise RequestError(f"not a JSON line: {exc}") from None
+            except RecursionError:  # nested deeper than the parser goes: no request is
+                raise RequestError("not a request: nested too deep") from None
             if not isinstance(request, dict):
                 raise RequestError('a request is a JSON object, e.g. {"op": "run_for", "seconds": 1}')
             request_id = request.pop("id", None)

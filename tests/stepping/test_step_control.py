@@ -74,7 +74,7 @@ def test_bad_requests_get_a_clear_error_and_change_nothing(served):
                                 b'{"op": "run_for", "seconds": NaN}', b'{"op": "run_for", "seconds": 1e12}',
                                 b'{"op": "run_until", "condition": "mode=FLYING", "timeout_s": 1}',
                                 b'{"op": "run_until", "condition": 3, "timeout_s": 1, "id": "q7"}',
-                                b'\xff\xfe', b'{"op": "time", "id": 12}'])
+                                b'\xff\xfe', b"[" * 2000 + b"]" * 2000, b'{"op": "time", "id": 12}'])
         first, *bad, last = replies
         assert first == {"ok": True, "time_us": 100_000}
         errors = [reply["error"] for reply in bad]
@@ -84,7 +84,7 @@ def test_bad_requests_get_a_clear_error_and_change_nothing(served):
         assert "missing ['seconds']" in errors[4] and "unknown ['speed']" in errors[5]
         assert all("seconds: 0 to 86400 seconds" in e for e in errors[6:10])
         assert "no mode 'FLYING'" in errors[10] and "a condition is text" in errors[11]
-        assert bad[11]["id"] == "q7" and "not a JSON line" in errors[12]
+        assert bad[11]["id"] == "q7" and "not a JSON line" in errors[12] and "nested too deep" in errors[13]
         # AND the channel still works, the vehicle where it was
         assert last == {"ok": True, "time_us": 100_000, "id": 12}
 
