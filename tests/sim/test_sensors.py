@@ -48,7 +48,7 @@ def test_every_noise_level_is_a_sim_parameter_with_a_realistic_default():
     names = [d.name for d in sensors.PARAMS]
     assert all(n.startswith("SIM_") for n in names) and len(set(names)) == len(names)
     assert not set(names) & {d.name for d in plant.PARAMS}
-    assert DEFAULTS["SIM_GYRO_NOISE"] == 0.003 and DEFAULTS["SIM_ACC_NOISE"] == 0.03
+    assert DEFAULTS["SIM_GYRO_NOISE"] == 0.003 and DEFAULTS["SIM_ACC_NOISE"] == 0.1
     assert DEFAULTS["SIM_GPS_XY_NOISE"] == 0.3 and DEFAULTS["SIM_GPS_V_NOISE"] == 0.05
     assert DEFAULTS["SIM_GPS_LAG_MS"] == 100.0 and DEFAULTS["SIM_BARO_NOISE"] == 0.1
     # the suite reads every one of them: a missing value is an error, not a silent default
