@@ -193,13 +193,13 @@ def _assert_accurate(result):
     learned): the steady-flight errors are a little larger than those of a filter tuned to the sensors
     exactly (then: attitude 0.28 deg RMS, max 0.60; height 0.009 m; velocity 0.022 m/s)."""
     r = _after(result, GROUND_S)  # airborne
-    # attitude 0.296 / 0.301 deg RMS, max 0.66; tilt 0.205 / 0.204 deg RMS
+    # attitude 0.304 / 0.309 deg RMS, max 0.69; tilt 0.209 / 0.211 deg RMS
     assert _rms(r["att_rad"]) < math.radians(0.37) and r["att_rad"].max() < math.radians(0.82)
     assert _rms(r["tilt_rad"]) < math.radians(0.26)
-    # horizontal position 0.055 / 0.054 m RMS, max 0.124; height 0.012 / 0.011 m, max 0.037
+    # horizontal position 0.055 / 0.054 m RMS, max 0.125; height 0.012 / 0.012 m, max 0.034
     assert _rms(r["pos_h_m"]) < 0.07 and r["pos_h_m"].max() < 0.16
     assert _rms(r["down_m"]) < 0.014 and r["down_m"].max() < 0.044
-    # velocity 0.025 m/s RMS, max 0.055
+    # velocity 0.026 m/s RMS, max 0.060
     assert _rms(r["vel_mps"]) < 0.03 and r["vel_mps"].max() < 0.07
 
 
@@ -230,10 +230,10 @@ def test_without_accelerometer_bias_the_attitude_error_is_about_a_tenth_of_a_deg
     events = (hover_events if flight == "hover" else figure_eight_events)["no_accel_bias"].events
     estimator = Estimator(EKF_DEFAULTS, HOME)
     r = _after(_replay(events, estimator), GROUND_S)
-    # THEN what remains is the filter's own error (0.15-0.16 deg RMS, tilt 0.08)
+    # THEN what remains is the filter's own error (0.15-0.16 deg RMS, tilt 0.09)
     assert _rms(r["att_rad"]) < math.radians(0.2)
     assert _rms(r["tilt_rad"]) < math.radians(0.1)
-    # and the filter knows it: the tilt error is of the covariance's size (measured 0.56-0.58 of it:
+    # and the filter knows it: the tilt error is of the covariance's size (measured 0.61-0.63 of it:
     # the process noise is above the sensors', so the filter is on the cautious side)
     sd_north, sd_east, _ = estimator.attitude_sd_rad()
     assert 0.4 < _rms(_after(r, GROUND_S + 15.0)["tilt_rad"]) / math.hypot(sd_north, sd_east) < 2.0

@@ -165,9 +165,13 @@ def test_scaled_imu_and_highres_imu_carry_the_drivers_samples(vehicle):
         assert [message.xgyro, message.ygyro, message.zgyro] == [int(w * 1000) for w in imu.gyro_frd_radps]
         assert [message.xmag, message.ymag, message.zmag] == [int(b * 1000) for b in mag.field_frd_gauss]
         assert message.temperature == 0
-    # resting level: -1 g on z, no rotation, the earth field's 0.47 gauss
+    # resting level, over the 2 s (one sample's accel noise is 10 mG): -1 g on z, no rotation, the
+    # earth field's 0.47 gauss
+    def mean(field):
+        return sum(getattr(message, field) for message in scaled) / len(scaled)
+    assert abs(mean("zacc") + 1000) < 15 and abs(mean("xacc")) < 15
     last = scaled[-1]
-    assert abs(last.zacc + 1000) < 15 and abs(last.xacc) < 15 and max(map(abs, (last.xgyro, last.ygyro))) < 40
+    assert max(map(abs, (last.xgyro, last.ygyro))) < 40
     assert math.hypot(last.xmag, last.ymag, last.zmag) == pytest.approx(1000 * math.hypot(0.21, 0.42), abs=15)
     # WHEN HIGHRES_IMU is requested once, THEN the same drivers' data in SI units, pressure in hPa
     replies = vehicle.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)
@@ -373,7 +377,10 @@ def test_imu_garbage_in_a_hover_shows_in_scaled_imu_the_vehicle_holds_and_ok_cle
     assert max(deviations_m) < 0.5, max(deviations_m)
 
 
-@_px4(SYS_FAILURE_EN=1.0)
+# The drift is read off the mean of 1 s of samples to 15 %; at the default accel noise (PX4 SIH's
+# 0.1 m/s^2) that mean scatters by half the margin, so this test, about the injected offsets and not
+# the noise, flies a quieter accelerometer (a flight-grade IMU's 0.03 m/s^2).
+@_px4(SYS_FAILURE_EN=1.0, SIM_ACC_NOISE=0.03)
 @pytest.mark.parametrize("unit", [GYRO, ACCEL], ids=["gyro", "accel"])
 def test_imu_wrong_and_drift_are_accepted_and_reach_the_driver_as_a_bias_and_a_growing_bias(vehicle, unit):
     # GIVEN a vehicle resting on the ground (the probe sees the driver's samples and the truth)
