@@ -1,6 +1,7 @@
-"""The README's campaign results: the shipped campaigns flown (or resumed) and their verdicts printed.
+"""The campaign results of docs/results_campaigns.md: the shipped campaigns flown (or resumed), tables printed.
 
     python bench/bench_campaign_studies.py [--results campaign-results] [--workers N] [--only figure8,servo,rotor]
+                                           [--docs]
 
 Runs `slidequad-campaign` on each of examples/campaigns/ (a finished campaign is not flown again:
 the journal resumes it), then prints:
@@ -13,7 +14,8 @@ the journal resumes it), then prints:
   its 95 % Wilson interval.
 Statistics are `firmware_sim.campaign.stats`, as `slidequad-campaign report` computes them. The
 runs are lockstep and seeded, so the figures do not depend on the machine or its load; the wall
-time of each campaign and the load average are printed anyway.
+time of each campaign and the load average are printed anyway. `--docs` also writes each study's
+tables into its section of docs/results_campaigns.md (bench/docs_section.py).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+from docs_section import printed, write_section
 
 from firmware_sim.campaign.report import load_results
 from firmware_sim.campaign.stats import mean_interval, paired_comparison, proportion_interval
@@ -69,13 +72,17 @@ def _interval(values) -> str:
 def figure8(table: pd.DataFrame) -> None:
     print("\nfigure-eight, per mode: mean [95 % interval] (worst)")
     print("| metric | " + " | ".join(sorted(table["mode"].unique())) + " |")
+    print("|---" * (1 + table["mode"].nunique()) + "|")
     for metric in FIGURE8_METRICS:
         cells = [f"{_interval(g[f'm.{metric}'].astype(float))} ({g[f'm.{metric}'].max():.4f})"
                  for _, g in table.groupby("mode", sort=True)]
         print(f"| {metric} | " + " | ".join(cells) + " |")
     base = table[table["mode"] == "conventional"]
     print("\npaired with conventional, seed by seed: mean difference [95 % interval], t-test p, Wilcoxon p, "
-          "share of seeds better, verdict")
+          "share of seeds better, verdict\n")
+    print("| mode | metric | pairs | mean difference [95 % interval] | t-test p | Wilcoxon p | seeds better | "
+          "verdict |")
+    print("|---|---|---:|---|---|---|---:|---|")
     for mode in ("arm_only", "combined"):
         cell = table[table["mode"] == mode]
         for metric in FIGURE8_METRICS:
@@ -88,6 +95,7 @@ def servo(table: pd.DataFrame) -> None:
     print("\narm servo sweep: mode - conventional on the same seeds, mean [95 % interval] (verdict)")
     print("| w_n [rad/s] | stroke [m] | arm_only transient peak [m] | arm_only cross-track max [m] | "
           "combined transient peak [m] | combined cross-track max [m] |")
+    print("|---|---|---|---|---|---|")
     for (wn, stroke), cell in table.groupby(["param.SIM_ARM_WN", "param.SIM_ARM_STROKE"], sort=True):
         base = cell[cell["mode"] == "conventional"]
         parts = []
@@ -102,6 +110,7 @@ def rotor(table: pd.DataFrame) -> None:
     print("\nrotor 2 thrust loss: share of runs that survived [95 % Wilson interval] (survived / runs)")
     modes = sorted(table["mode"].unique())
     print("| loss | " + " | ".join(modes) + " |")
+    print("|---" * (1 + len(modes)) + "|")
     for loss, cell in table.groupby("option.fault.SIM_MOT_LOSS", sort=True):
         parts = []
         for mode in modes:
@@ -116,11 +125,17 @@ def main() -> None:
     parser.add_argument("--results", type=Path, default=Path("campaign-results"))
     parser.add_argument("--workers", type=int)
     parser.add_argument("--only", default="figure8,servo,rotor")
+    parser.add_argument("--docs", action="store_true",
+                        help="also write each study's tables into docs/results_campaigns.md")
     args = parser.parse_args()
     print(f"load average at start: {_loadavg()}")
     studies = {"figure8": figure8, "servo": servo, "rotor": rotor}
     for key in args.only.split(","):
-        studies[key](_fly(CAMPAIGNS[key], args.results, args.workers))
+        table = _fly(CAMPAIGNS[key], args.results, args.workers)
+        with printed() as out:
+            studies[key](table)
+        if args.docs:
+            write_section("results_campaigns.md", f"bench_campaign_studies.{key}", out.getvalue())
     print(f"\nload average at end: {_loadavg()}")
 
 

@@ -1,6 +1,6 @@
-"""The paper's two studies in every control mode: the README's results table, printed.
+"""The paper's two studies in every control mode: the results table of docs/results_paper.md, printed.
 
-    python bench/bench_paper.py [--seeds 1,2,3] [--feeds truth,ekf]
+    python bench/bench_paper.py [--seeds 1,2,3] [--feeds truth,ekf] [--docs]
 
 Flies what `slidequad-paper waypoints` and `slidequad-paper figure8` fly (firmware_sim.paper:
 through the whole runtime in lockstep, default parameters), and prints one markdown row per study
@@ -14,7 +14,8 @@ and mode with the figures of firmware_sim.paper.metrics:
 One table per feed: "truth" (the paper's setting: the controller flies on ground truth plus the
 noise) and "ekf" (the controller flies on the estimator and the simulated sensors, no added noise).
 A flight is deterministic for its seed (lockstep), so the figures do not depend on the machine's
-load; the wall time and the load average (start and end) are printed anyway.
+load; the wall time and the load average (start and end) are printed anyway. `--docs` also writes
+what it prints into its section of docs/results_paper.md (bench/docs_section.py).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import argparse
 import os
 import time
 
+from docs_section import printed, write_section
 from firmware_sim.paper.metrics import figure_eight_metrics, waypoint_metrics
 from firmware_sim.paper.scenarios import FEEDS, fly_figure_eight, fly_waypoints
 from slidequad_fc.messages import ControlMode
@@ -69,13 +71,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", default="1,2,3", help="seeds of the figure-eight runs (comma-separated)")
     parser.add_argument("--feeds", default=",".join(FEEDS), help="truth, ekf or both (comma-separated)")
+    parser.add_argument("--docs", action="store_true", help="also write the tables into docs/results_paper.md")
     args = parser.parse_args()
-    seeds = [int(s) for s in args.seeds.split(",")]
-    feeds = [f.strip() for f in args.feeds.split(",")]
+    with printed() as out:
+        _tables([int(s) for s in args.seeds.split(",")], [f.strip() for f in args.feeds.split(",")], args.seeds)
+    if args.docs:
+        write_section("results_paper.md", "bench_paper", out.getvalue())
+
+
+def _tables(seeds: list[int], feeds: list[str], seeds_text: str) -> None:
     print(f"load average at start {_loadavg()}")
     started = time.perf_counter()
     for feed in feeds:
-        print(f"\nfeed {feed} (waypoints seed 1; figure-eight seeds {args.seeds}"
+        print(f"\nfeed {feed} (waypoints seed 1; figure-eight seeds {seeds_text}"
               f"{', +-2 deg roll/pitch noise' if feed == 'truth' else ''})\n")
         print("| study | mode | waypoint times [s] | tracking RMS [m] | transient peak [m] | steady max [m] | "
               "cross-track max [m] | peak roll/pitch [deg] | peak abs(dX)/abs(dY) [mm] | last waypoint |")

@@ -1,7 +1,7 @@
 """How much of one rotor's thrust each control mode survives losing mid-flight; and the healthy arm
 tracking behind the failure detector's defaults.
 
-    python bench/bench_rotor_loss.py [--feed ekf|truth] [--fault-at 5.0] [--steps 6] [--jobs 2]
+    python bench/bench_rotor_loss.py [--feed ekf|truth] [--fault-at 5.0] [--steps 6] [--jobs 2] [--docs]
 
 Rotor loss: the paper's waypoint mission (firmware_sim.paper.scenarios.fly_waypoints, lockstep,
 seed 1, default parameters) with SIM_MOT_FAIL = rotor and SIM_MOT_LOSS = f set `--fault-at`
@@ -21,6 +21,9 @@ truth and on the EKF): the largest |command - arm|, the longest time above FD_AR
 longest time the failure detector's condition holds (above FD_ARM_ERR and closing in slower than
 FD_ARM_VEL), from the 100 Hz flight record (true arm position and rate; the detector sees the
 encoders, 0.2 mm and 2 mm/s noisier). FD_ARM_TTRI must stay well above the last.
+
+`--docs` also writes the tables it prints into their section of docs/results_paper.md
+(bench/docs_section.py).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import time
 
 import numpy as np
 
+from docs_section import printed, write_section
 from firmware_sim.paper.metrics import fault_survival
 from firmware_sim.paper.scenarios import FEEDS, fly_figure_eight, fly_waypoints
 from slidequad_fc.failure_detector import PARAMS as FD_PARAMS
@@ -110,6 +114,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=6, help="bisection halvings (resolution 1/2^steps)")
     parser.add_argument("--jobs", type=int, default=2, help="processes")
     parser.add_argument("--no-tracking", action="store_true", help="skip the healthy arm tracking table")
+    parser.add_argument("--docs", action="store_true", help="also write the tables into docs/results_paper.md")
     args = parser.parse_args()
     print(f"load average at start: {_loadavg()}", flush=True)
     start = time.perf_counter()
@@ -119,28 +124,31 @@ def main() -> None:
         tracking = [] if args.no_tracking else pool.map(
             tracking_row, [(mode, feed, study) for mode in (ControlMode.ARM_ONLY, ControlMode.COMBINED)
                            for feed in FEEDS for study in ("waypoints", "figure8")], chunksize=1)
-    print(f"\nRotor thrust loss at {args.fault_at:g} s after arming, paper waypoints, feed {args.feed}, seed {SEED}, "
-          f"bisection resolution 1/{2 ** args.steps}")
-    print("\n| mode | fraction survived (worst rotor) | rotor | max tilt after the fault [deg] | "
-          "max track error [m] | per rotor 1 / 2 / 3 / 4 |")
-    print("|---|---:|---:|---:|---:|---|")
-    for mode in ControlMode:
-        rows = [r for r in results if r[0] is mode]
-        per_rotor = " / ".join("-" if r[2] is None else f"{r[2]:.3f}" for r in rows)
-        worst = min(rows, key=lambda r: -1.0 if r[2] is None else r[2])
-        _, rotor, fraction, figures = worst
-        shown = "none" if fraction is None else f"{fraction:.3f}"
-        print(f"| {mode.name.lower()} | {shown} | {rotor} | {figures['max_tilt_after_deg']:.1f} | "
-              f"{figures['tracking_error_max_m']:.3f} | {per_rotor} |")
-    if tracking:
-        print(f"\nHealthy arm tracking (FD_ARM_ERR {FD_DEFAULTS['FD_ARM_ERR']:g} m, FD_ARM_VEL "
-              f"{FD_DEFAULTS['FD_ARM_VEL']:g} m/s, FD_ARM_TTRI {FD_DEFAULTS['FD_ARM_TTRI']:g} s)")
-        print("\n| flight | mode | feed | max error [mm] | longest above FD_ARM_ERR [s] | "
-              "longest detector condition [s] | detector tripped |")
-        print("|---|---|---|---:|---:|---:|---|")
-        print("\n".join(tracking))
+    with printed() as out:
+        print(f"\nRotor thrust loss at {args.fault_at:g} s after arming, paper waypoints, feed {args.feed}, "
+              f"seed {SEED}, bisection resolution 1/{2 ** args.steps}")
+        print("\n| mode | fraction survived (worst rotor) | rotor | max tilt after the fault [deg] | "
+              "max track error [m] | per rotor 1 / 2 / 3 / 4 |")
+        print("|---|---:|---:|---:|---:|---|")
+        for mode in ControlMode:
+            rows = [r for r in results if r[0] is mode]
+            per_rotor = " / ".join("-" if r[2] is None else f"{r[2]:.3f}" for r in rows)
+            worst = min(rows, key=lambda r: -1.0 if r[2] is None else r[2])
+            _, rotor, fraction, figures = worst
+            shown = "none" if fraction is None else f"{fraction:.3f}"
+            print(f"| {mode.name.lower()} | {shown} | {rotor} | {figures['max_tilt_after_deg']:.1f} | "
+                  f"{figures['tracking_error_max_m']:.3f} | {per_rotor} |")
+        if tracking:
+            print(f"\nHealthy arm tracking (FD_ARM_ERR {FD_DEFAULTS['FD_ARM_ERR']:g} m, FD_ARM_VEL "
+                  f"{FD_DEFAULTS['FD_ARM_VEL']:g} m/s, FD_ARM_TTRI {FD_DEFAULTS['FD_ARM_TTRI']:g} s)")
+            print("\n| flight | mode | feed | max error [mm] | longest above FD_ARM_ERR [s] | "
+                  "longest detector condition [s] | detector tripped |")
+            print("|---|---|---|---:|---:|---:|---|")
+            print("\n".join(tracking))
     print(f"\nwall time {time.perf_counter() - start:.0f} s with {args.jobs} processes; "
           f"load average at end: {_loadavg()}")
+    if args.docs:
+        write_section("results_paper.md", "bench_rotor_loss", out.getvalue())
 
 
 if __name__ == "__main__":

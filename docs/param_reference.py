@@ -50,7 +50,8 @@ def reference() -> str:
              "tests/test_docs.py checks it is current -->", "",
              f"Every parameter the vehicle serves over MAVLink ({len(ALL_PARAMS)}), grouped by the module "
              "that declares it and flies it. `index` is the MAVLink param_index (stable: new parameters "
-             "append); `type` is how PARAM_VALUE carries it (INT32 as MAV_PARAM_TYPE_INT32, for choices, switches and counts; FLOAT as REAL32). "
+             "append); `type` is how PARAM_VALUE carries it (INT32 for the choices, switches and counts, "
+             "FLOAT as REAL32). "
              "Set them with any ground station, `slidequad-gcs params set NAME VALUE`, or "
              "`slidequad-sitl --param NAME=VALUE`; out-of-range values are refused with the old value "
              "echoed.", ""]
@@ -58,7 +59,8 @@ def reference() -> str:
     for module, _ in INDEX_ROWS:
         if module not in seen:
             seen.append(module)
-    lines += ["Modules: " + ", ".join(f"[`{m.__name__}`](#{m.__name__.replace('.', '')})" for m in seen) + ".", ""]
+    links = (f"[`{m.__name__}`](#{m.__name__.replace('.', '')})" for m in seen)
+    lines += ["Modules: " + ", ".join(links) + ".", ""]
     for module in seen:
         summary = (module.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
         lines += [f"## {module.__name__}", "", summary, "",
