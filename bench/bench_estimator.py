@@ -15,7 +15,7 @@ those chunks (robust to the preemptions of a shared machine), and once timing ev
 the median and mean of each and its share of a simulated second. Figures are medians over the
 repeats; the first second (alignment, the first fix) is left out.
 
-Accuracy (the README's estimator figures). Two flights through the whole runtime in lockstep
+Accuracy (the estimator figures of docs/design.md). Two flights through the whole runtime in lockstep
 (`firmware_sim.sitl.Sitl`, default parameters, `--seed`): 5 s armed at idle on the ground (the
 filter aligns and learns the gyro bias), take-off to 1 m, then 32 s of hover; and the same start,
 6 s of hover, then two laps of the paper's figure-eight (`slidequad_fc.trajectories.FigureEight`).

@@ -14,6 +14,7 @@ layout of the day.
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import inspect
 import sys
@@ -138,6 +139,8 @@ def main() -> int:
         print(f"{DOC.name} is up to date")
         return 0
     print(f"{DOC.name} differs from the commands' parsers: run python docs/cli_reference.py")
+    old = DOC.read_text().splitlines() if DOC.exists() else []
+    print("\n".join(list(difflib.unified_diff(old, text.splitlines(), "docs/" + DOC.name, "the code", lineterm=""))[:40]))
     return 1
 
 

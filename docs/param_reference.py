@@ -12,6 +12,7 @@ added to the definition gets a column of its own without a change here, a field 
 from __future__ import annotations
 
 import argparse
+import difflib
 import dataclasses
 import enum
 import sys
@@ -87,6 +88,8 @@ def main() -> int:
         print(f"{DOC.name} is up to date")
         return 0
     print(f"{DOC.name} differs from the code's parameter table: run python docs/param_reference.py")
+    old = DOC.read_text().splitlines() if DOC.exists() else []
+    print("\n".join(list(difflib.unified_diff(old, text.splitlines(), "docs/" + DOC.name, "the code", lineterm=""))[:40]))
     return 1
 
 
