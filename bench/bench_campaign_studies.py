@@ -70,7 +70,7 @@ def _interval(values) -> str:
 
 
 def figure8(table: pd.DataFrame) -> None:
-    print("\nfigure-eight, per mode: mean [95 % interval] (worst)")
+    print("\nfigure-eight, per mode: mean [95 % interval] (worst)\n")
     print("| metric | " + " | ".join(sorted(table["mode"].unique())) + " |")
     print("|---" * (1 + table["mode"].nunique()) + "|")
     for metric in FIGURE8_METRICS:
@@ -92,7 +92,7 @@ def figure8(table: pd.DataFrame) -> None:
 
 
 def servo(table: pd.DataFrame) -> None:
-    print("\narm servo sweep: mode - conventional on the same seeds, mean [95 % interval] (verdict)")
+    print("\narm servo sweep: mode - conventional on the same seeds, mean [95 % interval] (verdict)\n")
     print("| w_n [rad/s] | stroke [m] | arm_only transient peak [m] | arm_only cross-track max [m] | "
           "combined transient peak [m] | combined cross-track max [m] |")
     print("|---|---|---|---|---|---|")
@@ -107,7 +107,7 @@ def servo(table: pd.DataFrame) -> None:
 
 
 def rotor(table: pd.DataFrame) -> None:
-    print("\nrotor 2 thrust loss: share of runs that survived [95 % Wilson interval] (survived / runs)")
+    print("\nrotor 2 thrust loss: share of runs that survived [95 % Wilson interval] (survived / runs)\n")
     modes = sorted(table["mode"].unique())
     print("| loss | " + " | ".join(modes) + " |")
     print("|---" * (1 + len(modes)) + "|")
