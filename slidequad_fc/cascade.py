@@ -79,6 +79,11 @@ class Cascade:
     def mass(self) -> MassProperties:
         return self._mass
 
+    @property
+    def max_thrust_n(self) -> float:
+        """The collective thrust of every rotor at the highest speed commanded (CA_KF, CA_W_MAX)."""
+        return 4.0 * self.mixer.kf * self.mixer.limits.rotor_speed_max_radps ** 2
+
     def set_params(self, params: dict[str, float]) -> None:
         """Re-read gains, allocation constants and limits, and the control mode (in flight)."""
         self.position.kf = params["CA_KF"]

@@ -125,7 +125,7 @@ class Commander:
         speeds = SpeedLimits.from_params(params)
         self._follower = PathFollower(MotionLimits.from_params(params), speeds, (0.0, 0.0, 0.0), 0.0)
         self._roi = RegionOfInterest()
-        self._executor = MissionExecutor(store, self._follower, self._projection, params, first_item_seq, self._roi)
+        self._executor = MissionExecutor(store, self._follower, self._projection, first_item_seq, self._roi)
         self._nav = Navigation(self._follower, self._executor, self._events, params)
         nav = self._nav
         self._takeoff = Takeoff(nav)
@@ -172,16 +172,13 @@ class Commander:
         self._disarm_land_s = v["COM_DISARM_LAND"]
         self._disarm_preflight_s = v["COM_DISARM_PRFLT"]
         self._radio_failsafe_action = int(v["FS_THR_ENABLE"])
-        self._horizontal_max_mps = v["MPC_XY_VEL_MAX"]
         self._follower.limits = MotionLimits.from_params(v)
-        defaults = SpeedLimits.from_params(v)
-        if self._follower.speeds == self._nav.default_speeds:
-            self._follower.set_speeds(defaults)
-        self._nav.default_speeds = defaults
+        cruise = self._nav.limits.cruise
         self._nav.set_params(v)
+        if self._follower.speeds == cruise:
+            self._follower.set_speeds(self._nav.limits.cruise)
         for mode in self._modes.values():
             mode.set_params(v)
-        self._executor.set_params(v)
         self._position_fs_eph_m = v["COM_POS_FS_EPH"]
         self._failsafe.set_params(v)
         self._geofence.set_params(v)
@@ -317,7 +314,7 @@ class Commander:
             self._mode = self._modes[self._user_mode]
         if not self._mode.is_hold:
             self._mode = self._hold
-        self._follower.set_speeds(self._nav.default_speeds)
+        self._follower.set_speeds(self._nav.limits.cruise)
         self._events.append(Disarmed(reason))
 
     # ------------------------------------------------------------------ modes and commands
@@ -463,8 +460,9 @@ class Commander:
                      speed_type: int = SpeedType.GROUNDSPEED) -> CommandResult:
         """DO_CHANGE_SPEED: ground/air speed sets the cruise, climb/descent the vertical speeds."""
         try:
-            speeds = apply_speed_change(self._follower.speeds, self._nav.default_speeds, speed_type, speed_mps,
-                                        self._horizontal_max_mps)
+            limits = self._nav.limits
+            speeds = apply_speed_change(self._follower.speeds, limits.cruise, speed_type, speed_mps,
+                                        limits.horizontal_max_mps)
         except ValueError as error:
             return CommandResult(False, f"Speed change denied: {error}")
         self._follower.set_speeds(speeds)
@@ -667,7 +665,7 @@ class Commander:
         fence.refresh()
         if fence.px4.shapes.empty:
             return None
-        key = (fence.px4.shapes, 2.0 * self._nav.acceptance_m)
+        key = (fence.px4.shapes, 2.0 * self._nav.limits.acceptance_m)
         if self._fence_route[0] != key:
             self._fence_route = (key, FenceRoute(*key))
         return self._fence_route[1].path(start, end)
@@ -732,7 +730,7 @@ class Commander:
             if not self._armed:
                 return None
         if self._mode.state in YAWS_TO_ROI:
-            self._roi.aim(self._follower, self._nav.acceptance_m, state)
+            self._roi.aim(self._follower, self._nav.limits.acceptance_m, state)
         return self._mode.setpoint(now_us, state)
 
     def _note_landing(self, now_us: int, landed: bool) -> None:

@@ -243,6 +243,15 @@ class VehicleStatus:
 
 
 @message
+class ParameterUpdate:
+    """The parameter store changed (PX4's parameter_update): each owner's task re-reads its own
+    parameters when it sees a new one. `generation` is the store's change count."""
+
+    timestamp_us: int
+    generation: int
+
+
+@message
 class HomePosition:
     """Where the vehicle returns to and what relative altitudes are measured from (HOME_POSITION).
 

@@ -87,7 +87,7 @@ from slidequad_fc.mission_items import (ACTUATOR_SET_INT_SCALE, DEG_E7_PER_DEG, 
                                        MissionItem, MissionStore)
 from slidequad_fc.mission_protocol import MissionCommand, MissionFrame, MissionType
 from slidequad_fc.params import INT32_MAX
-from slidequad_fc.navigation import PathFollower, SpeedLimits, apply_speed_change, within
+from slidequad_fc.navigation import NavLimits, PathFollower, SpeedLimits, apply_speed_change, within
 from slidequad_fc.region_of_interest import RegionOfInterest
 
 _RELATIVE_FRAMES = frozenset({MissionFrame.GLOBAL_RELATIVE_ALT, MissionFrame.GLOBAL_RELATIVE_ALT_INT})
@@ -157,13 +157,13 @@ class MissionExecutor:
     """
 
     def __init__(self, store: MissionStore, follower: PathFollower, projection: LocalProjection,
-                 params: dict[str, float], first_item_seq: int = 0, roi: RegionOfInterest | None = None):
+                 first_item_seq: int = 0, roi: RegionOfInterest | None = None):
         self._store = store
         self._roi = roi if roi is not None else RegionOfInterest()
         self._follower = follower
         self._projection = projection
         self.first_item_seq = first_item_seq
-        self.set_params(params)
+        self.limits: NavLimits | None = None  # the navigation's, given before the first update (Navigation)
         self._plan_generation = store.plan_generation_of(MissionType.MISSION)
         self._seq = store.current_seq
         self._jumps_done: dict[int, int] = {}
@@ -178,14 +178,6 @@ class MissionExecutor:
         self._request = MissionRequest.NONE
         self._reported_seq = self._seq
         self._events: list[Event] = []
-
-    def set_params(self, v: dict[str, float]) -> None:
-        self._acceptance_m = v["NAV_ACC_RAD"]
-        self._altitude_acceptance_m = v["NAV_MC_ALT_RAD"]
-        self._takeoff_speed_mps = v["MPC_TKO_SPEED"]
-        self._land_speed_mps = v["MPC_LAND_SPEED"]
-        self._horizontal_max_mps = v["MPC_XY_VEL_MAX"]
-        self._default_speeds = SpeedLimits.from_params(v)
 
     # ------------------------------------------------------------------ state
     @property
@@ -387,9 +379,9 @@ class MissionExecutor:
             follower.set_yaw(self._yaw_rad(item))
             self._phase = _Phase.FLY
         if self._phase is _Phase.FLY:
-            if not (follower.arrived and self._at(self._target, state, self._acceptance_m)):
+            if not (follower.arrived and self._at(self._target, state, self.limits.acceptance_m)):
                 return None
-            follower.descend(self._land_speed_mps)
+            follower.descend(self.limits.land_speed_mps)
             self._phase = _Phase.DESCEND
         if not landed:
             return None
@@ -399,8 +391,8 @@ class MissionExecutor:
     def _change_speed(self, item: MissionItem) -> None:
         follower = self._follower
         try:
-            follower.set_speeds(apply_speed_change(follower.speeds, self._default_speeds, int(item.param1),
-                                                   item.param2, self._horizontal_max_mps))
+            follower.set_speeds(apply_speed_change(follower.speeds, self.limits.cruise, int(item.param1),
+                                                   item.param2, self.limits.horizontal_max_mps))
         except ValueError as error:
             self._status(Severity.WARNING, f"Item {item.seq}: {error}, speed unchanged")
 
@@ -449,14 +441,14 @@ class MissionExecutor:
         self._store.set_current(seq)
 
     def _at(self, point: Vector, state: VehicleState, horizontal_m: float) -> bool:
-        return within(point, state.position_ned_m, horizontal_m, self._altitude_acceptance_m)
+        return within(point, state.position_ned_m, horizontal_m, self.limits.altitude_acceptance_m)
 
     def _radius(self, item: MissionItem) -> float:
         radius = item.param2 if item.command == MissionCommand.NAV_WAYPOINT else math.nan
-        return self._acceptance_m if math.isnan(radius) or radius <= 0.0 else radius
+        return self.limits.acceptance_m if math.isnan(radius) or radius <= 0.0 else radius
 
     def _takeoff_speeds(self) -> SpeedLimits:
-        return dataclasses.replace(self._follower.speeds, up_mps=self._takeoff_speed_mps)
+        return dataclasses.replace(self._follower.speeds, up_mps=self.limits.takeoff_speed_mps)
 
     @staticmethod
     def _yaw_rad(item: MissionItem) -> float:

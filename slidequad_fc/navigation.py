@@ -128,6 +128,24 @@ class MotionLimits:
         return _along(direction, self.acc_horizontal_mps2, self.acc_up_mps2, self.acc_down_mps2)
 
 
+@dataclass(frozen=True, slots=True)
+class NavLimits:
+    """The navigation tunables the modes and the mission executor share, read in one place
+    (`Navigation.set_params`) and handed to both, so each parameter has one reader."""
+
+    acceptance_m: float           # NAV_ACC_RAD: a point is reached within this horizontally
+    altitude_acceptance_m: float  # NAV_MC_ALT_RAD: ... and this vertically
+    takeoff_speed_mps: float      # MPC_TKO_SPEED
+    land_speed_mps: float         # MPC_LAND_SPEED
+    horizontal_max_mps: float     # MPC_XY_VEL_MAX: the cap of any speed change
+    cruise: SpeedLimits           # the leg speeds before any speed change
+
+    @classmethod
+    def from_params(cls, v: dict[str, float]) -> "NavLimits":
+        return cls(v["NAV_ACC_RAD"], v["NAV_MC_ALT_RAD"], v["MPC_TKO_SPEED"], v["MPC_LAND_SPEED"],
+                   v["MPC_XY_VEL_MAX"], SpeedLimits.from_params(v))
+
+
 def apply_speed_change(current: SpeedLimits, defaults: SpeedLimits, speed_type: int, speed_mps: float,
                        horizontal_max_mps: float) -> SpeedLimits:
     """MAV_CMD_DO_CHANGE_SPEED on `current`: ValueError (saying why) when it means nothing.

@@ -13,6 +13,12 @@ integer parameter is declared with integral default and bounds inside int32, e.g
 
 and its store refuses a value that is not a whole number. The store keeps every value as a float
 (an integer parameter's is integral), so the algorithms read all of them alike.
+
+When it applies. A parameter applies live by default: its one reader takes the new value between
+two cycles of its task (the runtime publishes a parameter update; each owner's task hands its owner
+the values). `reboot_required=True` says it is read once, at the next start (PX4's
+`@reboot_required true`): the physical vehicle the simulation builds, for one. A ground station
+sees it in the parameter metadata (QGC's `rebootRequired`).
 """
 
 from __future__ import annotations
@@ -40,7 +46,8 @@ class ParamKind(Enum):
 @dataclass(frozen=True, slots=True)
 class ParamDef:
     """One tunable value. `min_value <= default <= max_value`, units in `unit`; `kind` INT32:
-    default and bounds are whole numbers within int32 (see the module notes)."""
+    default and bounds are whole numbers within int32; `reboot_required`: read at start only (see
+    the module notes)."""
 
     name: str
     default: float
@@ -49,6 +56,7 @@ class ParamDef:
     unit: str
     description: str
     kind: ParamKind = ParamKind.FLOAT
+    reboot_required: bool = False
 
     def __post_init__(self) -> None:
         if not self.name or len(self.name) > PARAM_NAME_MAX_LEN or self.name.upper() != self.name:

@@ -25,6 +25,7 @@ TOPICS: dict[str, type] = {
     "vehicle_status": m.VehicleStatus,
     "battery": m.BatteryState,
     "health_report": m.HealthReport,              # the health and arming checks' verdict
+    "parameter_update": m.ParameterUpdate,        # the parameter store changed: owners re-read theirs
 }
 
 

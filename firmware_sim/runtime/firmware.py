@@ -7,6 +7,11 @@ The barometer on the bus (`sensor_baro`) is the corrected one, the raw reading l
 (PX4's vehicle_air_data, what its estimator and HIGHRES_IMU use); the baro task runs the GNSS
 calibration that sets the offset (slidequad_fc.baro_calibration) and writes it to the store, where
 it persists (`param_listeners`, as for a parameter set by a ground station).
+
+Parameters apply themselves, as PX4's modules subscribe to parameter_update: the `parameters` task
+publishes `parameter_update` when the store has changed, and each task that owns flight code hands
+its owners the new values (`set_params`) on its next run, between two of its cycles. A parameter
+declared `reboot_required` is read only here, at construction.
 """
 
 from __future__ import annotations
@@ -35,8 +40,8 @@ from slidequad_fc.geodesy import GeodeticPoint
 from slidequad_fc.health import assess as assess_health
 from slidequad_fc.horizontal_aiding import HorizontalAiding, level_horizontally
 from slidequad_fc.land_detector import LandDetector
-from slidequad_fc.messages import (ActuatorCommand, AttitudeSetpoint, HealthComponent, HealthReport, TrajectorySetpoint, VehicleState,
-                                   VehicleStatus)
+from slidequad_fc.messages import (ActuatorCommand, AttitudeSetpoint, HealthComponent, HealthReport, ParameterUpdate,
+                                   TrajectorySetpoint, VehicleState, VehicleStatus)
 from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.params import ParamStore
 
@@ -83,7 +88,6 @@ class Firmware:
         self.outputs = OutputDriver(values)  # which actuator each output drives (PWM_MAIN_FUNCn)
         self.battery = BatteryModel(values, values["SIM_KM"])
         self._weight_n = airframe.mass_kg * GRAVITY_MPS2
-        self._max_thrust_n = 4.0 * values["CA_KF"] * values["CA_W_MAX"] ** 2
         # an override of the commander's setpoint (paper studies, tests): called at the position rate
         self.setpoint_source: SetpointSource | None = None
         self.event_listeners: list[Callable[[Event], None]] = []  # the commander's events, as they happen
@@ -93,6 +97,15 @@ class Firmware:
         self.latest_truth = None
         self._was_armed = False
         self._param_generation = store.generation
+        # one parameter_update subscription per task that owns flight code (see the module notes)
+        self._params_imu_sub = self.bus.subscribe("parameter_update")
+        self._params_baro_sub = self.bus.subscribe("parameter_update")
+        self._params_estimator_sub = self.bus.subscribe("parameter_update")
+        self._params_mass_sub = self.bus.subscribe("parameter_update")
+        self._params_commander_sub = self.bus.subscribe("parameter_update")
+        self._params_position_sub = self.bus.subscribe("parameter_update")
+        self._params_output_sub = self.bus.subscribe("parameter_update")
+        self._params_battery_sub = self.bus.subscribe("parameter_update")
         self._gps_sub = self.bus.subscribe("sensor_gps")
         self._calibration_gps_sub = self.bus.subscribe("sensor_gps")
         self._baro_sub = self.bus.subscribe("sensor_baro")
@@ -112,6 +125,8 @@ class Firmware:
         """The task table, in data-flow order (every rate divides BASE_RATE_HZ)."""
         return (
             #    name                run                      Hz  budget us  prio
+            # a changed parameter store is announced first, so every task of the frame sees it
+            Task("parameters",       self._parameters,       ATTITUDE_RATE_HZ, 20, -1),
             # drivers first: everything after them needs a fresh sample
             Task("sensors_imu",      self._sensors_imu,      ATTITUDE_RATE_HZ, 40, 0),
             Task("sensors_baro_mag", self._sensors_baro_mag, BARO_MAG_RATE_HZ, 40, 1),
@@ -205,10 +220,25 @@ class Firmware:
 
     def throttle_percent(self) -> int:
         thrust = self.cascade.attitude_setpoint.thrust_n if self.commander.armed else 0.0
-        return max(0, min(100, int(round(100.0 * thrust / self._max_thrust_n))))
+        return max(0, min(100, int(round(100.0 * thrust / self.cascade.max_thrust_n))))
 
     # ------------------------------------------------------------------ tasks
+    def _parameters(self, now_us: int) -> None:
+        """Publish `parameter_update` when the store has changed since the last run."""
+        generation = self.store.generation
+        if generation != self._param_generation:
+            self._param_generation = generation
+            self.bus.publish("parameter_update", ParameterUpdate(now_us, generation))
+
+    def _new_params(self, subscription) -> dict[str, float] | None:
+        """The store's values if `subscription` has a parameter update this task has not seen, else None."""
+        return None if subscription.update() is None else self.store.values()
+
     def _sensors_imu(self, now_us: int) -> None:
+        values = self._new_params(self._params_imu_sub)
+        if values is not None:  # the first driver of a frame: every sensor and injected failure
+            self.sensors.set_params(values)
+            self.fault_injector.set_params(values)
         truth = self._imu_reader.sample()
         self._truth = self.latest_truth = truth
         self.bus.publish("vehicle_state_groundtruth", truth.state)
@@ -221,6 +251,9 @@ class Firmware:
             self.bus.publish("sensor_imu", sample)
 
     def _sensors_baro_mag(self, now_us: int) -> None:
+        values = self._new_params(self._params_baro_sub)
+        if values is not None:
+            self.baro_calibration.set_params(values)
         state = self._truth.state
         raw = self.sensors.baro.sample(state, now_us)
         if raw is not None:
@@ -257,6 +290,10 @@ class Firmware:
         the whole lag when it catches up (a 250 ms stall at a waypoint: 0.4 rad of tilt, GPS
         rejected, a fly-away). On a held sample the loops hold their last command instead."""
         estimator = self.estimator
+        values = self._new_params(self._params_estimator_sub)
+        if values is not None:
+            estimator.set_params(values)
+            self.truth_feed.set_params(values)
         imu = self.bus.latest("sensor_imu")
         if imu is None:  # the IMU has never delivered: nothing to estimate with
             return
@@ -279,6 +316,10 @@ class Firmware:
         self.bus.publish("control_state", feed.apply(self._truth.state) if feed.enabled else estimate)
 
     def _mass_properties(self, now_us: int) -> None:
+        values = self._new_params(self._params_mass_sub)
+        if values is not None:  # the first of the cascade's tasks in a frame
+            self.cascade.set_params(values)
+            self.arm_failure_detector.set_params(values)
         arm = self.bus.latest("arm_state")
         if arm is None:  # the encoders have never delivered
             return
@@ -307,20 +348,9 @@ class Firmware:
         state = self.bus.latest("vehicle_state")
         if state is not None:
             self.commander.note_estimate(now_us, state, status)
-        if self.store.generation != self._param_generation:
-            self._param_generation = self.store.generation
-            values = self.store.values()
-            self.sensors.set_params(values)
-            self.fault_injector.set_params(values)
-            self.estimator.set_params(values)
-            self.baro_calibration.set_params(values)
-            self.hal.set_faults(values)
-            self.arm_failure_detector.set_params(values)
-            self.cascade.set_params(values)
-            self.truth_feed.set_params(values)
+        values = self._new_params(self._params_commander_sub)
+        if values is not None:
             self.commander.set_params(values)
-            self.land_detector.set_params(values)
-            self.outputs.set_params(values)
         battery = self.bus.latest("battery")
         self.commander.note_battery(math.nan if battery is None else battery.remaining_fraction)
         self.commander.check_failsafes(now_us)
@@ -331,6 +361,9 @@ class Firmware:
         self._note_arming(now_us)
 
     def _position_control(self, now_us: int) -> None:
+        values = self._new_params(self._params_position_sub)
+        if values is not None:
+            self.land_detector.set_params(values)
         state = self._position_sub.update()
         if state is None:  # no new state since the last cycle: the last setpoint stands
             return
@@ -364,6 +397,10 @@ class Firmware:
             self.cascade.update_arms(state, 1.0 / ARM_RATE_HZ)
 
     def _actuator_output(self, now_us: int) -> None:
+        values = self._new_params(self._params_output_sub)
+        if values is not None:  # the output driver, and the plant's actuator faults behind the HAL
+            self.outputs.set_params(values)
+            self.hal.set_faults(values)
         # SAFETY: disarmed means rotors stopped and arms centred, whatever the controller last said
         command = self.cascade.command if self.commander.armed else ActuatorCommand(now_us, (0.0,) * 4, (0.0, 0.0),
                                                                           (0.0, 0.0, 0.0))
@@ -385,6 +422,9 @@ class Firmware:
         return self.outputs.pulse_widths_us(command, self.commander.armed, self.fault_injector.motors_off)
 
     def _battery(self, now_us: int) -> None:
+        values = self._new_params(self._params_battery_sub)
+        if values is not None:
+            self.battery.set_params(values)
         truth = self._truth
         self.bus.publish("battery", self.battery.update(truth.rotor_speed_radps, 1.0 / BATTERY_RATE_HZ, now_us))
 

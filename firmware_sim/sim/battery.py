@@ -14,8 +14,10 @@ from slidequad_fc.messages import BatteryState
 from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
-    ParamDef("SIM_BAT_CELLS", 4, 1, 14, "cells", "LiPo cells in series", kind=ParamKind.INT32),
-    ParamDef("SIM_BAT_CAP_MAH", 5000.0, 100.0, 100000.0, "mAh", "Pack capacity"),
+    # the pack fitted: a new one is fitted at the next start, not in flight
+    ParamDef("SIM_BAT_CELLS", 4, 1, 14, "cells", "LiPo cells in series", kind=ParamKind.INT32,
+             reboot_required=True),
+    ParamDef("SIM_BAT_CAP_MAH", 5000.0, 100.0, 100000.0, "mAh", "Pack capacity", reboot_required=True),
     ParamDef("SIM_BAT_R_OHM", 0.02, 0.0, 1.0, "ohm", "Pack internal resistance"),
     ParamDef("SIM_BAT_EFF", 0.7, 0.1, 1.0, "", "Motor and ESC efficiency, shaft power / battery power"),
     ParamDef("SIM_BAT_IDLE_A", 0.5, 0.0, 10.0, "A", "Avionics current"),
@@ -34,14 +36,20 @@ def open_circuit_cell_voltage(soc: float) -> float:
 
 
 class BatteryModel:
+    """The pack (cells, capacity) is the one fitted at start; its resistance, the drive's efficiency
+    and the avionics load apply live (`set_params`). `km`: the rotors' drag-torque coefficient."""
+
     def __init__(self, values: dict[str, float], km: float):
         self.cells = int(values["SIM_BAT_CELLS"])
         self.capacity_mah = values["SIM_BAT_CAP_MAH"]
+        self.km = km
+        self.consumed_mah = 0.0
+        self.set_params(values)
+
+    def set_params(self, values: dict[str, float]) -> None:
         self.resistance_ohm = values["SIM_BAT_R_OHM"]
         self.efficiency = values["SIM_BAT_EFF"]
         self.idle_a = values["SIM_BAT_IDLE_A"]
-        self.km = km
-        self.consumed_mah = 0.0
 
     def update(self, rotor_speed_radps, dt_s: float, timestamp_us: int) -> BatteryState:
         soc = max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)

@@ -54,17 +54,22 @@ from slidequad_fc.messages import ArmState, VehicleState
 from slidequad_fc.params import ParamDef, ParamKind
 
 PARAMS = (
-    ParamDef("SIM_KF", 2.2e-4, 1e-6, 1e-2, "N/(rad/s)^2", "Rotor thrust coefficient: F = k_f w^2"),
-    ParamDef("SIM_KM", 5.4e-6, 1e-8, 1e-3, "N m/(rad/s)^2", "Rotor drag-torque coefficient: M = k_m w^2"),
-    ParamDef("SIM_MOT_TAU", 0.03, 0.001, 0.5, "s", "Motor speed first-order time constant"),
-    ParamDef("SIM_MOT_WMIN", 0.0, 0.0, 200.0, "rad/s", "Lowest rotor speed the ESC holds"),
-    ParamDef("SIM_MOT_WMAX", 264.0, 50.0, 2000.0, "rad/s", "Highest rotor speed (about 2 w_h)"),
-    ParamDef("SIM_ARM_WN", 15.0, 1.0, 200.0, "rad/s", "Arm servo natural frequency"),
-    ParamDef("SIM_ARM_ZETA", 0.7, 0.05, 2.0, "", "Arm servo damping ratio"),
-    ParamDef("SIM_ARM_STROKE", 0.06, 0.0, 0.2, "m", "Arm travel either side of centre (prop clearance)"),
-    ParamDef("SIM_ARM_VMAX", 0.5, 0.01, 5.0, "m/s", "Arm servo slew-rate limit"),
+    # the physical vehicle, built once at start (PlantConfig.from_params)
+    ParamDef("SIM_KF", 2.2e-4, 1e-6, 1e-2, "N/(rad/s)^2", "Rotor thrust coefficient: F = k_f w^2",
+             reboot_required=True),
+    ParamDef("SIM_KM", 5.4e-6, 1e-8, 1e-3, "N m/(rad/s)^2", "Rotor drag-torque coefficient: M = k_m w^2",
+             reboot_required=True),
+    ParamDef("SIM_MOT_TAU", 0.03, 0.001, 0.5, "s", "Motor speed first-order time constant", reboot_required=True),
+    ParamDef("SIM_MOT_WMIN", 0.0, 0.0, 200.0, "rad/s", "Lowest rotor speed the ESC holds", reboot_required=True),
+    ParamDef("SIM_MOT_WMAX", 264.0, 50.0, 2000.0, "rad/s", "Highest rotor speed (about 2 w_h)", reboot_required=True),
+    ParamDef("SIM_ARM_WN", 15.0, 1.0, 200.0, "rad/s", "Arm servo natural frequency", reboot_required=True),
+    ParamDef("SIM_ARM_ZETA", 0.7, 0.05, 2.0, "", "Arm servo damping ratio", reboot_required=True),
+    ParamDef("SIM_ARM_STROKE", 0.06, 0.0, 0.2, "m", "Arm travel either side of centre (prop clearance)",
+             reboot_required=True),
+    ParamDef("SIM_ARM_VMAX", 0.5, 0.01, 5.0, "m/s", "Arm servo slew-rate limit", reboot_required=True),
     ParamDef("SIM_MOVING_MASS", 0, 0, 1, "bool", "1: add -J'w and the sliding-mass momentum terms",
-             kind=ParamKind.INT32),
+             kind=ParamKind.INT32, reboot_required=True),
+    # the actuator faults, applied live behind the HAL (Hal.set_faults)
     ParamDef("SIM_ARM_STUCK", 0, 0, 3, "enum", "Arm servo stuck where it is: 0 none, 1 arm X, 2 arm Y, 3 both",
              kind=ParamKind.INT32),
     ParamDef("SIM_MOT_FAIL", 0, 0, 4, "enum", "Rotor that loses thrust: 0 none, 1-4", kind=ParamKind.INT32),

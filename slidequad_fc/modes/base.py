@@ -8,7 +8,7 @@ from slidequad_fc.manual_input import RcLossException
 from slidequad_fc.messages import AttitudeSetpoint, HomePosition, TrajectorySetpoint, VehicleState
 from slidequad_fc.mission_executor import MissionExecutor
 from slidequad_fc.modes.nav_state import NavState
-from slidequad_fc.navigation import PathFollower, SpeedLimits, Vector, within
+from slidequad_fc.navigation import NavLimits, PathFollower, Vector, within
 from slidequad_fc.setpoints import ManualInput
 
 ModeSetpoint = TrajectorySetpoint | AttitudeSetpoint
@@ -17,7 +17,8 @@ ModeSetpoint = TrajectorySetpoint | AttitudeSetpoint
 class Navigation:
     """What the modes share (PX4's navigator): one path follower, so the setpoint is continuous
     across mode changes; the mission executor; home and the landed verdict as the commander last
-    saw them; the cruise limits in force before any speed change; and the queue of events."""
+    saw them; the navigation limits (`limits`: acceptance radii, take-off and landing speeds, the
+    cruise before any speed change), which it also hands the mission executor; and the queue of events."""
 
     def __init__(self, follower: PathFollower, executor: MissionExecutor, events: list[Event],
                  params: dict[str, float]):
@@ -29,15 +30,14 @@ class Navigation:
         self.sticks: ManualInput | None = None  # the pilot's input in use (None: none, or lost)
         self.sticks_present = False
         self.disarm_request: bool | None = None  # a mode asks the commander to disarm (True: forced)
-        self.default_speeds = SpeedLimits.from_params(params)
         self.ground_contact = GroundContact(params)
         self.velocity_xy_valid = True  # the estimator's horizontal velocity is aided (GPS), as last noted
         self._events = events
         self.set_params(params)
 
     def set_params(self, v: dict[str, float]) -> None:
-        self.acceptance_m = v["NAV_ACC_RAD"]
-        self.altitude_acceptance_m = v["NAV_MC_ALT_RAD"]
+        self.limits = NavLimits.from_params(v)
+        self.executor.limits = self.limits
         self.ground_contact.set_params(v)
 
     def pressing_on_ground(self, now_us: int, state: VehicleState, setpoint: ModeSetpoint) -> bool:
@@ -52,7 +52,7 @@ class Navigation:
 
     def at(self, point: Vector, state: VehicleState, horizontal_m: float) -> bool:
         """The vehicle is within `horizontal_m` and the vertical acceptance of `point`."""
-        return within(point, state.position_ned_m, horizontal_m, self.altitude_acceptance_m)
+        return within(point, state.position_ned_m, horizontal_m, self.limits.altitude_acceptance_m)
 
 
 class FlightMode:

@@ -14,11 +14,8 @@ class Land(FlightMode):
     prevents_arming = True
     is_landing = True
 
-    def set_params(self, v: dict[str, float]) -> None:
-        self._speed_mps = v["MPC_LAND_SPEED"]
-
     def activate(self, now_us: int) -> None:
-        self.nav.follower.descend(self._speed_mps)
+        self.nav.follower.descend(self.nav.limits.land_speed_mps)
 
     def flight_phase(self) -> FlightPhase:
         return FlightPhase.LANDING

@@ -73,7 +73,6 @@ class Orbit(FlightMode):
     def set_params(self, v: dict[str, float]) -> None:
         self._radius_max_m = v["MC_ORBIT_RAD_MAX"]
         self._yaw_mode = int(v["MC_ORBIT_YAW_MOD"])
-        self._speed_max_mps = v["MPC_XY_VEL_MAX"]
 
     @property
     def status(self) -> OrbitStatus:
@@ -117,7 +116,8 @@ class Orbit(FlightMode):
 
     def _sanitized(self, radius_m: float, velocity_mps: float) -> tuple[float, float]:
         radius = min(self._radius_max_m, max(RADIUS_MIN_M, radius_m))
-        velocity = max(-self._speed_max_mps, min(self._speed_max_mps, velocity_mps))
+        speed_max_mps = self.nav.limits.horizontal_max_mps
+        velocity = max(-speed_max_mps, min(speed_max_mps, velocity_mps))
         if velocity * velocity >= ACCELERATION_MAX_MPS2 * radius:
             velocity = math.copysign(math.sqrt(ACCELERATION_MAX_MPS2 * radius), velocity)
         return radius, velocity
@@ -125,7 +125,7 @@ class Orbit(FlightMode):
     def _on_circle(self, state: VehicleState) -> bool:
         p, c = state.position_ned_m, self._center
         return (abs(math.hypot(p[0] - c[0], p[1] - c[1]) - self._radius_m) < ON_CIRCLE_M
-                and abs(p[2] - c[2]) < self.nav.altitude_acceptance_m)
+                and abs(p[2] - c[2]) < self.nav.limits.altitude_acceptance_m)
 
     def wants_flight(self) -> bool:
         return True

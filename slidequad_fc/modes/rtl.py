@@ -118,7 +118,6 @@ class Rtl(FlightMode):
 
     def set_params(self, v: dict[str, float]) -> None:
         self._return_height_m = v["RTL_RETURN_ALT"]
-        self._land_speed_mps = v["MPC_LAND_SPEED"]
         self._rtl_type = int(v["RTL_TYPE"])
         self._include_home = bool(v["RALLY_INCL_HOME"])
         self._rally_limit_m = v["RALLY_LIMIT_KM"] * 1000.0
@@ -145,7 +144,7 @@ class Rtl(FlightMode):
         follower = nav.follower
         if nav.landed or self._phase is _Phase.LAND or not follower.arrived:
             return None  # landed: nothing to return from, it rests
-        if not nav.at(follower.position_ned_m, state, nav.acceptance_m):
+        if not nav.at(follower.position_ned_m, state, nav.limits.acceptance_m):
             return None
         if self._phase is _Phase.CLIMB:
             self._phase = _Phase.RETURN
@@ -158,7 +157,7 @@ class Rtl(FlightMode):
             follower.go_to((north, east, follower.position_ned_m[2]))
         elif self._phase is _Phase.RETURN:
             self._phase = _Phase.LAND
-            follower.descend(self._land_speed_mps)
+            follower.descend(nav.limits.land_speed_mps)
             nav.status(Severity.INFO, "RTL: landing")
         return None
 

@@ -33,7 +33,6 @@ class Takeoff(FlightMode):
 
     def set_params(self, v: dict[str, float]) -> None:
         self._default_height_m = v["MIS_TAKEOFF_ALT"]
-        self._speed_mps = v["MPC_TKO_SPEED"]
 
     def activate(self, now_us: int) -> None:
         self.start_climb()
@@ -55,7 +54,7 @@ class Takeoff(FlightMode):
             target_down_m = here[2]
             nav.status(Severity.CRITICAL, "Already higher than takeoff altitude")
         follower.go_to((here[0], here[1], target_down_m),
-                       dataclasses.replace(follower.speeds, up_mps=self._speed_mps))
+                       dataclasses.replace(follower.speeds, up_mps=nav.limits.takeoff_speed_mps))
 
     def update(self, now_us: int, state: VehicleState) -> NavState | None:
         follower = self.nav.follower
