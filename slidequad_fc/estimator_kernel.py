@@ -596,8 +596,9 @@ class CompiledEstimator(Estimator):
         publish(x)
         self._published = x[X_OUT:X_OUT + N_OUT]  # views: `state` reads the one, the reference P the other
         self._P = x[X_P:].reshape(N_STATES, N_STATES)
-        self._carried = np.empty(N_OUT)
-        self._history = np.empty((HISTORY_ROWS, N_H))
+        # zeroed, not np.empty: rows not yet written hold nothing, so two runs of a seed are equal in memory too
+        self._carried = np.zeros(N_OUT)
+        self._history = np.zeros((HISTORY_ROWS, N_H))
 
     @property
     def backend(self) -> str:
@@ -619,7 +620,7 @@ class CompiledEstimator(Estimator):
 
     def _grow_history(self) -> None:
         """Twice the rows: the IMU samples faster than HISTORY_ROWS per HISTORY_US."""
-        history = np.empty((2 * self._history.shape[0], N_H))
+        history = np.zeros((2 * self._history.shape[0], N_H))
         start, end = int(self._x[X_HISTORY_START]), int(self._x[X_HISTORY_END])
         history[:end - start] = self._history[start:end]
         self._x[X_HISTORY_START], self._x[X_HISTORY_END] = 0, end - start

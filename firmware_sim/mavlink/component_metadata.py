@@ -12,9 +12,11 @@ Enabled. MAVProxy and MAVSDK do not read it, and lose nothing.
 
 The files are built once from the parameter table (they cannot change while the vehicle runs),
 as compact JSON in the schema QGC reads (PX4 generates the same for its parameters): version 1,
-"parameters": [{name, type, shortDesc, units, default, min, max, values}], the type "Float" or
-"Int32" as the parameter goes on the wire (REAL32, INT32; QGC's FactMetaData type names), an
-Int32's numbers as integers. The CRCs are zlib's CRC-32, PX4's too; QGC caches a file under it.
+"parameters": [{name, type, shortDesc, units, default, min, max, values, rebootRequired}], the type
+"Float" or "Int32" as the parameter goes on the wire (REAL32, INT32; QGC's FactMetaData type names),
+an Int32's numbers as integers, rebootRequired true for a parameter read only at start
+(`ParamDef.reboot_required`; absent means false, as the schema's default and PX4's files have it:
+QGC then tells the user a change needs a restart). The CRCs are zlib's CRC-32, PX4's too; QGC caches a file under it.
 COMPONENT_METADATA itself is not in pymavlink 2.4.50's dialects (extensions.py has it).
 """
 
@@ -51,6 +53,8 @@ def _parameter(definition: ParamDef) -> dict:
         entry["units"] = definition.unit
     if definition.unit == "bool":
         entry["values"] = [{"value": 0, "description": "Disabled"}, {"value": 1, "description": "Enabled"}]
+    if definition.reboot_required:
+        entry["rebootRequired"] = True
     choices = ENUM_PARAMETERS.get(definition.name)
     if choices is not None:
         entry["values"] = [{"value": int(choice), "description": choice.name.replace("_", " ").capitalize()}

@@ -70,6 +70,12 @@ Decisions:
   known), identifying the parameter the way the request did; and a STATUSTEXT with the reason
   for the user (PX4's "unknown param" practice; PARAM_ERROR carries no text). An unknown name
   gets no PARAM_VALUE: there is no value to report.
+- A PARAM_SET that changes a parameter read only at start (`ParamDef.reboot_required`) is stored,
+  echoed and announced like any other, and the requester also gets a STATUSTEXT (INFO) saying
+  "NAME: applies at the next start" (`START_TIME_TEXT`), after the echo. Neither autopilot says
+  anything (QGC shows its reboot dialog from the parameter metadata's rebootRequired, which
+  component_metadata.py serves); a text is what MAVProxy and a script see. Only on a change: a set
+  to the value held, as a GCS's retry is, says nothing again.
 - `on_change(name, value)` runs after the echo, only when the stored value actually changed.
 - target_system / target_component 0 mean broadcast (devguide: components answer their own id
   and MAV_COMP_ID_ALL, which QGC uses).
@@ -95,6 +101,7 @@ C_CAST = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
 WIRE_TYPES = {ParamKind.FLOAT: mavlink.MAV_PARAM_TYPE_REAL32, ParamKind.INT32: mavlink.MAV_PARAM_TYPE_INT32}
 _C_CAST_NUDGE = 0.01  # AP_Param::set_float's rounding_addition
 _FLOAT32_DIGITS = 9  # enough significant digits to name any float32 exactly
+START_TIME_TEXT = "{name}: applies at the next start"  # a reboot_required parameter changed (module notes)
 
 OnChange = Callable[[str, float], None]
 
@@ -217,7 +224,12 @@ class ParamServer(ProtocolServer):
         self._send(self._value_message(index), echo_target)
         if self.echo_broadcast:
             self._announced[name] = value  # every peer has just heard it
-        if self._on_change is not None and self.store.generation != generation:
+        if self.store.generation == generation:  # the value it had: nothing changed
+            return
+        if definition.reboot_required:
+            for message in statustext_messages(mavlink.MAV_SEVERITY_INFO, START_TIME_TEXT.format(name=name)):
+                self._send(message, target)
+        if self._on_change is not None:
             self._on_change(name, value)
 
     def _value_from_set(self, wire: float, definition: ParamDef) -> float:
