@@ -88,6 +88,15 @@ PARAMS = (
     ParamDef("LOIT_ANG_MAX", 0.0, 0.0, 45.0, "deg", "ArduCopter: LOITER lean angle (0: 2/3 of ANGLE_MAX)"),
 )
 
+# what the functions below read: the parameters above and the limits they share with position control
+STICK_READS = tuple(d.name for d in PARAMS) + ("MPC_ACC_HOR", "MPC_TILTMAX_DEG", "MPC_Z_VEL_MAX_DN", "MPC_Z_VEL_MAX_UP")
+
+
+def stick_params(v: dict[str, float], *also: str) -> dict[str, float]:
+    """The values the stick functions read (and `also`'s), out of the whole table: what a mode keeps
+    of a parameter update, so it holds its own parameters and not a copy of every one."""
+    return {name: v[name] for name in (*STICK_READS, *also)}
+
 # ArduCopter's RC channel calibration defaults (RCn_MIN, RCn_MAX, RCn_TRIM) and the dead zones
 # Copter::default_dead_zones gives roll, pitch, throttle, yaw
 AC_RC_MIN_PWM, AC_RC_MAX_PWM, AC_RC_TRIM_PWM = 1100, 1900, 1500
@@ -209,7 +218,7 @@ class StickAccelerationXY:
         self._vel_max = p["MPC_VEL_MANUAL"]
         self._jerk_max = p["MPC_JERK_MAX"]
         self._acc_tilt_max = math.tan(math.radians(p["MPC_TILTMAX_DEG"])) * G_MPS2
-        self._p = p
+        self._p = stick_params(p)
 
     def reset(self, velocity_ne_mps: tuple[float, float], acceleration_ne_mps2: tuple[float, float]) -> None:
         """Start from the vehicle's motion (on entering the mode)."""

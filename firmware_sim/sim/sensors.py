@@ -65,10 +65,12 @@ from slidequad_fc.params import ParamDef, ParamKind
 PARAMS = (
     ParamDef("SIM_GYRO_NOISE", 0.003, 0.0, 1.0, "rad/s", "Gyro white noise, 1-sigma per sample"),
     ParamDef("SIM_GYRO_BIAS_RW", 1e-4, 0.0, 0.1, "rad/s/sqrt(s)", "Gyro bias random walk"),
-    ParamDef("SIM_GYRO_BIAS0", 0.01, 0.0, 1.0, "rad/s", "Turn-on gyro bias, 1-sigma per axis"),
+    ParamDef("SIM_GYRO_BIAS0", 0.01, 0.0, 1.0, "rad/s", "Turn-on gyro bias, 1-sigma per axis",
+             reboot_required=True),  # drawn once, at turn-on
     ParamDef("SIM_ACC_NOISE", 0.03, 0.0, 10.0, "m/s^2", "Accelerometer white noise, 1-sigma per sample"),
     ParamDef("SIM_ACC_BIAS_RW", 2e-4, 0.0, 1.0, "m/s^2/sqrt(s)", "Accelerometer bias random walk"),
-    ParamDef("SIM_ACC_BIAS0", 0.02, 0.0, 2.0, "m/s^2", "Turn-on accelerometer bias, 1-sigma per axis"),
+    ParamDef("SIM_ACC_BIAS0", 0.02, 0.0, 2.0, "m/s^2", "Turn-on accelerometer bias, 1-sigma per axis",
+             reboot_required=True),
     ParamDef("SIM_GPS_XY_NOISE", 0.3, 0.0, 100.0, "m", "GPS horizontal position noise, 1-sigma per axis"),
     ParamDef("SIM_GPS_Z_NOISE", 0.5, 0.0, 100.0, "m", "GPS altitude noise, 1-sigma"),
     ParamDef("SIM_GPS_V_NOISE", 0.05, 0.0, 10.0, "m/s", "GPS velocity noise, 1-sigma per axis"),
@@ -152,20 +154,24 @@ class ImuModel:
         self.gyro_fault = self.accel_fault = ImuFault(0.0, 0.0, 0.0)
         self._gyro_drift_from_us: int | None = None  # the first sample of an injected DRIFT
         self._accel_drift_from_us: int | None = None
-        self._gyro_sd, self._gyro_rw = gyro_noise_radps, gyro_bias_rw
-        self._acc_sd, self._acc_rw = accel_noise_mps2, accel_bias_rw
+        self.set_noise(gyro_noise_radps, gyro_bias_rw, accel_noise_mps2, accel_bias_rw)
         first = noise.row()
         self.gyro_bias_radps = [gyro_bias0_radps * n for n in first[:3]]
         self.accel_bias_mps2 = [accel_bias0_mps2 * n for n in first[3:6]]
         self._last_us: int | None = None
-        self._dt_us = 0
-        self._gyro_step = self._acc_step = 0.0
         self.gyro_failed = self.accel_failed = False
         self._gyro_injected = self._accel_injected = Injected.OK
         self._last_gyro = self._last_accel = None  # the last reading each device delivered
         # when each device last delivered a reading (None: never), for the driver's health checks
         self.gyro_data_us: int | None = None
         self.accel_data_us: int | None = None
+
+    def set_noise(self, gyro_noise_radps: float, gyro_bias_rw: float, accel_noise_mps2: float,
+                  accel_bias_rw: float) -> None:
+        self._gyro_sd, self._gyro_rw = gyro_noise_radps, gyro_bias_rw
+        self._acc_sd, self._acc_rw = accel_noise_mps2, accel_bias_rw
+        self._dt_us = 0  # the random-walk steps are worked out again at the next sample
+        self._gyro_step = self._acc_step = 0.0
 
     @property
     def gyro_injected(self) -> Injected:
@@ -280,13 +286,16 @@ class GpsModel:
                  vertical_noise_m: float, velocity_noise_mps: float):
         self._noise = noise
         self._projection = LocalProjection(home)
-        self.lag_us = lag_us
-        self._sd_h, self._sd_v, self._sd_vel = horizontal_noise_m, vertical_noise_m, velocity_noise_mps
+        self.lag_us = lag_us  # live: a longer lag holds the stored truths longer, a shorter one releases them
+        self.set_noise(horizontal_noise_m, vertical_noise_m, velocity_noise_mps)
         self._pending: list[tuple[int, VehicleState]] = []  # (sample time, truth), oldest first
         self.failed = False
         self.injected = Injected.OK
         self._last_fix: SensorGps | None = None  # the last fix delivered
         self.glitch_ne_m = (0.0, 0.0)
+
+    def set_noise(self, horizontal_noise_m: float, vertical_noise_m: float, velocity_noise_mps: float) -> None:
+        self._sd_h, self._sd_v, self._sd_vel = horizontal_noise_m, vertical_noise_m, velocity_noise_mps
 
     def sample(self, truth: VehicleState, timestamp_us: int) -> SensorGps | None:
         pending = self._pending
@@ -335,12 +344,15 @@ class BaroModel:
     def __init__(self, noise: NormalStream, home: GeodeticPoint, noise_m: float):
         self._noise = noise
         self._home_alt_m = home.alt_m
-        slope_pa_per_m = pressure_from_altitude_pa(home.alt_m - 0.5) - pressure_from_altitude_pa(home.alt_m + 0.5)
-        self.noise_pa = noise_m * slope_pa_per_m
+        self._slope_pa_per_m = pressure_from_altitude_pa(home.alt_m - 0.5) - pressure_from_altitude_pa(home.alt_m + 0.5)
+        self.set_noise(noise_m)
         self.failed = False
         self.injected = Injected.OK
         self._last: SensorBaro | None = None  # the last reading delivered
         self.glitch_m = 0.0
+
+    def set_noise(self, noise_m: float) -> None:
+        self.noise_pa = noise_m * self._slope_pa_per_m
 
     def sample(self, truth: VehicleState, timestamp_us: int) -> SensorBaro | None:
         noise = self._noise.row()[0]
@@ -360,11 +372,14 @@ class MagModel:
 
     def __init__(self, noise: NormalStream, noise_gauss: float, field_ned_gauss=EARTH_FIELD_NED_GAUSS):
         self._noise = noise
-        self._sd = noise_gauss
+        self.set_noise(noise_gauss)
         self.field_ned_gauss = tuple(field_ned_gauss)
         self.failed = False
         self.injected = Injected.OK
         self._last: SensorMag | None = None  # the last reading delivered
+
+    def set_noise(self, noise_gauss: float) -> None:
+        self._sd = noise_gauss
 
     def sample(self, truth: VehicleState, timestamp_us: int) -> SensorMag | None:
         n, sd = self._noise.row(), self._sd
@@ -383,8 +398,11 @@ class ArmEncoderModel:
 
     def __init__(self, noise: NormalStream, displacement_noise_m: float, velocity_noise_mps: float):
         self._noise = noise
-        self._sd_x, self._sd_v = displacement_noise_m, velocity_noise_mps
+        self.set_noise(displacement_noise_m, velocity_noise_mps)
         self.failed = False
+
+    def set_noise(self, displacement_noise_m: float, velocity_noise_mps: float) -> None:
+        self._sd_x, self._sd_v = displacement_noise_m, velocity_noise_mps
 
     def sample(self, truth: ArmState, timestamp_us: int) -> ArmState | None:
         n, sx, sv = self._noise.row(), self._sd_x, self._sd_v
@@ -409,7 +427,15 @@ class SensorSuite:
         self.set_params(values)
 
     def set_params(self, values: dict[str, float]) -> None:
-        """Re-read the fault parameters (the noise levels are fixed at boot)."""
+        """Re-read the noise levels, the GPS lag and the faults (live: each noise scales the same
+        stream of normals, so a seed's draws stay the seed's; the turn-on biases are drawn at boot)."""
+        self.imu.set_noise(values["SIM_GYRO_NOISE"], values["SIM_GYRO_BIAS_RW"], values["SIM_ACC_NOISE"],
+                           values["SIM_ACC_BIAS_RW"])
+        self.gps.lag_us = round(values["SIM_GPS_LAG_MS"] * 1000.0)
+        self.gps.set_noise(values["SIM_GPS_XY_NOISE"], values["SIM_GPS_Z_NOISE"], values["SIM_GPS_V_NOISE"])
+        self.baro.set_noise(values["SIM_BARO_NOISE"])
+        self.mag.set_noise(values["SIM_MAG_NOISE"])
+        self.encoders.set_noise(values["SIM_ENC_NOISE"], values["SIM_ENC_V_NOISE"])
         self.imu.gyro_failed = values["SIM_GYRO_FAIL"] >= 0.5
         self.imu.accel_failed = values["SIM_ACC_FAIL"] >= 0.5
         self.gps.failed = values["SIM_GPS_FAIL"] >= 0.5

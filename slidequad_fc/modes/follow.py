@@ -42,7 +42,7 @@ from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.modes.target_estimator import TargetEstimator
 from slidequad_fc.params import ParamDef, ParamKind
 from slidequad_fc.setpoints import TargetReport
-from slidequad_fc.stick_shaping import px4_shaped
+from slidequad_fc.stick_shaping import px4_shaped, stick_params
 
 PARAMS = (
     ParamDef("FLW_TGT_RS", 0.1, 0.0, 1.0, "", "Follow target estimator responsiveness (lower: smoother, slower)"),
@@ -114,7 +114,7 @@ class FollowTarget(FlightMode):
             self.follow_angle_rad = wrap_pi(math.radians(settings[2]))
         self.track_target_altitude = int(v["FLW_TGT_ALT_M"]) == TRACK_TARGET_ALTITUDE
         self.max_tangential_mps = v["FLW_TGT_MAX_VEL"]
-        self._stick_params = v
+        self._stick_params = stick_params(v)
 
     def _reset(self) -> None:
         self.estimator.reset()

@@ -26,7 +26,7 @@ from slidequad_fc.messages import AttitudeSetpoint, TrajectorySetpoint, VehicleS
 from slidequad_fc.modes.base import FlightMode, ModeSetpoint
 from slidequad_fc.modes.nav_state import NavState
 from slidequad_fc.setpoints import ManualInput
-from slidequad_fc.stick_shaping import (StickAccelerationXY, acro, altctl_acceleration_ne, stabilized,
+from slidequad_fc.stick_shaping import (StickAccelerationXY, acro, altctl_acceleration_ne, stabilized, stick_params,
                                         vertical_velocity_demand, yaw_rate_demand)
 
 NO_MANUAL_INPUT = "no manual control input"
@@ -46,7 +46,7 @@ class _PilotMode(FlightMode):
         self._last_us: int | None = None
 
     def set_params(self, v: dict[str, float]) -> None:
-        self._params = v
+        self._params = stick_params(v, "CA_KF", "CA_W_MAX")  # the sticks', and the collective's scale
 
     def refusal(self, now_us: int) -> str:
         return "" if self.nav.sticks_present else NO_MANUAL_INPUT
