@@ -21,21 +21,33 @@ the STATUSTEXT saying so.
 from __future__ import annotations
 
 import enum
+import json
 import math
 import struct
 from collections import deque
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim.emulator_params import ALL_PARAMS, default_store
+from firmware_sim.logs.onboard_log import OnboardLog
+from firmware_sim.mavlink.component_metadata import PARAMETERS_PATH, ComponentMetadata
+from firmware_sim.mavlink.gcs_presence import GcsPresence
+from firmware_sim.mavlink.manual_control import ManualControlServer
+from firmware_sim.mavlink.params import WIRE_TYPES, ParamServer, int32_as_float_bytes
 from firmware_sim.runtime.bus import Bus, Subscription
 from firmware_sim.runtime.firmware import BASE_RATE_HZ, Firmware
+from firmware_sim.runtime.log_store import DATAFLASH, ULOG, LogStore
 from firmware_sim.runtime.pacing import LOCKSTEP
 from firmware_sim.runtime.plant_runner import make_plant_runner
 from firmware_sim.runtime.scheduler import Scheduler
+from firmware_sim.sim.fault_injection import Unit
 from firmware_sim.sim.hal import Hal
 from firmware_sim.sim.plant import Plant, PlantConfig
+from firmware_sim.sim.sensors import Injected
 from firmware_sim.sitl import DEFAULT_HOME
 from slidequad_fc.airframe import Airframe
 from slidequad_fc.messages import ParameterUpdate
@@ -43,6 +55,7 @@ from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.params import ParamDef, ParamKind, ParamStore
 
 SEED = 3
+KEEP = 0xFFFF  # RC_CHANNELS_OVERRIDE: this channel as it is
 WARM_S = 1.0    # the estimator aligned, the GPS and the baro calibrated into their first samples
 APPLY_S = 0.2   # every task of the table has run at least once since the set (the slowest: 10 Hz)
 LEAF_TYPES = (bool, int, str, bytes, type(None))
@@ -166,10 +179,122 @@ def test_the_probe_sees_nothing_between_two_identical_runs_and_a_change_where_it
     assert any(path.startswith("firmware.cascade.") for path in changed)
 
 
-EXTERNAL = {"SYSID_MYGCS", "RC_OVERRIDE_TIME", "FLTMODE_CH", *(f"FLTMODE{n}" for n in range(1, 7)),
-            "RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "FS_THR_VALUE", "RC_FS_TIMEOUT",
-            "COM_DL_LOSS_T", "SYS_FAILURE_EN", "SDLOG_MODE", "LOG_DISARMED"}
-FIRMWARE_LIVE = [d for d in ALL_PARAMS if not d.reboot_required and d.name not in EXTERNAL]
+# ------------------------------------------------------------------ live outside the firmware
+def _parsed(message, src: int = 255):
+    """`message` as the vehicle gets it: packed by a ground station `src` and parsed by pymavlink."""
+    encoder = mavlink.MAVLink(None, srcSystem=src, srcComponent=mavlink.MAV_COMP_ID_MISSIONPLANNER)
+    (decoded,) = mavlink.MAVLink(None).parse_buffer(message.pack(encoder))
+    return decoded
+
+
+def _sticks_server_run(store: ParamStore, name: str | None, value: float, tmp_path: Path) -> list:
+    """ArduPilot's sticks and mode switch (MAVLink side) on one script: RC overrides from two ground
+    stations (255, SYSID_MYGCS's default, and 254) on distinct channels, the switch through its six
+    positions on channels 5 and 6, three frames at 975 us throttle, a silence of 4 s, a frame setting
+    channel 1 only (the others kept: RC_OVERRIDE_TIME), a silence of 40 s.
+    `name` is set to `value` after the first frame. Returns everything the server did, with times."""
+    done: list = []
+    sink = SimpleNamespace(manual_input=lambda now_us, sample, source: done.append(("input", now_us, sample)),
+                           select_mode=lambda now_us, mode: done.append(("mode", now_us, mode)))
+    server = ManualControlServer(1, 1, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, store, sink, lambda peer: 1,
+                                 lambda severity, text, target: done.append(("text", severity, text)),
+                                 lambda now_us, failing: done.append(("failsafe", now_us, failing)))
+
+    def send(now_us: int, src: int, *pwm: int) -> None:
+        message = mavlink.MAVLink_rc_channels_override_message(1, 0, *pwm, *([0] * (18 - len(pwm))))
+        server.handle(_parsed(message, src), ("127.0.0.1", 14550), now_us)
+
+    def idle(from_us: int, to_us: int) -> None:
+        for now_us in range(from_us, to_us, 50_000):
+            server.update(now_us)
+
+    send(0, 255, 1100, 1200, 1300, 1400, 1100, 1900, 1500, 1500)
+    if name is not None:
+        store.set(name, value)
+    switch = (1100, 1300, 1400, 1550, 1700, 1900)  # positions 1 to 6
+    t = 100_000
+    for k, pwm in enumerate(switch):
+        send(t, 255, 1150 + 10 * k, 1250, 1350 + 10 * k, 1450, pwm, switch[-1 - k], 1500, 1500)
+        send(t + 1000, 254, 1600, 1650 + 10 * k, 1700, 1750, switch[-1 - k], pwm, 1500, 1500)
+        idle(t, t + 300_000)
+        t += 300_000
+    for k in range(3):  # between FS_THR_VALUE's default (975: not below) and the next (976: below)
+        send(t + k * 20_000, 255, 1500, 1500, 975, 1500, 1100, 1100, 1500, 1500)
+    idle(t, t + 100_000)
+    send(t + 100_000, 255, 1500, 1500, 1500, 1500, 1100, 1100, 1500, 1500)
+    idle(t + 100_000, t + 4_100_000)
+    send(t + 4_100_000, 255, 1500, *[KEEP] * 7)  # the other channels as they were, unless their override expired
+    idle(t + 4_100_000, t + 44_100_000)
+    send(t + 44_100_000, 255, 1500, 1500, 1500, 1500, 1900, 1900, 1500, 1500)
+    return done
+
+
+def _gcs_presence_run(store: ParamStore, name: str | None, value: float, tmp_path: Path) -> list:
+    """The GCS presence (MAVLink side): one heartbeat, then 100 s of receive ticks."""
+    changes: list = []
+    presence = GcsPresence(store, lambda lost: changes.append((now_us, lost)))
+    heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    presence.handle(heartbeat, None, 0)
+    if name is not None:
+        store.set(name, value)
+    for now_us in range(0, 100_000_000, 100_000):
+        presence.update(now_us)
+    return changes
+
+
+def _onboard_log_run(store: ParamStore, name: str | None, value: float, rule: str, tmp_path: Path) -> list:
+    """The onboard log's rule (PX4's SDLOG_MODE or ArduPilot's LOG_DISARMED) on a disarmed vehicle."""
+    opened: list = []
+    tmp_path.mkdir()
+    firmware = SimpleNamespace(store=store, armed=False, event_listeners=[])
+    session = SimpleNamespace(text=lambda *a: None, sample=lambda now_us: None, param=lambda *a: None,
+                              close=lambda: opened.append("closed"))
+    log = OnboardLog(LogStore(tmp_path, ULOG if rule == "px4" else DATAFLASH), tmp_path, firmware, rule,
+                     lambda path, now_us, params: opened.append(("opened", now_us)) or session, 0)
+    log(0)
+    if name is not None:
+        store.set(name, value)
+    for now_us in range(20_000, 1_000_000, 20_000):
+        log(now_us)
+    return opened
+
+
+def _failure_injection_run(store: ParamStore, name: str | None, value: float, tmp_path: Path) -> list:
+    """MAV_CMD_INJECT_FAILURE's answers (the switch is read at the request, as PX4's link does)."""
+    airframe = Airframe.from_geometry()
+    hal = Hal(Plant(PlantConfig.from_params(store.values(), airframe=airframe)))
+    firmware = Firmware(store, hal, DEFAULT_HOME, SEED, airframe, MissionStore())
+    answers = [firmware.inject_failure(Unit.GPS, Injected.OFF, 0)]
+    if name is not None:
+        store.set(name, value)
+    answers.append(firmware.inject_failure(Unit.GPS, Injected.OK, 0))
+    return answers
+
+
+EXTERNAL_PROBES = {
+    **dict.fromkeys(("SYSID_MYGCS", "RC_OVERRIDE_TIME", "FLTMODE_CH", *(f"FLTMODE{n}" for n in range(1, 7)),
+                     "RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW", "FS_THR_VALUE", "RC_FS_TIMEOUT"),
+                    _sticks_server_run),
+    "COM_DL_LOSS_T": _gcs_presence_run,
+    "SYS_FAILURE_EN": _failure_injection_run,
+    "SDLOG_MODE": lambda store, name, value, tmp_path: _onboard_log_run(store, name, value, "px4", tmp_path),
+    "LOG_DISARMED": lambda store, name, value, tmp_path: _onboard_log_run(store, name, value, "ardupilot", tmp_path),
+}
+
+
+@pytest.mark.parametrize("name", sorted(EXTERNAL_PROBES))
+def test_a_live_parameter_read_outside_the_firmware_changes_what_its_reader_does(name, tmp_path):
+    probe = EXTERNAL_PROBES[name]
+    definition = default_store().definition(name)
+    assert not definition.reboot_required
+    value = another_value(definition)
+    before = probe(default_store(), None, math.nan, tmp_path / "before")
+    assert probe(default_store(), None, math.nan, tmp_path / "again") == before  # the probe is deterministic
+    assert probe(default_store(), name, value, tmp_path / "after") != before, \
+        f"{name} set to {value:g} after its reader started changed nothing: read it live or mark it reboot_required"
+
+
+FIRMWARE_LIVE = [d for d in ALL_PARAMS if not d.reboot_required and d.name not in EXTERNAL_PROBES]
 
 
 @pytest.mark.parametrize("definition", FIRMWARE_LIVE, ids=lambda d: d.name)
@@ -181,3 +306,49 @@ def test_a_live_parameter_set_on_a_running_vehicle_changes_the_firmware(definiti
             return
     pytest.fail(f"{definition.name} set to {value:g} on a running vehicle changed nothing: "
                 "apply it live or mark it reboot_required")
+
+
+# ------------------------------------------------------------------ start-time
+START_TIME = [d for d in ALL_PARAMS if d.reboot_required]
+
+
+def test_the_start_time_parameters_are_the_physical_vehicle_and_the_turn_on_state():
+    # the plant's physics, the battery pack fitted, the sensors' turn-on biases: nothing else
+    assert {d.name for d in START_TIME} == {
+        "SIM_KF", "SIM_KM", "SIM_MOT_TAU", "SIM_MOT_WMIN", "SIM_MOT_WMAX", "SIM_ARM_WN", "SIM_ARM_ZETA",
+        "SIM_ARM_STROKE", "SIM_ARM_VMAX", "SIM_MOVING_MASS", "SIM_BAT_CELLS", "SIM_BAT_CAP_MAH",
+        "SIM_GYRO_BIAS0", "SIM_ACC_BIAS0"}
+
+
+@pytest.mark.parametrize("definition", START_TIME, ids=lambda d: d.name)
+def test_a_start_time_parameter_is_in_the_metadata_as_reboot_required_and_a_set_says_so(definition):
+    # THEN QGC's parameter metadata carries it
+    metadata = ComponentMetadata(default_store(), "1.0.0")
+    entries = {entry["name"]: entry for entry in json.loads(metadata.files[PARAMETERS_PATH])["parameters"]}
+    assert entries[definition.name].get("rebootRequired") is True
+    # AND a PARAM_SET of another value is stored and echoed, then the requester is told, once
+    store, sent = default_store(), []
+    server = ParamServer(store, 1, 1, lambda message, target: sent.append(message))
+    value = another_value(definition)
+    wire_value = int32_as_float_bytes(int(value)) if definition.kind is ParamKind.INT32 else value
+    param_set = mavlink.MAVLink_param_set_message(1, 1, definition.name.encode(), wire_value,
+                                                  WIRE_TYPES[definition.kind])
+    server.handle(_parsed(param_set), ("127.0.0.1", 14550), 0)
+    assert store.get(definition.name) == pytest.approx(value, rel=1e-6)
+    echo, text = sent
+    assert echo.get_type() == "PARAM_VALUE" and echo.param_id == definition.name
+    assert text.get_type() == "STATUSTEXT" and text.severity == mavlink.MAV_SEVERITY_INFO
+    assert text.text == f"{definition.name}: applies at the next start"
+    server.handle(_parsed(param_set), ("127.0.0.1", 14550), 1)  # a retry of the same value: the echo only
+    assert [m.get_type() for m in sent[2:]] == ["PARAM_VALUE"]
+
+
+def test_a_live_parameter_is_not_reboot_required_in_the_metadata_and_a_set_gets_its_echo_only():
+    metadata = ComponentMetadata(default_store(), "1.0.0")
+    entries = json.loads(metadata.files[PARAMETERS_PATH])["parameters"]
+    assert {e["name"] for e in entries if e.get("rebootRequired")} == {d.name for d in START_TIME}
+    store, sent = default_store(), []
+    server = ParamServer(store, 1, 1, lambda message, target: sent.append(message))
+    server.handle(_parsed(mavlink.MAVLink_param_set_message(1, 1, b"EKF_GPS_V_GATE", 20.0,
+                                                            mavlink.MAV_PARAM_TYPE_REAL32)), ("127.0.0.1", 14550), 0)
+    assert [m.get_type() for m in sent] == ["PARAM_VALUE"] and store.get("EKF_GPS_V_GATE") == 20.0
