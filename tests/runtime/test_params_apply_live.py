@@ -312,12 +312,13 @@ def test_a_live_parameter_set_on_a_running_vehicle_changes_the_firmware(definiti
 START_TIME = [d for d in ALL_PARAMS if d.reboot_required]
 
 
-def test_the_start_time_parameters_are_the_physical_vehicle_and_the_turn_on_state():
-    # the plant's physics, the battery pack fitted, the sensors' turn-on biases: nothing else
+def test_the_start_time_parameters_are_the_physical_vehicle_and_the_state_at_turn_on():
+    # the plant's physics, the battery pack fitted, the sensors' turn-on biases, the covariance the
+    # estimator aligns with after boot: nothing else
     assert {d.name for d in START_TIME} == {
         "SIM_KF", "SIM_KM", "SIM_MOT_TAU", "SIM_MOT_WMIN", "SIM_MOT_WMAX", "SIM_ARM_WN", "SIM_ARM_ZETA",
         "SIM_ARM_STROKE", "SIM_ARM_VMAX", "SIM_MOVING_MASS", "SIM_BAT_CELLS", "SIM_BAT_CAP_MAH",
-        "SIM_GYRO_BIAS0", "SIM_ACC_BIAS0"}
+        "SIM_GYRO_BIAS0", "SIM_ACC_BIAS0", "EKF_GB_INIT", "EKF_AB_INIT", "EKF_ATT_INIT"}
 
 
 @pytest.mark.parametrize("definition", START_TIME, ids=lambda d: d.name)
