@@ -14,8 +14,16 @@ Live outside the firmware: the readers on the MAVLink side and the onboard log, 
 when they act (the sticks' and mode switch's server, the GCS presence, the log rule, the failure
 injection's switch). The same two-run comparison, on what each does with one script of input.
 
+A sample also by its behaviour: the battery's load and the baro's noise, set in flight, are on the
+bus at the next samples.
+
 Start-time: each is marked, the parameter metadata says rebootRequired, and a PARAM_SET of it gets
 the STATUSTEXT saying so.
+
+What the probe cannot tell: a value an owner keeps but uses only at some later event (a mode's
+tunable, used when the mode is next entered) counts as applied, which it is, for that event; one
+used only at an event that never comes again after start must be marked by hand (EKF_ATT_INIT:
+the filter aligns once).
 """
 
 from __future__ import annotations
@@ -48,15 +56,16 @@ from firmware_sim.sim.fault_injection import Unit
 from firmware_sim.sim.hal import Hal
 from firmware_sim.sim.plant import Plant, PlantConfig
 from firmware_sim.sim.sensors import Injected
-from firmware_sim.sitl import DEFAULT_HOME
+from firmware_sim.sitl import DEFAULT_HOME, Sitl, SitlConfig
 from slidequad_fc.airframe import Airframe
+from slidequad_fc.atmosphere import pressure_from_altitude_pa
 from slidequad_fc.messages import ParameterUpdate
 from slidequad_fc.mission_items import MissionStore
 from slidequad_fc.params import ParamDef, ParamKind, ParamStore
 
 SEED = 3
 KEEP = 0xFFFF  # RC_CHANNELS_OVERRIDE: this channel as it is
-WARM_S = 1.0    # the estimator aligned, the GPS and the baro calibrated into their first samples
+WARM_S = 1.0    # the estimator aligned and fusing, the GPS delivering
 APPLY_S = 0.2   # every task of the table has run at least once since the set (the slowest: 10 Hz)
 LEAF_TYPES = (bool, int, str, bytes, type(None))
 PARAM_NAMES = frozenset(d.name for d in ALL_PARAMS)
@@ -82,10 +91,10 @@ def another_value(definition: ParamDef) -> float:
 
 
 def state_of(root) -> dict[str, object]:
-    """Every leaf value reachable from `root` by attribute, item and element, by path (first path
-    to a shared object only) through the project's objects and the builtin containers; callables left
-    out, as are the parameter store
-    and the parameter_update topic's messages and subscriptions (see the module notes)."""
+    """Every leaf value reachable from `root` by attribute, item and element, by path (the first path
+    to a shared object only), through the project's objects and the builtin containers. Callables
+    are left out, as are the parameter store, whole copies of its values, the parameter_update
+    topic's messages, the subscriptions and the bus's generation counts (see the module notes)."""
     leaves: dict[str, object] = {}
     seen: set[int] = set()
     stack = [("firmware", root)]
@@ -106,8 +115,7 @@ def state_of(root) -> dict[str, object]:
         if isinstance(value, dict):
             if value.keys() >= PARAM_NAMES:  # a copy of the whole store: it differs whatever is set
                 continue
-            items = [(f"{path}[{key!r}]", item) for key, item in value.items()
-                     if not (isinstance(value, dict) and key == "parameter_update")]
+            items = [(f"{path}[{key!r}]", item) for key, item in value.items() if key != "parameter_update"]
         elif isinstance(value, (list, tuple, deque, set, frozenset)):
             elements = sorted(value, key=repr) if isinstance(value, (set, frozenset)) else value
             items = [(f"{path}[{i}]", item) for i, item in enumerate(elements)]
@@ -167,8 +175,12 @@ def reference(references, name: str | None, arducopter: bool) -> dict[str, objec
     return references[key]
 
 
+_ABSENT = object()
+
+
 def differences(a: dict[str, object], b: dict[str, object]) -> list[str]:
-    return sorted(path for path in a.keys() | b.keys() if a.get(path, a) != b.get(path, b))
+    """The paths whose leaf differs between two states, or that only one has."""
+    return sorted(path for path in a.keys() | b.keys() if a.get(path, _ABSENT) != b.get(path, _ABSENT))
 
 
 def test_the_probe_sees_nothing_between_two_identical_runs_and_a_change_where_it_is(references):
@@ -306,6 +318,35 @@ def test_a_live_parameter_set_on_a_running_vehicle_changes_the_firmware(definiti
             return
     pytest.fail(f"{definition.name} set to {value:g} on a running vehicle changed nothing: "
                 "apply it live or mark it reboot_required")
+
+
+# ------------------------------------------------------------------ a sample, by behaviour
+def test_set_in_flight_the_battery_load_and_the_baro_noise_change_what_the_bus_carries():
+    sitl = Sitl(SitlConfig(timing=LOCKSTEP, seed=SEED))
+    try:
+        sitl.run_for(WARM_S)
+        bus = sitl.firmware.bus
+        # GIVEN disarmed: the rotors stopped, the pack feeds the avionics alone, the baro is noisy
+        assert bus.latest("battery").current_a == 0.5
+        assert _baro_error_pa(sitl) != 0.0
+        # WHEN the avionics load and the baro noise are set on the running vehicle
+        sitl.store.set("SIM_BAT_IDLE_A", 2.0)
+        sitl.store.set("SIM_BARO_NOISE", 0.0)
+        sitl.run_for(APPLY_S)
+        # THEN the next samples carry them: 2 A drawn, the ISA pressure of the true altitude exactly
+        assert bus.latest("battery").current_a == 2.0
+        assert _baro_error_pa(sitl) == pytest.approx(0.0, abs=1e-6)
+    finally:
+        sitl.close()
+
+
+def _baro_error_pa(sitl: Sitl) -> float:
+    """The baro on the bus less the standard atmosphere at the true altitude (on the ground: the
+    same at the baro's sample and the latest truth)."""
+    firmware = sitl.firmware
+    baro = firmware.bus.latest("sensor_baro")
+    true_alt_m = firmware.origin.alt_m - firmware.latest_truth.state.position_ned_m[2]
+    return baro.pressure_pa - pressure_from_altitude_pa(true_alt_m)
 
 
 # ------------------------------------------------------------------ start-time
