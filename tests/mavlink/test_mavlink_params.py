@@ -417,6 +417,37 @@ def test_px4_refused_or_repeated_sets_are_answered_to_the_requester_and_announce
     assert setter.take("PARAM_VALUE") == [] and watcher.take() == []
 
 
+START_TIME_TABLE = SMALL_TABLE + (ParamDef("FRAME_KF", 2.0, 1.0, 3.0, "", "read at start only", reboot_required=True),)
+
+
+@pytest.mark.parametrize("px4", [True, False], ids=["px4", "ardupilot"])
+def test_a_start_time_parameter_set_is_stored_echoed_announced_and_the_setter_told_it_applies_at_the_next_start(px4):
+    # GIVEN either profile's parameter manager and two GCSs
+    store = ParamStore(START_TIME_TABLE)
+    bench = px4_bench(store) if px4 else Bench(store)
+    setter, watcher = bench.gcs("gcs-a"), bench.gcs("gcs-b", system_id=254)
+    bench.server.update(bench.now_us)
+    # WHEN one sets a parameter read only at start
+    answer = setter.set("FRAME_KF", 2.5)
+    # THEN it is stored and echoed as any other, and then the setter alone is told, at INFO, once
+    assert store.get("FRAME_KF") == 2.5 and bench.changes == [("FRAME_KF", 2.5)]
+    echo, text = answer
+    assert_value(echo, store, "FRAME_KF")
+    assert (text.get_type(), text.severity, text.text) == ("STATUSTEXT", mavlink.MAV_SEVERITY_INFO,
+                                                            "FRAME_KF: applies at the next start")
+    # AND the announcement goes out as for a live one (PX4: to every peer 5 ms later; ArduPilot's
+    # broadcast echo is its announcement), with no second text
+    run_until_quiet(bench, 10)
+    assert setter.take("STATUSTEXT") == [] and watcher.take("STATUSTEXT") == []
+    # AND setting the value it holds again (a GCS's retry) is echoed without a text
+    assert [m.get_type() for m in setter.set("FRAME_KF", 2.5)] == ["PARAM_VALUE"]
+
+
+def test_a_live_parameter_set_gets_no_text():
+    bench = px4_bench(ParamStore(START_TIME_TABLE))
+    assert [m.get_type() for m in bench.gcs().set("GAIN_P", 0.5)] == ["PARAM_VALUE"]
+
+
 def test_a_change_made_outside_the_protocol_is_announced_to_every_peer_in_table_order():
     # GIVEN a PX4-like vehicle on the emulator's table
     bench = px4_bench(default_store())
