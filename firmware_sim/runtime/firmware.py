@@ -11,7 +11,9 @@ it persists (`param_listeners`, as for a parameter set by a ground station).
 Parameters apply themselves, as PX4's modules subscribe to parameter_update: the `parameters` task
 publishes `parameter_update` when the store has changed, and each task that owns flight code hands
 its owners the new values (`set_params`) on its next run, between two of its cycles. A parameter
-declared `reboot_required` is read only here, at construction.
+declared `reboot_required` is read only when the vehicle is built (the plant's by
+`PlantConfig.from_params`, the battery pack's, the turn-on biases' and the EKF's initial
+uncertainties by the constructors here).
 """
 
 from __future__ import annotations

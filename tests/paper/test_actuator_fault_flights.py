@@ -8,7 +8,7 @@ from slidequad_fc.failure_detector import PARAMS as FD_PARAMS
 from slidequad_fc.messages import ControlMode
 
 TTRI_S = next(p.default for p in FD_PARAMS if p.name == "FD_ARM_TTRI")
-STUCK_AT_S = 7.4  # just after the step to the third waypoint: arm X is some 10 mm forward, on its way
+STUCK_AT_S = 7.44  # just after the step to the third waypoint: arm X is some 12 mm forward, on its way
 
 
 def test_an_arm_servo_stuck_mid_mission_falls_back_to_conventional_and_completes_the_mission():
@@ -16,8 +16,8 @@ def test_an_arm_servo_stuck_mid_mission_falls_back_to_conventional_and_completes
     run = fly_waypoints(ControlMode.COMBINED, param_changes=[(STUCK_AT_S, {"SIM_ARM_STUCK": 1.0})])
     metrics = waypoint_metrics(run)
     # THEN the operator is told once, critically worded, soon after the command moves away from the
-    #      stuck arm (measured 0.32 s after the injection: the commander's tick, the error growing
-    #      past FD_ARM_ERR, then FD_ARM_TTRI); bound 1 s
+    #      stuck arm (measured 0.27 s after the injection: the fault applies at the next output
+    #      cycle, then the error grows past FD_ARM_ERR, then FD_ARM_TTRI); bound 1 s
     stuck = [(t, text) for t, text in run.status_texts if "stuck" in text]
     assert [text for _, text in stuck] == ["Arm servo X stuck: conventional control"]
     assert STUCK_AT_S + TTRI_S <= stuck[0][0] <= STUCK_AT_S + 1.0
