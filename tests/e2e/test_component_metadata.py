@@ -1,7 +1,7 @@
 """pymavlink's own MAVLink FTP client (MAVFTP, MAVProxy's ftp module made a library) downloads the
 component metadata from `slidequad-sitl` in its own process, as QGC does on connect: the general
 file, then the parameter file it names, each matching its CRC; SQ_CTRL_MODE's modes are named, and
-it is an Int32 as on the wire."""
+it is an Int32 as on the wire; a start-time parameter says rebootRequired."""
 
 from __future__ import annotations
 
@@ -37,4 +37,6 @@ def test_pymavlinks_ftp_client_downloads_the_metadata_files_the_crcs_name(sitl_p
     assert [v["description"] for v in parameters["SQ_CTRL_MODE"]["values"]] == ["Conventional", "Arm only", "Combined"]
     assert (parameters["SQ_CTRL_MODE"]["type"], parameters["SQ_CTRL_MODE"]["default"]) == ("Int32", 2)
     assert parameters["MPC_XY_P"]["type"] == "Float"
+    # a parameter read only at start is marked so (QGC then asks for a restart), a live one is not
+    assert parameters["SIM_BAT_CAP_MAH"]["rebootRequired"] is True and "rebootRequired" not in parameters["MPC_XY_P"]
     sitl.stop()
