@@ -55,7 +55,12 @@ def reference() -> str:
              "FLOAT as REAL32). "
              "Set them with any ground station, `slidequad-gcs params set NAME VALUE`, or "
              "`slidequad-sitl --param NAME=VALUE`; out-of-range values are refused with the old value "
-             "echoed.", ""]
+             "echoed. A change applies live, within one cycle of the task that reads it (PX4's "
+             "parameter_update), except where `reboot required` is marked: those are read once, at the "
+             "start (the plant's physics, the battery pack, the sensors' turn-on biases, the EKF's initial "
+             "uncertainties). Their metadata says `rebootRequired` (QGC asks for a restart), and a "
+             "PARAM_SET of one is stored, echoed and answered with a STATUSTEXT `NAME: applies at the "
+             "next start`.", ""]
     seen = []
     for module, _ in INDEX_ROWS:
         if module not in seen:
