@@ -94,10 +94,6 @@ class AirframeGeometry:
     prop_radius_m: float = 0.127
     prop_thickness_m: float = 0.005
 
-    @property
-    def total_mass_kg(self) -> float:
-        return self.body_mass_kg + 2 * self.arm_bar_mass_kg + 4 * (self.motor_mass_kg + self.prop_mass_kg)
-
 
 def _rotor_directions() -> tuple[tuple[float, float, Carrier], ...]:
     """Unit offsets of rotors 1..4 from O (+ configuration) and the arm that carries each."""
