@@ -371,10 +371,10 @@ def _signing_key_hex(text: str) -> bytes:
 
 def _stepped_address(text: str) -> tuple[str, int]:
     """[HOST:]PORT of a stepped vehicle's control channel (HOST default 127.0.0.1)."""
-    host, sep, port = text.rpartition(":")
+    host, _, port = text.rpartition(":")
     if not port.isdigit() or not 0 < int(port) < 65536:
         raise argparse.ArgumentTypeError(f"expected [HOST:]PORT, got {text!r}")
-    return (host if sep else "127.0.0.1") or "127.0.0.1", int(port)
+    return host or "127.0.0.1", int(port)
 
 
 def build_parser() -> argparse.ArgumentParser:

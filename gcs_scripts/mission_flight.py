@@ -308,7 +308,7 @@ def arm_and_start(master, trackers: list[MissionTracker]) -> None:
 
 def fly(master, trackers: list[MissionTracker], timeout_s: float, progress: bool = True) -> None:
     """Read the connection (inside `tracking`) until every tracker is done, or raise GcsError after
-    `timeout_s` wall seconds."""
+    `timeout_s` seconds of the ground station's clock (gcs_clock.now_s: wall, or simulated when stepped)."""
     bar = _progress_bar(trackers, progress)
     shown = 0
     deadline = now_s(master) + timeout_s

@@ -4,7 +4,7 @@
     mission = "../paper_waypoints.plan"    # .plan or .waypoints, relative to this file
     relocate = true                        # fly it from the vehicle's home (default false)
     land = true                            # land after the last item (default true)
-    timeout_s = 180                        # wall seconds for the whole flight
+    timeout_s = 180                        # seconds for the whole flight (wall; simulated under --stepped)
 
     [params]                               # set before arming, restored afterwards
     SQ_CTRL_MODE = 2
