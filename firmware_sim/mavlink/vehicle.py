@@ -234,7 +234,7 @@ class MavlinkVehicle:
         self.param_server.update(self._clock_us())
 
     def _drain(self, now_us: int, budget_us: int | None) -> None:
-        """Handle what has arrived, within `budget_us` of wall time."""
+        """Handle what has arrived, within `budget_us` of wall time (None: all of it)."""
         wall_us = self._clock_us()
         self._next_poll_us = wall_us + RX_POLL_INTERVAL_US
 
