@@ -226,3 +226,28 @@ def test_the_ground_station_s_own_clients_over_a_stepped_connection_count_simula
             master.close()
     finally:
         vehicle.close()
+
+
+def test_the_link_s_housekeeping_counts_simulated_time_a_silent_gcs_is_lost_after_com_dl_loss_t_of_it():
+    vehicle, port = _stepped_vehicle()
+    gcs = Gcs(vehicle, port)
+    try:
+        # GIVEN a ground station heard once, at 1 s, then silent (COM_DL_LOSS_T: 10 s)
+        vehicle.run_for(1.0)
+        gcs.master.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+        def lost() -> list[int]:
+            gcs.read()
+            return [t for t, kind, fields in gcs.log if kind == "STATUSTEXT" and "ground station lost" in fields["text"]]
+        # WHEN the vehicle runs, far faster than the wall clock (seconds of it take a fraction of one)
+        vehicle.run_for(10.0)
+        # THEN it is not lost after exactly 10 simulated seconds of silence
+        assert lost() == []
+        while not lost() and vehicle.time_us < 12_000_000:
+            vehicle.run_for(0.004)
+        # AND lost as soon as it is more: the receive tick at 11.004 s sees it, the commander's next
+        #     release (25 Hz: 11.040 s) tells it, that tick's transmit task sends it
+        assert lost() == [11_044_000]
+    finally:
+        gcs.close()
+        vehicle.close()
