@@ -44,6 +44,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from firmware_sim.mavlink.encoder import HOT_IDS, pack_v2
 from firmware_sim.mavlink.impairment import Impairment, LinkImpairment, endpoint_impairments
 from firmware_sim.mavlink.receive import (BACKLOG_MAX_BYTES, MAX_CANDIDATES, MAX_PEERS, READ_BATCH, RxCounts,
                                           enable_overflow_count, parse_backlogs, recv_datagram)
@@ -136,6 +137,7 @@ class _Encoder:
 
     def __init__(self, system_id: int, component_id: int):
         self._mav = mavlink.MAVLink(_Sink(), system_id, component_id)
+        self._ids = system_id, component_id
         self._stamp = None
 
     def sign_with(self, signing, link_id: int) -> None:
@@ -144,10 +146,16 @@ class _Encoder:
         self._stamp = signing.stamp
 
     def pack(self, message, mavlink1: bool) -> bytes:
-        if self._stamp is not None:
-            self._stamp(self._mav.signing)
-        buf = message.pack(self._mav, force_mavlink1=mavlink1)
-        self._mav.seq = (self._mav.seq + 1) % 256
+        """The next packet of this channel: the hot telemetry unsigned in MAVLink 2 through
+        encoder.py, everything else through pymavlink."""
+        mav = self._mav
+        if message.id in HOT_IDS and not mavlink1 and not mav.signing.sign_outgoing:
+            buf = pack_v2(message, mav.seq, *self._ids)
+        else:
+            if self._stamp is not None:
+                self._stamp(mav.signing)
+            buf = message.pack(mav, force_mavlink1=mavlink1)
+        mav.seq = (mav.seq + 1) % 256
         return buf
 
 
