@@ -9,7 +9,7 @@ link's remote when --gcs-port is free (else nobody listens and the datagrams are
 costs the vehicle the same sendto). After 3 s on the ground and 2 s of take-off, `--seconds` of
 hovering are measured: CPU per simulated second and CPU share of the wall, every task's mean
 execution time times its rate (us per simulated second), and without --no-profile the cProfile
-entries with the most internal time (cProfile slows Python code about twice, so read its shares,
+entries with the most internal CPU time (cProfile slows Python code about twice, so read its shares,
 not its absolute times). Prints the load average before and after.
 """
 
@@ -48,7 +48,7 @@ def measure(timing: str, seconds: float, instance: int, profile: bool, top: int,
             sitl.firmware.arm(t0)
             sitl.run_for(2.0)
             sitl.reset_stats()
-            profiler = cProfile.Profile() if profile else None
+            profiler = cProfile.Profile(time.process_time) if profile else None  # CPU, not the sleeps
             cpu0, wall0, sim0 = time.process_time(), time.perf_counter(), sitl.now_us()
             if profiler is not None:
                 profiler.enable()

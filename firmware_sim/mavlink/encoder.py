@@ -6,7 +6,7 @@ once per endpoint: at the default streams that was half of the task. Here the la
 message class is read once from pymavlink's own definition of it (its `unpacker` struct, wire-order
 `ordered_fieldnames`, `array_lengths`, `fieldtypes` and `crc_extra`); packing is then one struct
 call for the payload, one `rstrip` for MAVLink 2's trailing-zero truncation, one for the header and
-one CRC (pymavlink's own x25crc, over header, payload and CRC extra).
+one CRC (pymavlink's own CRC-16/MCRF4XX, over header, payload and CRC extra).
 
 The payload does not depend on the endpoint, so it is packed once per message and kept on the
 message (`_wire_payload`); each endpoint adds only its header (its own sequence number) and CRC.
@@ -101,4 +101,12 @@ def pack_v2(message, seq: int, system_id: int, component_id: int) -> bytes:
     msg_id = layout.msg_id
     frame = _HEADER_V2.pack(MAGIC_V2, len(body), 0, 0, seq, system_id, component_id, msg_id & 0xFFFF, msg_id >> 16) \
         + body
-    return frame + _CRC.pack(mavlink.x25crc(frame[1:] + layout.crc_extra).crc)
+    return frame + _CRC.pack(_crc(frame[1:] + layout.crc_extra))
+
+
+def _crc_of_object(data: bytes) -> int:
+    return mavlink.x25crc(data).crc
+
+
+# pymavlink's CRC-16/MCRF4XX: its C function when it has one (fastcrc), called without the object around it
+_crc = (lambda data: mavlink.mcrf4xx(data, 0xFFFF)) if getattr(mavlink, "mcrf4xx", None) else _crc_of_object
