@@ -57,6 +57,10 @@ class OutboundStreams:
         for endpoint, streams in self._tables.items():
             if not endpoint.has_targets:
                 continue
+            if streams.next_due_us > now_us and streams.next_wall_due_us > wall_us:  # nothing due here
+                next_due_us = min(next_due_us, streams.next_due_us)
+                next_wall_due_us = min(next_wall_due_us, streams.next_wall_due_us)
+                continue
             batch = []
             for msg_id in streams.due(now_us, wall_us):
                 message = built.get(msg_id, _UNBUILT)
