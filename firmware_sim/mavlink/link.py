@@ -38,6 +38,7 @@ from __future__ import annotations
 import errno
 import selectors
 import socket
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -50,6 +51,14 @@ from firmware_sim.mavlink.receive import (BACKLOG_MAX_BYTES, MAX_CANDIDATES, MAX
                                           enable_overflow_count, parse_backlogs, recv_datagram)
 
 PEER_TIMEOUT_US = 30_000_000
+# a remote whose host answered a datagram with "port unreachable" within this much wall time has
+# nobody listening: it gets only the heartbeat (one a second, each one asking again), not the streams
+REFUSAL_HOLD_US = 2_500_000
+# Linux: ask the kernel to report ICMP errors on an unconnected UDP socket (IP_RECVERR), with the
+# address the failed datagram was sent to in its error queue
+IP_RECVERR = getattr(socket, "IP_RECVERR", 11)
+_ICMP_ERRNOS = frozenset((errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH, errno.EMSGSIZE))
+_ERRQUEUE_ANCILLARY_BYTES = 512
 PEER_STALE_US = 3_000_000  # a peer silent this long may give its place to a newcomer (MAX_PEERS)
 EXPIRY_INTERVAL_US = 1_000_000
 MAX_DATAGRAM_BYTES = 1472  # a batch is split so no datagram is fragmented on a 1500-byte Ethernet MTU
@@ -116,6 +125,17 @@ def _decode(peer: Peer, data: bytes, wall_us: int, received: Received) -> None:
         if msg.get_msgbuf()[0] != _MAGIC_V1:
             peer.mavlink1_only = False
         received.append((msg, peer))
+
+
+def _enable_unreachable_reports(sock: socket.socket) -> bool:
+    """Ask the kernel to report ICMP errors on `sock` (Linux); whether it will."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        sock.setsockopt(socket.IPPROTO_IP, IP_RECVERR, 1)
+    except OSError:
+        return False
+    return True
 
 
 def _datagrams(packets: list[bytes]) -> list[bytes]:
@@ -208,6 +228,11 @@ class _Endpoint:
         """Whether a broadcast from this endpoint reaches anyone (telemetry is built only then)."""
         return bool(self.peers)
 
+    @property
+    def listening(self) -> bool:
+        """Whether its streams reach anyone (else only the heartbeat goes out)."""
+        return self.has_targets
+
 
 class UdpEndpoint(_Endpoint):
     """A bound UDP socket; `remote` makes it send first to that address."""
@@ -228,6 +253,8 @@ class UdpEndpoint(_Endpoint):
         self.downlink: Impairment | None = None  # on what is sent
         self._overflow_counted = enable_overflow_count(self.sock)
         self._candidates: dict[object, Peer] = {}  # heard from, no valid message yet
+        self._unreachable_reported = remote is not None and _enable_unreachable_reports(self.sock)
+        self._remote_refused_us: int | None = None  # wall time the remote last refused a datagram
 
     def impair(self, up: Impairment, down: Impairment) -> None:
         """Pass what is received through `up` and what is sent through `down` (unless they do nothing)."""
@@ -263,6 +290,29 @@ class UdpEndpoint(_Endpoint):
     def has_targets(self) -> bool:
         return bool(self.peers) or self.remote is not None
 
+    @property
+    def listening(self) -> bool:
+        """Whether the streams reach anyone: a peer, or the remote unless it has refused a datagram
+        within REFUSAL_HOLD_US (loopback, or a host that answers with ICMP: nobody on that port)."""
+        if self.peers:
+            return True
+        refused_us = self._remote_refused_us
+        return self.remote is not None and (refused_us is None or self.clock_us() - refused_us > REFUSAL_HOLD_US)
+
+    def _note_unreachable(self) -> None:
+        """Empty the socket's error queue (IP_RECVERR: each entry is a datagram ICMP turned back,
+        with the address it was sent to), noting when the remote refused one."""
+        if not self._unreachable_reported:
+            return
+        while True:
+            try:
+                _data, _ancillary, _flags, address = self.sock.recvmsg(1, _ERRQUEUE_ANCILLARY_BYTES,
+                                                                       socket.MSG_ERRQUEUE)
+            except OSError:  # empty (EAGAIN)
+                return
+            if address == self.remote:
+                self._remote_refused_us = self.clock_us()
+
     def _read(self, wall_us: int, deadline_us: int | None) -> None:
         """Up to READ_BATCH datagrams into their peers' backlogs, until `deadline_us` (the rest wait
         in the kernel)."""
@@ -273,9 +323,13 @@ class UdpEndpoint(_Endpoint):
             try:
                 data, address = recv_datagram(self.sock, counts, self._overflow_counted)
             except (BlockingIOError, InterruptedError):
+                self._note_unreachable()  # readable for an ICMP error whose report a send took already
                 return
-            except ConnectionRefusedError:
-                continue  # ICMP from a remote nobody listens on yet
+            except OSError as exc:
+                if exc.errno not in _ICMP_ERRNOS:
+                    raise
+                self._note_unreachable()  # ICMP for a datagram sent: a remote nobody listens on
+                continue
             counts.datagrams += 1
             counts.bytes += len(data)
             if self.uplink is None:
@@ -374,11 +428,12 @@ class UdpEndpoint(_Endpoint):
     def _sendto(self, datagram: bytes, address) -> None:
         try:
             self.sock.sendto(datagram, address)
-        except (BlockingIOError, ConnectionRefusedError, InterruptedError):
-            pass  # a full buffer or nobody listening: UDP telemetry is best effort
-        except OSError as exc:
-            if exc.errno not in (errno.ENETUNREACH, errno.EHOSTUNREACH, errno.EPERM):
+        except (BlockingIOError, InterruptedError):
+            pass  # a full buffer: UDP telemetry is best effort
+        except OSError as exc:  # an earlier datagram's ICMP error, or no route
+            if exc.errno not in _ICMP_ERRNOS and exc.errno != errno.EPERM:
                 raise
+            self._note_unreachable()
 
     def close(self) -> None:
         self.sock.close()

@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Callable
 
 from firmware_sim.mavlink.link import Link, Peer
-from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ, NEVER_US, StreamTable
+from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ, HEARTBEAT_ID, NEVER_US, StreamTable
 
 Build = Callable[[int, int], object]  # (message id, now_us) -> a message, a list of them, or None
 _UNBUILT = object()
@@ -62,7 +62,10 @@ class OutboundStreams:
                 next_wall_due_us = min(next_wall_due_us, streams.next_wall_due_us)
                 continue
             batch = []
+            heartbeat_only = not endpoint.listening  # a remote nobody listens on: asked again every beat
             for msg_id in streams.due(now_us, wall_us):
+                if heartbeat_only and msg_id != HEARTBEAT_ID:
+                    continue
                 message = built.get(msg_id, _UNBUILT)
                 if message is _UNBUILT:
                     message = built[msg_id] = self._build(msg_id, now_us)
