@@ -4,9 +4,9 @@
     python bench/bench_profile.py [--timing paced|lockstep] [--seconds 10] [--top 25] [--no-profile]
 
 The vehicle is built in process as `slidequad-sitl` builds it, on instance --instance (its ports
-offset so as not to meet another vehicle on this machine), with a UDP sink listening on the GCS
-link's remote when --gcs-port is free (else nobody listens and the datagrams are refused, which
-costs the vehicle the same sendto). After 3 s on the ground and 2 s of take-off, `--seconds` of
+offset so as not to meet another vehicle on this machine), with a ground station listening on the
+GCS link's remote (a UDP sink, bench/udp_sink.py, in place of 14550) and nobody on the other
+links' remotes, as on a machine running only QGroundControl. After 3 s on the ground and 2 s of take-off, `--seconds` of
 hovering are measured: CPU per simulated second and CPU share of the wall, every task's mean
 execution time times its rate (us per simulated second), and without --no-profile the cProfile
 entries with the most internal CPU time (cProfile slows Python code about twice, so read its shares,
@@ -26,8 +26,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import firmware_sim.sitl as sitl_module  # noqa: E402
 from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig  # noqa: E402
 from slidequad_fc.messages import TrajectorySetpoint  # noqa: E402
+from udp_sink import telemetry_sink  # noqa: E402
 
 
 def loadavg() -> str:
@@ -36,7 +38,8 @@ def loadavg() -> str:
 
 
 def measure(timing: str, seconds: float, instance: int, profile: bool, top: int, logs: bool = True) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, telemetry_sink() as (_, gcs_port):
+        sitl_module.GCS_REMOTE_PORT = gcs_port  # the GCS link's remote (14550) is the listening sink
         config = SitlConfig(timing=timing, seed=1, link=LinkConfig(instance=instance),
                             log_dir=Path(tmp) if logs else None)
         with Sitl(config) as sitl:
@@ -69,6 +72,46 @@ def measure(timing: str, seconds: float, instance: int, profile: bool, top: int,
     return result
 
 
+def per_message(instance: int, repeats: int = 2000) -> list[tuple]:
+    """Per streamed message of the default tables, hovering: sends per simulated second over every
+    endpoint (whether or not anyone listens there), microseconds to build it, to pack it with
+    pymavlink and with this tree's channel (`_Encoder.pack`, the encoder for the hot messages)."""
+    import timeit
+
+    from firmware_sim.mavlink.link import _Encoder, _Sink
+    from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ
+    from pymavlink.dialects.v20 import common as mavlink
+
+    config = SitlConfig(timing="lockstep", seed=1, link=LinkConfig(instance=instance))
+    rows = []
+    with Sitl(config) as sitl:
+        sitl.run_for(3.0)
+        hold = sitl.firmware.bus.latest("vehicle_state").position_ned_m
+        sitl.firmware.setpoint_source = lambda now, state: TrajectorySetpoint(now, (hold[0], hold[1], hold[2] - 2.0))
+        sitl.firmware.arm(sitl.now_us())
+        sitl.run_for(2.0)
+        now_us, build = sitl.now_us(), sitl.mavlink._build
+        kinds = [endpoint.name for endpoint in sitl.mavlink.link.endpoints]  # the default links: named by kind
+        for msg_id in sorted({m for kind in kinds for m in DEFAULT_RATES_HZ[kind]}):
+            hz = sum(DEFAULT_RATES_HZ[kind].get(msg_id, 0.0) for kind in kinds)
+            message = build(msg_id, now_us)
+            if not hz or message is None:
+                continue
+            messages = message if isinstance(message, list) else [message]
+            build_us = timeit.timeit(lambda: build(msg_id, now_us), number=repeats) / repeats * 1e6
+            mav = mavlink.MAVLink(_Sink(), 1, 1)
+            py_us = timeit.timeit(lambda: [m.pack(mav) for m in messages], number=repeats) / repeats * 1e6
+            encoder = _Encoder(1, 1)
+
+            def ours():
+                for m in build(msg_id, now_us) if isinstance(message, list) else [build(msg_id, now_us)]:
+                    encoder.pack(m, False)
+            ours_us = timeit.timeit(ours, number=repeats) / repeats * 1e6 - build_us
+            name = type(messages[0]).__name__[len("MAVLink_"):-len("_message")].upper()
+            rows.append((name, hz * len(messages), len(messages), build_us, py_us, ours_us))
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--timing", choices=("paced", "lockstep"), default="paced")
@@ -77,8 +120,16 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--no-profile", action="store_true")
     parser.add_argument("--no-log", action="store_true")
+    parser.add_argument("--per-message", action="store_true", help="only the per-message costs")
     args = parser.parse_args()
     print(f"load average before: {loadavg()}")
+    if args.per_message:
+        print(f"{'message':34s} {'sent/s':>7s} {'build us':>9s} {'pymavlink pack us':>18s} {'this pack us':>13s}")
+        for name, per_s, count, build_us, py_us, ours_us in per_message(args.instance):
+            print(f"{name:34s} {per_s:7.1f} {build_us:9.1f} {py_us:18.1f} {ours_us:13.1f}"
+                  + (f"  ({count} messages per release)" if count > 1 else ""))
+        print(f"load average after: {loadavg()}")
+        return
     result = measure(args.timing, args.seconds, args.instance, not args.no_profile, args.top, not args.no_log)
     print(f"{args.timing}: {result['cpu_ms_per_sim_s']:.1f} ms CPU per simulated s, {result['cpu_percent']:.1f} % "
           f"of a core, {result['speed_x']:.1f}x")

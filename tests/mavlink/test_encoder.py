@@ -147,3 +147,12 @@ def test_mavlink1_and_signed_packets_are_pymavlink_s():
     parsed = parser.parse_char(packet)
     assert parsed.get_type() == "ATTITUDE" and parsed.get_signed() and parsed.get_link_id() == 2
     assert packet[2] & mavlink.MAVLINK_IFLAG_SIGNED and parsed.time_boot_ms == 1000
+
+
+def test_the_crc_without_pymavlinks_c_function_is_the_same_crc():
+    from firmware_sim.mavlink import encoder
+
+    random.seed(5)
+    for length in (0, 1, 9, 64, 280):
+        data = bytes(random.randrange(256) for _ in range(length))
+        assert encoder._crc(data) == encoder._crc_of_object(data) == mavlink._x25crc_slow(data).crc
