@@ -75,7 +75,8 @@ def measure(timing: str, seconds: float, instance: int, profile: bool, top: int,
 def per_message(instance: int, repeats: int = 2000) -> list[tuple]:
     """Per streamed message of the default tables, hovering: sends per simulated second over every
     endpoint (whether or not anyone listens there), microseconds to build it, to pack it with
-    pymavlink and with this tree's channel (`_Encoder.pack`, the encoder for the hot messages)."""
+    pymavlink and with this tree's channel (`_Encoder.pack`: the encoder for the hot messages), for
+    the first endpoint and again for another (the payload packed already)."""
     import timeit
 
     from firmware_sim.mavlink.link import _Encoder, _Sink
@@ -98,17 +99,23 @@ def per_message(instance: int, repeats: int = 2000) -> list[tuple]:
             if not hz or message is None:
                 continue
             messages = message if isinstance(message, list) else [message]
-            build_us = timeit.timeit(lambda: build(msg_id, now_us), number=repeats) / repeats * 1e6
+            def best_us(fn) -> float:  # the least of 5 repeats: the machine's noise only ever adds
+                return min(timeit.repeat(fn, number=repeats, repeat=5)) / repeats * 1e6
+
+            build_us = best_us(lambda: build(msg_id, now_us))
             mav = mavlink.MAVLink(_Sink(), 1, 1)
-            py_us = timeit.timeit(lambda: [m.pack(mav) for m in messages], number=repeats) / repeats * 1e6
+            py_us = best_us(lambda: [m.pack(mav) for m in messages])
             encoder = _Encoder(1, 1)
 
-            def ours():
-                for m in build(msg_id, now_us) if isinstance(message, list) else [build(msg_id, now_us)]:
+            def first():  # as the first endpoint packs it: the payload too
+                for m in messages:
+                    m.__dict__.pop("_wire_payload", None)
                     encoder.pack(m, False)
-            ours_us = timeit.timeit(ours, number=repeats) / repeats * 1e6 - build_us
-            name = type(messages[0]).__name__[len("MAVLink_"):-len("_message")].upper()
-            rows.append((name, hz * len(messages), len(messages), build_us, py_us, ours_us))
+
+            ours_us = best_us(first)
+            again_us = best_us(lambda: [encoder.pack(m, False) for m in messages])
+            name = messages[0].get_type()
+            rows.append((name, hz * len(messages), len(messages), build_us, py_us, ours_us, again_us))
     return rows
 
 
@@ -124,9 +131,10 @@ def main() -> None:
     args = parser.parse_args()
     print(f"load average before: {loadavg()}")
     if args.per_message:
-        print(f"{'message':34s} {'sent/s':>7s} {'build us':>9s} {'pymavlink pack us':>18s} {'this pack us':>13s}")
-        for name, per_s, count, build_us, py_us, ours_us in per_message(args.instance):
-            print(f"{name:34s} {per_s:7.1f} {build_us:9.1f} {py_us:18.1f} {ours_us:13.1f}"
+        print(f"{'message':34s} {'sent/s':>7s} {'build us':>9s} {'pymavlink pack us':>18s} {'this pack us':>13s} "
+              f"{'again us':>9s}")
+        for name, per_s, count, build_us, py_us, ours_us, again_us in per_message(args.instance):
+            print(f"{name:34s} {per_s:7.1f} {build_us:9.1f} {py_us:18.1f} {ours_us:13.1f} {again_us:9.1f}"
                   + (f"  ({count} messages per release)" if count > 1 else ""))
         print(f"load average after: {loadavg()}")
         return

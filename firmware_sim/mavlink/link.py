@@ -169,7 +169,7 @@ class _Encoder:
         """The next packet of this channel: the hot telemetry unsigned in MAVLink 2 through
         encoder.py, everything else through pymavlink."""
         mav = self._mav
-        if message.id in HOT_IDS and not mavlink1 and not mav.signing.sign_outgoing:
+        if type(message).id in HOT_IDS and not mavlink1 and not mav.signing.sign_outgoing:  # (a field may be named id)
             buf = pack_v2(message, mav.seq, *self._ids)
         else:
             if self._stamp is not None:

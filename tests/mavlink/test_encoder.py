@@ -156,3 +156,12 @@ def test_the_crc_without_pymavlinks_c_function_is_the_same_crc():
     for length in (0, 1, 9, 64, 280):
         data = bytes(random.randrange(256) for _ in range(length))
         assert encoder._crc(data) == encoder._crc_of_object(data) == mavlink._x25crc_slow(data).crc
+
+
+@pytest.mark.parametrize("cls", HOT_CLASSES, ids=lambda cls: cls.msgname)
+def test_the_channel_packs_every_hot_message_through_the_encoder(cls):
+    """Even one with a field named `id` (HIGHRES_IMU), which hides the class's message id on the instance."""
+    message = build(cls, "max")
+    packet = _Encoder(1, 1).pack(message, False)
+    assert message.__dict__.get("_wire_payload") == packet[10:-2]
+    assert packet == reference(build(cls, "max"), 0)
