@@ -57,12 +57,15 @@ class OutboundStreams:
         for endpoint, streams in self._tables.items():
             if not endpoint.has_targets:
                 continue
-            if streams.next_due_us > now_us and streams.next_wall_due_us > wall_us:  # nothing due here
-                next_due_us = min(next_due_us, streams.next_due_us)
+            # a remote nobody listens on gets only the heartbeat (each one asking again): its table
+            # is looked at only when that is due, and the streams it passes over restart their phase
+            heartbeat_only = not endpoint.listening
+            due_us = streams.heartbeat_due_us if heartbeat_only else streams.next_due_us
+            if due_us > now_us and streams.next_wall_due_us > wall_us:  # nothing due here
+                next_due_us = min(next_due_us, due_us)
                 next_wall_due_us = min(next_wall_due_us, streams.next_wall_due_us)
                 continue
             batch = []
-            heartbeat_only = not endpoint.listening  # a remote nobody listens on: asked again every beat
             for msg_id in streams.due(now_us, wall_us):
                 if heartbeat_only and msg_id != HEARTBEAT_ID:
                     continue
@@ -75,6 +78,6 @@ class OutboundStreams:
                     batch.append(message)
             if batch:
                 self._link.send_batch(endpoint, batch)
-            next_due_us = min(next_due_us, streams.next_due_us)
+            next_due_us = min(next_due_us, streams.heartbeat_due_us if heartbeat_only else streams.next_due_us)
             next_wall_due_us = min(next_wall_due_us, streams.next_wall_due_us)
         self._next_due_us, self._next_wall_due_us = next_due_us, next_wall_due_us

@@ -147,7 +147,8 @@ class StreamTable:
     """Intervals [us] of the messages one endpoint streams, and when each is next due.
 
     A heap of (due time, message id), so `due` costs nothing when nothing is due; `next_due_us`
-    (simulated) and `next_wall_due_us` (the heartbeat's wall-clock deadline) say when it next will.
+    (simulated) and `next_wall_due_us` (the heartbeat's wall-clock deadline) say when it next will,
+    `heartbeat_due_us` when the heartbeat next is (simulated).
     """
 
     def __init__(self, defaults_hz: dict[int, float]):
@@ -156,6 +157,7 @@ class StreamTable:
         self._interval_us = {msg_id: us for msg_id, us in self._defaults_us.items() if us is not None}
         self._heap = [(_AT_ONCE_US, msg_id) for msg_id in sorted(self._interval_us)]
         self._heartbeat_wall_due_us = _AT_ONCE_US
+        self.heartbeat_due_us = _AT_ONCE_US if HEARTBEAT_ID in self._interval_us else NEVER_US  # simulated
         self._update_next()
 
     def supports(self, msg_id: int) -> bool:
@@ -199,6 +201,8 @@ class StreamTable:
                 due_us = now_us  # a new stream, or after a stall: restart the phase
             heapq.heapreplace(heap, (due_us + interval, msg_id))
             ready.append(msg_id)
+            if msg_id == HEARTBEAT_ID:
+                self.heartbeat_due_us = due_us + interval
         heartbeat_us = intervals.get(HEARTBEAT_ID)
         if heartbeat_us is not None and (HEARTBEAT_ID in ready or wall_us >= self._heartbeat_wall_due_us):
             if HEARTBEAT_ID not in ready:  # simulated time runs slow: beat now, and count on from here
@@ -213,6 +217,8 @@ class StreamTable:
         heap = [entry for entry in self._heap if entry[1] != msg_id]
         if due_us is not None:
             heap.append((due_us, msg_id))
+        if msg_id == HEARTBEAT_ID:
+            self.heartbeat_due_us = NEVER_US if due_us is None else due_us
         heapq.heapify(heap)
         self._heap = heap
 

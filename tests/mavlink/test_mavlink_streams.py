@@ -112,3 +112,20 @@ def test_a_heartbeat_that_is_off_stays_off_on_both_clocks():
     table.set_interval(HEARTBEAT, -1)
     assert run(table, range(0, 5_000_000, TICK_US), wall_of=lambda sim_us: WALL_US + 10 * sim_us) == {}
     assert table.next_wall_due_us == NEVER_US
+
+
+def test_the_heartbeats_own_due_time_follows_its_stream():
+    table = StreamTable({HEARTBEAT: 1.0, ATTITUDE: 15.0})
+    assert table.heartbeat_due_us <= 0  # due at once
+    table.due(0, WALL_US)
+    assert table.heartbeat_due_us == 1_000_000 and table.next_due_us == 66_667
+    table.due(1_000_000, WALL_US + 1_000_000)
+    assert table.heartbeat_due_us == 2_000_000
+    table.set_interval(HEARTBEAT, -1)
+    assert table.heartbeat_due_us == NEVER_US
+    table.set_interval(HEARTBEAT, 500_000)
+    assert HEARTBEAT in table.due(1_100_000, WALL_US + 1_100_000) and table.heartbeat_due_us == 1_600_000
+    slow = StreamTable({HEARTBEAT: 1.0})
+    slow.due(0, WALL_US)
+    assert slow.due(10_000, WALL_US + 1_000_000) == [HEARTBEAT]  # the wall clock's beat counts on from here
+    assert slow.heartbeat_due_us == 1_010_000

@@ -48,10 +48,15 @@ class World:
             self.outbound.send_due(self.now_us)
             if self.refusing and len(self.built) > sent:
                 self.link.wait_readable(1.0)  # the ICMP error for what was just sent
-            self.link.poll(self.wall_us)
+            self.poll()
             self.now_us += TICK_US
             self.wall_us += TICK_US
         return self.built
+
+    def poll(self) -> None:
+        """What the receive task does: read, then tell the streams the audience may have changed."""
+        self.link.poll(self.wall_us)
+        self.outbound.check_audience()
 
     def close(self):
         self.link.close()
@@ -105,7 +110,7 @@ def test_a_peer_that_talks_gets_the_streams_at_once_whatever_the_remote_says(wor
         peer.sendto(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(sender), world.endpoint.local_address)
         world.refusing = False  # the streams go to the peer now
         world.link.wait_readable(1.0)
-        world.link.poll(world.wall_us)
+        world.poll()
         assert world.endpoint.peers and world.endpoint.listening
         assert ATTITUDE in world.run(0.2)
 
