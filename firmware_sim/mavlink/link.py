@@ -18,6 +18,10 @@ wake-up of the receiver instead of one per message; QGC, MAVSDK and pymavlink pa
 of a datagram). `Link.recorder`, if set, gets every packet received and, once per message whatever
 the number of peers, every packet sent (the MAVLink 2 packing when a peer got one): the telemetry log.
 
+A send-first UDP endpoint asks the kernel for ICMP errors (IP_RECVERR, Linux): while its remote has
+refused a datagram ("port unreachable": nobody on that port) within REFUSAL_HOLD_US and no peer has
+talked to it, it is not `listening`, and the streams give it only the heartbeat (outbound.py).
+
 A UDP endpoint may be impaired (`impair`, see impairment.py): datagrams received pass through its
 "up" `Impairment` after recvfrom and before parsing, datagrams sent through its "down" one before
 sendto; delayed ones are delivered by `Link.poll` and `Link.flush` (the receive and transmit ticks).
