@@ -18,6 +18,7 @@ docs/architecture.md.
 from __future__ import annotations
 
 import argparse
+import socket
 import sys
 import tempfile
 from dataclasses import replace
@@ -30,7 +31,6 @@ from firmware_sim.sitl import LinkConfig, Sitl, SitlConfig
 DOC = Path(__file__).resolve().parent / "architecture.md"
 BEGIN, END = "<!-- task-table: begin (python docs/task_table.py) -->", "<!-- task-table: end -->"
 BOOT_S, FLY_S = 6.0, 4.0  # on the ground until the estimator is valid; then armed, taking off
-DISCARD = ("127.0.0.1", 9)  # where the one telemetry link sends: nobody listens
 
 
 def observed_table() -> str:
@@ -54,9 +54,10 @@ def observed_table() -> str:
             reads.setdefault(current[0], set()).add(subscription._topic)
         return original_update(subscription)
 
-    with tempfile.TemporaryDirectory() as logs:
+    with tempfile.TemporaryDirectory() as logs, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))  # a listener that never reads: the streams are built and sent
         config = SitlConfig(timing="lockstep", seed=1, log_dir=Path(logs),
-                            link=LinkConfig(default_links=False, gcs=(DISCARD,)))
+                            link=LinkConfig(default_links=False, gcs=(sink.getsockname(),)))
         with Sitl(config) as sitl:
             bus = sitl.firmware.bus
             publish, latest = bus.publish, bus.latest
