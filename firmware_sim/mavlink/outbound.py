@@ -5,7 +5,10 @@ NORMAL and ONBOARD link modes), which SET_MESSAGE_INTERVAL and REQUEST_DATA_STRE
 `table`. `send_due` runs on every tick of the transmit task and costs one comparison while nothing
 is due: the earliest due time over every endpoint with an audience is kept, in simulated time and
 (for the heartbeat's deadline) in wall time, and dropped, so the next tick looks at every table,
-whenever a table may change or an endpoint gains or loses its audience.
+whenever a table may change or an endpoint gains or loses its audience. An endpoint that is not
+`listening` (a send-first remote that refuses what it is sent, link.py) gets only its heartbeat,
+and its table is looked at only when that is due; the streams resume at its first look once it
+listens again (a peer talking to it: at once).
 """
 
 from __future__ import annotations
