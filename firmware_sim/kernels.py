@@ -1,25 +1,33 @@
 """Every compiled kernel of the stack, made ready before simulated time starts.
 
-On a warm start each kernel module's `warm_up()` loads its kernels from numba's cache, in well
-under a second. After an install or an upgrade they must be compiled first: about a minute of CPU
-on the 2-core machine, most of it the estimator's. `warm_up_all` then compiles the modules whose
-cache is missing side by side, each in a process of its own (no more at once than there are
-cores), which leaves them in the cache, and loads them from there: the first start takes the
-longest module's time rather than the sum. Without numba there is nothing to do.
+On a warm start each kernel module's `warm_up()` loads its kernels from numba's cache (about a
+second, most of it numba's own start). After an install or an upgrade, or a change to a kernel's
+source, they must be compiled first: some 20 s of CPU. `warm_up_all` then compiles the missing
+entry points (`warm_up_calls()` of each module: one compilation unit each, with the helpers it
+calls) longest first, in this process and in one helper process per other core, each taking the
+next unit as it finishes one; the helpers leave theirs in numba's cache, from where this process
+loads them. It says what it compiles, and how long that took, to `notice` (`compile_notice`).
+Without numba there is nothing to do.
+
+numba keeps its cache beside the sources, in `__pycache__/` (an editable install: the source
+tree), or under NUMBA_CACHE_DIR when that is set; an index file per kernel says what is there.
 """
 
 from __future__ import annotations
 
+import collections
 import importlib
 import os
 import subprocess
 import sys
+import threading
 import time
 
 # the longest to compile first, so that the others share the remaining cores meanwhile
 MODULES = ("slidequad_fc.estimator_kernel", "slidequad_fc.cascade_kernel", "firmware_sim.sim.plant_kernel")
 COMPILE_TIMEOUT_S = 900
-POLL_S = 0.1
+
+_ready = False
 
 
 def numba_available() -> bool:
@@ -30,50 +38,100 @@ def numba_available() -> bool:
     return True
 
 
-def is_cached(module_name: str) -> bool:
-    """Whether numba's cache holds an index for every kernel of the module (a stale one, after the
-    source changed, still counts: the module then recompiles in this process, as it would anyway).
-    True when the cache cannot be inspected, so that nothing is compiled twice."""
-    from numba.core.dispatcher import Dispatcher
-    module = importlib.import_module(module_name)
-    for kernel in vars(module).values():
-        if isinstance(kernel, Dispatcher):
-            try:
-                index_path = kernel._cache._cache_file._index_path
-            except AttributeError:  # numba's cache layout changed: assume it is there
-                return True
-            if not os.path.exists(index_path):
-                return False
-    return True
+def units() -> list[tuple[str, str]]:
+    """Every (module, entry point) to compile, in MODULES' order, each module's longest first."""
+    return [(name, entry) for name in MODULES for entry in importlib.import_module(name).warm_up_calls()]
 
 
-def warm_up_all() -> None:
-    """Compile what is missing (in parallel processes), then load every kernel into this process."""
-    if not numba_available():
+def is_cached(module_name: str, entry: str) -> bool:
+    """Whether numba's cache holds an index for that kernel (a stale one, after the source changed,
+    still counts: it then recompiles in this process, as it would anyway). True when the cache
+    cannot be inspected, so that nothing is compiled twice."""
+    kernel = getattr(importlib.import_module(module_name), entry)
+    try:
+        index_path = kernel._cache._cache_file._index_path
+    except AttributeError:  # numba's cache layout changed: assume it is there
+        return True
+    return os.path.exists(index_path)
+
+
+def warm_up_all(notice=None) -> None:
+    """Compile what is missing (here and in helper processes), then load every kernel into this
+    process. `notice`: told `compiling(units, processes)` and then `compiled(seconds)`, if anything
+    had to be compiled. Once per process."""
+    global _ready
+    if _ready or not numba_available():
         return
-    cold = [name for name in MODULES if not is_cached(name)]
-    if len(cold) > 1:
-        _compile_in_parallel(cold)
+    cold = [unit for unit in units() if not is_cached(*unit)]
+    if cold:
+        started = time.perf_counter()
+        helpers = max(0, min((os.cpu_count() or 1) - 1, len(cold) - 1))
+        if notice is not None:
+            notice.compiling([f"{module.rsplit('.', 1)[-1]}.{entry}" for module, entry in cold], helpers + 1)
+        compile_units(cold, helpers)
     for name in MODULES:
         importlib.import_module(name).warm_up()
+    _ready = True
+    if cold and notice is not None:
+        notice.compiled(time.perf_counter() - started)
 
 
-def _compile_in_parallel(module_names: list[str]) -> None:
-    """Each module's warm-up in a process of its own, at most one per core at a time. A failure
-    here is not reported: the warm-up in this process then compiles, and reports, the same thing."""
-    pending = list(module_names)
-    running: list[subprocess.Popen] = []
-    cores = max(1, os.cpu_count() or 1)
+def compile_units(todo: list[tuple[str, str]], helpers: int) -> None:
+    """Compile the units here and in `helpers` processes, each taking the next as it is free. A
+    helper's failure is not reported: the warm-up in this process then compiles, and reports,
+    the same thing."""
+    queue = collections.deque(todo)
     deadline = time.monotonic() + COMPILE_TIMEOUT_S
+    feeders = [threading.Thread(target=_feed_helper, args=(queue, deadline), daemon=True) for _ in range(helpers)]
+    for feeder in feeders:
+        feeder.start()
+    while True:
+        try:
+            module, entry = queue.popleft()
+        except IndexError:
+            break
+        importlib.import_module(module).warm_up_calls()[entry]()
+    for feeder in feeders:
+        feeder.join(max(0.0, deadline - time.monotonic()))
+
+
+def _feed_helper(queue: collections.deque, deadline: float) -> None:
+    """Run one helper process, handing it units until none is left (or the deadline passes)."""
     try:
-        while (pending or running) and time.monotonic() < deadline:
-            while pending and len(running) < cores:
-                name = pending.pop(0)
-                running.append(subprocess.Popen([sys.executable, "-c", f"import {name} as k; k.warm_up()"],
-                                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-            time.sleep(POLL_S)
-            running = [proc for proc in running if proc.poll() is None]
+        helper = subprocess.Popen([sys.executable, "-c", "from firmware_sim.kernels import serve; serve()"],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    except OSError:
+        return
+    timer = threading.Timer(max(0.0, deadline - time.monotonic()), helper.kill)
+    timer.daemon = True
+    timer.start()
+    try:
+        while True:
+            try:
+                module, entry = queue.popleft()
+            except IndexError:
+                break
+            helper.stdin.write(f"{module} {entry}\n")
+            helper.stdin.flush()
+            if not helper.stdout.readline():  # it died (or was killed): this process compiles the rest
+                break
+    except OSError:
+        pass
     finally:
-        for proc in running:
-            proc.kill()
-            proc.wait()
+        timer.cancel()
+        try:
+            helper.stdin.close()
+        except OSError:
+            pass
+        helper.wait()
+
+
+def serve() -> None:
+    """A helper process: compile each `module entry` line read from stdin, answer a line when done."""
+    for line in sys.stdin:
+        module, entry = line.split()
+        try:
+            importlib.import_module(module).warm_up_calls()[entry]()
+        except Exception:  # the vehicle's own warm-up compiles it again and reports the error
+            pass
+        print("done", flush=True)

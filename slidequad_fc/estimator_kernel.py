@@ -118,13 +118,17 @@ def predict_covariance(P, rows, cols, f, q_diag, work):
     times row cols[k] added to row rows[k] for each k, and (F P) F' the same on columns: about
     800 multiply-adds instead of two dense 13 x 13 products."""
     n = P.shape[0]
-    work[:, :] = P
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = P[i, j]
     for k in range(rows.size):
         r, c = rows[k], cols[k]
         v = f[k]
         for j in range(n):
             work[r, j] += v * P[c, j]
-    P[:, :] = work
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = work[i, j]
     for k in range(rows.size):
         r, c = rows[k], cols[k]
         v = f[k]
@@ -262,9 +266,11 @@ def _reset_states(x, P, indices, innovations, variance):
     for k in range(indices.size):
         dx[indices[k]] = innovations[k]
     _inject(x, dx)
+    n = P.shape[0]
     for i in indices:
-        P[i, :] = 0.0
-        P[:, i] = 0.0
+        for j in range(n):
+            P[i, j] = 0.0
+            P[j, i] = 0.0
         P[i, i] = variance
 
 
@@ -273,7 +279,8 @@ def _predict(x, P):
     """`Estimator._predict_covariance` over the pending interval, which it then clears."""
     dt, dt2 = x[X_PENDING], x[X_PENDING + 1]
     dvn, dve, dvd = x[X_PENDING + 2], x[X_PENDING + 3], x[X_PENDING + 4]
-    x[X_PENDING:X_PENDING + 5] = 0.0
+    for k in range(5):
+        x[X_PENDING + k] = 0.0
     qw, qx, qy, qz = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
     r00, r01, r02 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy)
     r10, r11, r12 = 2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx)
@@ -308,7 +315,8 @@ def integrate(x, history, t_us, gx, gy, gz, ax, ay, az):
         if start == 0:
             return HISTORY_FULL
         for row in range(end - start):  # forward: the rows only move down
-            history[row, :] = history[start + row, :]
+            for j in range(N_H):
+                history[row, j] = history[start + row, j]
         start, end = 0, end - start
     x[X_HISTORY_START] = start
 
@@ -366,7 +374,8 @@ def integrate(x, history, t_us, gx, gy, gz, ax, ay, az):
     history[end, H_T] = t_us
     history[end, H_POS], history[end, H_POS + 1], history[end, H_POS + 2] = pn, pe, pd
     history[end, H_VEL], history[end, H_VEL + 1], history[end, H_VEL + 2] = vn1, ve1, vd1
-    history[end, H_CORR:H_CORR + 6] = x[X_CORR:X_CORR + 6]
+    for k in range(6):
+        history[end, H_CORR + k] = x[X_CORR + k]
     x[X_HISTORY_END] = end + 1
     if t_us - x[X_LAST_PREDICT_US] >= x[X_PREDICT_PERIOD_US]:
         x[X_LAST_PREDICT_US] = t_us
@@ -400,6 +409,15 @@ def _past_state(x, history, t_us, past):
         past[k] = (history[a, H_POS + k] + w * (history[b, H_POS + k] - history[a, H_POS + k])
                    + x[X_CORR + k] - (ca + w * (cb - ca)))
     return True
+
+
+@_jit
+def _take(values, chosen, m):
+    """values[chosen[:m]], element by element (numba compiles fancy indexing for seconds)."""
+    out = np.empty(m, values.dtype)
+    for k in range(m):
+        out[k] = values[chosen[k]]
+    return out
 
 
 @_jit
@@ -439,7 +457,7 @@ def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, sl
         _inject(x, dx)
     elif m:
         dx = np.empty(N_STATES)
-        update_direct(P, indices[chosen[:m]], innovations[chosen[:m]], variances[chosen[:m]], dx)
+        update_direct(P, _take(indices, chosen, m), _take(innovations, chosen, m), _take(variances, chosen, m), dx)
         _inject(x, dx)
     if taken:
         _publish(x)
@@ -526,10 +544,12 @@ def _euler(qw, qx, qy, qz, out):
 def _publish(x):
     """The published state of the nominal state (`Estimator.state` at its own time)."""
     o = X_OUT
-    x[o:o + 3] = x[X_POS:X_POS + 3]
-    x[o + 3:o + 6] = x[X_VEL:X_VEL + 3]
-    x[o + 6:o + 10] = x[X_Q:X_Q + 4]
-    x[o + 10:o + 13] = x[X_RATE:X_RATE + 3]
+    for k in range(3):  # element by element: a slice assignment takes numba seconds to compile
+        x[o + k] = x[X_POS + k]
+        x[o + 3 + k] = x[X_VEL + k]
+        x[o + 10 + k] = x[X_RATE + k]
+    for k in range(4):
+        x[o + 6 + k] = x[X_Q + k]
     _euler(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], x[o + 13:o + 16])
 
 
@@ -737,20 +757,30 @@ class CompiledEstimator(Estimator):
 _warm = False
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel once per process, with the argument types
-    `CompiledEstimator` passes, so that none compiles inside the control loop."""
-    global _warm
-    if _warm or not NUMBA_AVAILABLE:
-        return
+def warm_up_calls() -> dict:
+    """Entry point name -> a call that compiles it (or loads it from numba's cache) with the
+    argument types `CompiledEstimator` passes; each may run in a process of its own
+    (`firmware_sim.kernels`)."""
     x, history = np.zeros(N_X), np.zeros((4, N_H))
     x[X_Q], x[X_PREDICT_PERIOD_US], x[X_HISTORY_US] = 1.0, 1.0, 1e6
     x[X_P:X_P + N_STATES * N_STATES:N_STATES + 1] = 1.0
-    for t_us in (1, 2):
-        integrate(x, history, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    fuse_gps(x, history, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0, GATE_ONLY, RESET, RESET)
-    fuse_baro(x, history, 1, 0.0, 1.0, 5.0, GATE_ONLY)
-    fuse_heading(x, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY)
-    publish(x)
-    carry(x, 3, np.empty(N_OUT))
+    return {
+        "fuse_gps": lambda: fuse_gps(x, history, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0,
+                                     GATE_ONLY, RESET, RESET),
+        "integrate": lambda: [integrate(x, history, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for t_us in (1, 2)],
+        "fuse_baro": lambda: fuse_baro(x, history, 1, 0.0, 1.0, 5.0, GATE_ONLY),
+        "fuse_heading": lambda: fuse_heading(x, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY),
+        "carry": lambda: carry(x, 3, np.empty(N_OUT)),
+        "publish": lambda: publish(x),
+    }
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel once per process, so that none compiles
+    inside the control loop."""
+    global _warm
+    if _warm or not NUMBA_AVAILABLE:
+        return
+    for call in warm_up_calls().values():
+        call()
     _warm = True

@@ -497,6 +497,21 @@ def make_buffer(kf, km, gravity, mass, inv_mass, servo_wn, servo_zeta, arm_rate_
 _warm = False
 
 
+def _warm_up_buffer() -> np.ndarray:
+    buf = np.zeros(BUF_SIZE)
+    buf[IO_STATE + 6] = 1.0
+    buf[P_INV_MASS] = 1.0
+    buf[P_GROUND] = 1.0
+    buf[P_J] = buf[P_J + 6] = buf[P_J + 12] = 1.0  # a unit tensor keeps the dummy step finite
+    return buf
+
+
+def warm_up_calls() -> dict:
+    """Entry point name -> a call that compiles it (or loads it from numba's cache); each may run
+    alone, in a process of its own (`firmware_sim.kernels`)."""
+    return {"advance": lambda: advance(_warm_up_buffer(), 1), "outputs": lambda: outputs(_warm_up_buffer())}
+
+
 def warm_up() -> float:
     """Compile (or load from numba's cache) the two entry points a plant calls, `advance` and
     `outputs`, once per process; return the seconds it took (0.0 when already done or without numba)."""
@@ -505,12 +520,7 @@ def warm_up() -> float:
         return 0.0
     import time
     start = time.perf_counter()
-    buf = np.zeros(BUF_SIZE)
-    buf[IO_STATE + 6] = 1.0
-    buf[P_INV_MASS] = 1.0
-    buf[P_GROUND] = 1.0
-    buf[P_J] = buf[P_J + 6] = buf[P_J + 12] = 1.0  # a unit tensor keeps the dummy step finite
-    advance(buf, 1)
-    outputs(buf)
+    for call in warm_up_calls().values():
+        call()
     _warm = True
     return time.perf_counter() - start
