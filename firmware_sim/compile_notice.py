@@ -16,10 +16,13 @@ class CompileNotice:
     def __init__(self, out=None):
         self.out = out or sys.stderr
 
-    def compiling(self, units: list[str], processes: int) -> None:
-        print(f"slidequad-sitl: compiling {len(units)} flight kernels for this machine on {processes} "
+    def compiling(self, units: dict[str, tuple[str, ...]], processes: int) -> None:
+        """`units`: module -> the entry points of it to compile."""
+        count = sum(len(entries) for entries in units.values())
+        listed = "; ".join(f"{module}: {', '.join(entries)}" for module, entries in units.items())
+        print(f"slidequad-sitl: compiling {count} flight kernels for this machine in {processes} "
               f"process{'es' if processes > 1 else ''} (only the first start after an install or upgrade; later "
-              f"starts load them from numba's cache): {', '.join(units)} ...", file=self.out, flush=True)
+              f"starts load them from numba's cache): {listed} ...", file=self.out, flush=True)
 
     def compiled(self, seconds: float) -> None:
         print(f"slidequad-sitl: flight kernels ready after {seconds:.1f} s", file=self.out, flush=True)

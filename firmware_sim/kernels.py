@@ -3,8 +3,8 @@
 On a warm start each kernel module's `warm_up()` loads its kernels from numba's cache (about a
 second, most of it numba's own start). After an install or an upgrade, or a change to a kernel's
 source, they must be compiled first: some 20 s of CPU. `warm_up_all` then compiles the missing
-entry points (`warm_up_calls()` of each module: one compilation unit each, with the helpers it
-calls) longest first, in this process and in one helper process per other core, each taking the
+units (`warm_up_calls()` of each module: entry points that share helpers, compiled together)
+longest first, in this process and in one helper process per other core, each taking the
 next unit as it finishes one; the helpers leave theirs in numba's cache, from where this process
 loads them. It says what it compiles, and how long that took, to `notice` (`compile_notice`).
 Without numba there is nothing to do.
@@ -38,21 +38,27 @@ def numba_available() -> bool:
     return True
 
 
-def units() -> list[tuple[str, str]]:
-    """Every (module, entry point) to compile, in MODULES' order, each module's longest first."""
-    return [(name, entry) for name in MODULES for entry in importlib.import_module(name).warm_up_calls()]
+def units() -> list[tuple[str, tuple[str, ...]]]:
+    """Every compilation unit, (module, its entry points): the modules' first units, then their
+    second ones, and so on (each module lists its longest first)."""
+    listed = [list(importlib.import_module(name).warm_up_calls()) for name in MODULES]
+    return [(name, entries[k]) for k in range(max(map(len, listed))) for name, entries in zip(MODULES, listed)
+            if k < len(entries)]
 
 
-def is_cached(module_name: str, entry: str) -> bool:
-    """Whether numba's cache holds an index for that kernel (a stale one, after the source changed,
-    still counts: it then recompiles in this process, as it would anyway). True when the cache
-    cannot be inspected, so that nothing is compiled twice."""
-    kernel = getattr(importlib.import_module(module_name), entry)
-    try:
-        index_path = kernel._cache._cache_file._index_path
-    except AttributeError:  # numba's cache layout changed: assume it is there
-        return True
-    return os.path.exists(index_path)
+def is_cached(module_name: str, entries: tuple[str, ...]) -> bool:
+    """Whether numba's cache holds an index for each of these kernels (a stale one, after the source
+    changed, still counts: it then recompiles in this process, as it would anyway). True when the
+    cache cannot be inspected, so that nothing is compiled twice."""
+    module = importlib.import_module(module_name)
+    for entry in entries:
+        try:
+            index_path = getattr(module, entry)._cache._cache_file._index_path
+        except AttributeError:  # numba's cache layout changed: assume it is there
+            return True
+        if not os.path.exists(index_path):
+            return False
+    return True
 
 
 def warm_up_all(notice=None) -> None:
@@ -67,7 +73,10 @@ def warm_up_all(notice=None) -> None:
         started = time.perf_counter()
         helpers = max(0, min((os.cpu_count() or 1) - 1, len(cold) - 1))
         if notice is not None:
-            notice.compiling([f"{module.rsplit('.', 1)[-1]}.{entry}" for module, entry in cold], helpers + 1)
+            listed: dict[str, tuple[str, ...]] = {}
+            for module, entries in cold:
+                listed[module] = listed.get(module, ()) + entries
+            notice.compiling(listed, helpers + 1)
         compile_units(cold, helpers)
     for name in MODULES:
         importlib.import_module(name).warm_up()
@@ -76,7 +85,7 @@ def warm_up_all(notice=None) -> None:
         notice.compiled(time.perf_counter() - started)
 
 
-def compile_units(todo: list[tuple[str, str]], helpers: int) -> None:
+def compile_units(todo: list[tuple[str, tuple[str, ...]]], helpers: int) -> None:
     """Compile the units here and in `helpers` processes, each taking the next as it is free. A
     helper's failure is not reported: the warm-up in this process then compiles, and reports,
     the same thing."""
@@ -87,10 +96,10 @@ def compile_units(todo: list[tuple[str, str]], helpers: int) -> None:
         feeder.start()
     while True:
         try:
-            module, entry = queue.popleft()
+            module, entries = queue.popleft()
         except IndexError:
             break
-        importlib.import_module(module).warm_up_calls()[entry]()
+        importlib.import_module(module).warm_up_calls()[entries]()
     for feeder in feeders:
         feeder.join(max(0.0, deadline - time.monotonic()))
 
@@ -108,10 +117,10 @@ def _feed_helper(queue: collections.deque, deadline: float) -> None:
     try:
         while True:
             try:
-                module, entry = queue.popleft()
+                module, entries = queue.popleft()
             except IndexError:
                 break
-            helper.stdin.write(f"{module} {entry}\n")
+            helper.stdin.write(f"{module} {' '.join(entries)}\n")
             helper.stdin.flush()
             if not helper.stdout.readline():  # it died (or was killed): this process compiles the rest
                 break
@@ -127,11 +136,11 @@ def _feed_helper(queue: collections.deque, deadline: float) -> None:
 
 
 def serve() -> None:
-    """A helper process: compile each `module entry` line read from stdin, answer a line when done."""
+    """A helper process: compile each `module entry...` line read from stdin, answer a line when done."""
     for line in sys.stdin:
-        module, entry = line.split()
+        module, *entries = line.split()
         try:
-            importlib.import_module(module).warm_up_calls()[entry]()
+            importlib.import_module(module).warm_up_calls()[tuple(entries)]()
         except Exception:  # the vehicle's own warm-up compiles it again and reports the error
             pass
         print("done", flush=True)

@@ -350,23 +350,20 @@ def entry_points() -> tuple:
     return tuple(entries)
 
 
-def _warm_up_buffer() -> np.ndarray:
-    """Constants that keep a warm-up call's arithmetic finite."""
-    buf = new_buffer()
-    buf[KF:ARM_LENGTH + 1] = 1.0
-    buf[INERTIA:INERTIA + 3] = 1.0
-    buf[POS_KF4], buf[GRAVITY] = 1.0, GRAVITY_MPS2
-    return buf
-
-
 def warm_up_calls() -> dict:
-    """Entry point name -> a call that compiles it (or loads it from numba's cache) with the
-    argument types `Cascade` passes; each may run alone, in a process of its own (`firmware_sim.kernels`)."""
-    zero = (0.0, 0.0, 0.0)
-    return {"position": lambda: position(_warm_up_buffer(), zero, zero, zero, zero, zero, 0.0, 1.0, 0.01),
-            "attitude": lambda: attitude(_warm_up_buffer(), 0.0, 0.0, 0.0, zero, 0.004),
-            "arms": lambda: arms(_warm_up_buffer(), 0.0, 0.0, zero, 0.004),
-            "mass_properties": lambda: mass_properties(_warm_up_buffer(), (0.0, 0.0))}
+    """(entry points) -> a call that compiles them (or loads them from numba's cache) with the
+    argument types `Cascade` passes: one unit for `firmware_sim.kernels`."""
+    def compile_all():
+        buf = new_buffer()
+        buf[KF:ARM_LENGTH + 1] = 1.0
+        buf[INERTIA:INERTIA + 3] = 1.0
+        mass_properties(buf, (0.0, 0.0))
+        buf[POS_KF4], buf[GRAVITY] = 1.0, GRAVITY_MPS2
+        zero = (0.0, 0.0, 0.0)
+        position(buf, zero, zero, zero, zero, zero, 0.0, 1.0, 0.01)
+        attitude(buf, 0.0, 0.0, 0.0, zero, 0.004)
+        arms(buf, 0.0, 0.0, zero, 0.004)
+    return {("mass_properties", "position", "attitude", "arms"): compile_all}
 
 
 def warm_up() -> None:

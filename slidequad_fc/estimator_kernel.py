@@ -412,15 +412,6 @@ def _past_state(x, history, t_us, past):
 
 
 @_jit
-def _take(values, chosen, m):
-    """values[chosen[:m]], element by element (numba compiles fancy indexing for seconds)."""
-    out = np.empty(m, values.dtype)
-    for k in range(m):
-        out[k] = values[chosen[k]]
-    return out
-
-
-@_jit
 def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, slot):
     """`Estimator._fuse_groups`: group g is the measurements bounds[g]:bounds[g + 1] (one variance
     and gate per group) and modes[g] says how it is taken; measurement k's signed test ratio and
@@ -457,7 +448,11 @@ def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, sl
         _inject(x, dx)
     elif m:
         dx = np.empty(N_STATES)
-        update_direct(P, _take(indices, chosen, m), _take(innovations, chosen, m), _take(variances, chosen, m), dx)
+        taken_indices, taken_innovations, taken_variances = np.empty(m, np.int64), np.empty(m), np.empty(m)
+        for j in range(m):  # element by element: numba compiles fancy indexing for seconds
+            k = chosen[j]
+            taken_indices[j], taken_innovations[j], taken_variances[j] = indices[k], innovations[k], variances[k]
+        update_direct(P, taken_indices, taken_innovations, taken_variances, dx)
         _inject(x, dx)
     if taken:
         _publish(x)
@@ -758,21 +753,24 @@ _warm = False
 
 
 def warm_up_calls() -> dict:
-    """Entry point name -> a call that compiles it (or loads it from numba's cache) with the
-    argument types `CompiledEstimator` passes; each may run in a process of its own
-    (`firmware_sim.kernels`)."""
+    """(entry points) -> a call that compiles them (or loads them from numba's cache) with the
+    argument types `CompiledEstimator` passes: the units `firmware_sim.kernels` may compile in
+    processes of their own, grouped by the helpers they share, the longest first."""
     x, history = np.zeros(N_X), np.zeros((4, N_H))
     x[X_Q], x[X_PREDICT_PERIOD_US], x[X_HISTORY_US] = 1.0, 1.0, 1e6
     x[X_P:X_P + N_STATES * N_STATES:N_STATES + 1] = 1.0
-    return {
-        "fuse_gps": lambda: fuse_gps(x, history, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0,
-                                     GATE_ONLY, RESET, RESET),
-        "integrate": lambda: [integrate(x, history, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) for t_us in (1, 2)],
-        "fuse_baro": lambda: fuse_baro(x, history, 1, 0.0, 1.0, 5.0, GATE_ONLY),
-        "fuse_heading": lambda: fuse_heading(x, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY),
-        "carry": lambda: carry(x, 3, np.empty(N_OUT)),
-        "publish": lambda: publish(x),
-    }
+
+    def fuse():
+        fuse_gps(x, history, 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 5.0, 5.0, GATE_ONLY, RESET, RESET)
+        fuse_baro(x, history, 1, 0.0, 1.0, 5.0, GATE_ONLY)
+        fuse_heading(x, 1.0, 0.0, 0.0, 0.0, 1.0, 5.0, GATE_ONLY)
+
+    def propagate():
+        for t_us in (1, 2):
+            integrate(x, history, t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        publish(x)
+        carry(x, 3, np.empty(N_OUT))
+    return {("fuse_gps", "fuse_baro", "fuse_heading"): fuse, ("integrate", "publish", "carry"): propagate}
 
 
 def warm_up() -> None:

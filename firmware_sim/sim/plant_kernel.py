@@ -497,19 +497,18 @@ def make_buffer(kf, km, gravity, mass, inv_mass, servo_wn, servo_zeta, arm_rate_
 _warm = False
 
 
-def _warm_up_buffer() -> np.ndarray:
-    buf = np.zeros(BUF_SIZE)
-    buf[IO_STATE + 6] = 1.0
-    buf[P_INV_MASS] = 1.0
-    buf[P_GROUND] = 1.0
-    buf[P_J] = buf[P_J + 6] = buf[P_J + 12] = 1.0  # a unit tensor keeps the dummy step finite
-    return buf
-
-
 def warm_up_calls() -> dict:
-    """Entry point name -> a call that compiles it (or loads it from numba's cache); each may run
-    alone, in a process of its own (`firmware_sim.kernels`)."""
-    return {"advance": lambda: advance(_warm_up_buffer(), 1), "outputs": lambda: outputs(_warm_up_buffer())}
+    """(entry points) -> a call that compiles them (or loads them from numba's cache): one unit
+    for `firmware_sim.kernels`."""
+    def compile_all():
+        buf = np.zeros(BUF_SIZE)
+        buf[IO_STATE + 6] = 1.0
+        buf[P_INV_MASS] = 1.0
+        buf[P_GROUND] = 1.0
+        buf[P_J] = buf[P_J + 6] = buf[P_J + 12] = 1.0  # a unit tensor keeps the dummy step finite
+        advance(buf, 1)
+        outputs(buf)
+    return {("advance", "outputs"): compile_all}
 
 
 def warm_up() -> float:
