@@ -1,26 +1,19 @@
-"""The compile notice: silent on a quick start, said once (and its end) on a slow one."""
+"""The compile notice: what is compiled, on how many processes, and when it is over."""
 
 from __future__ import annotations
 
 import io
-import time
 
-from firmware_sim import compile_notice as notice
+from firmware_sim.compile_notice import CompileNotice
 
 
-def test_a_quick_build_says_nothing():
+def test_the_notice_names_every_kernel_it_compiles_and_how_long_it_took():
     out = io.StringIO()
-    with notice.compile_notice(out):
-        pass
-    assert out.getvalue() == ""
-
-
-def test_a_slow_build_says_so_once_and_says_when_it_is_over(monkeypatch):
-    monkeypatch.setattr(notice, "NOTICE_AFTER_S", 0.01)
-    out = io.StringIO()
-    with notice.compile_notice(out):
-        deadline = time.monotonic() + 5.0
-        while "compiling" not in out.getvalue() and time.monotonic() < deadline:
-            time.sleep(0.01)
-    lines = out.getvalue().splitlines()
-    assert len(lines) == 2 and "compiling the flight kernels" in lines[0] and "ready after" in lines[1]
+    notice = CompileNotice(out)
+    notice.compiling({"slidequad_fc.estimator_kernel": ("fuse_gps", "integrate"),
+                      "firmware_sim.sim.plant_kernel": ("advance",)}, 2)
+    notice.compiled(6.25)
+    first, last = out.getvalue().splitlines()
+    assert first.startswith("slidequad-sitl: compiling 3 flight kernels for this machine in 2 processes")
+    assert "slidequad_fc.estimator_kernel: fuse_gps, integrate; firmware_sim.sim.plant_kernel: advance" in first
+    assert last == "slidequad-sitl: flight kernels ready after 6.2 s"
