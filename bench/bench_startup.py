@@ -1,22 +1,26 @@
 """How long `slidequad-sitl` takes to come up: to its first HEARTBEAT, and from there to armable.
 
-    python bench/bench_startup.py [--repeats 5] [--base REV]
+    python bench/bench_startup.py [--cold 3] [--repeats 5] [--base REV]
 
-Cold: the first start after an install, the numba kernels compiled anew (a fresh, empty
-NUMBA_CACHE_DIR; without numba installed, cold and warm are the same). Warm: every later start,
-the kernels loaded from that cache. Each start is a new `python -m firmware_sim.sitl_cli` process
-(paced at 1x, one send-first link to a local UDP socket, no logs). Measured from the process's
-launch to the first HEARTBEAT received, then to the first COMMAND_ACK accepting an arm command
-(sent every 100 ms; the vehicle refuses until its pre-arm checks pass), after which the vehicle
-is disarmed and stopped. Prints each start and the medians, and /proc/loadavg. With --base, the
-same is measured for an earlier revision of this repository (checked out in a temporary git
-worktree, with a numba cache of its own), its warm starts alternating with this tree's.
+Cold: the first start of a fresh clone, its numba kernels compiled anew. Each cold start runs in a
+fresh copy of the tree (the files git knows, no `__pycache__`), with NUMBA_CACHE_DIR unset, so
+numba keeps its cache in the copy's `__pycache__/` as it does in an editable install, and Python
+writes its bytecode there too (PYTHONDONTWRITEBYTECODE unset). Warm: the later starts of the
+last such copy, the kernels loaded from its cache. Without numba installed, cold and warm differ
+by the bytecode only. Each start is a new `python -m firmware_sim.sitl_cli` process at the
+defaults (paced at 1x), with one send-first link to a local UDP socket and no logs. Measured from
+the process's launch to the first HEARTBEAT received, then to the first COMMAND_ACK accepting an
+arm command (sent every 100 ms; the vehicle refuses until its pre-arm checks pass), after which
+the vehicle is disarmed and stopped. Prints each start, the medians and /proc/loadavg. With
+--base, an earlier revision (a temporary git worktree) is measured in the same run, its starts
+alternating with this tree's, cold with cold and warm with warm.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import socket
 import statistics
 import subprocess
@@ -37,16 +41,30 @@ def loadavg() -> str:
         return " ".join(f.read().split()[:3])
 
 
-def start_once(numba_cache_dir: str, tree: Path = REPO) -> tuple[float, float]:
+def fresh_copy(tree: Path, into: Path) -> Path:
+    """The files git knows in `tree` (tracked or not ignored, as they are in the work tree) copied
+    to the new directory `into`: a fresh clone, without caches."""
+    listed = subprocess.run(["git", "-C", str(tree), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+                            check=True, capture_output=True).stdout.decode().split("\0")
+    for name in filter(None, listed):
+        source = tree / name
+        if source.is_file():
+            (into / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, into / name)
+    return into
+
+
+def start_once(tree: Path) -> tuple[float, float]:
     """(seconds to the first heartbeat, seconds from it to an accepted arm command) of the
-    emulator in `tree`."""
+    emulator in `tree`, its caches where a user's would be."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.02)
     parser = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     parser.robust_parsing = True
     with tempfile.TemporaryDirectory() as state_dir:
-        env = dict(os.environ, NUMBA_CACHE_DIR=numba_cache_dir, PYTHONPATH=str(tree))
+        env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONDONTWRITEBYTECODE")}
+        env["PYTHONPATH"] = str(tree)
         launched = time.perf_counter()
         vehicle = subprocess.Popen([sys.executable, "-m", "firmware_sim.sitl_cli", "--no-default-links",
                                     "--gcs", "127.0.0.1:%d" % sock.getsockname()[1], "--no-log", "--wipe",
@@ -83,38 +101,45 @@ def start_once(numba_cache_dir: str, tree: Path = REPO) -> tuple[float, float]:
     return heartbeat_s, armed_s
 
 
-def report(name: str, cold: tuple[float, float], warm: list[tuple[float, float]]) -> None:
-    print(f"{name}: cold start: first heartbeat {cold[0]:.2f} s, then armable {cold[1]:.2f} s")
-    for k, (heartbeat_s, armed_s) in enumerate(warm, 1):
-        print(f"{name}: warm start {k}: first heartbeat {heartbeat_s:.3f} s, then armable {armed_s:.2f} s")
-    print(f"{name}: warm medians: first heartbeat {statistics.median(h for h, _ in warm):.3f} s, "
-          f"then armable {statistics.median(a for _, a in warm):.2f} s")
+def report(name: str, cold: list[tuple[float, float]], warm: list[tuple[float, float]]) -> None:
+    for kind, starts in (("cold", cold), ("warm", warm)):
+        for k, (heartbeat_s, armed_s) in enumerate(starts, 1):
+            print(f"{name}: {kind} start {k}: first heartbeat {heartbeat_s:.3f} s, then armable {armed_s:.2f} s")
+    for kind, starts in (("cold", cold), ("warm", warm)):
+        if starts:
+            print(f"{name}: {kind} medians of {len(starts)}: first heartbeat {statistics.median(h for h, _ in starts):.3f} s, "
+                  f"then armable {statistics.median(a for _, a in starts):.2f} s")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cold", type=int, default=3, help="cold starts, each in a fresh copy")
     parser.add_argument("--repeats", type=int, default=5, help="warm starts")
     parser.add_argument("--base", help="also measure this earlier revision")
     args = parser.parse_args()
     print(f"load average before: {loadavg()}")
     with tempfile.TemporaryDirectory() as tmp:
-        trees = {"this tree": REPO}
+        sources = {"this tree": REPO}
         if args.base:
-            trees[args.base] = Path(tmp) / "base"
-            subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(trees[args.base]), args.base],
+            sources[args.base] = Path(tmp) / "base"
+            subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(sources[args.base]), args.base],
                            check=True, capture_output=True)
         try:
-            caches = {name: tempfile.mkdtemp(dir=tmp) for name in trees}
-            cold = {name: start_once(caches[name], tree) for name, tree in trees.items()}
-            warm = {name: [] for name in trees}
+            cold = {name: [] for name in sources}
+            warm = {name: [] for name in sources}
+            copies = {}
+            for k in range(max(1, args.cold)):
+                for n, (name, source) in enumerate(sources.items()):
+                    copies[name] = fresh_copy(source, Path(tmp) / f"copy-{n}-{k}")
+                    cold[name].append(start_once(copies[name]))
             for _ in range(args.repeats):
-                for name, tree in trees.items():
-                    warm[name].append(start_once(caches[name], tree))
+                for name in sources:
+                    warm[name].append(start_once(copies[name]))
         finally:
             if args.base:
-                subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(trees[args.base])],
+                subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(sources[args.base])],
                                capture_output=True)
-    for name in trees:
+    for name in sources:
         report(name, cold[name], warm[name])
     print(f"load average after: {loadavg()}")
 

@@ -16,6 +16,7 @@ tree), or under NUMBA_CACHE_DIR when that is set; an index file per kernel says 
 from __future__ import annotations
 
 import collections
+import contextlib
 import importlib
 import os
 import subprocess
@@ -69,20 +70,39 @@ def warm_up_all(notice=None) -> None:
     if _ready or not numba_available():
         return
     cold = [unit for unit in units() if not is_cached(*unit)]
-    if cold:
-        started = time.perf_counter()
-        helpers = max(0, min((os.cpu_count() or 1) - 1, len(cold) - 1))
-        if notice is not None:
-            listed: dict[str, tuple[str, ...]] = {}
-            for module, entries in cold:
-                listed[module] = listed.get(module, ()) + entries
-            notice.compiling(listed, helpers + 1)
-        compile_units(cold, helpers)
-    for name in MODULES:
-        importlib.import_module(name).warm_up()
+    with skipped_blas_probe():
+        if cold:
+            started = time.perf_counter()
+            helpers = max(0, min((os.cpu_count() or 1) - 1, len(cold) - 1))
+            if notice is not None:
+                listed: dict[str, tuple[str, ...]] = {}
+                for module, entries in cold:
+                    listed[module] = listed.get(module, ()) + entries
+                notice.compiling(listed, helpers + 1)
+            compile_units(cold, helpers)
+        for name in MODULES:
+            importlib.import_module(name).warm_up()
     _ready = True
     if cold and notice is not None:
         notice.compiled(time.perf_counter() - started)
+
+
+@contextlib.contextmanager
+def skipped_blas_probe():
+    """While numba's array library loads (with the first kernel), its probe for BLAS imports
+    scipy.linalg, a third of a warm start's kernel loading; it only chooses how np.correlate and
+    np.convolve are compiled, which no kernel calls (np.dot and np.linalg check for BLAS again
+    when compiled). So the probe is answered "no BLAS" by scipy.linalg being unavailable until the
+    library has loaded, unless either is loaded already."""
+    if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
+        yield
+        return
+    sys.modules["scipy.linalg"] = None
+    try:
+        yield
+    finally:
+        if "scipy.linalg" in sys.modules and sys.modules["scipy.linalg"] is None:
+            del sys.modules["scipy.linalg"]
 
 
 def compile_units(todo: list[tuple[str, tuple[str, ...]]], helpers: int) -> None:
@@ -137,10 +157,11 @@ def _feed_helper(queue: collections.deque, deadline: float) -> None:
 
 def serve() -> None:
     """A helper process: compile each `module entry...` line read from stdin, answer a line when done."""
-    for line in sys.stdin:
-        module, *entries = line.split()
-        try:
-            importlib.import_module(module).warm_up_calls()[tuple(entries)]()
-        except Exception:  # the vehicle's own warm-up compiles it again and reports the error
-            pass
-        print("done", flush=True)
+    with skipped_blas_probe():
+        for line in sys.stdin:
+            module, *entries = line.split()
+            try:
+                importlib.import_module(module).warm_up_calls()[tuple(entries)]()
+            except Exception:  # the vehicle's own warm-up compiles it again and reports the error
+                pass
+            print("done", flush=True)
