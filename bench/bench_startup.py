@@ -31,7 +31,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-TIMEOUT_S = 120.0
+TIMEOUT_S = 600.0  # a cold start on a busy 2-core machine takes minutes
 ARM_RETRY_S = 0.1
 REPO = Path(__file__).resolve().parents[1]
 
