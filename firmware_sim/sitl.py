@@ -159,7 +159,9 @@ class Sitl:
     """Build with a config, optionally `add_task`, then `run_for`/`run_until`; `close` stops the plant
     runner (joining the plant's thread when free-running) and closes the link and the logs."""
 
-    def __init__(self, config: SitlConfig):
+    def __init__(self, config: SitlConfig, compile_notice=None):
+        """`compile_notice` (a `firmware_sim.compile_notice.CompileNotice`) is told what is compiled,
+        if the kernels must be compiled first."""
         self.config = config
         if config.log_dir is not None:
             check_rate(config.log_rate_hz)
@@ -175,7 +177,7 @@ class Sitl:
         for name, value in config.params.items():  # the command line wins over the saved state
             self.store.set(name, value)
         values = self.store.values()
-        kernels.warm_up_all()  # compiled (after an install) or loaded now, before simulated time starts
+        kernels.warm_up_all(compile_notice)  # compiled (after an install) or loaded now, before the clock starts
         airframe = Airframe.from_geometry()
         profile = PROFILES[config.link.profile] if config.link else PROFILES["px4"]
         self.plant = Plant(PlantConfig.from_params(values, airframe=airframe))

@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from firmware_sim import kernels, swarm
+from firmware_sim import swarm
 from firmware_sim.cli_args import param_assignment
 from firmware_sim.compile_notice import CompileNotice
 from firmware_sim.mavlink.impairment import ImpairmentSpec, LinkImpairment
@@ -377,9 +377,8 @@ def main(argv: list[str] | None = None) -> int:
                         params=dict(args.param), link=link, state_dir=state_dir, wipe=args.wipe,
                         log_dir=None if args.no_log else args.log_dir or state_dir / "logs",
                         log_rate_hz=args.log_rate)
-    kernels.warm_up_all(CompileNotice())  # before the vehicle is built: its clock starts with them loaded
     try:
-        sitl = Sitl(config)
+        sitl = Sitl(config, CompileNotice())
     except (ParamError, OSError) as exc:
         print(f"slidequad-sitl: {exc}", file=sys.stderr)
         return 2

@@ -31,7 +31,6 @@ import time
 from pathlib import Path
 from typing import Callable, TextIO
 
-from firmware_sim import kernels
 from firmware_sim.compile_notice import CompileNotice
 from firmware_sim.forked_process import ForkedProcess
 from firmware_sim.runtime.pacing import LOCKSTEP
@@ -117,8 +116,7 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
 def warm_up() -> None:
     """Import the flight stack and load (or compile) its kernels here, once, before forking."""
     from firmware_sim.sitl import Sitl, SitlConfig
-    kernels.warm_up_all(CompileNotice())
-    Sitl(SitlConfig(timing=LOCKSTEP)).close()
+    Sitl(SitlConfig(timing=LOCKSTEP), CompileNotice()).close()
     gc.collect()
     gc.freeze()  # the children's collections then leave the shared objects (and their pages) alone
 
