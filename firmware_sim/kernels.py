@@ -73,7 +73,7 @@ def warm_up_all(notice=None) -> None:
     with skipped_blas_probe():
         if cold:
             started = time.perf_counter()
-            helpers = max(0, min((os.cpu_count() or 1) - 1, len(cold) - 1))
+            helpers = max(0, min(_cores() - 1, len(cold) - 1))
             if notice is not None:
                 listed: dict[str, tuple[str, ...]] = {}
                 for module, entries in cold:
@@ -85,6 +85,14 @@ def warm_up_all(notice=None) -> None:
     _ready = True
     if cold and notice is not None:
         notice.compiled(time.perf_counter() - started)
+
+
+def _cores() -> int:
+    """The cores this process may run on (a container's or taskset's share, not the machine's)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 @contextlib.contextmanager

@@ -96,7 +96,7 @@ def test_a_cold_start_says_what_it_compiles_first_and_compiles_just_that(monkeyp
     kernels.warm_up_all(notice)
     # THEN it said so before compiling, naming those kernels, then compiled those two units only
     todo, helpers, said_before = compiled[0]
-    assert set(todo) == cold and helpers == min((os.cpu_count() or 1) - 1, 1)
+    assert set(todo) == cold and helpers == min(kernels._cores() - 1, 1)
     assert said_before == [("compiling", {"slidequad_fc.estimator_kernel": ("fuse_gps", "fuse_baro", "fuse_heading"),
                                           "firmware_sim.sim.plant_kernel": ("advance", "outputs")}, helpers + 1)]
     assert notice.said[-1][0] == "compiled" and len(notice.said) == 2
@@ -109,3 +109,22 @@ def test_the_units_cover_every_kernel_the_flight_code_calls():
     assert {("slidequad_fc.estimator_kernel", k.__name__) for k in estimator_kernel.KERNELS} <= listed
     assert {("slidequad_fc.cascade_kernel", k) for k in ("mass_properties", "position", "attitude", "arms")} <= listed
     assert {("firmware_sim.sim.plant_kernel", k) for k in ("advance", "outputs")} <= listed
+
+
+@pytestmark_numba
+def test_skipping_numbas_blas_probe_leaves_scipy_linalg_and_np_dot_working():
+    # in a process of its own, numba not loaded yet: the kernels loaded, then np.dot compiled and scipy.linalg imported
+    program = textwrap.dedent("""
+        import numpy as np, numba, sys
+        from firmware_sim import kernels
+        kernels.warm_up_all()
+        import numba.np.arraymath
+        assert numba.np.arraymath._HAVE_BLAS is False and "scipy.linalg" not in sys.modules
+        dot = numba.njit(lambda a, b: np.dot(a, b))
+        assert dot(np.ones(3), np.ones(3)) == 3.0
+        import scipy.linalg
+        print(scipy.linalg.det(np.eye(2)))
+        """)
+    done = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["1.0"]
