@@ -104,7 +104,8 @@ def reset_integrals(buf: np.ndarray, offsets=PIDS) -> None:
 
 @_jit
 def _pid(buf, k, error, error_rate, dt_s, limit):
-    """`Pid.update` for the PID at buf[k:k + PID_SIZE], saturating at `limit`."""
+    """`Pid.update` for the PID at buf[k:k + PID_SIZE], saturating at `limit`. Callers pass offsets
+    as np.int64: a bare constant is a literal to numba, which compiles the helper anew for each."""
     unsaturated = buf[k + PID_KP] * error + buf[k + PID_INTEGRAL] + buf[k + PID_KD] * error_rate
     out = limit if unsaturated > limit else -limit if unsaturated < -limit else unsaturated
     zone = buf[k + PID_ZONE]
@@ -150,16 +151,16 @@ def mass_properties(buf, displacement_m):
     lever arms); keeps the inertia and the lever arms' sums."""
     dx_m, dy_m = displacement_m
     dxx, dyy, dxy = dx_m * dx_m, dy_m * dy_m, dx_m * dy_m
-    cx = _poly(buf, 0, dx_m, dy_m, dxx, dyy, dxy)
-    cy = _poly(buf, 1, dx_m, dy_m, dxx, dyy, dxy)
-    cz = _poly(buf, 2, dx_m, dy_m, dxx, dyy, dxy)
+    cx = _poly(buf, np.int64(0), dx_m, dy_m, dxx, dyy, dxy)
+    cy = _poly(buf, np.int64(1), dx_m, dy_m, dxx, dyy, dxy)
+    cz = _poly(buf, np.int64(2), dx_m, dy_m, dxx, dyy, dxy)
     for k in range(6):
         buf[INERTIA + k] = _poly(buf, 3 + k, dx_m, dy_m, dxx, dyy, dxy)
     j = INERTIA
-    r1 = _lever_arm(buf, 0, dx_m, dy_m, cx, cy, cz)
-    r2 = _lever_arm(buf, 1, dx_m, dy_m, cx, cy, cz)
-    r3 = _lever_arm(buf, 2, dx_m, dy_m, cx, cy, cz)
-    r4 = _lever_arm(buf, 3, dx_m, dy_m, cx, cy, cz)
+    r1 = _lever_arm(buf, np.int64(0), dx_m, dy_m, cx, cy, cz)
+    r2 = _lever_arm(buf, np.int64(1), dx_m, dy_m, cx, cy, cz)
+    r3 = _lever_arm(buf, np.int64(2), dx_m, dy_m, cx, cy, cz)
+    r4 = _lever_arm(buf, np.int64(3), dx_m, dy_m, cx, cy, cz)
     buf[LEVER_SUM] = r1[0] + r2[0] + r3[0] + r4[0]
     buf[LEVER_SUM + 1] = r1[1] + r2[1] + r3[1] + r4[1]
     return ((cx, cy, cz), (buf[j], buf[j + 1], buf[j + 2], buf[j + 3], buf[j + 4], buf[j + 5]), (r1, r2, r3, r4))
@@ -219,11 +220,11 @@ def position(buf, position_sp_m, position_m, velocity_sp_mps, velocity_mps, acce
              mass_kg, dt_s):
     """`PositionControl.update` (vectors NED, as in the messages): (roll, pitch [rad], thrust [N],
     w_h [rad/s]); keeps the setpoint."""
-    a_n = _pid(buf, POS_N, position_sp_m[0] - position_m[0], velocity_sp_mps[0] - velocity_mps[0], dt_s,
+    a_n = _pid(buf, np.int64(POS_N), position_sp_m[0] - position_m[0], velocity_sp_mps[0] - velocity_mps[0], dt_s,
                buf[POS_N + PID_OUT_MAX]) + acceleration_ff_mps2[0]
-    a_e = _pid(buf, POS_E, position_sp_m[1] - position_m[1], velocity_sp_mps[1] - velocity_mps[1], dt_s,
+    a_e = _pid(buf, np.int64(POS_E), position_sp_m[1] - position_m[1], velocity_sp_mps[1] - velocity_mps[1], dt_s,
                buf[POS_E + PID_OUT_MAX]) + acceleration_ff_mps2[1]
-    a_d = _pid(buf, POS_D, position_sp_m[2] - position_m[2], velocity_sp_mps[2] - velocity_mps[2], dt_s,
+    a_d = _pid(buf, np.int64(POS_D), position_sp_m[2] - position_m[2], velocity_sp_mps[2] - velocity_mps[2], dt_s,
                buf[POS_D + PID_OUT_MAX]) + acceleration_ff_mps2[2]
     # PositionControl.attitude_from_acceleration
     g = buf[GRAVITY]
@@ -264,11 +265,11 @@ def attitude(buf, roll, pitch, yaw, rate_frd_radps, dt_s):
     sp = SETPOINT
     sp_roll, sp_pitch, sp_yaw, hover_speed_radps = buf[sp], buf[sp + 1], buf[sp + 2], buf[sp + 3]
     acc_max = buf[ACC_MAX]
-    ay = _pid(buf, YAW, _wrap_pi(sp_yaw - yaw), -r, dt_s, acc_max)
+    ay = _pid(buf, np.int64(YAW), _wrap_pi(sp_yaw - yaw), -r, dt_s, acc_max)
     steer_roll_pitch = buf[MODE] != ARM_ONLY
     if steer_roll_pitch:
-        ar = _pid(buf, ROLL, sp_roll - roll, -p, dt_s, acc_max)
-        ap = _pid(buf, PITCH, sp_pitch - pitch, -q, dt_s, acc_max)
+        ar = _pid(buf, np.int64(ROLL), sp_roll - roll, -p, dt_s, acc_max)
+        ap = _pid(buf, np.int64(PITCH), sp_pitch - pitch, -q, dt_s, acc_max)
     else:
         ar = ap = 0.0
     w_min, w_max = buf[W_MIN], buf[W_MAX]
@@ -318,8 +319,8 @@ def arms(buf, roll, pitch, rate_frd_radps, dt_s):
     if buf[MODE] != CONVENTIONAL:
         acc_max = buf[ACC_MAX]
         roll_limit, pitch_limit = abs(auth_y) * stroke / jxx, abs(auth_x) * stroke / jyy
-        ar = _pid(buf, ARM_ROLL, sp_roll - roll, -p, dt_s, roll_limit if roll_limit < acc_max else acc_max)
-        ap = _pid(buf, ARM_PITCH, sp_pitch - pitch, -q, dt_s, pitch_limit if pitch_limit < acc_max else acc_max)
+        ar = _pid(buf, np.int64(ARM_ROLL), sp_roll - roll, -p, dt_s, roll_limit if roll_limit < acc_max else acc_max)
+        ap = _pid(buf, np.int64(ARM_PITCH), sp_pitch - pitch, -q, dt_s, pitch_limit if pitch_limit < acc_max else acc_max)
     else:
         ar = ap = 0.0
     tau_x = jxx * ar + jxy * ap

@@ -415,7 +415,8 @@ def _past_state(x, history, t_us, past):
 def _fuse_groups(x, P, indices, innovations, variances, gates, bounds, modes, slot):
     """`Estimator._fuse_groups`: group g is the measurements bounds[g]:bounds[g + 1] (one variance
     and gate per group) and modes[g] says how it is taken; measurement k's signed test ratio and
-    innovation go to ratio slot `slot` + k. Returns the bit mask of the groups fused or reset."""
+    innovation go to ratio slot `slot` + k (an int64, not a literal: one compilation for every
+    caller). Returns the bit mask of the groups fused or reset."""
     chosen = np.empty(indices.size, np.int64)
     m = 0
     taken = 0
@@ -473,7 +474,7 @@ def fuse_gps(x, history, t_us, pn, pe, pd, vn, ve, vd, var_h, var_v, var_vel, ga
     variances = np.array((var_vel, var_vel, var_vel, var_h, var_h, var_v))
     gates = np.array((gate_velocity, gate_velocity, gate_velocity, gate_position, gate_position, gate_position))
     return _fuse_groups(x, _covariance(x), indices, innovations, variances, gates, np.array((0, 3, 5, 6)),
-                        np.array((mode_velocity, mode_horizontal, mode_vertical)), RATIO_GPS_VELOCITY)
+                        np.array((mode_velocity, mode_horizontal, mode_vertical)), np.int64(RATIO_GPS_VELOCITY))
 
 
 @_jit
@@ -484,7 +485,7 @@ def fuse_baro(x, history, t_us, down_m, variance, gate, mode):
     if not _past_state(x, history, t_us, past):
         return NO_PAST_STATE
     return _fuse_groups(x, _covariance(x), np.array((POS + 2,)), np.array((down_m - past[2],)),
-                        np.array((variance,)), np.array((gate,)), np.array((0, 1)), np.array((mode,)), RATIO_BARO)
+                        np.array((variance,)), np.array((gate,)), np.array((0, 1)), np.array((mode,)), np.int64(RATIO_BARO))
 
 
 @_jit

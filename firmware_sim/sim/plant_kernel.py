@@ -71,7 +71,8 @@ def _jit(fn):
 
 @_jit
 def _affine(buf, i, ax, ay):
-    """c_1 + c_dx dX + c_dy dY with the coefficients at buf[i:i + 3]."""
+    """c_1 + c_dx dX + c_dy dY with the coefficients at buf[i:i + 3]. Callers pass a bare offset
+    as np.int64: a constant is a literal to numba, which compiles the helper anew for each."""
     return buf[i] + buf[i + 1] * ax + buf[i + 2] * ay
 
 
@@ -132,7 +133,7 @@ def derivative(s, r1, r2, r3, r4, arm_cmd_x, arm_cmd_y, buf, moving_mass, out):
     f2 = kf * g2 * r2 * r2
     f3 = kf * g3 * r3 * r3
     f4 = kf * g4 * r4 * r4
-    cx = _affine(buf, P_COG, ax, ay)
+    cx = _affine(buf, np.int64(P_COG), ax, ay)
     cy = _affine(buf, P_COG + 3, ax, ay)
     cz = _affine(buf, P_COG + 6, ax, ay)
     thrust = f1 + f2 + f3 + f4
@@ -143,7 +144,7 @@ def derivative(s, r1, r2, r3, r4, arm_cmd_x, arm_cmd_y, buf, moving_mass, out):
     axx = ax * ax
     ayy = ay * ay
     axy = ax * ay
-    jxx = _quadratic(buf, P_J, ax, ay, axx, ayy, axy)
+    jxx = _quadratic(buf, np.int64(P_J), ax, ay, axx, ayy, axy)
     jyy = _quadratic(buf, P_J + 6, ax, ay, axx, ayy, axy)
     jzz = _quadratic(buf, P_J + 12, ax, ay, axx, ayy, axy)
     jxy = _quadratic(buf, P_J + 18, ax, ay, axx, ayy, axy)
@@ -345,7 +346,7 @@ def _cog_offset_ned(buf):
     """`Plant._cog_offset_ned` of the state in buf: the CoG relative to O, in NED."""
     ax = buf[13]
     ay = buf[15]
-    return _rotate_body_to_ned(buf[6], buf[7], buf[8], buf[9], _affine(buf, P_COG, ax, ay),
+    return _rotate_body_to_ned(buf[6], buf[7], buf[8], buf[9], _affine(buf, np.int64(P_COG), ax, ay),
                                _affine(buf, P_COG + 3, ax, ay), _affine(buf, P_COG + 6, ax, ay))
 
 
@@ -440,7 +441,7 @@ def outputs(buf):
     cyy = buf[P_COG + 5]
     czx = buf[P_COG + 7]
     czy = buf[P_COG + 8]
-    cx = _affine(buf, P_COG, ax, ay)
+    cx = _affine(buf, np.int64(P_COG), ax, ay)
     cy = _affine(buf, P_COG + 3, ax, ay)
     cz = _affine(buf, P_COG + 6, ax, ay)
     on, oe, od = _rotate_body_to_ned(qw, qx, qy, qz, cx, cy, cz)
