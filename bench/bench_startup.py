@@ -11,7 +11,9 @@ by the bytecode only. Each start is a new `python -m firmware_sim.sitl_cli` proc
 defaults (paced at 1x), with one send-first link to a local UDP socket and no logs. Measured from
 the process's launch to the first HEARTBEAT received, then to the first COMMAND_ACK accepting an
 arm command (sent every 100 ms; the vehicle refuses until its pre-arm checks pass), after which
-the vehicle is disarmed and stopped. Prints each start, the medians and /proc/loadavg. With
+the vehicle is disarmed and stopped; and the CPU the vehicle's process and its kernel-compiling
+helpers had used by its first heartbeat (`start_once`). Prints each start, the medians and
+/proc/loadavg. With
 --base, an earlier revision (a temporary git worktree) is measured in the same run, its starts
 alternating with this tree's, cold with cold and warm with warm.
 """
@@ -54,9 +56,20 @@ def fresh_copy(tree: Path, into: Path) -> Path:
     return into
 
 
-def start_once(tree: Path) -> tuple[float, float]:
-    """(seconds to the first heartbeat, seconds from it to an accepted arm command) of the
-    emulator in `tree`, its caches where a user's would be."""
+def cpu_s(pid: int) -> tuple[float, float]:
+    """CPU seconds (user + system) of the process so far, and of its children it has reaped."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    tick = os.sysconf("SC_CLK_TCK")
+    return (int(fields[11]) + int(fields[12])) / tick, (int(fields[13]) + int(fields[14])) / tick
+
+
+def start_once(tree: Path) -> tuple[float, float, float, float]:
+    """(seconds to the first heartbeat, seconds from it to an accepted arm command, CPU seconds of
+    the vehicle process to its first heartbeat, and of its kernel-compiling helpers) of the
+    emulator in `tree`, its caches where a user's would be. On a busy machine the wall times grow
+    with the load; the CPU seconds hardly do: the larger of the two is what an idle machine with
+    a core each for the vehicle and its helper would take."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.02)
@@ -70,7 +83,7 @@ def start_once(tree: Path) -> tuple[float, float]:
                                     "--gcs", "127.0.0.1:%d" % sock.getsockname()[1], "--no-log", "--wipe",
                                     "--state-dir", state_dir, "--status-interval", "0"],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=tree)
-        heartbeat_s = armed_s = None
+        heartbeat_s = armed_s = cpu = None
         last_arm = 0.0
         try:
             while time.perf_counter() - launched < TIMEOUT_S and armed_s is None:
@@ -82,6 +95,7 @@ def start_once(tree: Path) -> tuple[float, float]:
                 for msg in parser.parse_buffer(data) or ():
                     if msg.get_type() == "HEARTBEAT" and heartbeat_s is None:
                         heartbeat_s, vehicle_address = now - launched, address
+                        cpu = cpu_s(vehicle.pid)
                     elif (msg.get_type() == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM
                           and msg.result == mavlink.MAV_RESULT_ACCEPTED):
                         armed_s = now - launched - heartbeat_s
@@ -98,17 +112,19 @@ def start_once(tree: Path) -> tuple[float, float]:
             sock.close()
     if heartbeat_s is None or armed_s is None:
         raise SystemExit(f"the vehicle did not come up within {TIMEOUT_S:g} s:\n{err.decode()[-2000:]}")
-    return heartbeat_s, armed_s
+    return heartbeat_s, armed_s, cpu[0], cpu[1]
 
 
-def report(name: str, cold: list[tuple[float, float]], warm: list[tuple[float, float]]) -> None:
+def report(name: str, cold: list[tuple], warm: list[tuple]) -> None:
     for kind, starts in (("cold", cold), ("warm", warm)):
-        for k, (heartbeat_s, armed_s) in enumerate(starts, 1):
-            print(f"{name}: {kind} start {k}: first heartbeat {heartbeat_s:.3f} s, then armable {armed_s:.2f} s")
+        for k, (heartbeat_s, armed_s, cpu, helpers_cpu) in enumerate(starts, 1):
+            print(f"{name}: {kind} start {k}: first heartbeat {heartbeat_s:.3f} s (CPU {cpu:.2f} s, helpers "
+                  f"{helpers_cpu:.2f} s), then armable {armed_s:.2f} s")
     for kind, starts in (("cold", cold), ("warm", warm)):
         if starts:
-            print(f"{name}: {kind} medians of {len(starts)}: first heartbeat {statistics.median(h for h, _ in starts):.3f} s, "
-                  f"then armable {statistics.median(a for _, a in starts):.2f} s")
+            median = [statistics.median(start[i] for start in starts) for i in range(4)]
+            print(f"{name}: {kind} medians of {len(starts)}: first heartbeat {median[0]:.3f} s (CPU {median[2]:.2f} s, "
+                  f"helpers {median[3]:.2f} s), then armable {median[1]:.2f} s")
 
 
 def main() -> None:
