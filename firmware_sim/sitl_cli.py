@@ -27,7 +27,7 @@ from pathlib import Path
 
 from firmware_sim import swarm
 from firmware_sim.cli_args import param_assignment
-from firmware_sim.compile_notice import compile_notice
+from firmware_sim.compile_notice import CompileNotice
 from firmware_sim.mavlink.impairment import ImpairmentSpec, LinkImpairment
 from firmware_sim.mavlink.profiles import PROFILES
 from firmware_sim.mavlink.signing import UNSIGNED_POLICIES, SigningConfig, key_from_hex, key_from_passphrase
@@ -388,8 +388,7 @@ def main(argv: list[str] | None = None) -> int:
                         log_dir=None if args.no_log else args.log_dir or state_dir / "logs",
                         log_rate_hz=args.log_rate)
     try:
-        with compile_notice():
-            sitl = Sitl(config)
+        sitl = Sitl(config, CompileNotice())
     except (ParamError, OSError) as exc:
         print(f"slidequad-sitl: {exc}", file=sys.stderr)
         return 2
