@@ -7,10 +7,10 @@ import json
 import math
 import subprocess
 import sys
-import time
 
-from conftest import E2E_SPEEDUP, SitlProcess, free_port
+from conftest import E2E_SPEEDUP
 from gcs_cli import EXAMPLES
+from slidequad_testing import LinkRequest
 
 from gcs_scripts.plan_files import Plan, PlanItem, read_plan, write_plan
 
@@ -34,21 +34,11 @@ def _square(home: tuple[float, float, float], side_m: float) -> Plan:
     return Plan(items, home)
 
 
-def _wait_for_endpoints(swarm: SitlProcess, count: int, timeout_s: float = 30.0) -> None:
-    """Until every vehicle's banner has listed its endpoint (bound by then)."""
-    deadline = time.monotonic() + timeout_s
-    while swarm.output.count("(sends first)") < count:
-        assert swarm.proc.poll() is None and time.monotonic() < deadline, swarm.output
-        time.sleep(0.05)
-
-
-def test_three_vehicles_fly_different_missions_at_once_from_one_connection(tmp_path):
-    # GIVEN three vehicles started by one command, all sending to one GCS port
-    gcs_port = free_port()
-    swarm = SitlProcess(["--count", "3", "--speedup", E2E_SPEEDUP, "--no-default-links",
-                         "--gcs", f"127.0.0.1:{gcs_port}"], tmp_path / "state")
+def test_three_vehicles_fly_different_missions_at_once_from_one_connection(slidequad_start, tmp_path):
+    # GIVEN three vehicles started by one command, all sending to one GCS port, every one heard there
+    swarm = slidequad_start(count=3, speedup=float(E2E_SPEEDUP), until="heartbeat",
+                            links=LinkRequest(mavsdk_port=None, listen_port=None))
     try:
-        _wait_for_endpoints(swarm, 3)
         paper = read_plan(EXAMPLES / "paper_waypoints.plan")
         plans = {1: EXAMPLES / "paper_waypoints.plan", 2: EXAMPLES / "figure_eight.plan",
                  3: tmp_path / "square.plan"}
@@ -56,7 +46,7 @@ def test_three_vehicles_fly_different_missions_at_once_from_one_connection(tmp_p
         # WHEN one slidequad-gcs connection uploads a different mission to each and flies them together
         report_file = tmp_path / "swarm.json"
         result = subprocess.run(
-            [sys.executable, "-m", "gcs_scripts.cli", "--connect", f"udpin:127.0.0.1:{gcs_port}", "fly",
+            [sys.executable, "-m", "gcs_scripts.cli", "--connect", swarm.pymavlink_url, "fly",
              *[arg for sysid, path in plans.items() for arg in ("--vehicle", f"{sysid}={path}")],
              "--relocate", "--report", str(report_file), "--no-progress", "--timeout", "240"],
             capture_output=True, text=True, timeout=300)
