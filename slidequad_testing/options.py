@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
-PROFILES = ("ardupilot", "px4")  # slidequad-sitl --profile (tests/testing checks it against the vehicle's)
+PROFILES = ("ardupilot", "generic", "px4")  # slidequad-sitl --profile (tests/testing checks them against the vehicle's)
 
 
 class OptionsError(ValueError):

@@ -42,7 +42,7 @@ def pytest_addoption(parser):
     group = parser.getgroup("slidequad", "slidequad vehicles for ground-station tests")
     group.addoption("--slidequad-profile", choices=PROFILES, default="px4",
                     help="autopilot the vehicle behaves as (slidequad_vehicle, slidequad_swarm; default px4)")
-    group.addoption("--slidequad-profiles", default=",".join(sorted(PROFILES, reverse=True)), metavar="P1,P2",
+    group.addoption("--slidequad-profiles", default="px4,ardupilot", metavar="P1,P2",
                     help="the profiles slidequad_profile_vehicle runs a test against (default px4,ardupilot)")
     group.addoption("--slidequad-speedup", type=float, default=None, metavar="N",
                     help="simulated seconds per wall second (default 1, as PX4 SITL)")

@@ -23,7 +23,7 @@ from slidequad_testing import registry
 from slidequad_testing.links import ClientLinks, LinkRequest
 from slidequad_testing.logs import VehicleLogs, logs_from_banner
 from slidequad_testing.options import VehicleOptions
-from slidequad_testing.ports import PortInUseError
+from slidequad_testing.ports import PortInUseError, is_free
 from slidequad_testing.process import VehicleProcess, VehicleProcessError
 from slidequad_testing.readiness import wait_ready
 from slidequad_testing.watch import StatusText, VehicleWatch
@@ -95,15 +95,30 @@ class Vehicle:
             found = self.process.wait_for(lambda out: logs_from_banner(out, count), self.ready_timeout_s,
                                           f"banner of {count} vehicle{'s' if count > 1 else ''}")
         except VehicleProcessError as exc:
-            if ADDRESS_IN_USE.search(self.process.output) and self.links.listen_port is not None:
-                last = self.links.listen_port + count - 1
-                ports = str(self.links.listen_port) if count == 1 else f"{self.links.listen_port}-{last}"
-                raise PortInUseError(self.links.listen_port, socket.SOCK_DGRAM, f"the vehicle's listen port(s) {ports}; "
-                                     f"slidequad-sitl said: {self.process.tail(3).strip()}") from exc
+            if ADDRESS_IN_USE.search(self.process.output):
+                taken = [(port, kind, role) for port, kind, role in self._bound_ports() if not is_free(port, kind)]
+                if taken:
+                    raise PortInUseError(*taken[0]) from exc
             raise
         base = min(found)
         self.members = [Member(sid, logs, self.links.listen_port_of(sid - base), self.links.pymavlink_out_url(sid - base),
                                self.links.mavsdk_out_url(sid - base)) for sid, logs in sorted(found.items())]
+
+    def _bound_ports(self) -> list[tuple[int, int, str]]:
+        """(port, socket kind, role) of every port the vehicle binds: the kit's listen ports, and the
+        --listen and --tcp ports of `extra_args` (each shifted +k for vehicle k of a swarm)."""
+        count, ports = self.options.count, []
+        if self.links.listen_port is not None:
+            ports += [(self.links.listen_port + k, socket.SOCK_DGRAM, f"vehicle {k + 1}'s listen port")
+                      for k in range(count)]
+        args = list(self.options.extra_args)
+        for i, arg in enumerate(args):
+            flag, _, value = arg.partition("=")
+            if flag in ("--listen", "--tcp") and (value or i + 1 < len(args)):
+                port = int((value or args[i + 1]).rpartition(":")[2])
+                kind = socket.SOCK_DGRAM if flag == "--listen" else socket.SOCK_STREAM
+                ports += [(port + k, kind, f"{flag} {port} of vehicle {k + 1}") for k in range(count)]
+        return ports
 
     def wait_ready(self, timeout_s: float | None = None, until: str | None = None) -> None:
         """Until every vehicle is heard, has a home and is armable (or the stage `until`);
