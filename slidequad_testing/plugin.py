@@ -182,9 +182,9 @@ def pytest_runtest_makereport(item, call):
     vehicles = _vehicles_of(item)
     if vehicles:
         report.sections.append(("slidequad vehicles", "\n\n".join(v.describe() for v in vehicles)))
-        for vehicle in vehicles:
+        for vehicle in vehicles:  # JUnit XML writes the teardown report's, copied from the item's
             for member in vehicle.members:
-                report.user_properties.append((f"slidequad_logs_sysid{member.system_id}", str(member.logs.run_dir)))
+                item.user_properties.append((f"slidequad_logs_sysid{member.system_id}", str(member.logs.run_dir)))
 
 
 @pytest.hookimpl(trylast=True)
