@@ -282,7 +282,7 @@ def cmd_test(args) -> int:
     finally:
         master.close()
     print("\n".join(scenario.summary_lines(report)))
-    print(f"report: {out_dir / 'report.json'}")
+    print(f"report: {out_dir / 'report.json'} (JUnit XML: {out_dir / 'report.xml'})")
     return 0 if report["passed"] else 1
 
 
@@ -427,7 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     test = sub.add_parser("test", help="run a scripted mission scenario (TOML) and judge it")
     test.add_argument("scenario", type=Path)
-    test.add_argument("--out", type=Path, metavar="DIR", help="report.json, plots and gcs.tlog go here")
+    test.add_argument("--out", type=Path, metavar="DIR", help="report.json, its JUnit XML report.xml, plots and gcs.tlog go here")
     test.add_argument("--no-plots", action="store_true")
     test.add_argument("--no-progress", action="store_true")
     test.set_defaults(handler=cmd_test)

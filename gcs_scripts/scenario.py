@@ -43,6 +43,7 @@ from pathlib import Path
 from gcs_scripts import live_steps
 from gcs_scripts import mission_client as mc
 from gcs_scripts import param_client
+from gcs_scripts.junit_report import write_junit
 from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, ParamChange, arm_and_start, fly, tracking
 from gcs_scripts.plan_files import Plan, read_plan
 from gcs_scripts.plan_geometry import POSITIONAL_COMMANDS, relocated
@@ -221,7 +222,9 @@ def _finite(value: float):
 
 
 def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots: bool = True) -> dict:
-    """Fly `scenario` on the connection's target vehicle; write report.json (and plots) in `out_dir`."""
+    """Fly `scenario` on the connection's target vehicle; write report.json, its JUnit XML twin
+    report.xml (`junit_report`) and the plots in `out_dir`."""
+    started = time.monotonic()
     out_dir.mkdir(parents=True, exist_ok=True)
     report = {"scenario": scenario.name, "file": str(scenario.path), "vehicle": master.target_system,
               "passed": False, "checks": [], "error": None}
@@ -264,6 +267,7 @@ def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots:
     if plots and tracker is not None and tracker.samples:
         report["plots"] = [str(p) for p in _plots(out_dir, scenario, tracker)]
     (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_junit(report, out_dir, time.monotonic() - started)
     return report
 
 

@@ -3,6 +3,8 @@ processes, several at once on distinct instances and loopback ports."""
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 import pytest
 from gcs_cli import run_scenarios_in_parallel, start_vehicles
 
@@ -79,6 +81,12 @@ def test_an_unreachable_tolerance_fails_with_a_report_naming_it_and_a_mode_switc
     assert [c["check"] for c in bad] == ["max_cross_track_m"]
     assert bad[0]["expected"] == 0.001 and bad[0]["measured"] > 0.001
     assert "FAIL max_cross_track_m" in failed_output and "FAILED" in failed_output
+    # and a CI reads the same from the JUnit XML beside report.json: one testcase per check, that one failed
+    suite = ET.parse(tmp_path / "unreachable_tolerance" / "report.xml").getroot().find("testsuite")
+    cases = {c.get("name"): c for c in suite.iter("testcase")}
+    assert sorted(cases) == sorted(c["check"] for c in failed["checks"]) and suite.get("failures") == "1"
+    assert cases["max_cross_track_m"].find("failure").get("message") == \
+        f"measured {bad[0]['measured']}, expected 0.001"
     # and the flight itself was fine: every item reached
     assert failed["flight"]["all_reached"]
     # AND the scenario that switches to arm-only control at item 2 passed, the switch confirmed by the vehicle
