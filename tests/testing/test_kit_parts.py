@@ -119,3 +119,24 @@ def test_not_ready_names_what_never_came_with_the_vehicles_texts_and_output():
     with pytest.raises(VehicleNotReady, match="the vehicle process exited"):
         wait_ready([1], running=lambda: False, **{**args, "timeout_s": 60.0})
     wait_ready([1], running=lambda: True, until="heartbeat", **args)  # heard is all it asks: returns
+
+
+def test_the_documented_workflow_and_page_use_only_options_the_plugin_has():
+    from pathlib import Path
+
+    from slidequad_testing import plugin
+
+    class Group:
+        def __init__(self):
+            self.names = set()
+
+        def addoption(self, name, **_):
+            self.names.add(name)
+
+    group = Group()
+    plugin.pytest_addoption(type("Parser", (), {"getgroup": lambda self, *a: group})())
+    root = Path(__file__).resolve().parents[2]
+    import re
+    for doc in (root / "examples" / "ci" / "github-actions.yml", root / "docs" / "testing.md"):
+        used = set(re.findall(r"--slidequad-[a-z-]+", doc.read_text()))
+        assert used and used <= group.names, (doc, used - group.names)
