@@ -3,15 +3,17 @@ what its listener makes of MAVLink from the vehicle, and the readiness error's w
 
 from __future__ import annotations
 
+import re
 import socket
 import time
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from firmware_sim import sitl_cli
 from firmware_sim.mavlink.profiles import PROFILES as VEHICLE_PROFILES
-from slidequad_testing import LinkRequest, OptionsError, PortInUseError, VehicleOptions
+from slidequad_testing import LinkRequest, OptionsError, PortInUseError, VehicleOptions, plugin
 from slidequad_testing.links import ClientLinks
 from slidequad_testing.readiness import VehicleNotReady, wait_ready
 from slidequad_testing.watch import StatusText, SystemSeen, VehicleWatch
@@ -122,10 +124,6 @@ def test_not_ready_names_what_never_came_with_the_vehicles_texts_and_output():
 
 
 def test_the_documented_workflow_and_page_use_only_options_the_plugin_has():
-    from pathlib import Path
-
-    from slidequad_testing import plugin
-
     class Group:
         def __init__(self):
             self.names = set()
@@ -136,7 +134,6 @@ def test_the_documented_workflow_and_page_use_only_options_the_plugin_has():
     group = Group()
     plugin.pytest_addoption(type("Parser", (), {"getgroup": lambda self, *a: group})())
     root = Path(__file__).resolve().parents[2]
-    import re
     for doc in (root / "examples" / "ci" / "github-actions.yml", root / "docs" / "testing.md"):
         used = set(re.findall(r"--slidequad-[a-z-]+", doc.read_text()))
         assert used and used <= group.names, (doc, used - group.names)
