@@ -114,10 +114,14 @@ class Vehicle:
         args = list(self.options.extra_args)
         for i, arg in enumerate(args):
             flag, _, value = arg.partition("=")
-            if flag in ("--listen", "--tcp") and (value or i + 1 < len(args)):
+            if flag not in ("--listen", "--tcp") or not (value or i + 1 < len(args)):
+                continue
+            try:
                 port = int((value or args[i + 1]).rpartition(":")[2])
-                kind = socket.SOCK_DGRAM if flag == "--listen" else socket.SOCK_STREAM
-                ports += [(port + k, kind, f"{flag} {port} of vehicle {k + 1}") for k in range(count)]
+            except ValueError:  # the vehicle refuses it itself, in words of its own
+                continue
+            kind = socket.SOCK_DGRAM if flag == "--listen" else socket.SOCK_STREAM
+            ports += [(port + k, kind, f"{flag} {port} of vehicle {k + 1}") for k in range(count)]
         return ports
 
     def wait_ready(self, timeout_s: float | None = None, until: str | None = None) -> None:
