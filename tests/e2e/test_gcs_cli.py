@@ -133,8 +133,10 @@ def test_plot_draws_the_vehicles_own_logs(sitl_process, tmp_path):
     vehicle = start_vehicles(sitl_process, 1)[0]
     assert gcs("--connect", vehicle.url, "params", "get", "SQ_CTRL_MODE").returncode == 0
     output = vehicle.process.stop()
-    run_dirs = sorted((tmp_path / "state0" / "logs").iterdir())
-    assert len(run_dirs) == 1, output
+    logs = vehicle.process.logs  # where the vehicle said it logs: <its state dir>/logs/<run>
+    assert logs.run_dir.parent == logs.state_dir / "logs" and logs.state_dir.parent == tmp_path
+    run_dirs = sorted(logs.run_dir.parent.iterdir())
+    assert run_dirs == [logs.run_dir], output
     # WHEN both of its logs are plotted
     for log in ("truth.csv", "flight.tlog"):
         out = tmp_path / f"plots-{log}"
