@@ -8,15 +8,20 @@ listener), `readiness` (when a vehicle is ready), `logs` (where its logs are), `
 for one run), `registry` (none left running), `plugin` (the pytest plugin). See docs/testing.md.
 """
 
-from slidequad_testing.links import FREE, LinkRequest
-from slidequad_testing.logs import VehicleLogs
-from slidequad_testing.options import PROFILES, OptionsError, VehicleOptions
-from slidequad_testing.ports import PortInUseError, free_port
-from slidequad_testing.process import VehicleProcess, VehicleProcessError
-from slidequad_testing.readiness import VehicleNotReady
-from slidequad_testing.vehicle import Member, Vehicle, start_swarm, start_vehicle
-from slidequad_testing.watch import StatusText
+from importlib import import_module
 
-__all__ = ["FREE", "LinkRequest", "Member", "OptionsError", "PROFILES", "PortInUseError", "StatusText", "Vehicle",
-           "VehicleLogs", "VehicleNotReady", "VehicleOptions", "VehicleProcess", "VehicleProcessError", "free_port",
-           "start_swarm", "start_vehicle"]
+# name -> module: imported on first use (PEP 562), so that the plugin, which pytest loads in every run
+# of an environment where slidequad is installed, does not load pymavlink until a vehicle is asked for
+_EXPORTS = {
+    "FREE": "links", "LinkRequest": "links", "VehicleLogs": "logs", "PROFILES": "options", "OptionsError": "options",
+    "VehicleOptions": "options", "PortInUseError": "ports", "free_port": "ports", "VehicleProcess": "process",
+    "VehicleProcessError": "process", "VehicleNotReady": "readiness", "Member": "vehicle", "Vehicle": "vehicle",
+    "start_swarm": "vehicle", "start_vehicle": "vehicle", "StatusText": "watch",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(f"slidequad_testing.{_EXPORTS[name]}"), name)

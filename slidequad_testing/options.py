@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
+DEFAULT_READY_TIMEOUT_S = 120.0  # a first start after an install compiles the flight kernels (about a minute)
 PROFILES = ("ardupilot", "generic", "px4")  # slidequad-sitl --profile (tests/testing checks them against the vehicle's)
 
 

@@ -20,13 +20,16 @@ from __future__ import annotations
 import itertools
 import warnings
 from dataclasses import fields
+from typing import TYPE_CHECKING
 
 import pytest
 
 from slidequad_testing import registry
 from slidequad_testing.links import LinkRequest
-from slidequad_testing.options import PROFILES, VehicleOptions
-from slidequad_testing.vehicle import DEFAULT_READY_TIMEOUT_S, Vehicle
+from slidequad_testing.options import DEFAULT_READY_TIMEOUT_S, PROFILES, VehicleOptions
+
+if TYPE_CHECKING:
+    from slidequad_testing.vehicle import Vehicle
 
 DEFAULT_SWARM = 3
 _SERIAL_AT_SETUP = pytest.StashKey[int]()
@@ -107,6 +110,7 @@ class _Starter:
         options = self.options.with_(**changes)
         if options.state_dir is None:
             options = options.with_(state_dir=self._new_dir())
+        from slidequad_testing.vehicle import Vehicle  # here: pymavlink loads only when a vehicle is asked for
         vehicle = Vehicle(options, settings["links"], settings["ready_timeout_s"], settings.get("until", "armable"))
         vehicle.owned_by_fixture = True
         self.vehicles.append(vehicle)

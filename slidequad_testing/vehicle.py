@@ -22,13 +22,12 @@ from pathlib import Path
 from slidequad_testing import registry
 from slidequad_testing.links import ClientLinks, LinkRequest
 from slidequad_testing.logs import VehicleLogs, logs_from_banner
-from slidequad_testing.options import VehicleOptions
+from slidequad_testing.options import DEFAULT_READY_TIMEOUT_S, VehicleOptions
 from slidequad_testing.ports import PortInUseError, is_free
 from slidequad_testing.process import VehicleProcess, VehicleProcessError
 from slidequad_testing.readiness import wait_ready
 from slidequad_testing.watch import StatusText, VehicleWatch
 
-DEFAULT_READY_TIMEOUT_S = 120.0  # a first start after an install compiles the flight kernels (about a minute)
 ADDRESS_IN_USE = re.compile(r"Address already in use")
 
 

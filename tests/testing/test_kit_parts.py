@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import re
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -137,3 +139,11 @@ def test_the_documented_workflow_and_page_use_only_options_the_plugin_has():
     for doc in (root / "examples" / "ci" / "github-actions.yml", root / "docs" / "testing.md"):
         used = set(re.findall(r"--slidequad-[a-z-]+", doc.read_text()))
         assert used and used <= group.names, (doc, used - group.names)
+
+
+def test_loading_the_plugin_loads_no_protocol_library_until_a_vehicle_is_asked_for():
+    """pytest loads the plugin in every run of an environment where slidequad is installed."""
+    probe = "import sys, slidequad_testing.plugin, slidequad_testing; slidequad_testing.VehicleOptions; " \
+            "print(sorted(m for m in sys.modules if m.startswith(('pymavlink', 'firmware_sim', 'slidequad_fc'))))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == "[]", done.stdout + done.stderr
