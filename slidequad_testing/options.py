@@ -13,7 +13,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
-DEFAULT_READY_TIMEOUT_S = 120.0  # a first start after an install compiles the flight kernels (about a minute)
+DEFAULT_START_TIMEOUT_S = 180.0  # wall seconds to the banner: a first start after an install compiles the kernels
+DEFAULT_READY_TIMEOUT_S = 60.0   # wall seconds from the banner to ready (home and the estimate take a few)
 PROFILES = ("ardupilot", "generic", "px4")  # slidequad-sitl --profile (tests/testing checks them against the vehicle's)
 
 

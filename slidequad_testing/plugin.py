@@ -53,7 +53,7 @@ def pytest_addoption(parser):
                     help="run the vehicles flat out, unpaced (deterministic; only for clients that follow the "
                     "vehicle's simulated time)")
     group.addoption("--slidequad-ready-timeout", type=float, default=DEFAULT_READY_TIMEOUT_S, metavar="S",
-                    help=f"wall seconds a vehicle may take to be ready (default {DEFAULT_READY_TIMEOUT_S:g})")
+                    help=f"wall seconds from a vehicle's banner to ready (default {DEFAULT_READY_TIMEOUT_S:g})")
     group.addoption("--slidequad-qgc-port", type=int, default=None, metavar="PORT",
                     help="also send every vehicle's telemetry to this loopback port (a QGroundControl watching "
                     "the tests: 14550)")

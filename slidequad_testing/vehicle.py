@@ -22,7 +22,7 @@ from pathlib import Path
 from slidequad_testing import registry
 from slidequad_testing.links import ClientLinks, LinkRequest
 from slidequad_testing.logs import VehicleLogs, logs_from_banner
-from slidequad_testing.options import DEFAULT_READY_TIMEOUT_S, VehicleOptions
+from slidequad_testing.options import DEFAULT_READY_TIMEOUT_S, DEFAULT_START_TIMEOUT_S, VehicleOptions
 from slidequad_testing.ports import PortInUseError, is_free
 from slidequad_testing.process import VehicleProcess, VehicleProcessError
 from slidequad_testing.readiness import wait_ready
@@ -46,10 +46,11 @@ class Vehicle:
     """`slidequad-sitl` for a test; `options.count` > 1 makes it a swarm under one supervisor."""
 
     def __init__(self, options: VehicleOptions | None = None, links: LinkRequest | None = None,
-                 ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str = "armable"):
+                 ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str = "armable",
+                 start_timeout_s: float = DEFAULT_START_TIMEOUT_S):
         self.options = options or VehicleOptions()
         self._request = links or LinkRequest()
-        self.ready_timeout_s, self.until = ready_timeout_s, until
+        self.ready_timeout_s, self.until, self.start_timeout_s = ready_timeout_s, until, start_timeout_s
         self.process: VehicleProcess | None = None
         self.links: ClientLinks | None = None
         self.state_dir: Path | None = None
@@ -91,7 +92,7 @@ class Vehicle:
     def _find_members(self) -> None:
         count = self.options.count
         try:
-            found = self.process.wait_for(lambda out: logs_from_banner(out, count), self.ready_timeout_s,
+            found = self.process.wait_for(lambda out: logs_from_banner(out, count), self.start_timeout_s,
                                           f"banner of {count} vehicle{'s' if count > 1 else ''}")
         except VehicleProcessError as exc:
             if ADDRESS_IN_USE.search(self.process.output):
