@@ -15,7 +15,7 @@ from __future__ import annotations
 import socket
 from dataclasses import dataclass
 
-from slidequad_testing.ports import LOOPBACK, check_free, free_port, free_port_run
+from slidequad_testing.ports import LOOPBACK, check_free, free_port_run, free_ports
 
 FREE = 0  # a port request: any free port (None: no such link)
 
@@ -44,17 +44,17 @@ class ClientLinks:
     @classmethod
     def resolve(cls, request: LinkRequest, probe_port: int, count: int) -> ClientLinks:
         """Free ports for what asks for FREE; the vehicle's own (listen) ports checked free."""
-        def pick(port):
-            return free_port() if port == FREE else port
+        asked = (request.pymavlink_port, request.mavsdk_port)
+        free = iter(free_ports(sum(port == FREE for port in asked)))  # distinct from each other
+        pymavlink, mavsdk = (next(free) if port == FREE else port for port in asked)
         if request.listen_port == FREE:
-            listen = free_port_run(count)
+            listen = free_port_run(count, exclude=(pymavlink, mavsdk, probe_port))
         else:
             listen = request.listen_port
             if listen is not None:
                 for k in range(count):
                     check_free(listen + k, socket.SOCK_DGRAM, f"vehicle {k + 1}'s listen port")
-        return cls(probe_port, pick(request.pymavlink_port), pick(request.mavsdk_port), listen,
-                   request.qgc_port, count)
+        return cls(probe_port, pymavlink, mavsdk, listen, request.qgc_port, count)
 
     def argv(self) -> list[str]:
         argv = ["--no-default-links", "--gcs", f"{LOOPBACK}:{self.probe_port}"]

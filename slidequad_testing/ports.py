@@ -44,11 +44,13 @@ def free_ports(count: int, kind: int = socket.SOCK_DGRAM) -> list[int]:
             probe.close()
 
 
-def free_port_run(length: int, kind: int = socket.SOCK_DGRAM, attempts: int = 50) -> int:
-    """The first of `length` consecutive free loopback ports (a swarm's --listen P gives vehicle k P+k)."""
+def free_port_run(length: int, kind: int = socket.SOCK_DGRAM, exclude=(), attempts: int = 50) -> int:
+    """The first of `length` consecutive free loopback ports, none of them in `exclude` (a swarm's
+    --listen P gives vehicle k P+k)."""
     for _ in range(attempts):
         first = free_port(kind)
-        if first + length - 1 <= 65535 and all(is_free(first + k, kind) for k in range(1, length)):
+        run = range(first, first + length)
+        if run[-1] <= 65535 and not set(run) & set(exclude) and all(is_free(port, kind) for port in run[1:]):
             return first
     raise OSError(f"no run of {length} consecutive free {KIND_NAMES[kind]} ports found in {attempts} attempts")
 

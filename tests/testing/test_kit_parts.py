@@ -37,6 +37,8 @@ def test_the_options_make_a_command_line_the_vehicle_parses_as_asked(tmp_path):
     assert args.no_default_links and args.status_interval == 0 and not args.lockstep
     assert args.gcs == [("127.0.0.1", 40000), ("127.0.0.1", links.pymavlink_port), ("127.0.0.1", 14550)]
     assert args.api == [("127.0.0.1", links.mavsdk_port)] and args.listen == [("127.0.0.1", links.listen_port)]
+    ports = {40000, links.pymavlink_port, links.mavsdk_port, *range(links.listen_port, links.listen_port + 3)}
+    assert len(ports) == 6  # every link its own port, the swarm's three listen ports too
     lockstep = sitl_cli.build_parser().parse_args(VehicleOptions(lockstep=True, logs=False).argv(tmp_path))
     assert lockstep.lockstep and lockstep.speedup is None and lockstep.no_log
 
