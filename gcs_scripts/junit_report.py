@@ -3,7 +3,9 @@
 One <testsuite> per scenario; one <testcase> per check (a failed one has a <failure> whose message
 gives the measured and expected values); a flight that could not be flown or judged (the report's
 `error`) is one more testcase, "flight", with an <error>. The scenario's file and vehicle are
-<properties>. Written beside report.json as report.xml.
+<properties>. The suite's time is the run's seconds on the clock the ground station's waits count
+(gcs_clock.now_s: the wall's; the vehicle's simulated time on a stepped connection). Written beside
+report.json as report.xml.
 """
 
 from __future__ import annotations

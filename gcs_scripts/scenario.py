@@ -4,7 +4,7 @@
     mission = "../paper_waypoints.plan"    # .plan or .waypoints, relative to this file
     relocate = true                        # fly it from the vehicle's home (default false)
     land = true                            # land after the last item (default true)
-    timeout_s = 180                        # wall seconds for the whole flight
+    timeout_s = 180                        # seconds for the whole flight (wall; simulated under --stepped)
 
     [params]                               # set before arming, restored afterwards
     SQ_CTRL_MODE = 2
@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +42,7 @@ from pathlib import Path
 from gcs_scripts import live_steps
 from gcs_scripts import mission_client as mc
 from gcs_scripts import param_client
+from gcs_scripts.gcs_clock import now_s
 from gcs_scripts.junit_report import write_junit
 from gcs_scripts.mission_flight import TRACK_RATES_HZ, MissionTracker, ParamChange, arm_and_start, fly, tracking
 from gcs_scripts.plan_files import Plan, read_plan
@@ -224,7 +224,7 @@ def _finite(value: float):
 def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots: bool = True) -> dict:
     """Fly `scenario` on the connection's target vehicle; write report.json, its JUnit XML twin
     report.xml (`junit_report`) and the plots in `out_dir`."""
-    started = time.monotonic()
+    started = now_s(master)
     out_dir.mkdir(parents=True, exist_ok=True)
     report = {"scenario": scenario.name, "file": str(scenario.path), "vehicle": master.target_system,
               "passed": False, "checks": [], "error": None}
@@ -267,7 +267,7 @@ def run(master, scenario: Scenario, out_dir: Path, progress: bool = True, plots:
     if plots and tracker is not None and tracker.samples:
         report["plots"] = [str(p) for p in _plots(out_dir, scenario, tracker)]
     (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    write_junit(report, out_dir, time.monotonic() - started)
+    write_junit(report, out_dir, now_s(master) - started)
     return report
 
 
@@ -284,7 +284,7 @@ def _run_steps(master, scenario: Scenario, report: dict) -> None:
     """Fly the live-control steps and judge them into `report`."""
     home = mc.home_position(master)
     mc.set_message_rates(master, live_steps.TELEMETRY_RATES_HZ)
-    runner = live_steps.StepRunner(master, mc.autopilot_type(master), home[2], time.monotonic() + scenario.timeout_s)
+    runner = live_steps.StepRunner(master, mc.autopilot_type(master), home[2], now_s(master) + scenario.timeout_s)
     records = runner.run(scenario.steps)
     report["steps"] = records
     report["setpoints_sent"] = runner.sent
