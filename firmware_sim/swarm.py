@@ -49,6 +49,7 @@ PASSED_THROUGH = {"lockstep", "free_running", "speedup", "duration", "stats_afte
                   "link_loss", "link_delay_ms", "link_jitter_ms", "link_dup", "link_reorder",
                   "signing_key", "signing_unsigned", "no_signing_setup"}
 SUPERVISOR_ONLY = {"count", "spacing"}
+NEVER_WITH_COUNT = {"stepped"}  # sitl_cli refuses these with --count before a swarm starts: always unset here
 
 
 class SwarmError(ValueError):
@@ -57,7 +58,7 @@ class SwarmError(ValueError):
 
 def check(args: argparse.Namespace) -> None:
     """Refuse what would fail in a child only after the others have started."""
-    unknown = set(vars(args)) - PER_VEHICLE - PASSED_THROUGH - SUPERVISOR_ONLY
+    unknown = set(vars(args)) - PER_VEHICLE - PASSED_THROUGH - SUPERVISOR_ONLY - NEVER_WITH_COUNT
     if unknown:
         raise SwarmError(f"--count cannot pass {', '.join(sorted(unknown))} to the vehicles yet (firmware_sim/swarm.py)")
     last = args.instance + args.count - 1

@@ -2,8 +2,8 @@
 and the `slidequad-sitl` command line that gives it.
 
 The timing is one choice among the modes the vehicle has: paced lockstep at `speedup` times the wall
-clock (the default, 1x like PX4 SITL), or `lockstep` flat out. A new mode (a stepped one, simulated
-time advanced by the test) is one more field here and one more branch of `timing_args`.
+clock (the default, 1x like PX4 SITL), `lockstep` flat out, or `stepped`: simulated time moves only
+when the test says so on the vehicle's control channel (docs/timing.md; `Vehicle.control_port`).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ class VehicleOptions:
     count: int = 1                          # more than 1: a swarm, system ids 1..count under one supervisor
     speedup: float | None = None            # simulated seconds per wall second (None: the vehicle's 1x)
     lockstep: bool = False                  # flat out, no pacing (deterministic; no speed-up then)
+    stepped: bool = False                   # time moves only when told (--stepped, a free control port)
     seed: int = 0
     params: Mapping[str, float] = field(default_factory=dict)  # NAME -> value at boot (--param)
     home: tuple[float, float, float] | None = None  # lat_deg, lon_deg, alt_m (None: PX4 SITL's Zurich)
@@ -46,6 +47,8 @@ class VehicleOptions:
             raise OptionsError(f"speedup {self.speedup!r}: a positive number")
         if self.lockstep and self.speedup is not None:
             raise OptionsError("lockstep runs flat out: it takes no speedup")
+        if self.stepped and (self.lockstep or self.speedup is not None or self.count != 1):
+            raise OptionsError("stepped runs only when told: one vehicle, no speedup, no lockstep")
         if self.home is not None and len(self.home) != 3:
             raise OptionsError(f"home {self.home!r}: (lat_deg, lon_deg, alt_m)")
         for name, value in self.params.items():
@@ -56,6 +59,8 @@ class VehicleOptions:
         return replace(self, **changes)
 
     def timing_args(self) -> list[str]:
+        if self.stepped:
+            return ["--stepped"]
         if self.lockstep:
             return ["--lockstep"]
         return [] if self.speedup is None else ["--speedup", repr(float(self.speedup))]

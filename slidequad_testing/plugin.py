@@ -111,7 +111,7 @@ class _Starter:
         if options.state_dir is None:
             options = options.with_(state_dir=self._new_dir())
         from slidequad_testing.vehicle import Vehicle  # here: pymavlink loads only when a vehicle is asked for
-        vehicle = Vehicle(options, settings["links"], settings["ready_timeout_s"], settings.get("until", "armable"))
+        vehicle = Vehicle(options, settings["links"], settings["ready_timeout_s"], settings.get("until"))
         vehicle.owned_by_fixture = True
         self.vehicles.append(vehicle)
         return vehicle.start(wait=wait)

@@ -13,7 +13,9 @@ from collections.abc import Callable
 
 from slidequad_testing.watch import StatusText, SystemSeen
 
-STAGES = ("heartbeat", "home", "armable")  # in the order a vehicle reaches them
+# in the order a vehicle reaches them; "started": its banner is out, its ports are bound (a stepped
+# vehicle says nothing on MAVLink until its test moves its time)
+STAGES = ("started", "heartbeat", "home", "armable")
 POLL_S = 0.1
 TAIL_LINES = 30
 
@@ -28,7 +30,8 @@ class VehicleNotReady(TimeoutError):
 
 def missing_stages(seen: SystemSeen, until: str) -> list[str]:
     """The stages up to `until` that `seen` has not reached."""
-    reached = {"heartbeat": seen.heartbeat is not None, "home": seen.home is not None, "armable": seen.armable}
+    reached = {"started": True, "heartbeat": seen.heartbeat is not None, "home": seen.home is not None,
+               "armable": seen.armable}
     return [stage for stage in STAGES[:STAGES.index(until) + 1] if not reached[stage]]
 
 

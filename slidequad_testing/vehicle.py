@@ -29,6 +29,7 @@ from slidequad_testing.readiness import wait_ready
 from slidequad_testing.watch import StatusText, VehicleWatch
 
 ADDRESS_IN_USE = re.compile(r"Address already in use")
+CONTROL_LINE = re.compile(r"control channel tcp 127\.0\.0\.1:(\d+)")
 
 
 @dataclass(frozen=True)
@@ -46,11 +47,13 @@ class Vehicle:
     """`slidequad-sitl` for a test; `options.count` > 1 makes it a swarm under one supervisor."""
 
     def __init__(self, options: VehicleOptions | None = None, links: LinkRequest | None = None,
-                 ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str = "armable",
+                 ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str | None = None,
                  start_timeout_s: float = DEFAULT_START_TIMEOUT_S):
         self.options = options or VehicleOptions()
         self._request = links or LinkRequest()
-        self.ready_timeout_s, self.until, self.start_timeout_s = ready_timeout_s, until, start_timeout_s
+        # a stepped vehicle gets no further than started until its test moves its time
+        self.until = until or ("started" if self.options.stepped else "armable")
+        self.ready_timeout_s, self.start_timeout_s = ready_timeout_s, start_timeout_s
         self.process: VehicleProcess | None = None
         self.links: ClientLinks | None = None
         self.state_dir: Path | None = None
@@ -90,9 +93,12 @@ class Vehicle:
             raise
 
     def _find_members(self) -> None:
-        count = self.options.count
+        count, stepped = self.options.count, self.options.stepped
+
+        def banner(out: str):
+            return logs_from_banner(out, count) if not stepped or CONTROL_LINE.search(out) else None
         try:
-            found = self.process.wait_for(lambda out: logs_from_banner(out, count), self.start_timeout_s,
+            found = self.process.wait_for(banner, self.start_timeout_s,
                                           f"banner of {count} vehicle{'s' if count > 1 else ''}")
         except VehicleProcessError as exc:
             if ADDRESS_IN_USE.search(self.process.output):
@@ -186,6 +192,12 @@ class Vehicle:
         return self.links.qgc_port
 
     @property
+    def control_port(self) -> int | None:
+        """A stepped vehicle's control channel (loopback TCP), once it has said where; else None."""
+        found = CONTROL_LINE.search(self.output)
+        return int(found.group(1)) if found else None
+
+    @property
     def logs(self) -> VehicleLogs:
         """The first vehicle's logs (`members[k].logs` for a swarm's others)."""
         return self.members[0].logs
@@ -220,13 +232,13 @@ class Vehicle:
         return f"<slidequad {what}, {self.options.profile}, pid {pid}>"
 
 
-def start_vehicle(ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str = "armable",
+def start_vehicle(ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str | None = None,
                   links: LinkRequest | None = None, **options) -> Vehicle:
     """A vehicle started and ready: `start_vehicle(profile="ardupilot", speedup=4, params={...})`."""
     return Vehicle(VehicleOptions(**options), links, ready_timeout_s, until).start()
 
 
-def start_swarm(count: int, ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str = "armable",
+def start_swarm(count: int, ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S, until: str | None = None,
                 links: LinkRequest | None = None, **options) -> Vehicle:
     """`count` vehicles (system ids 1..count, 3 m apart eastwards) under one process, all ready."""
     return Vehicle(VehicleOptions(count=count, **options), links, ready_timeout_s, until).start()

@@ -2,7 +2,8 @@
 by the test kit's pytest plugin (slidequad_testing.plugin, the fixtures users get).
 
 `sitl_process(args, state_dir=None)` starts a vehicle with the test's own `slidequad-sitl` link
-options (the kit adds only its own listener) and returns the kit's Vehicle once it is heard
+options (the kit adds only its own listener) and returns the kit's Vehicle once it has started
+(its banner out, its ports bound: a stepped vehicle says nothing on MAVLink until told)
 (`.output`, `.stop()` returning the output, `.logs`, `.status_texts()`); a failing test's report
 shows each vehicle's logs, last STATUSTEXTs and output. `module_sitl_process` is the same for a
 vehicle a whole module shares.
@@ -23,13 +24,13 @@ OWN_LINKS = LinkRequest(pymavlink_port=None, mavsdk_port=None, listen_port=None)
 def _starter(start):
     def sitl(args: list[str], state_dir=None):
         changes = {"state_dir": state_dir} if state_dir is not None else {}
-        return start(extra_args=tuple(args), links=OWN_LINKS, until="heartbeat", **changes)
+        return start(extra_args=tuple(args), links=OWN_LINKS, until="started", **changes)
     return sitl
 
 
 @pytest.fixture
 def sitl_process(slidequad_start):
-    """Start `slidequad-sitl` with extra args: `start(args, state_dir=None) -> Vehicle`, heard; stopped afterwards."""
+    """Start `slidequad-sitl` with extra args: `start(args, state_dir=None) -> Vehicle`, started; stopped afterwards."""
     return _starter(slidequad_start)
 
 

@@ -20,7 +20,7 @@ def _stepped_vehicle(sitl_process, seed: int) -> tuple[int, int]:
                             "--seed", str(seed), "--no-log"])
     deadline = time.monotonic() + 60
     while (found := CONTROL_LINE.search(process.output)) is None:
-        assert time.monotonic() < deadline and process.proc.poll() is None, process.output
+        assert time.monotonic() < deadline and process.running, process.output
         time.sleep(0.05)
     return port, int(found.group(1))
 

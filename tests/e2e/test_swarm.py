@@ -203,7 +203,7 @@ def test_the_bad_radio_is_passed_on_to_every_vehicle_per_direction():
 
 def test_every_option_of_the_cli_is_passed_on_or_handled():
     dests = {a.dest for a in sitl_cli.build_parser()._actions if a.option_strings and a.dest != "help"}
-    assert dests == swarm.PER_VEHICLE | swarm.PASSED_THROUGH | swarm.SUPERVISOR_ONLY
+    assert dests == swarm.PER_VEHICLE | swarm.PASSED_THROUGH | swarm.SUPERVISOR_ONLY | swarm.NEVER_WITH_COUNT
 
 
 @pytest.mark.parametrize("argv, message", [

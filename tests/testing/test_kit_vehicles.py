@@ -4,6 +4,7 @@ error naming the cause; and no vehicle process outlives its test, nor a test pro
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -90,3 +91,15 @@ def test_a_vehicle_ends_when_the_test_process_that_started_it_is_killed(tmp_path
                           env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
     assert done.returncode == -9 and done.stdout.strip().isdigit(), done.stdout + done.stderr
     _until_gone(str(tmp_path), "the vehicle of a killed test process")
+
+
+def test_a_stepped_vehicle_is_started_silent_and_heard_once_its_test_moves_its_time(tmp_path):
+    with Vehicle(VehicleOptions(stepped=True, state_dir=tmp_path / "v")) as vehicle:  # ready = started
+        assert vehicle.control_port is not None and vehicle.time_boot_ms() is None  # nothing said yet
+        with socket.create_connection(("127.0.0.1", vehicle.control_port), timeout=30) as control:
+            control.sendall(json.dumps({"op": "run_for", "seconds": 3.0}).encode() + b"\n")
+            reply = json.loads(control.makefile().readline())
+        assert reply["ok"] and reply["time_us"] == 3_000_000
+        vehicle.wait_ready(until="heartbeat", timeout_s=30)
+        assert 0 < vehicle.time_boot_ms() <= 3000  # the vehicle's clock: what the test ran, no more
+    assert processes_mentioning(str(tmp_path)) == []
