@@ -5,7 +5,10 @@ NORMAL and ONBOARD link modes), which SET_MESSAGE_INTERVAL and REQUEST_DATA_STRE
 `table`. `send_due` runs on every tick of the transmit task and costs one comparison while nothing
 is due: the earliest due time over every endpoint with an audience is kept, in simulated time and
 (for the heartbeat's deadline) in wall time, and dropped, so the next tick looks at every table,
-whenever a table may change or an endpoint gains or loses its audience.
+whenever a table may change or an endpoint gains or loses its audience. An endpoint that is not
+`listening` (a send-first remote that refuses what it is sent, link.py) gets only its heartbeat,
+and its table is looked at only when that is due; the streams resume at its first look once it
+listens again (a peer talking to it: at once).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 from typing import Callable
 
 from firmware_sim.mavlink.link import Link, Peer
-from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ, NEVER_US, StreamTable
+from firmware_sim.mavlink.streams import DEFAULT_RATES_HZ, HEARTBEAT_ID, NEVER_US, StreamTable
 
 Build = Callable[[int, int], object]  # (message id, now_us) -> a message, a list of them, or None
 _UNBUILT = object()
@@ -57,8 +60,18 @@ class OutboundStreams:
         for endpoint, streams in self._tables.items():
             if not endpoint.has_targets:
                 continue
+            # a remote nobody listens on gets only the heartbeat (each one asking again): its table
+            # is looked at only when that is due, and the streams it passes over restart their phase
+            heartbeat_only = not endpoint.listening
+            due_us = streams.heartbeat_due_us if heartbeat_only else streams.next_due_us
+            if due_us > now_us and streams.next_wall_due_us > wall_us:  # nothing due here
+                next_due_us = min(next_due_us, due_us)
+                next_wall_due_us = min(next_wall_due_us, streams.next_wall_due_us)
+                continue
             batch = []
             for msg_id in streams.due(now_us, wall_us):
+                if heartbeat_only and msg_id != HEARTBEAT_ID:
+                    continue
                 message = built.get(msg_id, _UNBUILT)
                 if message is _UNBUILT:
                     message = built[msg_id] = self._build(msg_id, now_us)
@@ -68,6 +81,6 @@ class OutboundStreams:
                     batch.append(message)
             if batch:
                 self._link.send_batch(endpoint, batch)
-            next_due_us = min(next_due_us, streams.next_due_us)
+            next_due_us = min(next_due_us, streams.heartbeat_due_us if heartbeat_only else streams.next_due_us)
             next_wall_due_us = min(next_wall_due_us, streams.next_wall_due_us)
         self._next_due_us, self._next_wall_due_us = next_due_us, next_wall_due_us
