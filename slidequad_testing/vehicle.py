@@ -197,6 +197,14 @@ class Vehicle:
         found = CONTROL_LINE.search(self.output)
         return int(found.group(1)) if found else None
 
+    def stepper(self, reply_timeout_s: float = 600.0):
+        """A client of a stepped vehicle's control channel (`gcs_scripts.step_client.StepClient`:
+        run_for, run_until, pause, time, state); close it, or use it as a context manager."""
+        from gcs_scripts.step_client import StepClient  # only stepped tests need it
+        if self.control_port is None:
+            raise RuntimeError(f"{self} is not stepped, or has not said where its control channel is")
+        return StepClient(("127.0.0.1", self.control_port), reply_timeout_s=reply_timeout_s)
+
     @property
     def logs(self) -> VehicleLogs:
         """The first vehicle's logs (`members[k].logs` for a swarm's others)."""

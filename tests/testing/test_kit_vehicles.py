@@ -4,7 +4,6 @@ error naming the cause; and no vehicle process outlives its test, nor a test pro
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import subprocess
@@ -96,10 +95,10 @@ def test_a_vehicle_ends_when_the_test_process_that_started_it_is_killed(tmp_path
 def test_a_stepped_vehicle_is_started_silent_and_heard_once_its_test_moves_its_time(tmp_path):
     with Vehicle(VehicleOptions(stepped=True, state_dir=tmp_path / "v")) as vehicle:  # ready = started
         assert vehicle.control_port is not None and vehicle.time_boot_ms() is None  # nothing said yet
-        with socket.create_connection(("127.0.0.1", vehicle.control_port), timeout=30) as control:
-            control.sendall(json.dumps({"op": "run_for", "seconds": 3.0}).encode() + b"\n")
-            reply = json.loads(control.makefile().readline())
-        assert reply["ok"] and reply["time_us"] == 3_000_000
-        vehicle.wait_ready(until="heartbeat", timeout_s=30)
-        assert 0 < vehicle.time_boot_ms() <= 3000  # the vehicle's clock: what the test ran, no more
+        with vehicle.stepper() as clock:
+            assert clock.run_for(3.0) == 3_000_000
+            vehicle.wait_ready(until="heartbeat", timeout_s=30)
+            assert 0 < vehicle.time_boot_ms() <= 3000  # the vehicle's clock: what the test ran, no more
+            # AND time held while the test looks: a pause answers the link and moves nothing
+            assert clock.pause() == 3_000_000 and clock.run_until("disarmed", timeout_s=1.0)
     assert processes_mentioning(str(tmp_path)) == []
