@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 from typing import Callable, TextIO
 
-from firmware_sim.compile_notice import compile_notice
+from firmware_sim.compile_notice import CompileNotice
 from firmware_sim.forked_process import ForkedProcess
 from firmware_sim.runtime.pacing import LOCKSTEP
 from slidequad_fc.geodesy import LocalProjection
@@ -49,6 +49,7 @@ PASSED_THROUGH = {"lockstep", "free_running", "speedup", "duration", "stats_afte
                   "link_loss", "link_delay_ms", "link_jitter_ms", "link_dup", "link_reorder",
                   "signing_key", "signing_unsigned", "no_signing_setup"}
 SUPERVISOR_ONLY = {"count", "spacing"}
+NEVER_WITH_COUNT = {"stepped"}  # sitl_cli refuses these with --count before a swarm starts: always unset here
 
 
 class SwarmError(ValueError):
@@ -57,7 +58,7 @@ class SwarmError(ValueError):
 
 def check(args: argparse.Namespace) -> None:
     """Refuse what would fail in a child only after the others have started."""
-    unknown = set(vars(args)) - PER_VEHICLE - PASSED_THROUGH - SUPERVISOR_ONLY
+    unknown = set(vars(args)) - PER_VEHICLE - PASSED_THROUGH - SUPERVISOR_ONLY - NEVER_WITH_COUNT
     if unknown:
         raise SwarmError(f"--count cannot pass {', '.join(sorted(unknown))} to the vehicles yet (firmware_sim/swarm.py)")
     last = args.instance + args.count - 1
@@ -116,8 +117,7 @@ def child_argv(args: argparse.Namespace, k: int) -> list[str]:
 def warm_up() -> None:
     """Import the flight stack and load (or compile) its kernels here, once, before forking."""
     from firmware_sim.sitl import Sitl, SitlConfig
-    with compile_notice():
-        Sitl(SitlConfig(timing=LOCKSTEP)).close()
+    Sitl(SitlConfig(timing=LOCKSTEP), CompileNotice()).close()
     gc.collect()
     gc.freeze()  # the children's collections then leave the shared objects (and their pages) alone
 

@@ -1,11 +1,12 @@
 """Suite-wide set-up: the flight kernels made ready once, the rooms' markers, the worker count.
 
 In a fresh clone numba has not compiled the kernels yet. Done here, in the controlling process, the
-compilation happens once, its modules side by side (`firmware_sim.kernels`); otherwise every test
+compilation happens once, its units side by side (`firmware_sim.kernels`); otherwise every test
 worker, and every vehicle process an end-to-end test starts, would compile them on its own.
 
-Every test under tests/e2e is marked `e2e`, and `net` as well, with every test under tests/net: they
-talk over real sockets to processes of their own (tests/net builds network namespaces too), so
+Every test under tests/e2e is marked `e2e`, and `net` as well, with every test under tests/net and
+tests/testing: they talk over real sockets to processes of their own (tests/net builds network
+namespaces too), so
 `-m "not e2e"` and `-m "not net"` leave them out whole (docs/testing_our_suite.md).
 """
 
@@ -25,7 +26,7 @@ import pytest  # noqa: E402
 from firmware_sim import kernels  # noqa: E402
 
 TESTS = Path(__file__).resolve().parent
-ROOM_MARKERS = {"e2e": ("e2e", "net"), "net": ("net",)}
+ROOM_MARKERS = {"e2e": ("e2e", "net"), "net": ("net",), "testing": ("net",)}
 
 
 def pytest_configure(config):
