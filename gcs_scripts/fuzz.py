@@ -113,6 +113,16 @@ class HostileTraffic:
         self._rng = random.Random(seed)
         self._mav = mavlink.MAVLink(_Sink(), source_system, source_component)
         self.target_system, self.target_component = target_system, target_component
+        self._makers = {
+            "garbage": self._garbage, "truncated": self._truncated, "corrupted": self._corrupted,
+            "bad_crc": self._bad_crc, "unknown_id": self._unknown_id, "wrong_target": self._wrong_target,
+            "unknown_command": self._unknown_command, "bad_arm": self._bad_arm,
+            "bad_interval": self._bad_interval, "absurd_count": self._absurd_count,
+            "stray_item": self._stray_item, "bad_param": self._bad_param, "bad_current": self._bad_current,
+            "partial_upload": self._partial_upload, "bad_setpoint": self._bad_setpoint,
+            "bad_attitude_target": self._bad_attitude_target, "foreign_setpoint": self._foreign_setpoint,
+            "idle_setpoint": self._idle_setpoint, "bad_sticks": self._bad_sticks,
+        }
 
     def stream(self, kinds=KINDS):
         """An endless mix of `kinds`, each equally likely."""
@@ -120,7 +130,9 @@ class HostileTraffic:
             yield self.make(self._rng.choice(kinds))
 
     def make(self, kind: str) -> Hostile:
-        datagram, expect = getattr(self, f"_{kind}")()
+        if kind not in self._makers:
+            raise ValueError(f"unknown hostile kind {kind!r}; the kinds are {', '.join(KINDS)}")
+        datagram, expect = self._makers[kind]()
         return Hostile(kind, datagram, expect)
 
     # ------------------------------------------------------------------ helpers

@@ -95,3 +95,10 @@ def test_bad_sticks_are_beyond_qgroundcontrols_range_or_raw_pwm():
             assert msg.target == OURS[0]
             assert all(abs(v) > 1000 for v in (msg.x, msg.y, msg.r)) and not 0 <= msg.z <= 1000
     assert kinds == {"MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"}
+
+
+def test_every_kind_is_made_as_named_and_an_unknown_kind_is_refused_with_the_list():
+    traffic = HostileTraffic(1)
+    assert [traffic.make(kind).kind for kind in fuzz.KINDS] == list(fuzz.KINDS)
+    with pytest.raises(ValueError, match="unknown hostile kind 'flood'.*garbage, truncated"):
+        traffic.make("flood")
