@@ -47,14 +47,14 @@ PIDS = (POS_N, POS_E, POS_D, ROLL, PITCH, YAW, ARM_ROLL, ARM_PITCH)
 MODE = 56                               # ControlMode value
 ACC_MAX = 57                            # MC_ACC_MAX [rad/s^2]
 W_MIN, W_MAX, STROKE = 58, 59, 60       # actuator limits
-KF, KF4, KM8, ARM_LENGTH = 61, 62, 63, 64  # k_f, 4 k_f, 8 k_m, l
+KF, FOUR_KF, EIGHT_KM, ARM_LENGTH = 61, 62, 63, 64  # k_f, 4 k_f, 8 k_m, l
 KX, KY = 65, 66                         # arm mass fractions
 ROTOR = 67                              # 4 x (x, y, z, on arm X) thrust points at dX = dY = 0
 COEF = 83                               # 9 x 6 mass-model coefficients, QuadraticMassModel.NAMES order
 INERTIA = 137                           # latest (xx, yy, zz, xy, xz, yz) about the CoG
 SPEEDS = 143                            # latest rotor speed command
 SETPOINT = 147                          # latest attitude setpoint: roll, pitch, yaw [rad], w_h [rad/s]
-ACC_Z_MAX, TAN_TILT_MAX, POS_KF4, GRAVITY = 151, 152, 153, 154  # position loop constants
+ACC_Z_MAX, TAN_TILT_MAX, POS_FOUR_KF, GRAVITY = 151, 152, 153, 154  # position loop constants
 ARMS = 155                              # latest arm displacement command dX, dY [m]
 BALANCE = 157                           # 1.0: the mixer balances the arms' CoG offset (Mixer.rotor_speeds)
 LEVER_SUM = 158                         # latest sums of the rotor lever arms' x and y [m]
@@ -83,7 +83,7 @@ def load(buf: np.ndarray, position, attitude, mixer, mass_model, balance_arm_off
         buf[offset:offset + PID_INTEGRAL] = (pid.kp, pid.ki, pid.kd, pid.integral_limit, pid.output_limit,
                                              pid.integration_zone)
     buf[ACC_Z_MAX], buf[TAN_TILT_MAX] = position.gains.acc_z_max_mps2, math.tan(position.gains.tilt_max_rad)
-    buf[POS_KF4], buf[GRAVITY] = 4.0 * position.kf, GRAVITY_MPS2
+    buf[POS_FOUR_KF], buf[GRAVITY] = 4.0 * position.kf, GRAVITY_MPS2
     buf[MODE] = int(attitude.mode)
     buf[BALANCE] = 1.0 if balance_arm_offset else 0.0
     buf[ACC_MAX] = attitude.gains.acc_max_radps2
@@ -247,7 +247,7 @@ def position(buf, position_sp_m, position_m, velocity_sp_mps, velocity_mps, acce
     roll = math.asin(sin_roll if sin_roll > -1.0 else -1.0)
     pitch = math.atan2(-f_x, -f_z)
     thrust_n = mass_kg * f_norm
-    hover_speed_radps = math.sqrt(thrust_n / buf[POS_KF4])
+    hover_speed_radps = math.sqrt(thrust_n / buf[POS_FOUR_KF])
     buf[SETPOINT], buf[SETPOINT + 1], buf[SETPOINT + 2], buf[SETPOINT + 3] = roll, pitch, yaw_rad, hover_speed_radps
     return roll, pitch, thrust_n, hover_speed_radps
 
@@ -278,7 +278,7 @@ def attitude(buf, roll, pitch, yaw, rate_frd_radps, dt_s):
     j = INERTIA
     jxx, jyy, jzz, jxy, jxz, jyz = buf[j], buf[j + 1], buf[j + 2], buf[j + 3], buf[j + 4], buf[j + 5]
     w_ref = 1.0 if 1.0 > w_h else w_h
-    d_yaw = (jxz * ar + jyz * ap + jzz * ay) / (buf[KM8] * w_ref)
+    d_yaw = (jxz * ar + jyz * ap + jzz * ay) / (buf[EIGHT_KM] * w_ref)
     up, down = w_max - w_h, w_h - w_min
     headroom = down if down < up else up
     if steer_roll_pitch:
@@ -287,7 +287,7 @@ def attitude(buf, roll, pitch, yaw, rate_frd_radps, dt_s):
             share = buf[KF] * w_h * w_h
             offset_x = -share * buf[LEVER_SUM + 1]
             offset_y = share * buf[LEVER_SUM]
-        scale = buf[KF4] * w_ref * buf[ARM_LENGTH]
+        scale = buf[FOUR_KF] * w_ref * buf[ARM_LENGTH]
         d_roll = _clamp((jxx * ar + jxy * ap + jxz * ay - offset_x) / scale, headroom)
         d_pitch = _clamp((jxy * ar + jyy * ap + jyz * ay - offset_y) / scale, headroom)
     else:
@@ -359,7 +359,7 @@ def warm_up_calls() -> dict:
         buf[KF:ARM_LENGTH + 1] = 1.0
         buf[INERTIA:INERTIA + 3] = 1.0
         mass_properties(buf, (0.0, 0.0))
-        buf[POS_KF4], buf[GRAVITY] = 1.0, GRAVITY_MPS2
+        buf[POS_FOUR_KF], buf[GRAVITY] = 1.0, GRAVITY_MPS2
         zero = (0.0, 0.0, 0.0)
         position(buf, zero, zero, zero, zero, zero, 0.0, 1.0, 0.01)
         attitude(buf, 0.0, 0.0, 0.0, zero, 0.004)
