@@ -14,12 +14,12 @@ layout of the day.
 from __future__ import annotations
 
 import argparse
-import difflib
 import importlib
 import inspect
 import sys
 import tomllib
 from pathlib import Path
+from generated_page import write_or_check  # docs/, the script's own folder
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "cli.md"
@@ -127,21 +127,7 @@ def reference() -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--check", action="store_true", help=f"compare with {DOC.name}, write nothing")
-    args = parser.parse_args()
-    text = reference()
-    if not args.check:
-        DOC.write_text(text)
-        print(f"wrote {DOC}")
-        return 0
-    if DOC.exists() and DOC.read_text() == text:
-        print(f"{DOC.name} is up to date")
-        return 0
-    print(f"{DOC.name} differs from the commands' parsers: run python docs/cli_reference.py")
-    old = DOC.read_text().splitlines() if DOC.exists() else []
-    print("\n".join(list(difflib.unified_diff(old, text.splitlines(), "docs/" + DOC.name, "the code", lineterm=""))[:40]))
-    return 1
+    return write_or_check(__doc__.split("\n\n")[0], DOC, reference, "the commands' parsers")
 
 
 if __name__ == "__main__":

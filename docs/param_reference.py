@@ -11,14 +11,13 @@ added to the definition gets a column of its own without a change here, a field 
 
 from __future__ import annotations
 
-import argparse
-import difflib
 import dataclasses
 import enum
 import sys
 from pathlib import Path
 
 from firmware_sim.emulator_params import ALL_PARAMS, INDEX_ROWS
+from generated_page import write_or_check  # docs/, the script's own folder
 
 DOC = Path(__file__).resolve().parent / "parameters.md"
 HEADERS = {"name": "name", "kind": "type", "default": "default", "min_value": "min", "max_value": "max",
@@ -81,21 +80,7 @@ def reference() -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--check", action="store_true", help=f"compare with {DOC.name}, write nothing")
-    args = parser.parse_args()
-    text = reference()
-    if not args.check:
-        DOC.write_text(text)
-        print(f"wrote {DOC}")
-        return 0
-    if DOC.exists() and DOC.read_text() == text:
-        print(f"{DOC.name} is up to date")
-        return 0
-    print(f"{DOC.name} differs from the code's parameter table: run python docs/param_reference.py")
-    old = DOC.read_text().splitlines() if DOC.exists() else []
-    print("\n".join(list(difflib.unified_diff(old, text.splitlines(), "docs/" + DOC.name, "the code", lineterm=""))[:40]))
-    return 1
+    return write_or_check(__doc__.split("\n\n")[0], DOC, reference, "the code's parameter table")
 
 
 if __name__ == "__main__":
